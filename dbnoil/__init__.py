@@ -1,0 +1,89 @@
+"""dbnoil: probabilistic incremental imitation learning with Dynamic Bayesian Networks.
+
+A teacher's demonstrations become an expert model, an explicit three-level DBN
+(observations, generalized states, a vocabulary of clusters learned by a Null Force
+Filter and GNG-U, with a learned transition matrix); its inference queries give the
+imitation costs from which a learner with an incremental probabilistic Q-table is
+trained online.
+
+Importing the package is cheap and silent: the public names below are loaded on
+first use, and heavy dependencies (scipy.stats, matplotlib, pgmpy, numba) only by
+the functions that need them. Importing registers the Gymnasium environment
+``dbnoil/GoalTracking-v0``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+__version__ = "0.1.0"
+
+# public name -> module that defines it
+_LAZY: dict[str, str] = {
+    "Config": "dbnoil.config",
+    "WorldConfig": "dbnoil.config",
+    "TeacherConfig": "dbnoil.config",
+    "FilterConfig": "dbnoil.config",
+    "GNGUConfig": "dbnoil.config",
+    "VocabularyConfig": "dbnoil.config",
+    "DbnoilError": "dbnoil.errors",
+    "ConfigError": "dbnoil.errors",
+    "DataFormatError": "dbnoil.errors",
+    "ModelError": "dbnoil.errors",
+    "ModelFormatError": "dbnoil.errors",
+    "GoalTrackingEnv": "dbnoil.world",
+    "sample_starts": "dbnoil.world",
+    "force_field": "dbnoil.teacher",
+    "teacher_trajectory": "dbnoil.teacher",
+    "simulate_demonstrations": "dbnoil.teacher",
+    "Demonstrations": "dbnoil.demonstrations",
+    "NullForceFilter": "dbnoil.filtering",
+    "FilterResult": "dbnoil.filtering",
+    "GNGU": "dbnoil.gng",
+    "GNGResult": "dbnoil.gng",
+    "Vocabulary": "dbnoil.vocabulary",
+    "fit_vocabulary": "dbnoil.vocabulary",
+}
+
+__all__ = ["__version__", *sorted(_LAZY)]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'dbnoil' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
+
+def _register_envs() -> None:
+    import gymnasium
+
+    if "dbnoil/GoalTracking-v0" not in gymnasium.registry:
+        gymnasium.register(id="dbnoil/GoalTracking-v0", entry_point="dbnoil.world:GoalTrackingEnv")
+
+
+_register_envs()
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.config import (
+        Config,
+        FilterConfig,
+        GNGUConfig,
+        TeacherConfig,
+        VocabularyConfig,
+        WorldConfig,
+    )
+    from dbnoil.demonstrations import Demonstrations
+    from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelError, ModelFormatError
+    from dbnoil.filtering import FilterResult, NullForceFilter
+    from dbnoil.gng import GNGU, GNGResult
+    from dbnoil.teacher import force_field, simulate_demonstrations, teacher_trajectory
+    from dbnoil.vocabulary import Vocabulary, fit_vocabulary
+    from dbnoil.world import GoalTrackingEnv, sample_starts
