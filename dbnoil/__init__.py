@@ -44,9 +44,46 @@ _LAZY: dict[str, str] = {
     "GNGResult": "dbnoil.gng",
     "Vocabulary": "dbnoil.vocabulary",
     "fit_vocabulary": "dbnoil.vocabulary",
+    "ExpertDBN": "dbnoil.dbn",
+    "TrainingRecord": "dbnoil.dbn",
+    "fit_expert": "dbnoil.dbn",
+    "TeacherTrajectory": "dbnoil.teacher",
+    "Trajectory": "dbnoil.demonstrations",
+    "classify": "dbnoil.world",
 }
 
-__all__ = ["__version__", *sorted(_LAZY)]
+__all__ = [
+    "GNGU",
+    "Config",
+    "ConfigError",
+    "DataFormatError",
+    "DbnoilError",
+    "Demonstrations",
+    "ExpertDBN",
+    "FilterConfig",
+    "FilterResult",
+    "GNGResult",
+    "GNGUConfig",
+    "GoalTrackingEnv",
+    "ModelError",
+    "ModelFormatError",
+    "NullForceFilter",
+    "TeacherConfig",
+    "TeacherTrajectory",
+    "TrainingRecord",
+    "Trajectory",
+    "Vocabulary",
+    "VocabularyConfig",
+    "WorldConfig",
+    "__version__",
+    "classify",
+    "fit_expert",
+    "fit_vocabulary",
+    "force_field",
+    "sample_starts",
+    "simulate_demonstrations",
+    "teacher_trajectory",
+]
 
 
 def __getattr__(name: str) -> Any:
@@ -81,7 +118,13 @@ if TYPE_CHECKING:  # pragma: no cover
         WorldConfig,
     )
     from dbnoil.demonstrations import Demonstrations
-    from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelError, ModelFormatError
+    from dbnoil.errors import (
+        ConfigError,
+        DataFormatError,
+        DbnoilError,
+        ModelError,
+        ModelFormatError,
+    )
     from dbnoil.filtering import FilterResult, NullForceFilter
     from dbnoil.gng import GNGU, GNGResult
     from dbnoil.teacher import force_field, simulate_demonstrations, teacher_trajectory

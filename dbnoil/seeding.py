@@ -7,13 +7,11 @@ seeds numpy's global state.
 
 from __future__ import annotations
 
-from typing import Union
-
 import numpy as np
 
 __all__ = ["SeedLike", "as_generator", "spawn"]
 
-SeedLike = Union[int, np.random.Generator, np.random.SeedSequence, None]
+SeedLike = int | np.random.Generator | np.random.SeedSequence | None
 
 
 def as_generator(seed: SeedLike) -> np.random.Generator:
@@ -36,7 +34,9 @@ def as_generator(seed: SeedLike) -> np.random.Generator:
         return np.random.default_rng(seed)
     from dbnoil.errors import ConfigError
 
-    raise ConfigError(f"seed must be an int, a numpy Generator, a SeedSequence or None, got {seed!r}")
+    raise ConfigError(
+        f"seed must be an int, a numpy Generator, a SeedSequence or None, got {seed!r}"
+    )
 
 
 def spawn(seed: SeedLike, n: int) -> list[np.random.Generator]:

@@ -1,0 +1,273 @@
+"""The ``dbnoil`` command line.
+
+Every command has ``--help``. A wrong argument or a bad file is answered with one
+line on standard error and a non-zero exit status (2 for usage errors, 1 for
+errors in the data or the model), never with a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+__all__ = ["main"]
+
+DEFAULT_MODEL = "models/expert_default.npz"
+DEFAULT_N_DEMOS = 100
+DEFAULT_SEED = 0
+
+
+class CLIError(Exception):
+    """An error to report in one line (exit status 1)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error in one line."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+# ----------------------------------------------------------------- helpers
+def _load_config(path: str | None) -> Any:
+    from dbnoil.config import Config
+
+    if path is None:
+        return Config()
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise CLIError(f"config file not found: {path}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CLIError(f"cannot read config file {path}: {exc}") from None
+    return Config.from_dict(data)
+
+
+def _load_expert(path: str) -> Any:
+    from dbnoil.dbn import ExpertDBN
+
+    return ExpertDBN.load(path)
+
+
+def _parse_vector(text: str, what: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.replace(";", ",").split(",") if v.strip()]
+    except ValueError:
+        raise CLIError(f"{what} must be comma-separated numbers, got {text!r}") from None
+    if not values:
+        raise CLIError(f"{what} is empty")
+    return values
+
+
+# ----------------------------------------------------------------- commands
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from dbnoil.teacher import simulate_demonstrations
+
+    cfg = _load_config(args.config)
+    demos = simulate_demonstrations(args.n, seed=args.seed, config=cfg)
+    demos.save(args.out)
+    print(
+        f"wrote {len(demos)} demonstrations ({demos.n_samples} samples, dt = {demos.dt:g} s) "
+        f"to {args.out}"
+    )
+    return 0
+
+
+def cmd_fit_expert(args: argparse.Namespace) -> int:
+    from tqdm.auto import tqdm
+
+    from dbnoil.dbn import fit_expert
+    from dbnoil.demonstrations import Demonstrations
+    from dbnoil.teacher import simulate_demonstrations
+
+    cfg = _load_config(args.config)
+    with tqdm(total=2, desc="fit-expert", disable=args.quiet, leave=False) as bar:
+        if args.demos:
+            bar.set_postfix_str(f"loading {args.demos}")
+            demos = Demonstrations.load(args.demos)
+        else:
+            bar.set_postfix_str(f"simulating {args.n} demonstrations")
+            demos = simulate_demonstrations(args.n, seed=args.seed, config=cfg)
+        bar.update()
+        bar.set_postfix_str("NFF + GNG-U + CPDs")
+        expert = fit_expert(demos, cfg, seed=args.seed)
+        bar.update()
+    expert.metadata["demonstrations"] = (
+        str(args.demos) if args.demos else f"simulate_demonstrations({args.n}, seed={args.seed})"
+    )
+    expert.save(args.out)
+    print(f"wrote {expert!r} to {args.out}")
+    return 0
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    expert = _load_expert(args.model)
+    print(expert.summary(top=args.top))
+    if args.out:
+        from dbnoil.plotting import save_fig2_panels
+
+        out = Path(args.out)
+        paths = save_fig2_panels(expert, out)
+        expert.plot_fig2(str(out / "fig2.png"))
+        print(f"\nwrote {len(paths) + 1} figures to {out}/")
+    return 0
+
+
+def cmd_query(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    expert = _load_expert(args.model)
+    D = 2 * expert.dim
+    states = [_parse_vector(s, "--state") for s in args.state]
+    for s in states:
+        if len(s) not in (D, expert.dim):
+            raise CLIError(
+                f"--state needs {D} numbers (position and velocity) or {expert.dim} (position), "
+                f"got {len(s)}"
+            )
+    results = []
+    for s in states:
+        x = np.asarray(s)
+        m = int(expert.activated_cluster(x))
+        entry: dict[str, Any] = {"state": s, "activated_cluster": m}
+        if len(s) == D:
+            post = expert.cluster_posterior(x)
+            entry["posterior_top"] = [
+                [int(j), float(post[j])] for j in np.argsort(-post, kind="stable")[: args.top]
+            ]
+        nxt = expert.next_cluster_distribution(m, args.k)
+        entry["k"] = args.k
+        entry["next_cluster"] = int(np.argmax(nxt))
+        entry["next_cluster_top"] = [
+            [int(j), float(nxt[j])] for j in np.argsort(-nxt, kind="stable")[: args.top]
+        ]
+        if len(s) == D:
+            pred = expert.predict(x, m, args.k)
+            entry["predicted_state_mean"] = [float(v) for v in pred.gaussian.mean]
+            entry["predicted_state_std"] = [float(v) for v in np.sqrt(np.diag(pred.gaussian.cov))]
+        results.append(entry)
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        for e in results:
+            print(f"state {e['state']}")
+            print(f"  activated cluster (eq. 5): {e['activated_cluster']}")
+            if "posterior_top" in e:
+                top = ", ".join(f"{j} ({p:.3f})" for j, p in e["posterior_top"])
+                print(f"  P(S | X~) top: {top}")
+            top = ", ".join(f"{j} ({p:.3f})" for j, p in e["next_cluster_top"])
+            print(f"  P(S_t+{e['k']} | S_t = {e['activated_cluster']}) top: {top}")
+            print(f"  most likely next cluster: {e['next_cluster']}")
+            if "predicted_state_mean" in e:
+                mean = ", ".join(f"{v:.3f}" for v in e["predicted_state_mean"])
+                print(f"  predicted X~_t+{e['k']} mean: [{mean}]")
+    return 0
+
+
+# ----------------------------------------------------------------- parser
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a non-negative integer seed, got {text!r}"
+        ) from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer seed, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``dbnoil`` command."""
+    import dbnoil
+
+    p = _Parser(
+        prog="dbnoil",
+        description="Probabilistic incremental imitation learning with Dynamic Bayesian Networks.",
+    )
+    p.add_argument("--version", action="version", version=f"dbnoil {dbnoil.__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    s = sub.add_parser("simulate", help="simulate teacher demonstrations and save them")
+    s.add_argument(
+        "--n", type=_positive_int, default=DEFAULT_N_DEMOS, help="number of demonstrations"
+    )
+    s.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="random seed")
+    s.add_argument("--config", help="JSON file with configuration overrides (see Config.to_dict)")
+    s.add_argument("--out", default="demos.npz", help="output file (.npz or .csv)")
+    s.set_defaults(func=cmd_simulate)
+
+    f = sub.add_parser("fit-expert", help="fit the expert DBN from demonstrations")
+    f.add_argument("--demos", help="demonstrations file (.npz or .csv); default: simulate them")
+    f.add_argument(
+        "--n", type=_positive_int, default=DEFAULT_N_DEMOS, help="demonstrations to simulate"
+    )
+    f.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="seed for simulation and GNG-U")
+    f.add_argument("--config", help="JSON file with configuration overrides")
+    f.add_argument("--out", default=DEFAULT_MODEL, help=f"output model (default {DEFAULT_MODEL})")
+    f.add_argument("--quiet", action="store_true", help="no progress bar")
+    f.set_defaults(func=cmd_fit_expert)
+
+    i = sub.add_parser("inspect", help="print a model's summary and draw Fig. 2")
+    i.add_argument("model", help="a saved expert model (.npz)")
+    i.add_argument("--out", help="directory for the Fig. 2 PNGs (none drawn without it)")
+    i.add_argument(
+        "--top", type=_positive_int, default=3, help="likely transitions listed per cluster"
+    )
+    i.set_defaults(func=cmd_inspect)
+
+    q = sub.add_parser("query", help="activated cluster, next-cluster and state predictions")
+    q.add_argument("model", help="a saved expert model (.npz)")
+    q.add_argument(
+        "--state",
+        action="append",
+        required=True,
+        help="a generalized state 'x,y,vx,vy' (or a position 'x,y'); repeat for a batch",
+    )
+    q.add_argument("--k", type=_positive_int, default=1, help="prediction horizon in steps")
+    q.add_argument("--top", type=_positive_int, default=3, help="entries listed per distribution")
+    q.add_argument("--json", action="store_true", help="print JSON")
+    q.set_defaults(func=cmd_query)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``dbnoil`` console command."""
+    from dbnoil.errors import DbnoilError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func: Callable[[argparse.Namespace], int] | None = getattr(args, "func", None)
+    if func is None:
+        parser.print_help()
+        return 2
+    try:
+        return func(args)
+    except (DbnoilError, CLIError) as exc:
+        msg = " ".join(part.strip() for part in str(exc).splitlines()) or type(exc).__name__
+        print(f"dbnoil {args.command}: error: {msg}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"dbnoil {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        print(f"dbnoil {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,730 @@
+"""The expert model: an explicit three-level Dynamic Bayesian Network (Fig. 1).
+
+See :class:`ExpertDBN` for the model's equations and :func:`fit_expert` for how it
+is learned from a teacher's demonstrations.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dbnoil import inference as inf
+from dbnoil.cpds import (
+    CPD,
+    ClusterGaussianCPD,
+    ConditionalLinearGaussianCPD,
+    InitialCPD,
+    LinearGaussianCPD,
+    TransitionCPD,
+)
+from dbnoil.errors import ConfigError, ModelError
+from dbnoil.gaussian import Gaussian
+
+if TYPE_CHECKING:  # pragma: no cover
+    import networkx as nx
+
+    from dbnoil.config import Config
+    from dbnoil.demonstrations import Demonstrations
+    from dbnoil.mjpf import MJPFResult
+    from dbnoil.seeding import SeedLike
+
+__all__ = ["ExpertDBN", "TrainingRecord", "fit_expert"]
+
+Node = tuple[str, int]
+
+
+@dataclass(frozen=True)
+class TrainingRecord:
+    """What the expert saw when it was fitted (kept for inspection and Fig. 2).
+
+    Attributes
+    ----------
+    generalized_states:
+        ``(N, D)`` the training generalized states, concatenated over trajectories.
+    generalized_errors:
+        ``(N, D + d)`` the generalized errors that GNG-U clustered.
+    labels:
+        ``(N,)`` each step's cluster.
+    lengths:
+        ``(n,)`` trajectory lengths (to split the arrays above).
+    counts:
+        ``(M,)`` members per cluster.
+    transition_counts:
+        ``(M, M)`` the counts behind the transition matrix.
+    dwell_time:
+        ``(M,)`` measured mean run length per cluster (steps).
+    edges:
+        ``(E, 2)`` GNG-U's topology between clusters.
+    """
+
+    generalized_states: np.ndarray
+    generalized_errors: np.ndarray
+    labels: np.ndarray
+    lengths: np.ndarray
+    counts: np.ndarray
+    transition_counts: np.ndarray
+    dwell_time: np.ndarray
+    edges: np.ndarray
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {
+            "generalized_states": self.generalized_states,
+            "generalized_errors": self.generalized_errors,
+            "labels": self.labels,
+            "lengths": self.lengths,
+            "counts": self.counts,
+            "transition_counts": self.transition_counts,
+            "dwell_time": self.dwell_time,
+            "edges": self.edges,
+        }
+
+
+class ExpertDBN:
+    r"""The expert model E: a three-level DBN over clusters, generalized states and observations.
+
+    Per time slice ``t`` there are three vector-valued nodes: the active cluster
+    ``S_t \in {0..M-1}`` (discrete level, the vocabulary), the generalized state
+    ``X~_t = [X_t, Xdot_t] \in R^{2d}`` (continuous level) and the observation
+    ``Z_t \in R^d`` (odometry). The 2-slice template has the edges of Fig. 1,
+    ``S_t -> X~_t -> Z_t``, ``S_t -> S_{t+1}``, ``X~_t -> X~_{t+1}``,
+    ``S_{t+1} -> X~_{t+1}``, and the CPDs
+
+    .. math::
+
+        P(S_0 = m) &= \pi_m \\
+        P(S_{t+1} = j \mid S_t = i) &= T_{ij}                                  \\
+        P(\tilde X_t \mid S_t = m) &= N(\tilde\xi_m, \tilde\Sigma_m)           \\
+        P(\tilde X_{t+1} \mid \tilde X_t, S_{t+1} = m) &= N(A \tilde X_t + B u_m, Q_m) \\
+        P(Z_t \mid \tilde X_t) &= N(H \tilde X_t, R)                            \quad (1)
+
+    With the defaults ``A = [[I, 0], [0, 0]]`` keeps the position and drops the
+    velocity, ``B = [[dt I], [I]]`` and ``u_m = xidot_m``: cluster ``m`` moves the
+    position by ``dt * xidot_m`` and sets the velocity to its mean velocity; ``H = [I 0]``.
+
+    Build one with :func:`fit_expert` from demonstrations, with
+    :meth:`from_parameters` by hand, or from the CPD objects themselves (the way
+    pgmpy models are built from their CPDs)::
+
+        ExpertDBN(InitialCPD(p0), TransitionCPD(T), ClusterGaussianCPD(means, covs),
+                  ConditionalLinearGaussianCPD(A, B, u, Q), LinearGaussianCPD(H, R), dt=0.5)
+
+    Parameters
+    ----------
+    initial, transition, emission, dynamics, observation:
+        The five CPDs above.
+    dt:
+        Sampling time (s).
+    cluster_prior:
+        ``(M,)`` prior of the posterior query ``P(S | X~)``; by default the clusters'
+        training frequencies when ``training`` is given, else uniform.
+    training:
+        Optional :class:`TrainingRecord` (kept for inspection and the plots).
+    metadata:
+        JSON-ready facts about the model (configuration, seed, provenance).
+    """
+
+    def __init__(
+        self,
+        initial: InitialCPD,
+        transition: TransitionCPD,
+        emission: ClusterGaussianCPD,
+        dynamics: ConditionalLinearGaussianCPD,
+        observation: LinearGaussianCPD,
+        *,
+        dt: float,
+        cluster_prior: np.ndarray | None = None,
+        training: TrainingRecord | None = None,
+        metadata: dict[str, Any] | None = None,
+    ) -> None:
+        expected = (
+            ("initial", initial, InitialCPD),
+            ("transition", transition, TransitionCPD),
+            ("emission", emission, ClusterGaussianCPD),
+            ("dynamics", dynamics, ConditionalLinearGaussianCPD),
+            ("observation", observation, LinearGaussianCPD),
+        )
+        for name, obj, cls in expected:
+            if not isinstance(obj, cls):
+                raise ModelError(f"{name} must be a {cls.__name__}, got {type(obj).__name__}")
+        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+            raise ModelError(f"dt must be a positive number, got {dt!r}")
+        self.initial = initial
+        self.transition = transition
+        self.emission = emission
+        self.dynamics = dynamics
+        self.observation = observation
+        self.dt = float(dt)
+        self.training = training
+        self.metadata: dict[str, Any] = dict(metadata or {})
+        M = emission.n_states
+        if cluster_prior is None:
+            if training is not None and training.counts.shape == (M,):
+                cluster_prior = training.counts / training.counts.sum()
+            else:
+                cluster_prior = np.full(M, 1.0 / max(M, 1))
+        prior = np.array(cluster_prior, dtype=float)
+        prior.setflags(write=False)
+        self.cluster_prior = prior
+        self.check_model()
+
+    # ----------------------------------------------------------------- building
+    @classmethod
+    def from_parameters(
+        cls,
+        means: np.ndarray,
+        covariances: np.ndarray,
+        transition_matrix: np.ndarray,
+        *,
+        dt: float = 0.5,
+        initial_probabilities: np.ndarray | None = None,
+        A: np.ndarray | None = None,
+        B: np.ndarray | None = None,
+        inputs: np.ndarray | None = None,
+        process_noise: np.ndarray | float | None = None,
+        H: np.ndarray | None = None,
+        R: np.ndarray | float = 0.01,
+        cluster_prior: np.ndarray | None = None,
+        metadata: dict[str, Any] | None = None,
+    ) -> ExpertDBN:
+        """Build a model by hand from its parameters, without demonstrations.
+
+        Defaults: uniform ``P(S_0)``; ``A = [[I, 0], [0, 0]]``, ``B = [[dt I], [I]]``,
+        inputs = the centroids' velocity blocks; process noise = each cluster's
+        covariance (a scalar gives ``q I`` for every cluster); ``H = [I 0]``;
+        ``R`` a matrix or a scalar times ``I``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> means = np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1]])
+        >>> covs = np.stack([np.eye(4)] * 2)
+        >>> model = ExpertDBN.from_parameters(means, covs, [[0.9, 0.1], [0.0, 1.0]])
+        >>> model.n_clusters, model.dim
+        (2, 2)
+        >>> int(model.activated_cluster([4.0, 0.5, 0.0, 1.0]))
+        1
+        """
+        means = np.asarray(means, dtype=float)
+        covariances = np.asarray(covariances, dtype=float)
+        if means.ndim != 2 or means.shape[1] % 2:
+            raise ModelError(f"means must be (M, 2d), got shape {means.shape}")
+        M, D = means.shape
+        d = D // 2
+        if A is None:
+            A = np.zeros((D, D))
+            A[:d, :d] = np.eye(d)
+        if B is None:
+            B = np.vstack([dt * np.eye(d), np.eye(d)])
+        if inputs is None:
+            inputs = means[:, d:]
+        if process_noise is None:
+            process_noise = covariances
+        elif np.isscalar(process_noise):
+            process_noise = np.broadcast_to(float(process_noise) * np.eye(D), (M, D, D))
+        if H is None:
+            H = np.hstack([np.eye(d), np.zeros((d, d))])
+        if np.isscalar(R):
+            R = float(R) * np.eye(np.asarray(H).shape[0])
+        if initial_probabilities is None:
+            initial_probabilities = np.full(M, 1.0 / M)
+        return cls(
+            InitialCPD(initial_probabilities),
+            TransitionCPD(transition_matrix),
+            ClusterGaussianCPD(means, covariances),
+            ConditionalLinearGaussianCPD(A, B, inputs, process_noise),
+            LinearGaussianCPD(H, R),
+            dt=dt,
+            cluster_prior=cluster_prior,
+            metadata=metadata,
+        )
+
+    # ----------------------------------------------------------------- structure
+    @property
+    def n_clusters(self) -> int:
+        """``M``, the vocabulary size."""
+        return self.emission.n_states
+
+    @property
+    def dim(self) -> int:
+        """``d``, the observation (position) dimension; ``X~`` has ``2d``."""
+        return int(self.observation.H.shape[0])
+
+    @property
+    def means(self) -> np.ndarray:
+        """``(M, D)`` cluster centroids ``xi~_m``."""
+        return self.emission.means
+
+    @property
+    def covariances(self) -> np.ndarray:
+        """``(M, D, D)`` cluster covariances ``Sigma~_m``."""
+        return self.emission.covariances
+
+    @property
+    def transition_matrix(self) -> np.ndarray:
+        """``(M, M)`` ``P(S_{t+1} = j | S_t = i)``."""
+        return self.transition.matrix
+
+    @property
+    def initial_probabilities(self) -> np.ndarray:
+        """``(M,)`` ``P(S_0)``."""
+        return self.initial.probabilities
+
+    @property
+    def mean_velocities(self) -> np.ndarray:
+        """``(M, d)`` velocity block of every centroid."""
+        return self.means[:, self.dim :]
+
+    @property
+    def expected_dwell_time(self) -> np.ndarray:
+        """``(M,)`` ``1 / (1 - T_mm)``, the Markov chain's mean stay (steps; inf if absorbing)."""
+        stay = np.diag(self.transition_matrix)
+        with np.errstate(divide="ignore"):
+            return np.where(stay < 1.0, 1.0 / (1.0 - stay), np.inf)
+
+    @property
+    def dwell_time(self) -> np.ndarray:
+        """``(M,)`` mean stay per cluster in steps: measured on the training data if
+        there is any, else :attr:`expected_dwell_time`."""
+        if self.training is not None:
+            return self.training.dwell_time
+        return self.expected_dwell_time
+
+    @property
+    def transition_matrix_no_self(self) -> np.ndarray:
+        """``(M, M)`` transition to the next *different* cluster (absorbing rows kept)."""
+        from dbnoil.vocabulary import remove_self_transitions
+
+        base = (
+            self.training.transition_counts if self.training is not None else self.transition_matrix
+        )
+        return remove_self_transitions(base)[0]
+
+    def get_cpds(self, node: Node | None = None) -> CPD | list[CPD]:
+        """All CPDs, or the CPD of one node of the 2-slice template.
+
+        ``("Z", 1)`` shares ``("Z", 0)``'s CPD and ``("S", 1) -> ("X", 1)`` is the CLG.
+        """
+        table: dict[Node, CPD] = {
+            ("S", 0): self.initial,
+            ("S", 1): self.transition,
+            ("X", 0): self.emission,
+            ("X", 1): self.dynamics,
+            ("Z", 0): self.observation,
+            ("Z", 1): self.observation,
+        }
+        if node is None:
+            return [self.initial, self.transition, self.emission, self.dynamics, self.observation]
+        node = (str(node[0]), int(node[1]))
+        if node not in table:
+            raise ModelError(f"no node {node!r}; nodes are {sorted(table)}")
+        return table[node]
+
+    @property
+    def graph(self) -> nx.DiGraph:
+        """The 2-slice template as a networkx DiGraph; each node carries its ``cpd``."""
+        import networkx as nx
+
+        g = nx.DiGraph()
+        for t in (0, 1):
+            for name, level in (
+                ("S", "discrete"),
+                ("X", "generalized state"),
+                ("Z", "observation"),
+            ):
+                node = (name, t)
+                g.add_node(node, level=level, cpd=self.get_cpds(node))
+        for t in (0, 1):
+            g.add_edge(("S", t), ("X", t), link="inter-slice")
+            g.add_edge(("X", t), ("Z", t), link="inter-slice")
+        g.add_edge(("S", 0), ("S", 1), link="temporal")
+        g.add_edge(("X", 0), ("X", 1), link="temporal")
+        return g
+
+    @property
+    def edges(self) -> list[tuple[Node, Node]]:
+        """The template's edges (Fig. 1)."""
+        return list(self.graph.edges)
+
+    def check_model(self) -> bool:
+        """Validate every CPD and their mutual consistency.
+
+        Raises :class:`~dbnoil.errors.ModelError` naming every problem found
+        (shapes, positive definiteness, rows summing to 1); returns True otherwise.
+        """
+        problems: list[str] = []
+        for cpd in self.get_cpds():
+            problems += [f"{type(cpd).__name__}: {p}" for p in cpd.check()]
+        if not problems:
+            M = self.emission.n_states
+            D = self.emission.means.shape[1]
+            if self.initial.n_states != M:
+                problems.append(f"P(S_0) has {self.initial.n_states} states, the vocabulary {M}")
+            if self.transition.n_states != M:
+                problems.append(
+                    f"the transition matrix has {self.transition.n_states} states, the vocabulary {M}"
+                )
+            if self.dynamics.A.shape[0] != D:
+                problems.append(
+                    f"the dynamics act on dimension {self.dynamics.A.shape[0]}, X~ has {D}"
+                )
+            if self.dynamics.inputs.shape[0] != M:
+                problems.append(
+                    f"the dynamics have {self.dynamics.inputs.shape[0]} cluster inputs, the vocabulary {M}"
+                )
+            if self.observation.H.shape[1] != D:
+                problems.append(f"H reads dimension {self.observation.H.shape[1]}, X~ has {D}")
+            if D != 2 * self.observation.H.shape[0]:
+                problems.append(
+                    f"X~ (dimension {D}) must be twice Z's ({self.observation.H.shape[0]})"
+                )
+            prior = self.cluster_prior
+            if prior.shape != (M,) or (prior < 0).any() or abs(prior.sum() - 1) > 1e-6:
+                problems.append("the cluster prior must be a distribution over the M clusters")
+        if problems:
+            raise ModelError("invalid expert model:\n  - " + "\n  - ".join(problems))
+        return True
+
+    # ----------------------------------------------------------------- queries
+    def cluster_distribution(self, m: int | np.ndarray) -> Gaussian:
+        """``N(xi~_m, Sigma~_m)`` of cluster(s) ``m``; use ``.action_block()`` for ``g_a`` (eq. 4)."""
+        return Gaussian(self.means[m], self.covariances[m], self.dim)
+
+    def activated_cluster(self, gs: np.ndarray) -> np.ndarray:
+        """Eq. (5): the nearest centroid to generalized state(s) (or positions)."""
+        return inf.nearest_cluster(self.means, gs)
+
+    def cluster_posterior(self, gs: np.ndarray) -> np.ndarray:
+        """``P(S | X~)`` with the cluster prior (``(M,)`` or ``(B, M)``)."""
+        return inf.cluster_posterior(self.means, self.covariances, self.cluster_prior, gs)
+
+    def next_cluster_distribution(self, s: np.ndarray | int, k: int = 1) -> np.ndarray:
+        """``P(S_{t+k} | S_t = s)``."""
+        return inf.next_cluster_distribution(self.transition_matrix, s, k)
+
+    def most_likely_next_cluster(self, s: np.ndarray | int, k: int = 1) -> np.ndarray:
+        """``argmax_j P(S_{t+k} = j | S_t = s)``."""
+        return inf.most_likely_next_cluster(self.transition_matrix, s, k)
+
+    def predict(
+        self, gs: np.ndarray, s: np.ndarray | int, k: int = 1, *, gs_cov: np.ndarray | None = None
+    ) -> inf.Prediction:
+        """``P(X~_{t+k} | X~_t = gs, S_t = s)``: a mixture over ``S_{t+k}`` and its moment match."""
+        return inf.predict_generalized_state(
+            self.dynamics.A,
+            self.dynamics.offsets,
+            self.dynamics.noise,
+            self.transition_matrix,
+            gs,
+            s,
+            k,
+            x_cov=gs_cov,
+        )
+
+    def filter_clusters(self, gs: np.ndarray) -> inf.ClusterFilterResult:
+        """Exact ``P(S_t | X~_{1:t})`` and the log-likelihood (HMM view), for a ``(T, D)`` sequence."""
+        return inf.filter_clusters(
+            self.initial_probabilities, self.transition_matrix, self.means, self.covariances, gs
+        )
+
+    def filter_observations(
+        self,
+        z: np.ndarray | list[np.ndarray],
+        *,
+        n_particles: int = 100,
+        seed: SeedLike = None,
+        **kwargs: Any,
+    ) -> MJPFResult:
+        """Markov Jump Particle Filter on raw observations ``Z_{1:T}`` (see :mod:`dbnoil.mjpf`)."""
+        from dbnoil.mjpf import markov_jump_particle_filter
+
+        return markov_jump_particle_filter(self, z, n_particles=n_particles, seed=seed, **kwargs)
+
+    def sample(
+        self,
+        n_steps: int,
+        *,
+        n: int = 1,
+        start_cluster: int | np.ndarray | None = None,
+        start_state: np.ndarray | None = None,
+        seed: SeedLike = None,
+    ) -> inf.SampledTrajectories:
+        """Generate ``n`` trajectories of ``n_steps`` slices from the DBN."""
+        return inf.sample_trajectories(
+            self.initial_probabilities,
+            self.transition_matrix,
+            self.means,
+            self.covariances,
+            self.dynamics.A,
+            self.dynamics.offsets,
+            self.dynamics.noise,
+            self.observation.H,
+            self.observation.R,
+            n_steps,
+            n=n,
+            start_cluster=start_cluster,
+            start_state=start_state,
+            seed=seed,
+        )
+
+    # ----------------------------------------------------------------- interop
+    def to_pgmpy(self, *, emission: np.ndarray | None = None, emission_name: str = "O") -> Any:
+        """Export the discrete layer as a pgmpy ``DynamicBayesianNetwork``.
+
+        Nodes ``("S", 0)`` and ``("S", 1)`` with :class:`pgmpy.factors.discrete.TabularCPD`
+        (pgmpy's layout: one *column* per parent state, so the transition CPD's
+        values are ``T.T``) and state names ``s0 .. s{M-1}``. An optional discrete
+        emission table ``(M, K)``, ``P(O_t = k | S_t = m)``, adds an observed node
+        ``O`` so that pgmpy's ``DBNInference`` can filter discrete evidence.
+        """
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            from pgmpy.factors.discrete import TabularCPD
+            from pgmpy.models import DynamicBayesianNetwork
+
+        M = self.n_clusters
+        names = [f"s{m}" for m in range(M)]
+        edges = [(("S", 0), ("S", 1))]
+        if emission is not None:
+            emission = np.asarray(emission, dtype=float)
+            if emission.ndim != 2 or emission.shape[0] != M:
+                raise ModelError(f"emission must be ({M}, K), got shape {emission.shape}")
+            edges += [(("S", 0), (emission_name, 0)), (("S", 1), (emission_name, 1))]
+        dbn = DynamicBayesianNetwork(edges)
+        cpds = [
+            TabularCPD(
+                ("S", 0), M, self.initial_probabilities.reshape(M, 1), state_names={("S", 0): names}
+            ),
+            TabularCPD(
+                ("S", 1),
+                M,
+                self.transition_matrix.T,
+                evidence=[("S", 0)],
+                evidence_card=[M],
+                state_names={("S", 1): names, ("S", 0): names},
+            ),
+        ]
+        if emission is not None:
+            K = emission.shape[1]
+            onames = [f"o{k}" for k in range(K)]
+            for t in (0, 1):
+                cpds.append(
+                    TabularCPD(
+                        (emission_name, t),
+                        K,
+                        emission.T,
+                        evidence=[("S", t)],
+                        evidence_card=[M],
+                        state_names={(emission_name, t): onames, ("S", t): names},
+                    )
+                )
+        dbn.add_cpds(*cpds)
+        dbn.check_model()
+        return dbn
+
+    def save_bif(self, path: str) -> None:
+        """Save the discrete layer (its 2-slice unrolled BN) as BIF through pgmpy, atomically."""
+        import os
+        import tempfile
+        from pathlib import Path
+
+        bn = self.to_pgmpy().get_constant_bn()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            from pgmpy.readwrite import BIFWriter
+
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        os.close(fd)
+        try:
+            BIFWriter(bn).write(tmp)
+            os.replace(tmp, target)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    # ----------------------------------------------------------------- persistence
+    def save(self, path: str) -> None:
+        """Save in dbnoil's versioned expert format (see :mod:`dbnoil.persistence`), atomically."""
+        from dbnoil.persistence import save_expert
+
+        save_expert(self, path)
+
+    @classmethod
+    def load(cls, path: str) -> ExpertDBN:
+        """Load a model saved by :meth:`save`; bad files raise :class:`~dbnoil.errors.ModelFormatError`."""
+        from dbnoil.persistence import load_expert
+
+        return load_expert(path)
+
+    def equals(self, other: ExpertDBN) -> bool:
+        """True when both models have identical parameters (bit for bit)."""
+        if not isinstance(other, ExpertDBN) or self.dt != other.dt:
+            return False
+        for a, b in zip(self.get_cpds(), other.get_cpds(), strict=True):
+            for key, arr in a.arrays().items():
+                if not np.array_equal(arr, b.arrays()[key]):
+                    return False
+        return bool(np.array_equal(self.cluster_prior, other.cluster_prior))
+
+    # ----------------------------------------------------------------- inspection
+    def summary(self, *, top: int = 3) -> str:
+        """A readable account of the model: sizes, clusters, dwell times, likely transitions."""
+        M, d = self.n_clusters, self.dim
+        T = self.transition_matrix
+        lines = [
+            f"ExpertDBN: {M} clusters, generalized state of dimension {2 * d}, dt = {self.dt:g} s",
+            "  nodes per slice: S (discrete), X~ (generalized state), Z (observation)",
+            f"  H = [I_{d} 0], R = diag({', '.join(f'{v:.3g}' for v in np.diag(self.observation.R))})",
+        ]
+        if self.training is not None:
+            lines.append(
+                f"  fitted on {self.training.lengths.size} trajectories, "
+                f"{int(self.training.lengths.sum())} steps"
+            )
+        pos_hdr = " ".join(f"{'x' + str(i):>8}" for i in range(d))
+        vel_hdr = " ".join(f"{'v' + str(i):>7}" for i in range(d))
+        lines.append("")
+        lines.append(
+            f"  {'cluster':>7} {pos_hdr} {vel_hdr} {'speed':>6} {'dwell':>6}  likely next (p)"
+        )
+        dwell = self.dwell_time
+        for m in range(M):
+            pos = " ".join(f"{v:8.2f}" for v in self.means[m, :d])
+            vel = " ".join(f"{v:7.2f}" for v in self.means[m, d:])
+            speed = float(np.linalg.norm(self.means[m, d:]))
+            row = T[m].copy()
+            order = [j for j in np.argsort(-row, kind="stable") if row[j] > 0][:top]
+            nxt = ", ".join(f"{j} ({row[j]:.2f})" for j in order)
+            dw = "inf" if not np.isfinite(dwell[m]) else f"{dwell[m]:.1f}"
+            lines.append(f"  {m:>7} {pos} {vel} {speed:6.2f} {dw:>6}  {nxt}")
+        absorbing = np.nonzero(np.isclose(np.diag(T), 1.0))[0]
+        if absorbing.size:
+            lines.append(f"\n  absorbing clusters (never left): {', '.join(map(str, absorbing))}")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return f"ExpertDBN(n_clusters={self.n_clusters}, dim={self.dim}, dt={self.dt:g})"
+
+    def plot_fig2(self, path: str | None = None) -> Any:
+        """The four panels of the paper's Fig. 2 (see :mod:`dbnoil.plotting`)."""
+        from dbnoil.plotting import plot_fig2
+
+        return plot_fig2(self, path)
+
+
+# --------------------------------------------------------------------- fitting
+def _process_noise(
+    gs: np.ndarray,
+    labels: np.ndarray,
+    lengths: np.ndarray,
+    A: np.ndarray,
+    offsets: np.ndarray,
+    shrinkage: float,
+    floor: float,
+) -> np.ndarray:
+    """ML estimate of each cluster's ``Q_m`` from one-step residuals within trajectories.
+
+    ``r_t = X~_{t+1} - A X~_t - B u_{s_{t+1}}`` grouped by ``s_{t+1}``; the second
+    moment about zero (the CLG's mean is fixed by the model) is shrunk toward the
+    pooled second moment with ``shrinkage`` pseudo-residuals, plus ``floor * I``.
+    Clusters never entered by a transition get the pooled value.
+    """
+    M, D = offsets.shape
+    off = np.concatenate([[0], np.cumsum(lengths)])
+    prev_idx = np.concatenate([np.arange(off[i], off[i + 1] - 1) for i in range(len(lengths))])
+    nxt_idx = prev_idx + 1
+    r = gs[nxt_idx] - gs[prev_idx] @ A.T - offsets[labels[nxt_idx]]
+    lab = labels[nxt_idx]
+    scatter = np.zeros((M, D, D))
+    np.add.at(scatter, lab, r[:, :, None] * r[:, None, :])
+    n = np.bincount(lab, minlength=M).astype(float)
+    pooled = scatter.sum(0) / max(len(r), 1)
+    Q = (scatter + shrinkage * pooled[None]) / (n[:, None, None] + shrinkage)
+    Q[n == 0] = pooled
+    Q += floor * np.eye(D)[None]
+    return 0.5 * (Q + np.swapaxes(Q, 1, 2))
+
+
+def fit_expert(
+    demos: Demonstrations,
+    config: Config | None = None,
+    seed: SeedLike = None,
+) -> ExpertDBN:
+    """Learn the expert DBN from a teacher's demonstrations (Section II-A, III-B).
+
+    Null Force Filter -> generalized errors -> GNG-U -> vocabulary and transition
+    matrix (:func:`dbnoil.vocabulary.fit_vocabulary`); then the conditional linear
+    Gaussian dynamics, with each cluster's process noise estimated from the
+    one-step residuals of the training generalized states, and ``R = r I`` from the
+    filter configuration.
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(20, seed=1), seed=1)
+    >>> expert.check_model()
+    True
+    """
+    from dbnoil.config import Config
+    from dbnoil.vocabulary import fit_vocabulary
+
+    cfg = Config() if config is None else config
+    if not isinstance(cfg, Config):
+        raise ConfigError(f"config must be a dbnoil.Config, got {type(cfg).__name__}")
+    voc = fit_vocabulary(demos, cfg, seed=seed)
+    D = voc.means.shape[1]
+    d = D // 2
+    dt = voc.dt
+    A = np.zeros((D, D))
+    A[:d, :d] = np.eye(d)
+    B = np.vstack([dt * np.eye(d), np.eye(d)])
+    inputs = voc.means[:, d:]
+    offsets = inputs @ B.T
+    labels = np.concatenate(voc.labels)
+    lengths = np.array([len(lab) for lab in voc.labels], dtype=np.int64)
+    Q = _process_noise(
+        voc.generalized_states,
+        labels,
+        lengths,
+        A,
+        offsets,
+        cfg.vocabulary.covariance_shrinkage,
+        cfg.vocabulary.covariance_floor,
+    )
+    edges = np.array(sorted(voc.graph.edges), dtype=np.int64).reshape(-1, 2)
+    training = TrainingRecord(
+        generalized_states=voc.generalized_states,
+        generalized_errors=voc.generalized_errors,
+        labels=labels,
+        lengths=lengths,
+        counts=voc.counts,
+        transition_counts=voc.transition_counts,
+        dwell_time=voc.dwell_time,
+        edges=edges,
+    )
+    import dbnoil
+
+    metadata = {
+        "created_by": f"dbnoil {dbnoil.__version__}",
+        "config": cfg.to_dict(),
+        "seed": seed if isinstance(seed, (int, type(None))) else repr(seed),
+        "n_trajectories": int(lengths.size),
+        "features": voc.features,
+    }
+    return ExpertDBN(
+        InitialCPD(voc.initial_probabilities),
+        TransitionCPD(voc.transition_matrix),
+        ClusterGaussianCPD(voc.means, voc.covariances),
+        ConditionalLinearGaussianCPD(A, B, inputs, Q),
+        LinearGaussianCPD(H=np.hstack([np.eye(d), np.zeros((d, d))]), R=cfg.filter.r * np.eye(d)),
+        dt=dt,
+        training=training,
+        metadata=metadata,
+    )

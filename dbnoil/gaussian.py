@@ -1,0 +1,203 @@
+"""Batched Gaussians and Gaussian mixtures, and the distances between them.
+
+The imitation costs (eqs. 4 and 6) need the *action block* ``g_a`` (velocity) and
+the *state block* ``g_s`` (position) of a generalized-state distribution and a
+Mahalanobis distance from it; the Markov Jump Particle Filter needs Bhattacharyya
+distances. Everything here is vectorized over leading batch axes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dbnoil.errors import ModelError
+
+__all__ = [
+    "Gaussian",
+    "GaussianMixture",
+    "bhattacharyya",
+    "gaussian_logpdf",
+    "mahalanobis",
+]
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class Gaussian:
+    """A batch of multivariate normals ``N(mean, cov)``.
+
+    Attributes
+    ----------
+    mean:
+        ``(..., D)``.
+    cov:
+        ``(..., D, D)``, symmetric positive (semi-)definite.
+    dim:
+        ``d`` of the generalized state ``[position (d), velocity (d)]`` when the
+        Gaussian is over generalized states (``D = 2d``); used by :meth:`state_block`
+        and :meth:`action_block`. ``None`` for other spaces.
+    """
+
+    mean: np.ndarray
+    cov: np.ndarray
+    dim: int | None = None
+
+    def __post_init__(self) -> None:
+        mean = np.asarray(self.mean, dtype=float)
+        cov = np.asarray(self.cov, dtype=float)
+        if mean.ndim < 1 or cov.shape != (*mean.shape, mean.shape[-1]):
+            raise ModelError(
+                f"a Gaussian needs mean (..., D) and cov (..., D, D), got {mean.shape} and {cov.shape}"
+            )
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "cov", cov)
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return tuple(self.mean.shape[:-1])
+
+    def marginal(self, index: slice | np.ndarray | list[int]) -> Gaussian:
+        """The marginal over the coordinates ``index``."""
+        if isinstance(index, slice):
+            return Gaussian(self.mean[..., index], self.cov[..., index, index])
+        idx = np.asarray(index)
+        return Gaussian(self.mean[..., idx], self.cov[..., idx[:, None], idx[None, :]])
+
+    def _blocks(self) -> int:
+        d = self.dim if self.dim is not None else self.mean.shape[-1] // 2
+        if 2 * d != self.mean.shape[-1]:
+            raise ModelError(f"not a generalized-state Gaussian: D = {self.mean.shape[-1]}")
+        return d
+
+    def state_block(self) -> Gaussian:
+        """``g_s``: the position block of a generalized-state distribution (eq. 6)."""
+        d = self._blocks()
+        return self.marginal(slice(0, d))
+
+    def action_block(self) -> Gaussian:
+        """``g_a``: the velocity block of a generalized-state distribution (eq. 4)."""
+        d = self._blocks()
+        return self.marginal(slice(d, 2 * d))
+
+    def logpdf(self, x: np.ndarray) -> np.ndarray:
+        """``log N(x; mean, cov)`` broadcast over the batch."""
+        return gaussian_logpdf(x, self.mean, self.cov)
+
+    def mahalanobis(self, x: np.ndarray) -> np.ndarray:
+        """``d_M`` between this distribution and the point(s) ``x``."""
+        return mahalanobis(x, self.mean, self.cov)
+
+    def __getitem__(self, item: object) -> Gaussian:
+        return Gaussian(self.mean[item], self.cov[item], self.dim)
+
+
+@dataclass(frozen=True)
+class GaussianMixture:
+    """A batch of Gaussian mixtures ``sum_k w_k N(mean_k, cov_k)``.
+
+    Attributes
+    ----------
+    weights:
+        ``(..., K)`` non-negative, summing to 1 over the last axis.
+    means:
+        ``(..., K, D)``.
+    covs:
+        ``(..., K, D, D)``.
+    dim:
+        As for :class:`Gaussian`.
+    """
+
+    weights: np.ndarray
+    means: np.ndarray
+    covs: np.ndarray
+    dim: int | None = None
+
+    def moment_match(self) -> Gaussian:
+        """The Gaussian with the mixture's mean and covariance (law of total covariance)."""
+        w = self.weights
+        mean = np.einsum("...k,...kd->...d", w, self.means)
+        dev = self.means - mean[..., None, :]
+        cov = np.einsum("...k,...kde->...de", w, self.covs) + np.einsum(
+            "...k,...kd,...ke->...de", w, dev, dev
+        )
+        return Gaussian(mean, 0.5 * (cov + np.swapaxes(cov, -1, -2)), self.dim)
+
+    def components(self) -> Gaussian:
+        """The components as a batch of Gaussians of shape ``(..., K)``."""
+        return Gaussian(self.means, self.covs, self.dim)
+
+    def _blocks(self) -> int:
+        return Gaussian(self.means[..., 0, :], self.covs[..., 0, :, :], self.dim)._blocks()
+
+    def state_block(self) -> GaussianMixture:
+        """``g_s`` of each component (the mixture of the position marginals)."""
+        d = self._blocks()
+        return GaussianMixture(self.weights, self.means[..., :d], self.covs[..., :d, :d])
+
+    def action_block(self) -> GaussianMixture:
+        """``g_a`` of each component (the mixture of the velocity marginals)."""
+        d = self._blocks()
+        return GaussianMixture(self.weights, self.means[..., d:], self.covs[..., d:, d:])
+
+    def logpdf(self, x: np.ndarray) -> np.ndarray:
+        """``log sum_k w_k N(x; mean_k, cov_k)``; ``x`` is ``(..., D)``."""
+        x = np.asarray(x, dtype=float)[..., None, :]
+        lp = gaussian_logpdf(x, self.means, self.covs)
+        with np.errstate(divide="ignore"):
+            lw = np.log(self.weights)
+        a = lp + lw
+        m = np.max(a, axis=-1, keepdims=True)
+        m = np.where(np.isfinite(m), m, 0.0)
+        return (m + np.log(np.sum(np.exp(a - m), axis=-1, keepdims=True)))[..., 0]
+
+
+def _chol(cov: np.ndarray) -> np.ndarray:
+    try:
+        return np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        raise ModelError("covariance matrix is not positive definite") from None
+
+
+def mahalanobis(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Mahalanobis distance ``sqrt((x - mean)^T cov^{-1} (x - mean))``, broadcast.
+
+    Uses a Cholesky solve (no explicit inverse).
+    """
+    x = np.asarray(x, dtype=float)
+    mean = np.asarray(mean, dtype=float)
+    cov = np.asarray(cov, dtype=float)
+    diff = x - mean
+    L = _chol(cov)
+    shape = np.broadcast_shapes(diff.shape, L.shape[:-1])
+    diff = np.broadcast_to(diff, shape)
+    L = np.broadcast_to(L, (*shape, shape[-1]))
+    y = np.linalg.solve(L, diff[..., None])[..., 0]
+    return np.sqrt(np.sum(y * y, axis=-1))
+
+
+def gaussian_logpdf(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """``log N(x; mean, cov)`` broadcast over leading axes."""
+    cov = np.asarray(cov, dtype=float)
+    L = _chol(cov)
+    logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
+    d = mahalanobis(x, mean, cov)
+    D = cov.shape[-1]
+    return -0.5 * (d * d + logdet + D * _LOG_2PI)
+
+
+def bhattacharyya(a: Gaussian, b: Gaussian) -> np.ndarray:
+    """Bhattacharyya distance between two (batches of) Gaussians.
+
+    ``D_B = 1/8 dmu^T S^{-1} dmu + 1/2 log(det S / sqrt(det S_a det S_b))`` with
+    ``S = (S_a + S_b) / 2``.
+    """
+    S = 0.5 * (a.cov + b.cov)
+    d = mahalanobis(a.mean, b.mean, S)
+    _, ld = np.linalg.slogdet(S)
+    _, la = np.linalg.slogdet(a.cov)
+    _, lb = np.linalg.slogdet(b.cov)
+    return 0.125 * d * d + 0.5 * (ld - 0.5 * (la + lb))

@@ -1,0 +1,269 @@
+"""The simulated teacher T of the paper's experiments (Section III-A).
+
+T moves towards the goal G under the static velocity field of Campo et al. (2017,
+the paper's ref. [11])::
+
+    G(r) = (beta - lam * exp(-r^2 / psi)) * r_hat,
+
+with ``r`` the distance to G and ``r_hat`` the unit vector pointing at G: cruise
+speed ``beta`` far away, slowing to ``beta - lam`` at the goal (``lam <= beta``).
+Its motion is integrated with Euler steps of ``dt`` plus a small Gaussian
+disturbance, and observed through a noisy odometry (the observations ``Z`` of
+eq. 1). :func:`simulate_demonstrations` turns ``n`` such runs from distinct
+starts into :class:`~dbnoil.demonstrations.Demonstrations`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dbnoil.config import Config
+from dbnoil.demonstrations import MIN_LENGTH, Demonstrations
+from dbnoil.errors import ConfigError
+from dbnoil.seeding import SeedLike, as_generator
+from dbnoil.world import classify, sample_starts, validate_start
+
+__all__ = ["TeacherTrajectory", "force_field", "simulate_demonstrations", "teacher_trajectory"]
+
+
+def _finite(name: str, value: Any, *, positive: bool = False) -> float:
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if ok:
+        value = float(value)
+        ok = math.isfinite(value) and (value > 0 if positive else value >= 0)
+    if not ok:
+        bound = "> 0" if positive else ">= 0"
+        raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
+    return float(value)
+
+
+def force_field(
+    positions: Any,
+    goal: Any,
+    beta: float,
+    lam: float,
+    psi: float,
+) -> np.ndarray:
+    """The teacher's velocity field, ``G(r) = (beta - lam exp(-r^2 / psi)) r_hat``.
+
+    This is the velocity field model of the paper's Section III-A (from its
+    ref. [11]): ``r`` is the distance from a position to the goal and ``r_hat`` the
+    unit vector from the position to the goal.
+
+    Parameters
+    ----------
+    positions:
+        Positions, shape ``(..., 2)``.
+    goal:
+        The goal, shape ``(2,)`` (or any shape that broadcasts with ``positions``).
+    beta:
+        Cruise speed far from the goal (``> 0``).
+    lam:
+        Slow-down at the goal (``0 <= lam <= beta``).
+    psi:
+        Squared length scale of the slow-down (``> 0``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Velocities, float64, the broadcast shape of ``positions`` and ``goal``.
+        The velocity is exactly zero at the goal (where ``r_hat`` is undefined);
+        with ``lam == beta`` it also tends to zero as the goal is approached.
+
+    Raises
+    ------
+    ConfigError
+        If a parameter is out of range (``lam > beta`` included) or the last axis
+        is not of length 2.
+    """
+    beta = _finite("beta", beta, positive=True)
+    lam = _finite("lam", lam)
+    psi = _finite("psi", psi, positive=True)
+    if lam > beta:
+        raise ConfigError(
+            f"lam must not exceed beta (lambda <= beta in the paper's force field), "
+            f"got lam={lam} > beta={beta}"
+        )
+    try:
+        p = np.asarray(positions, dtype=np.float64)
+        g = np.asarray(goal, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError("positions and goal must be numeric arrays") from None
+    if p.shape[-1:] != (2,) or g.shape[-1:] != (2,):
+        raise ConfigError(
+            f"positions and goal must have a last axis of length 2, got shapes {p.shape} "
+            f"and {g.shape}"
+        )
+    try:
+        d = g - p
+    except ValueError:
+        raise ConfigError(
+            f"positions {p.shape} and goal {g.shape} do not broadcast together"
+        ) from None
+    r = np.hypot(d[..., 0], d[..., 1])
+    speed = beta - lam * np.exp(-(r**2) / psi)
+    scale = np.divide(speed, r, out=np.zeros_like(r), where=r > 0)
+    return d * scale[..., None]
+
+
+@dataclass(frozen=True, eq=False)
+class TeacherTrajectory:
+    """One run of the teacher, start and final point included.
+
+    Attributes
+    ----------
+    true_positions : numpy.ndarray
+        The teacher's true positions ``x_0 .. x_K``, shape ``(K+1, 2)``.
+    positions : numpy.ndarray
+        The odometry: ``true_positions`` plus ``N(0, odometry_noise^2 I)``, shape ``(K+1, 2)``.
+    times : numpy.ndarray
+        ``k * dt`` for ``k = 0 .. K``, shape ``(K+1,)``.
+    outcome : str
+        How the run ended under :func:`dbnoil.world.classify`: ``"success"``,
+        ``"outside"`` or ``"lost"``.
+    """
+
+    true_positions: np.ndarray
+    positions: np.ndarray
+    times: np.ndarray
+    outcome: str
+
+    def __len__(self) -> int:
+        """Number of samples ``K + 1``."""
+        return len(self.times)
+
+
+def teacher_trajectory(
+    start: Any,
+    config: Config | None = None,
+    rng: SeedLike = None,
+    *,
+    noise: bool = True,
+) -> TeacherTrajectory:
+    """Run the teacher from ``start`` until the Stop condition.
+
+    Euler steps ``x_{k+1} = x_k + dt G(x_k) + N(0, motion_noise^2 I)`` with
+    :func:`force_field`'s ``G``, stopped as soon as :func:`dbnoil.world.classify`
+    returns an outcome for ``(x_{k+1}, k+1)`` (so at most ``max_steps`` steps).
+
+    Parameters
+    ----------
+    start:
+        The start ``(x, y)``, inside the arena.
+    config:
+        The configuration (``world`` and ``teacher`` sections); defaults if ``None``.
+    rng:
+        Source of the motion and odometry noise (see
+        :func:`dbnoil.seeding.as_generator`); unused when ``noise`` is ``False``.
+        The motion noise of every step is drawn first, then the odometry noise of
+        all samples at once. A zero standard deviation draws nothing.
+    noise:
+        ``False`` turns off both noises: the motion is the deterministic Euler
+        integration and the observed positions equal the true ones.
+
+    Returns
+    -------
+    TeacherTrajectory
+        Arrays are read-only.
+
+    Raises
+    ------
+    ConfigError
+        If ``start`` is not a finite point inside the arena, or ``config`` is not a Config.
+    """
+    if config is None:
+        config = Config()
+    if not isinstance(config, Config):
+        raise ConfigError(f"config must be a Config or None, got {type(config).__name__}")
+    world, teacher = config.world, config.teacher
+    x = validate_start(start, world)
+    gen = as_generator(rng) if noise else None
+    motion_sigma = teacher.motion_noise if noise else 0.0
+    odometry_sigma = teacher.odometry_noise if noise else 0.0
+    goal = np.asarray(world.goal, dtype=np.float64)
+    dt = world.dt
+    points = [x]
+    outcome: str | None = None
+    k = 0
+    while outcome is None:
+        v = force_field(x, goal, teacher.beta, teacher.lam, teacher.psi)
+        x = x + dt * v
+        if gen is not None and motion_sigma > 0:
+            x = x + gen.normal(0.0, motion_sigma, size=2)
+        k += 1
+        points.append(x)
+        outcome = classify(x, k, world)
+    true = np.array(points, dtype=np.float64)
+    if gen is not None and odometry_sigma > 0:
+        observed = true + gen.normal(0.0, odometry_sigma, size=true.shape)
+    else:
+        observed = true.copy()
+    times = np.arange(len(true), dtype=np.float64) * dt
+    for arr in (true, observed, times):
+        arr.setflags(write=False)
+    return TeacherTrajectory(true_positions=true, positions=observed, times=times, outcome=outcome)
+
+
+def simulate_demonstrations(
+    n: int,
+    seed: SeedLike = None,
+    config: Config | None = None,
+    *,
+    noise: bool = True,
+) -> Demonstrations:
+    """Simulate ``n`` teacher demonstrations from distinct start positions.
+
+    One generator, ``as_generator(seed)``, draws first the ``n`` starts
+    (:func:`dbnoil.world.sample_starts`, at least ``teacher.min_start_separation``
+    apart), then the noise of trajectory 0, 1, ... in turn
+    (:func:`teacher_trajectory`). The same ``seed`` and ``config`` give identical
+    arrays.
+
+    Parameters
+    ----------
+    n:
+        Number of demonstrations (``>= 1``); their ids are ``0 .. n-1``.
+    seed:
+        Seed or generator.
+    config:
+        The configuration; defaults if ``None``.
+    noise:
+        Passed to :func:`teacher_trajectory`.
+
+    Returns
+    -------
+    Demonstrations
+        The odometry as ``positions``, with ``true_positions`` and times ``k * dt``.
+
+    Raises
+    ------
+    ConfigError
+        If ``n < 1``, if the starts cannot be placed, or if a run ends with fewer
+        than 3 points (a start annulus reaching into the goal disk).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ConfigError(f"n must be a positive integer, got {n!r}")
+    if config is None:
+        config = Config()
+    if not isinstance(config, Config):
+        raise ConfigError(f"config must be a Config or None, got {type(config).__name__}")
+    gen = as_generator(seed)
+    starts = sample_starts(int(n), gen, config.world, config.teacher.min_start_separation)
+    runs = [teacher_trajectory(s, config, gen, noise=noise) for s in starts]
+    for i, run in enumerate(runs):
+        if len(run) < MIN_LENGTH:
+            raise ConfigError(
+                f"demonstration {i} from start {starts[i].tolist()} ended ({run.outcome!r}) after "
+                f"{len(run) - 1} step(s); a demonstration needs at least {MIN_LENGTH} points. "
+                f"Keep world.start_radius well away from world.goal_radius."
+            )
+    return Demonstrations(
+        positions=tuple(r.positions for r in runs),
+        times=tuple(r.times for r in runs),
+        ids=tuple(range(len(runs))),
+        true_positions=tuple(r.true_positions for r in runs),
+    )

@@ -1,0 +1,341 @@
+"""The vocabulary ``S = {s_1 .. s_M}`` and its transition matrix (Section II-A).
+
+GNG-U clusters the generalized errors of the Null Force Filter; each cluster
+``s_m`` becomes a Gaussian ``N(xi~_m, Sigma~_m)`` over the generalized state, the
+discrete level of the DBN, and the transition matrix ``P(s_{t+1} | s_t)`` is
+counted along the demonstrations (the paper's *frequentist* estimate).
+
+Rules the paper leaves open, as implemented here:
+
+* **Small clusters.** The covariance of cluster ``m`` with ``n_m`` members and
+  sample covariance ``C_m`` (maximum likelihood, ``1/n``) is shrunk toward the
+  pooled within-cluster covariance ``C_pool`` with ``kappa`` pseudo-members,
+  ``Sigma_m = (n_m C_m + kappa C_pool) / (n_m + kappa) + floor * I``. A cluster of one
+  member thus gets ``kappa/(1+kappa)`` of the pooled shape; ``floor > 0`` keeps every
+  covariance positive definite even for degenerate data.
+* **Empty nodes.** GNG-U nodes that win no training input are dropped and the
+  others renumbered in their original order.
+* **Counting.** Transitions are counted between consecutive steps *within* each
+  trajectory, never across the end of one and the start of the next.
+* **Smoothing.** ``P = (C + alpha) / (C.sum(1) + M alpha)`` row by row.
+* **A cluster with no observed successor** (it only ever ends trajectories, and
+  ``alpha = 0``) is made *absorbing*: its row is the unit vector on itself.
+* **Without self-transitions** the diagonal of the counts is removed before
+  normalising; a cluster never left for another (``never_left``) keeps an
+  absorbing self-loop in that matrix too.
+* **Dwell time** of a cluster is the mean length, in steps, of its runs of
+  consecutive activations within trajectories (a run cut by the end of a
+  trajectory counts with the length observed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from dbnoil.errors import ConfigError, DataFormatError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import networkx as nx
+
+    from dbnoil.config import Config
+    from dbnoil.demonstrations import Demonstrations
+    from dbnoil.filtering import FilterResult
+    from dbnoil.seeding import SeedLike
+
+__all__ = [
+    "Vocabulary",
+    "cluster_gaussians",
+    "dwell_times",
+    "feature_matrix",
+    "fit_vocabulary",
+    "remove_self_transitions",
+    "transition_counts",
+    "transition_matrix",
+]
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """The discrete level of the expert DBN, learned from demonstrations.
+
+    ``M`` clusters over generalized states of dimension ``D = 2d``.
+
+    Attributes
+    ----------
+    means:
+        ``(M, D)`` cluster centroids ``xi~_m = [xi_m, xidot_m]``.
+    covariances:
+        ``(M, D, D)`` cluster covariances ``Sigma~_m`` (positive definite).
+    counts:
+        ``(M,)`` number of training steps assigned to each cluster.
+    initial_probabilities:
+        ``(M,)`` ``P(S_0)``: frequency of each cluster at the first step of a
+        trajectory (with the same additive smoothing as the transitions).
+    transition_counts:
+        ``(M, M)`` ``C[i, j]`` = number of steps ``s_t = i -> s_{t+1} = j``.
+    transition_matrix:
+        ``(M, M)`` ``P(s_{t+1} = j | s_t = i)``; every row sums to 1.
+    transition_matrix_no_self:
+        ``(M, M)`` the same without self-transitions (the next *different* cluster).
+    never_left:
+        ``(M,)`` bool: no transition to another cluster was observed.
+    dwell_time:
+        ``(M,)`` mean run length in steps (multiply by ``dt`` for seconds).
+    nodes:
+        ``(M, F)`` GNG-U reference vectors in feature space (see ``features``).
+    graph:
+        GNG-U's topology on ``0..M-1`` (networkx), the clusters' neighbourhood.
+    labels:
+        One ``(T_i,)`` int array per training trajectory: the cluster of each step.
+    generalized_states:
+        ``(N, D)`` the training generalized states (concatenated), for plots.
+    generalized_errors:
+        ``(N, D + d)`` the training generalized errors (concatenated), for plots.
+    features:
+        ``"generalized_error"`` or ``"generalized_state"``: what GNG-U clustered.
+    feature_weights:
+        ``(F,)`` the per-feature weights GNG-U used.
+    dt:
+        Sampling time of the demonstrations (s).
+    """
+
+    means: np.ndarray
+    covariances: np.ndarray
+    counts: np.ndarray
+    initial_probabilities: np.ndarray
+    transition_counts: np.ndarray
+    transition_matrix: np.ndarray
+    transition_matrix_no_self: np.ndarray
+    never_left: np.ndarray
+    dwell_time: np.ndarray
+    nodes: np.ndarray
+    graph: nx.Graph
+    labels: tuple[np.ndarray, ...]
+    generalized_states: np.ndarray
+    generalized_errors: np.ndarray
+    features: str
+    feature_weights: np.ndarray
+    dt: float
+
+    @property
+    def n_clusters(self) -> int:
+        """``M``, the vocabulary size."""
+        return int(self.means.shape[0])
+
+    @property
+    def dim(self) -> int:
+        """``d``, the position dimension (the generalized state has ``2d``)."""
+        return int(self.means.shape[1] // 2)
+
+    @property
+    def mean_velocities(self) -> np.ndarray:
+        """``(M, d)`` the velocity block ``xidot_m`` of every centroid."""
+        return self.means[:, self.dim :]
+
+    def __len__(self) -> int:
+        return self.n_clusters
+
+
+# ---------------------------------------------------------------- building blocks
+def feature_matrix(
+    result: FilterResult, features: str, velocity_weight: float, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The matrix GNG-U clusters and its per-feature weights.
+
+    ``"generalized_state"``: ``[X, Xdot]`` with weights ``(1, .., w, ..)``.
+    ``"generalized_error"``: ``[X, Xdot, upsilon]`` where the innovation ``upsilon``
+    (a displacement) is weighted ``w / dt`` so that it counts like a velocity.
+    """
+    gs = result.generalized_states
+    d = gs.shape[1] // 2
+    if features == "generalized_state":
+        X = gs
+        w = np.r_[np.ones(d), np.full(d, velocity_weight)]
+    elif features == "generalized_error":
+        X = result.generalized_errors
+        w = np.r_[np.ones(d), np.full(d, velocity_weight), np.full(d, velocity_weight / dt)]
+    else:
+        raise ConfigError(f"unknown features {features!r}")
+    return X, w
+
+
+def transition_counts(labels: Sequence[np.ndarray], n_clusters: int) -> np.ndarray:
+    """``(M, M)`` counts of ``s_t -> s_{t+1}`` within each label sequence (never across)."""
+    C = np.zeros((n_clusters, n_clusters), dtype=np.int64)
+    for lab in labels:
+        lab = np.asarray(lab, dtype=np.int64)
+        if lab.size >= 2:
+            np.add.at(C, (lab[:-1], lab[1:]), 1)
+    return C
+
+
+def transition_matrix(counts: np.ndarray, smoothing: float = 0.0) -> np.ndarray:
+    """Row-normalise transition counts with additive smoothing (absorbing empty rows)."""
+    C = np.asarray(counts, dtype=float) + float(smoothing)
+    rows = C.sum(axis=1)
+    P = np.zeros_like(C)
+    ok = rows > 0
+    P[ok] = C[ok] / rows[ok, None]
+    empty = np.nonzero(~ok)[0]
+    P[empty, empty] = 1.0
+    return P
+
+
+def remove_self_transitions(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The transition matrix to the next *different* cluster, and the ``never_left`` mask."""
+    C = np.asarray(counts, dtype=float).copy()
+    np.fill_diagonal(C, 0.0)
+    P = transition_matrix(C, 0.0)
+    never_left = C.sum(axis=1) == 0
+    return P, never_left
+
+
+def dwell_times(labels: Sequence[np.ndarray], n_clusters: int) -> np.ndarray:
+    """Mean run length (steps) of each cluster within trajectories; 0 if never active."""
+    total = np.zeros(n_clusters)
+    runs = np.zeros(n_clusters)
+    for lab in labels:
+        lab = np.asarray(lab, dtype=np.int64)
+        if lab.size == 0:
+            continue
+        starts = np.r_[0, np.nonzero(np.diff(lab))[0] + 1]
+        ends = np.r_[starts[1:], lab.size]
+        np.add.at(total, lab[starts], ends - starts)
+        np.add.at(runs, lab[starts], 1)
+    out = np.zeros(n_clusters)
+    ok = runs > 0
+    out[ok] = total[ok] / runs[ok]
+    return out
+
+
+def cluster_gaussians(
+    x: np.ndarray,
+    labels: np.ndarray,
+    n_clusters: int,
+    *,
+    shrinkage: float = 2.0,
+    floor: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Means, regularised covariances and member counts of labelled data.
+
+    ``Sigma_m = (n_m C_m + kappa C_pool) / (n_m + kappa) + floor I`` with ``C_m`` the
+    maximum-likelihood covariance of the members and ``C_pool`` the pooled
+    within-cluster covariance (see the module docstring).
+    """
+    x = np.asarray(x, dtype=float)
+    labels = np.asarray(labels, dtype=np.int64)
+    D = x.shape[1]
+    counts = np.bincount(labels, minlength=n_clusters).astype(np.int64)
+    if np.any(counts == 0):
+        raise DataFormatError("every cluster needs at least one member")
+    sums = np.zeros((n_clusters, D))
+    np.add.at(sums, labels, x)
+    means = sums / counts[:, None]
+    dev = x - means[labels]
+    scatter = np.zeros((n_clusters, D, D))
+    np.add.at(scatter, labels, dev[:, :, None] * dev[:, None, :])
+    pooled = scatter.sum(axis=0) / max(len(x), 1)
+    n = counts[:, None, None].astype(float)
+    covs = (scatter + shrinkage * pooled[None]) / (n + shrinkage) + floor * np.eye(D)[None]
+    covs = 0.5 * (covs + np.swapaxes(covs, 1, 2))
+    return means, covs, counts
+
+
+# ---------------------------------------------------------------- the fit
+def fit_vocabulary(
+    demos: Demonstrations | FilterResult,
+    config: Config | None = None,
+    seed: SeedLike = None,
+) -> Vocabulary:
+    """Learn the vocabulary and transition matrix from demonstrations.
+
+    The pipeline of Fig. 1's lower half: Null Force Filter (eqs. 1-3) on every
+    trajectory, GNG-U on the generalized errors, one Gaussian per cluster over the
+    generalized states, and the transition counts within trajectories.
+
+    Parameters
+    ----------
+    demos:
+        The teacher's demonstrations (their ``dt`` is used for the filter), or an
+        already computed :class:`~dbnoil.filtering.FilterResult`.
+    config:
+        Filter, GNG-U and vocabulary choices; defaults to ``Config()``.
+    seed:
+        Seed of GNG-U's random stream (initial nodes, shuffling).
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> demos = dbnoil.simulate_demonstrations(20, seed=0)
+    >>> voc = dbnoil.fit_vocabulary(demos, seed=0)
+    >>> bool(np.allclose(voc.transition_matrix.sum(axis=1), 1.0))
+    True
+    """
+    from dbnoil.config import Config
+    from dbnoil.filtering import FilterResult, NullForceFilter
+    from dbnoil.gng import GNGU
+
+    cfg = Config() if config is None else config
+    if isinstance(demos, FilterResult):
+        result = demos
+        dt = cfg.world.dt
+    else:
+        dt = demos.dt
+        nff = NullForceFilter.from_config(cfg, dim=demos.dim, dt=dt)
+        result = nff.filter(demos)
+    vc = cfg.vocabulary
+    X, w = feature_matrix(result, vc.features, vc.velocity_weight, dt)
+    gng = GNGU.from_config(cfg.gng, weights=w, seed=seed).fit(X)
+
+    # drop nodes that won nothing, renumber the others in order
+    raw_labels = np.asarray(gng.labels, dtype=np.int64)
+    used = np.unique(raw_labels)
+    remap = -np.ones(gng.nodes.shape[0], dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    labels = remap[raw_labels]
+    M = int(used.size)
+    import networkx as nx
+
+    graph = nx.Graph()
+    graph.add_nodes_from(range(M))
+    for a, b, data in gng.edges.edges(data=True):
+        if remap[a] >= 0 and remap[b] >= 0:
+            graph.add_edge(int(remap[a]), int(remap[b]), **data)
+
+    gs = result.generalized_states
+    means, covs, counts = cluster_gaussians(
+        gs, labels, M, shrinkage=vc.covariance_shrinkage, floor=vc.covariance_floor
+    )
+    off = result.offsets
+    per_traj = tuple(labels[off[i] : off[i + 1]] for i in range(len(result)))
+    C = transition_counts(per_traj, M)
+    P = transition_matrix(C, vc.transition_smoothing)
+    P_ns, never_left = remove_self_transitions(C)
+    first = np.bincount([lab[0] for lab in per_traj], minlength=M).astype(float)
+    first += vc.transition_smoothing
+    p0 = first / first.sum()
+    for arr in (labels,):
+        arr.setflags(write=False)
+    return Vocabulary(
+        means=means,
+        covariances=covs,
+        counts=counts,
+        initial_probabilities=p0,
+        transition_counts=C,
+        transition_matrix=P,
+        transition_matrix_no_self=P_ns,
+        never_left=never_left,
+        dwell_time=dwell_times(per_traj, M),
+        nodes=gng.nodes[used],
+        graph=graph,
+        labels=per_traj,
+        generalized_states=gs,
+        generalized_errors=result.generalized_errors,
+        features=vc.features,
+        feature_weights=w,
+        dt=float(dt),
+    )

@@ -1,0 +1,190 @@
+"""The expert DBN: construction by hand and by fitting, validation, graph, pgmpy export."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import dbnoil
+from dbnoil.cpds import (
+    ClusterGaussianCPD,
+    ConditionalLinearGaussianCPD,
+    InitialCPD,
+    LinearGaussianCPD,
+    TransitionCPD,
+)
+from dbnoil.dbn import ExpertDBN, fit_expert
+from dbnoil.errors import ModelError
+
+
+def two_cluster_cpds(**over):
+    parts = {
+        "initial": InitialCPD([0.5, 0.5]),
+        "transition": TransitionCPD([[0.9, 0.1], [0.2, 0.8]]),
+        "emission": ClusterGaussianCPD(
+            np.array([[0.0, 0, 1, 0], [5, 0, 0, 1]]), np.stack([np.eye(4)] * 2)
+        ),
+        "dynamics": ConditionalLinearGaussianCPD(
+            np.diag([1.0, 1, 0, 0]),
+            np.vstack([0.5 * np.eye(2), np.eye(2)]),
+            np.array([[1.0, 0], [0, 1]]),
+            np.stack([0.1 * np.eye(4)] * 2),
+        ),
+        "observation": LinearGaussianCPD(
+            np.hstack([np.eye(2), np.zeros((2, 2))]), 0.01 * np.eye(2)
+        ),
+    }
+    parts.update(over)
+    return parts
+
+
+def test_build_from_cpds_like_pgmpy() -> None:
+    model = ExpertDBN(**two_cluster_cpds(), dt=0.5)
+    assert model.check_model()
+    assert model.n_clusters == 2 and model.dim == 2
+    assert model.get_cpds(("X", 1)) is model.dynamics
+    assert model.get_cpds(("S", 1)) is model.transition
+    np.testing.assert_allclose(model.dynamics.offsets, [[0.5, 0, 1, 0], [0, 0.5, 0, 1]])
+    np.testing.assert_allclose(model.expected_dwell_time, [10.0, 5.0])
+
+
+def test_graph_is_the_two_slice_template_of_fig1() -> None:
+    model = ExpertDBN(**two_cluster_cpds(), dt=0.5)
+    g = model.graph
+    assert set(g.nodes) == {(n, t) for n in "SXZ" for t in (0, 1)}
+    expected = {
+        (("S", 0), ("X", 0)),
+        (("X", 0), ("Z", 0)),
+        (("S", 1), ("X", 1)),
+        (("X", 1), ("Z", 1)),
+        (("S", 0), ("S", 1)),
+        (("X", 0), ("X", 1)),
+    }
+    assert set(g.edges) == expected
+    # every node's CPD names the node's parents in the graph
+    for node in g.nodes:
+        cpd = g.nodes[node]["cpd"]
+        parents = {(name, t + node[1] - cpd.variable[1]) for name, t in cpd.parents}
+        assert parents == set(g.predecessors(node)), node
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ({"transition": TransitionCPD([[0.9, 0.2], [0.2, 0.8]])}, "row"),
+        ({"initial": InitialCPD([0.7, 0.7])}, "sums to"),
+        ({"initial": InitialCPD([0.2, 0.3, 0.5])}, "3 states"),
+        (
+            {"emission": ClusterGaussianCPD(np.zeros((2, 4)), np.stack([np.eye(4), -np.eye(4)]))},
+            r"cluster covariance\[1\] is not positive definite",
+        ),
+        ({"observation": LinearGaussianCPD(np.eye(2, 3), 0.01 * np.eye(2))}, "H reads dimension 3"),
+        (
+            {"observation": LinearGaussianCPD(np.hstack([np.eye(2), np.zeros((2, 2))]), np.eye(3))},
+            "R must be",
+        ),
+    ],
+)
+def test_check_model_names_what_is_wrong(override, message) -> None:
+    with pytest.raises(ModelError, match=message):
+        ExpertDBN(**two_cluster_cpds(**override), dt=0.5)
+
+
+def test_check_model_reports_every_problem_at_once() -> None:
+    parts = two_cluster_cpds(
+        transition=TransitionCPD([[0.5, 0.2], [0.2, 0.8]]),
+        emission=ClusterGaussianCPD(np.zeros((2, 4)), np.stack([np.eye(4), np.zeros((4, 4))])),
+    )
+    with pytest.raises(ModelError) as info:
+        ExpertDBN(**parts, dt=0.5)
+    assert "row(s) 0" in str(info.value) and "not positive definite" in str(info.value)
+
+
+def test_wrong_cpd_types_and_dt() -> None:
+    parts = two_cluster_cpds()
+    parts["transition"] = parts["initial"]
+    with pytest.raises(ModelError, match="TransitionCPD"):
+        ExpertDBN(**parts, dt=0.5)
+    with pytest.raises(ModelError, match="dt"):
+        ExpertDBN(**two_cluster_cpds(), dt=-1.0)
+
+
+@pytest.fixture(scope="module")
+def expert() -> ExpertDBN:
+    demos = dbnoil.simulate_demonstrations(60, seed=3)
+    return fit_expert(demos, seed=3)
+
+
+def test_fitted_expert_is_valid_and_consistent(expert: ExpertDBN) -> None:
+    assert expert.check_model()
+    tr = expert.training
+    assert tr is not None
+    M = expert.n_clusters
+    assert tr.counts.sum() == tr.lengths.sum() == tr.labels.size
+    np.testing.assert_allclose(expert.dynamics.inputs, expert.mean_velocities)
+    np.testing.assert_allclose(expert.dynamics.B, np.vstack([0.5 * np.eye(2), np.eye(2)]))
+    assert np.linalg.eigvalsh(expert.dynamics.noise).min() > 0
+    assert expert.dwell_time.shape == (M,)
+    np.testing.assert_allclose(expert.cluster_prior, tr.counts / tr.counts.sum())
+    assert "config" in expert.metadata
+
+
+def test_fitted_dynamics_predict_the_next_training_state(expert: ExpertDBN) -> None:
+    """One-step predictions from the training data beat the null (no-motion) prediction."""
+    tr = expert.training
+    gs, labels = tr.generalized_states, tr.labels
+    off = np.concatenate([[0], np.cumsum(tr.lengths)])
+    idx = np.concatenate([np.arange(off[i], off[i + 1] - 1) for i in range(len(tr.lengths))])
+    pred = expert.predict(gs[idx], labels[idx], 1)
+    err_model = np.linalg.norm(pred.gaussian.mean[:, :2] - gs[idx + 1, :2], axis=1)
+    err_null = np.linalg.norm(gs[idx, :2] - gs[idx + 1, :2], axis=1)
+    assert np.median(err_model) < 0.5 * np.median(err_null)
+
+
+def test_activated_cluster_of_training_states_is_mostly_their_label(expert: ExpertDBN) -> None:
+    tr = expert.training
+    act = expert.activated_cluster(tr.generalized_states)
+    assert (act == tr.labels).mean() > 0.5
+
+
+def test_to_pgmpy_exports_the_discrete_layer(expert: ExpertDBN) -> None:
+    dbn = expert.to_pgmpy()
+    M = expert.n_clusters
+    cpd1 = dbn.get_cpds(("S", 1))
+    np.testing.assert_allclose(cpd1.get_values(), expert.transition_matrix.T)
+    np.testing.assert_allclose(
+        dbn.get_cpds(("S", 0)).get_values().ravel(), expert.initial_probabilities
+    )
+    assert cpd1.state_names[("S", 1)] == [f"s{m}" for m in range(M)]
+    assert dbn.check_model()
+
+
+def test_bif_round_trip_through_pgmpy(tmp_path, expert: ExpertDBN) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from pgmpy.readwrite import BIFReader
+
+    path = tmp_path / "expert.bif"
+    expert.save_bif(str(path))
+    bn = BIFReader(str(path)).get_model()
+    names = {str(n) for n in bn.nodes}
+    assert names == {"S_0", "S_1"}
+    cpd = bn.get_cpds("S_1")
+    np.testing.assert_allclose(cpd.get_values(), expert.transition_matrix.T, atol=1e-6)
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_summary_mentions_every_cluster(expert: ExpertDBN) -> None:
+    text = expert.summary()
+    assert f"{expert.n_clusters} clusters" in text
+    assert len([ln for ln in text.splitlines() if ln.strip()[:1].isdigit()]) >= expert.n_clusters
+
+
+def test_fit_expert_same_seed_same_model() -> None:
+    demos = dbnoil.simulate_demonstrations(25, seed=4)
+    a, b = fit_expert(demos, seed=4), fit_expert(demos, seed=4)
+    assert a.equals(b)
+    c = fit_expert(demos, seed=5)
+    assert not a.equals(c)
