@@ -85,7 +85,7 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
     from dbnoil.teacher import simulate_demonstrations
 
     cfg = _load_config(args.config)
-    with tqdm(total=2, desc="fit-expert", disable=args.quiet, leave=False) as bar:
+    with tqdm(total=2, desc="fit-expert", disable=True if args.quiet else None, leave=False) as bar:
         if args.demos:
             bar.set_postfix_str(f"loading {args.demos}")
             demos = Demonstrations.load(args.demos)
@@ -219,7 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="seed for simulation and GNG-U")
     f.add_argument("--config", help="JSON file with configuration overrides")
     f.add_argument("--out", default=DEFAULT_MODEL, help=f"output model (default {DEFAULT_MODEL})")
-    f.add_argument("--quiet", action="store_true", help="no progress bar")
+    f.add_argument("--quiet", action="store_true", help="no progress bar (none is shown off a terminal)")
     f.set_defaults(func=cmd_fit_expert)
 
     i = sub.add_parser("inspect", help="print a model's summary and draw Fig. 2")
@@ -236,7 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--state",
         action="append",
         required=True,
-        help="a generalized state 'x,y,vx,vy' (or a position 'x,y'); repeat for a batch",
+        help="a generalized state 'x,y,vx,vy' (or a position 'x,y'); repeat for a batch; "
+        "write --state=-3,8 when the first number is negative",
     )
     q.add_argument("--k", type=_positive_int, default=1, help="prediction horizon in steps")
     q.add_argument("--top", type=_positive_int, default=3, help="entries listed per distribution")

@@ -30,6 +30,7 @@ __all__ = [
     "Config",
     "FilterConfig",
     "GNGUConfig",
+    "LearnerConfig",
     "TeacherConfig",
     "VocabularyConfig",
     "WorldConfig",
@@ -95,9 +96,13 @@ class WorldConfig:
                 f"world.start_radius must be (inner, outer) with 0 <= inner <= outer and "
                 f"outer > goal_radius, got {self.start_radius!r}"
             )
-        reach = max(abs(g) for g in self.goal) + hi
-        if reach > self.arena_half_size * math.sqrt(2) and lo > self.arena_half_size:
-            raise ConfigError("world.start_radius puts every start outside the arena")
+        L = self.arena_half_size
+        farthest_corner = math.hypot(L + abs(self.goal[0]), L + abs(self.goal[1]))
+        if lo >= farthest_corner:
+            raise ConfigError(
+                f"world.start_radius inner radius {lo} puts every start outside the arena "
+                f"(its farthest corner is {farthest_corner:.3g} from the goal)"
+            )
 
 
 @dataclass(frozen=True)
@@ -186,7 +191,8 @@ class GNGUConfig:
     insertion_interval:
         Fritzke's ``lambda``: a node is inserted every this many input signals.
     alpha:
-        Error (and utility) reduction of the two nodes involved in an insertion.
+        Error reduction of the two nodes involved in an insertion (their utilities
+        are kept; the new node gets the mean of theirs).
     decay:
         Fritzke's ``beta``/``d``: every error and utility is multiplied by
         ``1 - decay`` after every signal.
@@ -266,12 +272,102 @@ class VocabularyConfig:
         _positive("vocabulary.transition_smoothing", self.transition_smoothing, allow_zero=True)
 
 
+@dataclass(frozen=True)
+class LearnerConfig:
+    """The online phase: the OIL learner and its incremental Q-table (Section II-B).
+
+    Attributes
+    ----------
+    policy:
+        The imitation policy whose cost is the reward: ``"global"`` (``R_hat``,
+        eq. 7, the mean of both costs), ``"action"`` (``P_dot`` alone, eq. 4) or
+        ``"state"`` (``P_ddot`` alone, eq. 6).
+    rho:
+        A position farther than ``rho`` (units) from every recorded state becomes a
+        new Q-table column (eq. 9); otherwise it maps to the nearest recorded state.
+    eta:
+        Learning rate of eq. (11).
+    gamma:
+        Discount of eq. (11). Eq. (11) bootstraps on probabilities, so its target
+        ``(1 - R_hat) + gamma max_a P(a | s')`` saturates at 1 for every fairly good
+        action when ``gamma`` is near 1; 0.3 keeps actions apart.
+    epsilon_start, epsilon_end, epsilon_decay_episodes, epsilon_schedule:
+        The exploration rate of episode ``e`` decays from ``epsilon_start`` to
+        ``epsilon_end`` at episode ``epsilon_decay_episodes`` and stays there:
+        geometrically (``"exponential"``; linearly when an end point is 0) or
+        ``"linear"``-ly.
+    abnormality:
+        How a Mahalanobis distance ``d`` of a ``k``-dimensional block becomes an
+        abnormality in ``[0, 1]``: ``"chi2"``, the chi-square CDF of ``(d/s)^2``
+        with ``k`` degrees of freedom (the probability mass of the block's Gaussian
+        closer to its mean than the point), or ``"exp"``, ``1 - exp(-(d/s)^2 / 2)``
+        (the two coincide for ``k = 2``). ``s`` is ``cost_scale``.
+    cost_scale:
+        ``s`` above: distances are measured in units of ``s`` block standard
+        deviations. The learner moves along 8 directions only, so even its best
+        action is up to 22.5 degrees off the teacher's; 2 keeps such an action's
+        cost low.
+    activation:
+        How the activated cluster of eq. (5) is found for the learner:
+        ``"position"`` (nearest centroid by position, the default: the learner's
+        velocity is its own last action) or ``"generalized_state"``.
+    qstar_max_nodes:
+        Largest number of GNG clusters of the learner's state-action pairs (Q*, eq. 10).
+    """
+
+    policy: Literal["global", "action", "state"] = "global"
+    rho: float = 3.0
+    eta: float = 0.3
+    gamma: float = 0.3
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.02
+    epsilon_decay_episodes: int = 2000
+    epsilon_schedule: Literal["exponential", "linear"] = "exponential"
+    abnormality: Literal["chi2", "exp"] = "chi2"
+    cost_scale: float = 2.0
+    activation: Literal["position", "generalized_state"] = "position"
+    qstar_max_nodes: int = 40
+
+    def __post_init__(self) -> None:
+        if self.policy not in ("global", "action", "state"):
+            raise ConfigError(
+                f"learner.policy must be 'global', 'action' or 'state', got {self.policy!r}"
+            )
+        _positive("learner.rho", self.rho)
+        for name in ("eta", "gamma", "epsilon_start", "epsilon_end"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+                raise ConfigError(f"learner.{name} must lie in [0, 1], got {v!r}")
+        if self.epsilon_end > self.epsilon_start:
+            raise ConfigError("learner.epsilon_end must not exceed learner.epsilon_start")
+        if not isinstance(self.epsilon_decay_episodes, int) or self.epsilon_decay_episodes < 1:
+            raise ConfigError("learner.epsilon_decay_episodes must be a positive integer")
+        if self.epsilon_schedule not in ("exponential", "linear"):
+            raise ConfigError("learner.epsilon_schedule must be 'exponential' or 'linear'")
+        if self.abnormality not in ("chi2", "exp"):
+            raise ConfigError("learner.abnormality must be 'chi2' or 'exp'")
+        _positive("learner.cost_scale", self.cost_scale)
+        if self.activation not in ("position", "generalized_state"):
+            raise ConfigError("learner.activation must be 'position' or 'generalized_state'")
+        if not isinstance(self.qstar_max_nodes, int) or self.qstar_max_nodes < 2:
+            raise ConfigError("learner.qstar_max_nodes must be an integer >= 2")
+
+    def epsilon(self, episode: int) -> float:
+        """The exploration rate of (0-based) ``episode``."""
+        frac = min(max(episode, 0) / self.epsilon_decay_episodes, 1.0)
+        a, b = self.epsilon_start, self.epsilon_end
+        if self.epsilon_schedule == "exponential" and a > 0 and b > 0:
+            return float(a * (b / a) ** frac)
+        return float(a + (b - a) * frac)  # linear (also the exponential's limit at b = 0)
+
+
 _SECTIONS: dict[str, type] = {
     "world": WorldConfig,
     "teacher": TeacherConfig,
     "filter": FilterConfig,
     "gng": GNGUConfig,
     "vocabulary": VocabularyConfig,
+    "learner": LearnerConfig,
 }
 
 
@@ -291,6 +387,7 @@ class Config:
     filter: FilterConfig = field(default_factory=FilterConfig)
     gng: GNGUConfig = field(default_factory=GNGUConfig)
     vocabulary: VocabularyConfig = field(default_factory=VocabularyConfig)
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """A JSON-ready nested dict (tuples become lists)."""

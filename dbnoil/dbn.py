@@ -7,6 +7,7 @@ is learned from a teacher's demonstrations.
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -36,6 +37,9 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["ExpertDBN", "TrainingRecord", "fit_expert"]
 
 Node = tuple[str, int]
+
+#: The configuration sections that shape an expert model (kept in its metadata).
+_EXPERT_SECTIONS = ("world", "teacher", "filter", "gng", "vocabulary")
 
 
 @dataclass(frozen=True)
@@ -526,38 +530,26 @@ class ExpertDBN:
         dbn.check_model()
         return dbn
 
-    def save_bif(self, path: str) -> None:
+    def save_bif(self, path: str | os.PathLike[str]) -> None:
         """Save the discrete layer (its 2-slice unrolled BN) as BIF through pgmpy, atomically."""
-        import os
-        import tempfile
-        from pathlib import Path
+        from dbnoil.atomic import atomic_path
 
         bn = self.to_pgmpy().get_constant_bn()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)
             from pgmpy.readwrite import BIFWriter
-
-        target = Path(path)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        os.close(fd)
-        try:
-            BIFWriter(bn).write(tmp)
-            os.replace(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_path(path) as tmp:
+            BIFWriter(bn).write(str(tmp))
 
     # ----------------------------------------------------------------- persistence
-    def save(self, path: str) -> None:
+    def save(self, path: str | os.PathLike[str]) -> None:
         """Save in dbnoil's versioned expert format (see :mod:`dbnoil.persistence`), atomically."""
         from dbnoil.persistence import save_expert
 
         save_expert(self, path)
 
     @classmethod
-    def load(cls, path: str) -> ExpertDBN:
+    def load(cls, path: str | os.PathLike[str]) -> ExpertDBN:
         """Load a model saved by :meth:`save`; bad files raise :class:`~dbnoil.errors.ModelFormatError`."""
         from dbnoil.persistence import load_expert
 
@@ -713,7 +705,7 @@ def fit_expert(
 
     metadata = {
         "created_by": f"dbnoil {dbnoil.__version__}",
-        "config": cfg.to_dict(),
+        "config": {k: v for k, v in cfg.to_dict().items() if k in _EXPERT_SECTIONS},
         "seed": seed if isinstance(seed, (int, type(None))) else repr(seed),
         "n_trajectories": int(lengths.size),
         "features": voc.features,

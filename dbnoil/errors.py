@@ -39,7 +39,9 @@ class DataFormatError(DbnoilError, ValueError):
     trajectory:
         The trajectory id concerned, if known.
     row:
-        The 1-based data row of the file (CSV) or the 0-based sample index (arrays).
+        The line number in a CSV file (the header is row 1), the 0-based index into
+        the concatenated arrays of an NPZ file, or the 0-based sample index within the
+        trajectory for in-memory arrays.
     field:
         The column or array name concerned, if known.
     """

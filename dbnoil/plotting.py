@@ -22,7 +22,6 @@ without pyplot, so nothing here needs a display or changes the global backend.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -411,8 +410,19 @@ def plot_cluster_graph(expert: ExpertDBN, ax: Axes | None = None, threshold: flo
         gid="nodes",
     )
     fs = 6.5 if M <= 40 else 5.0
+    # white numbers on dark nodes (relative luminance below one half)
+    luminance = colors[:, :3] @ np.array([0.2126, 0.7152, 0.0722])
     for m in range(M):
-        ax.text(pos[m, 0], pos[m, 1], str(m), ha="center", va="center", fontsize=fs, zorder=4)
+        ax.text(
+            pos[m, 0],
+            pos[m, 1],
+            str(m),
+            ha="center",
+            va="center",
+            fontsize=fs,
+            color="white" if luminance[m] < 0.5 else "black",
+            zorder=4,
+        )
     ax.update_datalim(pos)
     pad = 0.6 * _nn_spacing(pos)
     ax.update_datalim(np.vstack([pos.min(0) - pad, pos.max(0) + pad]))
@@ -424,8 +434,14 @@ def plot_cluster_graph(expert: ExpertDBN, ax: Axes | None = None, threshold: flo
     if never_left.any():
         handles.append(
             Line2D(
-                [], [], marker="o", linestyle="none", markerfacecolor="white",
-                markeredgecolor=(0.85, 0.1, 0.1), markeredgewidth=1.8, label="never left",
+                [],
+                [],
+                marker="o",
+                linestyle="none",
+                markerfacecolor="white",
+                markeredgecolor=(0.85, 0.1, 0.1),
+                markeredgewidth=1.8,
+                label="never left",
             )
         )
     ax.legend(
@@ -488,18 +504,12 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
 # --------------------------------------------------------------------- figure
 def _save_atomic(fig: Figure, path: str | os.PathLike[str], dpi: float) -> Path:
     """Save ``fig`` to ``path`` (format from its suffix, PNG when none) via a temp file."""
+    from dbnoil.atomic import atomic_path
+
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
     fmt = target.suffix.lstrip(".").lower() or "png"
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    try:
+    with atomic_path(target) as tmp:
         fig.savefig(tmp, format=fmt, dpi=dpi)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return target
 
 
