@@ -151,7 +151,9 @@ from dbnoil.errors import ModelError, ModelFormatError
 __all__ = [
     "EXPERT_FORMAT",
     "EXPERT_FORMAT_VERSION",
+    "expert_from_payload",
     "expert_layout",
+    "expert_payload",
     "load_expert",
     "save_expert",
 ]
@@ -162,7 +164,7 @@ EXPERT_FORMAT = "dbnoil-expert"
 EXPERT_FORMAT_VERSION = 1
 
 #: The newest format version this dbnoil writes and reads, per file kind.
-_FORMAT_VERSIONS: dict[str, int] = {"expert": EXPERT_FORMAT_VERSION}
+_FORMAT_VERSIONS: dict[str, int] = {"expert": EXPERT_FORMAT_VERSION, "learner": 1}
 
 #: ``(kind, version) -> migrate(header, arrays) -> (header, arrays)`` bringing a file of
 #: ``version`` to ``version + 1``. Empty while every kind is at its first version.
@@ -652,26 +654,14 @@ def _metadata_json(metadata: Any) -> str:
     return text
 
 
-def save_expert(model: ExpertDBN, path: PathLike) -> None:
-    """Save ``model`` to ``path`` in the ``dbnoil-expert`` format, atomically.
+def expert_payload(
+    model: ExpertDBN, path: PathLike = "<memory>"
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The expert's header keys and arrays, as :func:`save_expert` stores them.
 
-    Raises :class:`~dbnoil.errors.ModelError` (and leaves ``path`` alone) when the
-    model cannot be stored faithfully: invalid parameters, metadata that is not
-    JSON-ready, or a training record whose shapes or dtypes are inconsistent.
-
-    Examples
-    --------
-    >>> import os, tempfile
-    >>> import numpy as np
-    >>> from dbnoil.dbn import ExpertDBN
-    >>> model = ExpertDBN.from_parameters(
-    ...     np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1]]), np.stack([np.eye(4)] * 2),
-    ...     [[0.9, 0.1], [0.0, 1.0]], metadata={"note": "by hand"})
-    >>> with tempfile.TemporaryDirectory() as tmp:
-    ...     save_expert(model, os.path.join(tmp, "expert.npz"))
-    ...     loaded = load_expert(os.path.join(tmp, "expert.npz"))
-    >>> loaded.equals(model), loaded.metadata, loaded.training
-    (True, {'note': 'by hand'}, None)
+    Other file kinds (a learner's checkpoint) embed an expert with these, under
+    their own prefix; :func:`expert_from_payload` is the inverse. ``path`` only
+    names the destination in error messages.
     """
     if not isinstance(model, ExpertDBN):
         raise ModelError(f"save_expert needs an ExpertDBN, got {type(model).__name__}")
@@ -709,6 +699,31 @@ def save_expert(model: ExpertDBN, path: PathLike) -> None:
         "training": training,
         "metadata": json.loads(metadata_text),
     }
+    return header, arrays
+
+
+def save_expert(model: ExpertDBN, path: PathLike) -> None:
+    """Save ``model`` to ``path`` in the ``dbnoil-expert`` format, atomically.
+
+    Raises :class:`~dbnoil.errors.ModelError` (and leaves ``path`` alone) when the
+    model cannot be stored faithfully: invalid parameters, metadata that is not
+    JSON-ready, or a training record whose shapes or dtypes are inconsistent.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> from dbnoil.dbn import ExpertDBN
+    >>> model = ExpertDBN.from_parameters(
+    ...     np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1]]), np.stack([np.eye(4)] * 2),
+    ...     [[0.9, 0.1], [0.0, 1.0]], metadata={"note": "by hand"})
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     save_expert(model, os.path.join(tmp, "expert.npz"))
+    ...     loaded = load_expert(os.path.join(tmp, "expert.npz"))
+    >>> loaded.equals(model), loaded.metadata, loaded.training
+    (True, {'note': 'by hand'}, None)
+    """
+    header, arrays = expert_payload(model, path)
     _write_container(path, "expert", header, arrays)
 
 
@@ -719,6 +734,17 @@ def load_expert(path: PathLike) -> ExpertDBN:
     :class:`~dbnoil.errors.ModelFormatError` naming ``path`` and what is wrong.
     """
     header, arrays = _read_container(path, "expert")
+    return expert_from_payload(path, header, arrays)
+
+
+def expert_from_payload(
+    path: PathLike, header: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
+) -> ExpertDBN:
+    """Validate an expert's header keys and arrays and build the model.
+
+    The inverse of :func:`expert_payload`; every problem raises
+    :class:`~dbnoil.errors.ModelFormatError` naming ``path``.
+    """
     missing = [key for key in _EXPERT_KEYS if key not in header]
     if missing:
         raise _error(path, f"header.json lacks {', '.join(repr(k) for k in missing)}")

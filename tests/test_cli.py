@@ -99,7 +99,7 @@ def test_query_matches_the_python_api(capsys, model_path) -> None:
     ],
 )
 def test_bad_arguments_get_one_line_and_exit_2(capsys, argv) -> None:
-    code, out, err = run(capsys, *argv)
+    code, _, err = run(capsys, *argv)
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "error" in err
 
