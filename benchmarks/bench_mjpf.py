@@ -142,7 +142,9 @@ def main(argv: list[str] | None = None) -> None:
         f"({ps:,} particle-steps); median of {args.repeats} runs, one core"
     )
     print(f"warm-up call (JIT compile or numba cache load, excluded below): {t_warm:.2f} s")
-    print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}"
+    )
     print()
     print(f"{'implementation':<44} {'time (s)':>10} {'ns / particle-step':>20} {'speed-up':>9}")
     print("-" * 86)

@@ -31,7 +31,9 @@ def _median(fn, repeats: int) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--n-demos", type=int, default=100)
     args = ap.parse_args()
@@ -68,7 +70,9 @@ def main() -> None:
     t_fp = _median(filterpy_loop, max(1, args.repeats // 3))
 
     n_samples = demos.n_samples
-    print(f"Offline phase ({args.n_demos} demonstrations, {n_samples} samples; medians of {args.repeats})\n")
+    print(
+        f"Offline phase ({args.n_demos} demonstrations, {n_samples} samples; medians of {args.repeats})\n"
+    )
     print(f"| {'step':<58} | {'time':>10} | {'target':>8} |")
     print(f"|{'-' * 60}|{'-' * 12}|{'-' * 10}|")
     rows = [

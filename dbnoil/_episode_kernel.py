@@ -96,6 +96,27 @@ def nearest_state_global(states: np.ndarray, n: int, x: float, y: float) -> tupl
 
 
 @numba.njit(**_JIT)
+def nearest_any(
+    states: np.ndarray,
+    n: int,
+    head: np.ndarray,
+    nxt: np.ndarray,
+    origin: np.ndarray,
+    cell: float,
+    gx: int,
+    gy: int,
+    x: float,
+    y: float,
+) -> tuple[int, float]:
+    """The exact nearest recorded state: the grid answer when it lies within one
+    cell (then nothing closer can be outside the 3x3 block), else a full scan."""
+    k, d = nearest_state(states, n, head, nxt, origin, cell, gx, gy, x, y)
+    if k < 0 or d > cell * cell:
+        k, d = nearest_state_global(states, n, x, y)
+    return k, d
+
+
+@numba.njit(**_JIT)
 def add_state(
     states: np.ndarray,
     values: np.ndarray,
@@ -293,9 +314,7 @@ def run_episode(
             states, values, n_arr, head, nxt, origin, cell, gx, gy, rho2, gs[0], gs[1], init_value
         )
     else:
-        k, _d0 = nearest_state(states, n_arr[0], head, nxt, origin, cell, gx, gy, gs[0], gs[1])
-        if k < 0:
-            k, _d0 = nearest_state_global(states, n_arr[0], gs[0], gs[1])
+        k, _d0 = nearest_any(states, n_arr[0], head, nxt, origin, cell, gx, gy, gs[0], gs[1])
     outcome = RUNNING
     t = 0
     while t < max_steps:
@@ -353,9 +372,7 @@ def run_episode(
                     states, values, n_arr, head, nxt, origin, cell, gx, gy, rho2, nx, ny, init_value
                 )
             else:
-                k2, _d2 = nearest_state(states, n_arr[0], head, nxt, origin, cell, gx, gy, nx, ny)
-                if k2 < 0:
-                    k2, _dk = nearest_state_global(states, n_arr[0], nx, ny)
+                k2, _d2 = nearest_any(states, n_arr[0], head, nxt, origin, cell, gx, gy, nx, ny)
         else:
             k2 = k
         if learn:

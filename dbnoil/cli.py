@@ -168,6 +168,84 @@ def cmd_query(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from dbnoil.learner import OILLearner
+
+    out = Path(args.out)
+    ckpt = out / "checkpoint.npz"
+    final = out / "learner.npz"
+    if args.resume:
+        if not ckpt.exists():
+            raise CLIError(f"--resume: no checkpoint at {ckpt}")
+        learner = OILLearner.load(ckpt)
+        if learner.episode > args.episodes:
+            raise CLIError(
+                f"--resume: the checkpoint has {learner.episode} episodes, more than --episodes "
+                f"{args.episodes}"
+            )
+        print(f"resuming from {ckpt} at episode {learner.episode}")
+    else:
+        if final.exists() or ckpt.exists():
+            raise CLIError(f"{out} already holds a run; use --resume or another --out")
+        cfg = _load_config(args.config)
+        updates = {"policy": args.policy}
+        if args.rho is not None:
+            updates["rho"] = args.rho
+        cfg = cfg.with_updates(learner=updates)
+        expert = _load_expert(args.model)
+        learner = OILLearner(expert, cfg, seed=args.seed)
+        out.mkdir(parents=True, exist_ok=True)
+        from dbnoil.atomic import atomic_write
+
+        with atomic_write(out / "config.json", "w") as fh:
+            fh.write(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    remaining = args.episodes - learner.episode
+    learner.learn(
+        remaining,
+        progress_bar=not args.quiet,
+        checkpoint_every=args.checkpoint_every,
+        checkpoint_path=ckpt,
+    )
+    learner.build_qstar(seed=args.seed)
+    learner.save(final)
+    learner.log.to_csv(out / "training_log.csv")
+    last = min(len(learner.log), 500)
+    print(
+        f"trained {learner!r}; success over the last {last} episodes: "
+        f"{learner.log.success_rate(last):.3f}; wrote {final} and {out / 'training_log.csv'}"
+    )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from dbnoil.learner import OILLearner
+
+    learner = OILLearner.load(args.learner)
+    res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
+    summary = {
+        "learner": str(args.learner),
+        "table": args.table,
+        "starts": int(args.starts),
+        "seed": args.seed,
+        "success": res.rate("success"),
+        "lost": res.rate("lost"),
+        "outside": res.rate("outside"),
+        "mean_actions": float(np.mean(res.n_actions)),
+        "mean_r_hat": float(np.nanmean(res.costs[:, 2])),
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(
+            f"{args.starts} test starts (epsilon = 0, table {args.table}): success "
+            f"{summary['success']:.3f}, lost {summary['lost']:.3f}, outside {summary['outside']:.3f}, "
+            f"{summary['mean_actions']:.1f} actions per episode, mean R_hat {summary['mean_r_hat']:.3f}"
+        )
+    return 0
+
+
 # ----------------------------------------------------------------- parser
 def _positive_int(text: str) -> int:
     try:
@@ -176,6 +254,18 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
     return v
 
 
@@ -219,7 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="seed for simulation and GNG-U")
     f.add_argument("--config", help="JSON file with configuration overrides")
     f.add_argument("--out", default=DEFAULT_MODEL, help=f"output model (default {DEFAULT_MODEL})")
-    f.add_argument("--quiet", action="store_true", help="no progress bar (none is shown off a terminal)")
+    f.add_argument(
+        "--quiet", action="store_true", help="no progress bar (none is shown off a terminal)"
+    )
     f.set_defaults(func=cmd_fit_expert)
 
     i = sub.add_parser("inspect", help="print a model's summary and draw Fig. 2")
@@ -243,6 +335,43 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--top", type=_positive_int, default=3, help="entries listed per distribution")
     q.add_argument("--json", action="store_true", help="print JSON")
     q.set_defaults(func=cmd_query)
+
+    t = sub.add_parser("train", help="train the OIL learner online from an expert model")
+    t.add_argument("--model", default=DEFAULT_MODEL, help=f"expert model (default {DEFAULT_MODEL})")
+    t.add_argument(
+        "--policy",
+        choices=["global", "action", "state"],
+        default="global",
+        help="imitation policy: R_hat (eq. 7), P_dot (eq. 4) or P_ddot (eq. 6)",
+    )
+    t.add_argument("--episodes", type=_positive_int, default=4000, help="total training episodes")
+    t.add_argument(
+        "--rho", type=_positive_float, default=None, help="Q-table state threshold (units)"
+    )
+    t.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="random seed")
+    t.add_argument("--config", help="JSON file with configuration overrides")
+    t.add_argument("--out", required=True, help="run directory (learner.npz, checkpoint.npz, log)")
+    t.add_argument(
+        "--checkpoint-every", type=_positive_int, default=500, help="episodes between checkpoints"
+    )
+    t.add_argument(
+        "--resume", action="store_true", help="continue the run in --out from its checkpoint"
+    )
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=cmd_train)
+
+    e = sub.add_parser("evaluate", help="test a trained learner greedily from new starts")
+    e.add_argument("learner", help="a saved learner (.npz)")
+    e.add_argument("--starts", type=_positive_int, default=300, help="number of test starts")
+    e.add_argument("--seed", type=_seed, default=12345, help="seed of the test starts")
+    e.add_argument(
+        "--table",
+        choices=["q", "qstar"],
+        default="qstar",
+        help="act on the Q-table (eq. 9) or on Q* (eq. 10, the paper's testing stage)",
+    )
+    e.add_argument("--json", action="store_true", help="print JSON")
+    e.set_defaults(func=cmd_evaluate)
     return p
 
 

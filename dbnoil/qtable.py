@@ -110,7 +110,7 @@ class QTable:
         from dbnoil import _episode_kernel as K
 
         x, y = (float(v) for v in np.asarray(position, dtype=float).reshape(2))
-        k, d2 = K.nearest_state(
+        k, d2 = K.nearest_any(
             self.states,
             self.n_states,
             self.head,
@@ -122,8 +122,6 @@ class QTable:
             x,
             y,
         )
-        if k < 0:
-            k, d2 = K.nearest_state_global(self.states, self.n_states, x, y)
         return int(k), math.sqrt(d2)
 
     def lookup_or_add(self, position: np.ndarray) -> int:
