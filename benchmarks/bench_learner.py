@@ -136,7 +136,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     L = learner.config.world.arena_half_size
     for n in (100, 1000, 10000):
-        side = int(math.ceil(math.sqrt(n)))
+        side = math.ceil(math.sqrt(n))
         spacing = 2 * L / side
         g = (np.arange(side) + 0.5) * spacing - L
         pts = np.array([(x, y) for x in g for y in g])[:n]
@@ -157,7 +157,7 @@ def main() -> None:
         tab = lrn.table
         q = rng.uniform(-L, L, (2000, 2))
 
-        def grid() -> None:
+        def grid(tab=tab, q=q) -> None:
             for x, y in q:
                 K.nearest_state(
                     tab.states,
@@ -172,7 +172,7 @@ def main() -> None:
                     y,
                 )
 
-        def scan() -> None:
+        def scan(tab=tab, q=q) -> None:
             for x, y in q:
                 K.nearest_state_global(tab.states, tab.n_states, x, y)
 
