@@ -51,6 +51,12 @@ _LAZY: dict[str, str] = {
     "TeacherTrajectory": "dbnoil.teacher",
     "Trajectory": "dbnoil.demonstrations",
     "classify": "dbnoil.world",
+    "MJPFResult": "dbnoil.mjpf",
+    "markov_jump_particle_filter": "dbnoil.mjpf",
+    "OILLearner": "dbnoil.learner",
+    "RewardSpec": "dbnoil.learner",
+    "train_learner": "dbnoil.learner",
+    "imitation_costs": "dbnoil.imitation_cost",
 }
 
 __all__ = [
@@ -67,9 +73,12 @@ __all__ = [
     "GNGUConfig",
     "GoalTrackingEnv",
     "LearnerConfig",
+    "MJPFResult",
     "ModelError",
     "ModelFormatError",
     "NullForceFilter",
+    "OILLearner",
+    "RewardSpec",
     "TeacherConfig",
     "TeacherTrajectory",
     "TrainingRecord",
@@ -82,9 +91,12 @@ __all__ = [
     "fit_expert",
     "fit_vocabulary",
     "force_field",
+    "imitation_costs",
+    "markov_jump_particle_filter",
     "sample_starts",
     "simulate_demonstrations",
     "teacher_trajectory",
+    "train_learner",
 ]
 
 
@@ -130,6 +142,9 @@ if TYPE_CHECKING:  # pragma: no cover
     )
     from dbnoil.filtering import FilterResult, NullForceFilter
     from dbnoil.gng import GNGU, GNGResult
+    from dbnoil.imitation_cost import imitation_costs
+    from dbnoil.learner import OILLearner, RewardSpec, train_learner
+    from dbnoil.mjpf import MJPFResult, markov_jump_particle_filter
     from dbnoil.teacher import force_field, simulate_demonstrations, teacher_trajectory
     from dbnoil.vocabulary import Vocabulary, fit_vocabulary
     from dbnoil.world import GoalTrackingEnv, sample_starts

@@ -442,8 +442,11 @@ class ExpertDBN:
         n_particles: int = 100,
         seed: SeedLike = None,
         **kwargs: Any,
-    ) -> MJPFResult:
-        """Markov Jump Particle Filter on raw observations ``Z_{1:T}`` (see :mod:`dbnoil.mjpf`)."""
+    ) -> MJPFResult | list[MJPFResult]:
+        """Markov Jump Particle Filter on raw observations ``Z_{1:T}`` (see :mod:`dbnoil.mjpf`).
+
+        ``z`` is one ``(T, d)`` array (one result) or a batch of them (a list of results).
+        """
         from dbnoil.mjpf import markov_jump_particle_filter
 
         return markov_jump_particle_filter(self, z, n_particles=n_particles, seed=seed, **kwargs)
