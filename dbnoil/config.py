@@ -28,6 +28,7 @@ from dbnoil.errors import ConfigError
 
 __all__ = [
     "Config",
+    "ExperimentConfig",
     "FilterConfig",
     "GNGUConfig",
     "LearnerConfig",
@@ -361,6 +362,65 @@ class LearnerConfig:
         return float(a + (b - a) * frac)  # linear (also the exponential's limit at b = 0)
 
 
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """The baselines and the reproduction of Section III (see :mod:`dbnoil.experiments`).
+
+    The baselines share the OIL learner's world, actions, state table (``rho``),
+    epsilon schedule and episode budget; they differ in their reward and, being
+    value-based, use the Q-learning update with their own discount.
+
+    Attributes
+    ----------
+    baseline_gamma:
+        Discount of the Q-learning baselines (0.95: a sparse reward must survive
+        the 20 to 40 steps from a start to the goal; OIL's eq.-11 discount of 0.3
+        would cripple them).
+    baseline_eta:
+        Their learning rate.
+    sparse_success, sparse_outside:
+        The Q-learning baseline's cumulative task reward: ``sparse_success`` when
+        the goal is reached, ``sparse_outside`` when the arena is left, 0 otherwise.
+    irl_cell:
+        Cell size (units) of the MaxEnt IRL grid over the arena.
+    irl_iterations:
+        Gradient iterations of MaxEnt IRL.
+    n_demonstrations, demo_seed:
+        The teacher's demonstrations behind the expert and IRL in a reproduction
+        (the default expert of ``models/`` uses 100 and seed 0).
+    test_seed:
+        Test starts of seed ``s`` are drawn with seed ``test_seed + s``: every method
+        of one seed is tested from the same starts.
+    """
+
+    baseline_gamma: float = 0.95
+    baseline_eta: float = 0.3
+    sparse_success: float = 1.0
+    sparse_outside: float = -1.0
+    irl_cell: float = 2.0
+    irl_iterations: int = 150
+    n_demonstrations: int = 100
+    demo_seed: int = 0
+    test_seed: int = 10_000
+
+    def __post_init__(self) -> None:
+        for name in ("baseline_gamma", "baseline_eta"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+                raise ConfigError(f"experiment.{name} must lie in [0, 1], got {v!r}")
+        _positive("experiment.irl_cell", self.irl_cell)
+        for name in ("irl_iterations", "n_demonstrations"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ConfigError(f"experiment.{name} must be a positive integer, got {v!r}")
+        for name in ("demo_seed", "test_seed"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 0:
+                raise ConfigError(f"experiment.{name} must be a non-negative integer, got {v!r}")
+        if not (math.isfinite(self.sparse_success) and math.isfinite(self.sparse_outside)):
+            raise ConfigError("experiment sparse rewards must be finite")
+
+
 _SECTIONS: dict[str, type] = {
     "world": WorldConfig,
     "teacher": TeacherConfig,
@@ -368,6 +428,7 @@ _SECTIONS: dict[str, type] = {
     "gng": GNGUConfig,
     "vocabulary": VocabularyConfig,
     "learner": LearnerConfig,
+    "experiment": ExperimentConfig,
 }
 
 
@@ -388,6 +449,7 @@ class Config:
     gng: GNGUConfig = field(default_factory=GNGUConfig)
     vocabulary: VocabularyConfig = field(default_factory=VocabularyConfig)
     learner: LearnerConfig = field(default_factory=LearnerConfig)
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """A JSON-ready nested dict (tuples become lists)."""

@@ -1,0 +1,110 @@
+"""The methods the paper compares OIL with (Section III-C), on equal terms.
+
+Every method is the same learner (:class:`dbnoil.learner.OILLearner`): the same
+world, the same 8 actions of magnitude ``Psi``, the same incremental state table
+(``rho``), the same epsilon schedule and episode budget. They differ in their
+reward (:class:`~dbnoil.learner.RewardSpec`):
+
+=============  ===========================================================  =========
+method         reward                                                       update
+=============  ===========================================================  =========
+OIL            ``1 - cost`` of the imitation policy (eqs. 4-7)              eq. (11)
+Q-learning     cumulative task reward: +1 at the goal, -1 outside, else 0   Q-learning
+IRL            the reward MaxEnt IRL learns from the teacher (grid cells)   Q-learning
+SL             the decrease of the distance to the goal per unit step       Q-learning
+=============  ===========================================================  =========
+
+The three baselines are value-based and use the standard Q-learning update with
+their own discount (``config.experiment.baseline_gamma``, 0.95): eq. (11)'s
+probabilistic form needs rewards in ``[0, 1]`` and its small discount would
+cripple a sparse reward, which would weaken them. The imitation costs are still
+computed for every method, so their imitation loss can be compared too.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from dbnoil.config import Config
+from dbnoil.errors import ConfigError
+from dbnoil.learner import OILLearner, RewardSpec
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.dbn import ExpertDBN
+    from dbnoil.irl import IRLResult
+    from dbnoil.seeding import SeedLike
+
+__all__ = [
+    "METHODS",
+    "make_learner",
+    "method_config",
+    "oil_reward",
+    "q_learning_reward",
+    "self_learning_reward",
+]
+
+#: The methods of the comparison, in report order.
+METHODS = ("OIL", "Q-learning", "IRL", "SL")
+
+
+def oil_reward() -> RewardSpec:
+    """OIL: ``1 - cost`` of ``config.learner.policy`` with the probabilistic eq. (11)."""
+    return RewardSpec(kind="imitation", update="probabilistic", name="OIL")
+
+
+def q_learning_reward(config: Config | None = None) -> RewardSpec:
+    """Q-learning on the cumulative task reward (``sparse_success`` / ``sparse_outside``)."""
+    ex = (Config() if config is None else config).experiment
+    return RewardSpec(
+        kind="sparse",
+        update="q_learning",
+        outcome_rewards=(0.0, ex.sparse_success, 0.0, ex.sparse_outside),
+        name="Q-learning",
+    )
+
+
+def self_learning_reward() -> RewardSpec:
+    """Self-learning: reward the decrease of the distance to the goal, per unit step, in [-1, 1]."""
+    return RewardSpec(kind="distance", update="q_learning", name="SL")
+
+
+def method_config(method: str, config: Config) -> Config:
+    """The configuration a method trains with: baselines take the Q-learning discount and rate."""
+    if method not in METHODS:
+        raise ConfigError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    if method == "OIL":
+        return config
+    ex = config.experiment
+    return config.with_updates(learner={"gamma": ex.baseline_gamma, "eta": ex.baseline_eta})
+
+
+def make_learner(
+    method: str,
+    expert: ExpertDBN,
+    config: Config | None = None,
+    seed: SeedLike = None,
+    *,
+    irl: IRLResult | RewardSpec | None = None,
+) -> OILLearner:
+    """A learner for ``method`` (one of :data:`METHODS`).
+
+    IRL needs its learned reward: the result of :func:`dbnoil.irl.maxent_irl`, or
+    the grid :class:`~dbnoil.learner.RewardSpec` made from it.
+    """
+    cfg = method_config(method, Config() if config is None else config)
+    if method == "OIL":
+        reward = oil_reward()
+    elif method == "Q-learning":
+        reward = q_learning_reward(cfg)
+    elif method == "SL":
+        reward = self_learning_reward()
+    else:
+        if irl is None:
+            raise ConfigError("the IRL baseline needs the result of dbnoil.irl.maxent_irl")
+        if isinstance(irl, RewardSpec):
+            reward = irl
+        else:
+            from dbnoil.irl import irl_reward_spec
+
+            reward = irl_reward_spec(irl, name="IRL")
+    return OILLearner(expert, cfg, seed, reward=reward)
