@@ -23,6 +23,7 @@ Usage, in the manner of Stable-Baselines3::
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import os
 import time
@@ -372,6 +373,9 @@ class QStar:
         ``(N,)`` cluster of every recorded pair.
     edges:
         ``(E, 2)`` GNG's topology between clusters.
+    first_episode:
+        The pairs of episodes ``first_episode ..`` were clustered (``labels``
+        follows :meth:`OILLearner.pairs` from there).
     """
 
     centers: np.ndarray
@@ -381,6 +385,7 @@ class QStar:
     transition_matrix: np.ndarray
     labels: np.ndarray
     edges: np.ndarray
+    first_episode: int = 0
 
     @property
     def n_clusters(self) -> int:
@@ -395,6 +400,7 @@ class QStar:
             "transition_matrix": self.transition_matrix,
             "labels": self.labels,
             "edges": self.edges,
+            "first_episode": np.array(self.first_episode, dtype=np.int64),
         }
 
 
@@ -650,20 +656,25 @@ class OILLearner:
         return self
 
     # ------------------------------------------------------------ Q*
-    def build_qstar(self, seed: SeedLike = 0, *, last_episodes: int | None = None) -> QStar:
+    def build_qstar(self, seed: SeedLike = 0, *, last_episodes: int | None | str = "config") -> QStar:
         """Cluster the recorded state-action pairs with GNG into Q* (eq. 10) and count the TM.
 
         Pairs are ``[position, velocity of the action]``, the velocity weighted
         like the expert's vocabulary (``config.vocabulary.velocity_weight``).
-        ``last_episodes`` restricts them to the most recent episodes (all by default,
-        as in the paper).
+        ``last_episodes`` restricts them to the most recent episodes
+        (``config.learner.qstar_episodes`` by default; ``None`` takes all, as the
+        paper words it).
         """
         from dbnoil.gng import GNGU
         from dbnoil.vocabulary import transition_counts, transition_matrix
 
         pos, act, ep = self.pairs()
+        if last_episodes == "config":
+            last_episodes = self.config.learner.qstar_episodes
+        first = 0
         if last_episodes is not None:
-            keep = ep >= self.episode - int(last_episodes)
+            first = max(self.episode - int(last_episodes), 0)
+            keep = ep >= first
             pos, act, ep = pos[keep], act[keep], ep[keep]
         if pos.shape[0] < 2:
             raise ConfigError("Q* needs at least 2 recorded state-action pairs; train first")
@@ -673,11 +684,11 @@ class OILLearner:
         vel = self.costs.speeds[m][:, None] * K.DIRECTIONS[act]
         X = np.column_stack([pos, vel])
         wv = self.config.vocabulary.velocity_weight
-        gcfg = self.config.gng
-        gng = GNGU.from_config(gcfg, weights=np.array([1.0, 1.0, wv, wv]), seed=seed)
-        gng.max_nodes = self.config.learner.qstar_max_nodes
-        gng.utility_k = None  # plain GNG, as the paper says for Q*
-        res = gng.fit(X)
+        # plain GNG (no utility criterion), as the paper says for Q*
+        gcfg = dataclasses.replace(
+            self.config.gng, max_nodes=self.config.learner.qstar_max_nodes, utility_k=None
+        )
+        res = GNGU.from_config(gcfg, weights=np.array([1.0, 1.0, wv, wv]), seed=seed).fit(X)
         raw = res.labels
         used = np.unique(raw)
         remap = -np.ones(res.nodes.shape[0], dtype=np.int64)
@@ -726,7 +737,7 @@ class OILLearner:
             ),
             dtype=np.int64,
         ).reshape(-1, 2)
-        self.qstar = QStar(centers, mean_act, values, counts, P, labels, edges)
+        self.qstar = QStar(centers, mean_act, values, counts, P, labels, edges, first)
         return self.qstar
 
     # ------------------------------------------------------------ testing

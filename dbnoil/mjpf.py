@@ -311,16 +311,25 @@ def _as_trajectory(zk: Any, d: int, k: int | None) -> np.ndarray:
             f"observations must be numeric (T, {d}) arrays ({exc})", trajectory=k, field="z"
         ) from None
     if arr.ndim != 2 or arr.shape[1] != d:
-        hint = " (a list is a batch: pass one trajectory as a (T, d) numpy array)" if k is not None else ""
+        hint = (
+            " (a list is a batch: pass one trajectory as a (T, d) numpy array)"
+            if k is not None
+            else ""
+        )
         raise DataFormatError(
             f"observations must be (T, {d}), got shape {arr.shape}{hint}", trajectory=k, field="z"
         )
     if arr.shape[0] < 1:
-        raise DataFormatError("observations must have at least one step (T >= 1)", trajectory=k, field="z")
+        raise DataFormatError(
+            "observations must have at least one step (T >= 1)", trajectory=k, field="z"
+        )
     bad = ~np.isfinite(arr).all(axis=1)
     if bad.any():
         raise DataFormatError(
-            "observations contain NaN or infinite values", trajectory=k, row=int(np.argmax(bad)), field="z"
+            "observations contain NaN or infinite values",
+            trajectory=k,
+            row=int(np.argmax(bad)),
+            field="z",
         )
     return np.ascontiguousarray(arr)
 
