@@ -57,6 +57,13 @@ _LAZY: dict[str, str] = {
     "RewardSpec": "dbnoil.learner",
     "train_learner": "dbnoil.learner",
     "imitation_costs": "dbnoil.imitation_cost",
+    "GridMDP": "dbnoil.irl",
+    "maxent_irl": "dbnoil.irl",
+    "sted": "dbnoil.metrics",
+    "sspd": "dbnoil.metrics",
+    "cdist": "dbnoil.metrics",
+    "reproduce": "dbnoil.experiments",
+    "make_learner": "dbnoil.baselines",
 }
 
 __all__ = [
@@ -72,6 +79,7 @@ __all__ = [
     "GNGResult",
     "GNGUConfig",
     "GoalTrackingEnv",
+    "GridMDP",
     "LearnerConfig",
     "MJPFResult",
     "ModelError",
@@ -87,14 +95,20 @@ __all__ = [
     "VocabularyConfig",
     "WorldConfig",
     "__version__",
+    "cdist",
     "classify",
     "fit_expert",
     "fit_vocabulary",
     "force_field",
     "imitation_costs",
+    "make_learner",
     "markov_jump_particle_filter",
+    "maxent_irl",
+    "reproduce",
     "sample_starts",
     "simulate_demonstrations",
+    "sspd",
+    "sted",
     "teacher_trajectory",
     "train_learner",
 ]
@@ -140,10 +154,13 @@ if TYPE_CHECKING:  # pragma: no cover
         ModelError,
         ModelFormatError,
     )
+    from dbnoil.experiments import reproduce
     from dbnoil.filtering import FilterResult, NullForceFilter
     from dbnoil.gng import GNGU, GNGResult
     from dbnoil.imitation_cost import imitation_costs
+    from dbnoil.irl import GridMDP, maxent_irl
     from dbnoil.learner import OILLearner, RewardSpec, train_learner
+    from dbnoil.metrics import cdist, sspd, sted
     from dbnoil.mjpf import MJPFResult, markov_jump_particle_filter
     from dbnoil.teacher import force_field, simulate_demonstrations, teacher_trajectory
     from dbnoil.vocabulary import Vocabulary, fit_vocabulary

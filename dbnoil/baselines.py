@@ -11,8 +11,15 @@ method         reward                                                       upda
 OIL            ``1 - cost`` of the imitation policy (eqs. 4-7)              eq. (11)
 Q-learning     cumulative task reward: +1 at the goal, -1 outside, else 0   Q-learning
 IRL            the reward MaxEnt IRL learns from the teacher (grid cells)   Q-learning
+               in [-1, 0]; leaving the arena costs ``-1 / (1 - gamma)``
 SL             the decrease of the distance to the goal per unit step       Q-learning
 =============  ===========================================================  =========
+
+IRL's reward is a cost per step (MaxEnt rewards are defined up to a constant;
+a positive one would make the agent wander until the time limit). The IRL
+model has no way out of the arena, so an episode that leaves it would end its
+costs early: leaving is charged ``-1 / (1 - gamma)``, the return of paying the
+largest cost forever, which is what the IRL model's walls amount to.
 
 The three baselines are value-based and use the standard Q-learning update with
 their own discount (``config.experiment.baseline_gamma``, 0.95): eq. (11)'s
@@ -23,6 +30,7 @@ computed for every method, so their imitation loss can be compared too.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 from dbnoil.config import Config
@@ -107,4 +115,7 @@ def make_learner(
             from dbnoil.irl import irl_reward_spec
 
             reward = irl_reward_spec(irl, name="IRL")
+        gamma = cfg.learner.gamma
+        exit_cost = -1.0 / (1.0 - gamma) if gamma < 1 else -float(cfg.world.max_steps)
+        reward = dataclasses.replace(reward, outcome_rewards=(0.0, 0.0, 0.0, exit_cost))
     return OILLearner(expert, cfg, seed, reward=reward)

@@ -246,6 +246,49 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from dbnoil.experiments import reproduce
+
+    cfg = _load_config(args.config)
+    backend = None if args.backend == "loky" else args.backend
+    client = None
+    if backend == "dask":
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise CLIError(
+                "--backend dask needs dask.distributed: pip install 'dbnoil[cluster]'"
+            ) from None
+        if args.scheduler:
+            client = Client(args.scheduler)
+        else:
+            workers = args.n_jobs if args.n_jobs > 0 else None
+            client = Client(LocalCluster(n_workers=workers, threads_per_worker=1))
+    elif backend == "ray":
+        try:
+            from ray.util.joblib import register_ray
+        except ImportError:
+            raise CLIError("--backend ray needs ray: pip install ray") from None
+        register_ray()
+    elif args.scheduler:
+        raise CLIError("--scheduler only goes with --backend dask")
+    try:
+        path = reproduce(
+            args.profile,
+            seeds=args.seeds,
+            n_jobs=args.n_jobs,
+            out=args.out,
+            config=cfg,
+            backend=backend,
+            progress=not args.quiet,
+        )
+    finally:
+        if client is not None:
+            client.close()
+    print(f"wrote {path}")
+    return 0
+
+
 # ----------------------------------------------------------------- parser
 def _positive_int(text: str) -> int:
     try:
@@ -266,6 +309,18 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return v
+
+
+def _n_jobs(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a positive integer or -1, got {text!r}"
+        ) from None
+    if v == 0 or v < -1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer or -1, got {v}")
     return v
 
 
@@ -372,6 +427,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--json", action="store_true", help="print JSON")
     e.set_defaults(func=cmd_evaluate)
+
+    r = sub.add_parser("reproduce", help="rerun the paper's experiments and write report.md")
+    r.add_argument(
+        "--profile",
+        choices=["tiny", "quick", "paper"],
+        default="quick",
+        help="budgets: quick (a first look, minutes) or paper (4,000 episodes, 300 starts)",
+    )
+    r.add_argument(
+        "--seeds",
+        type=_positive_int,
+        default=None,
+        help="number of seeds (default: 3 for quick, 5 for paper)",
+    )
+    r.add_argument("--n-jobs", type=_n_jobs, default=1, help="parallel runs (-1: all cores)")
+    r.add_argument("--out", default="out/reproduce", help="output directory (resumed if it exists)")
+    r.add_argument("--config", help="JSON file with configuration overrides")
+    r.add_argument(
+        "--backend",
+        choices=["loky", "dask", "ray"],
+        default="loky",
+        help="joblib backend: local processes, a Dask cluster or Ray",
+    )
+    r.add_argument("--scheduler", help="address of a running Dask scheduler (with --backend dask)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_reproduce)
     return p
 
 

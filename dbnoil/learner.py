@@ -656,7 +656,7 @@ class OILLearner:
         return self
 
     # ------------------------------------------------------------ Q*
-    def build_qstar(self, seed: SeedLike = 0, *, last_episodes: int | None | str = "config") -> QStar:
+    def build_qstar(self, seed: SeedLike = 0, *, last_episodes: int | str | None = "config") -> QStar:
         """Cluster the recorded state-action pairs with GNG into Q* (eq. 10) and count the TM.
 
         Pairs are ``[position, velocity of the action]``, the velocity weighted
