@@ -120,6 +120,14 @@ def _row(rows: list[dict[str, str]], key: str, value: str) -> dict[str, str] | N
     return None
 
 
+def _overlaps(rows: dict[str, dict[str, str]], col: str, a: str, others: tuple[str, ...]) -> bool:
+    """Whether the 95% interval of row ``a`` overlaps that of any row in ``others``."""
+    lo, hi = _num(rows[a], f"{col}_lo"), _num(rows[a], f"{col}_hi")
+    return any(
+        _num(rows[o], f"{col}_hi") >= lo and _num(rows[o], f"{col}_lo") <= hi for o in others
+    )
+
+
 def _interval(r: dict[str, str], c: str) -> tuple[float, float, float]:
     return _num(r, c), _num(r, f"{c}_lo"), _num(r, f"{c}_hi")
 
@@ -274,6 +282,8 @@ def _deviations(out: Path, profile: Profile) -> list[str]:
                 f"and 89.0%).* {verdict(ok)}. Ours (Q*): R_hat {s[0]:.1f}%, P_dot {s[1]:.1f}%, "
                 f"P_ddot {s[2]:.1f}%."
             )
+            if ok and _overlaps(rows, "success", "R_hat", ("P_dot", "P_ddot")):
+                text += " The 95% intervals overlap, so the order is not significant."
             if not ok:
                 text += (
                     " With a smooth radial field each cost alone already points the learner "
@@ -288,6 +298,8 @@ def _deviations(out: Path, profile: Profile) -> list[str]:
                 f"(STED 0.551 against 1.105 and 1.359).* {verdict(ok)}. Ours (STED, units of "
                 f"our arena): R_hat {d[0]:.3f}, P_dot {d[1]:.3f}, P_ddot {d[2]:.3f}."
             )
+            if _overlaps(rows, "sted", "R_hat", ("P_dot", "P_ddot")):
+                text += " The 95% intervals overlap, so the order is not significant."
             items.append(text)
             for p in ("R_hat", "P_dot", "P_ddot"):
                 m, lo, hi = _interval(rows[p], "success")
