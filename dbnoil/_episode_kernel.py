@@ -23,13 +23,9 @@ import math
 import numba
 import numpy as np
 
-_JIT = {"cache": True, "nogil": True}
+from dbnoil.qtable import DIRECTIONS  # the one definition of the 8 actions
 
-#: The 8 cardinal and ordinal unit directions (E, NE, N, NW, W, SW, S, SE).
-DIRECTIONS = np.array(
-    [[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(8)], dtype=np.float64
-)
-DIRECTIONS[np.abs(DIRECTIONS) < 1e-15] = 0.0
+_JIT = {"cache": True, "nogil": True}
 
 _DX = DIRECTIONS[:, 0].copy()
 _DY = DIRECTIONS[:, 1].copy()

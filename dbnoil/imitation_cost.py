@@ -36,6 +36,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
 
 __all__ = [
+    "DEFAULT_SCALE",
     "CostModel",
     "ImitationCosts",
     "abnormality",
@@ -46,6 +47,9 @@ __all__ = [
 ]
 
 Abnormality = Literal["chi2", "exp"]
+
+#: The default distance scale ``s``, the learner's (:attr:`LearnerConfig.cost_scale`).
+DEFAULT_SCALE = 2.0
 Activation = Literal["position", "generalized_state"]
 
 
@@ -73,7 +77,7 @@ def chi2_cdf(x: np.ndarray | float, dof: int) -> np.ndarray:
 
 
 def abnormality(
-    distance: np.ndarray | float, dof: int, kind: Abnormality = "chi2", scale: float = 1.0
+    distance: np.ndarray | float, dof: int, kind: Abnormality = "chi2", scale: float = DEFAULT_SCALE
 ) -> np.ndarray:
     """Map a Mahalanobis distance of a ``dof``-dimensional block to ``[0, 1]``.
 
@@ -106,7 +110,7 @@ def action_cost(
     *,
     activation: Activation = "position",
     kind: Abnormality = "chi2",
-    scale: float = 1.0,
+    scale: float = DEFAULT_SCALE,
 ) -> np.ndarray:
     """``P_dot`` (eq. 4) of actions ``(B, d)`` taken at generalized states ``(B, D)``."""
     gs = np.atleast_2d(np.asarray(gs, dtype=float))
@@ -123,7 +127,7 @@ def state_cost(
     *,
     activation: Activation = "position",
     kind: Abnormality = "chi2",
-    scale: float = 1.0,
+    scale: float = DEFAULT_SCALE,
 ) -> np.ndarray:
     """``P_ddot`` (eq. 6) of positions ``(B, d)`` reached from generalized states ``(B, D)``."""
     gs_prev = np.atleast_2d(np.asarray(gs_prev, dtype=float))
@@ -160,7 +164,7 @@ def imitation_costs(
     *,
     activation: Activation = "position",
     kind: Abnormality = "chi2",
-    scale: float = 1.0,
+    scale: float = DEFAULT_SCALE,
 ) -> ImitationCosts:
     """``P_dot``, ``P_ddot`` and ``R_hat`` (eqs. 4, 6, 7) of transitions ``gs_prev --action--> reached``."""
     p_dot = action_cost(expert, gs_prev, action, activation=activation, kind=kind, scale=scale)
@@ -223,7 +227,7 @@ class CostModel:
         *,
         activation: Activation = "position",
         kind: Abnormality = "chi2",
-        scale: float = 1.0,
+        scale: float = DEFAULT_SCALE,
     ) -> CostModel:
         """Tabulate the expert's answers (see the class docstring)."""
         if kind not in ("chi2", "exp"):

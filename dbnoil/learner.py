@@ -36,13 +36,15 @@ import numpy as np
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError, ModelFormatError
 from dbnoil.imitation_cost import CostModel
-from dbnoil.qtable import N_ACTIONS, QTable
+from dbnoil.qtable import ACTION_NAMES, DIRECTIONS, N_ACTIONS, QTable
 from dbnoil.seeding import SeedLike, as_generator
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
 
 __all__ = [
+    "ACTION_NAMES",
+    "DIRECTIONS",
     "OUTCOME_NAMES",
     "Callback",
     "EvaluationResult",
@@ -678,10 +680,8 @@ class OILLearner:
             pos, act, ep = pos[keep], act[keep], ep[keep]
         if pos.shape[0] < 2:
             raise ConfigError("Q* needs at least 2 recorded state-action pairs; train first")
-        from dbnoil import _episode_kernel as K
-
         m = self.costs.activated(np.column_stack([pos, np.zeros_like(pos)]))
-        vel = self.costs.speeds[m][:, None] * K.DIRECTIONS[act]
+        vel = self.costs.speeds[m][:, None] * DIRECTIONS[act]
         X = np.column_stack([pos, vel])
         wv = self.config.vocabulary.velocity_weight
         # plain GNG (no utility criterion), as the paper says for Q*

@@ -23,9 +23,18 @@ import numpy as np
 
 from dbnoil.errors import ConfigError, ModelFormatError
 
-__all__ = ["QTable"]
+__all__ = ["ACTION_NAMES", "DIRECTIONS", "N_ACTIONS", "QTable"]
 
 N_ACTIONS = 8
+
+#: The learner's 8 cardinal and ordinal unit directions (Section II-B.2), action ``k``
+#: at ``k * 45`` degrees: E, NE, N, NW, W, SW, S, SE. An action moves by ``dt * Psi * DIRECTIONS[k]``.
+DIRECTIONS = np.array(
+    [[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(N_ACTIONS)]
+)
+DIRECTIONS[np.abs(DIRECTIONS) < 1e-15] = 0.0
+DIRECTIONS.setflags(write=False)
+ACTION_NAMES = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
 
 
 @dataclass

@@ -50,7 +50,7 @@ def test_action_cost_against_a_hand_computed_mahalanobis() -> None:
     # g_a(s_0) = N([1, 0], diag(0.25, 0.25)): d^2 = (1/0.5)^2 + (1/0.5)^2 = 8
     d2 = 8.0
     np.testing.assert_allclose(
-        action_cost(model, gs, action, kind="exp"), 1 - math.exp(-d2 / 2), rtol=1e-12
+        action_cost(model, gs, action, kind="exp", scale=1.0), 1 - math.exp(-d2 / 2), rtol=1e-12
     )
     np.testing.assert_allclose(
         action_cost(model, gs, action, kind="exp", scale=2.0), 1 - math.exp(-d2 / 8), rtol=1e-12
@@ -70,7 +70,7 @@ def test_state_cost_against_a_hand_computed_mixture() -> None:
     diff = reached - mu
     d2 = diff @ np.linalg.solve(cov, diff)
     np.testing.assert_allclose(
-        state_cost(model, gs, reached, kind="exp"), 1 - math.exp(-d2 / 2), rtol=1e-10
+        state_cost(model, gs, reached, kind="exp", scale=1.0), 1 - math.exp(-d2 / 2), rtol=1e-10
     )
     both = imitation_costs(model, gs, np.array([2.0, 1.0]), reached, kind="exp")
     np.testing.assert_allclose(both.r_hat, 0.5 * (both.p_dot + both.p_ddot))
@@ -180,6 +180,14 @@ def test_qtable_nearest_matches_brute_force_and_survives_a_round_trip() -> None:
 # ------------------------------------------------------------------ the episode loop
 DIRS = np.array([[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(8)])
 DIRS[np.abs(DIRS) < 1e-15] = 0.0
+
+
+def test_the_eight_actions() -> None:
+    from dbnoil.learner import ACTION_NAMES, DIRECTIONS
+
+    np.testing.assert_array_equal(DIRECTIONS, DIRS)
+    np.testing.assert_allclose(np.linalg.norm(DIRECTIONS, axis=1), 1.0)
+    assert ACTION_NAMES[0] == "E" and ACTION_NAMES[2] == "N" and ACTION_NAMES[4] == "W"
 
 
 def reference_episode(learner, start, eps, u_eps, rand_act, u_tie, states, values):
