@@ -78,6 +78,10 @@ def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
+    import os
+
+    if hasattr(os, "sched_setaffinity"):  # one core, as the target is stated
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trajectories", type=int, default=300)
     parser.add_argument("--steps", type=int, default=200)

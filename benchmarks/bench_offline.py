@@ -31,6 +31,10 @@ def _median(fn, repeats: int) -> float:
 
 
 def main() -> None:
+    import os
+
+    if hasattr(os, "sched_setaffinity"):  # one core, as the targets are stated
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )

@@ -164,12 +164,26 @@ def plan_runs(profile: Profile, seeds: int | None = None) -> list[RunSpec]:
 
 
 # ===================================================================== one run
-_CACHE: dict[str, Any] = {}
+_CACHE: dict[tuple[str, str, float, int], Any] = {}
+
+
+def _context_key(out: str) -> tuple[str, str, float, int]:
+    """What the cached context depends on: the directory, its config, its expert file."""
+    outp = Path(out).resolve()
+    cfg = (outp / "config.json").read_text()
+    st = (outp / "expert.npz").stat()
+    return (str(outp), cfg, st.st_mtime, st.st_size)
 
 
 def _load_context(out: str) -> tuple[Any, Any, Config]:
-    """The expert, the IRL reward and the configuration of a reproduction (cached per process)."""
-    if out not in _CACHE:
+    """The expert, the IRL reward and the configuration of a reproduction.
+
+    Cached per process, keyed by the resolved directory, the text of its
+    ``config.json`` and the identity of its ``expert.npz`` (a worker that serves
+    several reproductions, or a directory made anew, never sees stale inputs).
+    """
+    key = _context_key(out)
+    if key not in _CACHE:
         from dbnoil.dbn import ExpertDBN
         from dbnoil.learner import RewardSpec
 
@@ -191,8 +205,9 @@ def _load_context(out: str) -> tuple[Any, Any, Config]:
         from dbnoil.learner import OILLearner
 
         OILLearner(expert, cfg, seed=0).learn(1)
-        _CACHE[out] = (expert, irl, cfg)
-    return _CACHE[out]
+        _CACHE.clear()
+        _CACHE[key] = (expert, irl, cfg)
+    return _CACHE[key]
 
 
 def _outcome_fractions(outcomes: np.ndarray) -> dict[str, float]:

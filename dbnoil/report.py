@@ -113,214 +113,213 @@ def _display(
     _write_csv(display, [c for _, c, _, _ in columns], out)
 
 
-def _row(rows: list[dict[str, str]], key: str, value: str) -> dict[str, str] | None:
-    for r in rows:
-        if r[key] == value:
-            return r
-    return None
-
-
-def _overlaps(rows: dict[str, dict[str, str]], col: str, a: str, others: tuple[str, ...]) -> bool:
-    """Whether the 95% interval of row ``a`` overlaps that of any row in ``others``."""
-    lo, hi = _num(rows[a], f"{col}_lo"), _num(rows[a], f"{col}_hi")
-    return any(
-        _num(rows[o], f"{col}_hi") >= lo and _num(rows[o], f"{col}_lo") <= hi for o in others
-    )
-
-
 def _interval(r: dict[str, str], c: str) -> tuple[float, float, float]:
     return _num(r, c), _num(r, f"{c}_lo"), _num(r, f"{c}_hi")
+
+
+CONFIRMED = "confirmed"
+CONSISTENT = "consistent, not significant"
+NOT_CONFIRMED = "**not confirmed**"
+
+_WHY_BETTER = {
+    "SL": (
+        "SL's distance-decrease reward is a near-perfect shaping signal in this arena, where the "
+        "straight line to the goal is also the teacher's motion"
+    ),
+    "Q-learning": "Q-learning's sparse reward suffices once the goal has been found often enough",
+    "IRL": "the IRL reward, a cost per step toward the goal, acts like a shortest-path reward",
+}
+
+
+def _order(
+    rows: dict[str, dict[str, str]], col: str, best: str, others: list[str], higher: bool = True
+) -> str:
+    """Verdict on "``best`` beats every one of ``others`` in ``col``" from means and 95% intervals.
+
+    Confirmed: better in mean than each, with no interval overlapping ``best``'s. Consistent,
+    not significant: better or equal in mean, but an interval overlaps (or a tie). Not
+    confirmed: some other row is better in mean.
+    """
+    sign = 1.0 if higher else -1.0
+    m = sign * _num(rows[best], col)
+    lo, hi = _num(rows[best], f"{col}_lo"), _num(rows[best], f"{col}_hi")
+    worse = [o for o in others if sign * _num(rows[o], col) > m]
+    if worse:
+        return NOT_CONFIRMED
+    tie = any(sign * _num(rows[o], col) == m for o in others)
+    overlap = any(
+        _num(rows[o], f"{col}_hi") >= lo and _num(rows[o], f"{col}_lo") <= hi for o in others
+    )
+    return CONSISTENT if (tie or overlap) else CONFIRMED
+
+
+def _threshold(m: float, lo: float, hi: float, below: float) -> str:
+    """Verdict on "the quantity is below ``below``"."""
+    if hi < below:
+        return CONFIRMED
+    if lo >= below:
+        return NOT_CONFIRMED
+    return CONSISTENT if m < below else NOT_CONFIRMED
 
 
 def _deviations(out: Path, profile: Profile) -> list[str]:
     """Check each claim of the paper; return markdown paragraphs (confirmed ones included)."""
     t = out / "tables"
-    methods = read_csv(t / "methods.csv")
+    methods = {r["method"]: r for r in read_csv(t / "methods.csv")}
     table1 = read_csv(t / "table1.csv")
-    table2 = read_csv(t / "table2.csv")
+    table2 = {r["policy"]: r for r in read_csv(t / "table2.csv")}
     f5 = read_csv(t / "fig5_costs.csv")
     items: list[str] = []
-    oil = _row(methods, "method", "OIL")
 
-    def verdict(ok: bool) -> str:
-        return "confirmed" if ok else "**not confirmed**"
-
-    # Claim 1 and 3: OIL reaches the goal more often than the baselines (testing, training)
-    if oil is not None:
-        for stage, col, fig in (
-            ("testing", "test_qstar_success", "Fig. 3(b), Fig. 6(b)"),
-            ("training", "train_success", "Fig. 6(a)"),
-        ):
-            m, lo, hi = _interval(oil, col)
-            better = [r["method"] for r in methods if r["method"] != "OIL" and _num(r, col) > m]
-            overlap = [
-                r["method"]
-                for r in methods
-                if r["method"] != "OIL"
-                and _num(r, f"{col}_hi") >= lo
-                and _num(r, f"{col}_lo") <= hi
-            ]
-            ours = ", ".join(f"{r['method']} {100 * _num(r, col):.1f}%" for r in methods)
-            text = (
-                f"- *Claim ({fig}): OIL succeeds more often than SL, Q-learning and IRL in "
-                f"{stage}.* {verdict(not better)}. Ours: {ours}."
-            )
-            if better:
-                text += (
-                    f" {', '.join(better)} did better here. In this arena a straight line to "
-                    "the goal is also the teacher's motion, so a distance-decrease reward (SL) "
-                    "is a near-perfect shaping signal, and Q-learning's sparse reward suffices "
-                    "once the goal is found; the paper gives neither its arena, its time limit "
-                    "nor its baselines' rewards and learning parameters, which decide this "
-                    "comparison. We kept every baseline at its standard form (no weakening)."
-                )
-            elif overlap:
-                text += (
-                    f" The 95% intervals of OIL and {', '.join(overlap)} overlap, so the "
-                    "order is not significant over these seeds."
-                )
-            items.append(text)
-        m = _num(oil, "train_actions")
-        fewer = [
-            r["method"] for r in methods if r["method"] != "OIL" and _num(r, "train_actions") < m
-        ]
-        ours = ", ".join(f"{r['method']} {_num(r, 'train_actions'):.1f}" for r in methods)
-        text = (
-            f"- *Claim (Fig. 3(a)): OIL takes fewer actions per episode than the other methods.* "
-            f"{verdict(not fewer)}. Mean actions per training episode: {ours}."
+    if "OIL" in methods and len(methods) > 1:
+        others = [m for m in methods if m != "OIL"]
+        claims = (
+            (
+                "test_qstar_success",
+                "Fig. 3(b), Fig. 6(b)",
+                "testing on Q* (as the paper tests)",
+                True,
+            ),
+            ("test_q_success", "Fig. 3(b), Fig. 6(b)", "testing on the Q-table (eq. 9)", True),
+            ("train_success", "Fig. 6(a)", "training", True),
         )
+        for col, fig, stage, higher in claims:
+            v = _order(methods, col, "OIL", others, higher)
+            ours = ", ".join(f"{k} {100 * _num(r, col):.1f}%" for k, r in methods.items())
+            text = (
+                f"- *Claim ({fig}): OIL succeeds more often than SL, Q-learning and IRL; {stage}.* "
+                f"{v}. Ours: {ours}."
+            )
+            better = [o for o in others if _num(methods[o], col) > _num(methods["OIL"], col)]
+            if better:
+                why = "; ".join(_WHY_BETTER.get(o, o) for o in better)
+                text += (
+                    f" {', '.join(better)} did better: {why}. The paper gives neither its arena "
+                    "nor its baselines' rewards and parameters, which decide this comparison; "
+                    "every baseline here keeps its standard form."
+                )
+            elif v == CONSISTENT:
+                text += " Some 95% intervals overlap OIL's, so the order is not significant."
+            items.append(text)
+        v = _order(methods, "train_actions", "OIL", others, higher=False)
+        ours = ", ".join(f"{k} {_num(r, 'train_actions'):.1f}" for k, r in methods.items())
+        text = (
+            "- *Claim (Fig. 3(a)): OIL takes fewer actions per episode than the other methods.* "
+            f"{v}. Mean actions per training episode: {ours}."
+        )
+        fewer = [
+            o
+            for o in others
+            if _num(methods[o], "train_actions") < _num(methods["OIL"], "train_actions")
+        ]
         if fewer:
             text += (
-                f" {', '.join(fewer)} needed fewer: the action magnitude is the expert's cluster "
-                "speed for every method, so the number of actions only reflects how direct "
-                "the learned paths and how short the failed episodes are."
+                f" {', '.join(fewer)} needed fewer: every method moves by the expert's cluster "
+                "speed, so the number of actions reflects how direct the learned paths are and how "
+                "soon failed episodes end (leaving the arena ends an episode early)."
             )
         items.append(text)
 
-    # Claim 4: R_hat below 0.1 after 3k episodes, about 0.039
     if f5:
         last = [r for r in f5 if _num(r, "episode") >= 3000] or f5[-max(1, len(f5) // 4) :]
         r_end = float(np.nanmean([_num(r, "r_hat") for r in last]))
-        ok = r_end < 0.1
+        lo = float(np.nanmean([_num(r, "r_hat_lo") for r in last]))
+        hi = float(np.nanmean([_num(r, "r_hat_hi") for r in last]))
+        v = _threshold(r_end, lo, hi, 0.1)
         span = (
             "after 3,000 episodes" if profile.episodes > 3000 else "in the last quarter of training"
         )
         text = (
-            f"- *Claim (Fig. 5): R_hat drops below 0.1 after 3k episodes, reaching about "
-            f"{PAPER['r_hat_after_3k']}.* {verdict(ok)}. Ours {span}: {r_end:.3f}."
+            "- *Claim (Fig. 5): R_hat drops below 0.1 after 3k episodes, reaching about "
+            f"{PAPER['r_hat_after_3k']}.* {v}. Ours {span}: {r_end:.3f}."
         )
-        if not ok:
+        if v == NOT_CONFIRMED:
             text += (
                 " The paper does not say how a Mahalanobis distance becomes an abnormality in "
-                "[0, 1]; we use the chi-square CDF of (d/2)^2, under which the teacher's own "
-                "motion costs about 0.2 (its velocity varies within a cluster), and the learner "
-                "can move in 8 directions only, up to 22.5 degrees off the teacher's. The "
-                "shape of the curve (a fast drop, then a plateau) is what the scale-free "
-                "comparison supports."
+                "[0, 1]; under ours (the chi-square CDF of (d/2)^2) the teacher's own motion costs "
+                "about 0.2, as its velocity varies within a cluster, and the learner moves in 8 "
+                "directions only, up to 22.5 degrees off the teacher's. Only the curve's shape (a "
+                "fast drop, then a plateau) is comparable."
             )
         items.append(text)
 
-    # Claim 5: Table I, rho = 3 fastest, rho = 1 and 3 similar success, success falls for large rho
-    if table1:
-        by_rho = {float(r["rho"]): r for r in table1}
-        if 3.0 in by_rho:
-            times = {k: _num(v, "time_s") for k, v in by_rho.items()}
-            fastest = min(times, key=times.get)
-            f_lo, f_hi = _num(by_rho[fastest], "time_s_lo"), _num(by_rho[fastest], "time_s_hi")
-            t3_lo = _num(by_rho[3.0], "time_s_lo")
-            if fastest == 3.0:
-                word = verdict(True)
-            elif f_hi >= t3_lo and f_lo <= _num(by_rho[3.0], "time_s_hi"):
-                word = "not distinguishable"
-            else:
-                word = verdict(False)
-            text = (
-                f"- *Claim (Table I): rho = 3 needs the least training time.* {word}. Fastest "
-                f"here: rho = {fastest:g} ({times[fastest]:.2f} s against {times[3.0]:.2f} s at "
-                "rho = 3)."
+    by_rho = {float(r["rho"]): r for r in table1}
+    if 3.0 in by_rho and len(by_rho) > 1:
+        keyed = {f"{k:g}": r for k, r in by_rho.items()}
+        v = _order(keyed, "time_s", "3", [k for k in keyed if k != "3"], higher=False)
+        times = {k: _num(r, "time_s") for k, r in keyed.items()}
+        fastest = min(times, key=times.get)
+        text = (
+            f"- *Claim (Table I): rho = 3 needs the least training time.* {v}. Fastest here: "
+            f"rho = {fastest} ({times[fastest]:.2f} s against {times['3']:.2f} s at rho = 3)."
+        )
+        if v != CONFIRMED:
+            text += (
+                " A run trains in well under a second here (a compiled loop) against the paper's "
+                "90 to 114 s, so the differences are tenths of a second, within the noise of a "
+                "shared machine; the time grows with the actions per episode and barely with the "
+                "table's size (lookups go through a grid)."
             )
-            if fastest != 3.0:
-                text += (
-                    " Our compiled loop trains a run in well under a second, against the paper's "
-                    "90 to 114 s, so the differences are a few tenths of a second, within the noise "
-                    "of a shared machine (see the intervals in Table I); the time grows with the "
-                    "number of actions per episode and barely with the table's size (lookups go "
-                    "through a grid)."
-                )
-            items.append(text)
-            s = {k: _num(v, "train_success") for k, v in by_rho.items()}
-            big = [k for k in s if k > 3.0]
-        if 3.0 in by_rho and big:
-            falls = all(s[k] < s[3.0] for k in big)
-            within = all(
-                _num(by_rho[k], "train_success_hi") >= _num(by_rho[3.0], "train_success_lo")
-                for k in big
-            )
+        items.append(text)
+        bigger = [k for k in keyed if float(k) > 3.0]
+        if bigger:
+            v = _order(keyed, "train_success", "3", bigger, higher=True)
             text = (
-                f"- *Claim (Table I): training success falls for rho above 3 (96.5% at 3, 88.9% "
-                f"at 5).* {verdict(falls)}. Ours: "
-                + ", ".join(f"rho {k:g}: {v:.1f}%" for k, v in sorted(s.items()))
+                "- *Claim (Table I): training success falls for rho above 3 (96.5% at 3, 88.9% at "
+                f"5).* {v}. Ours: "
+                + ", ".join(f"rho {k}: {_num(r, 'train_success'):.1f}%" for k, r in keyed.items())
                 + "."
             )
-            if falls and within:
-                text += " The differences are within the 95% intervals, so not significant."
-            if not falls:
+            if v == NOT_CONFIRMED:
                 text += (
-                    " A coarser table generalises more here: the teacher's field is radial "
-                    "and smooth, so neighbouring positions want the same direction."
+                    " A coarser table generalises more here: the teacher's field is radial and "
+                    "smooth, so neighbouring positions want the same direction."
                 )
             items.append(text)
 
-    # Claim 6 and 7: Table II orders and values
-    if table2:
-        rows = {r["policy"]: r for r in table2}
-        if all(p in rows for p in ("R_hat", "P_dot", "P_ddot")):
-            s = [_num(rows[p], "success") for p in ("R_hat", "P_dot", "P_ddot")]
-            ok = s[0] >= s[1] and s[0] >= s[2]
-            text = (
-                f"- *Claim (Table II): the global policy R_hat tests best (97.2% against 90.8% "
-                f"and 89.0%).* {verdict(ok)}. Ours (Q*): R_hat {s[0]:.1f}%, P_dot {s[1]:.1f}%, "
-                f"P_ddot {s[2]:.1f}%."
+    if all(p in table2 for p in ("R_hat", "P_dot", "P_ddot")):
+        v = _order(table2, "success", "R_hat", ["P_dot", "P_ddot"], higher=True)
+        s = {p: _num(table2[p], "success") for p in table2}
+        text = (
+            "- *Claim (Table II): the global policy R_hat tests best (97.2% against 90.8% and "
+            f"89.0%).* {v}. Ours (Q*): R_hat {s['R_hat']:.1f}%, P_dot {s['P_dot']:.1f}%, "
+            f"P_ddot {s['P_ddot']:.1f}%."
+        )
+        if v == NOT_CONFIRMED:
+            text += (
+                " In a smooth radial field each cost alone already points the learner at the "
+                "goal; which single cost suffices depends on the costs' covariances, which the "
+                "paper does not report."
             )
-            if ok and _overlaps(rows, "success", "R_hat", ("P_dot", "P_ddot")):
-                text += " The 95% intervals overlap, so the order is not significant."
-            if not ok:
+        items.append(text)
+        v = _order(table2, "sted", "R_hat", ["P_dot", "P_ddot"], higher=False)
+        d = {p: _num(table2[p], "sted") for p in table2}
+        items.append(
+            "- *Claim (Table II): trajectories of R_hat are the closest to the teacher's (STED "
+            f"0.551 against 1.105 and 1.359).* {v}. Ours (STED in our arena's units): R_hat "
+            f"{d['R_hat']:.3f}, P_dot {d['P_dot']:.3f}, P_ddot {d['P_ddot']:.3f}."
+        )
+        for p in ("R_hat", "P_dot", "P_ddot"):
+            m, lo, hi = _interval(table2[p], "success")
+            paper = _num(table2[p], "paper_success")
+            inside = lo <= paper <= hi
+            text = (
+                f"- *Value (Table II, {p}): {paper:.2f}% success.* "
+                + ("consistent: it lies in our 95% interval" if inside else f"{NOT_CONFIRMED}")
+                + f", ours {m:.2f}% [{lo:.2f}, {hi:.2f}]."
+            )
+            if not inside:
+                easier = "easier" if m > paper else "harder"
                 text += (
-                    " With a smooth radial field each cost alone already points the learner "
-                    "at the goal; which single cost suffices depends on the costs' "
-                    "covariances, which the paper does not report."
+                    f" Our arena is {easier} for this policy; absolute rates depend on the arena, "
+                    "goal radius and time limit, which the paper leaves open (see the README's "
+                    "list of choices)."
                 )
             items.append(text)
-            d = [_num(rows[p], "sted") for p in ("R_hat", "P_dot", "P_ddot")]
-            ok = d[0] <= d[1] and d[0] <= d[2]
-            text = (
-                f"- *Claim (Table II): trajectories of R_hat are closest to the teacher's "
-                f"(STED 0.551 against 1.105 and 1.359).* {verdict(ok)}. Ours (STED, units of "
-                f"our arena): R_hat {d[0]:.3f}, P_dot {d[1]:.3f}, P_ddot {d[2]:.3f}."
-            )
-            if _overlaps(rows, "sted", "R_hat", ("P_dot", "P_ddot")):
-                text += " The 95% intervals overlap, so the order is not significant."
-            items.append(text)
-            for p in ("R_hat", "P_dot", "P_ddot"):
-                m, lo, hi = _interval(rows[p], "success")
-                paper = _num(rows[p], "paper_success")
-                inside = lo <= paper <= hi
-                text = (
-                    f"- *Value (Table II, {p}): {paper:.2f}% success.* "
-                    f"{verdict(inside)} within our 95% interval: {m:.2f}% [{lo:.2f}, {hi:.2f}]."
-                )
-                if not inside:
-                    text += (
-                        " Absolute rates depend on the arena, goal radius and time limit, which "
-                        "the paper leaves open (see the README's list of choices); our arena "
-                        "is an easy one for every method."
-                    )
-                items.append(text)
-            items.append(
-                "- *STED and SSPD values* are in our arena's units (25 units from the centre to a "
-                "wall); the paper's units are not given, so only the order of the three policies "
-                "is comparable."
-            )
+        items.append(
+            "- *STED and SSPD values* are in our arena's units (25 units from the centre to a "
+            "wall); the paper's units are not given, so only the order of the policies compares."
+        )
     return items
 
 
@@ -392,6 +391,10 @@ def write_report(
         image("fig5", "Fig. 5"),
         "## Fig. 7 and Fig. 8: Q* clusters and the learner's transition matrix",
         "",
+        "The clusters' positions, mean actions and P(a | S^) are in `tables/qstar_<policy>.csv`, "
+        "the learners' transition matrices in `tables/tm_learner_<policy>.csv` and the expert's "
+        "in `tables/tm_expert.csv`.",
+        "",
         image("fig7", "Fig. 7"),
         image("fig8", "Fig. 8"),
         "## Table II: the three imitation policies (testing with Q*)",
@@ -400,8 +403,10 @@ def write_report(
         "",
         "## Deviations",
         "",
-        "Each claim of the paper that these runs can check, with what we measured. Claims marked "
-        "**not confirmed** come with what we think causes the difference.",
+        "Each claim of the paper that these runs can check, with what we measured: *confirmed* "
+        "(the order holds and the 95% intervals do not overlap), *consistent, not significant* "
+        "(the order holds in the means, or the paper's value lies in our interval, but the "
+        "intervals overlap), or **not confirmed**, with what we think causes the difference.",
         "",
         *_deviations(out, profile),
         "",

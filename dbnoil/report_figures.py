@@ -197,6 +197,32 @@ def _qstar_panel(ax: Any, learner: Any, title: str) -> None:
     ax.legend(fontsize=7, loc="upper right")
 
 
+def _qstar_tables(out: Path, learner: Any, policy: str) -> None:
+    """The numbers behind Figs. 7 and 8: Q* clusters, and the learner's and expert's TMs."""
+    from dbnoil.experiments import _write_csv
+    from dbnoil.learner import ACTION_NAMES
+
+    qs = learner.qstar
+    rows = [
+        [k, *qs.centers[k], *qs.mean_actions[k], int(qs.counts[k]), *qs.values[k]]
+        for k in range(qs.n_clusters)
+    ]
+    _write_csv(
+        out / "tables" / f"qstar_{policy}.csv",
+        ["cluster", "x", "y", "action_x", "action_y", "pairs", *(f"P_{a}" for a in ACTION_NAMES)],
+        rows,
+    )
+    for name, tm in (
+        (f"tm_learner_{policy}.csv", qs.transition_matrix),
+        ("tm_expert.csv", learner.expert.transition_matrix),
+    ):
+        _write_csv(
+            out / "tables" / name,
+            ["from", *(str(j) for j in range(tm.shape[1]))],
+            [[i, *map(float, tm[i])] for i in range(tm.shape[0])],
+        )
+
+
 def fig7(out: Path, profile: Profile) -> None:
     from dbnoil.learner import OILLearner
 
@@ -205,6 +231,7 @@ def fig7(out: Path, profile: Profile) -> None:
     if not path.exists():
         return
     learner = OILLearner.load(path)
+    _qstar_tables(out, learner, "global")
     fig = _figure(15, 4.8)
     a, b, c = fig.subplots(1, 3)
     _qstar_panel(a, learner, f"(a) Q* clusters ({learner.qstar.n_clusters}) from R_hat")
@@ -234,7 +261,9 @@ def fig8(out: Path, profile: Profile) -> None:
         key = f"OIL-{policy}_rho{profile.main_rho:g}_seed0".replace(".", "p")
         path = out / "runs" / f"{key}.learner.npz"
         if path.exists():
-            _qstar_panel(ax, OILLearner.load(path), label)
+            learner = OILLearner.load(path)
+            _qstar_tables(out, learner, policy)
+            _qstar_panel(ax, learner, label)
             drawn = True
     if drawn:
         fig.suptitle("Fig. 8 - Q* clusters of the single-cost policies (seed 0)")

@@ -13,6 +13,8 @@ Rules the paper leaves open, as implemented here:
   ``Sigma_m = (n_m C_m + kappa C_pool) / (n_m + kappa) + floor * I``. A cluster of one
   member thus gets ``kappa/(1+kappa)`` of the pooled shape; ``floor > 0`` keeps every
   covariance positive definite even for degenerate data.
+* **Order.** GNG-U is fed the trajectories sorted by id (then shuffled by its
+  seed), so listing the demonstrations in another order gives the same vocabulary.
 * **Empty nodes.** GNG-U nodes that win no training input are dropped and the
   others renumbered in their original order.
 * **Counting.** Transitions are counted between consecutive steps *within* each
@@ -289,10 +291,19 @@ def fit_vocabulary(
         result = nff.filter(demos)
     vc = cfg.vocabulary
     X, w = feature_matrix(result, vc.features, vc.velocity_weight, dt)
-    gng = GNGU.from_config(cfg.gng, weights=w, seed=seed).fit(X)
+    # GNG-U sees the trajectories in a canonical order (by id), so that the vocabulary
+    # does not depend on the order in which the demonstrations are listed
+    off = result.offsets
+    order = (
+        np.argsort(np.asarray(demos.ids), kind="stable")
+        if not isinstance(demos, FilterResult)
+        else np.arange(len(result))
+    )
+    rows = np.concatenate([np.arange(off[i], off[i + 1]) for i in order])
+    gng = GNGU.from_config(cfg.gng, weights=w, seed=seed).fit(X[rows])
 
     # drop nodes that won nothing, renumber the others in order
-    raw_labels = np.asarray(gng.labels, dtype=np.int64)
+    raw_labels = np.asarray(gng.predict(X), dtype=np.int64)
     used = np.unique(raw_labels)
     remap = -np.ones(gng.nodes.shape[0], dtype=np.int64)
     remap[used] = np.arange(used.size)

@@ -208,3 +208,17 @@ def test_dask_backend_with_a_local_cluster(tmp_path) -> None:
         reproduce("tiny", out=out, seeds=1, backend="dask")
     runs = list((out / "runs").glob("*.json"))
     assert len(runs) == len(plan_runs(PROFILES["tiny"], 1))
+
+
+def test_a_directory_made_anew_is_not_served_from_a_stale_cache(tmp_path) -> None:
+    out = tmp_path / "fresh"
+    reproduce("tiny", out=out, seeds=1)
+    shutil.rmtree(out)
+    cfg = Config().with_updates(world={"goal_radius": 3.0})
+    reproduce("tiny", out=out, seeds=1, config=cfg)
+    from dbnoil.experiments import _load_context
+
+    _, _, used = _load_context(str(out))
+    assert used.world.goal_radius == 3.0
+    on_disk = Config.from_dict(json.loads((out / "config.json").read_text()))
+    assert on_disk.world.goal_radius == 3.0

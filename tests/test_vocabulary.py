@@ -134,3 +134,16 @@ def test_fit_is_reproducible(fitted) -> None:
     np.testing.assert_array_equal(again.transition_counts, voc.transition_counts)
     other = dbnoil.fit_vocabulary(demos, seed=8)
     assert other.means.shape != voc.means.shape or not np.array_equal(other.means, voc.means)
+
+
+def test_the_order_of_the_demonstrations_does_not_matter(fitted) -> None:
+    import dbnoil
+
+    demos, voc = fitted
+    shuffled = demos.shuffled(3)
+    other = dbnoil.fit_vocabulary(shuffled, seed=7)
+    np.testing.assert_array_equal(other.nodes, voc.nodes)  # the same GNG-U network
+    np.testing.assert_array_equal(other.transition_counts, voc.transition_counts)
+    # the same clusters: means and covariances up to the order of summation
+    np.testing.assert_allclose(other.means, voc.means, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(other.covariances, voc.covariances, rtol=0, atol=1e-12)
