@@ -355,7 +355,7 @@ def _prepare(out: Path, profile: Profile, config: Config) -> None:
             np.savez(
                 fh,
                 grid=np.asarray(spec.grid),
-                raw_reward=np.asarray(result.reward),
+                raw_reward=np.asarray(result.raw_reward),
                 meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
             )
 

@@ -67,6 +67,15 @@ Terminal rule
     goal. Goal cells are absorbing terminals: a path ends at its first goal cell.
     A path must reach a goal cell within the horizon (``V_T = -inf`` elsewhere),
     as every demonstration does.
+Fixed-horizon variant (no goal cell)
+    ``GridMDP(..., goal_cells=(), stay=True)`` has no terminal cell: a path is
+    any sequence of exactly ``T`` moves (``V_T = r`` everywhere; every path then
+    visits ``T + 1`` cells, a stay counting as a visit), and the demonstrations
+    are given as cell paths of exactly ``T`` moves, e.g. reaching a cell and
+    staying there. Every feasible cell's reward, a goal's included, then enters
+    the path probabilities (up to one constant common to all cells, which the
+    L2 prior toward the mean fixes): a cell where the demonstrations linger is
+    learned to have the highest raw reward, rather than being given it.
 Demonstrations that end next to the goal
     The teacher stops inside the goal disk, which can lie partly outside the goal
     cells: :func:`demonstrations_to_cells` completes a path that never enters a
@@ -89,23 +98,32 @@ Regularization
     far *above* the cells the teacher crossed. Without any penalty the reward of
     a never-visited cell drifts to ``-inf``. ``shrink_to="zero"`` (the default
     for user features) is the usual ``l2 / 2 * |theta|^2``.
-Rewards that no path probability depends on
-    Every path, demonstrated or modelled, visits exactly one goal cell exactly
-    once, so adding a constant to the reward of every goal cell changes no path
-    probability; nor does the reward of a cell that lies on no path from a
-    demonstrated start to a goal cell within the horizon
-    (:func:`feasible_cells`). :attr:`IRLResult.reward` fixes both: the best goal
-    cell gets the highest reward of the other feasible cells (the goal region
-    costs least), an infeasible cell the lowest. ``features @ theta`` is the raw
-    reward, which :attr:`IRLResult.values` and the policy use (the policy is the
-    same under either).
+Rewards that no path probability depends on (the convention)
+    With absorbing goal cells every path, demonstrated or modelled, visits
+    exactly one goal cell exactly once, so adding a constant to the reward of
+    every goal cell changes no path probability: the *level* of the goal reward
+    is not identifiable, and the learned raw value there is whatever the L2
+    prior leaves (about the mean reward). Nor does the reward of a cell that
+    lies on no path from a demonstrated start to a goal cell within the horizon
+    (:func:`feasible_cells`) matter. :attr:`IRLResult.reward` fixes both *by
+    convention, after learning*: the best goal cell is given the highest reward
+    of the other feasible cells (the goal region costs least), an infeasible
+    cell the lowest. So "the goal has the highest ``IRLResult.reward``" holds by
+    construction and says nothing about the data. What the data do determine is
+    :attr:`IRLResult.raw_reward` (``features @ theta``) on the feasible non-goal
+    cells, the soft values' differences between non-goal cells (a goal reward
+    adds the same constant to all of them), the policy (the same under either
+    reward) and the expected visitation. :attr:`IRLResult.values` and the policy
+    are those of the raw reward. In the fixed-horizon variant the goal's reward
+    is identifiable and only the infeasible cells are set by the convention.
 What the learned reward looks like
     Shortest-path-like demonstrations into an absorbing goal are explained by a
     nearly uniform step cost (a negative reward per cell); the rest is cell by
     cell detail: cells on demonstrated paths get more than the cells that model
     paths would cross but the teacher does not. The reward does *not* increase
     steadily toward the goal (reaching the goal is what ends the cost); the soft
-    value ``V_t``, the log of the sum over the remaining paths, does.
+    value ``V_t``, the log of the sum over the remaining paths, does, and among
+    the non-goal cells ``V_0`` is highest next to the goal.
 Normalization for the learner
     :func:`irl_reward_spec` maps the reward to ``[-1, 0]`` by
     ``(r - max r) / (max r - min r)``. MaxEnt rewards are defined only up to the
@@ -190,7 +208,11 @@ class GridMDP:
     origin:
         Lower-left corner of cell 0 (units).
     goal_cells:
-        Indices of the absorbing goal cells (at least one).
+        Indices of the absorbing goal cells. Empty, ``()``, for the
+        *fixed-horizon* variant with no terminal cell: a path is then any
+        sequence of exactly ``horizon`` moves, ending anywhere (with
+        ``stay=True`` a demonstration can reach a cell and stay there), and every
+        cell's reward is identifiable (see the module's notes).
     stay:
         Whether a ninth action, staying in place, exists (off by default).
 
@@ -236,9 +258,7 @@ class GridMDP:
             goals = sorted({int(g) for g in self.goal_cells})
         except (TypeError, ValueError):
             raise ConfigError(f"goal_cells must be cell indices, got {self.goal_cells!r}") from None
-        if not goals:
-            raise ConfigError("a GridMDP needs at least one goal cell")
-        if goals[0] < 0 or goals[-1] >= n:
+        if goals and (goals[0] < 0 or goals[-1] >= n):
             raise ConfigError(f"goal cells must lie in [0, {n - 1}], got {goals}")
         object.__setattr__(self, "shape", (gx, gy))
         object.__setattr__(self, "cell", cell)
@@ -433,8 +453,17 @@ def demonstrations_to_cells(
     DataFormatError
         If there is no demonstration, a trajectory is empty or not ``(T, 2)``
         finite positions, or true positions are asked for but unknown.
+    ConfigError
+        If ``mdp`` has no goal cell (the fixed-horizon variant takes cell paths
+        of exactly ``horizon`` moves, given directly to :func:`maxent_irl`).
     """
     from dbnoil.demonstrations import Demonstrations
+
+    if not mdp.goal_cells:
+        raise ConfigError(
+            "demonstrations_to_cells needs an MDP with goal cells; give a goal-less "
+            "(fixed-horizon) MDP its cell paths directly"
+        )
 
     if isinstance(demos, Demonstrations):
         if use_true_positions:
@@ -543,7 +572,7 @@ def _check_paths(mdp: GridMDP, cell_paths: Any, *, validate: bool) -> list[np.nd
                     row=k + 1,
                     field="cell_paths",
                 )
-            if not mdp.goal_mask[p[-1]]:
+            if mdp.goal_cells and not mdp.goal_mask[p[-1]]:
                 raise DataFormatError(
                     f"the path ends at cell {int(p[-1])}, not at a goal cell "
                     f"{list(mdp.goal_cells)}; use demonstrations_to_cells",
@@ -566,14 +595,16 @@ def backward_pass(mdp: GridMDP, reward: np.ndarray, horizon: int) -> tuple[np.nd
     reward:
         Reward per cell, ``(n_cells,)``.
     horizon:
-        ``T``, the most moves a path may take.
+        ``T``, the most moves a path may take (exactly ``T`` moves when the MDP
+        has no goal cell).
 
     Returns
     -------
     values : numpy.ndarray
         ``(T + 1, n_cells)``: ``V_t(s)``, the log of the sum over paths from ``s``
         that reach a goal cell within ``T - t`` moves of ``exp(sum of rewards)``
-        (``-inf`` where none does).
+        (``-inf`` where none does); with no goal cell, over all paths of exactly
+        ``T - t`` moves (``V_T = r``).
     policy : numpy.ndarray
         ``(T, n_cells, n_actions)``: ``pi_t(a | s)`` for the move number ``t``.
         Rows of goal cells are zero (no outgoing move); rows of cells from which
@@ -589,7 +620,8 @@ def backward_pass(mdp: GridMDP, reward: np.ndarray, horizon: int) -> tuple[np.nd
     values = np.empty((horizon + 1, n))
     policy = np.empty((horizon, n, A))
     v_ext = np.full(n + 1, _NEG_INF)
-    values[horizon] = np.where(goal, r, _NEG_INF)
+    # with no goal cell (the fixed-horizon variant) every cell may end a path
+    values[horizon] = np.where(goal, r, _NEG_INF) if mdp.goal_cells else r
     with np.errstate(invalid="ignore", divide="ignore"):
         for t in range(horizon - 1, -1, -1):
             v_ext[:n] = values[t + 1]
@@ -630,14 +662,17 @@ def forward_pass(mdp: GridMDP, policy: np.ndarray, start_distribution: np.ndarra
 def feasible_cells(mdp: GridMDP, starts: Any, horizon: int) -> np.ndarray:
     """Cells that lie on some path from one of ``starts`` to a goal cell within ``horizon`` moves.
 
-    The reward of any other cell enters no path probability: it is not identifiable.
+    (With no goal cell: on some path of exactly ``horizon`` moves from one of
+    ``starts``.) The reward of any other cell enters no path probability: it is
+    not identifiable.
     Returns a ``(n_cells,)`` bool array.
     """
     n = mdp.n_cells
     nxt, valid, goal = mdp.next_state, mdp.valid, mdp.goal_mask
-    # can[t]: a goal cell is reachable from s within horizon - t moves
+    # can[t]: a goal cell is reachable from s within horizon - t moves (with no
+    # goal cell: some path of exactly horizon - t moves starts at s)
     can = np.empty((horizon + 1, n), dtype=bool)
-    can[horizon] = goal
+    can[horizon] = goal if mdp.goal_cells else True
     for t in range(horizon - 1, -1, -1):
         can[t] = goal | np.any(valid & can[t + 1][nxt], axis=1)
     at = np.zeros(n, dtype=bool)
@@ -661,12 +696,22 @@ class IRLResult:
     theta : numpy.ndarray
         Feature weights ``(k,)`` (``k = n_cells`` for the one-hot default).
     reward : numpy.ndarray
-        Reward per cell ``(n_cells,)``: ``features @ theta`` on the feasible
-        non-goal cells (:func:`feasible_cells`); the reachable goal cells shifted
-        by a common constant so that the best one has the highest of those
-        rewards (an unreachable goal cell gets that highest reward); the
-        infeasible non-goal cells set to the lowest of them. None of these
-        changes alters any path probability (see the module's notes).
+        Reward per cell ``(n_cells,)`` *after the convention* (what
+        :func:`normalized_reward` and :func:`irl_reward_spec` use):
+        :attr:`raw_reward` on the feasible non-goal cells
+        (:func:`feasible_cells`); the reachable goal cells shifted by a common
+        constant so that the best one has the highest of those rewards (an
+        unreachable goal cell gets that highest reward); the infeasible non-goal
+        cells set to the lowest of them. None of these changes alters any path
+        probability (see the module's notes). That the goal cells hold the top
+        reward is therefore *set*, not learned: with absorbing goal cells the
+        data say nothing about their level.
+    raw_reward : numpy.ndarray
+        ``(n_cells,)`` ``features @ theta`` as learned, before any convention:
+        the reward :attr:`values` and :attr:`policy` are computed from. Where
+        it differs from :attr:`reward` (goal cells, infeasible cells) its value
+        is whatever the optimizer and the L2 prior left (typically the mean
+        reward), not evidence.
     policy : numpy.ndarray
         ``(horizon, n_cells, n_actions)`` MaxEnt policy ``pi_t(a | s)`` (the
         actions are :attr:`GridMDP.moves`).
@@ -705,6 +750,7 @@ class IRLResult:
     start_distribution: np.ndarray
     values: np.ndarray
     feasible: np.ndarray
+    raw_reward: np.ndarray
 
     @property
     def gap(self) -> float:
@@ -746,6 +792,8 @@ def maxent_irl(
     horizon:
         ``T``, the most moves a modelled path may take; default
         ``ceil(1.25 * M) + 2`` with ``M`` the most moves of a demonstration.
+        With no goal cell (the fixed-horizon variant) every path takes exactly
+        ``T`` moves, by default ``M``.
     iterations:
         Number of Adam updates (``>= 0``).
     learning_rate:
@@ -768,12 +816,16 @@ def maxent_irl(
     Returns
     -------
     IRLResult
+        Its :attr:`~IRLResult.raw_reward` is ``features @ theta``; its
+        :attr:`~IRLResult.reward` is the same with the rewards the data cannot
+        determine fixed by convention (see the module's notes).
 
     Raises
     ------
     DataFormatError
         If there is no path, a path is empty, not integer, leaves the grid, or
-        (with ``validate``) makes an illegal move or does not end at a goal cell.
+        (with ``validate``) makes an illegal move or does not end at a goal cell,
+        or, with no goal cell, does not take exactly ``horizon`` moves.
     ConfigError
         If ``features``, ``horizon``, ``iterations``, ``learning_rate`` or
         ``l2`` are invalid, ``horizon`` is shorter than a demonstration, or
@@ -785,7 +837,7 @@ def maxent_irl(
     n = mdp.n_cells
     longest = max(len(p) - 1 for p in paths)
     if horizon is None:
-        horizon = math.ceil(1.25 * longest) + 2
+        horizon = math.ceil(1.25 * longest) + 2 if mdp.goal_cells else longest
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ConfigError(f"horizon must be a positive integer, got {horizon!r}")
     horizon = int(horizon)
@@ -794,6 +846,15 @@ def maxent_irl(
             f"horizon {horizon} is shorter than the longest demonstration ({longest} moves): "
             f"that demonstration would have probability zero"
         )
+    if not mdp.goal_cells:
+        for i, p in enumerate(paths):
+            if len(p) - 1 != horizon:
+                raise DataFormatError(
+                    f"with no goal cell every path must take exactly horizon = {horizon} "
+                    f"moves, this one takes {len(p) - 1} (pad it with stays, stay=True)",
+                    trajectory=i,
+                    field="cell_paths",
+                )
     if (
         isinstance(iterations, bool)
         or not isinstance(iterations, (int, np.integer))
@@ -871,7 +932,8 @@ def maxent_irl(
         step = lr / math.sqrt(1.0 + it / 50.0)
         theta = theta + step * m_hat / (np.sqrt(v_hat) + eps)
 
-    reward = np.array(r, dtype=np.float64)
+    raw_reward = np.array(r, dtype=np.float64)
+    reward = raw_reward.copy()
     goal = mdp.goal_mask
     feasible = feasible_cells(mdp, starts, horizon)
     inner = feasible & ~goal
@@ -886,6 +948,7 @@ def maxent_irl(
     return IRLResult(
         theta=_readonly(theta),
         reward=_readonly(reward),
+        raw_reward=_readonly(raw_reward),
         policy=_readonly(policy),
         expected_visitation=_readonly(visit),
         expert_visitation=_readonly(expert_visitation),

@@ -71,6 +71,113 @@ def reference_values(mdp: GridMDP, r: np.ndarray, horizon: int) -> np.ndarray:
     return v
 
 
+def enumerate_fixed_paths(mdp: GridMDP, s0: int, horizon: int) -> list[list[int]]:
+    """Every path of exactly horizon moves from s0 (an MDP with no goal cell)."""
+    paths = [[s0]]
+    for _ in range(horizon):
+        paths = [
+            [*p, int(mdp.next_state[p[-1], a])]
+            for p in paths
+            for a in np.flatnonzero(mdp.valid[p[-1]])
+        ]
+    return paths
+
+
+def demonstrated(mdp: GridMDP, paths: list[np.ndarray]) -> np.ndarray:
+    on = np.zeros(mdp.n_cells, dtype=bool)
+    on[np.concatenate(paths)] = True
+    return on
+
+
+def chebyshev_to(mdp: GridMDP, mask: np.ndarray) -> np.ndarray:
+    """Each cell's Chebyshev distance (in cells) to the nearest cell of ``mask``."""
+    cx, cy = mdp.cell_coords(np.arange(mdp.n_cells))
+    ox, oy = mdp.cell_coords(np.flatnonzero(mask))
+    return np.min(np.maximum(np.abs(cx[:, None] - ox), np.abs(cy[:, None] - oy)), axis=1)
+
+
+def model_visitation(res: IRLResult, reward: np.ndarray) -> np.ndarray:
+    """Expected visits of the MaxEnt paths of ``reward``, recomputed from scratch."""
+    _, policy = backward_pass(res.mdp, reward, res.horizon)
+    return forward_pass(res.mdp, policy, res.start_distribution).sum(axis=0)
+
+
+# The checks below look only at what the demonstrations determine: the raw
+# reward (features @ theta) of feasible non-goal cells, differences of soft
+# values between non-goal cells, path probabilities and visitations. They never
+# look at IRLResult.reward of a goal cell, which is the top reward by convention
+# (test_absorbing_goal_reward_is_set_by_convention). Each is run on a learned
+# result and, in test_the_checks_fail_when_nothing_is_learned, on an unlearned
+# one (iterations=0), where it must fail.
+def check_visitation_matched(res: IRLResult, tol: float) -> None:
+    """The learned reward's MaxEnt visitation matches the expert's within ``tol``."""
+    visit = model_visitation(res, res.raw_reward)
+    np.testing.assert_allclose(visit, res.expected_visitation, rtol=1e-9, atol=1e-12)
+    assert np.max(np.abs(visit - res.expert_visitation)) < tol
+    # the conventional reward changes no path probability: the same visitation
+    np.testing.assert_allclose(model_visitation(res, res.reward), visit, rtol=1e-9, atol=1e-9)
+
+
+def check_corner_learning(mdp: GridMDP, paths: list[np.ndarray], res: IRLResult) -> None:
+    r = res.raw_reward
+    inner = res.feasible & ~mdp.goal_mask
+    on = demonstrated(mdp, paths)
+    off = inner & ~on
+    next_to_goal = chebyshev_to(mdp, mdp.goal_mask) == 1
+    assert off.sum() > 10 and np.all(on[next_to_goal])
+    # a learned per-step cost: every feasible non-goal cell's reward is negative
+    assert np.all(r[inner] < 0)
+    # demonstrated cells are rewarded more than the cells model paths could cross instead
+    assert r[on & inner].mean() > r[off].mean() + 1.0
+    # and so is every (demonstrated) neighbour of the goal
+    assert r[next_to_goal].min() > r[off].mean() + 0.5
+    # the best non-goal cell lies on a demonstrated path
+    assert on[np.argmax(np.where(inner, r, -np.inf))]
+    # the soft value (log of the sum over the remaining paths) rises along every
+    # demonstrated path toward the goal ...
+    for p in paths:
+        assert np.all(np.diff(res.values[np.arange(len(p)), p]) > 0)
+    # ... and, over the non-goal cells, V_0 = log Z is highest next to the goal
+    assert next_to_goal[np.argmax(np.where(inner, res.values[0], -np.inf))]
+    # each demonstrated path is among the most probable of its start
+    for p in paths:
+        assert r[p].sum() - res.values[0, p[0]] > math.log(0.05)
+
+
+def check_centre_learning(mdp: GridMDP, paths: list[np.ndarray], res: IRLResult) -> None:
+    r = res.raw_reward
+    inner = res.feasible & ~mdp.goal_mask
+    assert np.all(r[inner] < 0)
+    # (V_0 is highest next to the goal here too, but with this short horizon it is
+    # so even for theta = 0: not a check of learning, so not asserted)
+    for p in paths:
+        assert np.all(np.diff(res.values[np.arange(len(p)), p]) > 0)
+        # a straight path to the centre is the model's most likely one by far
+        assert math.exp(r[p].sum() - res.values[0, p[0]]) > 0.5
+
+
+def check_teacher_learning(mdp: GridMDP, paths: list[np.ndarray], res: IRLResult) -> None:
+    r = res.raw_reward
+    inner = res.feasible & ~mdp.goal_mask
+    centres = mdp.cell_centers()
+    near = (np.hypot(*centres.T) <= 3.0) & ~mdp.goal_mask  # the goal's neighbours
+    far = inner & (chebyshev_to(mdp, demonstrated(mdp, paths)) >= 2)
+    assert near.sum() == 8 and far.sum() > 50
+    assert np.all(r[inner] < 0)
+    # non-goal cells next to the goal score more than cells far from every demonstration
+    assert r[near].mean() > r[far].mean() + 0.2
+    # log Z is highest next to the goal
+    assert near[np.argmax(np.where(inner, res.values[0], -np.inf))]
+
+
+def check_fixed_horizon_learning(res: IRLResult, goal: int) -> None:
+    r = res.raw_reward
+    # the goal is no terminal here: its reward is learned, and it is the highest by far
+    assert r[goal] > np.max(np.delete(r, goal)) + 3.0
+    assert res.expert_visitation[goal] > 6.0
+    assert abs(res.expected_visitation[goal] - res.expert_visitation[goal]) < 0.03
+
+
 @pytest.fixture(scope="module")
 def corner_case() -> tuple[GridMDP, list[np.ndarray], IRLResult]:
     """9 x 9 cells, the goal in the top-right corner, straight shortest paths."""
@@ -78,6 +185,35 @@ def corner_case() -> tuple[GridMDP, list[np.ndarray], IRLResult]:
     starts = [0, 4, 8, 36, 72, 24, 56, 2, 18]
     paths = [straight_path(mdp, s, 80) for s in starts]
     return mdp, paths, maxent_irl(mdp, paths, l2=1e-4, iterations=400)
+
+
+@pytest.fixture(scope="module")
+def centre_case() -> tuple[GridMDP, list[np.ndarray], IRLResult]:
+    """7 x 7 cells, the goal in the centre, straight paths from the border."""
+    mdp = GridMDP(shape=(7, 7), cell=1.0, goal_cells=(24,))
+    starts = [0, 3, 6, 21, 27, 42, 45, 48]
+    paths = [straight_path(mdp, s, 24) for s in starts]
+    return mdp, paths, maxent_irl(mdp, paths, l2=1e-3)
+
+
+#: the fixed-horizon known answer: the goal cell (5, 4), no terminal cell
+FIXED_GOAL = 5 * 7 + 4
+
+
+def fixed_horizon_paths(mdp: GridMDP, horizon: int) -> list[np.ndarray]:
+    """Straight to FIXED_GOAL, then stay there until the horizon."""
+    out = []
+    for s in (0, 3, 6, 21, 42, 45, 48, 27, 14):
+        p = straight_path(mdp, s, FIXED_GOAL)
+        out.append(np.concatenate([p, np.full(horizon + 1 - len(p), FIXED_GOAL)]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def fixed_case() -> tuple[GridMDP, list[np.ndarray], IRLResult]:
+    mdp = GridMDP(shape=(7, 7), cell=1.0, goal_cells=(), stay=True)
+    paths = fixed_horizon_paths(mdp, 9)
+    return mdp, paths, maxent_irl(mdp, paths, l2=1e-3)
 
 
 @pytest.fixture(scope="module")
@@ -278,44 +414,79 @@ def test_feasible_cells() -> None:
     np.testing.assert_array_equal(feasible_cells(mdp, [0], 3), [0, 0, 0, 0, 0])
 
 
+@pytest.mark.parametrize(
+    ("shape", "horizon", "stay"), [((2, 2), 3, True), ((3, 1), 4, False), ((1, 3), 3, True)]
+)
+def test_fixed_horizon_passes_against_brute_force(shape, horizon, stay) -> None:
+    """With no goal cell a path is any sequence of exactly ``horizon`` moves."""
+    mdp = GridMDP(shape=shape, cell=1.0, goal_cells=(), stay=stay)
+    rng = np.random.default_rng(horizon)
+    r = rng.normal(0.0, 1.0, size=mdp.n_cells)
+    values, policy = backward_pass(mdp, r, horizon)
+    np.testing.assert_array_equal(values[horizon], r)
+    for s0 in range(mdp.n_cells):
+        paths = enumerate_fixed_paths(mdp, s0, horizon)
+        logw = np.array([r[p].sum() for p in paths])
+        np.testing.assert_allclose(values[0, s0], logsumexp(logw), rtol=1e-12)
+        want = np.exp(logw - logsumexp(logw))
+        start = np.zeros(mdp.n_cells)
+        start[s0] = 1.0
+        visits = forward_pass(mdp, policy, start).sum(axis=0)
+        ref = sum(
+            w * np.bincount(p, minlength=mdp.n_cells) for w, p in zip(want, paths, strict=True)
+        )
+        np.testing.assert_allclose(visits, ref, rtol=1e-10, atol=1e-13)
+        assert math.isclose(visits.sum(), horizon + 1, rel_tol=1e-12)
+        # every cell that a path of exactly horizon moves from s0 visits is feasible
+        on = np.zeros(mdp.n_cells, dtype=bool)
+        on[np.concatenate(paths)] = True
+        np.testing.assert_array_equal(feasible_cells(mdp, [s0], horizon), on)
+
+
 # ------------------------------------------------------------------ learning
-def test_reward_peaks_at_the_goal_and_favours_the_demonstrated_paths(corner_case) -> None:
+def test_corner_goal_learns_a_step_cost_that_favours_the_demonstrated_paths(corner_case) -> None:
     mdp, paths, res = corner_case
-    r = res.reward
-    goal = 80
-    assert r[goal] == r.max()
-    on = np.zeros(mdp.n_cells, dtype=bool)
-    on[np.concatenate(paths)] = True
-    inner = ~mdp.goal_mask
-    # the best non-goal cell lies on a demonstrated path
-    assert on[np.argmax(np.where(inner, r, -np.inf))]
-    # demonstrated cells are rewarded more than the cells model paths could cross instead
-    off = res.feasible & ~on
-    assert off.sum() > 10
-    assert r[on & inner].mean() > r[off].mean() + 1.0
-    # a per-step cost: every reward of a feasible non-goal cell is negative
-    assert np.all(res.theta[res.feasible & inner] < 0)
-    # the soft value (log of the sum over the remaining paths) rises along every
-    # demonstrated path toward the goal
-    for p in paths:
-        v = res.values[np.arange(len(p)), p]
-        assert np.all(np.diff(v) > 0)
-    # and each demonstrated path is among the most probable of its start
-    for p in paths:
-        logp = res.theta[p].sum() - res.values[0, p[0]]
-        assert logp > math.log(0.05)
+    check_corner_learning(mdp, paths, res)
 
 
-def test_reward_peaks_at_a_centre_goal() -> None:
-    mdp = GridMDP(shape=(7, 7), cell=1.0, goal_cells=(24,))
-    starts = [0, 3, 6, 21, 27, 42, 45, 48]
-    paths = [straight_path(mdp, s, 24) for s in starts]
-    res = maxent_irl(mdp, paths, l2=1e-3)
-    assert res.reward[24] == res.reward.max()
-    assert np.argmax(res.expert_visitation) == 24
-    for p in paths:
-        assert np.all(np.diff(res.values[np.arange(len(p)), p]) > 0)
-        assert math.exp(res.theta[p].sum() - res.values[0, p[0]]) > 0.5
+def test_centre_goal_soft_value_rises_to_the_goal_along_likely_paths(centre_case) -> None:
+    mdp, paths, res = centre_case
+    check_centre_learning(mdp, paths, res)
+    check_visitation_matched(res, 5e-3)
+
+
+def test_raw_reward_peaks_at_a_goal_that_is_not_absorbing(fixed_case) -> None:
+    """The known answer: with no terminal cell the goal's reward is identifiable."""
+    mdp, _, res = fixed_case
+    assert mdp.goal_cells == () and res.horizon == 9
+    check_fixed_horizon_learning(res, FIXED_GOAL)
+    check_visitation_matched(res, 0.03)
+    assert res.gap < 0.03 < 6.0 < res.history["gap"][0]
+    # every cell is feasible, so the convention changes nothing here
+    assert res.feasible.all()
+    np.testing.assert_array_equal(res.reward, res.raw_reward)
+    np.testing.assert_array_equal(res.raw_reward, res.theta)
+
+
+def test_absorbing_goal_reward_is_set_by_convention(corner_case) -> None:
+    """IRLResult.reward's top goal reward is put there, not learned."""
+    mdp, _, res = corner_case
+    goal = mdp.goal_mask
+    inner = res.feasible & ~goal
+    # the convention: raw reward on feasible non-goal cells, the top one at the goal
+    np.testing.assert_array_equal(res.reward[inner], res.raw_reward[inner])
+    assert res.reward[80] == res.reward[inner].max() == res.reward.max()
+    # what was learned there: the gradient at an absorbing goal is always zero
+    # (every path visits it once), so the L2 prior leaves it at the mean reward,
+    # nowhere near the top
+    assert math.isclose(res.raw_reward[80], res.raw_reward.mean(), abs_tol=0.05)
+    assert res.raw_reward[80] < np.max(res.raw_reward[inner]) - 3.0
+    # and indeed no goal level changes a path probability or the fit
+    for shift in (-50.0, 7.0):
+        r = res.raw_reward + shift * goal
+        values, policy = backward_pass(mdp, r, res.horizon)
+        np.testing.assert_allclose(policy, res.policy, atol=1e-12)
+        np.testing.assert_allclose(values[:, ~goal] - shift, res.values[:, ~goal], rtol=1e-12)
 
 
 def test_expert_visitation_is_matched(corner_case) -> None:
@@ -323,6 +494,7 @@ def test_expert_visitation_is_matched(corner_case) -> None:
     want = np.bincount(np.concatenate(paths), minlength=mdp.n_cells) / len(paths)
     np.testing.assert_allclose(res.expert_visitation, want)
     np.testing.assert_allclose(res.start_distribution.sum(), 1.0)
+    check_visitation_matched(res, 5e-3)
     gap = res.history["gap"]
     assert len(gap) == 401
     assert gap[0] > 0.3
@@ -339,6 +511,29 @@ def test_expert_visitation_is_matched(corner_case) -> None:
     assert math.isclose(res.expected_visitation[80], 1.0, rel_tol=1e-9)
 
 
+def test_the_checks_fail_when_nothing_is_learned(
+    corner_case, centre_case, fixed_case, teacher_case
+) -> None:
+    """The learning checks can fail: they do on theta = 0 (iterations=0)."""
+    for case, check, tol in (
+        (corner_case, check_corner_learning, 5e-3),
+        (centre_case, check_centre_learning, 5e-3),
+        (teacher_case, check_teacher_learning, 0.02),
+    ):
+        mdp, paths = case[0], case[1]
+        unlearned = maxent_irl(mdp, paths, horizon=case[2].horizon, iterations=0)
+        with pytest.raises(AssertionError):
+            check(mdp, paths, unlearned)
+        with pytest.raises(AssertionError):
+            check_visitation_matched(unlearned, tol)
+    mdp, paths, _ = fixed_case
+    unlearned = maxent_irl(mdp, paths, iterations=0)
+    with pytest.raises(AssertionError):
+        check_fixed_horizon_learning(unlearned, FIXED_GOAL)
+    with pytest.raises(AssertionError):
+        check_visitation_matched(unlearned, 0.03)
+
+
 def test_regularised_optimum_is_stationary(teacher_case) -> None:
     _, _, res, _ = teacher_case
     gn = res.history["grad_norm"]
@@ -348,15 +543,13 @@ def test_regularised_optimum_is_stationary(teacher_case) -> None:
     np.testing.assert_allclose(diff, 1e-2 * (res.theta - res.theta.mean()), atol=1e-5)
 
 
-def test_real_teacher_reward_is_higher_near_the_goal_than_at_the_corners(teacher_case) -> None:
-    mdp, _, res, elapsed = teacher_case
-    assert mdp.shape == (25, 25) and res.reward.shape == (625,)
-    centres = mdp.cell_centers()
-    near = np.hypot(*centres.T) <= 3.0
-    corners = np.all(np.abs(centres) >= 20.0, axis=1)
-    assert res.reward[near].mean() > res.reward[corners].max() + 0.2
-    assert res.reward[near & ~mdp.goal_mask].mean() > res.reward[corners].mean()
-    assert res.reward[mdp.goal_mask].max() == res.reward.max()
+def test_real_teacher_reward_is_higher_next_to_the_goal_than_far_from_the_demonstrations(
+    teacher_case,
+) -> None:
+    mdp, paths, res, elapsed = teacher_case
+    assert mdp.shape == (25, 25) and res.reward.shape == res.raw_reward.shape == (625,)
+    check_teacher_learning(mdp, paths, res)
+    check_visitation_matched(res, 0.02)
     assert elapsed < 10.0
 
 
@@ -392,7 +585,8 @@ def test_user_features() -> None:
     res = maxent_irl(mdp, paths, features=feats, iterations=200)
     assert res.theta.shape == (2,)
     inner = res.feasible & ~mdp.goal_mask
-    np.testing.assert_allclose(res.reward[inner], (feats @ res.theta)[inner])
+    np.testing.assert_allclose(res.raw_reward, feats @ res.theta)
+    np.testing.assert_array_equal(res.reward[inner], res.raw_reward[inner])
     assert res.history["log_likelihood"][-1] > res.history["log_likelihood"][0]
 
 
@@ -400,7 +594,7 @@ def test_determinism(corner_case) -> None:
     mdp, paths, _ = corner_case
     a = maxent_irl(mdp, paths, iterations=50)
     b = maxent_irl(mdp, [p.copy() for p in paths], iterations=50)
-    for name in ("theta", "reward", "policy", "expected_visitation", "values"):
+    for name in ("theta", "reward", "raw_reward", "policy", "expected_visitation", "values"):
         assert getattr(a, name).tobytes() == getattr(b, name).tobytes()
     for key in a.history:
         assert a.history[key].tobytes() == b.history[key].tobytes()
@@ -425,7 +619,7 @@ def test_irl_reward_spec(teacher_case) -> None:
     assert g.min() == -1.0 and g.max() == 0.0
     r = res.reward
     np.testing.assert_allclose(g, (r - r.max()) / (r.max() - r.min()))
-    assert np.all(g[list(mdp.goal_cells)] == 0.0)
+    assert np.all(g[list(mdp.goal_cells)] == 0.0)  # by the convention on res.reward
     assert irl_reward_spec(res, name="MaxEnt").name == "MaxEnt"
     np.testing.assert_array_equal(normalized_reward(res), g)
 
@@ -465,8 +659,15 @@ def test_bad_input_raises_clear_errors() -> None:
             GridMDP.from_world(WorldConfig(), cell=cell)
         with pytest.raises(ConfigError, match="cell"):
             GridMDP(shape=(3, 3), cell=cell)
-    with pytest.raises(ConfigError, match="goal cell"):
-        GridMDP(shape=(3, 3), cell=1.0, goal_cells=())
+    free = GridMDP(shape=(3, 3), cell=1.0, goal_cells=(), stay=True)  # fixed horizon
+    with pytest.raises(ConfigError, match="needs an MDP with goal cells"):
+        demonstrations_to_cells([np.zeros((3, 2))], free)
+    with pytest.raises(DataFormatError, match="exactly horizon = 3 moves, this one takes 2"):
+        maxent_irl(free, [np.array([0, 1, 2, 2]), np.array([0, 1, 2])])
+    with pytest.raises(DataFormatError, match="exactly horizon = 4 moves"):
+        maxent_irl(free, [np.array([0, 1, 2, 2])], horizon=4)
+    with pytest.raises(DataFormatError, match="illegal move"):
+        maxent_irl(free, [np.array([0, 2, 2])])
     with pytest.raises(ConfigError, match="goal cells must lie"):
         GridMDP(shape=(3, 3), cell=1.0, goal_cells=(9,))
     with pytest.raises(ConfigError, match="shape"):
