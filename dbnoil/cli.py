@@ -1,8 +1,31 @@
 """The ``dbnoil`` command line.
 
-Every command has ``--help``. A wrong argument or a bad file is answered with one
-line on standard error and a non-zero exit status (2 for usage errors, 1 for
-errors in the data or the model), never with a traceback.
+Every command has ``--help``. Every error is answered with one line on standard
+error, never with a traceback (``dbnoil --debug COMMAND ...`` shows it), and an
+exit status that says whose fault it was:
+
+``0``
+    Success.
+``2``: a wrong argument
+    Whatever changing the command line fixes: argparse's usage errors (an unknown
+    command or option, a missing or unparsable value, a number out of range or
+    beyond the caps below, a ``--profile`` that does not exist) and the checks
+    argparse cannot make: ``query --state`` with unparsable, non-finite or the
+    wrong number of values, ``train --resume`` without a checkpoint in ``--out``
+    (or one past ``--episodes``), ``train`` into an ``--out`` that already holds a
+    run, ``reproduce --scheduler`` without ``--backend dask``.
+``1``: a bad file, model or data, or the environment
+    A missing, unreadable, corrupted or invalid file named by an argument (a
+    model, a learner, demonstrations, a ``--config`` file whose JSON or values are
+    wrong), a model or data set the computation rejects, an optional dependency
+    that is not installed, an operating-system error, and, as a last resort, any
+    unexpected error (reported as ``internal error: TYPE: message``).
+``130``
+    Interrupted (Ctrl-C).
+
+Counts that size memory are capped: ``--starts`` at 100,000, ``--episodes`` at
+10,000,000, ``--n`` at 100,000 demonstrations, ``--k`` at 10,000 steps and
+``--seeds`` at 1,000 (the Python API takes larger values).
 """
 
 from __future__ import annotations
@@ -21,8 +44,27 @@ DEFAULT_N_DEMOS = 100
 DEFAULT_SEED = 0
 
 
+#: Caps on the counts that size memory or time (the Python API has none).
+MAX_STARTS = 100_000
+MAX_EPISODES = 10_000_000
+MAX_DEMOS = 100_000
+MAX_K = 10_000
+MAX_SEEDS = 1_000
+
+EXIT_DATA = 1
+EXIT_USAGE = 2
+
+
 class CLIError(Exception):
-    """An error to report in one line (exit status 1)."""
+    """An error about a file, model, data or the environment, reported in one line (exit 1)."""
+
+    exit_status = EXIT_DATA
+
+
+class UsageError(CLIError):
+    """An error about the command's arguments, reported in one line (exit 2, as argparse's)."""
+
+    exit_status = EXIT_USAGE
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,6 +77,7 @@ class _Parser(argparse.ArgumentParser):
 # ----------------------------------------------------------------- helpers
 def _load_config(path: str | None) -> Any:
     from dbnoil.config import Config
+    from dbnoil.errors import ConfigError
 
     if path is None:
         return Config()
@@ -42,9 +85,12 @@ def _load_config(path: str | None) -> Any:
         data = json.loads(Path(path).read_text())
     except FileNotFoundError:
         raise CLIError(f"config file not found: {path}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise CLIError(f"cannot read config file {path}: {exc}") from None
-    return Config.from_dict(data)
+    try:
+        return Config.from_dict(data)
+    except ConfigError as exc:
+        raise CLIError(f"config file {path}: {exc}") from None
 
 
 def _load_expert(path: str) -> Any:
@@ -54,12 +100,16 @@ def _load_expert(path: str) -> Any:
 
 
 def _parse_vector(text: str, what: str) -> list[float]:
+    import math
+
     try:
         values = [float(v) for v in text.replace(";", ",").split(",") if v.strip()]
     except ValueError:
-        raise CLIError(f"{what} must be comma-separated numbers, got {text!r}") from None
+        raise UsageError(f"{what} must be comma-separated numbers, got {text!r}") from None
     if not values:
-        raise CLIError(f"{what} is empty")
+        raise UsageError(f"{what} is empty")
+    if not all(math.isfinite(v) for v in values):
+        raise UsageError(f"{what} must be finite numbers, got {text!r}")
     return values
 
 
@@ -125,9 +175,9 @@ def cmd_query(args: argparse.Namespace) -> int:
     states = [_parse_vector(s, "--state") for s in args.state]
     for s in states:
         if len(s) not in (D, expert.dim):
-            raise CLIError(
+            raise UsageError(
                 f"--state needs {D} numbers (position and velocity) or {expert.dim} (position), "
-                f"got {len(s)}"
+                f"got {len(s)}: {s}"
             )
     results = []
     for s in states:
@@ -176,17 +226,17 @@ def cmd_train(args: argparse.Namespace) -> int:
     final = out / "learner.npz"
     if args.resume:
         if not ckpt.exists():
-            raise CLIError(f"--resume: no checkpoint at {ckpt}")
+            raise UsageError(f"--resume: no checkpoint at {ckpt} (is --out the run's directory?)")
         learner = OILLearner.load(ckpt)
         if learner.episode > args.episodes:
-            raise CLIError(
+            raise UsageError(
                 f"--resume: the checkpoint has {learner.episode} episodes, more than --episodes "
                 f"{args.episodes}"
             )
         print(f"resuming from {ckpt} at episode {learner.episode}")
     else:
         if final.exists() or ckpt.exists():
-            raise CLIError(f"{out} already holds a run; use --resume or another --out")
+            raise UsageError(f"{out} already holds a run; use --resume or another --out")
         cfg = _load_config(args.config)
         updates = {"policy": args.policy}
         if args.rho is not None:
@@ -249,8 +299,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from dbnoil.experiments import reproduce
 
-    cfg = _load_config(args.config)
     backend = None if args.backend == "loky" else args.backend
+    if args.scheduler and backend != "dask":
+        raise UsageError("--scheduler only goes with --backend dask")
+    cfg = _load_config(args.config)
     client = None
     if backend == "dask":
         try:
@@ -270,8 +322,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         except ImportError:
             raise CLIError("--backend ray needs ray: pip install ray") from None
         register_ray()
-    elif args.scheduler:
-        raise CLIError("--scheduler only goes with --backend dask")
     try:
         path = reproduce(
             args.profile,
@@ -298,6 +348,18 @@ def _positive_int(text: str) -> int:
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
     return v
+
+
+def _bounded_int(maximum: int) -> Callable[[str], int]:
+    """A positive integer of at most ``maximum`` (argparse type)."""
+
+    def parse(text: str) -> int:
+        v = _positive_int(text)
+        if v > maximum:
+            raise argparse.ArgumentTypeError(f"expected at most {maximum:,}, got {v:,}")
+        return v
+
+    return parse
 
 
 def _positive_float(text: str) -> float:
@@ -345,21 +407,37 @@ def build_parser() -> argparse.ArgumentParser:
         description="Probabilistic incremental imitation learning with Dynamic Bayesian Networks.",
     )
     p.add_argument("--version", action="version", version=f"dbnoil {dbnoil.__version__}")
+    debug_help = "show the traceback of an error instead of a one-line message"
+    p.add_argument("--debug", action="store_true", help=debug_help)
+    # --debug is also accepted after the command; SUPPRESS keeps an absent one from
+    # overriding `dbnoil --debug COMMAND`.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=debug_help)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    s = sub.add_parser("simulate", help="simulate teacher demonstrations and save them")
+    s = sub.add_parser(
+        "simulate", help="simulate teacher demonstrations and save them", parents=[common]
+    )
     s.add_argument(
-        "--n", type=_positive_int, default=DEFAULT_N_DEMOS, help="number of demonstrations"
+        "--n",
+        type=_bounded_int(MAX_DEMOS),
+        default=DEFAULT_N_DEMOS,
+        help=f"number of demonstrations (at most {MAX_DEMOS:,})",
     )
     s.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="random seed")
     s.add_argument("--config", help="JSON file with configuration overrides (see Config.to_dict)")
     s.add_argument("--out", default="demos.npz", help="output file (.npz or .csv)")
     s.set_defaults(func=cmd_simulate)
 
-    f = sub.add_parser("fit-expert", help="fit the expert DBN from demonstrations")
+    f = sub.add_parser(
+        "fit-expert", help="fit the expert DBN from demonstrations", parents=[common]
+    )
     f.add_argument("--demos", help="demonstrations file (.npz or .csv); default: simulate them")
     f.add_argument(
-        "--n", type=_positive_int, default=DEFAULT_N_DEMOS, help="demonstrations to simulate"
+        "--n",
+        type=_bounded_int(MAX_DEMOS),
+        default=DEFAULT_N_DEMOS,
+        help=f"demonstrations to simulate (at most {MAX_DEMOS:,})",
     )
     f.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="seed for simulation and GNG-U")
     f.add_argument("--config", help="JSON file with configuration overrides")
@@ -369,7 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     f.set_defaults(func=cmd_fit_expert)
 
-    i = sub.add_parser("inspect", help="print a model's summary and draw Fig. 2")
+    i = sub.add_parser("inspect", help="print a model's summary and draw Fig. 2", parents=[common])
     i.add_argument("model", help="a saved expert model (.npz)")
     i.add_argument("--out", help="directory for the Fig. 2 PNGs (none drawn without it)")
     i.add_argument(
@@ -377,7 +455,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     i.set_defaults(func=cmd_inspect)
 
-    q = sub.add_parser("query", help="activated cluster, next-cluster and state predictions")
+    q = sub.add_parser(
+        "query", help="activated cluster, next-cluster and state predictions", parents=[common]
+    )
     q.add_argument("model", help="a saved expert model (.npz)")
     q.add_argument(
         "--state",
@@ -386,12 +466,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="a generalized state 'x,y,vx,vy' (or a position 'x,y'); repeat for a batch; "
         "write --state=-3,8 when the first number is negative",
     )
-    q.add_argument("--k", type=_positive_int, default=1, help="prediction horizon in steps")
+    q.add_argument(
+        "--k",
+        type=_bounded_int(MAX_K),
+        default=1,
+        help=f"prediction horizon in steps (at most {MAX_K:,})",
+    )
     q.add_argument("--top", type=_positive_int, default=3, help="entries listed per distribution")
     q.add_argument("--json", action="store_true", help="print JSON")
     q.set_defaults(func=cmd_query)
 
-    t = sub.add_parser("train", help="train the OIL learner online from an expert model")
+    t = sub.add_parser(
+        "train", help="train the OIL learner online from an expert model", parents=[common]
+    )
     t.add_argument("--model", default=DEFAULT_MODEL, help=f"expert model (default {DEFAULT_MODEL})")
     t.add_argument(
         "--policy",
@@ -399,7 +486,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="global",
         help="imitation policy: R_hat (eq. 7), P_dot (eq. 4) or P_ddot (eq. 6)",
     )
-    t.add_argument("--episodes", type=_positive_int, default=4000, help="total training episodes")
+    t.add_argument(
+        "--episodes",
+        type=_bounded_int(MAX_EPISODES),
+        default=4000,
+        help=f"total training episodes (at most {MAX_EPISODES:,})",
+    )
     t.add_argument(
         "--rho", type=_positive_float, default=None, help="Q-table state threshold (units)"
     )
@@ -415,9 +507,16 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_train)
 
-    e = sub.add_parser("evaluate", help="test a trained learner greedily from new starts")
+    e = sub.add_parser(
+        "evaluate", help="test a trained learner greedily from new starts", parents=[common]
+    )
     e.add_argument("learner", help="a saved learner (.npz)")
-    e.add_argument("--starts", type=_positive_int, default=300, help="number of test starts")
+    e.add_argument(
+        "--starts",
+        type=_bounded_int(MAX_STARTS),
+        default=300,
+        help=f"number of test starts (at most {MAX_STARTS:,})",
+    )
     e.add_argument("--seed", type=_seed, default=12345, help="seed of the test starts")
     e.add_argument(
         "--table",
@@ -428,7 +527,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true", help="print JSON")
     e.set_defaults(func=cmd_evaluate)
 
-    r = sub.add_parser("reproduce", help="rerun the paper's experiments and write report.md")
+    r = sub.add_parser(
+        "reproduce", help="rerun the paper's experiments and write report.md", parents=[common]
+    )
     r.add_argument(
         "--profile",
         choices=["tiny", "quick", "paper"],
@@ -437,7 +538,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--seeds",
-        type=_positive_int,
+        type=_bounded_int(MAX_SEEDS),
         default=None,
         help="number of seeds (default: 3 for quick, 5 for paper)",
     )
@@ -456,28 +557,45 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``dbnoil`` console command."""
+def _one_line(exc: BaseException) -> str:
+    return " ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+
+
+def _report(exc: Exception) -> tuple[int, str]:
+    """The exit status and the one-line message for an error a command raised."""
     from dbnoil.errors import DbnoilError
 
+    if isinstance(exc, CLIError):
+        return exc.exit_status, f"error: {_one_line(exc) or type(exc).__name__}"
+    if isinstance(exc, (DbnoilError, OSError)):
+        return EXIT_DATA, f"error: {_one_line(exc) or type(exc).__name__}"
+    msg = _one_line(exc)
+    what = f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
+    return EXIT_DATA, f"internal error: {what} (rerun with --debug for the traceback)"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``dbnoil`` console command (exit statuses: see the module docstring)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] | None = getattr(args, "func", None)
     if func is None:
         parser.print_help()
-        return 2
+        return EXIT_USAGE
+    debug = bool(getattr(args, "debug", False))
     try:
         return func(args)
-    except (DbnoilError, CLIError) as exc:
-        msg = " ".join(part.strip() for part in str(exc).splitlines()) or type(exc).__name__
-        print(f"dbnoil {args.command}: error: {msg}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
+        if debug:
+            raise
         print(f"dbnoil {args.command}: interrupted", file=sys.stderr)
         return 130
-    except OSError as exc:
-        print(f"dbnoil {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+    except Exception as exc:  # the last resort: one line, never a traceback
+        if debug:
+            raise
+        code, message = _report(exc)
+        print(f"dbnoil {args.command}: {message}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -38,11 +39,86 @@ __all__ = [
 ]
 
 
-def _positive(name: str, value: float, *, allow_zero: bool = False) -> None:
-    ok = value >= 0 if allow_zero else value > 0
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and ok):
-        bound = ">= 0" if allow_zero else "> 0"
+def _is_number(value: Any) -> bool:
+    """A real number that is not a boolean (``True`` is not ``1`` here).
+
+    Python and numpy ints and floats qualify (numpy's booleans are not
+    :class:`numbers.Real`); strings, ``None`` and sequences do not.
+    """
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _describe(value: Any) -> str:
+    return f"{value!r} ({type(value).__name__})"
+
+
+def _number(name: str, value: Any) -> float:
+    """``value`` as a finite float, or a :class:`ConfigError` naming ``name``."""
+    if not _is_number(value):
+        raise ConfigError(f"{name} must be a finite number, got {_describe(value)}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{name} must be a finite number, got {value!r}")
+    return v
+
+
+def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    """``value`` as a finite float ``> 0`` (``>= 0`` with ``allow_zero``)."""
+    bound = ">= 0" if allow_zero else "> 0"
+    if not _is_number(value):
+        raise ConfigError(f"{name} must be a finite number {bound}, got {_describe(value)}")
+    v = float(value)
+    if not (math.isfinite(v) and (v >= 0 if allow_zero else v > 0)):
         raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
+    return v
+
+
+def _unit(name: str, value: Any) -> float:
+    """``value`` as a float in ``[0, 1]``."""
+    if not _is_number(value):
+        raise ConfigError(f"{name} must be a number in [0, 1], got {_describe(value)}")
+    v = float(value)
+    if not 0 <= v <= 1:  # also rejects NaN
+        raise ConfigError(f"{name} must lie in [0, 1], got {value!r}")
+    return v
+
+
+def _integer(name: str, value: Any, *, minimum: int, none_means: str | None = None) -> int:
+    """``value`` as an int ``>= minimum`` (booleans and floats are refused)."""
+    what = {0: "a non-negative integer", 1: "a positive integer"}.get(
+        minimum, f"an integer >= {minimum}"
+    )
+    if none_means is not None:
+        what += f" or None ({none_means})"
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool):
+        raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
+    v = int(value)
+    if v < minimum:
+        raise ConfigError(f"{name} must be {what}, got {v}")
+    return v
+
+
+def _pair(name: str, value: Any) -> tuple[float, float]:
+    """``value`` as a pair of finite floats (a list or tuple of two numbers)."""
+    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
+        value = value.tolist()  # a numpy array of 2 numbers
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{name} must be a pair of numbers, got {_describe(value)}")
+    if len(value) != 2:
+        raise ConfigError(f"{name} must have 2 numbers, got {len(value)}: {value!r}")
+    return (_number(f"{name}[0]", value[0]), _number(f"{name}[1]", value[1]))
+
+
+def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    """``value`` if it is one of the strings ``choices``."""
+    if not isinstance(value, str) or value not in choices:
+        known = ", ".join(repr(c) for c in choices[:-1]) + f" or {choices[-1]!r}"
+        raise ConfigError(f"{name} must be {known}, got {_describe(value)}")
+    return value
+
+
+def _set(obj: Any, name: str, value: Any) -> None:
+    object.__setattr__(obj, name, value)
 
 
 @dataclass(frozen=True)
@@ -79,18 +155,16 @@ class WorldConfig:
     start_radius: tuple[float, float] = (12.0, 22.0)
 
     def __post_init__(self) -> None:
-        _positive("world.arena_half_size", self.arena_half_size)
-        _positive("world.goal_radius", self.goal_radius)
-        _positive("world.dt", self.dt)
-        _positive("world.max_speed", self.max_speed)
-        object.__setattr__(self, "goal", tuple(float(g) for g in self.goal))
-        object.__setattr__(self, "start_radius", tuple(float(r) for r in self.start_radius))
-        if len(self.goal) != 2:
-            raise ConfigError(f"world.goal must have 2 coordinates, got {self.goal!r}")
+        for name in ("arena_half_size", "goal_radius", "dt", "max_speed"):
+            _set(self, name, _positive(f"world.{name}", getattr(self, name)))
+        _set(self, "goal", _pair("world.goal", self.goal))
+        _set(self, "start_radius", _pair("world.start_radius", self.start_radius))
+        _set(self, "max_steps", _integer("world.max_steps", self.max_steps, minimum=1))
         if any(abs(g) >= self.arena_half_size for g in self.goal):
-            raise ConfigError("world.goal must lie inside the arena")
-        if not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise ConfigError(f"world.max_steps must be a positive integer, got {self.max_steps!r}")
+            raise ConfigError(
+                f"world.goal must lie inside the arena (|x|, |y| < arena_half_size = "
+                f"{self.arena_half_size:g}), got {self.goal!r}"
+            )
         lo, hi = self.start_radius
         if not (0 <= lo <= hi) or hi <= self.goal_radius:
             raise ConfigError(
@@ -143,12 +217,11 @@ class TeacherConfig:
     min_start_separation: float = 0.5
 
     def __post_init__(self) -> None:
-        _positive("teacher.beta", self.beta)
-        _positive("teacher.lam", self.lam, allow_zero=True)
-        _positive("teacher.psi", self.psi)
-        _positive("teacher.motion_noise", self.motion_noise, allow_zero=True)
-        _positive("teacher.odometry_noise", self.odometry_noise, allow_zero=True)
-        _positive("teacher.min_start_separation", self.min_start_separation, allow_zero=True)
+        for name in ("beta", "psi"):
+            _set(self, name, _positive(f"teacher.{name}", getattr(self, name)))
+        for name in ("lam", "motion_noise", "odometry_noise", "min_start_separation"):
+            v = _positive(f"teacher.{name}", getattr(self, name), allow_zero=True)
+            _set(self, name, v)
         if self.lam > self.beta:
             raise ConfigError(
                 f"teacher.lam must not exceed teacher.beta (lambda <= beta in the paper's "
@@ -176,7 +249,7 @@ class FilterConfig:
 
     def __post_init__(self) -> None:
         for name in ("q_position", "q_velocity", "r", "p0"):
-            _positive(f"filter.{name}", getattr(self, name))
+            _set(self, name, _positive(f"filter.{name}", getattr(self, name)))
 
 
 @dataclass(frozen=True)
@@ -217,18 +290,13 @@ class GNGUConfig:
     passes: int = 20
 
     def __post_init__(self) -> None:
-        if not isinstance(self.max_nodes, int) or self.max_nodes < 2:
-            raise ConfigError(f"gng.max_nodes must be an integer >= 2, got {self.max_nodes!r}")
+        _set(self, "max_nodes", _integer("gng.max_nodes", self.max_nodes, minimum=2))
         for name in ("eps_b", "eps_n", "alpha", "decay"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
-                raise ConfigError(f"gng.{name} must lie in [0, 1], got {v!r}")
+            _set(self, name, _unit(f"gng.{name}", getattr(self, name)))
         for name in ("insertion_interval", "age_max", "passes"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ConfigError(f"gng.{name} must be a positive integer, got {v!r}")
+            _set(self, name, _integer(f"gng.{name}", getattr(self, name), minimum=1))
         if self.utility_k is not None:
-            _positive("gng.utility_k", self.utility_k)
+            _set(self, "utility_k", _positive("gng.utility_k", self.utility_k))
 
 
 @dataclass(frozen=True)
@@ -262,15 +330,12 @@ class VocabularyConfig:
     transition_smoothing: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.features not in ("generalized_error", "generalized_state"):
-            raise ConfigError(
-                "vocabulary.features must be 'generalized_error' or 'generalized_state', "
-                f"got {self.features!r}"
-            )
-        _positive("vocabulary.velocity_weight", self.velocity_weight)
-        _positive("vocabulary.covariance_shrinkage", self.covariance_shrinkage, allow_zero=True)
-        _positive("vocabulary.covariance_floor", self.covariance_floor)
-        _positive("vocabulary.transition_smoothing", self.transition_smoothing, allow_zero=True)
+        _choice("vocabulary.features", self.features, ("generalized_error", "generalized_state"))
+        for name in ("velocity_weight", "covariance_floor"):
+            _set(self, name, _positive(f"vocabulary.{name}", getattr(self, name)))
+        for name in ("covariance_shrinkage", "transition_smoothing"):
+            v = _positive(f"vocabulary.{name}", getattr(self, name), allow_zero=True)
+            _set(self, name, v)
 
 
 @dataclass(frozen=True)
@@ -337,32 +402,28 @@ class LearnerConfig:
     qstar_episodes: int | None = 1000
 
     def __post_init__(self) -> None:
-        if self.policy not in ("global", "action", "state"):
-            raise ConfigError(
-                f"learner.policy must be 'global', 'action' or 'state', got {self.policy!r}"
-            )
-        _positive("learner.rho", self.rho)
+        _choice("learner.policy", self.policy, ("global", "action", "state"))
+        _set(self, "rho", _positive("learner.rho", self.rho))
         for name in ("eta", "gamma", "epsilon_start", "epsilon_end"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
-                raise ConfigError(f"learner.{name} must lie in [0, 1], got {v!r}")
+            _set(self, name, _unit(f"learner.{name}", getattr(self, name)))
         if self.epsilon_end > self.epsilon_start:
-            raise ConfigError("learner.epsilon_end must not exceed learner.epsilon_start")
-        if not isinstance(self.epsilon_decay_episodes, int) or self.epsilon_decay_episodes < 1:
-            raise ConfigError("learner.epsilon_decay_episodes must be a positive integer")
-        if self.epsilon_schedule not in ("exponential", "linear"):
-            raise ConfigError("learner.epsilon_schedule must be 'exponential' or 'linear'")
-        if self.abnormality not in ("chi2", "exp"):
-            raise ConfigError("learner.abnormality must be 'chi2' or 'exp'")
-        _positive("learner.cost_scale", self.cost_scale)
-        if self.activation not in ("position", "generalized_state"):
-            raise ConfigError("learner.activation must be 'position' or 'generalized_state'")
-        if not isinstance(self.qstar_max_nodes, int) or self.qstar_max_nodes < 2:
-            raise ConfigError("learner.qstar_max_nodes must be an integer >= 2")
-        if self.qstar_episodes is not None and (
-            not isinstance(self.qstar_episodes, int) or self.qstar_episodes < 1
-        ):
-            raise ConfigError("learner.qstar_episodes must be a positive integer or None")
+            raise ConfigError(
+                f"learner.epsilon_end must not exceed learner.epsilon_start, got "
+                f"epsilon_end={self.epsilon_end} > epsilon_start={self.epsilon_start}"
+            )
+        v = _integer("learner.epsilon_decay_episodes", self.epsilon_decay_episodes, minimum=1)
+        _set(self, "epsilon_decay_episodes", v)
+        _choice("learner.epsilon_schedule", self.epsilon_schedule, ("exponential", "linear"))
+        _choice("learner.abnormality", self.abnormality, ("chi2", "exp"))
+        _set(self, "cost_scale", _positive("learner.cost_scale", self.cost_scale))
+        _choice("learner.activation", self.activation, ("position", "generalized_state"))
+        v = _integer("learner.qstar_max_nodes", self.qstar_max_nodes, minimum=2)
+        _set(self, "qstar_max_nodes", v)
+        if self.qstar_episodes is not None:
+            v = _integer(
+                "learner.qstar_episodes", self.qstar_episodes, minimum=1, none_means="all episodes"
+            )
+            _set(self, "qstar_episodes", v)
 
     def epsilon(self, episode: int) -> float:
         """The exploration rate of (0-based) ``episode``."""
@@ -416,20 +477,14 @@ class ExperimentConfig:
 
     def __post_init__(self) -> None:
         for name in ("baseline_gamma", "baseline_eta"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
-                raise ConfigError(f"experiment.{name} must lie in [0, 1], got {v!r}")
-        _positive("experiment.irl_cell", self.irl_cell)
+            _set(self, name, _unit(f"experiment.{name}", getattr(self, name)))
+        for name in ("sparse_success", "sparse_outside"):
+            _set(self, name, _number(f"experiment.{name}", getattr(self, name)))
+        _set(self, "irl_cell", _positive("experiment.irl_cell", self.irl_cell))
         for name in ("irl_iterations", "n_demonstrations"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ConfigError(f"experiment.{name} must be a positive integer, got {v!r}")
+            _set(self, name, _integer(f"experiment.{name}", getattr(self, name), minimum=1))
         for name in ("demo_seed", "test_seed"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 0:
-                raise ConfigError(f"experiment.{name} must be a non-negative integer, got {v!r}")
-        if not (math.isfinite(self.sparse_success) and math.isfinite(self.sparse_outside)):
-            raise ConfigError("experiment sparse rewards must be finite")
+            _set(self, name, _integer(f"experiment.{name}", getattr(self, name), minimum=0))
 
 
 _SECTIONS: dict[str, type] = {
@@ -462,6 +517,14 @@ class Config:
     learner: LearnerConfig = field(default_factory=LearnerConfig)
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
 
+    def __post_init__(self) -> None:
+        for name, section_cls in _SECTIONS.items():
+            value = getattr(self, name)
+            if not isinstance(value, section_cls):
+                raise ConfigError(
+                    f"Config.{name} must be a {section_cls.__name__}, got {type(value).__name__}"
+                )
+
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """A JSON-ready nested dict (tuples become lists)."""
         out: dict[str, dict[str, Any]] = {}
@@ -477,7 +540,9 @@ class Config:
             raise ConfigError(f"a config must be a mapping, got {type(data).__name__}")
         unknown = set(data) - set(_SECTIONS)
         if unknown:
-            raise ConfigError(f"unknown config section(s): {sorted(unknown)}")
+            raise ConfigError(
+                f"unknown config section(s): {sorted(unknown, key=str)}; known: {list(_SECTIONS)}"
+            )
         return cls().with_updates(**data)
 
     def with_updates(self, **sections: dict[str, Any]) -> Config:
@@ -485,19 +550,22 @@ class Config:
         kwargs: dict[str, Any] = {}
         for name, updates in sections.items():
             if name not in _SECTIONS:
-                raise ConfigError(f"unknown config section {name!r}; known: {sorted(_SECTIONS)}")
+                raise ConfigError(f"unknown config section {name!r}; known: {list(_SECTIONS)}")
             if not isinstance(updates, dict):
-                raise ConfigError(f"config section {name!r} must be a mapping")
+                raise ConfigError(
+                    f"config section {name!r} must be a mapping of field names to values, "
+                    f"got {type(updates).__name__}"
+                )
             section_cls = _SECTIONS[name]
             known = {f.name for f in dataclasses.fields(section_cls)}
             bad = set(updates) - known
             if bad:
                 raise ConfigError(
-                    f"unknown field(s) {sorted(bad)} in config section {name!r}; known: {sorted(known)}"
+                    f"unknown field(s) {sorted(bad, key=str)} in config section {name!r}; "
+                    f"known: {sorted(known)}"
                 )
-            fixed = {k: tuple(v) if isinstance(v, list) else v for k, v in updates.items()}
-            try:
-                kwargs[name] = dataclasses.replace(getattr(self, name), **fixed)
-            except TypeError as exc:  # pragma: no cover - guarded by the check above
-                raise ConfigError(str(exc)) from None
+            # Every field is type-checked by its section's __post_init__ (a ConfigError
+            # naming section.field); the unknown-name check above leaves replace()
+            # no other way to fail.
+            kwargs[name] = dataclasses.replace(getattr(self, name), **updates)
         return dataclasses.replace(self, **kwargs)

@@ -7,25 +7,32 @@ than ``rho`` from every recorded state becomes a new column (initialised
 uniform); otherwise it maps to the nearest recorded state.
 
 Finding "the nearest recorded state within rho" must not cost a scan of every
-column: states are bucketed in a uniform grid of cell size ``rho`` over the
-arena, so any state within ``rho`` of a point lies in the 3x3 cells around it,
-and a lookup costs the same with 100 or 10,000 states
-(``benchmarks/bench_learner.py`` measures it). Arrays are stored row-major as
+column: states are bucketed in a uniform grid over the arena whose cell is
+``max(rho, 2 * half_size / MAX_GRID_CELLS)``. A cell of at least ``rho`` means
+any state within ``rho`` of a point lies in the 3x3 cells around it, so the
+lookup stays exact, and a lookup costs the same with 100 or 10,000 states
+(``benchmarks/bench_learner.py`` measures it). The floor on the cell bounds the
+index at ``(MAX_GRID_CELLS + 1)^2`` cells (33 MB) however small ``rho`` is; below
+that floor the 3x3 block merely holds more states. Arrays are stored row-major as
 ``values[m, n] = P(a_n | s+_m)``, the transpose of the paper's layout.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from dbnoil.errors import ConfigError, ModelFormatError
 
-__all__ = ["ACTION_NAMES", "DIRECTIONS", "N_ACTIONS", "QTable"]
+__all__ = ["ACTION_NAMES", "DIRECTIONS", "MAX_GRID_CELLS", "N_ACTIONS", "QTable"]
 
 N_ACTIONS = 8
+
+#: The grid index has at most this many cells along each axis (plus one border cell).
+MAX_GRID_CELLS = 2048
 
 #: The learner's 8 cardinal and ordinal unit directions (Section II-B.2), action ``k``
 #: at ``k * 45`` degrees: E, NE, N, NW, W, SW, S, SE. An action moves by ``dt * Psi * DIRECTIONS[k]``.
@@ -37,6 +44,17 @@ DIRECTIONS.setflags(write=False)
 ACTION_NAMES = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
 
 
+def _real(name: str, value: object, *, positive: bool) -> float:
+    """``value`` as a finite float (``> 0`` when ``positive``); bools and strings refused."""
+    what = "a finite number > 0" if positive else "a finite number"
+    if not isinstance(value, numbers.Real) or isinstance(value, bool):
+        raise ConfigError(f"{name} must be {what}, got {value!r} ({type(value).__name__})")
+    v = float(value)
+    if not (math.isfinite(v) and (v > 0 or not positive)):
+        raise ConfigError(f"{name} must be {what}, got {value!r}")
+    return v
+
+
 @dataclass
 class QTable:
     """A growing table of states with action values and a grid index.
@@ -44,7 +62,9 @@ class QTable:
     Parameters
     ----------
     rho:
-        New-state threshold (units); also the grid's cell size.
+        New-state threshold (units); also the grid's cell size, unless that would
+        put more than :data:`MAX_GRID_CELLS` cells along the arena (then the cell
+        is ``2 * half_size / MAX_GRID_CELLS``, still >= ``rho``).
     half_size:
         The grid covers ``[-half_size, half_size]^2`` (points beyond are bucketed
         in the border cells, which keeps lookups exact, only slower there).
@@ -61,14 +81,20 @@ class QTable:
     capacity: int = 1024
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.rho) and self.rho > 0):
-            raise ConfigError(f"rho must be > 0, got {self.rho!r}")
-        if not (math.isfinite(self.half_size) and self.half_size > 0):
-            raise ConfigError(f"half_size must be > 0, got {self.half_size!r}")
+        self.rho = _real("rho", self.rho, positive=True)
+        self.half_size = _real("half_size", self.half_size, positive=True)
+        if not math.isfinite(2 * self.half_size):
+            raise ConfigError(f"half_size must be a finite number > 0, got {self.half_size!r}")
+        self.init_value = _real("init_value", self.init_value, positive=False)
+        if not isinstance(self.capacity, numbers.Integral) or isinstance(self.capacity, bool):
+            raise ConfigError(f"capacity must be an integer, got {self.capacity!r}")
         cap = max(int(self.capacity), 16)
-        self.cell = float(self.rho)
+        #: grid cell size: >= rho (exact 3x3 search), and at most MAX_GRID_CELLS cells a side
+        self.cell = max(self.rho, 2 * self.half_size / MAX_GRID_CELLS)
+        #: squared threshold, as a product (a power raises OverflowError for a huge rho)
+        self.rho2 = self.rho * self.rho
         self.origin = np.array([-self.half_size, -self.half_size])
-        self.gx = self.gy = math.ceil(2 * self.half_size / self.cell) + 1
+        self.gx = self.gy = min(math.ceil(2 * self.half_size / self.cell), MAX_GRID_CELLS) + 1
         self.states = np.zeros((cap, 2))
         self.values = np.zeros((cap, N_ACTIONS))
         self.visits = np.zeros(cap, dtype=np.int64)
@@ -150,7 +176,7 @@ class QTable:
                 self.cell,
                 self.gx,
                 self.gy,
-                self.rho**2,
+                self.rho2,
                 x,
                 y,
                 self.init_value,
@@ -170,7 +196,7 @@ class QTable:
             self.cell,
             self.gx,
             self.gy,
-            self.rho**2,
+            self.rho2,
             self.init_value,
         )
 

@@ -2,14 +2,28 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
+import re
 import subprocess
 import sys
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import dbnoil
-from dbnoil.config import Config
+from dbnoil.config import (
+    Config,
+    ExperimentConfig,
+    FilterConfig,
+    GNGUConfig,
+    LearnerConfig,
+    TeacherConfig,
+    VocabularyConfig,
+    WorldConfig,
+)
 from dbnoil.errors import ConfigError
 
 HEAVY = ("matplotlib", "pgmpy", "numba", "scipy.stats", "torch", "pandas")
@@ -61,6 +75,143 @@ def test_config_round_trip_and_validation() -> None:
         Config().with_updates(gng={"eps_b": 2.0})
     with pytest.raises(ConfigError, match="features"):
         Config().with_updates(vocabulary={"features": "positions"})
+
+
+# ------------------------------------------------------------------ config value types
+SECTIONS = {
+    "world": WorldConfig,
+    "teacher": TeacherConfig,
+    "filter": FilterConfig,
+    "gng": GNGUConfig,
+    "vocabulary": VocabularyConfig,
+    "learner": LearnerConfig,
+    "experiment": ExperimentConfig,
+}
+NAN, INF = math.nan, math.inf
+NOT_NUMBERS = ["x", "0.5", "", True, False, [1.0], (1.0,), {"v": 1.0}, b"1", 1j]
+BAD_FLOATS = [*NOT_NUMBERS, NAN, INF, -INF]
+BAD_INTS = [*BAD_FLOATS, 2.0, 1.5, "3"]
+BAD_PAIRS = ["ab", "1,2", 3.0, True, [1.0], [1.0, 2.0, 3.0], ["a", 1.0], [True, 0.0],
+             [NAN, 0.0], [0.0, INF], [None, 0.0], {"x": 1.0, "y": 2.0}]  # fmt: skip
+BAD_CHOICES = [3, True, ["global"], ("global",), "", "nope", b"global"]
+
+
+def _kind(section_cls: type, name: str) -> str:
+    """``float``, ``int``, ``tuple`` or ``Literal`` (``X | None`` is ``X``)."""
+    annotation = {f.name: f.type for f in dataclasses.fields(section_cls)}[name]
+    return str(annotation).replace(" ", "").removesuffix("|None").split("[")[0]
+
+
+def _bad_cases() -> list:
+    cases = []
+    for section, section_cls in SECTIONS.items():
+        for f in dataclasses.fields(section_cls):
+            kind = str(f.type).replace(" ", "")
+            if kind.startswith("Literal"):
+                bad = BAD_CHOICES
+            elif kind.startswith("tuple"):
+                bad = BAD_PAIRS
+            elif kind.startswith("int"):
+                bad = BAD_INTS
+            else:
+                assert kind.startswith("float"), (section, f.name, kind)
+                bad = BAD_FLOATS
+            if "None" not in kind:
+                bad = [*bad, None]
+            cases += [pytest.param(section, f.name, v, id=f"{section}.{f.name}={v!r}") for v in bad]
+    return cases
+
+
+@pytest.mark.parametrize(("section", "name", "value"), _bad_cases())
+def test_every_config_field_rejects_values_of_the_wrong_type(section, name, value) -> None:
+    """Strings, bools, NaN, inf, None, sequences: a ConfigError naming section.field."""
+    where = re.escape(f"{section}.{name}")
+    with pytest.raises(ConfigError, match=where):
+        SECTIONS[section](**{name: value})
+    with pytest.raises(ConfigError, match=where):
+        Config().with_updates(**{section: {name: value}})
+    jsonable = list(value) if isinstance(value, tuple) else value
+    with pytest.raises(ConfigError, match=where):
+        Config.from_dict({section: {name: jsonable}})
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    section=st.sampled_from(sorted(SECTIONS)),
+    data=st.data(),
+    value=st.one_of(
+        st.none(),
+        st.booleans(),
+        st.integers(-(10**20), 10**20),
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.text(max_size=5),
+        st.lists(st.one_of(st.floats(), st.integers(), st.text(max_size=2)), max_size=3),
+        st.dictionaries(st.text(max_size=2), st.integers(), max_size=2),
+    ),
+)
+def test_any_config_value_is_accepted_or_a_config_error(section, data, value) -> None:
+    """Nothing a config file holds gets past as a TypeError, a ValueError or a coercion."""
+    name = data.draw(st.sampled_from([f.name for f in dataclasses.fields(SECTIONS[section])]))
+    try:
+        cfg = Config.from_dict({section: {name: value}})
+    except ConfigError as exc:
+        assert f"{section}." in str(exc)
+        return
+    got = getattr(getattr(cfg, section), name)
+    kind = _kind(SECTIONS[section], name)
+    if got is None:
+        assert value is None
+    elif kind == "tuple":
+        assert isinstance(got, tuple) and all(type(v) is float and math.isfinite(v) for v in got)
+    elif kind == "int":
+        assert type(got) is int and type(value) is int and got == value
+    elif kind == "float":
+        assert type(got) is float and math.isfinite(got) and not isinstance(value, bool)
+        assert got == float(value)
+    else:
+        assert kind == "Literal" and isinstance(got, str) and got == value
+
+
+def test_config_numbers_are_normalised_and_bools_refused() -> None:
+    import numpy as np
+
+    w = WorldConfig(
+        dt=1, goal=np.array([1, 2]), max_steps=np.int64(50), arena_half_size=np.float32(20)
+    )
+    assert type(w.dt) is float and w.dt == 1.0
+    assert w.goal == (1.0, 2.0) and all(type(g) is float for g in w.goal)
+    assert type(w.max_steps) is int and w.max_steps == 50
+    assert type(w.arena_half_size) is float
+    json.dumps(Config(world=w).to_dict())  # numpy scalars would not serialise
+    assert Config.from_dict({"world": {"goal": [1, 2]}}).world.goal == (1.0, 2.0)
+    for kwargs in ({"max_steps": True}, {"dt": True}, {"goal": (True, False)}):
+        with pytest.raises(ConfigError, match="bool"):
+            WorldConfig(**kwargs)
+    with pytest.raises(ConfigError, match="bool"):
+        GNGUConfig(utility_k=True)
+    assert GNGUConfig(utility_k=None).utility_k is None
+    assert LearnerConfig(qstar_episodes=None).qstar_episodes is None
+    with pytest.raises(ConfigError, match=r"learner\.qstar_episodes.*or None"):
+        LearnerConfig(qstar_episodes=0)
+
+
+def test_config_sections_and_mappings_are_checked() -> None:
+    with pytest.raises(ConfigError, match=r"Config\.world must be a WorldConfig"):
+        Config(world={"dt": 0.5})  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"Config\.learner must be a LearnerConfig"):
+        Config(learner=WorldConfig())  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="'world' must be a mapping"):
+        Config.from_dict({"world": [["dt", 0.5]]})
+    with pytest.raises(ConfigError, match="must be a mapping"):
+        Config.from_dict([("world", {})])  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="unknown field"):
+        Config().with_updates(world={1: 2, "size": 3})  # mixed key types still one message
+    with pytest.raises(ConfigError, match="unknown config section"):
+        Config.from_dict({1: {}, "wrld": {}})
+    with pytest.raises(ConfigError, match=r"world\.goal must lie inside the arena"):
+        Config.from_dict({"world": {"goal": [30, 0]}})
+    with pytest.raises(ConfigError, match=r"learner\.epsilon_end must not exceed"):
+        Config.from_dict({"learner": {"epsilon_start": 0.1, "epsilon_end": 0.5}})
 
 
 def test_seeding_helper() -> None:
