@@ -242,7 +242,16 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.rho is not None:
             updates["rho"] = args.rho
         cfg = cfg.with_updates(learner=updates)
-        expert = _load_expert(args.model)
+        if args.model == DEFAULT_MODEL and not Path(DEFAULT_MODEL).exists():
+            # outside the repository: the default expert is the defaults' fit, made on the spot
+            from dbnoil.dbn import fit_expert
+            from dbnoil.teacher import simulate_demonstrations
+
+            print(f"{DEFAULT_MODEL} not found here; fitting the default expert (seed 0)")
+            demos = simulate_demonstrations(DEFAULT_N_DEMOS, seed=DEFAULT_SEED)
+            expert = fit_expert(demos, seed=DEFAULT_SEED)
+        else:
+            expert = _load_expert(args.model)
         learner = OILLearner(expert, cfg, seed=args.seed)
         out.mkdir(parents=True, exist_ok=True)
         from dbnoil.atomic import atomic_write

@@ -366,3 +366,14 @@ def test_committed_default_model_regenerates_identically(tmp_path) -> None:
     committed = ExpertDBN.load(DEFAULT_MODEL)
     assert regenerated.equals(committed)
     assert regenerated.metadata == committed.metadata
+
+
+def test_train_outside_the_repository_fits_the_default_expert(tmp_path, monkeypatch, capsys) -> None:
+    from dbnoil.dbn import ExpertDBN
+    from dbnoil.learner import OILLearner
+
+    monkeypatch.chdir(tmp_path)
+    code, text, _ = run(capsys, "train", "--episodes", "5", "--out", "run", "--quiet")
+    assert code == 0 and "fitting the default expert" in text
+    learner = OILLearner.load(tmp_path / "run" / "learner.npz")
+    assert learner.expert.equals(ExpertDBN.load(DEFAULT_MODEL))
