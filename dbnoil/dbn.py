@@ -88,6 +88,29 @@ class TrainingRecord:
         }
 
 
+def _check_dt(dt: Any) -> float:
+    if (
+        isinstance(dt, (bool, np.bool_))
+        or not isinstance(dt, (int, float, np.integer, np.floating))
+        or not math.isfinite(dt)
+        or dt <= 0
+    ):
+        raise ModelError(f"dt must be a positive number, got {dt!r}")
+    return float(dt)
+
+
+def _parameter(value: Any, name: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """A model parameter as a float array of real numbers (of ``shape`` when given)."""
+    arr = inf._real_array(value, name, ModelError)
+    if shape is not None and arr.shape != shape:
+        raise ModelError(f"{name} must have shape {shape}, got {arr.shape}")
+    return arr
+
+
+def _default(value: Any, name: str, shape: tuple[int, ...] | None, make: Any) -> np.ndarray:
+    return _parameter(make() if value is None else value, name, shape)
+
+
 class ExpertDBN:
     r"""The expert model E: a three-level DBN over clusters, generalized states and observations.
 
@@ -155,8 +178,11 @@ class ExpertDBN:
         for name, obj, cls in expected:
             if not isinstance(obj, cls):
                 raise ModelError(f"{name} must be a {cls.__name__}, got {type(obj).__name__}")
-        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
-            raise ModelError(f"dt must be a positive number, got {dt!r}")
+        _check_dt(dt)
+        if metadata is not None and not isinstance(metadata, dict):
+            raise ModelError(f"metadata must be a dict, got {type(metadata).__name__}")
+        if training is not None and not isinstance(training, TrainingRecord):
+            raise ModelError(f"training must be a TrainingRecord, got {type(training).__name__}")
         self.initial = initial
         self.transition = transition
         self.emission = emission
@@ -167,11 +193,14 @@ class ExpertDBN:
         self.metadata: dict[str, Any] = dict(metadata or {})
         M = emission.n_states
         if cluster_prior is None:
-            if training is not None and training.counts.shape == (M,):
-                cluster_prior = training.counts / training.counts.sum()
+            counts = None
+            if training is not None:
+                counts = inf._real_array(training.counts, "the training counts", ModelError)
+            if counts is not None and counts.shape == (M,) and counts.sum() > 0:
+                cluster_prior = counts / counts.sum()
             else:
                 cluster_prior = np.full(M, 1.0 / max(M, 1))
-        prior = np.array(cluster_prior, dtype=float)
+        prior = np.array(inf._real_array(cluster_prior, "the cluster prior", ModelError))
         prior.setflags(write=False)
         self.cluster_prior = prior
         self.check_model()
@@ -202,6 +231,14 @@ class ExpertDBN:
         covariance (a scalar gives ``q I`` for every cluster); ``H = [I 0]``;
         ``R`` a matrix or a scalar times ``I``.
 
+        Every parameter must be real numbers of the right shape (``M`` clusters from
+        ``means``, ``D = 2d``): ``covariances (M, D, D)``, ``transition_matrix (M, M)``,
+        ``initial_probabilities (M,)``, ``A (D, D)``, ``B (D, k)``, ``inputs (M, k)``,
+        ``process_noise (M, D, D)`` or a positive scalar, ``H (d, D)``, ``R (d, d)`` or
+        a positive scalar, ``cluster_prior (M,)``; anything else (ragged, complex,
+        strings, wrong shapes) raises :class:`~dbnoil.errors.ModelError` naming the
+        parameter, as does a model that fails :meth:`check_model`.
+
         Examples
         --------
         >>> import numpy as np
@@ -213,29 +250,52 @@ class ExpertDBN:
         >>> int(model.activated_cluster([4.0, 0.5, 0.0, 1.0]))
         1
         """
-        means = np.asarray(means, dtype=float)
-        covariances = np.asarray(covariances, dtype=float)
-        if means.ndim != 2 or means.shape[1] % 2:
-            raise ModelError(f"means must be (M, 2d), got shape {means.shape}")
+        _check_dt(dt)
+        means = _parameter(means, "means")
+        if means.ndim != 2 or means.shape[0] < 1 or means.shape[1] < 2 or means.shape[1] % 2:
+            raise ModelError(
+                f"means must be (M, 2d) with M >= 1 and d >= 1, got shape {means.shape}"
+            )
         M, D = means.shape
         d = D // 2
-        if A is None:
-            A = np.zeros((D, D))
-            A[:d, :d] = np.eye(d)
-        if B is None:
-            B = np.vstack([dt * np.eye(d), np.eye(d)])
-        if inputs is None:
-            inputs = means[:, d:]
-        if process_noise is None:
-            process_noise = covariances
-        elif np.isscalar(process_noise):
-            process_noise = np.broadcast_to(float(process_noise) * np.eye(D), (M, D, D))
-        if H is None:
-            H = np.hstack([np.eye(d), np.zeros((d, d))])
-        if np.isscalar(R):
-            R = float(R) * np.eye(np.asarray(H).shape[0])
+        covariances = _parameter(covariances, "covariances", (M, D, D))
+        transition_matrix = _parameter(transition_matrix, "transition_matrix", (M, M))
         if initial_probabilities is None:
             initial_probabilities = np.full(M, 1.0 / M)
+        initial_probabilities = _parameter(initial_probabilities, "initial_probabilities", (M,))
+        A = _default(A, "A", (D, D), lambda: np.diag(np.r_[np.ones(d), np.zeros(d)]))
+        B = _parameter(B, "B") if B is not None else np.vstack([dt * np.eye(d), np.eye(d)])
+        if B.ndim != 2 or B.shape[0] != D:
+            raise ModelError(f"B must be ({D}, k), got shape {B.shape}")
+        k = B.shape[1]
+        if inputs is None and k != d:
+            raise ModelError(
+                f"B has {k} columns: pass inputs of shape ({M}, {k}) (the default inputs, "
+                f"the centroids' velocities, have {d})"
+            )
+        inputs = _default(inputs, "inputs", (M, k), lambda: means[:, d:])
+        if process_noise is None:
+            process_noise = covariances
+        else:
+            q = _parameter(process_noise, "process_noise")
+            if q.ndim == 0:
+                if not (np.isfinite(q) and q > 0):
+                    raise ModelError(f"a scalar process_noise must be positive, got {float(q)!r}")
+                process_noise = np.broadcast_to(float(q) * np.eye(D), (M, D, D))
+            else:
+                process_noise = _parameter(q, "process_noise", (M, D, D))
+        H = _default(H, "H", None, lambda: np.hstack([np.eye(d), np.zeros((d, d))]))
+        if H.ndim != 2 or H.shape[1] != D:
+            raise ModelError(f"H must be (d, {D}), got shape {H.shape}")
+        r = _parameter(R, "R")
+        if r.ndim == 0:
+            if not (np.isfinite(r) and r > 0):
+                raise ModelError(f"a scalar R must be positive, got {float(r)!r}")
+            R = float(r) * np.eye(H.shape[0])
+        else:
+            R = _parameter(r, "R", (H.shape[0], H.shape[0]))
+        if cluster_prior is not None:
+            cluster_prior = _parameter(cluster_prior, "cluster_prior", (M,))
         return cls(
             InitialCPD(initial_probabilities),
             TransitionCPD(transition_matrix),
@@ -387,7 +447,12 @@ class ExpertDBN:
                     f"X~ (dimension {D}) must be twice Z's ({self.observation.H.shape[0]})"
                 )
             prior = self.cluster_prior
-            if prior.shape != (M,) or (prior < 0).any() or abs(prior.sum() - 1) > 1e-6:
+            if (
+                prior.shape != (M,)
+                or not np.all(np.isfinite(prior))
+                or (prior < 0).any()
+                or abs(prior.sum() - 1) > 1e-6
+            ):
                 problems.append("the cluster prior must be a distribution over the M clusters")
         if problems:
             raise ModelError("invalid expert model:\n  - " + "\n  - ".join(problems))
@@ -429,10 +494,50 @@ class ExpertDBN:
             x_cov=gs_cov,
         )
 
-    def filter_clusters(self, gs: np.ndarray) -> inf.ClusterFilterResult:
-        """Exact ``P(S_t | X~_{1:t})`` and the log-likelihood (HMM view), for a ``(T, D)`` sequence."""
+    def initial_distribution(self, initial: str | np.ndarray = "model") -> np.ndarray:
+        """The ``(M,)`` distribution a filter starts from, for ``initial=`` of
+        :meth:`filter_clusters` and :meth:`filter_observations`.
+
+        ``"model"`` (the default): :attr:`initial_probabilities`, ``P(S_0)``, the
+        clusters in which the demonstrations *started*; right for sequences that
+        start where demonstrations start, wrong for windows cut from the middle of
+        a trajectory (a fitted ``P(S_0)`` is zero for most clusters).
+        ``"prior"``: :attr:`cluster_prior`, the clusters' training frequencies; use it
+        for sequences that start at an unknown point of a trajectory.
+        ``"stationary"``: the transition matrix's stationary distribution
+        (:func:`dbnoil.inference.stationary_distribution`, which says what it returns
+        for a reducible chain); for a chain that has been running a long time.
+        ``"uniform"``: ``1 / M``. An ``(M,)`` array: that distribution (validated).
+        Raises :class:`~dbnoil.errors.ConfigError` for anything else.
+        """
+        return inf.initial_distribution(
+            initial,
+            model=self.initial_probabilities,
+            prior=self.cluster_prior,
+            transition=self.transition_matrix,
+            n_clusters=self.n_clusters,
+        )
+
+    def filter_clusters(
+        self, gs: np.ndarray, *, initial: str | np.ndarray = "model"
+    ) -> inf.ClusterFilterResult:
+        """Exact ``P(S_t | X~_{1:t})`` and the log-likelihood of the HMM view, for a ``(T, D)``
+        sequence of generalized states.
+
+        The *HMM view* uses ``P(X~_t | S_t) = N(xi~_m, Sigma~_m)`` as the emission of every
+        step and ignores the CLG dynamics ``P(X~_{t+1} | X~_t, S_{t+1})``, so the
+        log-likelihood is that of the HMM view, not of the full DBN (see
+        :func:`dbnoil.inference.filter_clusters`). ``initial`` picks the first step's
+        cluster distribution (see :meth:`initial_distribution`): keep ``"model"`` for
+        sequences that start where demonstrations start, use ``"prior"`` for windows
+        cut from the middle of a trajectory.
+        """
         return inf.filter_clusters(
-            self.initial_probabilities, self.transition_matrix, self.means, self.covariances, gs
+            self.initial_distribution(initial),
+            self.transition_matrix,
+            self.means,
+            self.covariances,
+            gs,
         )
 
     def filter_observations(
@@ -441,15 +546,21 @@ class ExpertDBN:
         *,
         n_particles: int = 100,
         seed: SeedLike = None,
+        initial: str | np.ndarray = "model",
         **kwargs: Any,
     ) -> MJPFResult | list[MJPFResult]:
         """Markov Jump Particle Filter on raw observations ``Z_{1:T}`` (see :mod:`dbnoil.mjpf`).
 
         ``z`` is one ``(T, d)`` array (one result) or a batch of them (a list of results).
+        ``initial`` is the distribution the particles' first cluster is drawn from (see
+        :meth:`initial_distribution`; ``"prior"`` for observations that start
+        mid-trajectory).
         """
         from dbnoil.mjpf import markov_jump_particle_filter
 
-        return markov_jump_particle_filter(self, z, n_particles=n_particles, seed=seed, **kwargs)
+        return markov_jump_particle_filter(
+            self, z, n_particles=n_particles, seed=seed, initial=initial, **kwargs
+        )
 
     def sample(
         self,

@@ -165,18 +165,38 @@ def _chol(cov: np.ndarray) -> np.ndarray:
 def mahalanobis(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """Mahalanobis distance ``sqrt((x - mean)^T cov^{-1} (x - mean))``, broadcast.
 
-    Uses a Cholesky solve (no explicit inverse).
+    Uses a Cholesky solve (no explicit inverse). Far-away points do not overflow
+    the squares: a distance that fits in a float is returned (rescaled where
+    ``sum y^2`` would overflow), one beyond the float range is ``inf``.
     """
     x = np.asarray(x, dtype=float)
     mean = np.asarray(mean, dtype=float)
     cov = np.asarray(cov, dtype=float)
-    diff = x - mean
+    with np.errstate(over="ignore"):
+        diff = x - mean
     L = _chol(cov)
     shape = np.broadcast_shapes(diff.shape, L.shape[:-1])
     diff = np.broadcast_to(diff, shape)
     L = np.broadcast_to(L, (*shape, shape[-1]))
     y = np.linalg.solve(L, diff[..., None])[..., 0]
-    return np.sqrt(np.sum(y * y, axis=-1))
+    with np.errstate(over="ignore", invalid="ignore"):
+        ss = np.sum(y * y, axis=-1)
+        finite_y = np.all(np.isfinite(y), axis=-1)
+        big = np.isinf(ss) & finite_y
+        if np.any(big):  # sqrt(sum y^2) = s sqrt(sum (y / s)^2), s = max |y|
+            s = np.abs(y).max(axis=-1, keepdims=True)
+            s = np.where(s > 0, s, 1.0)
+            scaled = s[..., 0] * np.sqrt(np.sum((y / s) ** 2, axis=-1))
+            ss = np.where(big, scaled * scaled, ss)  # inf again only if the distance overflows
+            dist = np.where(big, scaled, np.sqrt(ss))
+        else:
+            dist = np.sqrt(ss)
+    if not np.all(finite_y):
+        # finite points whose whitened residual overflowed: the distance is beyond the
+        # float range (+inf), not NaN (the solve turns inf - inf into NaN)
+        finite_in = np.isfinite(x).all(axis=-1) & np.isfinite(mean).all(axis=-1)
+        dist = np.where(~finite_y & np.broadcast_to(finite_in, dist.shape), np.inf, dist)
+    return dist
 
 
 def gaussian_logpdf(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
@@ -186,7 +206,8 @@ def gaussian_logpdf(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndar
     logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
     d = mahalanobis(x, mean, cov)
     D = cov.shape[-1]
-    return -0.5 * (d * d + logdet + D * _LOG_2PI)
+    with np.errstate(over="ignore"):  # beyond the float range the log-density is -inf
+        return -0.5 * (d * d + logdet + D * _LOG_2PI)
 
 
 def bhattacharyya(a: Gaussian, b: Gaussian) -> np.ndarray:

@@ -20,21 +20,27 @@ sampling                               :func:`sample_trajectories`
 
 from __future__ import annotations
 
+import math
+import numbers
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from dbnoil.errors import DataFormatError, ModelError
-from dbnoil.gaussian import Gaussian, GaussianMixture, gaussian_logpdf
+from dbnoil.errors import ConfigError, DataFormatError, ModelError
+from dbnoil.gaussian import Gaussian, GaussianMixture, _chol, gaussian_logpdf
 from dbnoil.seeding import SeedLike, as_generator
 
 __all__ = [
+    "INITIAL_CHOICES",
     "ClusterFilterResult",
     "Prediction",
     "SampledTrajectories",
     "cluster_posterior",
     "filter_clusters",
     "hmm_forward",
+    "initial_distribution",
     "k_step_transition",
     "log_emissions",
     "most_likely_next_cluster",
@@ -42,18 +48,105 @@ __all__ = [
     "next_cluster_distribution",
     "predict_generalized_state",
     "sample_trajectories",
+    "stationary_distribution",
 ]
 
+#: The named choices of ``initial=`` (see :func:`initial_distribution`).
+INITIAL_CHOICES = ("model", "prior", "stationary", "uniform")
 
-def _batch_points(x: np.ndarray, D: int, name: str = "x") -> tuple[np.ndarray, bool]:
-    x = np.asarray(x, dtype=float)
+_KIND_NAMES = {
+    "b": "booleans",
+    "c": "complex numbers",
+    "O": "Python objects (ragged or mixed input?)",
+    "U": "strings",
+    "S": "bytes",
+    "M": "datetimes",
+    "m": "timedeltas",
+    "V": "structured or void data",
+}
+
+
+# ------------------------------------------------------------- validation helpers
+def _real_array(
+    x: Any, name: str, error: Callable[[str], Exception] = DataFormatError
+) -> np.ndarray:
+    """``x`` as a float64 array of real numbers, or ``error`` saying why it is not one.
+
+    Refuses strings, booleans, complex numbers, ragged sequences and other objects
+    (``np.asarray(x, dtype=float)`` would raise a raw ``ValueError``/``TypeError`` or,
+    for complex input, silently drop the imaginary part). The values are not checked
+    for finiteness here.
+    """
+    if isinstance(x, (str, bytes)):
+        raise error(f"{name} must be real numbers, got the string {x!r}")
+    try:
+        arr = np.asarray(x)
+    except (ValueError, TypeError, OverflowError) as exc:
+        raise error(f"{name} must be a rectangular array of real numbers ({exc})") from None
+    kind = arr.dtype.kind
+    if (
+        kind == "O"
+        and arr.size
+        and all(
+            isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in arr.flat
+        )
+    ):
+        try:  # an object array of plain real numbers (e.g. ints beyond int64)
+            return arr.astype(np.float64)
+        except (ValueError, TypeError, OverflowError) as exc:
+            raise error(f"{name} holds numbers that are not representable ({exc})") from None
+    if kind not in "iuf":
+        what = _KIND_NAMES.get(kind, f"dtype {arr.dtype}")
+        raise error(f"{name} must hold real numbers, got {what} (dtype {arr.dtype})")
+    if arr.dtype != np.float64:
+        with np.errstate(over="ignore"):
+            arr = arr.astype(np.float64)
+    return arr
+
+
+def _check_int(value: Any, name: str, minimum: int) -> int:
+    """A Python ``int >= minimum`` (numpy integers accepted; bools and floats refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value}")
+    return int(value)
+
+
+def _check_transition(transition: Any) -> np.ndarray:
+    T = _real_array(transition, "the transition matrix", ModelError)
+    if T.ndim != 2 or T.shape[0] != T.shape[1] or T.shape[0] < 1:
+        raise ModelError(f"the transition matrix must be square (M, M), got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise ModelError("the transition matrix has NaN or infinite entries")
+    return T
+
+
+def _check_means(means: Any) -> np.ndarray:
+    m = _real_array(means, "the cluster means", ModelError)
+    if m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < 1:
+        raise ModelError(f"the cluster means must be (M, D), got shape {m.shape}")
+    return m
+
+
+def _batch_points(x: Any, D: int, name: str = "x") -> tuple[np.ndarray, bool]:
+    x = _real_array(x, name)
     single = x.ndim == 1
     x2 = x[None] if single else x
     if x2.ndim != 2 or x2.shape[1] != D:
         raise DataFormatError(f"{name} must be ({D},) or (B, {D}), got shape {x.shape}")
-    if not np.all(np.isfinite(x2)):
+    if not np.isfinite(x2).all():
         raise DataFormatError(f"{name} has NaN or infinite entries")
     return x2, single
+
+
+def _pow2_scale(*arrays: np.ndarray) -> float:
+    """A power of two that brings the largest magnitude of ``arrays`` to about 1 when it is
+    huge (so that squares do not overflow), else 1; scaling by it is exact."""
+    big = max((float(np.abs(a).max()) if a.size else 0.0) for a in arrays)
+    if big <= 1e150:
+        return 1.0
+    return math.ldexp(1.0, int(np.frexp(big)[1]) - 1)  # big / scale in [1, 2)
 
 
 # ------------------------------------------------------------- (a) activated cluster
@@ -63,10 +156,13 @@ def nearest_cluster(means: np.ndarray, x: np.ndarray) -> np.ndarray:
     ``x`` is a generalized state ``(D,)`` / ``(B, D)``, or only its position block
     ``(d,)`` / ``(B, d)``, compared with the centroids' positions. Ties go to the
     lowest index. Returns an int (single input) or ``(B,)`` ints.
+
+    Raises :class:`~dbnoil.errors.DataFormatError` when ``x`` is not real numbers of
+    one of those shapes or holds NaN or infinite values.
     """
-    means = np.asarray(means, dtype=float)
+    means = _check_means(means)
     D = means.shape[1]
-    x = np.asarray(x, dtype=float)
+    x = _real_array(x, "x")
     width = x.shape[-1] if x.ndim else -1
     if width == D // 2 and D % 2 == 0:
         ref = means[:, : D // 2]
@@ -74,25 +170,80 @@ def nearest_cluster(means: np.ndarray, x: np.ndarray) -> np.ndarray:
         ref = means
     xb, single = _batch_points(x, ref.shape[1])
     # ||x||^2 - 2 x.m + ||m||^2, the ||x||^2 term is constant per row
-    scores = (ref * ref).sum(1)[None, :] - 2.0 * xb @ ref.T
+    with np.errstate(over="ignore", invalid="ignore"):
+        scores = (ref * ref).sum(1)[None, :] - 2.0 * xb @ ref.T
+    if not np.isfinite(scores).all():  # far-away points: rescale exactly (a power of 2)
+        scale = _pow2_scale(xb, ref)
+        xs, rs = xb / scale, ref / scale
+        scores = (rs * rs).sum(1)[None, :] - 2.0 * xs @ rs.T
     idx = np.argmin(scores, axis=1)
     return int(idx[0]) if single else idx
 
 
 def log_emissions(means: np.ndarray, covariances: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``(B, M)`` ``log N(x_b; xi~_m, Sigma~_m)`` for every point and cluster."""
+    """``(B, M)`` ``log N(x; xi~_m, Sigma~_m)`` for every point and cluster.
+
+    Far from every cluster the densities underflow: an entry is ``-inf`` when the
+    log-density is below the floating-point range (never NaN for finite ``x``).
+    """
+    means = _check_means(means)
     xb, _ = _batch_points(x, means.shape[1])
-    return gaussian_logpdf(xb[:, None, :], means[None], covariances[None])
+    return gaussian_logpdf(xb[:, None, :], means[None], np.asarray(covariances, dtype=float)[None])
+
+
+def _whitened(means: np.ndarray, covariances: Any, xb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``y[b, m] = L_m^{-1} (x_b - xi~_m)`` (``Sigma~_m = L_m L_m^T``) and ``log det Sigma~_m``."""
+    M, D = means.shape
+    covs = _real_array(covariances, "the cluster covariances", ModelError)
+    if covs.shape != (M, D, D):
+        raise ModelError(f"the cluster covariances must be {(M, D, D)}, got shape {covs.shape}")
+    L = _chol(covs)
+    logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        diff = xb[:, None, :] - means[None]
+        y = np.linalg.solve(L[None], diff[..., None])[..., 0]
+    return y, logdet
 
 
 def cluster_posterior(
     means: np.ndarray, covariances: np.ndarray, prior: np.ndarray, x: np.ndarray
 ) -> np.ndarray:
-    """``P(S = m | X~ = x) ∝ prior_m N(x; xi~_m, Sigma~_m)``, ``(M,)`` or ``(B, M)``."""
-    single = np.asarray(x).ndim == 1
-    le = log_emissions(means, covariances, x)
-    with np.errstate(divide="ignore"):
-        a = le + np.log(np.asarray(prior, dtype=float))[None]
+    """``P(S = m | X~ = x) ∝ prior_m N(x; xi~_m, Sigma~_m)``, ``(M,)`` or ``(B, M)``.
+
+    Computed in log space from the squared Mahalanobis distances *relative to the
+    smallest one* (after an exact rescaling of the whitened residuals), so that it
+    stays finite where every density underflows: far from every cluster (say a
+    state at ``1e200``) the posterior concentrates on the cluster(s) with the
+    smallest Mahalanobis distance, as it does in exact arithmetic, instead of
+    ``0 / 0 = NaN``. Only when the whitened residuals themselves overflow (a state
+    near the largest float) is there no answer: then
+    :class:`~dbnoil.errors.DataFormatError` says the state is too far from every cluster.
+    """
+    means = _check_means(means)
+    M = means.shape[0]
+    xb, single = _batch_points(x, means.shape[1])
+    p_prior = _real_array(prior, "the cluster prior", ModelError)
+    if p_prior.shape != (M,) or not np.all(np.isfinite(p_prior)) or (p_prior < 0).any():
+        raise ModelError(f"the cluster prior must be a distribution over {M} clusters")
+    if not p_prior.sum() > 0:
+        raise ModelError("the cluster prior is zero everywhere")
+    y, logdet = _whitened(means, covariances, xb)
+    if not np.all(np.isfinite(y)):
+        bad = int(np.argmax(~np.isfinite(y).reshape(len(xb), -1).all(axis=1)))
+        raise DataFormatError(
+            f"x[{bad}] is too far from every cluster to compute P(S | X~) "
+            "(its Mahalanobis distances overflow)"
+        )
+    s = np.abs(y).max(axis=(1, 2))
+    s = np.where(s > 0, s, 1.0)[:, None]  # (B, 1)
+    yn = y / s[:, :, None]
+    q = np.einsum("bmd,bmd->bm", yn, yn)  # squared Mahalanobis / s^2, in [0, M D]
+    allowed = (p_prior > 0)[None, :]
+    q_min = np.where(allowed, q, np.inf).min(axis=1, keepdims=True)
+    dq = np.where(allowed, q - q_min, 0.0)
+    with np.errstate(over="ignore", divide="ignore"):
+        quad = -0.5 * s * (s * dq)  # -(d2_m - d2_min) / 2, -inf where it overflows
+        a = np.log(p_prior)[None] - 0.5 * logdet[None] + quad
     a -= a.max(axis=1, keepdims=True)
     p = np.exp(a)
     p /= p.sum(axis=1, keepdims=True)
@@ -100,26 +251,92 @@ def cluster_posterior(
 
 
 # ------------------------------------------------------------- (b) next cluster
+def _is_stochastic(T: np.ndarray) -> bool:
+    return bool((T >= 0).all() and np.abs(T.sum(axis=1) - 1.0).max() <= 1e-6)
+
+
+def _propagate(p: np.ndarray, T: np.ndarray, k: int) -> np.ndarray:
+    """``p T^k`` for ``(B, M)`` rows ``p``: ``k`` vector-matrix products when that is
+    cheaper, else through :func:`_power`."""
+    B, M = p.shape
+    if k * B * M <= 2 * k.bit_length() * M * M + B * M:
+        for _ in range(k):
+            p = p @ T
+        return p
+    return p @ _power(T, k)
+
+
+def _power(T: np.ndarray, k: int) -> np.ndarray:
+    """``T^k`` by repeated squaring (``O(M^3 log k)``, like ``np.linalg.matrix_power``).
+
+    For a stochastic ``T`` every product is renormalised to rows summing to 1, so
+    the rounding drift of the row sums (which grows like ``k * eps`` otherwise)
+    does not build up at large ``k``.
+    """
+    if k <= 1:
+        return np.eye(T.shape[0]) if k == 0 else T.copy()
+    if not _is_stochastic(T):
+        return np.linalg.matrix_power(T, k)
+
+    def renorm(P: np.ndarray) -> np.ndarray:
+        P = np.clip(P, 0.0, None)
+        return P / P.sum(axis=1, keepdims=True)
+
+    result: np.ndarray | None = None
+    base = renorm(T)
+    while k:
+        if k & 1:
+            result = base if result is None else renorm(result @ base)
+        k >>= 1
+        if k:
+            base = renorm(base @ base)
+    return np.eye(T.shape[0]) if result is None else result
+
+
 def k_step_transition(transition: np.ndarray, k: int) -> np.ndarray:
-    """``T^k``: ``P(S_{t+k} = j | S_t = i)``."""
-    if not isinstance(k, (int, np.integer)) or k < 0:
-        raise ModelError(f"k must be a non-negative integer, got {k!r}")
-    return np.linalg.matrix_power(np.asarray(transition, dtype=float), int(k))
+    """``T^k``: ``P(S_{t+k} = j | S_t = i)``, by repeated squaring (``O(M^3 log k)``).
+
+    ``k`` is an integer ``>= 0`` (:class:`~dbnoil.errors.ConfigError` otherwise).
+    """
+    k = _check_int(k, "k", 0)
+    return _power(_check_transition(transition), k)
 
 
 def _as_cluster_distribution(s: np.ndarray | int, M: int) -> tuple[np.ndarray, bool]:
-    s = np.asarray(s)
-    if s.dtype.kind in "iu":
-        single = s.ndim == 0
-        sb = np.atleast_1d(s)
-        if sb.ndim != 1 or sb.min(initial=0) < 0 or sb.max(initial=0) >= M:
+    """Cluster input ``s`` as ``(B, M)`` distributions, and whether it was a single one.
+
+    Integer input (a scalar or ``(B,)``) are indices; real input ``(M,)`` / ``(B, M)``
+    are distributions. Anything else raises :class:`~dbnoil.errors.DataFormatError`.
+    """
+    what = f"a cluster must be an index in 0..{M - 1} or a distribution over the {M} clusters"
+    if isinstance(s, (str, bytes, bool, np.bool_)):
+        raise DataFormatError(f"{what}, got {s!r}")
+    try:
+        raw = np.asarray(s)
+    except (ValueError, TypeError) as exc:
+        raise DataFormatError(f"{what} ({exc})") from None
+    if raw.dtype.kind == "b":
+        raise DataFormatError(f"{what}, got booleans")
+    if raw.dtype.kind in "iu":
+        single = raw.ndim == 0
+        sb = np.atleast_1d(raw)
+        if sb.ndim != 1:
+            raise DataFormatError(
+                f"cluster indices must be a scalar or a (B,) array, got shape {raw.shape}"
+            )
+        if sb.min(initial=0) < 0 or sb.max(initial=0) >= M:
             raise DataFormatError(f"cluster indices must lie in 0..{M - 1}, got {s!r}")
         return np.eye(M)[sb], single
-    p = np.asarray(s, dtype=float)
+    p = _real_array(raw, "a cluster distribution")
     single = p.ndim == 1
     pb = p[None] if single else p
     if pb.ndim != 2 or pb.shape[1] != M:
-        raise DataFormatError(f"a cluster distribution must be ({M},) or (B, {M}), got {p.shape}")
+        raise DataFormatError(
+            f"a cluster must be an index, (B,) indices or a distribution (M,) / (B, M) "
+            f"with M = {M}, got shape {p.shape}"
+        )
+    if not np.all(np.isfinite(pb)):
+        raise DataFormatError("a cluster distribution has NaN or infinite entries")
     if (pb < 0).any() or not np.allclose(pb.sum(1), 1.0, atol=1e-8):
         raise DataFormatError("a cluster distribution must be non-negative and sum to 1")
     return pb, single
@@ -131,17 +348,24 @@ def next_cluster_distribution(
     """``P(S_{t+k} | S_t = s)``: rows of ``T^k``.
 
     ``s`` is a cluster index, a ``(B,)`` array of them, or distributions ``(M,)`` /
-    ``(B, M)`` over the current cluster. Returns ``(M,)`` or ``(B, M)``.
+    ``(B, M)`` over the current cluster. Returns ``(M,)`` or ``(B, M)``. ``k`` is an
+    integer ``>= 0`` (``k = 0`` gives ``s`` itself); ``T^k`` comes by repeated
+    squaring, so any ``k`` (``10**8`` or more) costs ``O(M^3 log k)``.
+
+    Raises :class:`~dbnoil.errors.ConfigError` for a bad ``k`` and
+    :class:`~dbnoil.errors.DataFormatError` for a bad ``s``.
     """
-    T = np.asarray(transition, dtype=float)
+    T = _check_transition(transition)
+    k = _check_int(k, "k", 0)
     p, single = _as_cluster_distribution(s, T.shape[0])
-    for _ in range(k):
-        p = p @ T
+    if k:
+        p = _propagate(p, T, k)
     return p[0] if single else p
 
 
 def most_likely_next_cluster(transition: np.ndarray, s: np.ndarray | int, k: int = 1) -> np.ndarray:
-    """``argmax_j P(S_{t+k} = j | S_t = s)`` (int or ``(B,)``)."""
+    """``argmax_j P(S_{t+k} = j | S_t = s)`` (int or ``(B,)``); ``k`` as in
+    :func:`next_cluster_distribution`."""
     p = next_cluster_distribution(transition, s, k)
     return int(np.argmax(p)) if p.ndim == 1 else np.argmax(p, axis=1)
 
@@ -181,6 +405,33 @@ class Prediction:
         )
 
 
+def _check_x_cov(x_cov: Any, B: int, D: int) -> np.ndarray:
+    """``x_cov`` as ``(B, D, D)``: finite, symmetric and positive semi-definite."""
+    c = _real_array(x_cov, "x_cov")
+    if c.shape == (D, D):
+        c = c[None]
+    if c.ndim != 3 or c.shape[1:] != (D, D) or c.shape[0] not in (1, B):
+        want = f"({D}, {D})" + (f" or ({B}, {D}, {D})" if B > 1 else "")
+        raise DataFormatError(f"x_cov must be {want}, got shape {np.shape(x_cov)}")
+    if not np.all(np.isfinite(c)):
+        raise DataFormatError("x_cov has NaN or infinite entries")
+    scale = np.abs(c).max(axis=(1, 2)) + 1.0
+    asym = np.abs(c - np.swapaxes(c, 1, 2)).max(axis=(1, 2))
+    if (asym > 1e-9 * scale).any():
+        i = int(np.argmax(asym > 1e-9 * scale))
+        label = f"x_cov[{i}]" if c.shape[0] > 1 else "x_cov"
+        raise DataFormatError(f"{label} is not symmetric")
+    c = 0.5 * (c + np.swapaxes(c, 1, 2))
+    low = np.linalg.eigvalsh(c).min(axis=1)
+    if (low < -1e-10 * scale).any():
+        i = int(np.argmax(low < -1e-10 * scale))
+        label = f"x_cov[{i}]" if c.shape[0] > 1 else "x_cov"
+        raise DataFormatError(
+            f"{label} is not positive semi-definite (smallest eigenvalue {low[i]:.3g})"
+        )
+    return np.broadcast_to(c, (B, D, D))
+
+
 def predict_generalized_state(
     A: np.ndarray,
     offsets: np.ndarray,
@@ -218,13 +469,34 @@ def predict_generalized_state(
     k:
         Horizon (``k >= 1``).
     x_cov:
-        Optional uncertainty of ``x``, ``(D, D)`` or ``(B, D, D)``.
+        Optional uncertainty of ``x``: a finite, symmetric, positive semi-definite
+        ``(D, D)`` matrix, or ``(B, D, D)`` (one per state).
+
+    Raises
+    ------
+    ConfigError
+        ``k`` is not an integer ``>= 1``.
+    DataFormatError
+        ``x``, ``s`` or ``x_cov`` has the wrong shape or type, holds NaN or infinite
+        values, or ``x_cov`` is not symmetric positive semi-definite.
+    ModelError
+        The CLG's or the transition matrix's shapes disagree.
     """
-    if not isinstance(k, (int, np.integer)) or k < 1:
-        raise ModelError(f"k must be a positive integer, got {k!r}")
-    A = np.asarray(A, dtype=float)
+    k = _check_int(k, "k", 1)
+    A = _real_array(A, "A", ModelError)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1:
+        raise ModelError(f"A must be a square (D, D) matrix, got shape {A.shape}")
     D = A.shape[0]
+    offsets = _real_array(offsets, "the CLG offsets B u_m", ModelError)
+    if offsets.ndim != 2 or offsets.shape[1] != D:
+        raise ModelError(f"the CLG offsets must be (M, {D}), got shape {offsets.shape}")
     M = offsets.shape[0]
+    noise = _real_array(noise, "the process noise", ModelError)
+    if noise.shape != (M, D, D):
+        raise ModelError(f"the process noise must be {(M, D, D)}, got shape {noise.shape}")
+    T = _check_transition(transition)
+    if T.shape != (M, M):
+        raise ModelError(f"the transition matrix is {T.shape}, the CLG has {M} clusters")
     xb, single = _batch_points(x, D)
     w, single_s = _as_cluster_distribution(s, M)
     if w.shape[0] == 1 and xb.shape[0] > 1:
@@ -234,14 +506,13 @@ def predict_generalized_state(
     if w.shape[0] != xb.shape[0]:
         raise DataFormatError(f"{xb.shape[0]} states but {w.shape[0]} cluster inputs")
     B = xb.shape[0]
-    T = np.asarray(transition, dtype=float)
+    xc = None if x_cov is None else _check_x_cov(x_cov, B, D)
     # step 1: all components start from the same X~_t
     w1 = w @ T
     mean = np.einsum("de,be->bd", A, xb)[:, None, :] + offsets[None]  # (B, M, D)
-    if x_cov is None:
+    if xc is None:
         cov = np.broadcast_to(noise, (B, M, D, D)).copy()
     else:
-        xc = np.broadcast_to(np.asarray(x_cov, dtype=float), (B, D, D))
         cov = (A @ xc @ A.T)[:, None] + noise[None]
     w = w1
     for _ in range(k - 1):
@@ -274,7 +545,8 @@ class ClusterFilterResult:
     posteriors:
         ``(T, M)`` filtered cluster distributions.
     log_likelihood:
-        ``log p(X~_{1:T})`` under the HMM view of the DBN.
+        ``log p(X~_{1:T})`` under the HMM view of the DBN (the cluster Gaussians as
+        every step's emission, see :func:`filter_clusters`), not the full DBN's.
     step_log_likelihood:
         ``(T,)`` ``log p(X~_t | X~_{1:t-1})`` (they sum to ``log_likelihood``).
     """
@@ -308,15 +580,23 @@ def hmm_forward(
     log_likelihoods:
         ``(T, M)`` ``log p(evidence_t | S_t = m)``.
     """
-    L = np.asarray(log_likelihoods, dtype=float)
+    L = _real_array(log_likelihoods, "log-likelihoods")
     if L.ndim != 2:
         raise DataFormatError(f"log-likelihoods must be (T, M), got shape {L.shape}")
     T_len, M = L.shape
-    Tm = np.ascontiguousarray(transition, dtype=float)
-    if Tm.shape != (M, M) or np.asarray(initial).shape != (M,):
-        raise ModelError("initial/transition shapes do not match the emissions")
+    Tm = np.ascontiguousarray(_check_transition(transition))
+    p0 = _real_array(initial, "P(S_0)", ModelError)
+    if Tm.shape != (M, M) or p0.shape != (M,):
+        raise ModelError(
+            f"initial {p0.shape} / transition {Tm.shape} shapes do not match the "
+            f"emissions' {M} clusters"
+        )
+    if not np.all(np.isfinite(p0)) or (p0 < 0).any() or not p0.sum() > 0:
+        raise ModelError("the initial distribution must be finite, non-negative and not all 0")
     if np.isnan(L).any():
         raise DataFormatError("log-likelihoods contain NaN")
+    if np.isposinf(L).any():
+        raise DataFormatError("log-likelihoods contain +inf")
     mx = L.max(axis=1)
     if not np.all(np.isfinite(mx)):
         bad = int(np.argmax(~np.isfinite(mx)))
@@ -324,7 +604,7 @@ def hmm_forward(
     b = np.exp(L - mx[:, None])
     post = np.empty((T_len, M))
     steps = np.empty(T_len)
-    a = np.asarray(initial, dtype=float) * b[0]
+    a = p0 * b[0]
     c = a.sum()
     if c <= 0:
         raise DataFormatError("evidence at step 0 is impossible under P(S_0)")
@@ -341,18 +621,204 @@ def hmm_forward(
     return ClusterFilterResult(post, float(steps.sum()), steps)
 
 
+def stationary_distribution(transition: np.ndarray) -> np.ndarray:
+    r"""A stationary distribution ``pi`` of the Markov chain ``T`` (``pi T = pi``).
+
+    Exact linear algebra on the chain's structure, not an eigen-solver or a power
+    iteration: the closed communicating classes are found from the non-zero pattern
+    of ``T`` (strongly connected components with no transition leaving them), each
+    closed class gets its own stationary distribution (the unique solution of
+    ``pi_C (I - T_CC) = 0``, ``sum pi_C = 1``, as the chain is irreducible there;
+    periodic classes are fine), and the classes are weighted by the probability
+    that the chain *started from the uniform distribution* ends up in them
+    (absorption probabilities through the transient clusters, ``(I - Q)^{-1}``).
+
+    * **Irreducible chain** (one class, e.g. the default expert): the unique
+      stationary distribution.
+    * **Reducible chain** (several closed classes, absorbing clusters or transient
+      ones): the stationary distribution is not unique; the one returned is the
+      long-run (Cesàro) average ``lim (1/n) sum_{t<n} u T^t`` of the chain started
+      from the uniform ``u``. Transient clusters get probability 0 and all the
+      mass sits in the closed classes: for a chain that ends in absorbing clusters
+      (trajectories that stop at a goal) that is the goal clusters only, which is
+      rarely what a filter of a window cut from a trajectory wants (use the
+      cluster prior there, ``initial="prior"``).
+
+    Raises :class:`~dbnoil.errors.ModelError` when ``T`` is not a square stochastic matrix.
+    """
+    T = _check_transition(transition)
+    M = T.shape[0]
+    if (T < 0).any() or not np.allclose(T.sum(axis=1), 1.0, atol=1e-6):
+        raise ModelError("the transition matrix must be stochastic (rows of non-negative sums 1)")
+    from scipy.sparse.csgraph import connected_components
+
+    edges = T > 0
+    n_comp, comp = connected_components(edges, directed=True, connection="strong")
+    rows, cols = np.nonzero(edges)
+    leaving = comp[rows] != comp[cols]
+    closed = np.ones(n_comp, dtype=bool)
+    closed[comp[rows[leaving]]] = False
+    recurrent = closed[comp]
+    start = np.full(M, 1.0 / M)
+    mass = np.where(recurrent, start, 0.0)  # where the uniform start ends, per cluster
+    transient = np.nonzero(~recurrent)[0]
+    if transient.size:
+        rec = np.nonzero(recurrent)[0]
+        Q = T[np.ix_(transient, transient)]
+        visits = np.linalg.solve((np.eye(transient.size) - Q).T, start[transient])
+        mass[rec] += visits @ T[np.ix_(transient, rec)]
+    pi = np.zeros(M)
+    for c in np.nonzero(closed)[0]:
+        idx = np.nonzero(comp == c)[0]
+        weight = mass[idx].sum()
+        if idx.size == 1:
+            pi[idx] = weight
+            continue
+        P = T[np.ix_(idx, idx)]
+        P = P / P.sum(axis=1, keepdims=True)
+        n = idx.size
+        lhs = (np.eye(n) - P).T
+        lhs[-1] = 1.0  # replace one (redundant) balance equation by sum(pi_C) = 1
+        rhs = np.zeros(n)
+        rhs[-1] = 1.0
+        try:
+            pc = np.linalg.solve(lhs, rhs)
+        except np.linalg.LinAlgError:  # pragma: no cover - irreducible classes are regular
+            pc = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+        pc = np.clip(pc, 0.0, None)
+        pi[idx] = weight * pc / pc.sum()
+    pi = np.clip(pi, 0.0, None)
+    return pi / pi.sum()
+
+
+def _check_distribution(p: Any, M: int | None, name: str) -> np.ndarray:
+    arr = _real_array(p, name, ConfigError)
+    if arr.ndim != 1 or (M is not None and arr.shape != (M,)):
+        want = f"({M},)" if M is not None else "(M,)"
+        raise ConfigError(f"{name} must be a distribution of shape {want}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name} has NaN or infinite entries")
+    if (arr < 0).any():
+        raise ConfigError(f"{name} has negative probabilities")
+    total = float(arr.sum())
+    if abs(total - 1.0) > 1e-6:
+        raise ConfigError(f"{name} must sum to 1, sums to {total:.6g}")
+    return arr
+
+
+def initial_distribution(
+    initial: str | np.ndarray,
+    *,
+    model: np.ndarray | None = None,
+    prior: np.ndarray | None = None,
+    transition: np.ndarray | None = None,
+    n_clusters: int | None = None,
+) -> np.ndarray:
+    """The ``(M,)`` distribution of the first step's cluster that a filter starts from.
+
+    ``initial`` is one of
+
+    ``"model"``
+        ``P(S_0)`` of the DBN (``model``): the clusters in which the demonstrations
+        *started*. Right for sequences that start where a demonstration starts;
+        wrong for a window cut from the middle of a trajectory (most clusters have
+        ``P(S_0) = 0`` and the filter cannot start in them).
+    ``"prior"``
+        The cluster prior (``prior``): the clusters' training frequencies, i.e. the
+        cluster of a random step of a random demonstration. Use it for sequences
+        that start at an unknown point of a trajectory (windows, streams joined
+        late).
+    ``"stationary"``
+        The Markov chain's stationary distribution
+        (:func:`stationary_distribution` of ``transition``): the long-run
+        distribution of a chain that has been running for a long time. It differs
+        from the training frequencies because demonstrations are finite; for a
+        reducible chain see :func:`stationary_distribution` for which one is
+        returned.
+    ``"uniform"``
+        ``1 / M`` for every cluster: no information.
+    an ``(M,)`` array
+        An explicit distribution: finite, non-negative, summing to 1 (within
+        ``1e-6``).
+
+    Raises :class:`~dbnoil.errors.ConfigError` for an unknown name, a named choice
+    whose source was not given, or an invalid explicit distribution.
+    """
+    M = n_clusters
+    if isinstance(initial, str):
+        if initial not in INITIAL_CHOICES:
+            raise ConfigError(
+                f"initial must be one of {', '.join(map(repr, INITIAL_CHOICES))} or an (M,) "
+                f"distribution, got {initial!r}"
+            )
+        if initial == "uniform":
+            if M is None and transition is not None:
+                M = _check_transition(transition).shape[0]
+            if M is None:
+                raise ConfigError("initial='uniform' needs the number of clusters")
+            return np.full(M, 1.0 / M)
+        if initial == "stationary":
+            if transition is None:
+                raise ConfigError("initial='stationary' needs the transition matrix")
+            return stationary_distribution(transition)
+        source = model if initial == "model" else prior
+        what = "the model's P(S_0)" if initial == "model" else "the cluster prior"
+        if source is None:
+            raise ConfigError(f"initial={initial!r} needs {what}; pass it as an (M,) array")
+        return _check_distribution(source, M, what)
+    if isinstance(initial, (bytes, bool, np.bool_)) or initial is None:
+        raise ConfigError(
+            f"initial must be one of {', '.join(map(repr, INITIAL_CHOICES))} or an (M,) "
+            f"distribution, got {initial!r}"
+        )
+    return _check_distribution(initial, M, "initial")
+
+
 def filter_clusters(
-    initial: np.ndarray,
+    initial: str | np.ndarray,
     transition: np.ndarray,
     means: np.ndarray,
     covariances: np.ndarray,
     gs: np.ndarray,
+    *,
+    cluster_prior: np.ndarray | None = None,
 ) -> ClusterFilterResult:
-    """``P(S_t | X~_{1:t})`` with the cluster Gaussians as emissions (the HMM view)."""
-    gs = np.asarray(gs, dtype=float)
+    """``P(S_t | X~_{1:t})`` with the cluster Gaussians as emissions (the HMM view).
+
+    The *HMM view* of the DBN: the discrete chain ``S_t`` with the cluster Gaussian
+    ``P(X~_t | S_t = m) = N(xi~_m, Sigma~_m)`` as the emission of *every* step, each
+    ``X~_t`` independent of the others given the clusters. The CLG dynamics
+    ``P(X~_{t+1} | X~_t, S_{t+1})`` are not used, so the posteriors are exact for
+    that HMM, and :attr:`ClusterFilterResult.log_likelihood` is that HMM's
+    ``log p(X~_{1:T})``, not the full DBN's (for the DBN on observations use the
+    Markov Jump Particle Filter, :mod:`dbnoil.mjpf`).
+
+    Parameters
+    ----------
+    initial:
+        The distribution of the first step's cluster: an ``(M,)`` array (e.g. the
+        model's ``P(S_0)`` for sequences that start where demonstrations start),
+        or ``"prior"`` (``cluster_prior``, the training frequencies: for sequences
+        cut from the middle of a trajectory), ``"stationary"`` (the chain's
+        stationary distribution) or ``"uniform"``; see :func:`initial_distribution`.
+        (``"model"`` needs the model: use :meth:`dbnoil.dbn.ExpertDBN.filter_clusters`.)
+    transition:
+        ``(M, M)`` transition matrix.
+    means, covariances:
+        The cluster Gaussians ``(M, D)``, ``(M, D, D)``.
+    gs:
+        ``(T, D)`` generalized states, ``T >= 1``.
+    cluster_prior:
+        ``(M,)``, needed by ``initial="prior"``.
+    """
+    means = _check_means(means)
+    p0 = initial_distribution(
+        initial, prior=cluster_prior, transition=transition, n_clusters=means.shape[0]
+    )
+    gs = _real_array(gs, "generalized states")
     if gs.ndim != 2 or gs.shape[0] < 1:
         raise DataFormatError(f"generalized states must be (T, D), got shape {gs.shape}")
-    return hmm_forward(initial, transition, log_emissions(means, covariances, gs))
+    return hmm_forward(p0, transition, log_emissions(means, covariances, gs))
 
 
 # ------------------------------------------------------------- (f) sampling
@@ -397,32 +863,68 @@ def sample_trajectories(
     ``S_0 ~ P(S_0)`` (or ``start_cluster``), ``X~_0 ~ N(xi~_{S_0}, Sigma~_{S_0})`` (or
     ``start_state``), then ``S_{t+1} ~ T[S_t]``, ``X~_{t+1} ~ N(A X~_t + B u_{S_{t+1}},
     Q_{S_{t+1}})`` and ``Z_t ~ N(H X~_t, R)``.
+
+    ``n_steps >= 1`` and ``n >= 1`` are integers (:class:`~dbnoil.errors.ConfigError`
+    otherwise); ``start_cluster`` is an index or ``(n,)`` indices in ``0..M-1`` and
+    ``start_state`` a finite ``(D,)`` or ``(n, D)`` array
+    (:class:`~dbnoil.errors.DataFormatError` otherwise).
     """
-    if not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-        raise ModelError(f"n_steps must be a positive integer, got {n_steps!r}")
-    rng = as_generator(seed)
+    n_steps = _check_int(n_steps, "n_steps", 1)
+    n = _check_int(n, "n", 1)
+    means = _check_means(means)
     M, D = means.shape
+    T = _check_transition(transition)
+    if T.shape != (M, M):
+        raise ModelError(f"the transition matrix is {T.shape}, the model has {M} clusters")
+    H = _real_array(H, "H", ModelError)
+    if H.ndim != 2 or H.shape[1] != D:
+        raise ModelError(f"H must be (d, {D}), got shape {H.shape}")
     d = H.shape[0]
-    T = np.asarray(transition, dtype=float)
+    s0 = None
+    if start_cluster is not None:
+        if isinstance(start_cluster, (bool, np.bool_)):
+            raise DataFormatError(f"start_cluster must be a cluster index, got {start_cluster!r}")
+        try:
+            sc = np.asarray(start_cluster)
+        except (ValueError, TypeError) as exc:
+            raise DataFormatError(f"start_cluster must be cluster indices ({exc})") from None
+        if sc.dtype.kind not in "iu":
+            raise DataFormatError(
+                f"start_cluster must be integer cluster indices, got dtype {sc.dtype}"
+            )
+        if sc.shape not in ((), (n,)):
+            raise DataFormatError(
+                f"start_cluster must be an index or ({n},) indices, got shape {sc.shape}"
+            )
+        if sc.min() < 0 or sc.max() >= M:
+            raise DataFormatError(f"start_cluster must lie in 0..{M - 1}, got {start_cluster!r}")
+        s0 = np.broadcast_to(sc.astype(np.int64), (n,))
+    x0 = None
+    if start_state is not None:
+        x0 = _real_array(start_state, "start_state")
+        if x0.shape not in ((D,), (n, D)):
+            want = f"({D},)" + (f" or ({n}, {D})" if n > 1 else "")
+            raise DataFormatError(f"start_state must be {want}, got shape {x0.shape}")
+        if not np.all(np.isfinite(x0)):
+            raise DataFormatError("start_state has NaN or infinite entries")
+    rng = as_generator(seed)
     cum = np.cumsum(T, axis=1)
     cum[:, -1] = 1.0
     S = np.empty((n, n_steps), dtype=np.int64)
     X = np.empty((n, n_steps, D))
-    if start_cluster is None:
+    if s0 is None:
         p0 = np.asarray(initial, dtype=float)
         S[:, 0] = np.minimum(np.searchsorted(np.cumsum(p0), rng.random(n), side="right"), M - 1)
     else:
-        S[:, 0] = np.broadcast_to(np.asarray(start_cluster, dtype=np.int64), (n,))
-        if S[:, 0].min() < 0 or S[:, 0].max() >= M:
-            raise DataFormatError(f"start_cluster must lie in 0..{M - 1}")
-    chol_c = np.linalg.cholesky(covariances)
-    chol_q = np.linalg.cholesky(noise)
-    chol_r = np.linalg.cholesky(R)
+        S[:, 0] = s0
+    chol_c = _chol(np.asarray(covariances, dtype=float))
+    chol_q = _chol(np.asarray(noise, dtype=float))
+    chol_r = _chol(np.asarray(R, dtype=float))
     if start_state is None:
         eps = rng.standard_normal((n, D))
         X[:, 0] = means[S[:, 0]] + np.einsum("nde,ne->nd", chol_c[S[:, 0]], eps)
     else:
-        X[:, 0] = np.broadcast_to(np.asarray(start_state, dtype=float), (n, D))
+        X[:, 0] = np.broadcast_to(x0, (n, D))
     for t in range(1, n_steps):
         u = rng.random(n)
         S[:, t] = np.minimum((u[:, None] > cum[S[:, t - 1]]).sum(axis=1), M - 1)

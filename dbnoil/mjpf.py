@@ -9,7 +9,7 @@ path, an exact Kalman filter ``N(mu, P)`` on the generalized state ``X~_t``.
 
 The model (eq. 1 of :class:`~dbnoil.dbn.ExpertDBN`)::
 
-    S_0 ~ P(S_0),                  S_{t+1} ~ T[S_t]
+    S_0 ~ pi_0 = P(S_0),           S_{t+1} ~ T[S_t]
     X~_0 | S_0 = m ~ N(xi~_m, Sigma~_m)
     X~_{t+1} = A X~_t + B u_{S_{t+1}} + N(0, Q_{S_{t+1}})
     Z_t = H X~_t + N(0, R)
@@ -17,7 +17,10 @@ The model (eq. 1 of :class:`~dbnoil.dbn.ExpertDBN`)::
 One step, for every particle ``i`` with prior weight ``w_i`` (``1/N`` after a
 resampling):
 
-1. discrete prediction: ``S_0^i ~ P(S_0)`` or ``S_t^i ~ T[S_{t-1}^i]``;
+1. discrete prediction: ``S_0^i ~ pi_0`` or ``S_t^i ~ T[S_{t-1}^i]``, where ``pi_0`` is
+   ``P(S_0)`` by default and the cluster prior, the stationary distribution or any
+   distribution with ``initial=`` (``"prior"`` for observations that start
+   mid-trajectory: a fitted ``P(S_0)`` holds only the demonstrations' first clusters);
 2. continuous prediction (Kalman predict with the CLG of ``S_t^i``):
    ``mu^- = A mu + B u_{S_t}``, ``P^- = A P A^T + Q_{S_t}`` (at ``t = 0`` the cluster
    prior ``N(xi~_{S_0}, Sigma~_{S_0})``);
@@ -55,7 +58,8 @@ Abnormality signals (per step, as the group uses them; all ``>= 0``):
 * ``discrete_divergence``: the Bhattacharyya distance between two discrete
   distributions over the clusters, ``-log sum_m sqrt(pi_t(m) lambda_t(m))``, where
   ``pi_t = sum_i w_{t-1,i} T[S_{t-1}^i]`` is the discrete level's *prediction*
-  (``pi_0 = P(S_0)``) and ``lambda_t(m) ∝ N(x^+_t; xi~_m, Sigma~_m)``, normalised over
+  (``pi_0`` the initial distribution) and
+  ``lambda_t(m) ∝ N(x^+_t; xi~_m, Sigma~_m)``, normalised over
   ``m``, is the *evidence* about the cluster carried by the filtered generalized
   state ``x^+_t``: the message propagated back to the discrete level. It is 0 when
   the transition model predicted the cluster the evidence points to and grows
@@ -153,7 +157,8 @@ class MJPFResult:
         the cluster evidence :attr:`cluster_likelihoods`: the discrete-level
         abnormality.
     cluster_predictions:
-        ``(T, M)`` ``pi_t = sum_i w_{t-1,i} T[S_{t-1}^i]`` (``pi_0 = P(S_0)``): the
+        ``(T, M)`` ``pi_t = sum_i w_{t-1,i} T[S_{t-1}^i]`` (``pi_0`` the initial
+        distribution, ``P(S_0)`` unless ``initial=`` says otherwise): the
         transition model's prediction of ``S_t`` before ``z_t``.
     cluster_likelihoods:
         ``(T, M)`` ``lambda_t(m) ∝ N(filtered_states[t]; xi~_m, Sigma~_m)``, normalised
@@ -215,6 +220,7 @@ def markov_jump_particle_filter(
     n_particles: int = 100,
     seed: SeedLike = None,
     resample_threshold: float = 0.5,
+    initial: str | np.ndarray = "model",
 ) -> MJPFResult | list[MJPFResult]:
     """Filter observations with the Markov Jump Particle Filter (see the module docstring).
 
@@ -237,6 +243,15 @@ def markov_jump_particle_filter(
         In ``[0, 1]``: resample (systematic) after step ``t`` when the effective
         sample size falls below ``resample_threshold * N``; 0 never resamples, 1
         resamples whenever the weights are not uniform.
+    initial:
+        The distribution ``pi_0`` the particles' first cluster ``S_0`` is drawn from
+        (and the discrete prediction of step 0), resolved by
+        :meth:`~dbnoil.dbn.ExpertDBN.initial_distribution`: ``"model"`` (the default,
+        the DBN's ``P(S_0)``: for observations that start where demonstrations
+        start), ``"prior"`` (the clusters' training frequencies: for observations
+        that start mid-trajectory, where ``P(S_0)`` is zero for most clusters),
+        ``"stationary"`` (the transition matrix's stationary distribution),
+        ``"uniform"``, or an explicit ``(M,)`` distribution.
 
     Returns
     -------
@@ -250,7 +265,8 @@ def markov_jump_particle_filter(
         ``z`` is not ``(T, d)`` (or a batch of them), is empty, or holds NaN or
         infinite values; the message names the trajectory and the sample.
     ConfigError
-        ``n_particles`` or ``resample_threshold`` is out of range.
+        ``n_particles`` or ``resample_threshold`` is out of range, or ``initial`` is
+        not a known name or a valid distribution over the clusters.
     ModelError
         ``expert`` is not an :class:`~dbnoil.dbn.ExpertDBN`.
 
@@ -271,7 +287,7 @@ def markov_jump_particle_filter(
         raise ModelError(f"expert must be an ExpertDBN, got {type(expert).__name__}")
     n = _check_particles(n_particles)
     threshold = _check_threshold(resample_threshold)
-    model = _model_arrays(expert)
+    model = _model_arrays(expert, initial)
     trajs, single = _as_batch(z, model["d"])
     lengths = np.array([len(zk) for zk in trajs], dtype=np.int64)
     u_trans, u_res = _draw_uniforms(seed, lengths, n)
@@ -304,12 +320,14 @@ def _check_threshold(threshold: Any) -> float:
 
 
 def _as_trajectory(zk: Any, d: int, k: int | None) -> np.ndarray:
-    try:
-        arr = np.array(zk, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise DataFormatError(
-            f"observations must be numeric (T, {d}) arrays ({exc})", trajectory=k, field="z"
-        ) from None
+    from dbnoil.inference import _real_array
+
+    def refuse(message: str) -> DataFormatError:
+        return DataFormatError(
+            f"observations must be numeric (T, {d}) arrays ({message})", trajectory=k, field="z"
+        )
+
+    arr = np.array(_real_array(zk, "z", refuse), dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != d:
         hint = (
             " (a list is a batch: pass one trajectory as a (T, d) numpy array)"
@@ -373,8 +391,9 @@ def _c(a: np.ndarray) -> np.ndarray:
     return np.array(a, dtype=np.float64, order="C", copy=True)
 
 
-def _model_arrays(expert: ExpertDBN) -> dict[str, Any]:
-    """The model's parameters as the kernel wants them."""
+def _model_arrays(expert: ExpertDBN, initial: str | np.ndarray = "model") -> dict[str, Any]:
+    """The model's parameters as the kernel wants them, with ``initial`` resolved to ``pi_0``."""
+    init_prob = expert.initial_distribution(initial)
     means = _c(expert.means)
     covs = _c(expert.covariances)
     A = _c(expert.dynamics.A)
@@ -389,8 +408,8 @@ def _model_arrays(expert: ExpertDBN) -> dict[str, Any]:
     h_r, h_c, h_v = _nonzeros(H)
     return {
         "d": int(H.shape[0]),
-        "init_prob": _c(expert.initial_probabilities),
-        "init_cdf": _c(_cdf(expert.initial_probabilities)[0]),
+        "init_prob": _c(init_prob),
+        "init_cdf": _c(_cdf(init_prob)[0]),
         "trans": _c(expert.transition_matrix),
         "trans_cdf": _c(_cdf(expert.transition_matrix)),
         "means": means,
@@ -952,6 +971,7 @@ def _reference_filter(
     u_trans: np.ndarray,
     u_res: np.ndarray,
     resample_threshold: float = 0.5,
+    initial: str | np.ndarray = "model",
 ) -> MJPFResult:
     """The MJPF for one ``(T, d)`` trajectory as readable numpy, one step at a time.
 
@@ -963,7 +983,7 @@ def _reference_filter(
     """
     from dbnoil.gaussian import Gaussian, bhattacharyya, gaussian_logpdf
 
-    mdl = _model_arrays(expert)
+    mdl = _model_arrays(expert, initial)
     z = _as_trajectory(z, mdl["d"], None)
     T_len, N = u_trans.shape
     M, D = mdl["means"].shape

@@ -85,18 +85,25 @@ name                               dtype         shape
 ``observation/H``                  float64       ``(d, D)``
 ``observation/R``                  float64       ``(d, d)``
 ``cluster_prior``                  float64       ``(M,)``
-``training/generalized_states``    int or float  ``(N, D)``
-``training/generalized_errors``    int or float  ``(N, F)``
+``training/generalized_states``    int or float  ``(N, D)``, finite
+``training/generalized_errors``    int or float  ``(N, D + d)``, finite
 ``training/labels``                int           ``(N,)``, values in ``[0, M)``
-``training/lengths``               int           ``(n,)``, ``>= 0``, summing to ``N``
-``training/counts``                int or float  ``(M,)``
-``training/transition_counts``     int or float  ``(M, M)``
-``training/dwell_time``            int or float  ``(M,)``
+``training/lengths``               int           ``(n,)``, ``n >= 1``, each ``>= 1``,
+                                                 summing to ``N``
+``training/counts``                int or float  ``(M,)``, ``bincount(labels)``
+``training/transition_counts``     int or float  ``(M, M)``, the ``s_t -> s_{t+1}``
+                                                 counts within trajectories
+``training/dwell_time``            int or float  ``(M,)``, mean run length (steps)
 ``training/edges``                 int           ``(E, 2)``, values in ``[0, M)``
 =================================  ============  ===========================
 
 The ``training/*`` arrays are present exactly when ``training`` is not null; the
-training arrays keep the dtype they were saved with. A loaded model is identical
+training arrays keep the dtype they were saved with. The record must be the one
+its labels imply: ``counts`` the members per cluster, ``transition_counts`` the
+transitions between consecutive steps of the same trajectory (the ``lengths``
+split the concatenated arrays), ``dwell_time`` each cluster's mean run length
+within the trajectories (``0`` exactly for clusters without members); every
+number finite, every count a non-negative integer. A loaded model is identical
 to the saved one bit for bit: parameters, ``dt``, cluster prior, metadata and
 training record.
 
@@ -613,8 +620,8 @@ def _shape_problems(arrays: Mapping[str, np.ndarray], training: bool) -> list[st
         return [f"'training/generalized_states' is {gs.shape}, expected (N, {D})"]
     N = gs.shape[0]
     ge = t["generalized_errors"]
-    if ge.ndim != 2 or ge.shape[0] != N:
-        problems.append(f"'training/generalized_errors' is {ge.shape}, expected ({N}, F)")
+    if ge.shape != (N, D + d):
+        problems.append(f"'training/generalized_errors' is {ge.shape}, expected ({N}, {D + d})")
     for field, shape in (
         ("labels", (N,)),
         ("counts", (M,)),
@@ -630,12 +637,78 @@ def _shape_problems(arrays: Mapping[str, np.ndarray], training: bool) -> list[st
         problems.append(f"'training/edges' is {edges.shape}, expected (E, 2)")
     if problems or _dtype_problems({f"training/{f}": t[f] for f in _TRAINING_INT_FIELDS}):
         return problems
-    if (lengths < 0).any() or int(lengths.sum(dtype=np.int64)) != N:
-        problems.append(f"'training/lengths' must be non-negative and sum to N = {N}")
+    if lengths.size < 1 or (lengths < 1).any() or int(lengths.sum(dtype=np.int64)) != N:
+        problems.append(
+            f"'training/lengths' must hold at least one trajectory, each of length >= 1, "
+            f"summing to N = {N}"
+        )
     if labels.size and (labels.min() < 0 or labels.max() >= M):
         problems.append(f"'training/labels' must lie in [0, {M})")
     if edges.size and (edges.min() < 0 or edges.max() >= M):
         problems.append(f"'training/edges' must lie in [0, {M})")
+    return problems
+
+
+def _training_problems(arrays: Mapping[str, np.ndarray]) -> list[str]:
+    """The training record's values (its shapes, dtypes and index ranges checked first).
+
+    Everything must be finite and the counts and dwell times those that the labels
+    and trajectory lengths imply (see the module docstring).
+    """
+    t = {field: arrays[f"training/{field}"] for field in _TRAINING_FIELDS}
+    M = arrays["emission/means"].shape[0]
+    problems = []
+    for field in ("generalized_states", "generalized_errors"):
+        bad = ~np.isfinite(t[field]).all(axis=1)
+        if bad.any():
+            problems.append(
+                f"'training/{field}' has NaN or infinite values (first at row {int(np.argmax(bad))})"
+            )
+    labels = t["labels"].astype(np.int64)
+    lengths = t["lengths"].astype(np.int64)
+
+    def count_problem(field: str, expected: np.ndarray, what: str) -> None:
+        arr = t[field]
+        if not np.all(np.isfinite(arr)):
+            problems.append(f"'training/{field}' has NaN or infinite values")
+        elif (arr < 0).any() or not np.all(arr == np.floor(arr)):
+            problems.append(f"'training/{field}' must hold non-negative integers")
+        elif not np.array_equal(arr, expected):
+            where = tuple(int(i) for i in np.argwhere(arr != expected)[0])
+            index = where[0] if len(where) == 1 else where
+            problems.append(
+                f"'training/{field}' must be {what}; entry {index} is "
+                f"{arr[where]:g}, the labels give {expected[where]:g}"
+            )
+
+    count_problem("counts", np.bincount(labels, minlength=M), "the members per cluster")
+    traj = np.repeat(np.arange(lengths.size), lengths)
+    same = traj[1:] == traj[:-1]
+    tc = np.zeros((M, M), dtype=np.int64)
+    np.add.at(tc, (labels[:-1][same], labels[1:][same]), 1)
+    count_problem(
+        "transition_counts", tc, "the s_t -> s_t+1 counts within the trajectories of the labels"
+    )
+    dwell = t["dwell_time"]
+    if not np.all(np.isfinite(dwell)):
+        problems.append("'training/dwell_time' has NaN or infinite values")
+    elif (dwell < 0).any():
+        problems.append("'training/dwell_time' must be non-negative")
+    else:
+        new_run = np.r_[True, ~same | (labels[1:] != labels[:-1])]
+        runs = np.bincount(labels[new_run], minlength=M)
+        members = np.bincount(labels, minlength=M)
+        expected = np.zeros(M)
+        np.divide(members, runs, out=expected, where=runs > 0)
+        bad = ~np.isclose(dwell, expected, rtol=1e-9, atol=1e-12)
+        if bad.any():
+            m = int(np.argmax(bad))
+            why = "it has no members" if members[m] == 0 else f"{members[m]} member(s)"
+            problems.append(
+                f"'training/dwell_time' must be each cluster's mean run length (steps; 0 "
+                f"without members): cluster {m} has {float(dwell[m]):g}, the labels give "
+                f"{expected[m]:g} ({why})"
+            )
     return problems
 
 
@@ -688,6 +761,8 @@ def expert_payload(
     problems = _dtype_problems(arrays)
     if not problems:
         problems = _shape_problems(arrays, training is not None)
+    if not problems and training is not None:
+        problems = _training_problems(arrays)
     if problems:
         raise ModelError(f"{where}:\n  - " + "\n  - ".join(problems))
     header = {
@@ -786,6 +861,10 @@ def expert_from_payload(
     problems = _shape_problems(arrays, has_training)
     if problems:
         raise _error(path, "inconsistent shapes: " + "; ".join(problems))
+    if has_training:
+        problems = _training_problems(arrays)
+        if problems:
+            raise _error(path, "invalid training record: " + "; ".join(problems))
     M, d = arrays["emission/means"].shape[0], arrays["observation/H"].shape[0]
     if (
         type(header["n_clusters"]) is not int

@@ -188,3 +188,92 @@ def test_fit_expert_same_seed_same_model() -> None:
     assert a.equals(b)
     c = fit_expert(demos, seed=5)
     assert not a.equals(c)
+
+
+# ------------------------------------------------------------------ from_parameters validation
+def _good_parameters() -> dict:
+    return {
+        "means": np.array([[0.0, 0, 1, 0], [5, 0, 0, 1]]),
+        "covariances": np.stack([np.eye(4)] * 2),
+        "transition_matrix": [[0.9, 0.1], [0.2, 0.8]],
+    }
+
+
+@pytest.mark.parametrize(
+    ("override", "name"),
+    [
+        ({"means": [[0.0, 0, 1, 0], [5.0, 0]]}, "means"),  # ragged
+        ({"means": np.zeros((2, 3))}, "means"),  # odd D
+        ({"means": np.zeros((0, 4))}, "means"),
+        ({"means": np.zeros(4)}, "means"),
+        ({"means": np.zeros((2, 4)) + 1j}, "means"),
+        ({"means": "abc"}, "means"),
+        ({"covariances": [np.eye(4), np.eye(3)]}, "covariances"),  # ragged
+        ({"covariances": np.stack([np.eye(4)] * 3)}, "covariances"),
+        ({"covariances": np.stack([np.eye(3)] * 2)}, "covariances"),
+        ({"covariances": None}, "covariances"),
+        ({"transition_matrix": [[0.9, 0.1], [0.2]]}, "transition_matrix"),
+        ({"transition_matrix": np.eye(3)}, "transition_matrix"),
+        ({"transition_matrix": "ab"}, "transition_matrix"),
+        ({"initial_probabilities": [0.5, 0.25, 0.25]}, "initial_probabilities"),
+        ({"initial_probabilities": [[0.5], [0.5]]}, "initial_probabilities"),
+        ({"A": np.eye(3)}, "A"),
+        ({"A": [[1, 0], [0]]}, "A"),
+        ({"B": np.eye(3)}, "B"),
+        ({"B": np.eye(4)}, "inputs"),  # k = 4 but the default inputs have 2 columns
+        ({"B": np.eye(4), "inputs": np.zeros((2, 3))}, "inputs"),
+        ({"process_noise": "x"}, "process_noise"),
+        ({"process_noise": [[1.0, 2.0], [3.0]]}, "process_noise"),  # ragged
+        ({"R": [[1.0, 2.0], [3.0]]}, "R"),
+        ({"process_noise": -1.0}, "process_noise"),
+        ({"process_noise": np.stack([np.eye(4)] * 3)}, "process_noise"),
+        ({"H": np.eye(2)}, "H"),
+        ({"R": -0.5}, "R"),
+        ({"R": float("nan")}, "R"),
+        ({"R": np.eye(3)}, "R"),
+        ({"R": "0.1"}, "R"),
+        ({"cluster_prior": [1.0]}, "cluster_prior"),
+        ({"cluster_prior": [0.5, "a"]}, "cluster_prior"),
+        ({"dt": "0.5"}, "dt"),
+        ({"dt": True}, "dt"),
+        ({"dt": 0.0}, "dt"),
+        ({"metadata": "abc"}, "metadata"),
+    ],
+    ids=repr,
+)
+def test_from_parameters_names_the_bad_parameter(override, name) -> None:
+    with pytest.raises(ModelError, match=name):
+        ExpertDBN.from_parameters(**{**_good_parameters(), **override})
+
+
+def test_from_parameters_accepts_good_parameters() -> None:
+    model = ExpertDBN.from_parameters(
+        **_good_parameters(),
+        initial_probabilities=np.array([1, 0]),  # integer arrays are numbers too
+        process_noise=np.float64(0.2),
+        R=np.array(0.01),
+        cluster_prior=[0.25, 0.75],
+    )
+    np.testing.assert_allclose(model.dynamics.noise, 0.2 * np.stack([np.eye(4)] * 2))
+    np.testing.assert_allclose(model.observation.R, 0.01 * np.eye(2))
+    np.testing.assert_allclose(model.cluster_prior, [0.25, 0.75])
+
+
+def test_constructor_rejects_a_non_finite_prior_and_bad_extras() -> None:
+    with pytest.raises(ModelError, match="cluster prior"):
+        ExpertDBN(**two_cluster_cpds(), dt=0.5, cluster_prior=[np.nan, np.nan])
+    with pytest.raises(ModelError, match="training"):
+        ExpertDBN(**two_cluster_cpds(), dt=0.5, training={"counts": [1, 2]})
+    with pytest.raises(ModelError, match="metadata"):
+        ExpertDBN(**two_cluster_cpds(), dt=0.5, metadata=[("a", 1)])
+    with pytest.raises(ModelError, match="cluster prior"):
+        ExpertDBN(**two_cluster_cpds(), dt=0.5, cluster_prior="ab")
+
+
+def test_fitted_expert_initial_choices(expert: ExpertDBN) -> None:
+    """P(S_0) of a fitted expert holds only the demonstrations' first clusters."""
+    p0 = expert.initial_distribution("model")
+    prior = expert.initial_distribution("prior")
+    assert (p0 == 0).sum() > (prior == 0).sum()
+    pi = expert.initial_distribution("stationary")
+    np.testing.assert_allclose(pi @ expert.transition_matrix, pi, atol=1e-12)

@@ -423,6 +423,9 @@ def test_jump_to_an_unreachable_cluster_spikes_the_discrete_divergence():
         ([[0.0, 1.0], [1.0, 2.0]], "a list is a batch"),
         (np.array([["a", "b"]]), "numeric"),
         ("abc", "numeric"),
+        (np.zeros((3, 2)) + 1j, "complex"),  # not silently cast to the real part
+        (np.zeros((3, 2), dtype=bool), "booleans"),
+        ([np.zeros((3, 2)), np.zeros((2, 2)) + 1j], "trajectory 1.*complex"),
     ],
 )
 def test_bad_observations(z, match):
@@ -469,14 +472,11 @@ def test_not_an_expert():
 
 
 def test_smoke_on_a_fitted_expert():
-    try:
-        from dbnoil.dbn import fit_expert
-        from dbnoil.teacher import simulate_demonstrations
+    from dbnoil.dbn import fit_expert
+    from dbnoil.teacher import simulate_demonstrations
 
-        demos = simulate_demonstrations(30, seed=0)
-        expert = fit_expert(demos, seed=0)
-    except (ImportError, NotImplementedError) as exc:  # pragma: no cover - pipeline not ready
-        pytest.skip(f"fit_expert is not available yet: {exc}")
+    demos = simulate_demonstrations(30, seed=0)
+    expert = fit_expert(demos, seed=0)
     zs = [traj.z for traj in demos]
     results = expert.filter_observations(zs, n_particles=100, seed=0)
     assert len(results) == len(zs)
@@ -497,6 +497,83 @@ def test_smoke_on_a_fitted_expert():
     ll_fwd = sum(r.log_likelihood for r in results)
     ll_bwd = sum(r.log_likelihood for r in backwards)
     assert ll_fwd > ll_bwd
+
+
+# the initial distribution (initial=) ---------------------------------------------
+
+
+def _default_expert() -> ExpertDBN:
+    from pathlib import Path
+
+    return ExpertDBN.load(Path(__file__).resolve().parents[1] / "models" / "expert_default.npz")
+
+
+def _mid_trajectory_windows(expert: ExpertDBN, n: int = 50, length: int = 8, seed: int = 0):
+    """``(start, window)`` pairs cut from the middle of the expert's training trajectories."""
+    tr = expert.training
+    off = np.concatenate([[0], np.cumsum(tr.lengths)])
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in rng.choice(len(tr.lengths), n, replace=False):
+        start = int(off[i] + rng.integers(3, tr.lengths[i] - length))
+        out.append((start, tr.generalized_states[start : start + length]))
+    return out
+
+
+def test_initial_prior_fixes_mid_trajectory_windows():
+    """P(S_0) holds the demonstrations' first clusters only: windows cut mid-trajectory
+    start in clusters it rules out; the cluster prior does not."""
+    expert = _default_expert()
+    windows = _mid_trajectory_windows(expert)
+    zs = [np.ascontiguousarray(gs[:, : expert.dim]) for _, gs in windows]
+    truth = np.array([expert.training.labels[start] for start, _ in windows])
+    hits = {}
+    for initial in ("model", "prior"):
+        res = expert.filter_observations(zs, n_particles=200, seed=1, initial=initial)
+        hits[initial] = int((np.array([r.map_clusters[0] for r in res]) == truth).sum())
+        np.testing.assert_allclose(
+            res[0].cluster_predictions[0], expert.initial_distribution(initial)
+        )
+    assert hits["prior"] >= hits["model"] + 10, hits
+
+
+@pytest.mark.parametrize("initial", ["prior", "stationary", "uniform", "explicit"])
+def test_kernel_matches_numpy_reference_for_every_initial(initial):
+    rng = np.random.default_rng(3)
+    expert = random_model(rng, 4)
+    if initial == "explicit":
+        initial = np.array([0.0, 0.5, 0.0, 0.5])
+    zs = [expert.sample(n, seed=n).observations[0] for n in (1, 12)]
+    results = markov_jump_particle_filter(expert, zs, n_particles=32, seed=4, initial=initial)
+    u_trans, u_res = _draw_uniforms(4, np.array([len(x) for x in zs]), 32)
+    for k, zk in enumerate(zs):
+        ref = _reference_filter(expert, zk, u_trans[k], u_res[k], 0.5, initial=initial)
+        assert_close(results[k], ref)
+        np.testing.assert_allclose(
+            results[k].cluster_predictions[0], expert.initial_distribution(initial)
+        )
+    if isinstance(initial, np.ndarray):  # no particle starts where pi_0 is 0
+        assert results[1].cluster_posteriors[0][[0, 2]].sum() == 0.0
+
+
+def test_default_initial_is_the_model():
+    expert = three_cluster_model()
+    z = expert.sample(10, seed=2).observations[0]
+    a = markov_jump_particle_filter(expert, z, seed=0)
+    b = markov_jump_particle_filter(expert, z, seed=0, initial=expert.initial_probabilities)
+    c = expert.filter_observations(z, seed=0, initial="model")
+    assert_identical(a, b)
+    assert_identical(a, c)
+
+
+@pytest.mark.parametrize(
+    "initial",
+    ["posterior", "", None, True, 3, [0.5, 0.5], [0.5, 0.6, -0.1], [np.nan, 0.5, 0.5], "abc"],
+)
+def test_bad_initial(initial):
+    expert = three_cluster_model()
+    with pytest.raises(ConfigError, match="initial"):
+        markov_jump_particle_filter(expert, np.zeros((3, 2)), initial=initial)
 
 
 # import cost and documentation ---------------------------------------------------

@@ -21,6 +21,7 @@ from dbnoil import persistence
 from dbnoil.dbn import ExpertDBN, TrainingRecord
 from dbnoil.errors import ModelError, ModelFormatError
 from dbnoil.persistence import load_expert, save_expert
+from dbnoil.vocabulary import dwell_times, transition_counts
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -57,16 +58,15 @@ def make_record(model: ExpertDBN, seed: int = 0, n: int = 3) -> TrainingRecord:
     lengths = rng.integers(1, 6, size=n).astype(np.int64)
     N = int(lengths.sum())
     labels = rng.integers(0, M, size=N).astype(np.int64)
-    tc = np.zeros((M, M), dtype=np.int64)
-    np.add.at(tc, (labels[:-1], labels[1:]), 1)
+    per_traj = np.split(labels, np.cumsum(lengths)[:-1])
     return TrainingRecord(
         generalized_states=rng.normal(size=(N, D)),
         generalized_errors=rng.normal(size=(N, D + d)),
         labels=labels,
         lengths=lengths,
         counts=np.bincount(labels, minlength=M).astype(np.int64),
-        transition_counts=tc,
-        dwell_time=rng.random(M) * 4 + 1,
+        transition_counts=transition_counts(per_traj, M),
+        dwell_time=dwell_times(per_traj, M),
         edges=np.array([[0, M - 1]], dtype=np.int64) if M > 1 else np.zeros((0, 2), dtype=np.int64),
     )
 
@@ -246,14 +246,9 @@ def test_file_is_a_plain_npz_with_documented_header(saved: Path) -> None:
 
 def test_fitted_model_round_trip(tmp_path: Path) -> None:
     import dbnoil
+    from dbnoil.dbn import fit_expert
 
-    fit = getattr(dbnoil, "fit_expert", None)
-    if fit is None:  # not (yet) exported lazily by dbnoil/__init__.py
-        from dbnoil.dbn import fit_expert as fit
-    try:
-        model = fit(dbnoil.simulate_demonstrations(20, seed=0), seed=0)
-    except Exception as exc:  # pragma: no cover - depends on modules other engineers own
-        pytest.skip(f"fit_expert does not work yet ({type(exc).__name__}: {exc})")
+    model = fit_expert(dbnoil.simulate_demonstrations(20, seed=0), seed=0)
     path = tmp_path / "fitted.npz"
     save_expert(model, path)
     loaded = load_expert(path)
@@ -688,6 +683,128 @@ def test_training_labels_out_of_range(saved_training: Path) -> None:
     n = next(e["shape"] for e in header["arrays"] if e["name"] == "training/labels")[0]
     replace_array(saved_training, "training/labels", np.full(n, 99, dtype=np.int64))
     expect_error(saved_training, "inconsistent shapes", "training/labels")
+
+
+def _nan_first(a: np.ndarray) -> np.ndarray:
+    a = a.astype(float)
+    a.flat[0] = np.nan
+    return a
+
+
+def _add_to_first(delta: float) -> Any:
+    def edit(a: np.ndarray) -> np.ndarray:
+        a = a.astype(float) if isinstance(delta, float) else a.copy()
+        a.flat[0] += delta
+        return a
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("field", "edit", "fragments"),
+    [
+        ("dwell_time", _nan_first, ("invalid training record", "NaN")),
+        ("dwell_time", lambda a: np.full_like(a, np.inf), ("invalid training record", "NaN")),
+        ("dwell_time", lambda a: -np.abs(a) - 1, ("non-negative",)),
+        ("dwell_time", np.zeros_like, ("mean run length", "member")),
+        ("dwell_time", lambda a: a + 0.5, ("mean run length",)),
+        ("generalized_states", _nan_first, ("invalid training record", "row 0")),
+        ("generalized_errors", lambda a: np.where(a > 0, np.inf, a), ("NaN or infinite",)),
+        ("generalized_errors", lambda a: a[:, :1].copy(), ("inconsistent shapes", ", 6)")),
+        ("generalized_errors", lambda a: np.hstack([a, a]), ("inconsistent shapes",)),
+        ("counts", np.zeros_like, ("members per cluster",)),
+        ("counts", lambda a: a.astype(float) + 0.5, ("non-negative integers",)),
+        ("counts", lambda a: -a, ("non-negative integers",)),
+        ("counts", _nan_first, ("NaN",)),
+        ("transition_counts", lambda a: -a - 1, ("non-negative integers",)),
+        ("transition_counts", lambda a: a.astype(float) * 0.5 + 0.25, ("non-negative integers",)),
+        ("transition_counts", _add_to_first(1), ("within the trajectories",)),
+        ("transition_counts", np.zeros_like, ("within the trajectories",)),
+        ("transition_counts", _nan_first, ("NaN",)),
+        ("edges", lambda a: a + 50, ("inconsistent shapes", "[0, 3)")),
+        ("edges", lambda a: a - 50, ("inconsistent shapes", "[0, 3)")),
+    ],
+)
+def test_training_record_values_are_validated(
+    saved_training: Path, field: str, edit: Any, fragments: tuple[str, ...]
+) -> None:
+    with np.load(saved_training, allow_pickle=False) as npz:
+        arr = npz[f"training/{field}"]
+    replace_array(saved_training, f"training/{field}", np.ascontiguousarray(edit(arr)))
+    expect_error(saved_training, f"training/{field}", *fragments)
+
+
+@pytest.mark.parametrize(
+    "lengths",
+    [
+        lambda a: np.r_[a[:-1], 0, a[-1]],  # an empty trajectory
+        lambda a: np.r_[a[:-1], a[-1] + 1],  # does not sum to N
+        lambda a: np.r_[a[0] + a[1], -a[1], a[2:]],  # a negative length
+        lambda a: np.zeros(0, dtype=np.int64),  # no trajectory at all
+    ],
+)
+def test_training_lengths_are_validated(saved_training: Path, lengths: Any) -> None:
+    with np.load(saved_training, allow_pickle=False) as npz:
+        arr = npz["training/lengths"]
+    replace_array(saved_training, "training/lengths", np.asarray(lengths(arr), dtype=np.int64))
+    expect_error(saved_training, "training/lengths", "length >= 1")
+
+
+def test_training_lengths_must_split_the_counts(tmp_path: Path) -> None:
+    """The same labels split into other trajectories imply other transition counts."""
+    base = make_model(M=3, seed=1)
+    labels = np.array([0, 1, 2, 0, 1, 2], dtype=np.int64)
+    per = [labels[:3], labels[3:]]
+    record = TrainingRecord(
+        generalized_states=np.zeros((6, 4)),
+        generalized_errors=np.zeros((6, 6)),
+        labels=labels,
+        lengths=np.array([3, 3], dtype=np.int64),
+        counts=np.bincount(labels, minlength=3),
+        transition_counts=transition_counts(per, 3),
+        dwell_time=dwell_times(per, 3),
+        edges=np.array([[0, 1]], dtype=np.int64),
+    )
+    path = tmp_path / "m.npz"
+    save_expert(with_training(base, record), path)
+    assert_same(with_training(base, record), load_expert(path))
+    replace_array(path, "training/lengths", np.array([2, 4], dtype=np.int64))  # 2 -> 0 inside
+    expect_error(path, "invalid training record", "training/transition_counts", "entry (1, 2)")
+
+
+def test_training_record_with_float_counts_round_trips(tmp_path: Path) -> None:
+    """Integer-valued float counts (allowed by the format) are accepted."""
+    base = make_model(seed=4)
+    record = make_record(base, seed=4)
+    floats = TrainingRecord(
+        **{
+            **record.arrays(),
+            "counts": record.counts.astype(float),
+            "transition_counts": record.transition_counts.astype(float),
+        }
+    )
+    path = tmp_path / "m.npz"
+    save_expert(with_training(base, floats), path)
+    assert_same(with_training(base, floats), load_expert(path))
+
+
+def test_default_expert_training_record_is_valid() -> None:
+    model = load_expert(Path(__file__).resolve().parents[1] / "models" / "expert_default.npz")
+    assert model.training is not None
+
+
+def test_save_refuses_an_invalid_training_record(tmp_path: Path) -> None:
+    base = make_model()
+    record = make_record(base)
+    for field, value in (
+        ("dwell_time", np.full(3, np.nan)),
+        ("counts", np.zeros(3, dtype=np.int64)),
+        ("generalized_errors", record.generalized_errors[:, :1]),
+    ):
+        bad = TrainingRecord(**{**record.arrays(), field: value})
+        with pytest.raises(ModelError, match=f"training/{field}"):
+            save_expert(with_training(base, bad), tmp_path / "m.npz")
+    assert not list(tmp_path.iterdir())
 
 
 def test_header_n_clusters_disagrees(saved: Path) -> None:
