@@ -35,8 +35,17 @@ Node = tuple[str, int]
 _ATOL = 1e-8
 
 
-def _frozen(a: np.ndarray, dtype: type = float) -> np.ndarray:
-    arr = np.array(a, dtype=dtype, copy=True)
+def _frozen(a: np.ndarray, name: str) -> np.ndarray:
+    """A read-only float copy; ragged, boolean, complex, string or object input is a ModelError."""
+    from dbnoil.errors import ModelError
+
+    try:
+        raw = np.asarray(a)
+    except (TypeError, ValueError):
+        raise ModelError(f"{name} must be a regular array of real numbers") from None
+    if raw.dtype.kind not in "iuf":
+        raise ModelError(f"{name} must hold real numbers, got dtype {raw.dtype}")
+    arr = np.array(raw, dtype=float, copy=True)
     arr.setflags(write=False)
     return arr
 
@@ -101,7 +110,7 @@ class InitialCPD(CPD):
     kind: ClassVar[str] = "tabular"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "probabilities", _frozen(self.probabilities))
+        object.__setattr__(self, "probabilities", _frozen(self.probabilities, "P(S_0)"))
 
     @property
     def n_states(self) -> int:
@@ -130,7 +139,7 @@ class TransitionCPD(CPD):
     kind: ClassVar[str] = "tabular"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "matrix", _frozen(self.matrix))
+        object.__setattr__(self, "matrix", _frozen(self.matrix, "the transition matrix"))
 
     @property
     def n_states(self) -> int:
@@ -160,8 +169,8 @@ class ClusterGaussianCPD(CPD):
     kind: ClassVar[str] = "gaussian"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "means", _frozen(self.means))
-        object.__setattr__(self, "covariances", _frozen(self.covariances))
+        object.__setattr__(self, "means", _frozen(self.means, "the cluster means"))
+        object.__setattr__(self, "covariances", _frozen(self.covariances, "the cluster covariances"))
 
     @property
     def n_states(self) -> int:
@@ -214,7 +223,7 @@ class ConditionalLinearGaussianCPD(CPD):
 
     def __post_init__(self) -> None:
         for name in ("A", "B", "inputs", "noise"):
-            object.__setattr__(self, name, _frozen(getattr(self, name)))
+            object.__setattr__(self, name, _frozen(getattr(self, name), f"the dynamics' {name}"))
 
     @property
     def offsets(self) -> np.ndarray:
@@ -264,8 +273,8 @@ class LinearGaussianCPD(CPD):
     kind: ClassVar[str] = "linear_gaussian"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "H", _frozen(self.H))
-        object.__setattr__(self, "R", _frozen(self.R))
+        object.__setattr__(self, "H", _frozen(self.H, "H"))
+        object.__setattr__(self, "R", _frozen(self.R, "R"))
 
     def check(self) -> list[str]:
         H, R = self.H, self.R

@@ -277,3 +277,13 @@ def test_fitted_expert_initial_choices(expert: ExpertDBN) -> None:
     assert (p0 == 0).sum() > (prior == 0).sum()
     pi = expert.initial_distribution("stationary")
     np.testing.assert_allclose(pi @ expert.transition_matrix, pi, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [[[0.5, 0.5], [0.5]], [[True, False], [False, True]], [[0.5 + 1j, 0.5], [0.5, 0.5]],
+     [["0.5", "0.5"], ["0.5", "0.5"]], [[None, 1.0], [0.0, 1.0]]],
+)
+def test_cpds_refuse_arrays_that_are_not_real_numbers(bad) -> None:
+    with pytest.raises(ModelError, match="transition matrix"):
+        TransitionCPD(bad)
