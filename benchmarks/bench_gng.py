@@ -20,10 +20,9 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
-import time
 
 import numpy as np
+from _timing import timed
 
 from dbnoil.config import GNGUConfig
 from dbnoil.gng import GNGU, _compiled_kernel, _gngu_reference, _kernel_args
@@ -33,15 +32,6 @@ def problem(n: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     centres = rng.normal(scale=10.0, size=(20, 4))
     return centres[rng.integers(20, size=n)] + rng.normal(size=(n, 4))
-
-
-def timed(fn, repeats: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -19,20 +19,10 @@ Times are medians over ``--repeats``; the posteriors of all three are checked to
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 import warnings
 
 import numpy as np
-
-
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from _timing import median_time
 
 
 def main() -> None:
@@ -62,12 +52,12 @@ def main() -> None:
     loglik = np.log(lik)
 
     ours = hmm_forward(p0, trans, loglik)
-    t_ours = _median_time(lambda: hmm_forward(p0, trans, loglik), args.repeats)
+    t_ours = median_time(lambda: hmm_forward(p0, trans, loglik), args.repeats)
 
     ll_s, fwd_s = _hmmc.forward_scaling(p0, trans, lik)[:2]
-    t_hs = _median_time(lambda: _hmmc.forward_scaling(p0, trans, lik), args.repeats)
+    t_hs = median_time(lambda: _hmmc.forward_scaling(p0, trans, lik), args.repeats)
     logp0, logtrans = np.log(p0), np.log(trans)
-    t_hl = _median_time(lambda: _hmmc.forward_log(logp0, logtrans, loglik), args.repeats)
+    t_hl = median_time(lambda: _hmmc.forward_log(logp0, logtrans, loglik), args.repeats)
     fwd_s = np.asarray(fwd_s)
     assert np.allclose(fwd_s / fwd_s.sum(1, keepdims=True), ours.posteriors, atol=1e-8)
     assert np.isclose(ll_s, ours.log_likelihood, rtol=1e-9)
@@ -88,7 +78,7 @@ def main() -> None:
             return infer.forward_inference([("S", T - 1)], evidence)[("S", T - 1)].values
 
         theirs = pg()
-        t_pg = _median_time(pg, args.pgmpy_repeats)
+        t_pg = median_time(pg, args.pgmpy_repeats)
     assert np.allclose(theirs, ours.posteriors[-1], atol=1e-6)
 
     rows = [

@@ -22,24 +22,15 @@ import argparse
 import math
 import os
 import resource
-import statistics
 import sys
 import time
 import tracemalloc
 from pathlib import Path
 
 import numpy as np
+from _timing import median_time, pin_cores
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _median(fn, repeats: int) -> float:
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
 
 
 def _reference_time(expert, n_episodes: int) -> tuple[float, int]:
@@ -74,8 +65,7 @@ def main() -> None:
     ap.add_argument("--reference-episodes", type=int, default=40)
     ap.add_argument("--cores", type=int, default=1, help="pin to this many cores (0: no pinning)")
     args = ap.parse_args()
-    if args.cores and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[: args.cores]))
+    pin_cores(args.cores)
 
     from dbnoil import _episode_kernel as K
     from dbnoil.dbn import ExpertDBN
@@ -91,7 +81,7 @@ def main() -> None:
     def train() -> None:
         runs.append(OILLearner(expert, seed=0).learn(args.episodes))
 
-    t_train = _median(train, args.repeats)
+    t_train = median_time(train, args.repeats)
     learner = runs[-1]
     n_steps = int(learner.log["n_actions"].sum())
     t_ref, ref_steps = _reference_time(expert, args.reference_episodes)
@@ -178,8 +168,8 @@ def main() -> None:
 
         grid()
         scan()
-        tg = _median(grid, 3) / len(q) * 1e6
-        ts = _median(scan, 3) / len(q) * 1e6
+        tg = median_time(grid, 3) / len(q) * 1e6
+        ts = median_time(scan, 3) / len(q) * 1e6
         print(
             f"| {tab.n_states:>14,} | {cfg.learner.rho:>6.2f} | {steps / dt:>16,.0f} | "
             f"{tg:>16.2f} | {ts:>16.2f} |"

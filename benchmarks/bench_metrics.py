@@ -24,10 +24,9 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
-import time
 
 import numpy as np
+from _timing import timed
 
 from dbnoil.metrics import cdist
 
@@ -44,15 +43,6 @@ def goal_walks(k: int, n: int, seed: int) -> list[np.ndarray]:
             x[t] = x[t - 1] - 0.03 * x[t - 1] + rng.normal(scale=0.15, size=2)
         out.append(x)
     return out
-
-
-def timed(fn, repeats: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def main(argv: list[str] | None = None) -> None:

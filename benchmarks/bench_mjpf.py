@@ -27,12 +27,10 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
 import time
-from collections.abc import Callable
-from typing import Any
 
 import numpy as np
+from _timing import pin_cores, timed
 
 from dbnoil.dbn import ExpertDBN
 from dbnoil.mjpf import (
@@ -68,20 +66,8 @@ def fitted_model() -> ExpertDBN:
     return fit_expert(simulate_demonstrations(30, seed=0), seed=0)
 
 
-def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
-
-
 def main(argv: list[str] | None = None) -> None:
-    import os
-
-    if hasattr(os, "sched_setaffinity"):  # one core, as the target is stated
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    pin_cores(1)  # one core, as the target is stated
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trajectories", type=int, default=300)
     parser.add_argument("--steps", type=int, default=200)

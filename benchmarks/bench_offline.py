@@ -15,26 +15,14 @@ Medians over ``--repeats``; run with ``taskset -c 0`` to pin one core.
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import numpy as np
-
-
-def _median(fn, repeats: int) -> float:
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
+from _timing import median_time, pin_cores
 
 
 def main() -> None:
-    import os
-
-    if hasattr(os, "sched_setaffinity"):  # one core, as the targets are stated
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    pin_cores(1)  # one core, as the targets are stated
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -51,13 +39,13 @@ def main() -> None:
     t0 = time.perf_counter()
     dbnoil.fit_vocabulary(demos, seed=0)
     t_cold = time.perf_counter() - t0
-    t_voc = _median(lambda: dbnoil.fit_vocabulary(demos, seed=0), args.repeats)
-    t_exp = _median(lambda: dbnoil.fit_expert(demos, seed=0), args.repeats)
+    t_voc = median_time(lambda: dbnoil.fit_vocabulary(demos, seed=0), args.repeats)
+    t_exp = median_time(lambda: dbnoil.fit_expert(demos, seed=0), args.repeats)
 
     rng = np.random.default_rng(0)
     trajs = [np.cumsum(rng.normal(0.5, 0.3, (200, 2)), axis=0) for _ in range(100)]
     nff = NullForceFilter(dim=2, dt=0.5)
-    t_nff = _median(lambda: nff.filter(trajs), args.repeats)
+    t_nff = median_time(lambda: nff.filter(trajs), args.repeats)
 
     from filterpy.kalman import KalmanFilter
 
@@ -71,7 +59,7 @@ def main() -> None:
                     kf.predict()
                 kf.update(z[t])
 
-    t_fp = _median(filterpy_loop, max(1, args.repeats // 3))
+    t_fp = median_time(filterpy_loop, max(1, args.repeats // 3))
 
     n_samples = demos.n_samples
     print(

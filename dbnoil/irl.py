@@ -149,6 +149,7 @@ import numpy as np
 
 from dbnoil.errors import ConfigError, DataFormatError
 from dbnoil.seeding import SeedLike, as_generator
+from dbnoil.validation import finite_number
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.config import WorldConfig
@@ -181,17 +182,6 @@ _NEG_INF = -np.inf
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
-
-
-def _finite_number(name: str, value: Any, *, positive: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if ok:
-        value = float(value)
-        ok = math.isfinite(value) and (value > 0 if positive else value >= 0)
-    if not ok:
-        bound = "> 0" if positive else ">= 0"
-        raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
-    return float(value)
 
 
 # =========================================================================== MDP
@@ -246,7 +236,7 @@ class GridMDP:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ConfigError(f"shape {name} must be a positive integer, got {v!r}")
         gx, gy = int(gx), int(gy)
-        cell = _finite_number("cell", self.cell, positive=True)
+        cell = finite_number("cell", self.cell, positive=True)
         try:
             ox, oy = (float(v) for v in self.origin)
         except (TypeError, ValueError):
@@ -302,7 +292,7 @@ class GridMDP:
             from dbnoil.config import WorldConfig
 
             world = WorldConfig()
-        cell = _finite_number("cell", cell, positive=True)
+        cell = finite_number("cell", cell, positive=True)
         L = float(world.arena_half_size)
         g = max(1, math.ceil(2.0 * L / cell - 1e-9))
         origin = (-L, -L)
@@ -861,8 +851,8 @@ def maxent_irl(
         or iterations < 0
     ):
         raise ConfigError(f"iterations must be an integer >= 0, got {iterations!r}")
-    lr = _finite_number("learning_rate", learning_rate, positive=True)
-    l2 = _finite_number("l2", l2)
+    lr = finite_number("learning_rate", learning_rate, positive=True)
+    l2 = finite_number("l2", l2)
     if shrink_to is None:
         shrink_to = "mean" if features is None else "zero"
     if shrink_to not in ("mean", "zero"):

@@ -15,7 +15,6 @@ starts into :class:`~dbnoil.demonstrations.Demonstrations`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,20 +24,10 @@ from dbnoil.config import Config
 from dbnoil.demonstrations import MIN_LENGTH, Demonstrations
 from dbnoil.errors import ConfigError
 from dbnoil.seeding import SeedLike, as_generator
+from dbnoil.validation import finite_number
 from dbnoil.world import classify, sample_starts, validate_start
 
 __all__ = ["TeacherTrajectory", "force_field", "simulate_demonstrations", "teacher_trajectory"]
-
-
-def _finite(name: str, value: Any, *, positive: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if ok:
-        value = float(value)
-        ok = math.isfinite(value) and (value > 0 if positive else value >= 0)
-    if not ok:
-        bound = "> 0" if positive else ">= 0"
-        raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
-    return float(value)
 
 
 def force_field(
@@ -80,9 +69,9 @@ def force_field(
         If a parameter is out of range (``lam > beta`` included) or the last axis
         is not of length 2.
     """
-    beta = _finite("beta", beta, positive=True)
-    lam = _finite("lam", lam)
-    psi = _finite("psi", psi, positive=True)
+    beta = finite_number("beta", beta, positive=True)
+    lam = finite_number("lam", lam)
+    psi = finite_number("psi", psi, positive=True)
     if lam > beta:
         raise ConfigError(
             f"lam must not exceed beta (lambda <= beta in the paper's force field), "
