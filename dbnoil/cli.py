@@ -225,6 +225,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     ckpt = out / "checkpoint.npz"
     final = out / "learner.npz"
     if args.resume:
+        given = [
+            f"--{name}"
+            for name in ("model", "policy", "rho", "seed", "config")
+            if getattr(args, name) is not None
+        ]
+        if given:
+            raise UsageError(
+                f"--resume continues the checkpoint's own settings; drop {', '.join(given)}"
+            )
         if not ckpt.exists():
             raise UsageError(f"--resume: no checkpoint at {ckpt} (is --out the run's directory?)")
         learner = OILLearner.load(ckpt)
@@ -238,11 +247,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         if final.exists() or ckpt.exists():
             raise UsageError(f"{out} already holds a run; use --resume or another --out")
         cfg = _load_config(args.config)
-        updates = {"policy": args.policy}
+        updates: dict[str, Any] = {"policy": args.policy or "global"}
         if args.rho is not None:
             updates["rho"] = args.rho
         cfg = cfg.with_updates(learner=updates)
-        if args.model == DEFAULT_MODEL and not Path(DEFAULT_MODEL).exists():
+        model = args.model or DEFAULT_MODEL
+        seed = DEFAULT_SEED if args.seed is None else args.seed
+        if args.model is None and not Path(DEFAULT_MODEL).exists():
             # outside the repository: the default expert is the defaults' fit, made on the spot
             from dbnoil.dbn import fit_expert
             from dbnoil.teacher import simulate_demonstrations
@@ -251,8 +262,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             demos = simulate_demonstrations(DEFAULT_N_DEMOS, seed=DEFAULT_SEED)
             expert = fit_expert(demos, seed=DEFAULT_SEED)
         else:
-            expert = _load_expert(args.model)
-        learner = OILLearner(expert, cfg, seed=args.seed)
+            expert = _load_expert(model)
+        learner = OILLearner(expert, cfg, seed=seed)
         out.mkdir(parents=True, exist_ok=True)
         from dbnoil.atomic import atomic_write
 
@@ -265,7 +276,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         checkpoint_path=ckpt,
     )
-    learner.build_qstar(seed=args.seed)
+    learner.build_qstar(seed=DEFAULT_SEED if learner.seed is None else learner.seed)
     learner.save(final)
     learner.log.to_csv(out / "training_log.csv")
     last = min(len(learner.log), 500)
@@ -488,12 +499,12 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser(
         "train", help="train the OIL learner online from an expert model", parents=[common]
     )
-    t.add_argument("--model", default=DEFAULT_MODEL, help=f"expert model (default {DEFAULT_MODEL})")
+    t.add_argument("--model", default=None, help=f"expert model (default {DEFAULT_MODEL})")
     t.add_argument(
         "--policy",
         choices=["global", "action", "state"],
-        default="global",
-        help="imitation policy: R_hat (eq. 7), P_dot (eq. 4) or P_ddot (eq. 6)",
+        default=None,
+        help="imitation policy: R_hat (eq. 7, the default), P_dot (eq. 4) or P_ddot (eq. 6)",
     )
     t.add_argument(
         "--episodes",
@@ -504,7 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--rho", type=_positive_float, default=None, help="Q-table state threshold (units)"
     )
-    t.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="random seed")
+    t.add_argument("--seed", type=_seed, default=None, help=f"random seed (default {DEFAULT_SEED})")
     t.add_argument("--config", help="JSON file with configuration overrides")
     t.add_argument("--out", required=True, help="run directory (learner.npz, checkpoint.npz, log)")
     t.add_argument(

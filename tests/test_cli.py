@@ -56,8 +56,10 @@ def model_path(tmp_path_factory) -> Path:
 
 
 def train_argv(model: Path, out: Path, episodes: int, *extra: str) -> list[str]:
+    """A ``train`` command line; with ``--resume`` the run's own model is used (no ``--model``)."""
+    model_arg = [] if "--resume" in extra else ["--model", str(model)]
     return [
-        "train", "--model", str(model), "--episodes", str(episodes), "--checkpoint-every", "10",
+        "train", *model_arg, "--episodes", str(episodes), "--checkpoint-every", "10",
         "--out", str(out), "--quiet", *extra,
     ]  # fmt: skip
 
@@ -368,7 +370,9 @@ def test_committed_default_model_regenerates_identically(tmp_path) -> None:
     assert regenerated.metadata == committed.metadata
 
 
-def test_train_outside_the_repository_fits_the_default_expert(tmp_path, monkeypatch, capsys) -> None:
+def test_train_outside_the_repository_fits_the_default_expert(
+    tmp_path, monkeypatch, capsys
+) -> None:
     from dbnoil.dbn import ExpertDBN
     from dbnoil.learner import OILLearner
 
@@ -377,3 +381,18 @@ def test_train_outside_the_repository_fits_the_default_expert(tmp_path, monkeypa
     assert code == 0 and "fitting the default expert" in text
     learner = OILLearner.load(tmp_path / "run" / "learner.npz")
     assert learner.expert.equals(ExpertDBN.load(DEFAULT_MODEL))
+
+
+def test_resume_refuses_settings_it_would_ignore(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    assert (
+        main(["train", "--episodes", "10", "--checkpoint-every", "5", "--out", str(out), "--quiet"])
+        == 0
+    )
+    for extra in (["--rho", "2"], ["--policy", "state"], ["--seed", "3"]):
+        code, _, err = run(
+            capsys, "train", "--episodes", "20", "--out", str(out), "--resume", "--quiet", *extra
+        )
+        assert code == 2 and extra[0] in err
+    code, _, _ = run(capsys, "train", "--episodes", "20", "--out", str(out), "--resume", "--quiet")
+    assert code == 0
