@@ -360,26 +360,33 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------- parser
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
-
-
-def _bounded_int(maximum: int) -> Callable[[str], int]:
-    """A positive integer of at most ``maximum`` (argparse type)."""
+def _int_arg(
+    what: str, minimum: int, maximum: int | None = None, also: int | None = None
+) -> Callable[[str], int]:
+    """An argparse type: an integer in ``[minimum, maximum]`` (or equal to ``also``)."""
 
     def parse(text: str) -> int:
-        v = _positive_int(text)
-        if v > maximum:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if v != also and v < minimum:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {v}")
+        if maximum is not None and v > maximum:
             raise argparse.ArgumentTypeError(f"expected at most {maximum:,}, got {v:,}")
         return v
 
     return parse
+
+
+_positive_int = _int_arg("a positive integer", 1)
+_n_jobs = _int_arg("a positive integer or -1", 1, also=-1)
+_seed = _int_arg("a non-negative integer seed", 0)
+
+
+def _bounded_int(maximum: int) -> Callable[[str], int]:
+    """A positive integer of at most ``maximum`` (argparse type)."""
+    return _int_arg("a positive integer", 1, maximum)
 
 
 def _positive_float(text: str) -> float:
@@ -391,30 +398,6 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return v
-
-
-def _n_jobs(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected a positive integer or -1, got {text!r}"
-        ) from None
-    if v == 0 or v < -1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer or -1, got {v}")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected a non-negative integer seed, got {text!r}"
-        ) from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer seed, got {v}")
     return v
 
 
