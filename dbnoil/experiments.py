@@ -475,13 +475,24 @@ def _select(results: list[dict[str, Any]], **where: Any) -> list[dict[str, Any]]
     return sorted(sel, key=lambda r: r["spec"]["seed"])
 
 
-def _binned_curves(out: Path, runs: list[dict[str, Any]], column: str, n_bins: int) -> np.ndarray:
-    """``(n_runs, n_bins)`` per-run bin means of a log column (success: 1 for a success)."""
-    from dbnoil.learner import TrainingLog  # noqa: F401 - the log layout
+def _binned_curves(
+    out: Path,
+    runs: list[dict[str, Any]],
+    column: str,
+    n_bins: int,
+    logs: dict[str, list[dict[str, str]]],
+) -> np.ndarray:
+    """``(n_runs, n_bins)`` per-run bin means of a log column (success: 1 for a success).
 
+    ``logs`` holds the run logs already read during this aggregation (each CSV is
+    read once, however many curves it feeds).
+    """
     rows = []
     for r in runs:
-        log = read_csv(out / "runs" / f"{r['key']}.log.csv")
+        key = r["key"]
+        if key not in logs:
+            logs[key] = read_csv(out / "runs" / f"{key}.log.csv")
+        log = logs[key]
         if column == "success":
             v = np.array([row["outcome"] == "success" for row in log], dtype=float)
         else:
@@ -494,12 +505,8 @@ def _binned_curves(out: Path, runs: list[dict[str, Any]], column: str, n_bins: i
 def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None = None) -> Path:
     """Tables (CSV), figures (PNG) and ``report.md`` from the finished runs in ``out``."""
     outp = Path(out)
-    profile = Profile(
-        **{
-            **json.loads((outp / "profile.json").read_text()),
-            "rhos": tuple(json.loads((outp / "profile.json").read_text())["rhos"]),
-        }
-    )
+    saved = json.loads((outp / "profile.json").read_text())
+    profile = Profile(**{**saved, "rhos": tuple(saved["rhos"])})
     if results is None:
         results = [json.loads(p.read_text()) for p in sorted((outp / "runs").glob("*.json"))]
     seeds = sorted({r["spec"]["seed"] for r in results})
@@ -509,6 +516,7 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
     figs.mkdir(exist_ok=True)
     rho0 = profile.main_rho
     n_bins = min(40, max(4, profile.episodes // 25))
+    logs: dict[str, list[dict[str, str]]] = {}
 
     # -- methods: Fig. 3 and Fig. 6
     method_rows = []
@@ -529,8 +537,8 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
         row += list(mean_ci([r["train"]["time_s"] for r in rs]))
         method_rows.append(row)
         curves[method] = {
-            "actions": _binned_curves(outp, rs, "n_actions", n_bins),
-            "success": _binned_curves(outp, rs, "success", n_bins),
+            "actions": _binned_curves(outp, rs, "n_actions", n_bins, logs),
+            "success": _binned_curves(outp, rs, "success", n_bins, logs),
         }
     header = ["method", "n_seeds"]
     for stage in ("train", "test_q", "test_qstar"):
@@ -625,7 +633,7 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
         t2_rows.append(row)
         if policy == "global":
             for col in ("p_dot", "p_ddot", "r_hat"):
-                fig5[col] = _binned_curves(outp, rs, col, n_bins)
+                fig5[col] = _binned_curves(outp, rs, col, n_bins, logs)
     t2_header = ["policy", "n_seeds"]
     for metric in ("success", "lost", "outside", "sted", "sspd"):
         t2_header += [metric, f"{metric}_lo", f"{metric}_hi"]
