@@ -60,7 +60,7 @@ def synthetic_model(M: int) -> ExpertDBN:
 
 
 def fitted_model() -> ExpertDBN:
-    from dbnoil.dbn import fit_expert
+    from dbnoil.fitting import fit_expert
     from dbnoil.teacher import simulate_demonstrations
 
     return fit_expert(simulate_demonstrations(30, seed=0), seed=0)

@@ -47,7 +47,7 @@ _LAZY: dict[str, str] = {
     "fit_vocabulary": "dbnoil.vocabulary",
     "ExpertDBN": "dbnoil.dbn",
     "TrainingRecord": "dbnoil.dbn",
-    "fit_expert": "dbnoil.dbn",
+    "fit_expert": "dbnoil.fitting",
     "TeacherTrajectory": "dbnoil.teacher",
     "Trajectory": "dbnoil.demonstrations",
     "classify": "dbnoil.world",
@@ -156,6 +156,7 @@ if TYPE_CHECKING:  # pragma: no cover
     )
     from dbnoil.experiments import reproduce
     from dbnoil.filtering import FilterResult, NullForceFilter
+    from dbnoil.fitting import fit_expert
     from dbnoil.gng import GNGU, GNGResult
     from dbnoil.imitation_cost import imitation_costs
     from dbnoil.irl import GridMDP, maxent_irl

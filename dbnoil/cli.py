@@ -130,8 +130,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_fit_expert(args: argparse.Namespace) -> int:
     from tqdm.auto import tqdm
 
-    from dbnoil.dbn import fit_expert
     from dbnoil.demonstrations import Demonstrations
+    from dbnoil.fitting import fit_expert
     from dbnoil.teacher import simulate_demonstrations
 
     cfg = _load_config(args.config)
@@ -255,7 +255,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         seed = DEFAULT_SEED if args.seed is None else args.seed
         if args.model is None and not Path(DEFAULT_MODEL).exists():
             # outside the repository: the default expert is the defaults' fit, made on the spot
-            from dbnoil.dbn import fit_expert
+            from dbnoil.fitting import fit_expert
             from dbnoil.teacher import simulate_demonstrations
 
             print(f"{DEFAULT_MODEL} not found here; fitting the default expert (seed 0)")

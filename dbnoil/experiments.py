@@ -335,7 +335,7 @@ def _prepare(out: Path, profile: Profile, config: Config) -> None:
             fh.write(text)
     ex = config.experiment
     if not (out / "expert.npz").exists() or not (out / "irl_reward.npz").exists():
-        from dbnoil.dbn import fit_expert
+        from dbnoil.fitting import fit_expert
         from dbnoil.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
         from dbnoil.teacher import simulate_demonstrations
 

@@ -15,7 +15,8 @@ from dbnoil.cpds import (
     LinearGaussianCPD,
     TransitionCPD,
 )
-from dbnoil.dbn import ExpertDBN, fit_expert
+from dbnoil.dbn import ExpertDBN
+from dbnoil.fitting import fit_expert
 from dbnoil.errors import ModelError
 
 

@@ -472,7 +472,7 @@ def test_not_an_expert():
 
 
 def test_smoke_on_a_fitted_expert():
-    from dbnoil.dbn import fit_expert
+    from dbnoil.fitting import fit_expert
     from dbnoil.teacher import simulate_demonstrations
 
     demos = simulate_demonstrations(30, seed=0)

@@ -246,7 +246,7 @@ def test_file_is_a_plain_npz_with_documented_header(saved: Path) -> None:
 
 def test_fitted_model_round_trip(tmp_path: Path) -> None:
     import dbnoil
-    from dbnoil.dbn import fit_expert
+    from dbnoil.fitting import fit_expert
 
     model = fit_expert(dbnoil.simulate_demonstrations(20, seed=0), seed=0)
     path = tmp_path / "fitted.npz"

@@ -87,7 +87,7 @@ def fitted() -> ExpertDBN:
     try:
         fit = getattr(dbnoil, "fit_expert", None)
         if fit is None:
-            from dbnoil.dbn import fit_expert as fit
+            from dbnoil.fitting import fit_expert as fit
         model = fit(dbnoil.simulate_demonstrations(20, seed=0), seed=0)
     except Exception:  # the fitting pipeline is not this module's concern
         model = _with_hand_training(_hand_model())

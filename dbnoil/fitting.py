@@ -1,0 +1,142 @@
+"""Fitting the expert DBN from demonstrations (Section II-A, III-B).
+
+Null Force Filter -> generalized errors -> GNG-U -> vocabulary and transition matrix
+(:mod:`dbnoil.vocabulary`), then the conditional linear Gaussian dynamics of Fig. 1
+with each cluster's process noise estimated from one-step residuals.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from dbnoil.cpds import (
+    ClusterGaussianCPD,
+    ConditionalLinearGaussianCPD,
+    InitialCPD,
+    LinearGaussianCPD,
+    TransitionCPD,
+)
+from dbnoil.dbn import ExpertDBN, TrainingRecord
+from dbnoil.errors import ConfigError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.config import Config
+    from dbnoil.demonstrations import Demonstrations
+    from dbnoil.seeding import SeedLike
+
+__all__ = ["EXPERT_SECTIONS", "fit_expert"]
+
+#: The configuration sections that shape an expert model (kept in its metadata).
+EXPERT_SECTIONS = ("world", "teacher", "filter", "gng", "vocabulary")
+
+
+def _process_noise(
+    gs: np.ndarray,
+    labels: np.ndarray,
+    lengths: np.ndarray,
+    A: np.ndarray,
+    offsets: np.ndarray,
+    shrinkage: float,
+    floor: float,
+) -> np.ndarray:
+    """ML estimate of each cluster's ``Q_m`` from one-step residuals within trajectories.
+
+    ``r_t = X~_{t+1} - A X~_t - B u_{s_{t+1}}`` grouped by ``s_{t+1}``; the second
+    moment about zero (the CLG's mean is fixed by the model) is shrunk toward the
+    pooled second moment with ``shrinkage`` pseudo-residuals, plus ``floor * I``.
+    Clusters never entered by a transition get the pooled value.
+    """
+    M, D = offsets.shape
+    off = np.concatenate([[0], np.cumsum(lengths)])
+    prev_idx = np.concatenate([np.arange(off[i], off[i + 1] - 1) for i in range(len(lengths))])
+    nxt_idx = prev_idx + 1
+    r = gs[nxt_idx] - gs[prev_idx] @ A.T - offsets[labels[nxt_idx]]
+    lab = labels[nxt_idx]
+    scatter = np.zeros((M, D, D))
+    np.add.at(scatter, lab, r[:, :, None] * r[:, None, :])
+    n = np.bincount(lab, minlength=M).astype(float)
+    pooled = scatter.sum(0) / max(len(r), 1)
+    Q = (scatter + shrinkage * pooled[None]) / (n[:, None, None] + shrinkage)
+    Q[n == 0] = pooled
+    Q += floor * np.eye(D)[None]
+    return 0.5 * (Q + np.swapaxes(Q, 1, 2))
+
+
+def fit_expert(
+    demos: Demonstrations,
+    config: Config | None = None,
+    seed: SeedLike = None,
+) -> ExpertDBN:
+    """Learn the expert DBN from a teacher's demonstrations (Section II-A, III-B).
+
+    Null Force Filter -> generalized errors -> GNG-U -> vocabulary and transition
+    matrix (:func:`dbnoil.vocabulary.fit_vocabulary`); then the conditional linear
+    Gaussian dynamics, with each cluster's process noise estimated from the
+    one-step residuals of the training generalized states, and ``R = r I`` from the
+    filter configuration.
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(20, seed=1), seed=1)
+    >>> expert.check_model()
+    True
+    """
+    from dbnoil.config import Config
+    from dbnoil.vocabulary import fit_vocabulary
+
+    cfg = Config() if config is None else config
+    if not isinstance(cfg, Config):
+        raise ConfigError(f"config must be a dbnoil.Config, got {type(cfg).__name__}")
+    voc = fit_vocabulary(demos, cfg, seed=seed)
+    D = voc.means.shape[1]
+    d = D // 2
+    dt = voc.dt
+    A = np.zeros((D, D))
+    A[:d, :d] = np.eye(d)
+    B = np.vstack([dt * np.eye(d), np.eye(d)])
+    inputs = voc.means[:, d:]
+    offsets = inputs @ B.T
+    labels = np.concatenate(voc.labels)
+    lengths = np.array([len(lab) for lab in voc.labels], dtype=np.int64)
+    Q = _process_noise(
+        voc.generalized_states,
+        labels,
+        lengths,
+        A,
+        offsets,
+        cfg.vocabulary.covariance_shrinkage,
+        cfg.vocabulary.covariance_floor,
+    )
+    edges = np.array(sorted(voc.graph.edges), dtype=np.int64).reshape(-1, 2)
+    training = TrainingRecord(
+        generalized_states=voc.generalized_states,
+        generalized_errors=voc.generalized_errors,
+        labels=labels,
+        lengths=lengths,
+        counts=voc.counts,
+        transition_counts=voc.transition_counts,
+        dwell_time=voc.dwell_time,
+        edges=edges,
+    )
+    import dbnoil
+
+    metadata = {
+        "created_by": f"dbnoil {dbnoil.__version__}",
+        "config": {k: v for k, v in cfg.to_dict().items() if k in EXPERT_SECTIONS},
+        "seed": seed if isinstance(seed, (int, type(None))) else repr(seed),
+        "n_trajectories": int(lengths.size),
+        "features": voc.features,
+    }
+    return ExpertDBN(
+        InitialCPD(voc.initial_probabilities),
+        TransitionCPD(voc.transition_matrix),
+        ClusterGaussianCPD(voc.means, voc.covariances),
+        ConditionalLinearGaussianCPD(A, B, inputs, Q),
+        LinearGaussianCPD(H=np.hstack([np.eye(d), np.zeros((d, d))]), R=cfg.filter.r * np.eye(d)),
+        dt=dt,
+        training=training,
+        metadata=metadata,
+    )
