@@ -10,15 +10,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from dbnoil.errors import ModelError
 
 __all__ = [
+    "CholeskyFactors",
     "Gaussian",
     "GaussianMixture",
     "bhattacharyya",
+    "cholesky_factors",
+    "factored_logpdf",
     "gaussian_logpdf",
     "mahalanobis",
 ]
@@ -222,3 +226,86 @@ def bhattacharyya(a: Gaussian, b: Gaussian) -> np.ndarray:
     _, la = np.linalg.slogdet(a.cov)
     _, lb = np.linalg.slogdet(b.cov)
     return 0.125 * d * d + 0.5 * (ld - 0.5 * (la + lb))
+
+
+# ------------------------------------------------------------------ many points, M Gaussians
+class CholeskyFactors(NamedTuple):
+    """``M`` Gaussians ``N(mean_m, cov_m)`` prepared for many log-density evaluations.
+
+    One Cholesky factor per Gaussian, ``cov_m = L_m L_m^T``, computed once; the
+    squared Mahalanobis distance of a point is then ``||L_m^{-1} (x - mean_m)||^2``,
+    a matrix product (no linear solve per point and Gaussian).
+
+    Attributes
+    ----------
+    means:
+        ``(M, D)``.
+    inv_chol:
+        ``(M, D, D)`` the lower-triangular ``L_m^{-1}``.
+    log_norm:
+        ``(M,)`` ``-(log det cov_m + D log 2 pi) / 2``.
+    covs:
+        ``(M, D, D)`` the covariances (for the exact fallback far from every Gaussian).
+    """
+
+    means: np.ndarray
+    inv_chol: np.ndarray
+    log_norm: np.ndarray
+    covs: np.ndarray
+
+
+def cholesky_factors(means: np.ndarray, covs: np.ndarray) -> CholeskyFactors:
+    """Factor ``M`` Gaussians once (see :class:`CholeskyFactors`).
+
+    Raises :class:`~dbnoil.errors.ModelError` when a covariance is not positive definite.
+    """
+    means = np.asarray(means, dtype=float)
+    covs = np.asarray(covs, dtype=float)
+    if means.ndim != 2 or covs.shape != (*means.shape, means.shape[1]):
+        raise ModelError(
+            f"cholesky_factors needs means (M, D) and covs (M, D, D), got {means.shape} and "
+            f"{covs.shape}"
+        )
+    M, D = means.shape
+    L = _chol(covs)
+    from scipy.linalg import solve_triangular
+
+    eye = np.eye(D)
+    inv = np.stack([solve_triangular(L[m], eye, lower=True, check_finite=False) for m in range(M)])
+    logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
+    return CholeskyFactors(means, inv, -0.5 * (logdet + D * _LOG_2PI), covs)
+
+
+#: Elements of the ``(B, M, D)`` whitened block computed at once by :func:`factored_logpdf`.
+_BLOCK = 1 << 21
+
+
+def factored_logpdf(factors: CholeskyFactors, x: np.ndarray) -> np.ndarray:
+    """``(B, M)`` ``log N(x_b; mean_m, cov_m)`` for ``(B, D)`` points ``x``.
+
+    The whitened residuals ``L_m^{-1} (x_b - mean_m)`` of all ``M`` Gaussians come from
+    one matrix product ``(B, D) @ (D, M D)`` per block of points (the points and means
+    are first centred on the means' average, which keeps the rounding of the product
+    at the scale of the data's spread). Rows whose residuals overflow (points near the
+    float range) are recomputed by :func:`gaussian_logpdf`, so that far from every
+    Gaussian the result is the same: ``-inf`` where the log-density is below the float
+    range, never NaN for finite ``x``.
+    """
+    means, inv, log_norm, covs = factors
+    x = np.asarray(x, dtype=float)
+    M, D = means.shape
+    center = means.mean(axis=0)
+    W = inv.reshape(M * D, D)  # row (m, i) is row i of L_m^{-1}
+    shift = np.einsum("mij,mj->mi", inv, means - center).reshape(M * D)
+    out = np.empty((x.shape[0], M))
+    step = max(1, _BLOCK // max(M * D, 1))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for start in range(0, x.shape[0], step):
+            xb = x[start : start + step] - center
+            y = xb @ W.T - shift
+            q = np.einsum("bmd,bmd->bm", y.reshape(-1, M, D), y.reshape(-1, M, D))
+            out[start : start + step] = log_norm[None] - 0.5 * q
+    bad = ~np.isfinite(out).all(axis=1)
+    if bad.any():  # overflow somewhere: the exact, rescaling path of gaussian_logpdf
+        out[bad] = gaussian_logpdf(x[bad][:, None, :], means[None], covs[None])
+    return out

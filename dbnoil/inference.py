@@ -29,7 +29,13 @@ from typing import Any
 import numpy as np
 
 from dbnoil.errors import ConfigError, DataFormatError, ModelError
-from dbnoil.gaussian import Gaussian, GaussianMixture, _chol, gaussian_logpdf
+from dbnoil.gaussian import (
+    Gaussian,
+    GaussianMixture,
+    _chol,
+    cholesky_factors,
+    factored_logpdf,
+)
 from dbnoil.seeding import SeedLike, as_generator
 
 __all__ = [
@@ -188,7 +194,13 @@ def log_emissions(means: np.ndarray, covariances: np.ndarray, x: np.ndarray) -> 
     """
     means = _check_means(means)
     xb, _ = _batch_points(x, means.shape[1])
-    return gaussian_logpdf(xb[:, None, :], means[None], np.asarray(covariances, dtype=float)[None])
+    covs = _real_array(covariances, "the cluster covariances", ModelError)
+    if covs.shape != (*means.shape, means.shape[1]):
+        raise ModelError(
+            f"the cluster covariances must be {(*means.shape, means.shape[1])}, got {covs.shape}"
+        )
+    # one Cholesky factor per cluster, then one matrix product for all (point, cluster) pairs
+    return factored_logpdf(cholesky_factors(means, covs), xb)
 
 
 def _whitened(means: np.ndarray, covariances: Any, xb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -432,6 +444,84 @@ def _check_x_cov(x_cov: Any, B: int, D: int) -> np.ndarray:
     return np.broadcast_to(c, (B, D, D))
 
 
+def _predict_further(
+    A: np.ndarray,
+    offsets: np.ndarray,
+    noise: np.ndarray,
+    T: np.ndarray,
+    w: np.ndarray,
+    mean: np.ndarray,
+    cov: np.ndarray,
+    steps: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``steps`` more steps of the per-cluster moment recursion of
+    :func:`predict_generalized_state`, from weights ``w (B, M)`` and component moments
+    ``mean (B, M, D)``, ``cov (B, M, D, D)``.
+
+    Each step costs ``O(B M^2 D^2)`` in a few matrix products, so the total is linear
+    in ``steps`` (no ``(B, M, M, ...)`` array is formed). The work is done cluster-major
+    (``(M, B, ...)``), where mixing over the clusters with ``P(S = m | S' = n) = w_m T_mn /
+    w'_n`` is a single product with ``T^T``. The mixed covariance is the mixed second
+    moment about each state's overall mean minus the outer product of the mixed mean
+    offset (centring keeps the rounding at the scale of the spread), and ``A Sigma A^T``
+    is one product with ``kron(A, A)`` on the flattened covariances.
+    """
+    B, M, D = mean.shape
+    iu, ju = np.triu_indices(D)  # covariances are kept as their P = D (D + 1) / 2 upper entries
+    P = iu.size
+    # (A S A^T)_ij = sum_{k <= l} (A_ik A_jl + [k != l] A_il A_jk) S_kl on the packed entries
+    AA = A[iu][:, iu] * A[ju][:, ju] + np.where(iu != ju, 1.0, 0.0)[None] * (
+        A[iu][:, ju] * A[ju][:, iu]
+    )
+    TT = np.ascontiguousarray(T.T)
+    wc = np.ascontiguousarray(w.T)  # (M, B)
+    mc = np.ascontiguousarray(mean.transpose(2, 1, 0))  # (D, M, B)
+    cc = np.ascontiguousarray(cov[:, :, iu, ju].transpose(2, 1, 0))  # (P, M, B)
+    off = offsets.T[:, :, None]  # (D, M, 1)
+    q = noise[:, iu, ju].T[:, :, None]  # (P, M, 1)
+    mix_cov = np.empty_like(cc)  # buffers reused by every step
+    outer = np.empty_like(cc)
+    dm = np.empty_like(mc)
+    mix_dm = np.empty_like(mc)
+
+    def packed_outer(v: np.ndarray) -> np.ndarray:
+        for p in range(P):
+            np.multiply(v[iu[p]], v[ju[p]], out=outer[p])
+        return outer
+
+    for _ in range(steps):
+        w_next = TT @ wc  # (n, B)
+        ref = np.einsum("mb,dmb->db", wc, mc)[:, None, :]  # (D, 1, B)
+        np.subtract(mc, ref, out=dm)
+        cc += packed_outer(dm)
+        empty = w_next <= 0
+        if empty.any():  # unreachable next clusters: uniform P(S = m | S' = n) = 1 / M
+            nb = np.nonzero(empty)
+            uniform_cov = cc.mean(axis=1)[:, nb[1]]
+            uniform_dm = dm.mean(axis=1)[:, nb[1]]
+        cc *= wc
+        dm *= wc
+        safe = np.where(empty, 1.0, w_next)
+        np.matmul(TT, cc, out=mix_cov)  # (P, n, B): one product with T^T per entry
+        mix_cov /= safe
+        np.matmul(TT, dm, out=mix_dm)
+        mix_dm /= safe
+        if empty.any():
+            mix_cov[:, nb[0], nb[1]] = uniform_cov
+            mix_dm[:, nb[0], nb[1]] = uniform_dm
+        mix_cov -= packed_outer(mix_dm)
+        mix_dm += ref
+        mc = (A @ mix_dm.reshape(D, M * B)).reshape(D, M, B) + off
+        np.matmul(AA, mix_cov.reshape(P, M * B), out=cc.reshape(P, M * B))
+        cc += q
+        wc = w_next
+    cov = np.empty((B, M, D, D))
+    packed = cc.transpose(2, 1, 0)
+    cov[:, :, iu, ju] = packed
+    cov[:, :, ju, iu] = packed
+    return np.ascontiguousarray(wc.T), np.ascontiguousarray(mc.transpose(2, 1, 0)), cov
+
+
 def predict_generalized_state(
     A: np.ndarray,
     offsets: np.ndarray,
@@ -515,20 +605,8 @@ def predict_generalized_state(
     else:
         cov = (A @ xc @ A.T)[:, None] + noise[None]
     w = w1
-    for _ in range(k - 1):
-        joint = w[:, :, None] * T[None]  # (B, m, n)
-        w_next = joint.sum(axis=1)
-        safe = np.where(w_next > 0, w_next, 1.0)
-        c = joint / safe[:, None, :]  # P(S=m | S'=n)
-        c = np.where(w_next[:, None, :] > 0, c, 1.0 / M)
-        mix_mean = np.einsum("bmn,bmd->bnd", c, mean)
-        dev = mean[:, :, None, :] - mix_mean[:, None, :, :]  # (B, m, n, D)
-        mix_cov = np.einsum("bmn,bmde->bnde", c, cov) + np.einsum(
-            "bmn,bmnd,bmne->bnde", c, dev, dev
-        )
-        mean = np.einsum("de,bne->bnd", A, mix_mean) + offsets[None]
-        cov = np.einsum("de,bnef,gf->bndg", A, mix_cov, A) + noise[None]
-        w = w_next
+    if k > 1:
+        w, mean, cov = _predict_further(A, offsets, noise, T, w, mean, cov, k - 1)
     cov = 0.5 * (cov + np.swapaxes(cov, -1, -2))
     mixture = GaussianMixture(w, mean, cov, D // 2)
     pred = Prediction(mixture, mixture.moment_match())
