@@ -15,6 +15,39 @@ states, ``rho = 5`` with about 100.
 All config classes are frozen dataclasses, validated on construction with a
 :class:`~dbnoil.errors.ConfigError`; change one with :func:`dataclasses.replace`
 or :meth:`Config.with_updates`.
+
+Bounds. Every field has an upper bound as well as a lower one, chosen by one rule
+from what a machine can hold, so that no single value can make dbnoil exhaust
+memory, overflow a float or divide by zero:
+
+* a count that sizes an array (``world.max_steps``: the per-episode buffers,
+  ``gng.max_nodes`` and ``learner.qstar_max_nodes``: GNG's ``(n, n)`` edge-age
+  matrix, ``gng.passes``: one permutation per pass, ``experiment.n_demonstrations``)
+  is bounded so that the array it sizes stays within :data:`MAX_ARRAY_BYTES`
+  (1 GiB) on the default problem: :data:`MAX_STEPS`, :data:`MAX_NODES`,
+  :data:`MAX_PASSES`, :data:`MAX_DEMONSTRATIONS`;
+* a count that only sizes a loop (``insertion_interval``, ``age_max``,
+  ``epsilon_decay_episodes``, ``qstar_episodes``, ``irl_iterations``) by
+  :data:`MAX_COUNT` (10^9);
+* a length or a speed (units, units/s) by :data:`MAX_LENGTH` (10^6), so that squared
+  distances (10^12) and sums of a million of them stay exact to 1e-4 relative and
+  far from float overflow; a squared length or variance (``psi``, the filter's
+  noise, covariance terms) by :data:`MAX_VARIANCE` = ``MAX_LENGTH**2``; every other
+  real number by :data:`MAX_MAGNITUDE` (10^12);
+* ``world.dt`` lies in ``[MIN_DT, MAX_DT]`` = ``[1e-6, 1e6]`` s and
+  ``learner.cost_scale`` is at least :data:`MIN_COST_SCALE` (1e-6), since both
+  divide;
+* seeds are at most ``2**63 - 1``;
+* across sections, the IRL grid (``(2 arena_half_size / irl_cell)^2`` cells) has at
+  most :data:`MAX_IRL_CELLS` cells.
+
+Numbers that do not fit a float (an integer of 400 digits in a float field) and
+integers too long to print are refused with the same :class:`ConfigError`, never
+an ``OverflowError`` or ``ValueError``. The combined memory of a training run
+(Q-table, episode buffers, logs, Q*) depends on several fields and on the number
+of episodes together; :func:`dbnoil.resources.check_learner_memory` estimates it
+and compares it with the machine's memory. Config files are read with
+:func:`load_config`, which refuses duplicate keys.
 """
 
 from __future__ import annotations
@@ -22,12 +55,27 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import os
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from dbnoil.errors import ConfigError
 
 __all__ = [
+    "MAX_ARRAY_BYTES",
+    "MAX_COUNT",
+    "MAX_DEMONSTRATIONS",
+    "MAX_DT",
+    "MAX_IRL_CELLS",
+    "MAX_LENGTH",
+    "MAX_MAGNITUDE",
+    "MAX_NODES",
+    "MAX_PASSES",
+    "MAX_SEED",
+    "MAX_STEPS",
+    "MAX_VARIANCE",
+    "MIN_COST_SCALE",
+    "MIN_DT",
     "Config",
     "ExperimentConfig",
     "FilterConfig",
@@ -36,7 +84,39 @@ __all__ = [
     "TeacherConfig",
     "VocabularyConfig",
     "WorldConfig",
+    "load_config",
+    "parse_config",
 ]
+
+#: The largest array one config field may size on the default problem (bytes).
+MAX_ARRAY_BYTES = 2**30
+#: ``world.max_steps``: an episode keeps about 100 bytes per step (positions, actions,
+#: costs, states, clusters, three random streams), so 10^6 steps take about 100 MB.
+MAX_STEPS = 10**6
+#: ``gng.max_nodes``, ``learner.qstar_max_nodes``: GNG keeps an ``(n, n)`` int64
+#: edge-age matrix, 800 MB at 10^4 nodes.
+MAX_NODES = 10_000
+#: ``gng.passes``: GNG draws one int64 permutation of the ``N`` signals per pass,
+#: 400 MB for 10^4 passes over the default 5,000 training steps.
+MAX_PASSES = 10_000
+#: ``experiment.n_demonstrations``: the CLI's bound on demonstrations.
+MAX_DEMONSTRATIONS = 100_000
+#: Counts that size only loops.
+MAX_COUNT = 10**9
+#: Lengths (units) and speeds (units/s).
+MAX_LENGTH = 1e6
+#: Squared lengths and variances (units^2).
+MAX_VARIANCE = MAX_LENGTH**2
+#: Every other real number.
+MAX_MAGNITUDE = 1e12
+#: ``world.dt`` (s).
+MIN_DT, MAX_DT = 1e-6, 1e6
+#: ``learner.cost_scale``: distances are divided by it.
+MIN_COST_SCALE = 1e-6
+#: Seeds.
+MAX_SEED = 2**63 - 1
+#: The IRL grid's cells, ``ceil(2 arena_half_size / irl_cell)^2``.
+MAX_IRL_CELLS = 10**6
 
 
 def _is_number(value: Any) -> bool:
@@ -48,28 +128,78 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
+def _show(value: Any) -> str:
+    """``repr(value)``, safe and short: an integer too long to print is described instead."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        v = int(value)
+        if v.bit_length() > 128:
+            digits = int(v.bit_length() * math.log10(2)) + 1
+            return f"an integer of about {digits} digits"
+    try:
+        text = repr(value)
+    except Exception:  # a repr that fails (or an int beyond Python's print limit)
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def _describe(value: Any) -> str:
-    return f"{value!r} ({type(value).__name__})"
+    return f"{_show(value)} ({type(value).__name__})"
 
 
-def _number(name: str, value: Any) -> float:
-    """``value`` as a finite float, or a :class:`ConfigError` naming ``name``."""
-    if not _is_number(value):
-        raise ConfigError(f"{name} must be a finite number, got {_describe(value)}")
-    v = float(value)
+def _to_float(name: str, value: Any, what: str) -> float:
+    """``float(value)``, or a :class:`ConfigError` when it overflows or is not finite."""
+    try:
+        v = float(value)
+    except (OverflowError, ValueError, TypeError) as exc:
+        raise ConfigError(
+            f"{name} must be {what}, got {_show(value)} (out of float range)"
+        ) from exc
     if not math.isfinite(v):
-        raise ConfigError(f"{name} must be a finite number, got {value!r}")
+        raise ConfigError(f"{name} must be {what}, got {_show(value)}")
     return v
 
 
-def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
-    """``value`` as a finite float ``> 0`` (``>= 0`` with ``allow_zero``)."""
-    bound = ">= 0" if allow_zero else "> 0"
+def _g(x: float) -> str:
+    return f"{x:g}"
+
+
+def _number(name: str, value: Any, *, maximum: float = MAX_MAGNITUDE) -> float:
+    """``value`` as a finite float with ``|value| <= maximum``, or a :class:`ConfigError`."""
+    what = f"a finite number in [-{_g(maximum)}, {_g(maximum)}]"
     if not _is_number(value):
-        raise ConfigError(f"{name} must be a finite number {bound}, got {_describe(value)}")
-    v = float(value)
-    if not (math.isfinite(v) and (v >= 0 if allow_zero else v > 0)):
-        raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
+        raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
+    v = _to_float(name, value, what)
+    if abs(v) > maximum:
+        raise ConfigError(f"{name} must be {what}, got {_show(value)}")
+    return v
+
+
+def _positive(
+    name: str,
+    value: Any,
+    *,
+    allow_zero: bool = False,
+    maximum: float = MAX_MAGNITUDE,
+    minimum: float | None = None,
+) -> float:
+    """``value`` as a finite float ``> 0`` (``>= 0`` with ``allow_zero``), at most ``maximum``.
+
+    ``minimum``: a positive lower bound instead (for values that divide).
+    """
+    if minimum is not None:
+        bound = f"in [{_g(minimum)}, {_g(maximum)}]"
+    else:
+        bound = f"{'>= 0' if allow_zero else '> 0'} and <= {_g(maximum)}"
+    what = f"a finite number {bound}"
+    if not _is_number(value):
+        raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
+    v = _to_float(name, value, what)
+    if minimum is not None:
+        ok = minimum <= v <= maximum
+    else:
+        ok = (v >= 0 if allow_zero else v > 0) and v <= maximum
+    if not ok:
+        raise ConfigError(f"{name} must be {what}, got {_show(value)}")
     return v
 
 
@@ -77,36 +207,39 @@ def _unit(name: str, value: Any) -> float:
     """``value`` as a float in ``[0, 1]``."""
     if not _is_number(value):
         raise ConfigError(f"{name} must be a number in [0, 1], got {_describe(value)}")
-    v = float(value)
-    if not 0 <= v <= 1:  # also rejects NaN
-        raise ConfigError(f"{name} must lie in [0, 1], got {value!r}")
+    v = _to_float(name, value, "a number in [0, 1]")
+    if not 0 <= v <= 1:
+        raise ConfigError(f"{name} must lie in [0, 1], got {_show(value)}")
     return v
 
 
-def _integer(name: str, value: Any, *, minimum: int, none_means: str | None = None) -> int:
-    """``value`` as an int ``>= minimum`` (booleans and floats are refused)."""
-    what = {0: "a non-negative integer", 1: "a positive integer"}.get(
-        minimum, f"an integer >= {minimum}"
-    )
+def _integer(
+    name: str, value: Any, *, minimum: int, maximum: int, none_means: str | None = None
+) -> int:
+    """``value`` as an int in ``[minimum, maximum]`` (booleans and floats are refused)."""
+    what = f"an integer in [{minimum}, {maximum:,}]"
     if none_means is not None:
         what += f" or None ({none_means})"
     if not isinstance(value, numbers.Integral) or isinstance(value, bool):
         raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
     v = int(value)
-    if v < minimum:
-        raise ConfigError(f"{name} must be {what}, got {v}")
+    if not minimum <= v <= maximum:
+        raise ConfigError(f"{name} must be {what}, got {_show(v)}")
     return v
 
 
-def _pair(name: str, value: Any) -> tuple[float, float]:
+def _pair(name: str, value: Any, *, maximum: float = MAX_LENGTH) -> tuple[float, float]:
     """``value`` as a pair of finite floats (a list or tuple of two numbers)."""
     if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
         value = value.tolist()  # a numpy array of 2 numbers
     if not isinstance(value, (list, tuple)):
         raise ConfigError(f"{name} must be a pair of numbers, got {_describe(value)}")
     if len(value) != 2:
-        raise ConfigError(f"{name} must have 2 numbers, got {len(value)}: {value!r}")
-    return (_number(f"{name}[0]", value[0]), _number(f"{name}[1]", value[1]))
+        raise ConfigError(f"{name} must have 2 numbers, got {len(value)}: {_show(value)}")
+    return (
+        _number(f"{name}[0]", value[0], maximum=maximum),
+        _number(f"{name}[1]", value[1], maximum=maximum),
+    )
 
 
 def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
@@ -155,11 +288,13 @@ class WorldConfig:
     start_radius: tuple[float, float] = (12.0, 22.0)
 
     def __post_init__(self) -> None:
-        for name in ("arena_half_size", "goal_radius", "dt", "max_speed"):
-            _set(self, name, _positive(f"world.{name}", getattr(self, name)))
+        for name in ("arena_half_size", "goal_radius", "max_speed"):
+            _set(self, name, _positive(f"world.{name}", getattr(self, name), maximum=MAX_LENGTH))
+        _set(self, "dt", _positive("world.dt", self.dt, minimum=MIN_DT, maximum=MAX_DT))
         _set(self, "goal", _pair("world.goal", self.goal))
         _set(self, "start_radius", _pair("world.start_radius", self.start_radius))
-        _set(self, "max_steps", _integer("world.max_steps", self.max_steps, minimum=1))
+        v = _integer("world.max_steps", self.max_steps, minimum=1, maximum=MAX_STEPS)
+        _set(self, "max_steps", v)
         if any(abs(g) >= self.arena_half_size for g in self.goal):
             raise ConfigError(
                 f"world.goal must lie inside the arena (|x|, |y| < arena_half_size = "
@@ -217,10 +352,12 @@ class TeacherConfig:
     min_start_separation: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("beta", "psi"):
-            _set(self, name, _positive(f"teacher.{name}", getattr(self, name)))
+        _set(self, "beta", _positive("teacher.beta", self.beta, maximum=MAX_LENGTH))
+        _set(self, "psi", _positive("teacher.psi", self.psi, maximum=MAX_VARIANCE))
         for name in ("lam", "motion_noise", "odometry_noise", "min_start_separation"):
-            v = _positive(f"teacher.{name}", getattr(self, name), allow_zero=True)
+            v = _positive(
+                f"teacher.{name}", getattr(self, name), allow_zero=True, maximum=MAX_LENGTH
+            )
             _set(self, name, v)
         if self.lam > self.beta:
             raise ConfigError(
@@ -249,7 +386,8 @@ class FilterConfig:
 
     def __post_init__(self) -> None:
         for name in ("q_position", "q_velocity", "r", "p0"):
-            _set(self, name, _positive(f"filter.{name}", getattr(self, name)))
+            v = _positive(f"filter.{name}", getattr(self, name), maximum=MAX_VARIANCE)
+            _set(self, name, v)
 
 
 @dataclass(frozen=True)
@@ -290,11 +428,14 @@ class GNGUConfig:
     passes: int = 20
 
     def __post_init__(self) -> None:
-        _set(self, "max_nodes", _integer("gng.max_nodes", self.max_nodes, minimum=2))
+        v = _integer("gng.max_nodes", self.max_nodes, minimum=2, maximum=MAX_NODES)
+        _set(self, "max_nodes", v)
         for name in ("eps_b", "eps_n", "alpha", "decay"):
             _set(self, name, _unit(f"gng.{name}", getattr(self, name)))
-        for name in ("insertion_interval", "age_max", "passes"):
-            _set(self, name, _integer(f"gng.{name}", getattr(self, name), minimum=1))
+        for name in ("insertion_interval", "age_max"):
+            v = _integer(f"gng.{name}", getattr(self, name), minimum=1, maximum=MAX_COUNT)
+            _set(self, name, v)
+        _set(self, "passes", _integer("gng.passes", self.passes, minimum=1, maximum=MAX_PASSES))
         if self.utility_k is not None:
             _set(self, "utility_k", _positive("gng.utility_k", self.utility_k))
 
@@ -331,8 +472,10 @@ class VocabularyConfig:
 
     def __post_init__(self) -> None:
         _choice("vocabulary.features", self.features, ("generalized_error", "generalized_state"))
-        for name in ("velocity_weight", "covariance_floor"):
-            _set(self, name, _positive(f"vocabulary.{name}", getattr(self, name)))
+        v = _positive("vocabulary.velocity_weight", self.velocity_weight, minimum=1e-6, maximum=1e6)
+        _set(self, "velocity_weight", v)
+        v = _positive("vocabulary.covariance_floor", self.covariance_floor, maximum=MAX_VARIANCE)
+        _set(self, "covariance_floor", v)
         for name in ("covariance_shrinkage", "transition_smoothing"):
             v = _positive(f"vocabulary.{name}", getattr(self, name), allow_zero=True)
             _set(self, name, v)
@@ -403,7 +546,7 @@ class LearnerConfig:
 
     def __post_init__(self) -> None:
         _choice("learner.policy", self.policy, ("global", "action", "state"))
-        _set(self, "rho", _positive("learner.rho", self.rho))
+        _set(self, "rho", _positive("learner.rho", self.rho, maximum=MAX_LENGTH))
         for name in ("eta", "gamma", "epsilon_start", "epsilon_end"):
             _set(self, name, _unit(f"learner.{name}", getattr(self, name)))
         if self.epsilon_end > self.epsilon_start:
@@ -411,17 +554,29 @@ class LearnerConfig:
                 f"learner.epsilon_end must not exceed learner.epsilon_start, got "
                 f"epsilon_end={self.epsilon_end} > epsilon_start={self.epsilon_start}"
             )
-        v = _integer("learner.epsilon_decay_episodes", self.epsilon_decay_episodes, minimum=1)
+        v = _integer(
+            "learner.epsilon_decay_episodes",
+            self.epsilon_decay_episodes,
+            minimum=1,
+            maximum=MAX_COUNT,
+        )
         _set(self, "epsilon_decay_episodes", v)
         _choice("learner.epsilon_schedule", self.epsilon_schedule, ("exponential", "linear"))
         _choice("learner.abnormality", self.abnormality, ("chi2", "exp"))
-        _set(self, "cost_scale", _positive("learner.cost_scale", self.cost_scale))
+        v = _positive(
+            "learner.cost_scale", self.cost_scale, minimum=MIN_COST_SCALE, maximum=MAX_LENGTH
+        )
+        _set(self, "cost_scale", v)
         _choice("learner.activation", self.activation, ("position", "generalized_state"))
-        v = _integer("learner.qstar_max_nodes", self.qstar_max_nodes, minimum=2)
+        v = _integer("learner.qstar_max_nodes", self.qstar_max_nodes, minimum=2, maximum=MAX_NODES)
         _set(self, "qstar_max_nodes", v)
         if self.qstar_episodes is not None:
             v = _integer(
-                "learner.qstar_episodes", self.qstar_episodes, minimum=1, none_means="all episodes"
+                "learner.qstar_episodes",
+                self.qstar_episodes,
+                minimum=1,
+                maximum=MAX_COUNT,
+                none_means="all episodes",
             )
             _set(self, "qstar_episodes", v)
 
@@ -480,11 +635,19 @@ class ExperimentConfig:
             _set(self, name, _unit(f"experiment.{name}", getattr(self, name)))
         for name in ("sparse_success", "sparse_outside"):
             _set(self, name, _number(f"experiment.{name}", getattr(self, name)))
-        _set(self, "irl_cell", _positive("experiment.irl_cell", self.irl_cell))
-        for name in ("irl_iterations", "n_demonstrations"):
-            _set(self, name, _integer(f"experiment.{name}", getattr(self, name), minimum=1))
+        _set(self, "irl_cell", _positive("experiment.irl_cell", self.irl_cell, maximum=MAX_LENGTH))
+        v = _integer("experiment.irl_iterations", self.irl_iterations, minimum=1, maximum=MAX_COUNT)
+        _set(self, "irl_iterations", v)
+        v = _integer(
+            "experiment.n_demonstrations",
+            self.n_demonstrations,
+            minimum=1,
+            maximum=MAX_DEMONSTRATIONS,
+        )
+        _set(self, "n_demonstrations", v)
         for name in ("demo_seed", "test_seed"):
-            _set(self, name, _integer(f"experiment.{name}", getattr(self, name), minimum=0))
+            v = _integer(f"experiment.{name}", getattr(self, name), minimum=0, maximum=MAX_SEED)
+            _set(self, name, v)
 
 
 _SECTIONS: dict[str, type] = {
@@ -524,6 +687,13 @@ class Config:
                 raise ConfigError(
                     f"Config.{name} must be a {section_cls.__name__}, got {type(value).__name__}"
                 )
+        side = math.ceil(2 * self.world.arena_half_size / self.experiment.irl_cell)
+        if side * side > MAX_IRL_CELLS:
+            raise ConfigError(
+                f"experiment.irl_cell = {self.experiment.irl_cell:g} cuts the arena "
+                f"(2 x world.arena_half_size = {2 * self.world.arena_half_size:g}) into "
+                f"{side}^2 = {side * side:,} IRL cells; at most {MAX_IRL_CELLS:,} are allowed"
+            )
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """A JSON-ready nested dict (tuples become lists)."""
@@ -569,3 +739,51 @@ class Config:
             # no other way to fail.
             kwargs[name] = dataclasses.replace(getattr(self, name), **updates)
         return dataclasses.replace(self, **kwargs)
+
+
+#: The largest config file read (bytes).
+MAX_CONFIG_BYTES = 2**20
+
+
+def parse_config(text: str | bytes, *, source: str = "config") -> Config:
+    """A :class:`Config` from JSON text: strict JSON (unique keys, finite numbers), then bounds.
+
+    ``source`` names the text in messages (a file name). Missing sections and
+    fields keep their defaults; unknown ones are refused.
+
+    >>> parse_config('{"world": {"dt": 0.25}}').world.dt
+    0.25
+    >>> parse_config('{"world": {"dt": 0.25, "dt": 0.5}}')
+    Traceback (most recent call last):
+    ...
+    dbnoil.errors.ConfigError: config is not valid JSON (duplicate key 'dt')
+    """
+    from dbnoil.safe_zip import parse_json
+
+    data = parse_json(text, ConfigError, what=source)
+    return _config_from(data, source)
+
+
+def load_config(path: str | os.PathLike[str]) -> Config:
+    """Read a JSON config file (a regular file of at most 1 MiB) with :func:`parse_config`'s rules.
+
+    Raises
+    ------
+    ConfigError
+        The file is missing, not a regular file (a FIFO, a device, a directory),
+        too large, not strict JSON (duplicate keys included), or holds a value out
+        of bounds; the message names the file.
+    """
+    from dbnoil.safe_zip import read_json_file
+
+    data = read_json_file(path, ConfigError, max_bytes=MAX_CONFIG_BYTES)
+    return _config_from(data, os.fspath(path))
+
+
+def _config_from(data: Any, source: str) -> Config:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: a config must be a JSON object, got {type(data).__name__}")
+    try:
+        return Config.from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from exc
