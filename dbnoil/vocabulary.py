@@ -248,6 +248,16 @@ def cluster_gaussians(
 
 
 # ---------------------------------------------------------------- the fit
+def _canonical_order(ids: Sequence[int | str]) -> np.ndarray:
+    """Trajectory indices sorted by id: integer ids by value, then labels by text.
+
+    For integer ids this is ``numpy.argsort(ids, kind="stable")``.
+    """
+    return np.array(
+        sorted(range(len(ids)), key=lambda i: (isinstance(ids[i], str), ids[i])), dtype=np.int64
+    )
+
+
 def fit_vocabulary(
     demos: Demonstrations | FilterResult,
     config: Config | None = None,
@@ -295,7 +305,7 @@ def fit_vocabulary(
     # does not depend on the order in which the demonstrations are listed
     off = result.offsets
     order = (
-        np.argsort(np.asarray(demos.ids), kind="stable")
+        _canonical_order(demos.ids)
         if not isinstance(demos, FilterResult)
         else np.arange(len(result))
     )

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import tempfile
+import time
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -11,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dbnoil.demonstrations import Demonstrations, Trajectory
+from dbnoil.demonstrations import Demonstrations, DemonstrationsWarning, Trajectory, check_moves
 from dbnoil.errors import ConfigError, DataFormatError
 
 
@@ -88,7 +90,7 @@ def test_from_arrays_with_times_and_argument_errors() -> None:
         Demonstrations.from_arrays(z, dt=1.0, times=[[0.0, 1.0, 2.0]])
     with pytest.raises(ConfigError):
         Demonstrations.from_arrays(z, dt=-1.0)
-    with pytest.raises(DataFormatError, match="one \\(T_i, 2\\) array per trajectory"):
+    with pytest.raises(DataFormatError, match="one \\(T_i, d\\) array per trajectory"):
         Demonstrations.from_arrays(np.zeros((3, 2)), dt=1.0)
 
 
@@ -108,15 +110,29 @@ def test_dt_rejects_non_uniform_sampling() -> None:
     ("kwargs", "match", "trajectory", "row"),
     [
         ({"positions": [np.zeros((2, 2))], "times": [[0, 1]]}, "at least 3 points", 0, 0),
-        ({"positions": [np.zeros((3, 3))]}, "2-D coordinates", 0, None),
-        ({"positions": [np.zeros(3)]}, "2-D coordinates", 0, None),
+        ({"positions": [np.zeros((3, 4))]}, "dimension 1 to 3", 0, None),
+        ({"positions": [np.zeros(3)]}, "dimension 1 to 3", 0, None),
+        (
+            {
+                "ids": (0, 1),
+                "positions": [np.zeros((3, 2)), np.zeros((3, 3))],
+                "times": [[0, 1, 2]] * 2,
+            },
+            "dimension 3, but the first",
+            1,
+            None,
+        ),
+        ({"ids": ("",)}, "empty label", None, None),
+        ({"ids": (" a",)}, "white space", None, None),
+        ({"ids": ("a\nb",)}, "control character", None, None),
         ({"positions": [[[0, 0], [1, np.nan], [2, 2]]]}, "not finite", 0, 1),
         ({"positions": [[[0, 0], [1, 1], [np.inf, 2]]]}, "not finite", 0, 2),
         ({"times": [[0.0, 1.0, 1.0]]}, "strictly increasing", 0, 2),
         ({"times": [[0.0, np.nan, 1.0]]}, "not finite", 0, 1),
         ({"times": [[0.0, 1.0]]}, "must have shape", 0, None),
         ({"positions": [[["a", "b"]] * 3]}, "floats", 0, None),
-        ({"ids": (1.5,)}, "integers", None, None),
+        ({"ids": (1.5,)}, "integers or strings", None, None),
+        ({"ids": (2**64 - 1,)}, "64-bit", None, None),
         (
             {"ids": (1, 1), "positions": [np.zeros((3, 2))] * 2, "times": [[0, 1, 2]] * 2},
             "distinct",
@@ -146,8 +162,19 @@ def test_constructor_validation(kwargs, match, trajectory, row) -> None:
 @st.composite
 def demonstration_sets(draw):
     n = draw(st.integers(1, 4))
-    ids = draw(st.lists(st.integers(-(2**63), 2**63 - 1), min_size=n, max_size=n, unique=True))
+    labels = st.text(
+        st.characters(blacklist_categories=("Cc", "Cs", "Zs", "Zl", "Zp")), min_size=1, max_size=8
+    ).filter(lambda s: not s.lstrip("+-").isdigit())  # labels that read back as labels
+    kind = draw(st.sampled_from(["int", "str", "mixed"]))
+    id_strategy = {
+        "int": st.integers(-(2**63), 2**63 - 1),
+        "str": labels,
+        "mixed": st.one_of(st.integers(-(2**63), 2**63 - 1), labels),
+    }[kind]
+    ids = draw(st.lists(id_strategy, min_size=n, max_size=n, unique=True))
+    dim = draw(st.integers(1, 3))
     coords = st.floats(allow_nan=False, allow_infinity=False)
+    point = st.tuples(*([coords] * dim))
     positions, times, trues = [], [], []
     with_true = draw(st.booleans())
     for _ in range(n):
@@ -158,10 +185,8 @@ def demonstration_sets(draw):
             )
         )
         times.append(sorted(t))
-        positions.append(
-            draw(st.lists(st.tuples(coords, coords), min_size=length, max_size=length))
-        )
-        trues.append(draw(st.lists(st.tuples(coords, coords), min_size=length, max_size=length)))
+        positions.append(draw(st.lists(point, min_size=length, max_size=length)))
+        trues.append(draw(st.lists(point, min_size=length, max_size=length)))
     return Demonstrations(
         positions=tuple(positions),
         times=tuple(times),
@@ -171,6 +196,8 @@ def demonstration_sets(draw):
 
 
 def _bits_equal(a: Demonstrations, b: Demonstrations) -> bool:
+    if [(type(i), i) for i in a.ids] != [(type(i), i) for i in b.ids]:
+        return False
     if a.ids != b.ids or (a.true_positions is None) != (b.true_positions is None):
         return False
     groups = [(a.positions, b.positions), (a.times, b.times)]
@@ -205,10 +232,12 @@ def test_round_trip_of_str_paths_and_upper_case_suffix(tmp_path: Path) -> None:
 
 def test_csv_layout(tmp_path: Path) -> None:
     path = _demos().save(tmp_path / "d.csv")
-    lines = path.read_text().splitlines()
-    assert lines[0] == "trajectory_id,t,x,y"
-    assert lines[1].split(",")[:2] == ["7", "0.0"]
-    assert len(lines) == 1 + 12
+    text = path.read_text()
+    lines = text.splitlines()
+    assert lines[0] == "# dbnoil rows=12 trajectories=3 ids=int"
+    assert lines[1] == "trajectory_id,t,x,y"
+    assert lines[2].split(",")[:2] == ["7", "0.0"]
+    assert len(lines) == 2 + 12 and text.endswith("\n")
 
 
 def test_csv_columns_in_any_order_and_extra_columns(tmp_path: Path) -> None:
@@ -216,9 +245,13 @@ def test_csv_columns_in_any_order_and_extra_columns(tmp_path: Path) -> None:
     path.write_text(
         'y,comment,t,trajectory_id,x\n1.0,"a, b",0.0,4,10.0\n2.0,,0.5,4,11.0\n\n3.0,c,1.0,4,12.0\n'
     )
-    d = Demonstrations.load(path)
-    assert d.ids == (4,)
+    with pytest.warns(DemonstrationsWarning, match="'comment'"):
+        d = Demonstrations.load(path)
+    assert d.ids == (4,) and d.report.unused_columns == ("comment",)
     np.testing.assert_array_equal(d.positions[0], [[10, 1], [11, 2], [12, 3]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert Demonstrations.load(path, ignore_columns=["comment"]) == d
     np.testing.assert_array_equal(d.times[0], [0.0, 0.5, 1.0])
 
 
@@ -298,8 +331,13 @@ def test_good_csv_loads(tmp_path: Path) -> None:
 
 
 def test_csv_missing_column(tmp_path: Path) -> None:
-    rows = [r.rsplit(",", 1)[0] for r in GOOD_ROWS]  # drop y
-    _expect(_csv(tmp_path, rows), trajectory=None, row=1, field="y", match="missing column")
+    rows = [",".join(r.split(",")[:2] + r.split(",")[3:]) for r in GOOD_ROWS]  # drop x
+    _expect(_csv(tmp_path, rows), trajectory=None, row=1, field="x", match="missing column")
+    rows = [r.rsplit(",", 1)[0] for r in GOOD_ROWS]  # drop y: 1-D positions
+    assert Demonstrations.load(_csv(tmp_path, rows, name="one_d.csv")).dim == 1
+    with pytest.raises(DataFormatError, match="missing column 'lat'") as info:
+        Demonstrations.load(_csv(tmp_path, GOOD_ROWS), position_columns=["lat", "lon"])
+    assert info.value.field == "lat" and info.value.row == 1
 
 
 def test_csv_missing_true_y_when_true_x_is_given(tmp_path: Path) -> None:
@@ -312,9 +350,13 @@ def test_csv_unparsable_number(tmp_path: Path) -> None:
     _expect(path, trajectory=42, row=6, field="x", match="cannot parse '5.5x'")
 
 
-def test_csv_unparsable_trajectory_id(tmp_path: Path) -> None:
-    path = _csv(tmp_path, _replace(3, "seven,0.5,1.5,2.5"))
-    _expect(path, trajectory=None, row=3, field="trajectory_id", match="integer trajectory id")
+def test_csv_trajectory_ids_integers_or_labels(tmp_path: Path) -> None:
+    # one non-integer id makes every id of the column a label, kept as its text
+    rows = [GOOD_ROWS[0]] + [r.replace("7,", "seven,", 1) for r in GOOD_ROWS[1:4]] + GOOD_ROWS[4:]
+    d = Demonstrations.load(_csv(tmp_path, rows))
+    assert d.ids == ("seven", "42")
+    path = _csv(tmp_path, _replace(3, "18446744073709551615,0.5,1.5,2.5"))
+    _expect(path, trajectory=None, row=3, field="trajectory_id", match="does not fit in a 64-bit")
 
 
 @pytest.mark.parametrize("bad", ["nan", "inf", "-Infinity", "1e999"])
@@ -328,10 +370,26 @@ def test_csv_nan_time(tmp_path: Path) -> None:
     _expect(path, trajectory=7, row=3, field="t", match="not finite")
 
 
-@pytest.mark.parametrize("t", ["0.5", "0.25"])
-def test_csv_t_not_increasing(tmp_path: Path, t: str) -> None:
-    path = _csv(tmp_path, _replace(7, f"42,{t},6.0,6.0"))
-    _expect(path, trajectory=42, row=7, field="t", match="strictly increasing")
+def test_csv_conflicting_and_exact_duplicates(tmp_path: Path) -> None:
+    path = _csv(tmp_path, _replace(7, "42,0.5,6.0,6.0"))  # t = 0.5 again, another position
+    err = _expect(path, trajectory=42, row=7, field="x", match="conflicting duplicate")
+    assert "rows 6 and 7" in str(err)
+    path = _csv(tmp_path, [*GOOD_ROWS, "42,0.5,5.5,5.5"])  # an exact copy of row 6
+    with pytest.warns(DemonstrationsWarning, match="1 exact duplicate"):
+        d = Demonstrations.load(path)
+    assert d.report.n_duplicates == 1 and d.lengths.tolist() == [3, 4]
+    assert d == Demonstrations.load(_csv(tmp_path, GOOD_ROWS, name="good.csv"))
+
+
+def test_csv_rows_sorted_by_time_and_grouped_by_id(tmp_path: Path) -> None:
+    rows = [GOOD_ROWS[0], *reversed(GOOD_ROWS[1:])]  # interleaved? no: reversed in time
+    d = Demonstrations.load(_csv(tmp_path, rows))
+    assert d.ids == (42, 7) and d.report.n_reordered == 2
+    np.testing.assert_array_equal(d.times[1], [0.0, 0.5, 1.0])
+    np.testing.assert_array_equal(d.positions[1], [[1, 2], [1.5, 2.5], [2, 3]])
+    mixed = [GOOD_ROWS[0], GOOD_ROWS[1], GOOD_ROWS[4], GOOD_ROWS[2], GOOD_ROWS[5], GOOD_ROWS[3]]
+    d = Demonstrations.load(_csv(tmp_path, [*mixed, *GOOD_ROWS[6:]], name="mixed.csv"))
+    assert d.ids == (7, 42) and d.lengths.tolist() == [3, 4]
 
 
 def test_csv_too_few_points(tmp_path: Path) -> None:
@@ -339,9 +397,13 @@ def test_csv_too_few_points(tmp_path: Path) -> None:
     _expect(_csv(tmp_path, rows), trajectory=9, row=9, match="at least 3 points")
 
 
-def test_csv_wrong_dimension(tmp_path: Path) -> None:
-    rows = [GOOD_ROWS[0] + ",z"] + [r + ",0.0" for r in GOOD_ROWS[1:]]
-    _expect(_csv(tmp_path, rows), trajectory=None, row=1, field="z", match="third coordinate")
+def test_csv_third_coordinate_and_too_many(tmp_path: Path) -> None:
+    rows = [GOOD_ROWS[0] + ",z"] + [r + ",0.25" for r in GOOD_ROWS[1:]]
+    d = Demonstrations.load(_csv(tmp_path, rows))
+    assert d.dim == 3 and d.positions[0][:, 2].tolist() == [0.25] * 3
+    rows = [GOOD_ROWS[0] + ",z,w"] + [r + ",0.25,1" for r in GOOD_ROWS[1:]]
+    with pytest.raises(ConfigError, match="1 to 3"):
+        Demonstrations.load(_csv(tmp_path, rows), position_columns="x,y,z,w")
 
 
 @pytest.mark.parametrize("content", [b"", b"\n\n  \n"])
@@ -361,9 +423,11 @@ def test_csv_truncated_last_line(tmp_path: Path) -> None:
     _expect(path, trajectory=42, row=8, match="fields but the header has")
 
 
-def test_csv_non_contiguous_trajectory(tmp_path: Path) -> None:
+def test_csv_interrupted_trajectory_is_one_trajectory(tmp_path: Path) -> None:
     rows = [*GOOD_ROWS, "7,1.5,2.5,3.5", "7,2.0,2.5,3.5", "7,2.5,2.5,3.5"]
-    _expect(_csv(tmp_path, rows), trajectory=7, row=9, field="trajectory_id", match="contiguous")
+    d = Demonstrations.load(_csv(tmp_path, rows))
+    assert d.ids == (7, 42) and d.lengths.tolist() == [6, 4]
+    assert d.source.rows[0].tolist() == [2, 3, 4, 9, 10, 11]
 
 
 def test_csv_duplicate_column(tmp_path: Path) -> None:
@@ -377,8 +441,10 @@ def test_csv_not_utf8(tmp_path: Path) -> None:
     _expect(path, trajectory=None, row=None, match="UTF-8")
 
 
-def test_missing_file(tmp_path: Path) -> None:
-    _expect(tmp_path / "nowhere.csv", trajectory=None, row=None, match="cannot read")
+def test_missing_file_and_not_a_regular_file(tmp_path: Path) -> None:
+    _expect(tmp_path / "nowhere.csv", trajectory=None, row=None, match="no such file")
+    (tmp_path / "dir.csv").mkdir()
+    _expect(tmp_path / "dir.csv", trajectory=None, row=None, match="directory")
 
 
 # --------------------------------------------------------------------------- bad NPZ files
@@ -412,8 +478,10 @@ def test_npz_missing_array(tmp_path: Path, key: str) -> None:
 
 
 def test_npz_wrong_format_version(tmp_path: Path) -> None:
-    path = _npz(tmp_path, format_version=np.array(2))
+    path = _npz(tmp_path, format_version=np.array(3))
     _expect(path, trajectory=None, row=None, field="format_version", match="unsupported")
+    path = _npz(tmp_path, format_version=np.array(2))  # version 2 needs its label table
+    _expect(path, trajectory=None, row=None, field="labels_utf8", match="missing array")
 
 
 def test_npz_nan_and_inf(tmp_path: Path) -> None:
@@ -426,22 +494,24 @@ def test_npz_nan_and_inf(tmp_path: Path) -> None:
     _expect(_npz(tmp_path, t=t), trajectory=7, row=1, field="t", match="not finite")
 
 
-def test_npz_t_not_increasing(tmp_path: Path) -> None:
-    t = np.array([0.0, 0.5, 1.0, 0.0, 0.5, 0.4, 1.5])
-    _expect(_npz(tmp_path, t=t), trajectory=42, row=5, field="t", match="strictly increasing")
+def test_npz_conflicting_duplicate(tmp_path: Path) -> None:
+    t = np.array([0.0, 0.5, 1.0, 0.0, 0.5, 0.5, 1.5])
+    err = _expect(_npz(tmp_path, t=t), trajectory=42, row=5, field="positions[0]", match="conflict")
+    assert "rows 4 and 5" in str(err)
 
 
 def test_npz_too_few_points(tmp_path: Path) -> None:
     path = _npz(tmp_path, trajectory_id=np.array([7, 7, 7, 42, 42, 9, 9]))
-    _expect(path, trajectory=42, row=3, match="at least 3 points")
+    _expect(path, trajectory=42, row=3, field="t", match="at least 3 points")
 
 
-def test_npz_non_contiguous_trajectory(tmp_path: Path) -> None:
-    path = _npz(tmp_path, trajectory_id=np.array([7, 7, 7, 42, 42, 42, 7]))
-    _expect(path, trajectory=7, row=6, field="trajectory_id", match="contiguous")
+def test_npz_interrupted_trajectory_is_grouped(tmp_path: Path) -> None:
+    path = _npz(tmp_path, trajectory_id=np.array([7, 7, 42, 42, 42, 7, 42]))
+    d = Demonstrations.load(path)
+    assert d.ids == (7, 42) and d.source.rows[0].tolist() == [0, 1, 5]
 
 
-@pytest.mark.parametrize("shape", [(7, 3), (7,), (7, 2, 1)])
+@pytest.mark.parametrize("shape", [(7, 4), (7,), (7, 2, 1), (7, 0)])
 def test_npz_wrong_dimension(tmp_path: Path, shape) -> None:
     path = _npz(tmp_path, positions=np.zeros(shape))
     _expect(path, trajectory=None, row=None, field="positions", match="wrong dimension")
@@ -458,7 +528,7 @@ def test_npz_wrong_dtypes(tmp_path: Path) -> None:
     path = _npz(tmp_path, trajectory_id=np.array([7.0] * 7))
     _expect(path, trajectory=None, row=None, field="trajectory_id", match="integer")
     path = _npz(tmp_path, t=np.array(["a"] * 7))
-    _expect(path, trajectory=None, row=None, field="t", match="real numbers")
+    _expect(path, trajectory=None, row=None, field="t", match="dtype")
 
 
 def test_npz_no_samples(tmp_path: Path) -> None:
@@ -482,7 +552,7 @@ def test_npz_truncated(tmp_path: Path, keep: float) -> None:
     good = _npz(tmp_path, name="good.npz").read_bytes()
     path = tmp_path / "truncated.npz"
     path.write_bytes(good[: int(len(good) * keep)])
-    _expect(path, trajectory=None, row=None, match="truncated or corrupted")
+    _expect(path, trajectory=None, row=None, match="truncated|corrupted")
 
 
 def test_npz_corrupt_member(tmp_path: Path) -> None:
@@ -512,4 +582,336 @@ def test_npz_holding_a_single_npy_array(tmp_path: Path) -> None:
     path = tmp_path / "single.npz"
     with path.open("wb") as fh:
         np.save(fh, np.zeros((3, 2)))
-    _expect(path, trajectory=None, row=None, match="not an .npz archive")
+    _expect(path, trajectory=None, row=None, match="not a zip archive")
+
+
+# --------------------------------------------------------------------------- recorded tracks
+
+MESSY = """vessel,time,east,north,altitude,name
+A1,2020-06-30T00:00:00Z,0,0,5,x
+A1,2020-06-30T00:01:10Z,70,-35,5,x
+B2,2020-06-30T00:00:30Z,100,100,7,y
+A1,2020-06-30T00:02:30Z,150,-75,5,x
+A1,2020-06-30T00:02:30Z,150,-75,5,x
+B2,2020-06-30T00:02:00Z,190,100,7,y
+B2,2020-06-30T00:04:50Z,360,100,7,y
+A1,2020-06-30T01:00:00Z,3600,-1800,5,x
+A1,2020-06-30T01:01:00Z,3660,-1830,5,x
+A1,2020-06-30T01:02:30Z,3750,-1875,5,x
+A1,2020-06-30T01:03:00Z,3780,-1890,5,x
+A1,2020-06-30T01:30:00Z,5400,-2700,5,x
+"""
+# A1 moves at (1, -0.5) m/s, B2 at (1, 0) m/s from t = 30 s, so linear interpolation is exact.
+
+
+def _messy(tmp_path: Path, text: str = MESSY, name: str = "ais.csv") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _load_messy(path: Path, **kwargs) -> Demonstrations:
+    args = {
+        "id_column": "vessel",
+        "time_column": "time",
+        "position_columns": "east,north",
+        "ignore_columns": ["altitude", "name"],
+    }
+    args.update(kwargs)
+    return Demonstrations.load(path, **args)
+
+
+def test_messy_tracks_resampled_and_split(tmp_path: Path) -> None:
+    path = _messy(tmp_path)
+    with pytest.warns(DemonstrationsWarning) as record:
+        d = _load_messy(path, resample=60, max_gap=600)
+    messages = " | ".join(str(w.message) for w in record)
+    assert "1 exact duplicate" in messages and "'A1#3'" in messages  # dropped: 1 sample
+    assert d.ids == ("A1#1", "A1#2", "B2")
+    rep = d.report
+    assert (rep.n_rows, rep.n_trajectories, rep.n_duplicates, rep.n_splits) == (12, 2, 1, 2)
+    assert rep.dropped == ("A1#3",) and rep.unused_columns == ()
+    assert d.source.time_origin == "2020-06-30T00:00:00+00:00"
+    assert d.dt == 60.0
+    for tr in d:
+        v = np.array([1.0, 0.0]) if tr.id == "B2" else np.array([1.0, -0.5])
+        t0, z0 = (30.0, np.array([100.0, 100.0])) if tr.id == "B2" else (0.0, np.zeros(2))
+        np.testing.assert_allclose(tr.z, z0 + (tr.t - t0)[:, None] * v[None, :], atol=1e-9)
+    np.testing.assert_array_equal(d[0].t, [0.0, 60.0, 120.0])
+    np.testing.assert_array_equal(d[1].t, [3600.0, 3660.0, 3720.0, 3780.0])
+    np.testing.assert_array_equal(d[2].t, [30.0, 90.0, 150.0, 210.0, 270.0])
+    # round trips keep labels, values and the time origin
+    for suffix in (".csv", ".npz"):
+        back = Demonstrations.load(d.save(tmp_path / f"back{suffix}"))
+        assert _bits_equal(back, d) and back.source.time_origin == d.source.time_origin
+
+
+def test_non_uniform_error_names_file_label_row_and_column(tmp_path: Path) -> None:
+    path = _messy(tmp_path)
+    with pytest.warns(DemonstrationsWarning, match="duplicate"):
+        d = _load_messy(path)
+    with pytest.raises(DataFormatError, match=r"non-uniform sampling.*resample=") as info:
+        _ = d.dt
+    err = info.value
+    assert (err.path, err.trajectory, err.row, err.field) == (str(path), "A1", 3, "time")
+    assert f"file {path}" in str(err) and "'time'" in str(err) and "trajectory A1" in str(err)
+
+
+def test_unused_altitude_column_warns_or_becomes_a_coordinate(tmp_path: Path) -> None:
+    path = _messy(tmp_path)
+    with pytest.warns(DemonstrationsWarning, match=r"\['altitude'\] not used"):
+        d = _load_messy(path, ignore_columns=["name"], max_gap=600, resample=60)
+    assert d.report.unused_columns == ("altitude",) and d.dim == 2
+    with pytest.warns(DemonstrationsWarning, match="duplicate"):
+        d3 = _load_messy(
+            path,
+            position_columns=["east", "north", "altitude"],
+            ignore_columns="name",
+            resample=60,
+            max_gap=600,
+        )
+    assert d3.dim == 3 and d3.positions[2][:, 2].tolist() == [7.0] * 5
+    with pytest.raises(DataFormatError, match="missing column 'speed'"):
+        _load_messy(path, ignore_columns=["speed"])
+    for suffix in (".csv", ".npz"):  # 3-D round trip
+        assert _bits_equal(Demonstrations.load(d3.save(tmp_path / f"d3{suffix}")), d3)
+
+
+def test_conflicting_duplicate_in_recorded_tracks(tmp_path: Path) -> None:
+    lines = MESSY.splitlines(keepends=True)
+    lines[5] = lines[5].replace("150,-75", "150,-76")  # line 6 repeats line 5's time
+    path = _messy(tmp_path, "".join(lines))
+    with pytest.raises(DataFormatError, match="conflicting duplicate") as info:
+        _load_messy(path)
+    err = info.value
+    assert (err.path, err.trajectory, err.row, err.field) == (str(path), "A1", 6, "north")
+    assert "rows 5 and 6" in str(err) and "-75.0 and -76.0" in str(err)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "row", "field", "match"),
+    [
+        ("A1,2020-06-30T00:01:10Z,70", "A1,2020-06-30T00:01:10,70", 3, "time", "offset"),
+        ("B2,2020-06-30T00:02:00Z", "B2,120", 7, "time", "cannot parse '120' as a time"),
+        ("B2,2020-06-30T00:02:00Z,190", "B2,2020-06-30T00:02:00Z,1x9", 7, "east", "'1x9'"),
+        (
+            "B2,2020-06-30T00:02:00Z,190,100",
+            "B2,2020-06-30T00:02:00Z,190,nan",
+            7,
+            "north",
+            "finite",
+        ),
+    ],
+)
+def test_recorded_track_errors_name_file_label_row_column(tmp_path, old, new, row, field, match):
+    path = _messy(tmp_path, MESSY.replace(old, new, 1))
+    with pytest.raises(DataFormatError, match=match) as info:
+        _load_messy(path)
+    err = info.value
+    label = "A1" if new.startswith("A1") else "B2"
+    assert (err.path, err.trajectory, err.row, err.field) == (str(path), label, row, field)
+    assert str(path) in str(err) and f"trajectory {label}" in str(err) and repr(field) in str(err)
+
+
+def test_loader_argument_errors(tmp_path: Path) -> None:
+    path = _messy(tmp_path)
+    for kwargs in ({"resample": 0}, {"max_gap": -1.0}, {"resample": "1"}, {"max_gap": np.nan}):
+        with pytest.raises(ConfigError):
+            _load_messy(path, **kwargs)
+    with pytest.raises(ConfigError, match="two roles"):
+        _load_messy(path, position_columns=["east", "east"])
+    npz = _demos().save(tmp_path / "d.npz")
+    with pytest.raises(ConfigError, match="CSV"):
+        Demonstrations.load(npz, id_column="vessel")
+
+
+def test_split_label_colliding_with_an_id_is_refused(tmp_path: Path) -> None:
+    text = (
+        "trajectory_id,t,x\n"
+        + "".join(f"a,{t},{t}\n" for t in (0, 1, 2, 10, 11, 12))
+        + "".join(f"a#2,{t},{t}\n" for t in (0, 1, 2))
+    )
+    with pytest.raises(DataFormatError, match="'a#2', which is already an id") as info:
+        Demonstrations.load(_messy(tmp_path, text), max_gap=5)
+    assert info.value.row == 5 and info.value.field == "trajectory_id"
+
+
+def test_indexing_with_slices_and_arrays() -> None:
+    d = _demos(true=True)
+    assert d[:2].ids == (7, 42) and d[::-1].ids == (3, 42, 7)
+    assert d[1:].ids == (42, 3)
+    assert d[np.array([2, 0])].ids == (3, 7) and d[[1]].ids == (42,)
+    assert d[np.array([True, False, True])].ids == (7, 3)
+    assert d[np.int64(1)].id == 42
+    assert isinstance(d[:2], Demonstrations)
+    with pytest.raises(DataFormatError, match="at least one"):
+        d[3:]
+    with pytest.raises(IndexError):
+        d[np.array([True, False])]
+    with pytest.raises(IndexError):
+        d[np.array([5])]
+    with pytest.raises(TypeError):
+        d[np.array([0.5])]
+
+
+def test_loaded_selection_keeps_its_rows(tmp_path: Path) -> None:
+    d = Demonstrations.load(_csv(tmp_path, GOOD_ROWS))
+    sub = d[1:]
+    assert sub.source.rows[0].tolist() == [5, 6, 7, 8] and sub.source.path == d.source.path
+
+
+def test_dataframe_round_trip_with_labels_and_datetimes() -> None:
+    import pandas as pd
+
+    t0 = pd.Timestamp("2021-03-01T12:00:00Z")
+    frame = pd.DataFrame(
+        {
+            "ship": ["b", "a", "b", "a", "b", "a"],
+            "when": [t0 + pd.Timedelta(seconds=s) for s in (0, 5, 10, 15, 20, 25)],
+            "lon": [0.0, 1.0, 2.0, 3.0, 4.0, 5.0],
+            "lat": [1.0, 1.0, 1.0, 2.0, 2.0, 2.0],
+        }
+    )
+    d = Demonstrations.from_dataframe(frame, "ship", "when", ["lon", "lat"])
+    assert d.ids == ("b", "a") and d.dt == 10.0
+    np.testing.assert_array_equal(d.times[1], [5.0, 15.0, 25.0])
+    assert d.source.time_origin == "2021-03-01T12:00:00+00:00"
+    out = d.to_dataframe()
+    assert list(out.columns) == ["ship", "when", "lon", "lat"]
+    assert Demonstrations.from_dataframe(out, "ship", "when", ["lon", "lat"]) == d
+    bad = frame.assign(lat=[1.0, 1.0, None, 2.0, 2.0, 2.0])
+    with pytest.raises(DataFormatError, match="not finite") as info:
+        Demonstrations.from_dataframe(bad, "ship", "when", ["lon", "lat"])
+    assert (info.value.trajectory, info.value.row, info.value.field) == ("b", 2, "lat")
+    ints = _demos(true=True)
+    assert Demonstrations.from_dataframe(ints.to_dataframe()) == ints
+    with pytest.raises(DataFormatError, match="DataFrame"):
+        Demonstrations.from_dataframe([1, 2, 3])
+
+
+# --------------------------------------------------------------------------- truncation
+
+
+def test_csv_first_line_detects_truncation(tmp_path: Path) -> None:
+    path = _demos(true=True).save(tmp_path / "d.csv")
+    text = path.read_text()
+    lines = text.splitlines(keepends=True)
+    cut = tmp_path / "cut.csv"
+    for n_lines in (len(lines) - 1, len(lines) - 5):  # cut at a line boundary
+        cut.write_text("".join(lines[:n_lines]))
+        with pytest.raises(DataFormatError, match="truncated or altered") as info:
+            Demonstrations.load(cut)
+        assert info.value.path == str(cut)
+    cut.write_text(text[:-3])  # cut inside the last number, which still parses
+    with pytest.raises(DataFormatError, match="truncated"):
+        Demonstrations.load(cut)
+    # the same rows without the first line: read as they are (a file from another tool)
+    cut.write_text("".join(lines[1:-1]))
+    assert len(Demonstrations.load(cut)) == 3
+    # trajectories altered (an id changed) though the row count is right
+    cut.write_text(text.replace("\n3,", "\n42,"))
+    with pytest.raises(DataFormatError, match="2 trajectories"):
+        Demonstrations.load(cut)
+    for first in ("# dbnoil rows=x trajectories=1", "# dbnoil rows=1 trajectories=1 colour=red"):
+        cut.write_text(first + "\n" + "".join(lines[1:]))
+        with pytest.raises(DataFormatError) as info:
+            Demonstrations.load(cut)
+        assert info.value.row == 1
+
+
+def test_csv_mixed_ids_round_trip_or_refusal(tmp_path: Path) -> None:
+    d = Demonstrations.from_arrays([np.zeros((3, 1))] * 3, dt=1.0, ids=[5, "5a", "b#2"])
+    for suffix in (".csv", ".npz"):
+        back = Demonstrations.load(d.save(tmp_path / f"m{suffix}"))
+        assert [type(i) for i in back.ids] == [int, str, str] and back == d
+    clash = Demonstrations.from_arrays([np.zeros((3, 1))] * 2, dt=1.0, ids=[5, "17"])
+    with pytest.raises(DataFormatError, match="read back as an integer"):
+        clash.save(tmp_path / "clash.csv")
+    back = Demonstrations.load(clash.save(tmp_path / "clash.npz"))
+    assert back.ids == (5, "17") and isinstance(back.ids[1], str)
+    labels = Demonstrations.from_arrays([np.zeros((3, 1))] * 2, dt=1.0, ids=["007", "12"])
+    back = Demonstrations.load(labels.save(tmp_path / "labels.csv"))
+    assert back.ids == ("007", "12")  # ids=str in the first line keeps them labels
+
+
+# --------------------------------------------------------------------------- hostile NPZ
+
+
+def test_npz_uint64_ids_outside_int64_are_refused(tmp_path: Path) -> None:
+    ids = np.array([7, 7, 7, 2**64 - 1, 2**64 - 1, 2**64 - 1, 2**64 - 1], dtype=np.uint64)
+    err = _expect(_npz(tmp_path, trajectory_id=ids), trajectory=None, row=3, field="trajectory_id")
+    assert "64-bit" in str(err) and "-1" not in str(err)
+    ok = np.array([7, 7, 7, 2**63 - 1, 2**63 - 1, 2**63 - 1, 2**63 - 1], dtype=np.uint64)
+    assert Demonstrations.load(_npz(tmp_path, name="ok.npz", trajectory_id=ok)).ids == (
+        7,
+        2**63 - 1,
+    )
+
+
+def test_npz_duplicate_and_unknown_members_are_refused(tmp_path: Path) -> None:
+    good = _npz(tmp_path, name="good.npz")
+    dup = tmp_path / "dup.npz"
+    with zipfile.ZipFile(good) as src, zipfile.ZipFile(dup, "w") as dst:
+        for name in src.namelist():
+            dst.writestr(name, src.read(name))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # zipfile warns about the duplicate name
+            dst.writestr("positions.npy", src.read("positions.npy"))
+    _expect(dup, trajectory=None, row=None, match="twice")
+    extra = _npz(tmp_path, name="extra.npz", altitude=np.zeros(7))
+    _expect(extra, trajectory=None, row=None, field="altitude", match="unknown member")
+
+
+def _npy_header(shape: tuple[int, ...], dtype: str = "<f8") -> bytes:
+    header = repr({"descr": dtype, "fortran_order": False, "shape": shape}).encode()
+    header += b" " * (63 - (len(header) + 10) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header
+
+
+def test_npz_header_announcing_huge_arrays_fails_fast(tmp_path: Path) -> None:
+    path = tmp_path / "huge.npz"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("format_version.npy", _npy_header((), "<i8") + np.int64(1).tobytes())
+        zf.writestr("trajectory_id.npy", _npy_header((10**12,), "<i8") + b"\0" * 64)
+        zf.writestr("t.npy", _npy_header((10**12,)) + b"\0" * 64)
+        zf.writestr("positions.npy", _npy_header((10**12, 2)) + b"\0" * 64)
+    start = time.perf_counter()
+    err = _expect(path, trajectory=None, row=None, field="trajectory_id")
+    assert time.perf_counter() - start < 1.0 and "10000000000" in str(err)
+
+
+def test_npz_zip_bomb_fails_fast(tmp_path: Path) -> None:
+    path = tmp_path / "bomb.npz"
+    n_mib = 140  # past safe_zip's 128 MiB allowance, a 1,000x ratio
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        zf.writestr("format_version.npy", _npy_header((), "<i8") + np.int64(1).tobytes())
+        zf.writestr("trajectory_id.npy", _npy_header((3,), "<i8") + bytes(24))
+        zf.writestr("t.npy", _npy_header((3,)) + bytes(24))
+        with zf.open("positions.npy", "w", force_zip64=True) as fh:
+            fh.write(_npy_header((n_mib * 2**20 // 16, 2)))
+            chunk = bytes(2**20)
+            for _ in range(n_mib):
+                fh.write(chunk)
+    assert path.stat().st_size < 2**20
+    start = time.perf_counter()
+    _expect(path, trajectory=None, row=None, match="bomb")
+    assert time.perf_counter() - start < 1.0
+
+
+# --------------------------------------------------------------------------- motion
+
+
+def test_check_moves_refuses_motionless_demonstrations(tmp_path: Path) -> None:
+    still = Demonstrations.from_arrays([np.full((5, 2), 3.0), np.full((4, 2), -1.0)], dt=0.5)
+    with pytest.raises(DataFormatError, match="do not move"):
+        still.check_moves()
+    path = still.save(tmp_path / "still.csv")
+    with pytest.raises(DataFormatError, match="do not move") as info:
+        check_moves(Demonstrations.load(path))
+    assert info.value.path == str(path) and str(path) in str(info.value)
+    moving = Demonstrations.from_arrays(
+        [np.full((5, 2), 3.0), np.arange(8.0).reshape(4, 2)], dt=0.5
+    )
+    moving.check_moves()  # one moving trajectory is enough
+    big = Demonstrations.from_arrays([np.full((3, 1), 1e9) + np.array([[0.0], [1.0], [2.0]])], dt=1)
+    big.check_moves()
