@@ -10,6 +10,7 @@ import math
 import os
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -31,6 +32,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from dbnoil.mjpf import MJPFResult
     from dbnoil.seeding import SeedLike
+    from dbnoil.sequence import SmoothedClusters, ViterbiPath
 
 __all__ = ["ExpertDBN", "TrainingRecord"]
 
@@ -513,19 +515,39 @@ class ExpertDBN:
         )
 
     def filter_clusters(
-        self, gs: np.ndarray, *, initial: str | np.ndarray = "model"
-    ) -> inf.ClusterFilterResult:
-        """Exact ``P(S_t | X~_{1:t})`` and the log-likelihood of the HMM view, for a ``(T, D)``
-        sequence of generalized states.
+        self,
+        gs: np.ndarray | list[np.ndarray],
+        *,
+        initial: str | np.ndarray = "model",
+        model: str = "hmm",
+        backend: str = "numpy",
+        device: Any = None,
+    ) -> inf.ClusterFilterResult | list[inf.ClusterFilterResult]:
+        """Exact ``P(S_t | X~_{1:t})`` and the log-likelihood, for a ``(T, D)`` sequence of
+        generalized states (one result) or a list of them (a list of results, equal to
+        separate calls).
 
-        The *HMM view* uses ``P(X~_t | S_t) = N(xi~_m, Sigma~_m)`` as the emission of every
-        step and ignores the CLG dynamics ``P(X~_{t+1} | X~_t, S_{t+1})``, so the
-        log-likelihood is that of the HMM view, not of the full DBN (see
-        :func:`dbnoil.inference.filter_clusters`). ``initial`` picks the first step's
-        cluster distribution (see :meth:`initial_distribution`): keep ``"model"`` for
-        sequences that start where demonstrations start, use ``"prior"`` for windows
-        cut from the middle of a trajectory.
+        With ``model="hmm"`` (the default), the *HMM view*: ``P(X~_t | S_t) = N(xi~_m,
+        Sigma~_m)`` is the emission of every step and the CLG dynamics
+        ``P(X~_{t+1} | X~_t, S_{t+1})`` are ignored, so the log-likelihood is that of the
+        HMM view, not of the full DBN (see :func:`dbnoil.inference.filter_clusters`).
+        ``model="switching"`` filters the DBN given ``X~`` instead (the CLG CPD as the
+        emission of every step after the first, see :mod:`dbnoil.sequence`).
+        ``initial`` picks the first step's cluster distribution (see
+        :meth:`initial_distribution`): keep ``"model"`` for sequences that start where
+        demonstrations start, use ``"prior"`` for windows cut from the middle of a
+        trajectory. ``backend="torch"`` (with ``device``) runs it with PyTorch.
         """
+        if isinstance(gs, (list, tuple)) or model != "hmm" or backend != "numpy":
+            from dbnoil import sequence
+
+            return sequence.filter_clusters(
+                sequence.params_from_model(self, initial),
+                gs,
+                model=model,  # type: ignore[arg-type]
+                backend=backend,  # type: ignore[arg-type]
+                device=device,
+            )
         return inf.filter_clusters(
             self.initial_distribution(initial),
             self.transition_matrix,
@@ -533,6 +555,86 @@ class ExpertDBN:
             self.covariances,
             gs,
         )
+
+    def smooth_clusters(
+        self,
+        gs: np.ndarray | list[np.ndarray],
+        *,
+        initial: str | np.ndarray = "model",
+        model: str = "hmm",
+        backend: str = "numpy",
+        device: Any = None,
+    ) -> SmoothedClusters | list[SmoothedClusters]:
+        """Forward-backward smoothing ``P(S_t | X~_{1:T})`` of a ``(T, D)`` sequence (or a
+        list of them); ``initial``, ``model`` and ``backend`` as in :meth:`filter_clusters`.
+        See :func:`dbnoil.sequence.smooth_clusters`."""
+        from dbnoil import sequence
+
+        return sequence.smooth_clusters(
+            sequence.params_from_model(self, initial),
+            gs,
+            model=model,  # type: ignore[arg-type]
+            backend=backend,  # type: ignore[arg-type]
+            device=device,
+        )
+
+    def most_likely_clusters(
+        self,
+        gs: np.ndarray | list[np.ndarray],
+        *,
+        initial: str | np.ndarray = "model",
+        model: str = "hmm",
+        backend: str = "numpy",
+        device: Any = None,
+    ) -> ViterbiPath | list[ViterbiPath]:
+        """The most probable cluster path (Viterbi), with ``.path`` and ``.log_probability``,
+        of a ``(T, D)`` sequence (or a list of them); arguments as in
+        :meth:`filter_clusters`. See :func:`dbnoil.sequence.most_likely_clusters`."""
+        from dbnoil import sequence
+
+        return sequence.most_likely_clusters(
+            sequence.params_from_model(self, initial),
+            gs,
+            model=model,  # type: ignore[arg-type]
+            backend=backend,  # type: ignore[arg-type]
+            device=device,
+        )
+
+    def log_likelihood(
+        self,
+        gs: np.ndarray | list[np.ndarray],
+        *,
+        model: str = "hmm",
+        initial: str | np.ndarray = "model",
+        backend: str = "numpy",
+        device: Any = None,
+    ) -> float | list[float]:
+        """``log p(X~_{1:T})`` of a ``(T, D)`` sequence (a float) or a list of them (a list)
+        under ``model="hmm"`` (the HMM view) or ``"switching"`` (the DBN of Fig. 1 given
+        ``X~``, with the CLG dynamics). See :func:`dbnoil.sequence.log_likelihood`."""
+        from dbnoil import sequence
+
+        return sequence.log_likelihood(
+            sequence.params_from_model(self, initial),
+            gs,
+            model=model,  # type: ignore[arg-type]
+            backend=backend,  # type: ignore[arg-type]
+            device=device,
+        )
+
+    def refine(self, demos: Any = None, **options: Any) -> ExpertDBN:
+        """EM refinement of the model (Baum-Welch) from this one, regularised (MAP) and
+        stopped on held-out demonstrations by default; returns the new expert, whose
+        ``metadata["refinement"]`` reports the log-likelihood of every iteration.
+
+        ``demos`` are :class:`~dbnoil.demonstrations.Demonstrations`, a list of ``(T, D)``
+        generalized-state sequences, or ``None`` (the model's own training sequences).
+        The options (``iterations``, ``model``, ``regularization``, ``validation``,
+        ``tol``, ...) are those of :func:`dbnoil.em.refine`.
+        """
+        from dbnoil.em import refine
+
+        return refine(self, demos, **options).expert
 
     def filter_observations(
         self,
@@ -650,18 +752,61 @@ class ExpertDBN:
             BIFWriter(bn).write(str(tmp))
 
     # ----------------------------------------------------------------- persistence
-    def save(self, path: str | os.PathLike[str]) -> None:
-        """Save in dbnoil's versioned expert format (see :mod:`dbnoil.persistence`), atomically."""
-        from dbnoil.persistence import save_expert
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Save in dbnoil's versioned expert format (:mod:`dbnoil.expert_format`),
+        atomically; returns the path written.
 
-        save_expert(self, path)
+        Raises :class:`~dbnoil.errors.ModelError` (and leaves ``path`` alone) when the
+        model cannot be stored faithfully.
+
+        >>> import os, tempfile
+        >>> model = ExpertDBN.from_parameters(
+        ...     np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1]]), np.stack([np.eye(4)] * 2),
+        ...     [[0.9, 0.1], [0.0, 1.0]], metadata={"note": "by hand"})
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     _ = model.save(os.path.join(tmp, "expert.npz"))
+        ...     loaded = ExpertDBN.load(os.path.join(tmp, "expert.npz"))
+        >>> loaded.equals(model), loaded.metadata, loaded.training
+        (True, {'note': 'by hand'}, None)
+        """
+        from dbnoil.expert_format import expert_payload
+        from dbnoil.persistence import write_container
+
+        header, arrays = expert_payload(self, path)
+        write_container(path, "expert", header, arrays)
+        return Path(path)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> ExpertDBN:
         """Load a model saved by :meth:`save`; bad files raise :class:`~dbnoil.errors.ModelFormatError`."""
-        from dbnoil.persistence import load_expert
+        import dbnoil.expert_format  # noqa: F401  (registers the format)
+        from dbnoil.persistence import read_container
 
-        return load_expert(path)
+        header, arrays = read_container(path, "expert")
+        return cls.from_payload(path, header, arrays)
+
+    @classmethod
+    def from_payload(
+        cls, path: str | os.PathLike[str], header: Any, arrays: Any
+    ) -> ExpertDBN:
+        """The model from an expert file's header keys and arrays (also embedded in
+        learner files); every problem raises :class:`~dbnoil.errors.ModelFormatError`."""
+        from dbnoil.expert_format import expert_parts
+        from dbnoil.persistence import format_error
+
+        parts = expert_parts(path, header, arrays)
+        training = None if parts["training"] is None else TrainingRecord(**parts["training"])
+        try:
+            return cls(
+                *parts["cpds"],
+                dt=parts["dt"],
+                cluster_prior=parts["cluster_prior"],
+                training=training,
+                metadata=parts["metadata"],
+            )
+        # ModelError is a ValueError; the others guard against numpy surprises in the checks.
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            raise format_error(path, f"the stored model is invalid: {exc}") from exc
 
     def equals(self, other: ExpertDBN) -> bool:
         """True when both models have identical parameters (bit for bit)."""
