@@ -23,6 +23,14 @@ exit status that says whose fault it was:
 ``130``
     Interrupted (Ctrl-C).
 
+Only regular files are read: a FIFO, a device, a directory (or a symlink to one)
+named where a file is expected is refused in one line with exit 1, before anything
+is opened. Output never turns a success into a failure: a closed pipe on standard
+output (``dbnoil inspect MODEL --out figs | head``) silences the rest of the output
+while the command finishes its work (exit 0), and characters the terminal cannot
+encode (a file name that is not UTF-8) are written as escapes. Progress bars are
+drawn only when standard error is a terminal.
+
 Counts that size memory are capped: ``--starts`` at 100,000, ``--episodes`` at
 10,000,000, ``--n`` at 100,000 demonstrations, ``--k`` at 10,000 steps and
 ``--seeds`` at 1,000 (the Python API takes larger values).
@@ -32,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -67,36 +76,140 @@ class UsageError(CLIError):
     exit_status = EXIT_USAGE
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Help that ends every option's text with its default (unless the text gives it)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            "%(default)" in text
+            or "default" in text
+            or default is None
+            or default is False
+            or default is argparse.SUPPRESS
+            or action.option_strings == []
+        ):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error in one line."""
+    """argparse that reports a usage error in one line and shows defaults in its help."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
+# ----------------------------------------------------------------- output
+_stdout_closed = False
+
+
+def _silence_stdout() -> None:
+    """Standard output's reader went away: send the rest of the output nowhere."""
+    global _stdout_closed
+    _stdout_closed = True
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (AttributeError, OSError, ValueError):  # io.UnsupportedOperation is both
+        sys.stdout = open(os.devnull, "w")  # lives as long as the process
+
+
+def _print(*parts: object, sep: str = " ", end: str = "\n") -> None:
+    """``print`` to standard output that survives a closed pipe (the command goes on)."""
+    if _stdout_closed:
+        return
+    try:
+        print(*parts, sep=sep, end=end)
+    except BrokenPipeError:
+        _silence_stdout()
+
+
+def _flush_stdout() -> None:
+    if _stdout_closed:
+        return
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
+    except (OSError, ValueError):
+        pass
+
+
+def _tolerant_streams() -> None:
+    """Characters the streams cannot encode become escapes instead of UnicodeEncodeError."""
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is None:
+            continue
+        try:
+            reconfigure(errors="backslashreplace")
+        except (ValueError, OSError, TypeError, AttributeError):
+            pass
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    """Draw progress bars: not ``--quiet``, and standard error is a terminal."""
+    if getattr(args, "quiet", False):
+        return False
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
+def _regular_file(path: str, what: str, error_cls: type[Exception] | None = None) -> None:
+    """Refuse what is not a regular file (FIFO, device, directory, missing) in one line, exit 1."""
+    from dbnoil.errors import DbnoilError
+    from dbnoil.safe_zip import MAX_FILE_BYTES, check_regular_file
+
+    try:
+        check_regular_file(path, MAX_FILE_BYTES, error_cls or DbnoilError)  # type: ignore[arg-type]
+    except DbnoilError as exc:
+        raise CLIError(f"{what}: {_one_line(exc)}") from None
+
+
 # ----------------------------------------------------------------- helpers
 def _load_config(path: str | None) -> Any:
-    from dbnoil.config import Config
+    """The config of ``--config`` (strict JSON, bounds, a regular file), else the defaults."""
+    from dbnoil.config import Config, load_config
     from dbnoil.errors import ConfigError
 
     if path is None:
         return Config()
     try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise CLIError(f"config file not found: {path}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise CLIError(f"cannot read config file {path}: {exc}") from None
-    try:
-        return Config.from_dict(data)
+        return load_config(path)
     except ConfigError as exc:
-        raise CLIError(f"config file {path}: {exc}") from None
+        raise CLIError(f"config file {_one_line(exc)}") from None
+
+
+def _config_sets(path: str | None, section: str, name: str) -> bool:
+    """Whether the ``--config`` file sets ``section.name`` itself (it was read before)."""
+    if path is None:
+        return False
+    from dbnoil.errors import ConfigError
+    from dbnoil.safe_zip import read_json_file
+
+    try:
+        data = read_json_file(path, ConfigError)
+    except ConfigError:
+        return False
+    return isinstance(data, dict) and isinstance(data.get(section), dict) and name in data[section]
 
 
 def _load_expert(path: str) -> Any:
-    from dbnoil.dbn import ExpertDBN
+    from dbnoil.errors import ModelFormatError
 
-    return ExpertDBN.load(path)
+    _regular_file(path, "model", ModelFormatError)
+    import dbnoil
+
+    return dbnoil.ExpertDBN.load(path)
 
 
 def _parse_vector(text: str, what: str) -> list[float]:
@@ -120,7 +233,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     cfg = _load_config(args.config)
     demos = simulate_demonstrations(args.n, seed=args.seed, config=cfg)
     demos.save(args.out)
-    print(
+    _print(
         f"wrote {len(demos)} demonstrations ({demos.n_samples} samples, dt = {demos.dt:g} s) "
         f"to {args.out}"
     )
@@ -135,7 +248,11 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
     from dbnoil.teacher import simulate_demonstrations
 
     cfg = _load_config(args.config)
-    with tqdm(total=2, desc="fit-expert", disable=True if args.quiet else None, leave=False) as bar:
+    if args.demos:
+        from dbnoil.errors import DataFormatError
+
+        _regular_file(args.demos, "--demos", DataFormatError)
+    with tqdm(total=2, desc="fit-expert", disable=not _progress(args), leave=False) as bar:
         if args.demos:
             bar.set_postfix_str(f"loading {args.demos}")
             demos = Demonstrations.load(args.demos)
@@ -150,20 +267,22 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
         str(args.demos) if args.demos else f"simulate_demonstrations({args.n}, seed={args.seed})"
     )
     expert.save(args.out)
-    print(f"wrote {expert!r} to {args.out}")
+    _print(f"wrote {expert!r} to {args.out}")
     return 0
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UsageError(f"--out {args.out} is not a directory")
     expert = _load_expert(args.model)
-    print(expert.summary(top=args.top))
+    _print(expert.summary(top=args.top))
     if args.out:
         from dbnoil.plotting import save_fig2_panels
 
         out = Path(args.out)
         paths = save_fig2_panels(expert, out)
         expert.plot_fig2(str(out / "fig2.png"))
-        print(f"\nwrote {len(paths) + 1} figures to {out}/")
+        _print(f"\nwrote {len(paths) + 1} figures to {out}/")
     return 0
 
 
@@ -201,29 +320,70 @@ def cmd_query(args: argparse.Namespace) -> int:
             entry["predicted_state_std"] = [float(v) for v in np.sqrt(np.diag(pred.gaussian.cov))]
         results.append(entry)
     if args.json:
-        print(json.dumps(results, indent=2))
+        _print(json.dumps(results, indent=2))
     else:
         for e in results:
-            print(f"state {e['state']}")
-            print(f"  activated cluster (eq. 5): {e['activated_cluster']}")
+            _print(f"state {e['state']}")
+            _print(f"  activated cluster (eq. 5): {e['activated_cluster']}")
             if "posterior_top" in e:
                 top = ", ".join(f"{j} ({p:.3f})" for j, p in e["posterior_top"])
-                print(f"  P(S | X~) top: {top}")
+                _print(f"  P(S | X~) top: {top}")
             top = ", ".join(f"{j} ({p:.3f})" for j, p in e["next_cluster_top"])
-            print(f"  P(S_t+{e['k']} | S_t = {e['activated_cluster']}) top: {top}")
-            print(f"  most likely next cluster: {e['next_cluster']}")
+            _print(f"  P(S_t+{e['k']} | S_t = {e['activated_cluster']}) top: {top}")
+            _print(f"  most likely next cluster: {e['next_cluster']}")
             if "predicted_state_mean" in e:
                 mean = ", ".join(f"{v:.3f}" for v in e["predicted_state_mean"])
-                print(f"  predicted X~_t+{e['k']} mean: [{mean}]")
+                _print(f"  predicted X~_t+{e['k']} mean: [{mean}]")
     return 0
 
 
-def cmd_train(args: argparse.Namespace) -> int:
-    from dbnoil.learner import OILLearner
+#: The episodes of a new ``train`` run without ``--episodes``.
+DEFAULT_EPISODES = 4000
+#: The share of a run's episodes over which epsilon decays by default
+#: (``learner.epsilon_decay_episodes`` = 2,000 of the paper's 4,000 episodes).
+EPSILON_DECAY_SHARE = 0.5
+#: A ``train`` run's own record: its target episodes (read by ``--resume``).
+RUN_FILE = "run.json"
 
+
+def _write_run_file(out: Path, episodes: int) -> None:
+    from dbnoil.atomic import atomic_write
+
+    with atomic_write(out / RUN_FILE, "w") as fh:
+        fh.write(json.dumps({"format": "dbnoil-train-run", "episodes": episodes}, indent=2) + "\n")
+
+
+def _read_run_target(out: Path) -> int | None:
+    """The target episodes recorded in ``out/run.json``, or None for a run without one."""
+    from dbnoil.errors import DataFormatError
+    from dbnoil.safe_zip import read_json_file
+
+    path = out / RUN_FILE
+    if not path.exists():
+        return None
+    data = read_json_file(path, DataFormatError, max_bytes=2**16, expect=dict)
+    episodes = data.get("episodes")
+    if (
+        data.get("format") != "dbnoil-train-run"
+        or not isinstance(episodes, int)
+        or isinstance(episodes, bool)
+        or not 1 <= episodes <= MAX_EPISODES
+    ):
+        raise CLIError(
+            f"{path}: not a train run record (format and episodes in 1..{MAX_EPISODES:,})"
+        )
+    return episodes
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    import dbnoil
+
+    OILLearner = dbnoil.OILLearner
     out = Path(args.out)
     ckpt = out / "checkpoint.npz"
     final = out / "learner.npz"
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} is not a directory")
     if args.resume:
         given = [
             f"--{name}"
@@ -234,22 +394,39 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise UsageError(
                 f"--resume continues the checkpoint's own settings; drop {', '.join(given)}"
             )
-        if not ckpt.exists():
+        if not ckpt.exists() and not os.path.lexists(ckpt):
             raise UsageError(f"--resume: no checkpoint at {ckpt} (is --out the run's directory?)")
+        from dbnoil.errors import ModelFormatError
+
+        _regular_file(str(ckpt), "checkpoint", ModelFormatError)
+        target = args.episodes
+        if target is None:
+            target = _read_run_target(out)
+            if target is None:
+                raise UsageError(
+                    f"--resume: {out} records no target (a run of an older dbnoil); give --episodes"
+                )
         learner = OILLearner.load(ckpt)
-        if learner.episode > args.episodes:
+        if learner.episode > target:
             raise UsageError(
                 f"--resume: the checkpoint has {learner.episode} episodes, more than --episodes "
-                f"{args.episodes}"
+                f"{target}"
             )
-        print(f"resuming from {ckpt} at episode {learner.episode}")
+        episodes = target
+        if args.episodes is not None:
+            _write_run_file(out, episodes)
+        _print(f"resuming from {ckpt} at episode {learner.episode} (target {episodes})")
     else:
         if final.exists() or ckpt.exists():
             raise UsageError(f"{out} already holds a run; use --resume or another --out")
+        episodes = DEFAULT_EPISODES if args.episodes is None else args.episodes
         cfg = _load_config(args.config)
         updates: dict[str, Any] = {"policy": args.policy or "global"}
         if args.rho is not None:
             updates["rho"] = args.rho
+        if not _config_sets(args.config, "learner", "epsilon_decay_episodes"):
+            # epsilon decays over the same share of the run as the 2,000 of 4,000 default
+            updates["epsilon_decay_episodes"] = max(1, round(EPSILON_DECAY_SHARE * episodes))
         cfg = cfg.with_updates(learner=updates)
         model = args.model or DEFAULT_MODEL
         seed = DEFAULT_SEED if args.seed is None else args.seed
@@ -258,29 +435,36 @@ def cmd_train(args: argparse.Namespace) -> int:
             from dbnoil.fitting import fit_expert
             from dbnoil.teacher import simulate_demonstrations
 
-            print(f"{DEFAULT_MODEL} not found here; fitting the default expert (seed 0)")
+            _print(f"{DEFAULT_MODEL} not found here; fitting the default expert (seed 0)")
             demos = simulate_demonstrations(DEFAULT_N_DEMOS, seed=DEFAULT_SEED)
             expert = fit_expert(demos, seed=DEFAULT_SEED)
         else:
             expert = _load_expert(model)
+        from dbnoil.resources import check_learner_memory
+
+        check_learner_memory(cfg, episodes, expert=expert)
         learner = OILLearner(expert, cfg, seed=seed)
         out.mkdir(parents=True, exist_ok=True)
         from dbnoil.atomic import atomic_write
 
         with atomic_write(out / "config.json", "w") as fh:
             fh.write(json.dumps(cfg.to_dict(), indent=2) + "\n")
-    remaining = args.episodes - learner.episode
+        _write_run_file(out, episodes)
+    remaining = episodes - learner.episode
     learner.learn(
         remaining,
-        progress_bar=not args.quiet,
+        progress_bar=_progress(args),
         checkpoint_every=args.checkpoint_every,
         checkpoint_path=ckpt,
     )
+    if remaining and learner.episode % args.checkpoint_every:
+        # a final checkpoint, so that a later --resume continues from here
+        learner.save(ckpt)
     learner.build_qstar(seed=DEFAULT_SEED if learner.seed is None else learner.seed)
     learner.save(final)
     learner.log.to_csv(out / "training_log.csv")
     last = min(len(learner.log), 500)
-    print(
+    _print(
         f"trained {learner!r}; success over the last {last} episodes: "
         f"{learner.log.success_rate(last):.3f}; wrote {final} and {out / 'training_log.csv'}"
     )
@@ -290,9 +474,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from dbnoil.learner import OILLearner
+    import dbnoil
+    from dbnoil.errors import ModelFormatError
 
-    learner = OILLearner.load(args.learner)
+    _regular_file(args.learner, "learner", ModelFormatError)
+    learner = dbnoil.OILLearner.load(args.learner)
     res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
     summary = {
         "learner": str(args.learner),
@@ -306,9 +492,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         "mean_r_hat": float(np.nanmean(res.costs[:, 2])),
     }
     if args.json:
-        print(json.dumps(summary, indent=2))
+        _print(json.dumps(summary, indent=2))
     else:
-        print(
+        _print(
             f"{args.starts} test starts (epsilon = 0, table {args.table}): success "
             f"{summary['success']:.3f}, lost {summary['lost']:.3f}, outside {summary['outside']:.3f}, "
             f"{summary['mean_actions']:.1f} actions per episode, mean R_hat {summary['mean_r_hat']:.3f}"
@@ -322,6 +508,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     backend = None if args.backend == "loky" else args.backend
     if args.scheduler and backend != "dask":
         raise UsageError("--scheduler only goes with --backend dask")
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UsageError(f"--out {args.out} is not a directory")
     cfg = _load_config(args.config)
     client = None
     if backend == "dask":
@@ -350,12 +538,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             out=args.out,
             config=cfg,
             backend=backend,
-            progress=not args.quiet,
+            progress=_progress(args),
         )
     finally:
         if client is not None:
             client.close()
-    print(f"wrote {path}")
+    _print(f"wrote {path}")
     return 0
 
 
@@ -387,6 +575,13 @@ _seed = _int_arg("a non-negative integer seed", 0)
 def _bounded_int(maximum: int) -> Callable[[str], int]:
     """A positive integer of at most ``maximum`` (argparse type)."""
     return _int_arg("a positive integer", 1, maximum)
+
+
+def _demos_file(text: str) -> str:
+    """A demonstrations file name: ``.npz`` or ``.csv`` (argparse type)."""
+    if Path(text).suffix.lower() not in (".npz", ".csv"):
+        raise argparse.ArgumentTypeError(f"demonstrations are stored as .npz or .csv, got {text!r}")
+    return text
 
 
 def _positive_float(text: str) -> float:
@@ -429,13 +624,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="random seed")
     s.add_argument("--config", help="JSON file with configuration overrides (see Config.to_dict)")
-    s.add_argument("--out", default="demos.npz", help="output file (.npz or .csv)")
+    s.add_argument(
+        "--out", type=_demos_file, default="demos.npz", help="output file (.npz or .csv)"
+    )
     s.set_defaults(func=cmd_simulate)
 
     f = sub.add_parser(
         "fit-expert", help="fit the expert DBN from demonstrations", parents=[common]
     )
-    f.add_argument("--demos", help="demonstrations file (.npz or .csv); default: simulate them")
+    f.add_argument(
+        "--demos",
+        type=_demos_file,
+        help="demonstrations file (.npz or .csv); default: simulate them",
+    )
     f.add_argument(
         "--n",
         type=_bounded_int(MAX_DEMOS),
@@ -492,11 +693,16 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--episodes",
         type=_bounded_int(MAX_EPISODES),
-        default=4000,
-        help=f"total training episodes (at most {MAX_EPISODES:,})",
+        default=None,
+        help=f"total training episodes (at most {MAX_EPISODES:,}; default: {DEFAULT_EPISODES:,} "
+        "for a new run, the run's own target with --resume); epsilon decays over half of them "
+        "unless --config sets learner.epsilon_decay_episodes",
     )
     t.add_argument(
-        "--rho", type=_positive_float, default=None, help="Q-table state threshold (units)"
+        "--rho",
+        type=_positive_float,
+        default=None,
+        help="Q-table state threshold (units; default: the config's learner.rho, 3)",
     )
     t.add_argument("--seed", type=_seed, default=None, help=f"random seed (default {DEFAULT_SEED})")
     t.add_argument("--config", help="JSON file with configuration overrides")
@@ -585,20 +791,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     if func is None:
         parser.print_help()
         return EXIT_USAGE
+    global _stdout_closed
+    _stdout_closed = False
     debug = bool(getattr(args, "debug", False))
+    _tolerant_streams()
     try:
-        return func(args)
+        code = func(args)
+        _flush_stdout()
+        return code
     except KeyboardInterrupt:
         if debug:
             raise
-        print(f"dbnoil {args.command}: interrupted", file=sys.stderr)
+        _error_line(f"dbnoil {args.command}: interrupted")
         return 130
     except Exception as exc:  # the last resort: one line, never a traceback
         if debug:
             raise
         code, message = _report(exc)
-        print(f"dbnoil {args.command}: {message}", file=sys.stderr)
+        _flush_stdout()
+        _error_line(f"dbnoil {args.command}: {message}")
         return code
+
+
+def _error_line(text: str) -> None:
+    """One line on standard error; a closed or unencodable stderr cannot raise."""
+    try:
+        print(text, file=sys.stderr)
+        sys.stderr.flush()
+    except (OSError, ValueError, UnicodeError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -136,6 +136,7 @@ def test_train_resumes_to_exactly_the_uninterrupted_run(
         "checkpoint.npz",
         "config.json",
         "learner.npz",
+        "run.json",
         "training_log.csv",
     ]
     assert OILLearner.load(run30 / "learner.npz").episode == 30
@@ -144,7 +145,12 @@ def test_train_resumes_to_exactly_the_uninterrupted_run(
     code, text, _ = run(capsys, *train_argv(model_path, resumed, 50, "--resume"))
     assert code == 0 and "resuming from" in text and "episode 30" in text
     straight = tmp_path / "straight"
-    code, _, _ = run(capsys, *train_argv(model_path, straight, 50))
+    # the resumed run keeps its own epsilon decay (fitted to its first 30 episodes)
+    decay = json.loads((run30 / "config.json").read_text())["learner"]["epsilon_decay_episodes"]
+    assert decay == 15
+    cfg = tmp_path / "decay.json"
+    cfg.write_text(json.dumps({"learner": {"epsilon_decay_episodes": decay}}))
+    code, _, _ = run(capsys, *train_argv(model_path, straight, 50, "--config", str(cfg)))
     assert code == 0
     a = OILLearner.load(resumed / "learner.npz")
     b = OILLearner.load(straight / "learner.npz")
@@ -241,13 +247,19 @@ def test_reproduce_tiny_end_to_end(tmp_path, capsys) -> None:
         ["reproduce", "--profile", "tiny", "--scheduler", "tcp://nowhere:1", "--out", "OUT"],
         ["reproduce", "--seeds", "1000000"],
         ["reproduce", "--n-jobs", "0"],
+        ["simulate", "--out", "x.txt"],
+        ["fit-expert", "--demos", "demos.txt"],
+        ["inspect", "MODEL", "--out", "FILE"],
+        ["train", "--out", "FILE", "--episodes", "2"],
+        ["reproduce", "--profile", "tiny", "--out", "FILE"],
         ["nonsense"],
         ["inspect"],
         [],
     ],
 )
 def test_bad_arguments_get_one_line_and_exit_2(tmp_path, capsys, model_path, argv) -> None:
-    swap = {"MODEL": str(model_path), "OUT": str(tmp_path / "out")}
+    (tmp_path / "file").write_text("a file, not a directory")
+    swap = {"MODEL": str(model_path), "OUT": str(tmp_path / "out"), "FILE": str(tmp_path / "file")}
     code, out, err = run(capsys, *(swap.get(a, a) for a in argv))
     assert code == 2
     if argv:
@@ -284,8 +296,8 @@ def test_bad_files_get_one_line_and_exit_1(tmp_path, capsys, model_path) -> None
         ('{"world": {"goal": [1, 2, 3]}}', "world.goal"),
         ('{"world": {"dt": "x"}}', "world.dt"),
         ('{"world": {"dt": "0.5"}}', "world.dt"),
-        ('{"world": {"dt": NaN}}', "world.dt"),
-        ('{"world": {"max_speed": Infinity}}', "world.max_speed"),
+        ('{"world": {"dt": NaN}}', "non-finite number NaN"),
+        ('{"world": {"max_speed": Infinity}}', "non-finite number Infinity"),
         ('{"world": {"max_steps": true}}', "world.max_steps"),
         ('{"world": {"start_radius": null}}', "world.start_radius"),
         ('{"learner": {"rho": false}}', "learner.rho"),
@@ -295,8 +307,12 @@ def test_bad_files_get_one_line_and_exit_1(tmp_path, capsys, model_path) -> None
         ('{"world": {"size": 3}}', "size"),
         ('{"world": 3}', "world"),
         ('{"wrld": {}}', "wrld"),
-        ("[1, 2]", "mapping"),
-        ('{"world": ', "cannot read config file"),
+        ("[1, 2]", "JSON object"),
+        ('{"world": ', "not valid JSON"),
+        ('{"world": {"dt": 0.25, "dt": 0.5}}', "duplicate key 'dt'"),
+        ('{"learner": {"cost_scale": 1e-300}}', "learner.cost_scale"),
+        ('{"world": {"max_steps": 1000000000}}', "world.max_steps"),
+        ('{"world": {"max_steps": ' + "7" * 5000 + "}}", "digits"),
     ],
 )
 def test_bad_config_files_get_one_line_and_exit_1(tmp_path, capsys, text, field) -> None:
@@ -396,3 +412,196 @@ def test_resume_refuses_settings_it_would_ignore(tmp_path, capsys) -> None:
         assert code == 2 and extra[0] in err
     code, _, _ = run(capsys, "train", "--episodes", "20", "--out", str(out), "--resume", "--quiet")
     assert code == 0
+
+
+# ------------------------------------------------------------------ issue 11 and 12 edges
+def _in_thread(fn, timeout: float = 20.0):
+    """Run ``fn`` in a daemon thread; fail (not hang) if it does not return in ``timeout`` s."""
+    import threading
+
+    box: list = []
+    worker = threading.Thread(target=lambda: box.append(fn()), daemon=True)
+    worker.start()
+    worker.join(timeout)
+    assert not worker.is_alive(), "the command blocked"
+    return box[0]
+
+
+@pytest.fixture()
+def not_files(tmp_path) -> dict[str, Path]:
+    """A FIFO, a directory, /dev/zero and a symlink to it, all with a file suffix."""
+    import os
+
+    fifo = tmp_path / "fifo.npz"
+    os.mkfifo(fifo)
+    directory = tmp_path / "dir.npz"
+    directory.mkdir()
+    link = tmp_path / "zero.npz"
+    link.symlink_to("/dev/zero")
+    return {"fifo": fifo, "directory": directory, "dev-zero": Path("/dev/zero"), "link": link}
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["inspect", "PATH"],
+        ["evaluate", "PATH", "--starts", "2"],
+        ["query", "PATH", "--state", "1,2"],
+        ["fit-expert", "--demos", "DEMOS", "--out", "OUT"],
+        ["train", "--model", "PATH", "--out", "OUT", "--episodes", "2"],
+        ["simulate", "--config", "PATH", "--out", "OUT"],
+    ],
+    ids=lambda a: a[0],
+)
+def test_non_regular_files_get_one_line_and_exit_1_at_once(tmp_path, capsys, not_files, argv):
+    import time
+
+    for kind, path in not_files.items():
+        demos = path if path.suffix else tmp_path / "dev-zero.csv"
+        if not path.suffix:  # /dev/zero itself: a .csv symlink name for --demos
+            demos.symlink_to("/dev/zero")
+        swap = {"PATH": str(path), "DEMOS": str(demos), "OUT": str(tmp_path / "o.npz")}
+        t0 = time.perf_counter()
+        code, _, err = _in_thread(lambda swap=swap: run(capsys, *(swap.get(a, a) for a in argv)))
+        assert time.perf_counter() - t0 < 10
+        assert code == 1, (kind, argv, err)
+        assert_one_line_error(err)
+        words = {"fifo": "FIFO", "directory": "directory", "dev-zero": "device", "link": "device"}
+        assert words[kind] in err, (kind, err)
+        assert not (tmp_path / "o.npz").exists()
+        if not path.suffix:
+            demos.unlink()
+
+
+def test_resume_without_episodes_continues_to_the_runs_target(
+    tmp_path, capsys, model_path, monkeypatch
+):
+    """An interrupted 24-episode run resumed without --episodes ends where the straight run ends."""
+    import dbnoil
+    from dbnoil.learner import OILLearner as Learner
+
+    real_learn = dbnoil.OILLearner.learn
+    interrupted = tmp_path / "interrupted"
+
+    def stop_after_ten(self, episodes, **kwargs):
+        real_learn(self, min(episodes, 10), **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(dbnoil.OILLearner, "learn", stop_after_ten)
+    argv = ["train", "--model", str(model_path), "--episodes", "24", "--checkpoint-every", "5"]
+    code, _, _ = run(capsys, *argv, "--out", str(interrupted), "--quiet")
+    assert code == 130
+    monkeypatch.setattr(dbnoil.OILLearner, "learn", real_learn)
+    assert Learner.load(interrupted / "checkpoint.npz").episode == 10
+    assert json.loads((interrupted / "run.json").read_text())["episodes"] == 24
+    code, text, _ = run(capsys, "train", "--out", str(interrupted), "--resume", "--quiet")
+    assert code == 0 and "episode 10 (target 24)" in text
+    straight = tmp_path / "straight"
+    assert main([*argv, "--out", str(straight), "--quiet"]) == 0
+    a = Learner.load(interrupted / "learner.npz")
+    b = Learner.load(straight / "learner.npz")
+    assert a.episode == b.episode == 24
+    assert np.array_equal(a.q_table, b.q_table)
+    # a finished run leaves a final checkpoint (24 is no multiple of 5): resuming goes on from it
+    assert Learner.load(straight / "checkpoint.npz").episode == 24
+    code, text, _ = run(capsys, "train", "--out", str(straight), "--resume", "--episodes", "26",
+                        "--quiet")  # fmt: skip
+    assert code == 0 and "episode 24 (target 26)" in text
+    assert json.loads((straight / "run.json").read_text())["episodes"] == 26
+    # a run without a recorded target needs --episodes
+    (straight / "run.json").unlink()
+    code, _, err = run(capsys, "train", "--out", str(straight), "--resume", "--quiet")
+    assert code == 2
+    assert_one_line_error(err, "--episodes")
+
+
+def test_epsilon_decay_follows_the_episodes(tmp_path, capsys, model_path):
+    out = tmp_path / "short"
+    assert main(["train", "--model", str(model_path), "--episodes", "30", "--out", str(out),
+                 "--quiet"]) == 0  # fmt: skip
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["learner"]["epsilon_decay_episodes"] == 15
+    from dbnoil.config import Config
+
+    eps = Config.from_dict(cfg).learner
+    log = (out / "training_log.csv").read_text().splitlines()
+    column = log[0].split(",").index("epsilon")
+    last = float(log[-1].split(",")[column])
+    assert last == pytest.approx(eps.epsilon_end)  # fully decayed by the end of the run
+    own = tmp_path / "cfg.json"
+    own.write_text('{"learner": {"epsilon_decay_episodes": 7}}')
+    out2 = tmp_path / "own"
+    assert main(["train", "--model", str(model_path), "--episodes", "8", "--config", str(own),
+                 "--out", str(out2), "--quiet"]) == 0  # fmt: skip
+    assert json.loads((out2 / "config.json").read_text())["learner"]["epsilon_decay_episodes"] == 7
+
+
+def test_help_shows_the_defaults(capsys):
+    code, text, _ = run(capsys, "train", "--help")
+    text = " ".join(text.split())  # undo the line wrapping
+    assert code == 0 and "(default: 500)" in text and "default: 4,000" in text
+    code, text, _ = run(capsys, "evaluate", "--help")
+    text = " ".join(text.split())
+    assert "(default: 300)" in text and "(default: 12345)" in text and "(default: qstar)" in text
+    code, text, _ = run(capsys, "reproduce", "--help")
+    text = " ".join(text.split())
+    assert "(default: quick)" in text and "(default: loky)" in text
+    parser = build_parser()
+    (action,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sub in action.choices.items():
+        helps = " ".join(sub.format_help().split())
+        for a in sub._actions:
+            if a.option_strings and a.default not in (None, False, argparse.SUPPRESS):
+                assert a.help and ("default" in a.help or f"(default: {a.default})" in helps), (
+                    name,
+                    a.dest,
+                )
+
+
+def test_no_progress_bar_off_a_terminal(tmp_path, capsys, model_path):
+    code, _, err = run(capsys, "train", "--model", str(model_path), "--episodes", "3",
+                       "--out", str(tmp_path / "r"))  # fmt: skip
+    assert code == 0 and err == ""  # no --quiet: stderr is not a terminal here
+
+
+def _dbnoil(*argv, **kwargs) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "dbnoil", *argv], cwd=REPO, **kwargs)
+
+
+def test_closed_stdout_is_no_failure_and_the_figures_are_written(tmp_path, model_path):
+    """`dbnoil inspect MODEL --out figs | head`: exit 0, no "Broken pipe", figures written."""
+    figs = tmp_path / "figs"
+    proc = _dbnoil("inspect", str(model_path), "--out", str(figs), stdout=subprocess.PIPE,
+                   stderr=subprocess.PIPE)  # fmt: skip
+    proc.stdout.close()  # the reader goes away before anything is written
+    err = proc.stderr.read().decode()
+    assert proc.wait(120) == 0, err
+    assert "Broken pipe" not in err and err == ""
+    assert len(list(figs.glob("*.png"))) == 5
+    # output far beyond a pipe's buffer: the write fails mid-command, which goes on
+    states = [f"--state={i % 20 - 10},{i % 7},0.5,0.25" for i in range(400)]
+    proc = _dbnoil("query", str(model_path), *states, "--json", stdout=subprocess.PIPE,
+                   stderr=subprocess.PIPE)  # fmt: skip
+    first = proc.stdout.readline()
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(120) == 0 and err == "" and first.startswith(b"[")
+
+
+def test_unencodable_output_is_no_failure(tmp_path):
+    """A file name that is not UTF-8, or an ASCII-only stdout: exit 0, the file written."""
+    import os
+
+    name = os.fsencode(tmp_path) + b"/\xff\xfe.npz"
+    proc = _dbnoil("simulate", "--n", "2", "--out", name, stdout=subprocess.PIPE,
+                   stderr=subprocess.PIPE)  # fmt: skip
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert b"\\udcff" in out and os.path.exists(name)
+    env = {**os.environ, "PYTHONIOENCODING": "ascii"}
+    target = tmp_path / "d\u00e9mos.csv"
+    proc = _dbnoil("simulate", "--n", "2", "--out", str(target), stdout=subprocess.PIPE,
+                   stderr=subprocess.PIPE, env=env)  # fmt: skip
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert target.exists() and b"d\\xe9mos.csv" in out
