@@ -462,6 +462,15 @@ class VocabularyConfig:
         definiteness).
     transition_smoothing:
         Additive (Laplace) pseudo-count added to every transition count.
+    scale:
+        How the quantities with a unit (``filter.r``, ``q_position``, ``q_velocity``,
+        ``p0``, ``velocity_weight``, ``covariance_floor``) meet the data's units
+        (:func:`dbnoil.vocabulary.measure_scale`): ``"auto"`` (the default) measures
+        the data's length and time scales against the paper arena's and rounds each
+        ratio to a power of ten (a unit such as km or ms; exactly 1 for arena-sized
+        data, so the simulated results are unchanged); ``"data"`` uses the ratios
+        unrounded (equivariant under any change of units); ``"fixed"`` takes the
+        values as they are.
     """
 
     features: Literal["generalized_error", "generalized_state"] = "generalized_error"
@@ -469,9 +478,11 @@ class VocabularyConfig:
     covariance_shrinkage: float = 2.0
     covariance_floor: float = 1e-6
     transition_smoothing: float = 0.0
+    scale: Literal["auto", "data", "fixed"] = "auto"
 
     def __post_init__(self) -> None:
         _choice("vocabulary.features", self.features, ("generalized_error", "generalized_state"))
+        _choice("vocabulary.scale", self.scale, ("auto", "data", "fixed"))
         v = _positive("vocabulary.velocity_weight", self.velocity_weight, minimum=1e-6, maximum=1e6)
         _set(self, "velocity_weight", v)
         v = _positive("vocabulary.covariance_floor", self.covariance_floor, maximum=MAX_VARIANCE)

@@ -28,13 +28,47 @@ Rules the paper leaves open, as implemented here:
 * **Dwell time** of a cluster is the mean length, in steps, of its runs of
   consecutive activations within trajectories (a run cut by the end of a
   trajectory counts with the length observed).
+
+Units
+-----
+The defaults of the filter (``r``, ``q_position``, ``q_velocity``, ``p0``) and of the
+vocabulary (``velocity_weight``, ``covariance_floor``) were chosen for the paper's
+arena: positions spread about 10 units around their mean, crossed in about 5 s.
+Recorded tracks come in metres, kilometres or degrees, sampled every minute. Two
+scales are measured from the data (:func:`measure_scale`):
+
+* the *spread* ``L``: the root mean square distance of all positions from their mean;
+* the *crossing time* ``T = L / v``: the spread over the typical speed
+  ``v = median step length / median time step``.
+
+Their ratios to the arena's (:data:`REFERENCE_SPREAD`, :data:`REFERENCE_CROSSING_TIME`)
+give a length unit ``lambda`` and a time unit ``tau``; the defaults are read in those
+units (:func:`scaled_config`): variances ``r``, ``q_position``, ``p0`` and the
+covariance floor are multiplied by ``lambda^2``, ``q_velocity`` by
+``(lambda / tau)^2`` and the velocity weight (a time) by ``tau``. With
+``vocabulary.scale = "auto"`` (the default) each ratio is rounded to a power of ten,
+the way a person picks km or ms: data within a factor 3.16 of the arena's scales get
+``lambda = tau = 1`` exactly, so the simulated results are bit for bit those of the
+fixed values, and the same tracks in metres and in kilometres get units 1000 times
+apart and the same clusters up to scale. ``"data"`` uses the ratios unrounded
+(equivariant under any change of units, e.g. feet); ``"fixed"`` uses the values as
+given.
+
+The Kalman gain of the Null Force Filter depends only on ratios of ``Q``, ``R`` and
+``P0``, so its filtered means are linear in the data; GNG-U's step sizes
+(``eps_b``, ``eps_n``), ``alpha``, ``decay``, the utility ratio ``k`` and the edge ages
+are dimensionless. What the units change is the balance of positions against
+velocities in GNG-U's distance (the velocity weight) and the absolute noise levels of
+the DBN's Gaussians (``R`` and the covariance floor).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -49,15 +83,59 @@ if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.seeding import SeedLike
 
 __all__ = [
+    "REFERENCE_CROSSING_TIME",
+    "REFERENCE_SPREAD",
+    "DataScale",
     "Vocabulary",
     "cluster_gaussians",
     "dwell_times",
     "feature_matrix",
     "fit_vocabulary",
+    "measure_scale",
     "remove_self_transitions",
+    "resolve_scale",
+    "scaled_config",
     "transition_counts",
     "transition_matrix",
 ]
+
+
+#: The paper arena's spread (units): the RMS distance of the default demonstrations'
+#: positions from their mean (10.1 for 100 demonstrations of seed 0, 7 to 10 for others).
+REFERENCE_SPREAD = 10.0
+#: The paper arena's crossing time (s): spread over typical speed (5.9 for 100
+#: demonstrations of seed 0; 4.4 to 5.9 for other seeds and for dt = 0.1 to 0.5 s).
+REFERENCE_CROSSING_TIME = 5.0
+
+
+@dataclass(frozen=True)
+class DataScale:
+    """The scales of a set of trajectories and the units derived from them.
+
+    Attributes
+    ----------
+    mode:
+        ``"auto"``, ``"data"`` or ``"fixed"`` (``vocabulary.scale``).
+    spread:
+        RMS distance of all positions from their mean (data units).
+    crossing_time:
+        ``spread`` over the typical speed ``median step length / median time step`` (s).
+    length:
+        ``lambda``: the length unit, ``spread / REFERENCE_SPREAD`` (rounded to a power of
+        ten in ``"auto"``; 1 in ``"fixed"``).
+    time:
+        ``tau``: the time unit, ``crossing_time / REFERENCE_CROSSING_TIME`` (likewise).
+    """
+
+    mode: str
+    spread: float
+    crossing_time: float
+    length: float
+    time: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (for model metadata)."""
+        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True)
@@ -103,6 +181,9 @@ class Vocabulary:
         ``(F,)`` the per-feature weights GNG-U used.
     dt:
         Sampling time of the demonstrations (s).
+    scale:
+        The data's scales and the units the defaults were read in (``None`` when
+        built by hand).
     """
 
     means: np.ndarray
@@ -122,6 +203,7 @@ class Vocabulary:
     features: str
     feature_weights: np.ndarray
     dt: float
+    scale: DataScale | None = None
 
     @property
     def n_clusters(self) -> int:
@@ -247,6 +329,126 @@ def cluster_gaussians(
     return means, covs, counts
 
 
+# ---------------------------------------------------------------- units
+def _power_of_ten(ratio: float) -> float:
+    """``10 ** round(log10(ratio))``: exactly 1.0 for ratios in (0.316, 3.16)."""
+    return float(10.0 ** round(math.log10(ratio)))
+
+
+def measure_scale(
+    positions: Sequence[np.ndarray] | Demonstrations,
+    dt: float | None = None,
+    mode: str = "auto",
+) -> DataScale:
+    """The spread and crossing time of trajectories, and the units derived from them.
+
+    Parameters
+    ----------
+    positions:
+        One ``(T_i, d)`` array per trajectory, or a :class:`Demonstrations` (whose
+        median time step is then used).
+    dt:
+        The (median) time step (s); required with plain arrays.
+    mode:
+        ``"auto"`` (units rounded to powers of ten), ``"data"`` (unrounded) or
+        ``"fixed"`` (units 1, scales still measured).
+
+    Returns
+    -------
+    DataScale
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = [np.c_[np.arange(50.0), np.zeros(50)] * 1000.0]  # 50 steps of 1 km
+    >>> s = measure_scale(z, dt=60.0)
+    >>> s.length, s.time  # km-sized tracks crossed in hours: units 1000 and 100
+    (1000.0, 100.0)
+    """
+    if mode not in ("auto", "data", "fixed"):
+        raise ConfigError(f"vocabulary.scale must be 'auto', 'data' or 'fixed', got {mode!r}")
+    times = getattr(positions, "times", None)
+    if times is not None:
+        trajs = [np.asarray(z, dtype=float) for z in positions.positions]  # type: ignore[union-attr]
+        dt = float(np.median(np.concatenate([np.diff(t) for t in times])))
+    else:
+        trajs = [np.asarray(z, dtype=float) for z in positions]  # type: ignore[union-attr]
+    if dt is None or not (math.isfinite(dt) and dt > 0):
+        raise ConfigError(f"measure_scale needs a time step dt > 0, got {dt!r}")
+    if not trajs:
+        raise DataFormatError("no trajectory to measure")
+    Z = np.concatenate(trajs)
+    spread = float(np.sqrt(np.mean(np.sum((Z - Z.mean(axis=0)) ** 2, axis=1))))
+    steps = np.concatenate([np.linalg.norm(np.diff(z, axis=0), axis=1) for z in trajs])
+    step = float(np.median(steps)) if steps.size else 0.0
+    if step <= 0 and steps.size:
+        step = float(np.mean(steps))  # most samples motionless: the mean step
+    crossing = spread * dt / step if step > 0 and spread > 0 else float("nan")
+    if mode == "fixed" or not (spread > 0 and math.isfinite(crossing)):
+        # motionless or a single point: nothing to measure against (fitting refuses
+        # motionless demonstrations before this)
+        length = tau = 1.0
+    elif mode == "auto":
+        length = _power_of_ten(spread / REFERENCE_SPREAD)
+        tau = _power_of_ten(crossing / REFERENCE_CROSSING_TIME)
+    else:
+        length = spread / REFERENCE_SPREAD
+        tau = crossing / REFERENCE_CROSSING_TIME
+    return DataScale(mode=mode, spread=spread, crossing_time=crossing, length=length, time=tau)
+
+
+def scaled_config(config: Config, scale: DataScale) -> Config:
+    """``config`` with its unit-bearing defaults read in ``scale``'s units.
+
+    ``filter.r``, ``q_position``, ``p0`` and ``vocabulary.covariance_floor`` are
+    multiplied by ``length**2``, ``filter.q_velocity`` by ``(length / time)**2`` and
+    ``vocabulary.velocity_weight`` by ``time``; ``vocabulary.scale`` becomes
+    ``"fixed"`` (the values are now absolute), so scaling twice is impossible.
+
+    Raises
+    ------
+    ConfigError
+        If a scaled value leaves its configured bounds (data in absurd units).
+    """
+    lam2 = scale.length**2
+    fc, vc = config.filter, config.vocabulary
+    try:
+        return config.with_updates(
+            filter={
+                "r": fc.r * lam2,
+                "q_position": fc.q_position * lam2,
+                "q_velocity": fc.q_velocity * (scale.length / scale.time) ** 2,
+                "p0": fc.p0 * lam2,
+            },
+            vocabulary={
+                "velocity_weight": vc.velocity_weight * scale.time,
+                "covariance_floor": vc.covariance_floor * lam2,
+                "scale": "fixed",
+            },
+        )
+    except ConfigError as exc:
+        raise ConfigError(
+            f"the data's scale (length unit {scale.length:g}, time unit {scale.time:g} s, "
+            f"vocabulary.scale = {scale.mode!r}) puts a setting out of bounds: {exc}; "
+            "convert the data to other units or set vocabulary.scale = 'fixed'"
+        ) from None
+
+
+def resolve_scale(
+    config: Config, demos: Demonstrations | Sequence[np.ndarray], dt: float | None = None
+) -> tuple[Config, DataScale]:
+    """Measure ``demos``' scale in ``config.vocabulary.scale``'s mode and scale ``config``.
+
+    Returns the config with absolute values (``vocabulary.scale = "fixed"``) and the
+    :class:`DataScale`. A config already ``"fixed"`` comes back unchanged (the scale is
+    still measured, with units 1), so fitting may call this at every stage.
+    """
+    scale = measure_scale(demos, dt, mode=config.vocabulary.scale)
+    if config.vocabulary.scale == "fixed":
+        return config, scale
+    return scaled_config(config, scale), scale
+
+
 # ---------------------------------------------------------------- the fit
 def _canonical_order(ids: Sequence[int | str]) -> np.ndarray:
     """Trajectory indices sorted by id: integer ids by value, then labels by text.
@@ -295,8 +497,13 @@ def fit_vocabulary(
     if isinstance(demos, FilterResult):
         result = demos
         dt = cfg.world.dt
+        # filtered positions stand in for the observations
+        pos = result.generalized_states[:, : result.generalized_states.shape[1] // 2]
+        off = result.offsets
+        cfg, scale = resolve_scale(cfg, [pos[off[i] : off[i + 1]] for i in range(len(result))], dt)
     else:
         dt = demos.dt
+        cfg, scale = resolve_scale(cfg, demos)
         nff = NullForceFilter.from_config(cfg, dim=demos.dim, dt=dt)
         result = nff.filter(demos)
     vc = cfg.vocabulary
@@ -359,4 +566,5 @@ def fit_vocabulary(
         features=vc.features,
         feature_weights=w,
         dt=float(dt),
+        scale=scale,
     )
