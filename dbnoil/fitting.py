@@ -7,7 +7,7 @@ with each cluster's process noise estimated from one-step residuals.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -68,6 +68,8 @@ def fit_expert(
     demos: Demonstrations,
     config: Config | None = None,
     seed: SeedLike = None,
+    *,
+    refine: bool | dict[str, Any] | None = None,
 ) -> ExpertDBN:
     """Learn the expert DBN from a teacher's demonstrations (Section II-A, III-B).
 
@@ -77,6 +79,10 @@ def fit_expert(
     one-step residuals of the training generalized states, and ``R = r I`` from the
     filter configuration.
 
+    ``refine=True`` (or a dict of :func:`dbnoil.em.refine` options) then refines the
+    model by regularised EM, holding out part of the demonstrations (from GNG-U too)
+    to stop on (see :func:`dbnoil.em.fit_and_refine`).
+
     Examples
     --------
     >>> import dbnoil
@@ -84,6 +90,10 @@ def fit_expert(
     >>> expert.check_model()
     True
     """
+    if refine:
+        from dbnoil.em import fit_and_refine
+
+        return fit_and_refine(demos, config, seed, refine)
     from dbnoil.config import Config
     from dbnoil.vocabulary import fit_vocabulary
 
