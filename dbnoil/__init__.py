@@ -54,7 +54,7 @@ _LAZY: dict[str, str] = {
     "MJPFResult": "dbnoil.mjpf",
     "markov_jump_particle_filter": "dbnoil.mjpf",
     "OILLearner": "dbnoil.learner",
-    "RewardSpec": "dbnoil.learner",
+    "RewardSpec": "dbnoil.rewards",
     "train_learner": "dbnoil.learner",
     "imitation_costs": "dbnoil.imitation_cost",
     "GridMDP": "dbnoil.irl",
@@ -160,7 +160,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.gng import GNGU, GNGResult
     from dbnoil.imitation_cost import imitation_costs
     from dbnoil.irl import GridMDP, maxent_irl
-    from dbnoil.learner import OILLearner, RewardSpec, train_learner
+    from dbnoil.learner import OILLearner, train_learner
     from dbnoil.metrics import cdist, sspd, sted
     from dbnoil.mjpf import MJPFResult, markov_jump_particle_filter
     from dbnoil.teacher import force_field, simulate_demonstrations, teacher_trajectory

@@ -35,7 +35,8 @@ from typing import TYPE_CHECKING
 
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
-from dbnoil.learner import OILLearner, RewardSpec
+from dbnoil.learner import OILLearner
+from dbnoil.rewards import RewardSpec
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN

@@ -185,7 +185,7 @@ def _load_context(out: str) -> tuple[Any, Any, Config]:
     key = _context_key(out)
     if key not in _CACHE:
         from dbnoil.dbn import ExpertDBN
-        from dbnoil.learner import RewardSpec
+        from dbnoil.rewards import RewardSpec
 
         outp = Path(out)
         cfg = Config.from_dict(json.loads((outp / "config.json").read_text()))

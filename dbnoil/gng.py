@@ -39,7 +39,7 @@ from dbnoil.seeding import SeedLike, as_generator
 if TYPE_CHECKING:  # pragma: no cover
     import networkx
 
-__all__ = ["GNGU", "GNGResult"]
+__all__ = ["GNGU", "GNGResult", "used_node_labels"]
 
 
 # ---------------------------------------------------------------------------
@@ -837,3 +837,18 @@ def _gngu_reference(
             E *= 1.0 - decay
             U *= 1.0 - decay
     return nodes, active, ages, E, U, n_inserted, n_removed_utility, n_removed_isolated
+
+
+def used_node_labels(labels: np.ndarray, n_nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Drop the nodes that won no input and renumber the rest in order.
+
+    Returns the new labels ``(N,)`` and ``remap`` ``(n_nodes,)``: the new index of
+    each node, -1 for a dropped one.
+
+    >>> used_node_labels(np.array([3, 1, 3]), 4)[0].tolist()
+    [1, 0, 1]
+    """
+    used = np.unique(labels)
+    remap = -np.ones(int(n_nodes), dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    return remap[labels], remap

@@ -34,8 +34,10 @@ from dbnoil.errors import ConfigError
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
+    from dbnoil.episode import CostTables
 
 __all__ = [
+    "ABNORMALITY_CODE",
     "DEFAULT_SCALE",
     "CostModel",
     "ImitationCosts",
@@ -47,6 +49,9 @@ __all__ = [
 ]
 
 Abnormality = Literal["chi2", "exp"]
+
+#: The abnormality functions as the episode loop codes them.
+ABNORMALITY_CODE = {"chi2": 0, "exp": 1}
 
 #: The default distance scale ``s``, the learner's (:attr:`LearnerConfig.cost_scale`).
 DEFAULT_SCALE = 2.0
@@ -259,13 +264,28 @@ class CostModel:
     def n_clusters(self) -> int:
         return int(self.speeds.shape[0])
 
+    def tables(self) -> CostTables:
+        """These tables as the episode loop takes them (:class:`dbnoil.episode.CostTables`)."""
+        from dbnoil.episode import CostTables
+
+        return CostTables(
+            centers=self.centers,
+            speeds=self.speeds,
+            action_mean=self.action_mean,
+            action_icholesky=self.action_icholesky,
+            dynamics=self.dynamics,
+            prediction_offset=self.prediction_offset,
+            prediction_icholesky=self.prediction_icholesky,
+            scale=float(self.scale),
+            kind=ABNORMALITY_CODE[self.kind],
+        )
+
     def activated(self, gs: np.ndarray) -> np.ndarray:
-        """Eq. (5) on this table (numpy; equal to ``expert.activated_cluster``)."""
+        """Eq. (5) on this table (equal to ``expert.activated_cluster``)."""
+        from dbnoil.inference import nearest_cluster
+
         gs = np.atleast_2d(gs)
-        x = gs[:, : self.centers.shape[1]]
-        c = self.centers
-        scores = (c * c).sum(1)[None, :] - 2.0 * x @ c.T
-        return np.argmin(scores, axis=1)
+        return np.atleast_1d(nearest_cluster(self.centers, gs[:, : self.centers.shape[1]]))
 
     def costs(self, gs_prev: np.ndarray, action: np.ndarray, reached: np.ndarray) -> ImitationCosts:
         """Vectorized numpy evaluation of the three costs from the tables."""

@@ -154,7 +154,7 @@ from dbnoil.validation import finite_number
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.config import WorldConfig
     from dbnoil.demonstrations import Demonstrations
-    from dbnoil.learner import RewardSpec
+    from dbnoil.rewards import RewardSpec
 
 __all__ = [
     "MOVES",
@@ -973,7 +973,7 @@ def irl_reward_spec(result: IRLResult, name: str = "IRL") -> RewardSpec:
     and the ``"q_learning"`` update (the probabilistic update needs rewards in
     ``[0, 1]``). The outcome rewards are left at their defaults.
     """
-    from dbnoil.learner import RewardSpec
+    from dbnoil.rewards import RewardSpec
 
     if not isinstance(result, IRLResult):
         raise ConfigError(f"result must be an IRLResult, got {type(result).__name__}")

@@ -1,4 +1,4 @@
-"""The learner's incremental probabilistic Q-table (eq. 9) and its spatial index.
+"""The learner's incremental probabilistic Q-table (eq. 9), its update (eq. 11) and its index.
 
 The table has one *column* per recorded state ``s+_m`` (a position) and one row
 per action; with the probabilistic update each column is a distribution over
@@ -15,6 +15,11 @@ lookup stays exact, and a lookup costs the same with 100 or 10,000 states
 index at ``(MAX_GRID_CELLS + 1)^2`` cells (33 MB) however small ``rho`` is; below
 that floor the 3x3 block merely holds more states. Arrays are stored row-major as
 ``values[m, n] = P(a_n | s+_m)``, the transpose of the paper's layout.
+
+The update of a column after the learner took action ``a`` in state ``s+`` and
+received the reward ``1 - R_hat`` is eq. (11), :func:`probabilistic_update`; the
+value-based baselines use :func:`q_learning_update` instead. Both are the readable
+reference of what the compiled episode loop does (:mod:`dbnoil.episode`).
 """
 
 from __future__ import annotations
@@ -22,37 +27,58 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dbnoil.actions import ACTION_NAMES, DIRECTIONS, N_ACTIONS
 from dbnoil.errors import ConfigError, ModelFormatError
+from dbnoil.validation import finite_number
 
-__all__ = ["ACTION_NAMES", "DIRECTIONS", "MAX_GRID_CELLS", "N_ACTIONS", "QTable"]
+if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.episode import TableArrays
 
-N_ACTIONS = 8
+__all__ = [
+    "ACTION_NAMES",
+    "DIRECTIONS",
+    "MAX_GRID_CELLS",
+    "N_ACTIONS",
+    "QTable",
+    "probabilistic_update",
+    "q_learning_update",
+]
 
 #: The grid index has at most this many cells along each axis (plus one border cell).
 MAX_GRID_CELLS = 2048
 
-#: The learner's 8 cardinal and ordinal unit directions (Section II-B.2), action ``k``
-#: at ``k * 45`` degrees: E, NE, N, NW, W, SW, S, SE. An action moves by ``dt * Psi * DIRECTIONS[k]``.
-DIRECTIONS = np.array(
-    [[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(N_ACTIONS)]
-)
-DIRECTIONS[np.abs(DIRECTIONS) < 1e-15] = 0.0
-DIRECTIONS.setflags(write=False)
-ACTION_NAMES = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
+def probabilistic_update(
+    column: np.ndarray, action: int, reward: float, boot: float, eta: float, gamma: float
+) -> np.ndarray:
+    """Eq. (11) on one column of the table, then the column renormalised (eq. 9).
+
+    ``Q(a | s) <- (1 - eta) Q(a | s) + eta [(1 - R_hat) + gamma max_a' Q(a' | s')]``
+    with ``reward = 1 - R_hat`` and ``boot = max_a' Q(a' | s')`` (0 when the step ended
+    the episode in success or outside); the other actions keep their value, and the
+    column is divided by its sum so that ``sum_n P(a_n | s) = 1`` again.
+
+    >>> probabilistic_update(np.full(2, 0.5), 0, 1.0, 0.5, 0.5, 0.5).round(4).tolist()
+    [0.6364, 0.3636]
+    """
+    q = np.array(column, dtype=float)
+    q[action] = (1.0 - eta) * q[action] + eta * (reward + gamma * boot)
+    total = 0.0
+    for v in q:  # summed in order, as the compiled loop does
+        total += v
+    return q / total if total > 0 else q
 
 
-def _real(name: str, value: object, *, positive: bool) -> float:
-    """``value`` as a finite float (``> 0`` when ``positive``); bools and strings refused."""
-    what = "a finite number > 0" if positive else "a finite number"
-    if not isinstance(value, numbers.Real) or isinstance(value, bool):
-        raise ConfigError(f"{name} must be {what}, got {value!r} ({type(value).__name__})")
-    v = float(value)
-    if not (math.isfinite(v) and (v > 0 or not positive)):
-        raise ConfigError(f"{name} must be {what}, got {value!r}")
-    return v
+def q_learning_update(
+    column: np.ndarray, action: int, reward: float, boot: float, eta: float, gamma: float
+) -> np.ndarray:
+    """The value-based baselines' update: ``Q(s, a) += eta (r + gamma max Q(s', .) - Q(s, a))``."""
+    q = np.array(column, dtype=float)
+    q[action] += eta * (reward + gamma * boot - q[action])
+    return q
 
 
 @dataclass
@@ -81,11 +107,11 @@ class QTable:
     capacity: int = 1024
 
     def __post_init__(self) -> None:
-        self.rho = _real("rho", self.rho, positive=True)
-        self.half_size = _real("half_size", self.half_size, positive=True)
+        self.rho = finite_number("rho", self.rho, positive=True)
+        self.half_size = finite_number("half_size", self.half_size, positive=True)
         if not math.isfinite(2 * self.half_size):
             raise ConfigError(f"half_size must be a finite number > 0, got {self.half_size!r}")
-        self.init_value = _real("init_value", self.init_value, positive=False)
+        self.init_value = finite_number("init_value", self.init_value, signed=True)
         if not isinstance(self.capacity, numbers.Integral) or isinstance(self.capacity, bool):
             raise ConfigError(f"capacity must be an integer, got {self.capacity!r}")
         cap = max(int(self.capacity), 16)
@@ -145,19 +171,8 @@ class QTable:
         from dbnoil import _episode_kernel as K
 
         x, y = (float(v) for v in np.asarray(position, dtype=float).reshape(2))
-        k, d2 = K.nearest_any(
-            self.states,
-            self.n_states,
-            self.head,
-            self.next,
-            self.origin,
-            self.cell,
-            self.gx,
-            self.gy,
-            x,
-            y,
-        )
-        return int(k), math.sqrt(d2)
+        k, d = K.nearest_any(self.arrays_view(), x, y)
+        return int(k), (d if self.rho2 < K.SAFE_SQUARE else math.sqrt(d))
 
     def lookup_or_add(self, position: np.ndarray) -> int:
         """Eq. (9)'s rule: the nearest state within ``rho``, else a new uniform column."""
@@ -165,39 +180,27 @@ class QTable:
 
         self.ensure_capacity(1)
         x, y = (float(v) for v in np.asarray(position, dtype=float).reshape(2))
-        return int(
-            K.lookup_or_add(
-                self.states,
-                self.values,
-                self.n,
-                self.head,
-                self.next,
-                self.origin,
-                self.cell,
-                self.gx,
-                self.gy,
-                self.rho2,
-                x,
-                y,
-                self.init_value,
-            )
-        )
+        return int(K.lookup_or_add(self.arrays_view(), x, y))
 
-    def kernel_args(self) -> tuple:
-        """The arrays and grid parameters in the order :func:`run_episode` takes them."""
-        return (
-            self.states,
-            self.values,
-            self.visits,
-            self.n,
-            self.head,
-            self.next,
-            self.origin,
-            self.cell,
-            self.gx,
-            self.gy,
-            self.rho2,
-            self.init_value,
+    def arrays_view(self) -> TableArrays:
+        """The table's arrays (not copies) as the episode loop takes them; valid until
+        the next :meth:`ensure_capacity` reallocates them."""
+        from dbnoil.episode import TableArrays
+
+        return TableArrays(
+            states=self.states,
+            values=self.values,
+            visits=self.visits,
+            n=self.n,
+            head=self.head,
+            next=self.next,
+            origin=self.origin,
+            cell=float(self.cell),
+            gx=int(self.gx),
+            gy=int(self.gy),
+            rho=float(self.rho),
+            rho2=float(self.rho2),
+            init_value=float(self.init_value),
         )
 
     # ------------------------------------------------------------ (de)serialisation
@@ -239,22 +242,9 @@ class QTable:
         from dbnoil import _episode_kernel as K
 
         table = cls(rho=rho, half_size=half_size, init_value=init_value, capacity=max(2 * n, 16))
+        view = table.arrays_view()
         for i in range(n):
-            K.add_state(
-                table.states,
-                table.values,
-                i,
-                table.head,
-                table.next,
-                table.origin,
-                table.cell,
-                table.gx,
-                table.gy,
-                states[i, 0],
-                states[i, 1],
-                init_value,
-            )
+            K.add_state(view, states[i, 0], states[i, 1])
         table.values[:n] = values
         table.visits[:n] = visits
-        table.n[0] = n
         return table

@@ -71,7 +71,7 @@ def test_baselines_differ_only_in_reward(expert) -> None:
 
 def test_self_learning_reward_is_the_distance_decrease(expert) -> None:
     """One greedy step straight at the goal earns exactly +1 per unit step under SL."""
-    from dbnoil.learner import RewardSpec
+    from dbnoil.rewards import RewardSpec
 
     cfg = Config().with_updates(world={"goal": (0.0, 0.0)})
     lrn = make_learner("SL", expert, cfg, seed=0)
@@ -82,7 +82,7 @@ def test_self_learning_reward_is_the_distance_decrease(expert) -> None:
     cfg2 = cfg.with_updates(learner={"eta": 1.0, "gamma": 0.0})
     lrn.config = cfg2
     _, _, out = lrn._run(np.array([10.0, 0.0]), lrn.table, 0.0, True, np.random.default_rng(0))
-    assert out["act"][0] == 4
+    assert out.actions[0] == 4
     np.testing.assert_allclose(lrn.table.values[0, 4], 1.0, atol=1e-12)
 
 

@@ -607,7 +607,7 @@ def test_determinism(corner_case) -> None:
 
 # ------------------------------------------------------------------ for the learner
 def test_irl_reward_spec(teacher_case) -> None:
-    from dbnoil.learner import RewardSpec
+    from dbnoil.rewards import RewardSpec
 
     mdp, _, res, _ = teacher_case
     spec = irl_reward_spec(res)

@@ -183,7 +183,7 @@ DIRS[np.abs(DIRS) < 1e-15] = 0.0
 
 
 def test_the_eight_actions() -> None:
-    from dbnoil.learner import ACTION_NAMES, DIRECTIONS
+    from dbnoil.actions import ACTION_NAMES, DIRECTIONS
 
     np.testing.assert_array_equal(DIRECTIONS, DIRS)
     np.testing.assert_allclose(np.linalg.norm(DIRECTIONS, axis=1), 1.0)
@@ -254,7 +254,7 @@ def test_compiled_loop_equals_the_reference_built_on_queries(expert) -> None:
         actions, ref_outcome = reference_episode(
             learner, start, eps, u_eps, rand_act, u_tie, states, values
         )
-        assert list(out["act"][:n]) == actions
+        assert list(out.actions[:n]) == actions
         assert ref_outcome == ("running", "success", "lost", "outside")[outcome]
     np.testing.assert_allclose(learner.state_positions, np.array(states))
     np.testing.assert_allclose(learner.q_table, np.array(values), atol=1e-9)

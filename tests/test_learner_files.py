@@ -16,7 +16,8 @@ from dbnoil.config import Config
 from dbnoil.dbn import ExpertDBN
 from dbnoil.errors import ModelFormatError
 from dbnoil.learner import OILLearner, RewardSpec
-from dbnoil.persistence import _RESERVED_KEYS, _read_container, _write_container
+import dbnoil.learner_format  # noqa: F401  (registers the learner format)
+from dbnoil.persistence import RESERVED_KEYS, read_container, write_container
 from dbnoil.qtable import DIRECTIONS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -77,8 +78,8 @@ def contents(files: dict[str, Path]) -> dict[str, tuple[dict, dict]]:
     """Each valid file's header (container keys removed) and arrays."""
     out = {}
     for key, path in files.items():
-        header, arrays = _read_container(path, "learner")
-        out[key] = ({k: v for k, v in header.items() if k not in _RESERVED_KEYS}, arrays)
+        header, arrays = read_container(path, "learner")
+        out[key] = ({k: v for k, v in header.items() if k not in RESERVED_KEYS}, arrays)
     return out
 
 
@@ -93,7 +94,7 @@ def craft(
     header = copy.deepcopy(header)
     arrays = {k: v.copy() for k, v in arrays.items()}
     fn(header, arrays)
-    _write_container(path, "learner", header, arrays)
+    write_container(path, "learner", header, arrays)
     return path
 
 
@@ -120,9 +121,12 @@ def assert_same_learner(a: OILLearner, b: OILLearner) -> None:
     for x, y in zip(a.pairs(), b.pairs(), strict=True):
         assert x.dtype == y.dtype
         np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a.pair_clusters(), b.pair_clusters())
     assert len(a.log) == len(b.log)
     for col in a.log.columns:
-        np.testing.assert_array_equal(a.log[col], b.log[col])
+        if col != "wall_time":  # not stored in learner files
+            np.testing.assert_array_equal(a.log[col], b.log[col])
+    assert a.equals(b) and b.equals(a)
     assert (a.qstar is None) == (b.qstar is None)
     if a.qstar is not None:
         for k, v in a.qstar.arrays().items():
@@ -317,7 +321,7 @@ CASES: list[tuple[str, str, Callable[[dict, dict], None], tuple[str, ...]]] = [
     ("reward outcome len", "q", _head("reward.outcome_rewards", [0, 1]), ("outcome_rewards",)),
     ("reward outcome str", "q", _head("reward.outcome_rewards", "abcd"), ("outcome_rewards",)),
     ("reward name", "oil", _head("reward.name", 3), ("invalid reward", "name")),
-    ("reward cell", "oil", _head("reward.grid_cell", 0), ("grid_cell must be > 0",)),
+    ("reward cell", "oil", _head("reward.grid_cell", 0), ("grid_cell must be a finite number > 0",)),
     ("reward shape", "oil", _head("reward.grid_shape", [0, 1]), ("grid_shape",)),
     ("reward key missing", "oil", _drop_reward_name, ("missing key(s) ['name']",)),
     ("reward key unknown", "oil", _head("reward.extra", 1), ("unknown key(s) ['extra']",)),
@@ -332,11 +336,11 @@ CASES: list[tuple[str, str, Callable[[dict, dict], None], tuple[str, ...]]] = [
     # ---- array names and dtypes
     ("unknown array", "oil", _unknown_array, ("not part of the learner format", "foo/bar")),
     ("missing array", "oil", _drop("q/visits"), ("missing array", "q/visits")),
-    ("missing log column", "oil", _drop("log/wall_time"), ("missing array", "log/wall_time")),
+    ("missing log column", "oil", _drop("log/epsilon"), ("missing array", "log/epsilon")),
     ("visits float", "oil", _set("q/visits", lambda a: a.astype(float)), ("'q/visits'", "integer")),
     ("actions bool", "oil", _set("pairs/actions", lambda a: a > 3), ("'pairs/actions'", "integer")),
     ("actions float", "oil", _set("pairs/actions", lambda a: a.astype(np.float32)), ("integer",)),
-    ("wall_time int", "oil", _set("log/wall_time", lambda a: a.astype(np.int64)), ("floating",)),
+    ("distance int", "oil", _set("log/final_distance", lambda a: a.astype(np.int64)), ("floating",)),
     ("outcome float", "oil", _set("log/outcome", lambda a: a.astype(float)), ("log/outcome",)),
     ("values int", "oil", _set("q/values", lambda a: a.astype(np.int64)), ("'q/values'",)),
     ("centers int", "oil", _set("qstar/centers", lambda a: a.astype(int)), ("'qstar/centers'",)),
@@ -372,7 +376,6 @@ CASES: list[tuple[str, str, Callable[[dict, dict], None], tuple[str, ...]]] = [
     ("return inf", "oil", _item("log/return", 4, np.inf), ("log/return", "infinite")),
     ("return nan", "oil", _item("log/return", 4, np.nan), ("log/return", "imitation")),
     ("distance neg", "oil", _item("log/final_distance", 4, -1.0), ("log/final_distance",)),
-    ("wall_time nan", "oil", _item("log/wall_time", 4, np.nan), ("log/wall_time",)),
     # ---- the Q-table
     ("q negative", "oil", _negative_row("q/values"), ("q/values", "non-negative")),
     ("q not summing", "oil", _row_off("q/values", 2.0), ("q/values", "sum to 1")),
@@ -458,7 +461,9 @@ def test_training_log_from_arrays_refuses_bad_columns(files) -> None:
         with pytest.raises(ModelFormatError, match=column):
             TrainingLog.from_arrays({**good, column: value})
     with pytest.raises(ModelFormatError, match="missing"):
-        TrainingLog.from_arrays({k: v for k, v in good.items() if k != "wall_time"})
+        TrainingLog.from_arrays({k: v for k, v in good.items() if k != "epsilon"})
+    untimed = TrainingLog.from_arrays({k: v for k, v in good.items() if k != "wall_time"})
+    assert np.isnan(untimed["wall_time"]).all()  # not recorded, as in a learner file
 
 
 def test_reward_spec_validates_its_values() -> None:
@@ -560,14 +565,14 @@ def test_random_content_edits_with_valid_digests(contents, tmp_path) -> None:
 
 
 # ----------------------------------------------------------------------------- Q*'s activation
-def _spy(learner: OILLearner) -> list[tuple[int, int, dict[str, np.ndarray]]]:
-    """Record every episode the learner runs: (outcome, n, outputs)."""
-    records: list[tuple[int, int, dict[str, np.ndarray]]] = []
+def _spy(learner: OILLearner) -> list[tuple[int, int, Any]]:
+    """Record every episode the learner runs: (outcome, n, output buffers)."""
+    records: list[tuple[int, int, Any]] = []
     run = learner._run
 
-    def spy(*args: Any) -> tuple[int, int, dict[str, np.ndarray]]:
+    def spy(*args: Any) -> tuple[int, int, Any]:
         outcome, n, out = run(*args)
-        records.append((outcome, n, {k: v.copy() for k, v in out.items()}))
+        records.append((outcome, n, type(out)(*(v.copy() for v in out))))
         return outcome, n, out
 
     learner._run = spy  # type: ignore[method-assign]
@@ -584,8 +589,8 @@ def test_qstar_velocities_use_the_kernels_activated_clusters(
     lrn = OILLearner(expert, cfg, seed=3)
     records = _spy(lrn)
     lrn.learn(30)
-    kernel_m = np.concatenate([out["cluster"][:n] for _, n, out in records])
-    kernel_act = np.concatenate([out["act"][:n] for _, n, out in records])
+    kernel_m = np.concatenate([out.clusters[:n] for _, n, out in records])
+    kernel_act = np.concatenate([out.actions[:n] for _, n, out in records])
     seen: list[np.ndarray] = []
     fit = gng.GNGU.fit
 
@@ -609,29 +614,24 @@ def test_qstar_velocities_use_the_kernels_activated_clusters(
     else:
         np.testing.assert_array_equal(zero_velocity, kernel_m)
 
-    # one more episode, compared directly with the kernel's 'cluster' output
-    rng = np.random.default_rng(8)
-    start = np.array([15.0, -10.0])
-    _, n, out = lrn._run(start, lrn.table, 0.3, False, rng)
-    ep = np.zeros(n, dtype=np.int64)
-    got = lrn._pair_clusters(out["pos"][:n], out["act"][:n], ep)
-    np.testing.assert_array_equal(got, out["cluster"][:n])
+    # the learner keeps the kernel's clusters; nothing is reconstructed
+    np.testing.assert_array_equal(lrn.pair_clusters(), kernel_m)
 
 
 # ----------------------------------------------------------------------------- logged returns
 def _independent_return(
-    learner: OILLearner, outcome: int, n: int, out: dict[str, np.ndarray]
+    learner: OILLearner, outcome: int, n: int, out: Any
 ) -> float:
     """The episode's sum of rewards, from its trajectory, in plain Python."""
     r = learner.reward
     w = learner.config.world
-    pos = out["pos"][: n + 1]
+    pos = out.positions[: n + 1]
     total = 0.0
     for t in range(n):
         step_outcome = outcome if t == n - 1 else 0
         if r.kind == "imitation":
             col = {"global": 2, "action": 0, "state": 1}[learner.config.learner.policy]
-            base = 1.0 - float(out["cost"][t, col])
+            base = 1.0 - float(out.costs[t, col])
         elif r.kind == "sparse":
             base = r.outcome_rewards[step_outcome]
         elif r.kind == "distance":
@@ -683,9 +683,9 @@ def test_logged_return_equals_the_trajectorys_rewards(expert, kind) -> None:
             logged[i], _independent_return(lrn, outcome, n, out), rel_tol=1e-9, abs_tol=1e-9
         ), (kind, i)
         if reward.update == "q_learning":
-            rewards = lrn._step_rewards(out, n, outcome)
+            rewards = out.rewards[:n]
             last = {}
             for t in range(n):  # the last time each (state, action) was updated
-                last[(int(out["state"][t]), int(out["act"][t]))] = t
+                last[(int(out.states[t]), int(out.actions[t]))] = t
             for (k, a), t in last.items():
                 assert math.isclose(tables[i][k, a], rewards[t], rel_tol=1e-12, abs_tol=1e-12)

@@ -17,10 +17,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dbnoil import persistence
+from dbnoil import expert_format, persistence
 from dbnoil.dbn import ExpertDBN, TrainingRecord
 from dbnoil.errors import ModelError, ModelFormatError
-from dbnoil.persistence import load_expert, save_expert
 from dbnoil.vocabulary import dwell_times, transition_counts
 
 
@@ -50,6 +49,11 @@ def make_model(M: int = 3, d: int = 2, seed: int = 0, *, metadata: dict | None =
         if metadata is not None
         else {"note": "hand-built", "seed": seed, "x": [1, 2.5]},
     )
+
+
+def _save_expert(model, path):
+    """The expert writer, as ExpertDBN.save calls it."""
+    return ExpertDBN.save(model, path)
 
 
 def make_record(model: ExpertDBN, seed: int = 0, n: int = 3) -> TrainingRecord:
@@ -155,7 +159,7 @@ def edit_header(path: Path, fn: Any) -> None:
 
 def expect_error(path: Path, *fragments: str) -> ModelFormatError:
     with pytest.raises(ModelFormatError) as info:
-        load_expert(path)
+        ExpertDBN.load(path)
     message = str(info.value)
     assert str(path) in message
     for fragment in fragments:
@@ -166,7 +170,7 @@ def expect_error(path: Path, *fragments: str) -> ModelFormatError:
 @pytest.fixture
 def saved(tmp_path: Path) -> Path:
     path = tmp_path / "expert.npz"
-    save_expert(make_model(), path)
+    _save_expert(make_model(), path)
     return path
 
 
@@ -174,7 +178,7 @@ def saved(tmp_path: Path) -> Path:
 def saved_training(tmp_path: Path) -> Path:
     model = make_model(seed=2)
     path = tmp_path / "expert_t.npz"
-    save_expert(with_training(model, make_record(model, seed=3)), path)
+    _save_expert(with_training(model, make_record(model, seed=3)), path)
     return path
 
 
@@ -182,8 +186,8 @@ def saved_training(tmp_path: Path) -> Path:
 def test_round_trip_hand_built(tmp_path: Path) -> None:
     model = make_model()
     path = tmp_path / "m.npz"
-    save_expert(model, path)
-    loaded = load_expert(path)
+    _save_expert(model, path)
+    loaded = ExpertDBN.load(path)
     assert_same(model, loaded)
     assert loaded.training is None
     assert loaded.check_model()
@@ -201,19 +205,19 @@ def test_round_trip_with_training_record(tmp_path: Path) -> None:
 
 def test_round_trip_pathlike_and_str(tmp_path: Path) -> None:
     model = make_model(M=1, d=1)
-    save_expert(model, str(tmp_path / "a.npz"))
-    assert_same(model, load_expert(tmp_path / "a.npz"))
+    _save_expert(model, str(tmp_path / "a.npz"))
+    assert_same(model, ExpertDBN.load(tmp_path / "a.npz"))
 
 
 def test_saving_is_deterministic_and_overwrites(tmp_path: Path) -> None:
     model = make_model()
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
-    save_expert(model, a)
-    save_expert(model, b)
+    _save_expert(model, a)
+    _save_expert(model, b)
     assert a.read_bytes() == b.read_bytes()
     other = make_model(seed=9)
-    save_expert(other, a)
-    assert_same(other, load_expert(a))
+    _save_expert(other, a)
+    assert_same(other, ExpertDBN.load(a))
 
 
 def test_file_is_a_plain_npz_with_documented_header(saved: Path) -> None:
@@ -221,7 +225,7 @@ def test_file_is_a_plain_npz_with_documented_header(saved: Path) -> None:
     assert header["format"] == "dbnoil-expert"
     assert header["format_version"] == 1
     assert isinstance(header["dbnoil_version"], str)
-    assert header["cpds"] == persistence.expert_layout()
+    assert header["cpds"] == expert_format.expert_layout()
     assert header["training"] is None
     names = [e["name"] for e in header["arrays"]]
     assert names == [
@@ -250,8 +254,8 @@ def test_fitted_model_round_trip(tmp_path: Path) -> None:
 
     model = fit_expert(dbnoil.simulate_demonstrations(20, seed=0), seed=0)
     path = tmp_path / "fitted.npz"
-    save_expert(model, path)
-    loaded = load_expert(path)
+    _save_expert(model, path)
+    loaded = ExpertDBN.load(path)
     assert_same(model, loaded)
     assert loaded.training is not None and loaded.metadata["seed"] == 0
 
@@ -308,14 +312,14 @@ def test_hypothesis_round_trip(
         model = with_training(model, make_record(model, seed=seed % 1000))
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "m.npz"
-        save_expert(model, path)
-        assert_same(model, load_expert(path))
+        _save_expert(model, path)
+        assert_same(model, ExpertDBN.load(path))
 
 
 # ----------------------------------------------------------------------------- fuzzing
 def _load_or_format_error(path: Path) -> None:
     try:
-        model = load_expert(path)
+        model = ExpertDBN.load(path)
     except ModelFormatError as exc:
         assert str(path) in str(exc)
         return
@@ -331,7 +335,7 @@ def test_truncation_at_many_positions(saved_training: Path, tmp_path: Path) -> N
     for cut in sorted(p for p in positions if 0 <= p < n):
         target.write_bytes(data[:cut])
         with pytest.raises(ModelFormatError) as info:
-            load_expert(target)
+            ExpertDBN.load(target)
         assert str(target) in str(info.value)
 
 
@@ -346,7 +350,7 @@ def test_random_byte_flips(saved_training: Path, tmp_path: Path) -> None:
             buf[pos] ^= int(rng.integers(1, 256))
         target.write_bytes(bytes(buf))
         try:
-            model = load_expert(target)
+            model = ExpertDBN.load(target)
         except ModelFormatError as exc:
             assert str(target) in str(exc)
             outcomes["error"] += 1
@@ -361,7 +365,7 @@ def test_byte_flips_in_header_member(saved: Path, tmp_path: Path) -> None:
     header, members = read_zip(saved)
     stored = tmp_path / "stored.npz"
     write_zip(stored, header, members, compression=zipfile.ZIP_STORED)
-    load_expert(stored)  # sanity: a stored archive is fine
+    ExpertDBN.load(stored)  # sanity: a stored archive is fine
     data = stored.read_bytes()
     with zipfile.ZipFile(stored) as zf:
         info = zf.getinfo("header.json")
@@ -506,7 +510,7 @@ def test_older_versions_go_through_migrations(saved: Path, monkeypatch: pytest.M
 
     monkeypatch.setitem(persistence._FORMAT_VERSIONS, "expert", 2)
     monkeypatch.setitem(persistence._MIGRATIONS, ("expert", 1), migrate)
-    model = load_expert(saved)
+    model = ExpertDBN.load(saved)
     assert calls == [1] and model.metadata["migrated"] is True
     monkeypatch.delitem(persistence._MIGRATIONS, ("expert", 1))
     expect_error(saved, "no migration")
@@ -766,8 +770,8 @@ def test_training_lengths_must_split_the_counts(tmp_path: Path) -> None:
         edges=np.array([[0, 1]], dtype=np.int64),
     )
     path = tmp_path / "m.npz"
-    save_expert(with_training(base, record), path)
-    assert_same(with_training(base, record), load_expert(path))
+    _save_expert(with_training(base, record), path)
+    assert_same(with_training(base, record), ExpertDBN.load(path))
     replace_array(path, "training/lengths", np.array([2, 4], dtype=np.int64))  # 2 -> 0 inside
     expect_error(path, "invalid training record", "training/transition_counts", "entry (1, 2)")
 
@@ -784,12 +788,12 @@ def test_training_record_with_float_counts_round_trips(tmp_path: Path) -> None:
         }
     )
     path = tmp_path / "m.npz"
-    save_expert(with_training(base, floats), path)
-    assert_same(with_training(base, floats), load_expert(path))
+    _save_expert(with_training(base, floats), path)
+    assert_same(with_training(base, floats), ExpertDBN.load(path))
 
 
 def test_default_expert_training_record_is_valid() -> None:
-    model = load_expert(Path(__file__).resolve().parents[1] / "models" / "expert_default.npz")
+    model = ExpertDBN.load(Path(__file__).resolve().parents[1] / "models" / "expert_default.npz")
     assert model.training is not None
 
 
@@ -803,7 +807,7 @@ def test_save_refuses_an_invalid_training_record(tmp_path: Path) -> None:
     ):
         bad = TrainingRecord(**{**record.arrays(), field: value})
         with pytest.raises(ModelError, match=f"training/{field}"):
-            save_expert(with_training(base, bad), tmp_path / "m.npz")
+            _save_expert(with_training(base, bad), tmp_path / "m.npz")
     assert not list(tmp_path.iterdir())
 
 
@@ -866,7 +870,7 @@ def test_save_refuses_non_json_metadata(tmp_path: Path) -> None:
         model = make_model()
         model.metadata = bad
         with pytest.raises(ModelError, match="metadata"):
-            save_expert(model, path)
+            _save_expert(model, path)
     assert not path.exists()
 
 
@@ -875,16 +879,16 @@ def test_save_refuses_inconsistent_training(tmp_path: Path) -> None:
     record = make_record(base)
     bad = TrainingRecord(**{**record.arrays(), "labels": record.labels[:-1]})
     with pytest.raises(ModelError, match="training/labels"):
-        save_expert(with_training(base, bad), tmp_path / "m.npz")
+        _save_expert(with_training(base, bad), tmp_path / "m.npz")
     obj = TrainingRecord(**{**record.arrays(), "dwell_time": np.array([None] * 3, dtype=object)})
     with pytest.raises(ModelError, match="dwell_time"):
-        save_expert(with_training(base, obj), tmp_path / "m.npz")
+        _save_expert(with_training(base, obj), tmp_path / "m.npz")
     assert not list(tmp_path.iterdir())
 
 
 def test_save_refuses_non_model(tmp_path: Path) -> None:
     with pytest.raises(ModelError):
-        save_expert("not a model", tmp_path / "m.npz")  # type: ignore[arg-type]
+        _save_expert("not a model", tmp_path / "m.npz")  # type: ignore[arg-type]
 
 
 # ----------------------------------------------------------------------------- atomicity
@@ -904,21 +908,21 @@ def _fail_on_third_writestr(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_crash_mid_write_keeps_old_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     path = tmp_path / "m.npz"
     old = make_model(seed=1)
-    save_expert(old, path)
+    _save_expert(old, path)
     before = path.read_bytes()
     _fail_on_third_writestr(monkeypatch)
     with pytest.raises(OSError, match="simulated crash"):
-        save_expert(make_model(seed=2), path)
+        _save_expert(make_model(seed=2), path)
     monkeypatch.undo()
     assert path.read_bytes() == before
     assert sorted(os.listdir(tmp_path)) == ["m.npz"]  # no temporary file left behind
-    assert_same(old, load_expert(path))
+    assert_same(old, ExpertDBN.load(path))
 
 
 def test_crash_mid_write_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     path = tmp_path / "sub" / "m.npz"
     _fail_on_third_writestr(monkeypatch)
     with pytest.raises(OSError, match="simulated crash"):
-        save_expert(make_model(), path)
+        _save_expert(make_model(), path)
     assert not path.exists()
     assert os.listdir(tmp_path / "sub") == []

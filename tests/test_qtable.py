@@ -39,8 +39,8 @@ def test_a_tiny_rho_gets_a_bounded_grid_and_stays_exact(rho) -> None:
     assert table.head.size <= GRID_LIMIT  # rho = 0.002 used to ask for 25,001^2 cells (5 GB)
     assert table.cell >= rho  # the 3x3 block still holds every state within rho
     assert table.rho2 == rho * rho
-    args = table.kernel_args()
-    assert args[7] == table.cell and args[10] == table.rho2  # what run_episode gets
+    view = table.arrays_view()
+    assert view.cell == table.cell and view.rho2 == table.rho2  # what run_episode gets
     rng = np.random.default_rng(3)
     # a dense patch (many states per grid cell), repeats, and points over the whole arena
     patch = rng.uniform(-0.05, 0.05, (300, 2)) + np.array([3.0, -4.0])

@@ -1,0 +1,392 @@
+"""One episode of the online phase (Section II-B): the typed kernel boundary and its reference.
+
+An episode is a pure function of typed bundles (``NamedTuple`` s, as dynamax passes its
+parameters) that writes per-step arrays::
+
+    outcome, n = run_episode(world, costs, table, learning, reward, draws, out)
+
+* :class:`WorldParams` -- the goal, arena, time limit, ``dt`` and the action directions;
+* :class:`CostTables` -- the expert's answers to the cost queries (eqs. 4-7), from
+  :class:`~dbnoil.imitation_cost.CostModel`;
+* :class:`TableArrays` -- the Q-table of eq. (9) and its grid index
+  (:meth:`dbnoil.qtable.QTable.arrays_view`), updated in place;
+* :class:`LearningParams` -- epsilon (eq. 8), ``eta`` and ``gamma`` (eq. 11), the policy's
+  cost column and the update rule;
+* :class:`RewardParams` -- what rewards the learner (:class:`~dbnoil.rewards.RewardSpec`);
+* :class:`Draws` -- the episode's random numbers, drawn beforehand;
+* :class:`EpisodeBuffers` -- the outputs: positions, actions, costs, rewards, Q-table
+  states and activated clusters of every step.
+
+``method="fast"`` runs the compiled loop of :mod:`dbnoil._episode_kernel`;
+``method="reference"`` runs :func:`reference_episode`, the same steps written plainly
+with the readable update of :func:`dbnoil.qtable.probabilistic_update` (eq. 11). The
+tests check that both give the same bits.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from dbnoil.actions import LOST, OUTSIDE, RUNNING, SUCCESS
+from dbnoil.errors import ConfigError
+
+__all__ = [
+    "CostTables",
+    "Draws",
+    "EpisodeBuffers",
+    "LearningParams",
+    "RewardParams",
+    "TableArrays",
+    "WorldParams",
+    "draw",
+    "new_buffers",
+    "reference_episode",
+    "run_episode",
+]
+
+Method = Literal["fast", "reference"]
+
+#: The kernel's ``SAFE_SQUARE``: below it, distances are compared unsquared.
+_SAFE_SQUARE = 1e-280
+
+
+class WorldParams(NamedTuple):
+    """The world of an episode (:class:`~dbnoil.config.WorldConfig`).
+
+    goal: ``(2,)``; half_size: the arena is ``[-half_size, half_size]^2``; goal_radius;
+    max_steps; dt (s); directions: ``(A, 2)`` unit directions of the actions
+    (:data:`dbnoil.actions.DIRECTIONS`).
+    """
+
+    goal: np.ndarray
+    half_size: float
+    goal_radius: float
+    max_steps: int
+    dt: float
+    directions: np.ndarray
+
+
+class CostTables(NamedTuple):
+    """The expert's tabulated answers (see :class:`~dbnoil.imitation_cost.CostModel`).
+
+    centers ``(M, F)``; speeds ``(M,)`` (``Psi``); action_mean ``(M, d)`` and
+    action_icholesky ``(M, d, d)`` of ``g_a`` (eq. 4); dynamics ``(D, D)`` the CLG's
+    ``A``; prediction_offset ``(M, D)`` and prediction_icholesky ``(M, d, d)`` of
+    ``g_s`` of the one-step prediction (eq. 6); scale, kind (0 chi-square, 1 exp).
+    """
+
+    centers: np.ndarray
+    speeds: np.ndarray
+    action_mean: np.ndarray
+    action_icholesky: np.ndarray
+    dynamics: np.ndarray
+    prediction_offset: np.ndarray
+    prediction_icholesky: np.ndarray
+    scale: float
+    kind: int
+
+
+class TableArrays(NamedTuple):
+    """A view of :class:`~dbnoil.qtable.QTable`'s arrays (written in place by an episode).
+
+    states ``(C, 2)``, values ``(C, A)``, visits ``(C,)`` with ``C`` the capacity;
+    n ``(1,)`` the number of recorded states; head ``(gx * gy,)`` and next ``(C,)`` the
+    grid index's linked lists; origin ``(2,)``, cell, gx, gy the grid; rho and rho2 the
+    new-state threshold and its square; init_value of a new column.
+    """
+
+    states: np.ndarray
+    values: np.ndarray
+    visits: np.ndarray
+    n: np.ndarray
+    head: np.ndarray
+    next: np.ndarray
+    origin: np.ndarray
+    cell: float
+    gx: int
+    gy: int
+    rho: float
+    rho2: float
+    init_value: float
+
+
+class LearningParams(NamedTuple):
+    """epsilon (eq. 8); eta, gamma (eq. 11); cost_column (0 ``P_dot``, 1 ``P_ddot``,
+    2 ``R_hat``: the policy); update (0 eq. 11, 1 Q-learning); learn (update the table)."""
+
+    epsilon: float
+    eta: float
+    gamma: float
+    cost_column: int
+    update: int
+    learn: bool
+
+
+class RewardParams(NamedTuple):
+    """A :class:`~dbnoil.rewards.RewardSpec` as arrays (see :meth:`RewardSpec.params`)."""
+
+    kind: int
+    outcome_rewards: np.ndarray
+    grid: np.ndarray
+    grid_origin: np.ndarray
+    grid_cell: float
+    grid_gx: int
+    grid_gy: int
+    scale: float
+    shift: float
+
+
+class Draws(NamedTuple):
+    """The random numbers of one episode, ``(max_steps,)`` each: u_eps (explore when
+    ``< epsilon``), rand_act (the random action), u_tie (greedy tie breaking)."""
+
+    u_eps: np.ndarray
+    rand_act: np.ndarray
+    u_tie: np.ndarray
+
+
+class EpisodeBuffers(NamedTuple):
+    """Per-step outputs; the first ``n`` rows are written (``n + 1`` for positions).
+
+    positions ``(T + 1, 2)`` (row 0: the start, set by the caller); actions ``(T,)``;
+    costs ``(T, 3)`` ``P_dot, P_ddot, R_hat``; rewards ``(T,)``; states ``(T,)`` the
+    Q-table column acted from; clusters ``(T,)`` the activated cluster (eq. 5).
+    """
+
+    positions: np.ndarray
+    actions: np.ndarray
+    costs: np.ndarray
+    rewards: np.ndarray
+    states: np.ndarray
+    clusters: np.ndarray
+
+
+def draw(rng: np.random.Generator, max_steps: int, n_actions: int) -> Draws:
+    """The episode's random numbers, in the order the learner has always drawn them."""
+    u_eps = rng.random(max_steps)
+    rand_act = rng.integers(0, n_actions, max_steps).astype(np.int64)
+    u_tie = rng.random(max_steps)
+    return Draws(u_eps, rand_act, u_tie)
+
+
+def new_buffers(start: np.ndarray, max_steps: int) -> EpisodeBuffers:
+    """Empty output buffers for an episode from ``start``."""
+    positions = np.empty((max_steps + 1, 2))
+    positions[0] = np.asarray(start, dtype=float).reshape(2)
+    return EpisodeBuffers(
+        positions=positions,
+        actions=np.empty(max_steps, dtype=np.int64),
+        costs=np.empty((max_steps, 3)),
+        rewards=np.empty(max_steps),
+        states=np.empty(max_steps, dtype=np.int64),
+        clusters=np.empty(max_steps, dtype=np.int64),
+    )
+
+
+def run_episode(
+    world: WorldParams,
+    costs: CostTables,
+    table: TableArrays,
+    learning: LearningParams,
+    reward: RewardParams,
+    draws: Draws,
+    out: EpisodeBuffers,
+    *,
+    method: Method = "fast",
+) -> tuple[int, int]:
+    """Run one episode; returns ``(outcome code, number of actions)`` (see the module doc)."""
+    if method == "fast":
+        from dbnoil import _episode_kernel as K
+
+        outcome, n = K.run_episode(world, costs, table, learning, reward, draws, out)
+        return int(outcome), int(n)
+    if method == "reference":
+        return reference_episode(world, costs, table, learning, reward, draws, out)
+    raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
+
+
+# ----------------------------------------------------------------- the reference
+def _grid_cell(x: float, y: float, origin: np.ndarray, cell: float, gx: int, gy: int) -> int:
+    cx = min(max(math.floor((x - origin[0]) / cell), 0), gx - 1)
+    cy = min(max(math.floor((y - origin[1]) / cell), 0), gy - 1)
+    return cx * gy + cy
+
+
+def _squared_distances(table: TableArrays, x: float, y: float) -> np.ndarray:
+    """Squared distances to the recorded states (unsquared when ``rho^2`` underflows,
+    as the kernel measures them)."""
+    n = int(table.n[0])
+    dx = table.states[:n, 0] - x
+    dy = table.states[:n, 1] - y
+    if table.rho2 < _SAFE_SQUARE:
+        return np.hypot(dx, dy)
+    return dx * dx + dy * dy
+
+
+def _nearest_state(table: TableArrays, x: float, y: float) -> tuple[int, float]:
+    """The exact nearest recorded state (ties: lowest index), ``(-1, inf)`` when empty."""
+    d = _squared_distances(table, x, y)
+    if d.size == 0:
+        return -1, math.inf
+    k = int(np.argmin(d))
+    return k, float(d[k])
+
+
+def _lookup_or_add(table: TableArrays, x: float, y: float) -> int:
+    """Eq. (9)'s growth rule, see :meth:`dbnoil.qtable.QTable.lookup_or_add`."""
+    k, d2 = _nearest_state(table, x, y)
+    limit = table.rho if table.rho2 < _SAFE_SQUARE else table.rho2
+    if k >= 0 and d2 <= limit:
+        return k
+    n = int(table.n[0])
+    table.states[n] = (x, y)
+    table.values[n] = table.init_value
+    c = _grid_cell(x, y, table.origin, table.cell, table.gx, table.gy)
+    table.next[n] = table.head[c]
+    table.head[c] = n
+    table.n[0] = n + 1
+    return n
+
+
+def _abnormality(d2: float, scale: float, dof: int, kind: int) -> float:
+    """:func:`dbnoil.imitation_cost.abnormality` of a squared distance, one value."""
+    from dbnoil.imitation_cost import chi2_cdf
+
+    y = 0.5 * d2 / (scale * scale)
+    if kind == 1 or dof == 2:
+        return -math.expm1(-y)
+    return float(chi2_cdf(2.0 * y, dof))
+
+
+def _maha2(icl: np.ndarray, dx: np.ndarray) -> float:
+    y = np.zeros(icl.shape[0])
+    for j in range(icl.shape[1]):  # the kernel's order of additions
+        y = y + icl[:, j] * dx[j]
+    s = 0.0
+    for v in y:
+        s += v * v
+    return s
+
+
+def _classify(x: float, y: float, step: int, world: WorldParams) -> int:
+    half = world.half_size
+    if not (abs(x) <= half and abs(y) <= half):
+        return OUTSIDE
+    if math.sqrt((x - world.goal[0]) ** 2 + (y - world.goal[1]) ** 2) <= world.goal_radius:
+        return SUCCESS
+    if step >= world.max_steps:
+        return LOST
+    return RUNNING
+
+
+def _greedy(q: np.ndarray, u: float) -> int:
+    """Eq. (8): the best action, ties broken uniformly by ``u``."""
+    best = np.flatnonzero(q == q.max())
+    return int(best[min(int(u * best.size), best.size - 1)])
+
+
+def reference_episode(
+    world: WorldParams,
+    costs: CostTables,
+    table: TableArrays,
+    learning: LearningParams,
+    reward: RewardParams,
+    draws: Draws,
+    out: EpisodeBuffers,
+) -> tuple[int, int]:
+    """:func:`run_episode` written plainly in numpy (the compiled loop's reference).
+
+    Per step ``t`` with generalized state ``x~_t = [x_t, v_{t-1}]``:
+
+    1. ``m = argmin_m ||x_t - xi_m||^2`` (eq. 5) and ``Psi = ||xidot_m||``;
+    2. ``a_t`` epsilon-greedy on ``Q(s_t, .)`` (eq. 8), ``v_t = Psi A[a_t]``,
+       ``x_{t+1} = x_t + dt v_t`` (II-B.2);
+    3. ``P_dot = f(d_M(g_a(m), v_t))`` (eq. 4), ``P_ddot = f(d_M(g_s(m), x_{t+1}))``
+       with ``g_s`` the position block of ``N(A x~_t + c_m, Sigma_m)`` (eq. 6),
+       ``R_hat = (P_dot + P_ddot) / 2`` (eq. 7);
+    4. the reward (:meth:`dbnoil.rewards.RewardSpec.step_reward`) and, when learning,
+       the update of ``Q(s_t, a_t)`` by eq. (11) (:func:`dbnoil.qtable.probabilistic_update`)
+       or Q-learning, bootstrapping on ``max_a Q(s_{t+1}, a)`` unless the step ended
+       the episode in success or outside.
+    """
+    from dbnoil.qtable import probabilistic_update, q_learning_update
+    from dbnoil.rewards import step_reward
+
+    d = 2
+    D = costs.dynamics.shape[0]
+    gs = np.zeros(D)
+    gs[:2] = out.positions[0]
+    if learning.learn:
+        k = _lookup_or_add(table, gs[0], gs[1])
+    else:
+        k = _nearest_state(table, gs[0], gs[1])[0]
+    outcome = RUNNING
+    t = 0
+    while t < world.max_steps:
+        m = int(np.argmin(_feature_order_sums(gs, costs.centers)))  # eq. (5)
+        if draws.u_eps[t] < learning.epsilon:
+            a = int(draws.rand_act[t])
+        else:
+            a = _greedy(table.values[k], float(draws.u_tie[t]))
+        psi = float(costs.speeds[m])
+        v = psi * world.directions[a]
+        new = gs[:2] + world.dt * v
+        p_dot = _abnormality(
+            _maha2(costs.action_icholesky[m], v - costs.action_mean[m]), costs.scale, d, costs.kind
+        )
+        pred = costs.prediction_offset[m, :2].copy()
+        for j in range(D):  # the kernel's order of additions
+            pred = pred + costs.dynamics[:2, j] * gs[j]
+        p_ddot = _abnormality(
+            _maha2(costs.prediction_icholesky[m], new - pred), costs.scale, d, costs.kind
+        )
+        pc = np.array([p_dot, p_ddot, 0.5 * (p_dot + p_ddot)])
+        outcome = _classify(float(new[0]), float(new[1]), t + 1, world)
+        r = step_reward(
+            reward, pc, learning.cost_column, outcome, gs[:2], new, world.dt * psi, world
+        )
+        if outcome in (RUNNING, LOST):
+            if learning.learn:
+                k2 = _lookup_or_add(table, float(new[0]), float(new[1]))
+            else:
+                k2 = _nearest_state(table, float(new[0]), float(new[1]))[0]
+        else:
+            k2 = k
+        if learning.learn:
+            terminal = outcome in (SUCCESS, OUTSIDE)
+            boot = 0.0 if terminal else float(table.values[k2].max())
+            if learning.update == 0:
+                table.values[k] = probabilistic_update(
+                    table.values[k], a, r, boot, learning.eta, learning.gamma
+                )
+            else:
+                table.values[k] = q_learning_update(
+                    table.values[k], a, r, boot, learning.eta, learning.gamma
+                )
+            table.visits[k] += 1
+        out.actions[t] = a
+        out.costs[t] = pc
+        out.rewards[t] = r
+        out.states[t] = k
+        out.clusters[t] = m
+        out.positions[t + 1] = new
+        t += 1
+        gs[:2] = new
+        if D >= 4:
+            gs[2:4] = v
+        k = k2
+        if outcome != RUNNING:
+            break
+    return outcome, t
+
+
+def _feature_order_sums(gs: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """``sum_f (gs_f - c_mf)^2`` per cluster, the squares added in feature order."""
+    s = np.zeros(centers.shape[0])
+    for f in range(centers.shape[1]):
+        t = gs[f] - centers[:, f]
+        s = s + t * t
+    return s
