@@ -686,22 +686,53 @@ class ExpertDBN:
         )
 
     # ----------------------------------------------------------------- interop
-    def to_pgmpy(self, *, emission: np.ndarray | None = None, emission_name: str = "O") -> Any:
+    def to_pgmpy(
+        self,
+        *,
+        initial: str | np.ndarray = "model",
+        state_names: str = "index",
+        name: str | None = None,
+        emission: np.ndarray | None = None,
+        emission_name: str = "O",
+    ) -> Any:
         """Export the discrete layer as a pgmpy ``DynamicBayesianNetwork``.
 
         Nodes ``("S", 0)`` and ``("S", 1)`` with :class:`pgmpy.factors.discrete.TabularCPD`
         (pgmpy's layout: one *column* per parent state, so the transition CPD's
-        values are ``T.T``) and state names ``s0 .. s{M-1}``. An optional discrete
-        emission table ``(M, K)``, ``P(O_t = k | S_t = m)``, adds an observed node
-        ``O`` so that pgmpy's ``DBNInference`` can filter discrete evidence.
+        values are ``T.T``). An optional discrete emission table ``(M, K)``,
+        ``P(O_t = k | S_t = m)``, adds an observed node ``O`` so that pgmpy's
+        ``DBNInference`` can filter discrete evidence.
+
+        Parameters
+        ----------
+        initial:
+            The CPD of ``("S", 0)``, resolved by :meth:`initial_distribution`:
+            ``"model"`` (``P(S_0)``, the demonstrations' first clusters; a fitted
+            ``P(S_0)`` is zero for most clusters, and pgmpy's evidence queries from
+            such a cluster are ``0 / 0``), ``"prior"`` (the cluster prior, positive for
+            every cluster of a fitted model: evidence ``("S", 0) = m`` from any cluster
+            then gives ``next_cluster_distribution(m, k)``), ``"stationary"`` (zero on
+            the transient clusters of a reducible chain), ``"uniform"`` or an array.
+        state_names:
+            ``"index"``: the cluster indices ``0 .. M-1`` (and ``0 .. K-1`` for ``O``),
+            which pgmpy's ``simulate`` accepts (its sampler cannot take string states
+            under numpy 2); ``"label"``: ``"s0" .. "s{M-1}"`` (and ``"o0" ..``).
+        name:
+            The network's name (``dbn.name``); by default ``metadata["name"]`` when the
+            model has one, else ``"dbnoil_expert_{M}_clusters"``.
         """
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)
             from pgmpy.factors.discrete import TabularCPD
             from pgmpy.models import DynamicBayesianNetwork
 
+        from dbnoil.errors import ConfigError
+
         M = self.n_clusters
-        names = [f"s{m}" for m in range(M)]
+        if state_names not in ("index", "label"):
+            raise ConfigError(f"state_names must be 'index' or 'label', got {state_names!r}")
+        p0 = np.array(self.initial_distribution(initial), dtype=float)
+        names: list[Any] = list(range(M)) if state_names == "index" else [f"s{m}" for m in range(M)]
         edges = [(("S", 0), ("S", 1))]
         if emission is not None:
             emission = np.asarray(emission, dtype=float)
@@ -709,10 +740,12 @@ class ExpertDBN:
                 raise ModelError(f"emission must be ({M}, K), got shape {emission.shape}")
             edges += [(("S", 0), (emission_name, 0)), (("S", 1), (emission_name, 1))]
         dbn = DynamicBayesianNetwork(edges)
+        if name is None:
+            stored = self.metadata.get("name")
+            name = stored if isinstance(stored, str) and stored else f"dbnoil_expert_{M}_clusters"
+        dbn.name = str(name)
         cpds = [
-            TabularCPD(
-                ("S", 0), M, self.initial_probabilities.reshape(M, 1), state_names={("S", 0): names}
-            ),
+            TabularCPD(("S", 0), M, p0.reshape(M, 1), state_names={("S", 0): names}),
             TabularCPD(
                 ("S", 1),
                 M,
@@ -724,7 +757,9 @@ class ExpertDBN:
         ]
         if emission is not None:
             K = emission.shape[1]
-            onames = [f"o{k}" for k in range(K)]
+            onames: list[Any] = (
+                list(range(K)) if state_names == "index" else [f"o{k}" for k in range(K)]
+            )
             for t in (0, 1):
                 cpds.append(
                     TabularCPD(

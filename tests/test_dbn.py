@@ -158,7 +158,7 @@ def test_to_pgmpy_exports_the_discrete_layer(expert: ExpertDBN) -> None:
     np.testing.assert_allclose(
         dbn.get_cpds(("S", 0)).get_values().ravel(), expert.initial_probabilities
     )
-    assert cpd1.state_names[("S", 1)] == [f"s{m}" for m in range(M)]
+    assert cpd1.state_names[("S", 1)] == list(range(M))
     assert dbn.check_model()
 
 
@@ -288,3 +288,49 @@ def test_fitted_expert_initial_choices(expert: ExpertDBN) -> None:
 def test_cpds_refuse_arrays_that_are_not_real_numbers(bad) -> None:
     with pytest.raises(ModelError, match="transition matrix"):
         TransitionCPD(bad)
+
+
+def test_pgmpy_export_answers_evidence_queries_from_every_cluster(expert: ExpertDBN) -> None:
+    """With initial="prior" no cluster has P(S_0) = 0: pgmpy's exact DBNInference from any
+    cluster is finite and equals next_cluster_distribution."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from pgmpy.inference import DBNInference
+
+        assert (expert.initial_probabilities == 0).any()  # why initial="model" gives NaN
+        dbn = expert.to_pgmpy(initial="prior")
+        np.testing.assert_allclose(
+            dbn.get_cpds(("S", 0)).get_values().ravel(), expert.cluster_prior
+        )
+        infer = DBNInference(dbn)
+        M = expert.n_clusters
+        for s in range(M):
+            got = infer.forward_inference([("S", 2)], {("S", 0): s})[("S", 2)].values
+            assert np.all(np.isfinite(got))
+            np.testing.assert_allclose(got, expert.next_cluster_distribution(s, 2), atol=1e-10)
+    assert dbn.name == f"dbnoil_expert_{M}_clusters"
+    stationary = expert.to_pgmpy(initial="stationary").get_cpds(("S", 0)).get_values().ravel()
+    np.testing.assert_allclose(stationary, expert.initial_distribution("stationary"))
+    labelled = expert.to_pgmpy(state_names="label", name="my expert")
+    assert labelled.name == "my expert"
+    assert labelled.get_cpds(("S", 1)).state_names[("S", 0)][:2] == ["s0", "s1"]
+    with pytest.raises(dbnoil.ConfigError):
+        expert.to_pgmpy(state_names="names")
+    with pytest.raises(dbnoil.ConfigError):
+        expert.to_pgmpy(initial="posterior")
+
+
+def test_pgmpy_simulate_runs_on_the_export(expert: ExpertDBN) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dbn = expert.to_pgmpy(initial="prior")
+        samples = dbn.simulate(n_samples=3000, n_time_slices=3, seed=0)
+    S0 = samples[("S", 0)].to_numpy().astype(int)
+    S1 = samples[("S", 1)].to_numpy().astype(int)
+    assert samples.shape == (3000, 3) and S0.min() >= 0 and S0.max() < expert.n_clusters
+    # the sampled chain follows the exported CPDs: P(S_0) and the first-step marginal
+    M = expert.n_clusters
+    freq0 = np.bincount(S0, minlength=M) / len(S0)
+    freq1 = np.bincount(S1, minlength=M) / len(S1)
+    np.testing.assert_allclose(freq0, expert.cluster_prior, atol=0.03)
+    np.testing.assert_allclose(freq1, expert.cluster_prior @ expert.transition_matrix, atol=0.03)

@@ -91,7 +91,7 @@ def test_next_cluster_agrees_with_pgmpy_single_slice_queries() -> None:
     for s in range(4):
         for k in (1, 2, 4):
             ours = model.next_cluster_distribution(s, k)
-            theirs = infer.forward_inference([("S", k)], {("S", 0): f"s{s}"})[("S", k)].values
+            theirs = infer.forward_inference([("S", k)], {("S", 0): s})[("S", k)].values
             np.testing.assert_allclose(ours, theirs, atol=1e-10)
             assert model.most_likely_next_cluster(s, k) == int(np.argmax(theirs))
     # the unconditional marginal P(S_k) from P(S_0)
@@ -244,7 +244,7 @@ def test_filter_clusters_matches_pgmpy_on_discrete_evidence() -> None:
     obs = [2, 0, 3, 3, 1]
     res = hmm_forward(model.initial_probabilities, model.transition_matrix, np.log(E[:, obs].T))
     for t in range(len(obs)):
-        ev = {("O", i): f"o{obs[i]}" for i in range(t + 1)}
+        ev = {("O", i): obs[i] for i in range(t + 1)}
         theirs = infer.forward_inference([("S", t)], ev)[("S", t)].values
         np.testing.assert_allclose(res.posteriors[t], theirs, atol=1e-8)
 
