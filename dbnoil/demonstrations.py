@@ -1480,10 +1480,12 @@ def _assemble(
             differ = np.flatnonzero(values[a] != values[b])
             if differ.size:
                 k = int(differ[0])
+                when = cells[spec.time][b]
+                when = when.strip() if isinstance(when, str) else when
                 raise DataFormatError(
                     f"conflicting duplicate: rows {int(rows[a])} and {int(rows[b])} have the same "
-                    f"time {spec.time} = {float(tt[j])!r} but {value_cols[k]} = "
-                    f"{float(values[a, k])!r} and {float(values[b, k])!r}",
+                    f"{spec.time} ({when!s}) but {value_cols[k]} {float(values[a, k])!r} and "
+                    f"{float(values[b, k])!r}",
                     path=path,
                     trajectory=tid,
                     row=int(rows[b]),

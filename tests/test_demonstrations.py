@@ -882,8 +882,8 @@ def test_npz_header_announcing_huge_arrays_fails_fast(tmp_path: Path) -> None:
 
 def test_npz_zip_bomb_fails_fast(tmp_path: Path) -> None:
     path = tmp_path / "bomb.npz"
-    n_mib = 140  # past safe_zip's 128 MiB allowance, a 1,000x ratio
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+    n_mib = 200  # past safe_zip's allowance of 128 MiB + 100 x the file size (~0.2 MiB)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zf:
         zf.writestr("format_version.npy", _npy_header((), "<i8") + np.int64(1).tobytes())
         zf.writestr("trajectory_id.npy", _npy_header((3,), "<i8") + bytes(24))
         zf.writestr("t.npy", _npy_header((3,)) + bytes(24))
