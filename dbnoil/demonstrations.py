@@ -142,7 +142,7 @@ _NATIVE_POSITIONS = ("x", "y", "z")
 _NATIVE_ID, _NATIVE_TIME = "trajectory_id", "t"
 _INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 _INT_RE = re.compile(r"[+-]?[0-9]+")
-_CONTROL_RE = re.compile(r"[\x00-\x1f\x7f]")
+_CONTROL_RE = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
 _PREAMBLE = "# dbnoil"
 _NPZ_MEMBERS = {
     "format_version",
@@ -399,7 +399,7 @@ def _label_problem(value: str) -> str | None:
     if value != value.strip():
         return "white space around the label"
     if _CONTROL_RE.search(value):
-        return "a control character (newline, tab, NUL, ...)"
+        return "a control character or line break (newline, tab, NUL, ...)"
     return None
 
 
@@ -1244,11 +1244,17 @@ def _parse_ids(
                 ) from None
         return out_given
     texts = [as_text(i, v) for i, v in enumerate(values)]
+    # "auto": numbers (a DataFrame's integer cells) are integer ids; text cells are all
+    # integers or all labels, whichever every text cell allows
+    is_text = [isinstance(v, str) for v in values]
+    text_kind = kind
     if kind == "auto":
-        kind = "int" if all(_INT_RE.fullmatch(s) for s in texts) else "str"
+        ints = all(_INT_RE.fullmatch(s) for s, tx in zip(texts, is_text, strict=True) if tx)
+        text_kind = "int" if ints else "str"
     out: list[TrajectoryId] = []
     for i, s in enumerate(texts):
-        if kind == "str" or (kind == "mixed" and not _INT_RE.fullmatch(s)):
+        cell_kind = "int" if kind == "auto" and not is_text[i] else text_kind
+        if cell_kind == "str" or (cell_kind == "mixed" and not _INT_RE.fullmatch(s)):
             why = _label_problem(s)
             if why is not None:
                 raise DataFormatError(

@@ -785,6 +785,9 @@ def test_dataframe_round_trip_with_labels_and_datetimes() -> None:
     assert (info.value.trajectory, info.value.row, info.value.field) == ("b", 2, "lat")
     ints = _demos(true=True)
     assert Demonstrations.from_dataframe(ints.to_dataframe()) == ints
+    mixed = Demonstrations.from_arrays([np.zeros((3, 1))] * 3, dt=1.0, ids=[5, "17", "b"])
+    back = Demonstrations.from_dataframe(mixed.to_dataframe())
+    assert back == mixed and [type(i) for i in back.ids] == [int, str, str]
     with pytest.raises(DataFormatError, match="DataFrame"):
         Demonstrations.from_dataframe([1, 2, 3])
 
