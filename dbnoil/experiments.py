@@ -182,25 +182,27 @@ def _load_context(out: str) -> tuple[Any, Any, Config]:
     ``config.json`` and the identity of its ``expert.npz`` (a worker that serves
     several reproductions, or a directory made anew, never sees stale inputs).
     """
+    from dbnoil.config import load_config
+    from dbnoil.reproduction_files import read_irl_reward
+
     key = _context_key(out)
     if key not in _CACHE:
         from dbnoil.dbn import ExpertDBN
         from dbnoil.rewards import RewardSpec
 
         outp = Path(out)
-        cfg = Config.from_dict(json.loads((outp / "config.json").read_text()))
+        cfg = load_config(outp / "config.json")
         expert = ExpertDBN.load(outp / "expert.npz")
-        with np.load(outp / "irl_reward.npz", allow_pickle=False) as z:
-            meta = json.loads(bytes(z["meta"]).decode())
-            irl = RewardSpec(
-                kind="grid",
-                update="q_learning",
-                grid=z["grid"],
-                grid_origin=tuple(meta["grid_origin"]),
-                grid_cell=float(meta["grid_cell"]),
-                grid_shape=tuple(meta["grid_shape"]),
-                name="IRL",
-            )
+        grid, _, meta = read_irl_reward(outp / "irl_reward.npz")
+        irl = RewardSpec(
+            kind="grid",
+            update="q_learning",
+            grid=grid,
+            grid_origin=tuple(meta["grid_origin"]),
+            grid_cell=float(meta["grid_cell"]),
+            grid_shape=tuple(meta["grid_shape"]),
+            name="IRL",
+        )
         # compile (or load from numba's cache) the episode loop before any run is timed
         from dbnoil.learner import OILLearner
 
@@ -304,18 +306,33 @@ def execute_run(spec: RunSpec, out: str) -> dict[str, Any]:
 
 
 def _main_rho(out: str) -> float:
-    meta = json.loads((Path(out) / "profile.json").read_text())
-    return float(meta["main_rho"])
+    from dbnoil.reproduction_files import read_profile
+
+    return float(read_profile(Path(out) / "profile.json")["main_rho"])
 
 
 def _run_is_done(spec: RunSpec, out: Path) -> bool:
+    """Whether ``runs/<key>.json`` holds this spec's finished run (a damaged one is rerun)."""
+    from dbnoil.errors import DataFormatError
+    from dbnoil.reproduction_files import read_run_result
+
     path = out / "runs" / f"{spec.key}.json"
     if not path.exists():
         return False
     try:
-        return json.loads(path.read_text()).get("spec") == spec.to_dict()
-    except (OSError, ValueError):
+        read_run_result(path, spec.to_dict())
+    except DataFormatError:
         return False
+    return True
+
+
+def _execute_in_worker(spec: RunSpec, out: str, parent: int | None) -> dict[str, Any]:
+    """:func:`execute_run` in a worker that ends itself once process ``parent`` is gone."""
+    if parent is not None:
+        from dbnoil.reproduction_files import watch_parent
+
+        watch_parent(parent)
+    return execute_run(spec, out)
 
 
 def _prepare(out: Path, profile: Profile, config: Config) -> None:
@@ -371,8 +388,12 @@ def run_all(
     """Run the specs not yet done (in parallel through joblib); return all results and the number run."""
     from joblib import Parallel, delayed, parallel_config
 
+    from dbnoil.reproduction_files import read_run_result
+
     outp = Path(out)
     todo = [s for s in specs if not _run_is_done(s, outp)]
+    # local worker processes (loky) watch this process and end with it
+    parent = os.getpid() if backend in (None, "loky") else None
     if todo:
         bar = None
         if progress:
@@ -381,14 +402,14 @@ def run_all(
             bar = tqdm(total=len(todo), desc="runs", unit="run")
         with parallel_config(backend=backend) if backend else _nullcontext():
             gen = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-                delayed(execute_run)(s, str(outp)) for s in todo
+                delayed(_execute_in_worker)(s, str(outp), parent) for s in todo
             )
             for _ in gen:
                 if bar is not None:
                     bar.update()
         if bar is not None:
             bar.close()
-    results = [json.loads((outp / "runs" / f"{s.key}.json").read_text()) for s in specs]
+    results = [read_run_result(outp / "runs" / f"{s.key}.json", s.to_dict()) for s in specs]
     return results, len(todo)
 
 
@@ -504,11 +525,12 @@ def _binned_curves(
 
 def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None = None) -> Path:
     """Tables (CSV), figures (PNG) and ``report.md`` from the finished runs in ``out``."""
+    from dbnoil.reproduction_files import read_profile, read_run_result
+
     outp = Path(out)
-    saved = json.loads((outp / "profile.json").read_text())
-    profile = Profile(**{**saved, "rhos": tuple(saved["rhos"])})
+    profile = Profile(**read_profile(outp / "profile.json"))
     if results is None:
-        results = [json.loads(p.read_text()) for p in sorted((outp / "runs").glob("*.json"))]
+        results = [read_run_result(p) for p in sorted((outp / "runs").glob("*.json"))]
     seeds = sorted({r["spec"]["seed"] for r in results})
     tables = outp / "tables"
     figs = outp / "figures"
@@ -715,24 +737,26 @@ def reproduce(
         raise ConfigError(f"n_jobs must be a positive integer or -1, got {n_jobs}")
     cfg = Config() if config is None else config
     outp = Path(out)
-    t0 = time.perf_counter()
-    _prepare(outp, prof, cfg)
-    specs = plan_runs(prof, seeds)
-    results, n_run = run_all(specs, outp, n_jobs=n_jobs, backend=backend, progress=progress)
-    elapsed = time.perf_counter() - t0
-    timing_path = outp / "timing.json"
-    timings = json.loads(timing_path.read_text()) if timing_path.exists() else []
-    timings.append(
-        {
-            "runs_total": len(specs),
-            "runs_executed": n_run,
-            "wall_time_s": elapsed,
-            "n_jobs": n_jobs,
-            "cores": os.cpu_count(),
-        }
-    )
-    from dbnoil.atomic import atomic_write
+    from dbnoil.reproduction_files import append_timing, check_reproduction_files, out_lock
 
-    with atomic_write(timing_path, "w") as fh:
-        fh.write(json.dumps(timings, indent=1) + "\n")
-    return aggregate(outp, results)
+    if outp.exists() and not outp.is_dir():
+        raise ConfigError(f"{outp} is not a directory")
+    # one reproduction per directory; its files are checked before any run
+    with out_lock(outp):
+        t0 = time.perf_counter()
+        check_reproduction_files(outp)
+        _prepare(outp, prof, cfg)
+        specs = plan_runs(prof, seeds)
+        results, n_run = run_all(specs, outp, n_jobs=n_jobs, backend=backend, progress=progress)
+        elapsed = time.perf_counter() - t0
+        append_timing(
+            outp / "timing.json",
+            {
+                "runs_total": len(specs),
+                "runs_executed": n_run,
+                "wall_time_s": elapsed,
+                "n_jobs": n_jobs,
+                "cores": os.cpu_count(),
+            },
+        )
+        return aggregate(outp, results)
