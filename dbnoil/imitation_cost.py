@@ -31,10 +31,10 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from dbnoil.errors import ConfigError
+from dbnoil.kernel_params import CostTables
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
-    from dbnoil.episode import CostTables
 
 __all__ = [
     "ABNORMALITY_CODE",
@@ -266,8 +266,6 @@ class CostModel:
 
     def tables(self) -> CostTables:
         """These tables as the episode loop takes them (:class:`dbnoil.episode.CostTables`)."""
-        from dbnoil.episode import CostTables
-
         return CostTables(
             centers=self.centers,
             speeds=self.speeds,

@@ -47,7 +47,7 @@ from dbnoil.training_log import TrainingLog
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
-    from dbnoil.episode import EpisodeBuffers, LearningParams, WorldParams
+    from dbnoil.kernel_params import EpisodeBuffers, LearningParams, WorldParams
 
 __all__ = [
     "ACTION_NAMES",
@@ -227,7 +227,7 @@ class OILLearner:
 
     # ------------------------------------------------------------ one episode
     def _world_params(self) -> WorldParams:
-        from dbnoil.episode import WorldParams
+        from dbnoil.kernel_params import WorldParams
 
         w = self.config.world
         return WorldParams(
@@ -240,7 +240,7 @@ class OILLearner:
         )
 
     def _learning_params(self, epsilon: float, learn: bool) -> LearningParams:
-        from dbnoil.episode import LearningParams
+        from dbnoil.kernel_params import LearningParams
 
         lc = self.config.learner
         return LearningParams(
@@ -511,7 +511,7 @@ class OILLearner:
         """
         from dbnoil.learner_format import load_learner
 
-        return load_learner(path)
+        return load_learner(path, cls)
 
     def equals(self, other: OILLearner) -> bool:
         """True when both learners hold the same state bit for bit: expert, config,

@@ -454,11 +454,11 @@ def save_learner(learner: OILLearner, path: str | os.PathLike[str]) -> None:
     write_container(path, "learner", header, arrays)
 
 
-def load_learner(path: str | os.PathLike[str]) -> OILLearner:
-    """Read a learner file (see the module docstring); every problem raises
+def load_learner(path: str | os.PathLike[str], cls: type[OILLearner]) -> OILLearner:
+    """Read a learner file (see the module docstring) into a ``cls`` (an
+    :class:`~dbnoil.learner.OILLearner`); every problem raises
     :class:`~dbnoil.errors.ModelFormatError` naming ``path``."""
     from dbnoil.dbn import ExpertDBN
-    from dbnoil.learner import OILLearner
     from dbnoil.persistence import format_error, read_container
 
     header, arrays = read_container(path, "learner")
@@ -469,7 +469,7 @@ def load_learner(path: str | os.PathLike[str]) -> OILLearner:
     ea = {k[len("expert/") :]: v for k, v in arrays.items() if k.startswith("expert/")}
     expert = ExpertDBN.from_payload(path, header["expert"], ea)
     try:
-        learner = OILLearner(expert, parts["config"], None, reward=parts["reward"])
+        learner = cls(expert, parts["config"], None, reward=parts["reward"])
     except (ConfigError, ValueError, TypeError, ArithmeticError) as exc:
         raise format_error(path, f"the stored learner is invalid: {exc}") from None
     learner.seed = parts["seed"]

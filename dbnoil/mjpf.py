@@ -281,9 +281,8 @@ def markov_jump_particle_filter(
     >>> res.cluster_posteriors.shape, bool(np.allclose(res.cluster_posteriors.sum(1), 1))
     ((20, 2), True)
     """
-    from dbnoil.dbn import ExpertDBN
-
-    if not isinstance(expert, ExpertDBN):
+    # duck-typed, so that this module needs no import of dbnoil.dbn (which calls it)
+    if not all(hasattr(expert, a) for a in ("dynamics", "observation", "initial_distribution")):
         raise ModelError(f"expert must be an ExpertDBN, got {type(expert).__name__}")
     n = _check_particles(n_particles)
     threshold = _check_threshold(resample_threshold)

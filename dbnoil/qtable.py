@@ -27,16 +27,13 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from dbnoil.actions import ACTION_NAMES, DIRECTIONS, N_ACTIONS
 from dbnoil.errors import ConfigError, ModelFormatError
+from dbnoil.kernel_params import TableArrays
 from dbnoil.validation import finite_number
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.episode import TableArrays
 
 __all__ = [
     "ACTION_NAMES",
@@ -185,8 +182,6 @@ class QTable:
     def arrays_view(self) -> TableArrays:
         """The table's arrays (not copies) as the episode loop takes them; valid until
         the next :meth:`ensure_capacity` reallocates them."""
-        from dbnoil.episode import TableArrays
-
         return TableArrays(
             states=self.states,
             values=self.values,

@@ -199,8 +199,8 @@ def _qstar_panel(ax: Any, learner: Any, title: str) -> None:
 
 def _qstar_tables(out: Path, learner: Any, policy: str) -> None:
     """The numbers behind Figs. 7 and 8: Q* clusters, and the learner's and expert's TMs."""
-    from dbnoil.experiments import _write_csv
     from dbnoil.actions import ACTION_NAMES
+    from dbnoil.experiments import _write_csv
 
     qs = learner.qstar
     rows = [

@@ -20,10 +20,11 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from dbnoil.errors import ConfigError, ModelFormatError
+from dbnoil.kernel_params import RewardParams
 from dbnoil.validation import finite_number, finite_numbers
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.episode import RewardParams, WorldParams
+    from dbnoil.kernel_params import WorldParams
 
 __all__ = ["POLICY_COST_COLUMN", "REWARD_CODE", "UPDATE_CODE", "RewardSpec", "step_reward"]
 
@@ -136,8 +137,6 @@ class RewardSpec:
 
     def params(self) -> RewardParams:
         """This reward as the episode loop takes it (:class:`dbnoil.episode.RewardParams`)."""
-        from dbnoil.episode import RewardParams
-
         return RewardParams(
             kind=REWARD_CODE[self.kind],
             outcome_rewards=np.asarray(self.outcome_rewards, dtype=float),

@@ -12,7 +12,6 @@ import pytest
 
 from dbnoil.baselines import METHODS, make_learner, method_config
 from dbnoil.config import Config
-from dbnoil.dbn import ExpertDBN
 from dbnoil.errors import ConfigError
 from dbnoil.experiments import (
     PROFILES,
@@ -29,15 +28,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def expert() -> ExpertDBN:
-    return ExpertDBN.load(REPO / "models" / "expert_default.npz")
-
-
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("repro") / "tiny"
-    reproduce("tiny", out=out, n_jobs=1)
-    return out
+def tiny(tiny_reproduction) -> Path:
+    return tiny_reproduction
 
 
 def test_baselines_differ_only_in_reward(expert) -> None:

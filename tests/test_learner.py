@@ -28,11 +28,6 @@ from dbnoil.world import classify
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def expert() -> ExpertDBN:
-    return ExpertDBN.load(REPO / "models" / "expert_default.npz")
-
-
 def hand_model() -> ExpertDBN:
     """Two clusters with diagonal covariances: Mahalanobis distances by hand."""
     means = np.array([[0.0, 0.0, 1.0, 0.0], [10.0, 0.0, 0.0, 2.0]])

@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+import dbnoil.learner_format  # noqa: F401  (registers the learner format)
 from dbnoil.config import Config
 from dbnoil.dbn import ExpertDBN
 from dbnoil.errors import ModelFormatError
 from dbnoil.learner import OILLearner, RewardSpec
-import dbnoil.learner_format  # noqa: F401  (registers the learner format)
 from dbnoil.persistence import RESERVED_KEYS, read_container, write_container
 from dbnoil.qtable import DIRECTIONS
 
@@ -26,11 +26,6 @@ Q_LEARNING = RewardSpec(kind="sparse", update="q_learning", outcome_rewards=(0, 
 
 
 # ----------------------------------------------------------------------------- helpers
-@pytest.fixture(scope="module")
-def expert() -> ExpertDBN:
-    return ExpertDBN.load(REPO / "models" / "expert_default.npz")
-
-
 def train(expert: ExpertDBN, reward: RewardSpec | None = None, *, seed: int = 0, **cfg: Any):
     config = Config().with_updates(learner=cfg) if cfg else None
     return OILLearner(expert, config, seed=seed, reward=reward).learn(EPISODES)
