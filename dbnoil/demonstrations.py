@@ -77,6 +77,10 @@ a trailer disappears with the very truncation it should reveal, and a file witho
 could not be told from a file written by another program. Files without it (written
 by hand or by other tools) are read as they are.
 
+Limits: a CSV file of at most :data:`MAX_CSV_BYTES` (1 GiB), at most :data:`MAX_ROWS`
+(10 million) rows, and at most as many samples made by ``resample``; an ``.npz`` file within
+:mod:`dbnoil.safe_zip`'s limits. Beyond them, a :class:`~dbnoil.errors.DataFormatError`.
+
 Errors
 ------
 Every problem with a file or an array is a :class:`~dbnoil.errors.DataFormatError`
@@ -155,8 +159,11 @@ _NPZ_MEMBERS = {
     "labels_kind",
     "time_origin_utf8",
 }
-#: Largest number of rows a demonstrations file may hold (beyond it: DataFormatError).
-MAX_ROWS = 50_000_000
+#: Largest number of rows a file or frame may hold, and of samples ``resample`` may make
+#: (beyond it: DataFormatError). Reading a CSV at the limit takes about 3 GB of memory.
+MAX_ROWS = 10_000_000
+#: Largest CSV file read (bytes).
+MAX_CSV_BYTES = 2**30
 
 
 class DemonstrationsWarning(UserWarning):
@@ -1036,7 +1043,7 @@ class Demonstrations:
                     f"files; {path} is an .npz file in dbnoil's layout"
                 )
             return _load_npz(path, resample, max_gap)
-        data = read_regular_file(path, error_cls=DataFormatError)
+        data = read_regular_file(path, MAX_CSV_BYTES, error_cls=DataFormatError)
         if not data.strip():
             raise DataFormatError("the file is empty", path=str(path))
         return _load_csv(
@@ -1463,7 +1470,7 @@ def _assemble(
             )
     values = z if true_z is None else np.concatenate([z, true_z], axis=1)
     value_cols = (*spec.positions, *spec.true)
-    n_dup = n_reordered = n_splits = 0
+    n_dup = n_reordered = n_splits = n_made = 0
     dropped: list[str] = []
     out_z: list[np.ndarray] = []
     out_t: list[np.ndarray] = []
@@ -1533,6 +1540,17 @@ def _assemble(
             prow: np.ndarray | None = rows[piece]
             if resample is not None:
                 n = math.floor((pt[-1] - pt[0]) / resample * (1 + 1e-12) + 1e-9) + 1
+                n_made += n
+                if n_made > MAX_ROWS:
+                    raise DataFormatError(
+                        f"resample={resample:g} s would make more than {MAX_ROWS} samples "
+                        f"(this trajectory alone spans {pt[-1] - pt[0]:g} s); give a longer step "
+                        "or a max_gap",
+                        path=path,
+                        trajectory=label,
+                        row=int(rows[piece[0]]),
+                        field=spec.time,
+                    )
                 grid = pt[0] + resample * np.arange(n, dtype=np.float64)
                 pz = _interpolate(pt, pz, grid)
                 ptrue = None if ptrue is None else _interpolate(pt, ptrue, grid)

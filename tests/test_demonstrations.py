@@ -713,6 +713,14 @@ def test_recorded_track_errors_name_file_label_row_column(tmp_path, old, new, ro
     assert str(path) in str(err) and f"trajectory {label}" in str(err) and repr(field) in str(err)
 
 
+def test_resample_is_bounded(tmp_path: Path) -> None:
+    text = "trajectory_id,t,x\n" + "".join(f"a,{t},{t}\n" for t in (0, 1, 1e9))
+    start = time.perf_counter()
+    with pytest.raises(DataFormatError, match="would make more than") as info:
+        Demonstrations.load(_messy(tmp_path, text), resample=1.0)
+    assert time.perf_counter() - start < 1.0 and info.value.trajectory == "a"
+
+
 def test_loader_argument_errors(tmp_path: Path) -> None:
     path = _messy(tmp_path)
     for kwargs in ({"resample": 0}, {"max_gap": -1.0}, {"resample": "1"}, {"max_gap": np.nan}):
