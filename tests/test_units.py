@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import dbnoil
 from dbnoil.config import Config
@@ -164,3 +166,43 @@ def test_data_mode_is_unrounded() -> None:
     assert s.length == pytest.approx(s.spread / REFERENCE_SPREAD)
     assert s.time == pytest.approx(s.crossing_time / REFERENCE_CROSSING_TIME)
     assert measure_scale(z, dt=0.5, mode="fixed").length == 1.0
+
+
+# --------------------------------------------------------------------------- exact invariants
+
+TINY = {"gng": {"max_nodes": 8, "passes": 2, "insertion_interval": 50}}
+
+
+@settings(max_examples=12, deadline=None)
+@given(k=st.integers(-30, 30), seed=st.integers(0, 2**16))
+def test_power_of_two_units_are_exactly_equivariant(k: int, seed: int) -> None:
+    """Scaling by 2**k is exact in floating point, so 'data' mode must give the same bits up
+    to the factor: the same labels, centroids times 2**k, covariances times 4**k."""
+    rng = np.random.default_rng(seed)
+    base = Demonstrations.from_arrays(
+        [np.cumsum(rng.normal(size=(12, 2)), axis=0) for _ in range(4)], dt=0.5
+    )
+    c = 2.0**k
+    cfg = Config().with_updates(vocabulary={"scale": "data"}, **TINY)
+    a = fit_vocabulary(base, cfg, seed=seed)
+    b = fit_vocabulary(_scaled(base, length=c), cfg, seed=seed)
+    assert b.scale.length == c * a.scale.length and b.scale.time == a.scale.time
+    for la, lb in zip(a.labels, b.labels, strict=True):
+        assert np.array_equal(la, lb)
+    assert np.array_equal(b.means, c * a.means)
+    assert np.array_equal(b.covariances, c * c * a.covariances)
+
+
+@settings(max_examples=12, deadline=None)
+@given(k=st.integers(-30, 30), seed=st.integers(0, 2**16))
+def test_gngu_is_exactly_scale_equivariant(k: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(150, 3))
+    c = 2.0**k
+    w = np.array([1.0, 0.5, 2.0])
+    gcfg = Config().with_updates(**TINY).gng
+    a = dbnoil.GNGU.from_config(gcfg, weights=w, seed=seed).fit(X)
+    b = dbnoil.GNGU.from_config(gcfg, weights=w, seed=seed).fit(c * X)
+    assert np.array_equal(a.labels, b.labels)
+    assert np.array_equal(b.nodes, c * a.nodes)
+    assert sorted(a.edges.edges) == sorted(b.edges.edges)
