@@ -174,7 +174,7 @@ TINY = {"gng": {"max_nodes": 8, "passes": 2, "insertion_interval": 50}}
 
 
 @settings(max_examples=12, deadline=None)
-@given(k=st.integers(-30, 30), seed=st.integers(0, 2**16))
+@given(k=st.integers(-20, 16), seed=st.integers(0, 2**16))  # within the config's bounds
 def test_power_of_two_units_are_exactly_equivariant(k: int, seed: int) -> None:
     """Scaling by 2**k is exact in floating point, so 'data' mode must give the same bits up
     to the factor: the same labels, centroids times 2**k, covariances times 4**k."""
