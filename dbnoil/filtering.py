@@ -25,6 +25,13 @@ The *generalized states* take the filtered positions and, as velocity, the
 backward difference of consecutive filtered positions over ``dt``; the *generalized
 errors* are the couples ``(X~_t, upsilon_t)`` that GNG-U clusters.
 
+Units: the Kalman gain depends only on the ratios of ``Q``, ``R`` and ``P0``, so the
+filtered means are linear in the observations; scaling all three by ``c^2`` with the data
+by ``c`` scales the means by ``c`` and shifts each step's log-likelihood by ``-d log c``.
+Fitting reads the configured values in the data's own units (``vocabulary.scale``, see
+:func:`dbnoil.vocabulary.resolve_scale`), so tracks in metres or kilometres are filtered
+alike.
+
 Because ``A``, ``H``, ``Q``, ``R`` and ``P0`` are time-invariant and shared by all
 trajectories, the covariance recursion does not depend on the data: it is run once
 for the longest trajectory, and the means of a whole batch of trajectories of
