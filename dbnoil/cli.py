@@ -304,6 +304,13 @@ def cmd_query(args: argparse.Namespace) -> int:
         m = int(expert.activated_cluster(x))
         entry: dict[str, Any] = {"state": s, "activated_cluster": m}
         if len(s) == D:
+            from dbnoil.model_checks import far_state_note
+
+            # far from every cluster, eq. 5 and the posterior may disagree: say so
+            note = far_state_note(expert, x)
+            entry["far_from_every_cluster"] = note is not None
+            if note is not None:
+                entry["note"] = note
             post = expert.cluster_posterior(x)
             entry["posterior_top"] = [
                 [int(j), float(post[j])] for j in np.argsort(-post, kind="stable")[: args.top]
@@ -328,6 +335,8 @@ def cmd_query(args: argparse.Namespace) -> int:
             if "posterior_top" in e:
                 top = ", ".join(f"{j} ({p:.3f})" for j, p in e["posterior_top"])
                 _print(f"  P(S | X~) top: {top}")
+            if "note" in e:
+                _print(f"  note: {e['note']}")
             top = ", ".join(f"{j} ({p:.3f})" for j, p in e["next_cluster_top"])
             _print(f"  P(S_t+{e['k']} | S_t = {e['activated_cluster']}) top: {top}")
             _print(f"  most likely next cluster: {e['next_cluster']}")
