@@ -926,3 +926,11 @@ def test_check_moves_refuses_motionless_demonstrations(tmp_path: Path) -> None:
     moving.check_moves()  # one moving trajectory is enough
     big = Demonstrations.from_arrays([np.full((3, 1), 1e9) + np.array([[0.0], [1.0], [2.0]])], dt=1)
     big.check_moves()
+
+
+def test_doctests() -> None:
+    import doctest
+
+    import dbnoil.demonstrations
+
+    assert doctest.testmod(dbnoil.demonstrations, raise_on_error=False).failed == 0
