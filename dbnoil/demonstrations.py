@@ -654,6 +654,22 @@ class Demonstrations:
         return np.array([z[0] for z in self.positions], dtype=np.float64)
 
     @property
+    def ends(self) -> np.ndarray:
+        """Last observed position of each trajectory, shape ``(n, d)``."""
+        return np.array([z[-1] for z in self.positions], dtype=np.float64)
+
+    @property
+    def durations(self) -> np.ndarray:
+        """``t[-1] - t[0]`` of each trajectory (s), shape ``(n,)``."""
+        return np.array([t[-1] - t[0] for t in self.times], dtype=np.float64)
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The smallest and largest observed coordinate on each axis, two ``(d,)`` arrays."""
+        z = np.concatenate(self.positions)
+        return z.min(axis=0), z.max(axis=0)
+
+    @property
     def report(self) -> LoadReport | None:
         """What the loader did (duplicates dropped, splits, unused columns), or ``None``."""
         return None if self.source is None else self.source.report
@@ -686,6 +702,73 @@ class Demonstrations:
                     field="times" if src is None else src.time_column,
                 )
         return dt
+
+    def resample(self, dt: float | None = None, *, max_gap: float | None = None) -> Demonstrations:
+        """The same trajectories split at gaps longer than ``max_gap`` seconds and/or
+        interpolated onto a uniform grid of step ``dt`` seconds, as the loaders do.
+
+        Pieces are labelled ``"<id>#k"``; pieces with fewer than 3 samples are dropped with
+        a :class:`DemonstrationsWarning`. ``source`` (when loaded) is kept, with the
+        report of this step.
+
+        Examples
+        --------
+        >>> d = Demonstrations.from_arrays([[[0.0], [1.0], [3.0], [4.0]]], times=[[0, 1, 3, 4]])
+        >>> d.resample(0.5).times[0].tolist()
+        [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
+        """
+        if dt is None and max_gap is None:
+            raise ConfigError("give dt (a resampling step) and/or max_gap, in seconds")
+        src = self.source
+        d = self.dim
+        pos = tuple(f"positions[{k}]" for k in range(d))
+        true = tuple(f"true_positions[{k}]" for k in range(d)) if self.true_positions else ()
+        spec = _Columns(_NATIVE_ID, _NATIVE_TIME, pos, true, ())
+        z = np.concatenate(self.positions)
+        cells: dict[str, Any] = {
+            _NATIVE_ID: list(np.repeat(np.arange(len(self)), self.lengths)),
+            _NATIVE_TIME: np.concatenate(self.times),
+        }
+        cells[_NATIVE_ID] = [self.ids[int(i)] for i in cells[_NATIVE_ID]]
+        for k, c in enumerate(pos):
+            cells[c] = z[:, k]
+        if self.true_positions is not None:
+            tz = np.concatenate(self.true_positions)
+            for k, c in enumerate(true):
+                cells[c] = tz[:, k]
+        rows = np.concatenate(
+            [
+                np.arange(n)
+                if src is None or src.rows is None or src.rows[i] is None
+                else src.rows[i]
+                for i, n in enumerate(self.lengths)
+            ]
+        ).astype(np.int64)
+        out = _assemble(
+            None if src is None else src.path,
+            spec,
+            cells,
+            rows,
+            dt,
+            max_gap,
+            preamble=None,
+            id_kind="given",
+            stacklevel=3,
+        )
+        names = _NATIVE_POSITIONS[:d] if src is None else src.position_columns
+        new_src = replace(
+            out.source,  # type: ignore[arg-type]
+            id_column=_NATIVE_ID if src is None else src.id_column,
+            time_column=_NATIVE_TIME if src is None else src.time_column,
+            position_columns=tuple(names),
+            true_position_columns=(
+                tuple(f"true_{c}" for c in names)
+                if self.true_positions is not None and src is None
+                else (() if src is None else src.true_position_columns)
+            ),
+            time_origin=None if src is None else src.time_origin,
+        )
+        return replace(out, source=new_src if src is not None else None)
 
     def check_moves(self) -> None:
         """Refuse demonstrations in which nothing moves.

@@ -36,6 +36,11 @@ def test_container_basics() -> None:
     assert d.n_samples == 12
     assert d.dt == 0.5
     np.testing.assert_array_equal(d.starts, [z[0] for z in d.positions])
+    np.testing.assert_array_equal(d.ends, [z[-1] for z in d.positions])
+    np.testing.assert_array_equal(d.durations, [1.5, 1.0, 2.0])
+    lo, hi = d.bounds
+    np.testing.assert_array_equal(lo, np.concatenate(d.positions).min(axis=0))
+    np.testing.assert_array_equal(hi, np.concatenate(d.positions).max(axis=0))
     t = d[1]
     assert isinstance(t, Trajectory)
     assert t.id == 42 and len(t) == 3 and t.true_z is None
@@ -934,3 +939,29 @@ def test_doctests() -> None:
     import dbnoil.demonstrations
 
     assert doctest.testmod(dbnoil.demonstrations, raise_on_error=False).failed == 0
+
+
+def test_resample_method_in_memory_and_loaded(tmp_path: Path) -> None:
+    z = np.c_[np.arange(8.0), -np.arange(8.0)]
+    t = np.array([0.0, 1.0, 2.0, 3.0, 10.0, 11.0, 12.5, 13.0])
+    d = Demonstrations.from_arrays(
+        [z, z[:4]], times=[t, t[:4]], ids=[3, "b"], true_positions=[z, z[:4]]
+    )
+    r = d.resample(0.5, max_gap=5.0)
+    assert r.ids == ("3#1", "3#2", "b") and r.source is None and r.dt == 0.5
+    np.testing.assert_allclose(r[1].z[:, 0], np.interp(r[1].t, t, z[:, 0]))
+    np.testing.assert_allclose(r[1].true_z, r[1].z)
+    assert d.resample(max_gap=5.0).lengths.tolist() == [4, 4, 4]
+    with pytest.warns(DemonstrationsWarning, match="'3#2'"):
+        assert d.resample(max_gap=1.2).ids == ("3#1", "b")  # 3#2 = rows 10, 11 only
+    with pytest.raises(ConfigError):
+        d.resample()
+    loaded = Demonstrations.load(_csv(tmp_path, GOOD_ROWS))
+    fine = loaded.resample(0.25)
+    assert fine.source.path == loaded.source.path and fine.source.rows == (None, None)
+    assert fine.lengths.tolist() == [5, 7] and fine.report.resample == 0.25
+    with pytest.raises(DataFormatError, match="non-uniform") as info:  # rows are the file's
+        _ = Demonstrations.load(_csv(tmp_path, [*GOOD_ROWS, "42,2.5,7.0,7.0"], name="gap.csv")).dt
+    assert info.value.row == 9
+    kept = Demonstrations.load(tmp_path / "gap.csv").resample(max_gap=0.75)
+    assert kept.ids == (7, "42#1") and kept.source.rows[1].tolist() == [5, 6, 7, 8]
