@@ -516,6 +516,16 @@ class Demonstrations:
                 f"source must be a DataSource or None, got {type(self.source).__name__}",
                 field="source",
             )
+        if self.source is not None and self.source.rows is not None:
+            rows_in = self.source.rows
+            if len(rows_in) != n or any(
+                r is not None and len(r) != len(self.positions[i]) for i, r in enumerate(rows_in)
+            ):
+                raise DataFormatError(
+                    "source.rows must hold one row array (or None) per trajectory, each as long "
+                    "as its trajectory",
+                    field="source",
+                )
         ids = tuple(_as_id(v, i) for i, v in enumerate(self.ids))
         seen: set[TrajectoryId] = set()
         for tid in ids:

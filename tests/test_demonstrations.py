@@ -965,3 +965,16 @@ def test_resample_method_in_memory_and_loaded(tmp_path: Path) -> None:
     assert info.value.row == 9
     kept = Demonstrations.load(tmp_path / "gap.csv").resample(max_gap=0.75)
     assert kept.ids == (7, "42#1") and kept.source.rows[1].tolist() == [5, 6, 7, 8]
+
+
+def test_source_rows_must_match() -> None:
+    from dbnoil.demonstrations import DataSource
+
+    z, t = [np.zeros((3, 2))], [[0.0, 1.0, 2.0]]
+    ok = DataSource(path="f.csv", rows=(np.array([2, 3, 4]),))
+    assert Demonstrations(positions=z, times=t, ids=(0,), source=ok).source.path == "f.csv"
+    for rows in ((np.array([2, 3]),), (None, None)):
+        with pytest.raises(DataFormatError, match=r"source\.rows"):
+            Demonstrations(positions=z, times=t, ids=(0,), source=DataSource(path=None, rows=rows))
+    with pytest.raises(DataFormatError, match="DataSource"):
+        Demonstrations(positions=z, times=t, ids=(0,), source="f.csv")
