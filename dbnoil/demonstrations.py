@@ -944,7 +944,7 @@ class Demonstrations:
         rows = np.arange(n_rows, dtype=np.int64)
         return _assemble(None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3)
 
-    def to_dataframe(self) -> Any:
+    def to_dataframe(self, *, datetimes: bool = False) -> Any:
         """The samples as a :class:`pandas.DataFrame`, one row per sample.
 
         Columns: the id column, the time column (seconds since ``source.time_origin``
@@ -952,13 +952,33 @@ class Demonstrations:
         had in the loaded file (``trajectory_id``, ``t``, ``x``, ``y``, ``z`` otherwise),
         then ``true_<name>`` when true positions are known.
         :meth:`from_dataframe` with the same names gives back equal demonstrations.
+
+        Parameters
+        ----------
+        datetimes:
+            Give the times as date-times (``time_origin`` plus the seconds, to the
+            nanosecond; UTC when the origin had an offset) instead of seconds.
+
+        Raises
+        ------
+        ConfigError
+            ``datetimes=True`` for demonstrations whose times were not date-times.
         """
         import pandas as pd
 
         id_col, t_col, pos_cols, true_cols = self._column_names()
+        seconds = np.concatenate(self.times)
+        times: Any = seconds
+        if datetimes:
+            origin = None if self.source is None else self.source.time_origin
+            if origin is None:
+                raise ConfigError(
+                    "datetimes=True needs a time origin: these times were not read as date-times"
+                )
+            times = pd.Timestamp(origin) + pd.to_timedelta(np.round(seconds * 1e9), unit="ns")
         data: dict[str, Any] = {
             id_col: np.repeat(np.array(self.ids, dtype=object), self.lengths),
-            t_col: np.concatenate(self.times),
+            t_col: times,
         }
         z = np.concatenate(self.positions)
         for k, name in enumerate(pos_cols):

@@ -792,6 +792,14 @@ def test_dataframe_round_trip_with_labels_and_datetimes() -> None:
     out = d.to_dataframe()
     assert list(out.columns) == ["ship", "when", "lon", "lat"]
     assert Demonstrations.from_dataframe(out, "ship", "when", ["lon", "lat"]) == d
+    stamped = d.to_dataframe(datetimes=True)
+    assert stamped["when"].iloc[0] == t0 and stamped["when"].iloc[-1] == t0 + pd.Timedelta(
+        seconds=25
+    )
+    back = Demonstrations.from_dataframe(stamped, "ship", "when", ["lon", "lat"])
+    assert back == d and back.source.time_origin == d.source.time_origin
+    with pytest.raises(ConfigError, match="time origin"):
+        _demos().to_dataframe(datetimes=True)
     bad = frame.assign(lat=[1.0, 1.0, None, 2.0, 2.0, 2.0])
     with pytest.raises(DataFormatError, match="not finite") as info:
         Demonstrations.from_dataframe(bad, "ship", "when", ["lon", "lat"])
