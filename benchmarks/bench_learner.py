@@ -147,24 +147,15 @@ def main() -> None:
         tab = lrn.table
         q = rng.uniform(-L, L, (2000, 2))
 
-        def grid(tab=tab, q=q) -> None:
-            for x, y in q:
-                K.nearest_state(
-                    tab.states,
-                    tab.n_states,
-                    tab.head,
-                    tab.next,
-                    tab.origin,
-                    tab.cell,
-                    tab.gx,
-                    tab.gy,
-                    x,
-                    y,
-                )
+        view = tab.arrays_view()
 
-        def scan(tab=tab, q=q) -> None:
+        def grid(view=view, q=q) -> None:
             for x, y in q:
-                K.nearest_state_global(tab.states, tab.n_states, x, y)
+                K.nearest_state(view, x, y)
+
+        def scan(view=view, q=q) -> None:
+            for x, y in q:
+                K.nearest_state_global(view, x, y)
 
         grid()
         scan()

@@ -28,12 +28,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from dbnoil.config import GNGUConfig
 from dbnoil.errors import ConfigError, DataFormatError
+from dbnoil.kernel_params import GNGParams
 from dbnoil.seeding import SeedLike, as_generator
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -281,13 +282,16 @@ class GNGU:
             f"shuffle={self.shuffle})"
         )
 
-    def fit(self, X: Any) -> GNGResult:
+    def fit(self, X: Any, *, method: Literal["fast", "reference"] = "fast") -> GNGResult:
         """Train on ``X`` and return the network.
 
         Parameters
         ----------
         X:
             ``(N, D)`` finite training inputs, ``N >= 2``, ``D >= 1``.
+        method:
+            ``"fast"``: the compiled loop (:mod:`dbnoil._gng_kernel`); ``"reference"``:
+            the readable numpy loop, the same bits, about 70 times slower.
 
         Returns
         -------
@@ -299,9 +303,14 @@ class GNGU:
         DataFormatError
             ``X`` is not a finite 2-D numeric array with at least two rows.
         ConfigError
-            ``weights`` does not have one entry per column of ``X``.
+            ``weights`` does not have one entry per column of ``X``, or ``method`` is
+            unknown.
         """
-        return self._fit_with(X, _compiled_kernel())
+        if method == "fast":
+            return self._fit_with(X, _compiled_kernel())
+        if method == "reference":
+            return self._fit_with(X, _gngu_reference)
+        raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
 
     def _fit_with(self, X: Any, kernel: Callable[..., tuple]) -> GNGResult:
         """:meth:`fit` with a given training loop (the tests pass :func:`_gngu_reference`)."""
@@ -400,7 +409,8 @@ def _kernel_args(
     passes: int,
     c: GNGUConfig,
 ) -> tuple:
-    """The positional arguments of :func:`_gngu_loops` / :func:`_gngu_reference`, typed."""
+    """The arguments of the kernel / :func:`_gngu_reference`: the data, the start and
+    the parameters as a :class:`~dbnoil.kernel_params.GNGParams`."""
     # writable C-contiguous arrays: one compiled signature (numba types read-only arrays apart)
     X = np.ascontiguousarray(X, dtype=np.float64)
     order = np.ascontiguousarray(order, dtype=np.int64)
@@ -411,15 +421,17 @@ def _kernel_args(
         int(i0),
         int(i1),
         int(passes),
-        int(c.max_nodes),
-        float(c.eps_b),
-        float(c.eps_n),
-        int(c.insertion_interval),
-        float(c.alpha),
-        float(c.decay),
-        int(c.age_max),
-        c.utility_k is not None,
-        float(c.utility_k) if c.utility_k is not None else 0.0,
+        GNGParams(
+            max_nodes=int(c.max_nodes),
+            eps_b=float(c.eps_b),
+            eps_n=float(c.eps_n),
+            lam=int(c.insertion_interval),
+            alpha=float(c.alpha),
+            decay=float(c.decay),
+            age_max=int(c.age_max),
+            use_utility=c.utility_k is not None,
+            k=float(c.utility_k) if c.utility_k is not None else 0.0,
+        ),
     )
 
 
@@ -447,26 +459,6 @@ def _nearest_reference(X: np.ndarray, nodes: np.ndarray, w: np.ndarray) -> np.nd
             diff = (Xc[:, j : j + 1] - nodes[None, :, j]) * w[j]
             dist += diff * diff
         out[start : start + chunk] = np.argmin(dist, axis=1)
-    return out
-
-
-def _nearest_loops(X, nodes, w):  # pragma: no cover - runs compiled
-    """Nearest node of every row of ``X``: step 1 of the kernel, without ``s2``."""
-    n, D = X.shape
-    K = nodes.shape[0]
-    out = np.empty(n, dtype=np.int64)
-    for r in range(n):
-        best = -1
-        dbest = np.inf
-        for i in range(K):
-            acc = 0.0
-            for j in range(D):
-                diff = (X[r, j] - nodes[i, j]) * w[j]
-                acc += diff * diff
-            if acc < dbest:
-                best = i
-                dbest = acc
-        out[r] = best
     return out
 
 
@@ -502,223 +494,18 @@ def _make_result(X: np.ndarray, w: np.ndarray, raw: tuple, *, n_signals: int) ->
     )
 
 
-# ---------------------------------------------------------------------------
-# The kernel: scalar loops, compiled with numba on first use
-# ---------------------------------------------------------------------------
-
-
-def _gngu_loops(
-    X,
-    w,
-    order,
-    i0,
-    i1,
-    passes,
-    max_nodes,
-    eps_b,
-    eps_n,
-    lam,
-    alpha,
-    decay,
-    age_max,
-    use_utility,
-    k,
-):  # pragma: no cover - runs compiled; its result is tested against _gngu_reference
-    """GNG-U training as explicit loops over preallocated arrays (see :class:`GNGU`).
-
-    ``order`` is ``(R, L)`` indices into ``X`` (no bounds check: the caller's
-    duty): pass ``p`` presents ``X[order[p % R]]``, ``L`` signals. Node slots
-    ``0 .. max_nodes-1`` with a live mask; ``ages[i, j] = -1`` means no edge.
-    Returns ``(nodes, active, ages, E, U, n_inserted, n_removed_utility,
-    n_removed_isolated)``.
-    """
-    D = X.shape[1]
-    M = max_nodes
-    nodes = np.zeros((M, D))
-    active = np.zeros(M, dtype=np.bool_)
-    ages = np.full((M, M), -1, dtype=np.int64)
-    E = np.zeros(M)
-    U = np.zeros(M)
-    for j in range(D):
-        nodes[0, j] = X[i0, j]
-        nodes[1, j] = X[i1, j]
-    active[0] = True
-    active[1] = True
-    K = 2
-    n_inserted = 0
-    n_removed_utility = 0
-    n_removed_isolated = 0
-    keep = 1.0 - decay
-    R = order.shape[0]
-    t = 0
-    for p in range(passes):
-        row = p % R
-        for step in range(order.shape[1]):
-            xi = order[row, step]
-            t += 1
-            # 1. nearest and second-nearest node
-            s1 = -1
-            s2 = -1
-            d1 = np.inf
-            d2 = np.inf
-            for i in range(M):
-                if not active[i]:
-                    continue
-                acc = 0.0
-                for j in range(D):
-                    diff = (X[xi, j] - nodes[i, j]) * w[j]
-                    acc += diff * diff
-                if acc < d1:
-                    s2 = s1
-                    d2 = d1
-                    s1 = i
-                    d1 = acc
-                elif acc < d2:
-                    s2 = i
-                    d2 = acc
-            # 2. age the winner's edges; 4 (neighbours) is fused below
-            for n in range(M):
-                if ages[s1, n] >= 0:
-                    ages[s1, n] += 1
-                    ages[n, s1] += 1
-            # 3. error and utility
-            E[s1] += d1
-            U[s1] += d2 - d1
-            # 4. move the winner and its neighbours
-            for j in range(D):
-                nodes[s1, j] += eps_b * (X[xi, j] - nodes[s1, j])
-            for n in range(M):
-                if ages[s1, n] >= 0:
-                    for j in range(D):
-                        nodes[n, j] += eps_n * (X[xi, j] - nodes[n, j])
-            # 5. refresh or create the edge s1-s2
-            ages[s1, s2] = 0
-            ages[s2, s1] = 0
-            # 6. remove old edges (only the winner's aged), then isolated nodes
-            for n in range(M):
-                if ages[s1, n] > age_max:
-                    ages[s1, n] = -1
-                    ages[n, s1] = -1
-                    isolated = True
-                    for m in range(M):
-                        if ages[n, m] >= 0:
-                            isolated = False
-                            break
-                    if isolated:
-                        active[n] = False
-                        E[n] = 0.0
-                        U[n] = 0.0
-                        K -= 1
-                        n_removed_isolated += 1
-            # 7. insertion
-            if t % lam == 0 and K < M:
-                q = -1
-                eq = -np.inf
-                for i in range(M):
-                    if active[i] and E[i] > eq:
-                        q = i
-                        eq = E[i]
-                f = -1
-                ef = -np.inf
-                for n in range(M):
-                    if ages[q, n] >= 0 and E[n] > ef:
-                        f = n
-                        ef = E[n]
-                if f >= 0:
-                    r = 0
-                    while active[r]:
-                        r += 1
-                    for j in range(D):
-                        nodes[r, j] = 0.5 * (nodes[q, j] + nodes[f, j])
-                    ages[q, f] = -1
-                    ages[f, q] = -1
-                    ages[q, r] = 0
-                    ages[r, q] = 0
-                    ages[r, f] = 0
-                    ages[f, r] = 0
-                    E[q] *= alpha
-                    E[f] *= alpha
-                    E[r] = E[q]
-                    U[r] = 0.5 * (U[q] + U[f])
-                    active[r] = True
-                    K += 1
-                    n_inserted += 1
-            # 8. utility criterion
-            if use_utility and K > 2:
-                u_min = -1
-                umin = np.inf
-                emax = -np.inf
-                for i in range(M):
-                    if active[i]:
-                        if U[i] < umin:
-                            u_min = i
-                            umin = U[i]
-                        if E[i] > emax:
-                            emax = E[i]
-                if emax > k * umin:
-                    # neighbours whose only edge goes to u_min would be left isolated
-                    n_lonely = 0
-                    for n in range(M):
-                        if ages[u_min, n] >= 0:
-                            deg = 0
-                            for m in range(M):
-                                if ages[n, m] >= 0:
-                                    deg += 1
-                            if deg == 1:
-                                n_lonely += 1
-                    if K - 1 - n_lonely >= 2:
-                        for n in range(M):
-                            if ages[u_min, n] >= 0:
-                                ages[u_min, n] = -1
-                                ages[n, u_min] = -1
-                                isolated = True
-                                for m in range(M):
-                                    if ages[n, m] >= 0:
-                                        isolated = False
-                                        break
-                                if isolated:
-                                    active[n] = False
-                                    E[n] = 0.0
-                                    U[n] = 0.0
-                                    K -= 1
-                                    n_removed_isolated += 1
-                        active[u_min] = False
-                        E[u_min] = 0.0
-                        U[u_min] = 0.0
-                        K -= 1
-                        n_removed_utility += 1
-            # 9. decay
-            for i in range(M):
-                E[i] *= keep
-                U[i] *= keep
-    return nodes, active, ages, E, U, n_inserted, n_removed_utility, n_removed_isolated
-
-
-_COMPILED: dict[str, Callable[..., Any]] = {}
-
-
-def _jit(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``numba.njit(cache=True)(fn)``, once per function; numba is imported only here."""
-    compiled = _COMPILED.get(fn.__name__)
-    if compiled is None:
-        try:
-            import numba
-        except ImportError as exc:  # pragma: no cover - numba is a hard dependency
-            raise ImportError(
-                "dbnoil.gng needs numba for its training kernel: pip install numba"
-            ) from exc
-        compiled = _COMPILED[fn.__name__] = numba.njit(cache=True)(fn)
-    return compiled
-
-
 def _compiled_kernel() -> Callable[..., tuple]:
-    """:func:`_gngu_loops`, compiled on first use (cached on disk by numba)."""
-    return _jit(_gngu_loops)
+    """:func:`dbnoil._gng_kernel.gngu_loops` (compiled at its import, cached on disk)."""
+    from dbnoil import _gng_kernel
+
+    return _gng_kernel.gngu_loops
 
 
 def _compiled_nearest() -> Callable[..., np.ndarray]:
-    """:func:`_nearest_loops`, compiled on first use (cached on disk by numba)."""
-    return _jit(_nearest_loops)
+    """:func:`dbnoil._gng_kernel.nearest_loops` (compiled at its import, cached on disk)."""
+    from dbnoil import _gng_kernel
+
+    return _gng_kernel.nearest_loops
 
 
 # ---------------------------------------------------------------------------
@@ -733,21 +520,16 @@ def _gngu_reference(
     i0: int,
     i1: int,
     passes: int,
-    max_nodes: int,
-    eps_b: float,
-    eps_n: float,
-    lam: int,
-    alpha: float,
-    decay: float,
-    age_max: int,
-    use_utility: bool,
-    k: float,
+    params: GNGParams,
 ) -> tuple:
     """Plain-numpy GNG-U with the kernel's inputs, outputs and order of operations.
 
     Each floating-point operation is the kernel's, in the kernel's order, so the two
     agree bit for bit; the tests check it, and the benchmark times this loop.
     """
+    max_nodes, eps_b, eps_n, lam = params.max_nodes, params.eps_b, params.eps_n, params.lam
+    alpha, decay, age_max = params.alpha, params.decay, params.age_max
+    use_utility, k = params.use_utility, params.k
     D = X.shape[1]
     M = max_nodes
     nodes = np.zeros((M, D))

@@ -17,7 +17,11 @@ __all__ = [
     "CostTables",
     "Draws",
     "EpisodeBuffers",
+    "GNGParams",
     "LearningParams",
+    "MJPFBuffers",
+    "MJPFData",
+    "MJPFModel",
     "RewardParams",
     "TableArrays",
     "WorldParams",
@@ -133,3 +137,81 @@ class EpisodeBuffers(NamedTuple):
     rewards: np.ndarray
     states: np.ndarray
     clusters: np.ndarray
+
+
+class MJPFModel(NamedTuple):
+    """The expert's parameters as the MJPF kernel takes them (:func:`dbnoil.mjpf._model_arrays`).
+
+    init_prob, init_cdf ``(M,)`` ``P(S_0)`` and its CDF; trans, trans_cdf ``(M, M)`` the TM
+    and its row CDFs; means ``(M, D)``, covs and cov_chol ``(M, D, D)``, cov_logdet ``(M,)``
+    the cluster Gaussians; a_r, a_c, a_v the non-zero entries (row, column, value) of the
+    CLG's ``A``; offsets ``(M, D)`` ``B u_m``; noise ``(M, D, D)`` ``Q_m``; h_r, h_c, h_v
+    those of ``H``; R ``(d, d)`` and logdet_R.
+    """
+
+    init_prob: np.ndarray
+    init_cdf: np.ndarray
+    trans: np.ndarray
+    trans_cdf: np.ndarray
+    means: np.ndarray
+    covs: np.ndarray
+    cov_chol: np.ndarray
+    cov_logdet: np.ndarray
+    a_r: np.ndarray
+    a_c: np.ndarray
+    a_v: np.ndarray
+    offsets: np.ndarray
+    noise: np.ndarray
+    h_r: np.ndarray
+    h_c: np.ndarray
+    h_v: np.ndarray
+    R: np.ndarray
+    logdet_R: float
+
+
+class MJPFData(NamedTuple):
+    """A batch for the MJPF kernel: z ``(T, d)`` the trajectories concatenated, starts
+    ``(n + 1,)`` their offsets, u_trans ``(T, N)`` and u_res ``(T,)`` the uniforms,
+    threshold the resampling threshold (a fraction of ``N``)."""
+
+    z: np.ndarray
+    starts: np.ndarray
+    u_trans: np.ndarray
+    u_res: np.ndarray
+    threshold: float
+
+
+class MJPFBuffers(NamedTuple):
+    """The MJPF kernel's outputs per step (rows of the concatenated batch): post, pred,
+    lam ``(T, M)``; fs ``(T, D)``; fc ``(T, D, D)``; sll, ess ``(T,)``; resampled
+    ``(T,)`` bool; innov, maha, bhat, ddiv ``(T,)`` (see :class:`dbnoil.mjpf.MJPFResult`)."""
+
+    post: np.ndarray
+    pred: np.ndarray
+    lam: np.ndarray
+    fs: np.ndarray
+    fc: np.ndarray
+    sll: np.ndarray
+    ess: np.ndarray
+    resampled: np.ndarray
+    innov: np.ndarray
+    maha: np.ndarray
+    bhat: np.ndarray
+    ddiv: np.ndarray
+
+
+class GNGParams(NamedTuple):
+    """GNG-U's parameters as its kernel takes them (:class:`dbnoil.config.GNGUConfig`):
+    max_nodes, eps_b, eps_n (winner and neighbour steps), lam (insertion interval),
+    alpha (error reduction at an insertion), decay, age_max, use_utility and k (the
+    utility criterion ``E_max > k U_i``; off for plain GNG)."""
+
+    max_nodes: int
+    eps_b: float
+    eps_n: float
+    lam: int
+    alpha: float
+    decay: float
+    age_max: int
+    use_utility: bool
+    k: float

@@ -187,6 +187,8 @@ class OILLearner:
         self._pairs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         #: Q* (eq. 10) once :meth:`build_qstar` made it; training more discards it (stale).
         self.qstar: QStar | None = None
+        # the reward's and the costs' kernel bundles, made once (both are immutable)
+        self._bundles: tuple[RewardSpec, Any, Any] | None = None
 
     # ------------------------------------------------------------ properties
     @property
@@ -268,12 +270,14 @@ class OILLearner:
         if learn:
             table.ensure_capacity(T + 2)
         out = new_buffers(start, T)
+        if self._bundles is None or self._bundles[0] is not self.reward:
+            self._bundles = (self.reward, self.reward.params(), self.costs.tables())
         outcome, n = run_episode(
             self._world_params(),
-            self.costs.tables(),
+            self._bundles[2],
             table.arrays_view(),
             self._learning_params(epsilon, learn),
-            self.reward.params(),
+            self._bundles[1],
             draws,
             out,
             method=self.method,

@@ -78,7 +78,7 @@ def problems(draw):
 @given(problems())
 def test_kernel_matches_reference(problem):
     X, gng = problem
-    assert_same(gng.fit(X), gng._fit_with(X, _gngu_reference), atol=1e-12)
+    assert_same(gng.fit(X), gng.fit(X, method="reference"), atol=1e-12)
 
 
 def test_kernel_matches_reference_with_removals():
@@ -88,7 +88,7 @@ def test_kernel_matches_reference_with_removals():
     gng = GNGU(
         max_nodes=8, insertion_interval=10, age_max=5, decay=0.005, passes=2, shuffle=False, seed=0
     )
-    fast, slow = gng.fit(X), gng._fit_with(X, _gngu_reference)
+    fast, slow = gng.fit(X), gng.fit(X, method="reference")
     assert fast.n_inserted > 20 and fast.n_removed_utility > 5 and fast.n_removed_isolated > 5
     assert_same(fast, slow, atol=1e-12)
 
@@ -107,8 +107,11 @@ def test_hand_computed_steps(loop):
     run = dbnoil.gng._compiled_kernel() if loop == "kernel" else _gngu_reference
     X = np.array([[0.0], [10.0], [2.0]])
     order = np.array([[2, 2]])
-    common = (X, np.ones(1), order, 0, 1, 1, 3, 0.5, 0.1, 2, 0.5, 0.1, 100)
-    nodes, active, ages, E, U, n_ins, n_util, n_iso = run(*common, True, 1e9)
+    from dbnoil.kernel_params import GNGParams
+
+    common = (X, np.ones(1), order, 0, 1, 1)
+    params = GNGParams(3, 0.5, 0.1, 2, 0.5, 0.1, 100, True, 1e9)
+    nodes, active, ages, E, U, n_ins, n_util, n_iso = run(*common, params)
     np.testing.assert_array_equal(active, [True, False, True])
     np.testing.assert_allclose(nodes[[0, 2], 0], [1.5, 5.35], rtol=0, atol=1e-12)
     np.testing.assert_allclose(E[[0, 2]], [2.07, 2.07], rtol=0, atol=1e-12)
@@ -116,7 +119,8 @@ def test_hand_computed_steps(loop):
     assert ages[0, 2] == ages[2, 0] == 0 and (ages[1] == -1).all()
     assert (n_ins, n_util, n_iso) == (1, 1, 0)
     # plain GNG: the same without the removal
-    nodes, active, ages, E, U, n_ins, n_util, n_iso = run(*common, False, 0.0)
+    plain = params._replace(use_utility=False, k=0.0)
+    nodes, active, ages, E, U, n_ins, n_util, n_iso = run(*common, plain)
     assert active.all() and (n_ins, n_util, n_iso) == (1, 0, 0)
     np.testing.assert_allclose(nodes[:, 0], [1.5, 9.2, 5.35], rtol=0, atol=1e-12)
     np.testing.assert_allclose(U, [105.3, 0.0, 52.65], rtol=0, atol=1e-12)

@@ -595,3 +595,17 @@ def test_uniform_streams_are_per_trajectory():
     for x, y in itertools.chain(zip(a_t, b_t[:2], strict=True), zip(a_r, b_r[:2], strict=True)):
         np.testing.assert_array_equal(x, y)
     assert a_t[1].shape == (6, 5) and a_r[1].shape == (6,)
+
+
+def test_the_public_reference_method_gives_the_kernels_result() -> None:
+    means = np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1]])
+    model = ExpertDBN.from_parameters(means, np.stack([np.eye(4)] * 2), [[0.9, 0.1], [0.2, 0.8]])
+    z = model.sample(25, n=2, seed=3).observations
+    fast = markov_jump_particle_filter(model, z, n_particles=40, seed=5)
+    ref = markov_jump_particle_filter(model, z, n_particles=40, seed=5, method="reference")
+    for a, b in zip(fast, ref, strict=True):
+        np.testing.assert_allclose(a.cluster_posteriors, b.cluster_posteriors, atol=1e-9)
+        np.testing.assert_allclose(a.filtered_states, b.filtered_states, atol=1e-9)
+        np.testing.assert_array_equal(a.resampled, b.resampled)
+    with pytest.raises(ConfigError, match="method"):
+        markov_jump_particle_filter(model, z[0], method="slow")

@@ -1,0 +1,212 @@
+"""Compiled loops of GNG-U (numba), see :mod:`dbnoil.gng`.
+
+The kernel convention of :mod:`dbnoil._episode_kernel`: compiled with
+``numba.njit(cache=True)`` at import, imported only when :meth:`dbnoil.gng.GNGU.fit`
+runs with ``method="fast"``; ``method="reference"`` runs the readable numpy loop
+:func:`dbnoil.gng._gngu_reference`, which agrees bit for bit. The parameters arrive as
+:class:`dbnoil.kernel_params.GNGParams`.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_JIT = {"cache": True, "nogil": True}
+
+
+@numba.njit(**_JIT)
+def nearest_loops(X, nodes, w):
+    """Nearest node of every row of ``X``: step 1 of the kernel, without ``s2``."""
+    n, D = X.shape
+    K = nodes.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    for r in range(n):
+        best = -1
+        dbest = np.inf
+        for i in range(K):
+            acc = 0.0
+            for j in range(D):
+                diff = (X[r, j] - nodes[i, j]) * w[j]
+                acc += diff * diff
+            if acc < dbest:
+                best = i
+                dbest = acc
+        out[r] = best
+    return out
+
+
+
+@numba.njit(**_JIT)
+def gngu_loops(X, w, order, i0, i1, passes, params):
+    """GNG-U training as explicit loops over preallocated arrays (see :class:`GNGU`).
+
+    ``order`` is ``(R, L)`` indices into ``X`` (no bounds check: the caller's
+    duty): pass ``p`` presents ``X[order[p % R]]``, ``L`` signals. Node slots
+    ``0 .. max_nodes-1`` with a live mask; ``ages[i, j] = -1`` means no edge.
+    Returns ``(nodes, active, ages, E, U, n_inserted, n_removed_utility,
+    n_removed_isolated)``.
+    """
+    max_nodes, eps_b, eps_n, lam = params.max_nodes, params.eps_b, params.eps_n, params.lam
+    alpha, decay, age_max = params.alpha, params.decay, params.age_max
+    use_utility, k = params.use_utility, params.k
+    D = X.shape[1]
+    M = max_nodes
+    nodes = np.zeros((M, D))
+    active = np.zeros(M, dtype=np.bool_)
+    ages = np.full((M, M), -1, dtype=np.int64)
+    E = np.zeros(M)
+    U = np.zeros(M)
+    for j in range(D):
+        nodes[0, j] = X[i0, j]
+        nodes[1, j] = X[i1, j]
+    active[0] = True
+    active[1] = True
+    K = 2
+    n_inserted = 0
+    n_removed_utility = 0
+    n_removed_isolated = 0
+    keep = 1.0 - decay
+    R = order.shape[0]
+    t = 0
+    for p in range(passes):
+        row = p % R
+        for step in range(order.shape[1]):
+            xi = order[row, step]
+            t += 1
+            # 1. nearest and second-nearest node
+            s1 = -1
+            s2 = -1
+            d1 = np.inf
+            d2 = np.inf
+            for i in range(M):
+                if not active[i]:
+                    continue
+                acc = 0.0
+                for j in range(D):
+                    diff = (X[xi, j] - nodes[i, j]) * w[j]
+                    acc += diff * diff
+                if acc < d1:
+                    s2 = s1
+                    d2 = d1
+                    s1 = i
+                    d1 = acc
+                elif acc < d2:
+                    s2 = i
+                    d2 = acc
+            # 2. age the winner's edges; 4 (neighbours) is fused below
+            for n in range(M):
+                if ages[s1, n] >= 0:
+                    ages[s1, n] += 1
+                    ages[n, s1] += 1
+            # 3. error and utility
+            E[s1] += d1
+            U[s1] += d2 - d1
+            # 4. move the winner and its neighbours
+            for j in range(D):
+                nodes[s1, j] += eps_b * (X[xi, j] - nodes[s1, j])
+            for n in range(M):
+                if ages[s1, n] >= 0:
+                    for j in range(D):
+                        nodes[n, j] += eps_n * (X[xi, j] - nodes[n, j])
+            # 5. refresh or create the edge s1-s2
+            ages[s1, s2] = 0
+            ages[s2, s1] = 0
+            # 6. remove old edges (only the winner's aged), then isolated nodes
+            for n in range(M):
+                if ages[s1, n] > age_max:
+                    ages[s1, n] = -1
+                    ages[n, s1] = -1
+                    isolated = True
+                    for m in range(M):
+                        if ages[n, m] >= 0:
+                            isolated = False
+                            break
+                    if isolated:
+                        active[n] = False
+                        E[n] = 0.0
+                        U[n] = 0.0
+                        K -= 1
+                        n_removed_isolated += 1
+            # 7. insertion
+            if t % lam == 0 and K < M:
+                q = -1
+                eq = -np.inf
+                for i in range(M):
+                    if active[i] and E[i] > eq:
+                        q = i
+                        eq = E[i]
+                f = -1
+                ef = -np.inf
+                for n in range(M):
+                    if ages[q, n] >= 0 and E[n] > ef:
+                        f = n
+                        ef = E[n]
+                if f >= 0:
+                    r = 0
+                    while active[r]:
+                        r += 1
+                    for j in range(D):
+                        nodes[r, j] = 0.5 * (nodes[q, j] + nodes[f, j])
+                    ages[q, f] = -1
+                    ages[f, q] = -1
+                    ages[q, r] = 0
+                    ages[r, q] = 0
+                    ages[r, f] = 0
+                    ages[f, r] = 0
+                    E[q] *= alpha
+                    E[f] *= alpha
+                    E[r] = E[q]
+                    U[r] = 0.5 * (U[q] + U[f])
+                    active[r] = True
+                    K += 1
+                    n_inserted += 1
+            # 8. utility criterion
+            if use_utility and K > 2:
+                u_min = -1
+                umin = np.inf
+                emax = -np.inf
+                for i in range(M):
+                    if active[i]:
+                        if U[i] < umin:
+                            u_min = i
+                            umin = U[i]
+                        if E[i] > emax:
+                            emax = E[i]
+                if emax > k * umin:
+                    # neighbours whose only edge goes to u_min would be left isolated
+                    n_lonely = 0
+                    for n in range(M):
+                        if ages[u_min, n] >= 0:
+                            deg = 0
+                            for m in range(M):
+                                if ages[n, m] >= 0:
+                                    deg += 1
+                            if deg == 1:
+                                n_lonely += 1
+                    if K - 1 - n_lonely >= 2:
+                        for n in range(M):
+                            if ages[u_min, n] >= 0:
+                                ages[u_min, n] = -1
+                                ages[n, u_min] = -1
+                                isolated = True
+                                for m in range(M):
+                                    if ages[n, m] >= 0:
+                                        isolated = False
+                                        break
+                                if isolated:
+                                    active[n] = False
+                                    E[n] = 0.0
+                                    U[n] = 0.0
+                                    K -= 1
+                                    n_removed_isolated += 1
+                        active[u_min] = False
+                        E[u_min] = 0.0
+                        U[u_min] = 0.0
+                        K -= 1
+                        n_removed_utility += 1
+            # 9. decay
+            for i in range(M):
+                E[i] *= keep
+                U[i] *= keep
+    return nodes, active, ages, E, U, n_inserted, n_removed_utility, n_removed_isolated
