@@ -64,15 +64,17 @@ checked before anything is allocated):
 * optional: ``time_origin_utf8`` ``(B,)`` uint8, the ISO 8601 time of ``t = 0``.
 
 ``.csv`` (UTF-8, comma-separated): a first line
-``# dbnoil rows=N trajectories=K ids=int|str|mixed`` (plus ``time_origin=ISO`` when
-known), the header ``trajectory_id,t,x[,y[,z]]`` (plus ``true_x``... when true
-positions are known) and one line per sample, ending with a newline. Floats are
+``# dbnoil rows=N trajectories=K ids=int|str|mixed [time_origin=ISO] crc32=XXXXXXXX``
+(``time_origin`` when known; ``crc32`` the CRC-32 of the bytes after that line), the
+header ``trajectory_id,t,x[,y[,z]]`` (plus ``true_x``... when true positions are known)
+and one line per sample, ending with a newline. Floats are
 written with :func:`repr`, so a save/load round trip is exact. ``pandas.read_csv(path,
 comment="#")`` reads it too.
 
-The first line is how a truncated file is detected: when it is present, a file with
-fewer rows or trajectories than it records, or whose last line lacks its newline (cut
-inside a number), is an error. It is written *first* rather than as a trailer because
+The first line is how a truncated or altered file is detected: when it is present, a
+file whose content does not match its checksum, with fewer rows or trajectories than it
+records, or whose last line lacks its newline (cut inside a number), is an error (delete
+the line to read a file edited on purpose). It is written *first* rather than as a trailer because
 a trailer disappears with the very truncation it should reveal, and a file without it
 could not be told from a file written by another program. Files without it (written
 by hand or by other tools) are read as they are.
@@ -103,6 +105,7 @@ import math
 import os
 import re
 import warnings
+import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -1075,12 +1078,6 @@ class Demonstrations:
             columns += [f"true_{c}" for c in pos]
         out = io.StringIO()
         origin = None if self.source is None else self.source.time_origin
-        n_trajectories = len(self)
-        out.write(
-            f"{_PREAMBLE} rows={self.n_samples} trajectories={n_trajectories} ids={id_kind}"
-            + ("" if origin is None else f" time_origin={origin}")
-            + "\n"
-        )
         writer = csv.writer(out, lineterminator="\n")
         writer.writerow(columns)
         for i, tid in enumerate(self.ids):
@@ -1092,7 +1089,14 @@ class Demonstrations:
                 if tz is not None:
                     cells += [repr(v) for v in tz[k]]
                 writer.writerow(cells)
-        return out.getvalue()
+        body = out.getvalue()
+        crc = zlib.crc32(body.encode("utf-8"))
+        first = (
+            f"{_PREAMBLE} rows={self.n_samples} trajectories={len(self)} ids={id_kind}"
+            + ("" if origin is None else f" time_origin={origin}")
+            + f" crc32={crc:08x}\n"
+        )
+        return first + body
 
     @classmethod
     def load(
@@ -1750,7 +1754,7 @@ def _parse_preamble(line: str, path: str) -> dict[str, str]:
                 row=1,
             )
         fields[key] = value
-    known = {"rows", "trajectories", "ids", "time_origin"}
+    known = {"rows", "trajectories", "ids", "time_origin", "crc32"}
     unknown = sorted(set(fields) - known)
     if unknown:
         raise DataFormatError(
@@ -1763,6 +1767,10 @@ def _parse_preamble(line: str, path: str) -> dict[str, str]:
             raise DataFormatError(
                 f"the first line must record {key}=<count>, got {line!r}", path=path, row=1
             )
+    if "crc32" in fields and not re.fullmatch(r"[0-9a-f]{8}", fields["crc32"]):
+        raise DataFormatError(
+            f"crc32={fields['crc32']!r} in the first line; expected 8 hex digits", path=path, row=1
+        )
     if fields.setdefault("ids", "int") not in ("int", "str", "mixed"):
         raise DataFormatError(
             f"ids={fields['ids']!r} in the first line; expected int, str or mixed",
@@ -1806,6 +1814,16 @@ def _load_csv(
                 path=name,
                 row=text.count("\n") + 1,
             )
+        if "crc32" in preamble:
+            body = data[data.index(b"\n") + 1 :]
+            if f"{zlib.crc32(body):08x}" != preamble["crc32"]:
+                raise DataFormatError(
+                    "the file is truncated or altered since dbnoil wrote it: its content does not "
+                    f"match the checksum in its first line (crc32={preamble['crc32']}); a file "
+                    "edited on purpose is read as it is once that first line is deleted",
+                    path=name,
+                    row=1,
+                )
     reader = csv.reader(io.StringIO(text, newline=""))
     header: list[str] | None = None
     header_row = 0

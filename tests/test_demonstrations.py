@@ -6,6 +6,7 @@ import tempfile
 import time
 import warnings
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -239,7 +240,8 @@ def test_csv_layout(tmp_path: Path) -> None:
     path = _demos().save(tmp_path / "d.csv")
     text = path.read_text()
     lines = text.splitlines()
-    assert lines[0] == "# dbnoil rows=12 trajectories=3 ids=int"
+    body = text.split("\n", 1)[1].encode()
+    assert lines[0] == f"# dbnoil rows=12 trajectories=3 ids=int crc32={zlib.crc32(body):08x}"
     assert lines[1] == "trajectory_id,t,x,y"
     assert lines[2].split(",")[:2] == ["7", "0.0"]
     assert len(lines) == 2 + 12 and text.endswith("\n")
@@ -832,11 +834,23 @@ def test_csv_first_line_detects_truncation(tmp_path: Path) -> None:
     # the same rows without the first line: read as they are (a file from another tool)
     cut.write_text("".join(lines[1:-1]))
     assert len(Demonstrations.load(cut)) == 3
-    # trajectories altered (an id changed) though the row count is right
-    cut.write_text(text.replace("\n3,", "\n42,"))
+    # one digit changed: the checksum
+    cut.write_text(text.replace("\n3,", "\n42,", 1))
+    with pytest.raises(DataFormatError, match="checksum") as info:
+        Demonstrations.load(cut)
+    assert info.value.row == 1
+    # a first line without a checksum (written by hand): the counts still catch a lost trajectory
+    first = lines[0].rsplit(" crc32=", 1)[0] + "\n"
+    cut.write_text(first + "".join(lines[1:]).replace("\n3,", "\n42,"))
     with pytest.raises(DataFormatError, match="2 trajectories"):
         Demonstrations.load(cut)
-    for first in ("# dbnoil rows=x trajectories=1", "# dbnoil rows=1 trajectories=1 colour=red"):
+    cut.write_text(first + "".join(lines[1:]))
+    assert Demonstrations.load(cut) == _demos(true=True)
+    for first in (
+        "# dbnoil rows=x trajectories=1",
+        "# dbnoil rows=1 trajectories=1 colour=red",
+        "# dbnoil rows=12 trajectories=3 crc32=xyz",
+    ):
         cut.write_text(first + "\n" + "".join(lines[1:]))
         with pytest.raises(DataFormatError) as info:
             Demonstrations.load(cut)
