@@ -466,9 +466,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         checkpoint_path=ckpt,
     )
-    if remaining and learner.episode % args.checkpoint_every:
-        # a final checkpoint, so that a later --resume continues from here
-        learner.save(ckpt)
+    # learn() wrote the final checkpoint too, so that a later --resume continues from here
     learner.build_qstar(seed=DEFAULT_SEED if learner.seed is None else learner.seed)
     learner.save(final)
     learner.log.to_csv(out / "training_log.csv")
