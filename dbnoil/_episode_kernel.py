@@ -261,6 +261,28 @@ def update_value(table, k: int, a: int, r: float, boot: float, learning) -> None
 
 
 @numba.njit(**_JIT)
+def step_costs(costs, gs, m, vx, vy, nx, ny, diff, pc) -> None:
+    """``pc = (P_dot, P_ddot, R_hat)`` of the action ``(vx, vy)`` from generalized state
+    ``gs`` in activated cluster ``m`` reaching ``(nx, ny)`` (eqs. 4, 6, 7)."""
+    d = 2
+    D = costs.dynamics.shape[0]
+    # eq. (4): the action against g_a of the activated cluster
+    diff[0] = vx - costs.action_mean[m, 0]
+    diff[1] = vy - costs.action_mean[m, 1]
+    pc[0] = abnormality(maha2(costs.action_icholesky[m], diff), costs.scale, d, costs.kind)
+    # eq. (6): the reached position against g_s of P(X~_t | X~_{t-1}, S_{t-1} = m)
+    px = costs.prediction_offset[m, 0]
+    py = costs.prediction_offset[m, 1]
+    for j in range(D):
+        px += costs.dynamics[0, j] * gs[j]
+        py += costs.dynamics[1, j] * gs[j]
+    diff[0] = nx - px
+    diff[1] = ny - py
+    pc[1] = abnormality(maha2(costs.prediction_icholesky[m], diff), costs.scale, d, costs.kind)
+    pc[2] = 0.5 * (pc[0] + pc[1])  # eq. (7)
+
+
+@numba.njit(**_JIT)
 def run_episode(world, costs, table, learning, reward, draws, out) -> tuple[int, int]:
     """One episode of the online phase; returns (outcome, number of actions).
 
@@ -270,14 +292,16 @@ def run_episode(world, costs, table, learning, reward, draws, out) -> tuple[int,
     of the activated cluster (eq. 4) and ``P_ddot`` of the reached position against
     ``g_s`` of the one-step prediction (eq. 6), their mean ``R_hat`` (eq. 7), the
     reward, and (when learning) update the Q column (eq. 11 or Q-learning).
-    Writes ``out.positions[: n + 1]`` and ``out.<per step>[:n]``.
+    Writes ``out.positions[: n + 1]`` and ``out.<per step>[:n]``; with
+    ``learning.diagnostics`` also the smallest cost any of the actions would have had
+    and whether the chosen one had it.
     """
-    d = 2
     D = costs.dynamics.shape[0]
     gs = np.zeros(D)
     new_gs = np.zeros(D)
-    diff = np.zeros(d)
+    diff = np.zeros(2)
     pc = np.zeros(3)
+    pb = np.zeros(3)
     gs[0] = out.positions[0, 0]
     gs[1] = out.positions[0, 1]
     if learning.learn:
@@ -297,20 +321,20 @@ def run_episode(world, costs, table, learning, reward, draws, out) -> tuple[int,
         vy = psi * world.directions[a, 1]
         nx = gs[0] + world.dt * vx
         ny = gs[1] + world.dt * vy
-        # eq. (4): the action against g_a of the activated cluster
-        diff[0] = vx - costs.action_mean[m, 0]
-        diff[1] = vy - costs.action_mean[m, 1]
-        pc[0] = abnormality(maha2(costs.action_icholesky[m], diff), costs.scale, d, costs.kind)
-        # eq. (6): the reached position against g_s of P(X~_t | X~_{t-1}, S_{t-1} = m)
-        px = costs.prediction_offset[m, 0]
-        py = costs.prediction_offset[m, 1]
-        for j in range(D):
-            px += costs.dynamics[0, j] * gs[j]
-            py += costs.dynamics[1, j] * gs[j]
-        diff[0] = nx - px
-        diff[1] = ny - py
-        pc[1] = abnormality(maha2(costs.prediction_icholesky[m], diff), costs.scale, d, costs.kind)
-        pc[2] = 0.5 * (pc[0] + pc[1])  # eq. (7)
+        step_costs(costs, gs, m, vx, vy, nx, ny, diff, pc)
+        if learning.diagnostics:
+            best = np.inf
+            for b in range(world.directions.shape[0]):
+                bvx = psi * world.directions[b, 0]
+                bvy = psi * world.directions[b, 1]
+                step_costs(
+                    costs, gs, m, bvx, bvy, gs[0] + world.dt * bvx, gs[1] + world.dt * bvy,
+                    diff, pb,
+                )  # fmt: skip
+                if pb[learning.cost_column] < best:
+                    best = pb[learning.cost_column]
+            out.best_costs[t] = best
+            out.chose_best[t] = pc[learning.cost_column] <= best
         outcome = classify(nx, ny, t + 1, world)
         r = step_reward(
             reward, pc, learning.cost_column, outcome, gs[0], gs[1], nx, ny, world.dt * psi, world

@@ -531,6 +531,14 @@ class LearnerConfig:
         How the activated cluster of eq. (5) is found for the learner:
         ``"position"`` (nearest centroid by position, the default: the learner's
         velocity is its own last action) or ``"generalized_state"``.
+    state_cost:
+        The reading of eq. (6)'s ``g_s(s_{t|t-1})``: ``"clg_prediction"`` (the
+        default), the position block of the DBN's one-step prediction
+        ``P(X~_t | X~_{t-1}, S_{t-1})`` (the CLG dynamics mixed over the TM), or
+        ``"predicted_cluster"``, the position Gaussian of the most probable next
+        cluster ``argmax_m' P(m' | s_{t-1})`` under the TM. The paper says neither;
+        the first compares the reached position with where the expert's dynamics
+        would have gone, the second with where the expert's next cluster lies.
     qstar_max_nodes:
         Largest number of GNG clusters of the learner's state-action pairs (Q*, eq. 10).
     qstar_episodes:
@@ -552,6 +560,7 @@ class LearnerConfig:
     abnormality: Literal["chi2", "exp"] = "chi2"
     cost_scale: float = 2.0
     activation: Literal["position", "generalized_state"] = "position"
+    state_cost: Literal["clg_prediction", "predicted_cluster"] = "clg_prediction"
     qstar_max_nodes: int = 40
     qstar_episodes: int | None = 1000
 
@@ -579,6 +588,7 @@ class LearnerConfig:
         )
         _set(self, "cost_scale", v)
         _choice("learner.activation", self.activation, ("position", "generalized_state"))
+        _choice("learner.state_cost", self.state_cost, ("clg_prediction", "predicted_cluster"))
         v = _integer("learner.qstar_max_nodes", self.qstar_max_nodes, minimum=2, maximum=MAX_NODES)
         _set(self, "qstar_max_nodes", v)
         if self.qstar_episodes is not None:

@@ -82,6 +82,8 @@ def new_buffers(start: np.ndarray, max_steps: int) -> EpisodeBuffers:
         rewards=np.empty(max_steps),
         states=np.empty(max_steps, dtype=np.int64),
         clusters=np.empty(max_steps, dtype=np.int64),
+        best_costs=np.full(max_steps, np.nan),
+        chose_best=np.zeros(max_steps, dtype=np.bool_),
     )
 
 
@@ -214,7 +216,6 @@ def reference_episode(
     from dbnoil.qtable import probabilistic_update, q_learning_update
     from dbnoil.rewards import step_reward
 
-    d = 2
     D = costs.dynamics.shape[0]
     gs = np.zeros(D)
     gs[:2] = out.positions[0]
@@ -233,16 +234,15 @@ def reference_episode(
         psi = float(costs.speeds[m])
         v = psi * world.directions[a]
         new = gs[:2] + world.dt * v
-        p_dot = _abnormality(
-            _maha2(costs.action_icholesky[m], v - costs.action_mean[m]), costs.scale, d, costs.kind
-        )
-        pred = costs.prediction_offset[m, :2].copy()
-        for j in range(D):  # the kernel's order of additions
-            pred = pred + costs.dynamics[:2, j] * gs[j]
-        p_ddot = _abnormality(
-            _maha2(costs.prediction_icholesky[m], new - pred), costs.scale, d, costs.kind
-        )
-        pc = np.array([p_dot, p_ddot, 0.5 * (p_dot + p_ddot)])
+        pc = _step_costs(costs, gs, m, v, new)
+        if learning.diagnostics:
+            every = [
+                _step_costs(costs, gs, m, psi * u, gs[:2] + world.dt * (psi * u))
+                for u in world.directions
+            ]
+            best = min(c[learning.cost_column] for c in every)
+            out.best_costs[t] = best
+            out.chose_best[t] = pc[learning.cost_column] <= best
         outcome = _classify(float(new[0]), float(new[1]), t + 1, world)
         r = step_reward(
             reward, pc, learning.cost_column, outcome, gs[:2], new, world.dt * psi, world
@@ -280,6 +280,23 @@ def reference_episode(
         if outcome != RUNNING:
             break
     return outcome, t
+
+
+def _step_costs(
+    costs: CostTables, gs: np.ndarray, m: int, v: np.ndarray, new: np.ndarray
+) -> np.ndarray:
+    """``(P_dot, P_ddot, R_hat)`` (eqs. 4, 6, 7) of action ``v`` from ``gs`` in cluster ``m``."""
+    d = 2
+    p_dot = _abnormality(
+        _maha2(costs.action_icholesky[m], v - costs.action_mean[m]), costs.scale, d, costs.kind
+    )
+    pred = costs.prediction_offset[m, :2].copy()
+    for j in range(costs.dynamics.shape[0]):  # the kernel's order of additions
+        pred = pred + costs.dynamics[:2, j] * gs[j]
+    p_ddot = _abnormality(
+        _maha2(costs.prediction_icholesky[m], new - pred), costs.scale, d, costs.kind
+    )
+    return np.array([p_dot, p_ddot, 0.5 * (p_dot + p_ddot)])
 
 
 def _feature_order_sums(gs: np.ndarray, centers: np.ndarray) -> np.ndarray:

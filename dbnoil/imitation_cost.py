@@ -12,6 +12,10 @@ For a learner transition ``(x~_{t-1}, a_{t-1}) -> x_t``:
   ``P(S_t | S_{t-1})``).
 * **Global cost** (eq. 7): ``R_hat = (P_dot + P_ddot) / 2``.
 
+Eq. (6) can be read two ways (``learner.state_cost``): ``"clg_prediction"`` (above,
+the default) or ``"predicted_cluster"``, the position block of the cluster Gaussian of
+the most probable next cluster ``argmax_m' P(m' | s_{t-1})``.
+
 ``f`` maps a distance to an abnormality in ``[0, 1]`` (:func:`abnormality`).
 
 Everything is computed through :class:`~dbnoil.dbn.ExpertDBN`'s inference
@@ -34,6 +38,7 @@ from dbnoil.errors import ConfigError
 from dbnoil.kernel_params import CostTables
 
 if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.config import Config
     from dbnoil.dbn import ExpertDBN
 
 __all__ = [
@@ -45,10 +50,13 @@ __all__ = [
     "action_cost",
     "chi2_cdf",
     "imitation_costs",
+    "predicted_clusters",
     "state_cost",
+    "trajectory_costs",
 ]
 
 Abnormality = Literal["chi2", "exp"]
+StateReading = Literal["clg_prediction", "predicted_cluster"]
 
 #: The abnormality functions as the episode loop codes them.
 ABNORMALITY_CODE = {"chi2": 0, "exp": 1}
@@ -125,6 +133,11 @@ def action_cost(
     return abnormality(g_a.mahalanobis(action), expert.dim, kind, scale)
 
 
+def predicted_clusters(expert: ExpertDBN, m: np.ndarray) -> np.ndarray:
+    """``argmax_m' P(S_t = m' | S_{t-1} = m)`` under the TM (ties: lowest index)."""
+    return np.argmax(expert.transition_matrix[np.asarray(m, dtype=np.int64)], axis=-1)
+
+
 def state_cost(
     expert: ExpertDBN,
     gs_prev: np.ndarray,
@@ -133,12 +146,25 @@ def state_cost(
     activation: Activation = "position",
     kind: Abnormality = "chi2",
     scale: float = DEFAULT_SCALE,
+    reading: StateReading = "clg_prediction",
 ) -> np.ndarray:
-    """``P_ddot`` (eq. 6) of positions ``(B, d)`` reached from generalized states ``(B, D)``."""
+    """``P_ddot`` (eq. 6) of positions ``(B, d)`` reached from generalized states ``(B, D)``.
+
+    ``reading`` chooses ``g_s(s_{t|t-1})``: the position block of the one-step
+    prediction (``"clg_prediction"``) or of the most probable next cluster's Gaussian
+    (``"predicted_cluster"``).
+    """
     gs_prev = np.atleast_2d(np.asarray(gs_prev, dtype=float))
     reached = np.atleast_2d(np.asarray(reached, dtype=float))
     m = np.atleast_1d(expert.activated_cluster(_activation_input(expert, gs_prev, activation)))
-    g_s = expert.predict(gs_prev, m, 1).state_block()
+    if reading == "clg_prediction":
+        g_s = expert.predict(gs_prev, m, 1).state_block()
+    elif reading == "predicted_cluster":
+        g_s = expert.cluster_distribution(predicted_clusters(expert, m)).state_block()
+    else:
+        raise ConfigError(
+            f"state_cost must be 'clg_prediction' or 'predicted_cluster', got {reading!r}"
+        )
     return abnormality(g_s.mahalanobis(reached), expert.dim, kind, scale)
 
 
@@ -170,11 +196,49 @@ def imitation_costs(
     activation: Activation = "position",
     kind: Abnormality = "chi2",
     scale: float = DEFAULT_SCALE,
+    reading: StateReading = "clg_prediction",
 ) -> ImitationCosts:
     """``P_dot``, ``P_ddot`` and ``R_hat`` (eqs. 4, 6, 7) of transitions ``gs_prev --action--> reached``."""
     p_dot = action_cost(expert, gs_prev, action, activation=activation, kind=kind, scale=scale)
-    p_ddot = state_cost(expert, gs_prev, reached, activation=activation, kind=kind, scale=scale)
+    p_ddot = state_cost(
+        expert, gs_prev, reached, activation=activation, kind=kind, scale=scale, reading=reading
+    )
     return ImitationCosts(p_dot, p_ddot, 0.5 * (p_dot + p_ddot))
+
+
+def trajectory_costs(
+    expert: ExpertDBN, positions: np.ndarray, dt: float, *, config: Config | None = None
+) -> ImitationCosts:
+    """The costs (eqs. 4, 6, 7) of a given trajectory's steps, as the learner's would be.
+
+    ``positions`` ``(T + 1, d)``; step ``t`` goes from ``x_t`` with generalized state
+    ``[x_t, v_{t-1}]`` (``v_{-1} = 0``, as at a learner's first step) by the action
+    ``v_t = (x_{t+1} - x_t) / dt`` to ``x_{t+1}``. With ``config.learner``'s
+    abnormality, scale, activation and reading of eq. (6). Useful for the teacher's
+    own cost along its path (how much of a learner's cost the mapping itself makes).
+    """
+    from dbnoil.config import Config
+
+    cfg = Config() if config is None else config
+    lc = cfg.learner
+    x = np.asarray(positions, dtype=float)
+    if x.ndim != 2 or x.shape[0] < 2 or x.shape[1] != expert.dim:
+        raise ConfigError(
+            f"positions must be (T + 1, {expert.dim}) with T >= 1, got shape {x.shape}"
+        )
+    v = np.diff(x, axis=0) / float(dt)
+    prev_v = np.vstack([np.zeros((1, x.shape[1])), v[:-1]])
+    gs = np.hstack([x[:-1], prev_v])
+    return imitation_costs(
+        expert,
+        gs,
+        v,
+        x[1:],
+        activation=lc.activation,  # type: ignore[arg-type]
+        kind=lc.abnormality,  # type: ignore[arg-type]
+        scale=lc.cost_scale,
+        reading=lc.state_cost,  # type: ignore[arg-type]
+    )
 
 
 def _inverse_cholesky(cov: np.ndarray) -> np.ndarray:
@@ -233,15 +297,29 @@ class CostModel:
         activation: Activation = "position",
         kind: Abnormality = "chi2",
         scale: float = DEFAULT_SCALE,
+        reading: StateReading = "clg_prediction",
     ) -> CostModel:
-        """Tabulate the expert's answers (see the class docstring)."""
+        """Tabulate the expert's answers (see the class docstring).
+
+        With ``reading="predicted_cluster"`` the prediction does not depend on the
+        state: ``dynamics`` is zero and the offsets are the predicted clusters' means.
+        """
         if kind not in ("chi2", "exp"):
             raise ConfigError(f"abnormality must be 'chi2' or 'exp', got {kind!r}")
         M, d = expert.n_clusters, expert.dim
         D = 2 * d
         allm = np.arange(M)
         g_a = expert.cluster_distribution(allm).action_block()
-        pred = expert.predict(np.zeros((M, D)), allm, 1)
+        dynamics = np.ascontiguousarray(expert.dynamics.A, dtype=float)
+        if reading == "clg_prediction":
+            pred = expert.predict(np.zeros((M, D)), allm, 1).gaussian
+        elif reading == "predicted_cluster":
+            pred = expert.cluster_distribution(predicted_clusters(expert, allm))
+            dynamics = np.zeros((D, D))
+        else:
+            raise ConfigError(
+                f"state_cost must be 'clg_prediction' or 'predicted_cluster', got {reading!r}"
+            )
         g_s = pred.state_block()
         centers = expert.means[:, :d] if activation == "position" else expert.means
         if activation not in ("position", "generalized_state"):
@@ -251,8 +329,8 @@ class CostModel:
             speeds=np.linalg.norm(g_a.mean, axis=1),
             action_mean=np.ascontiguousarray(g_a.mean),
             action_icholesky=_inverse_cholesky(g_a.cov),
-            dynamics=np.ascontiguousarray(expert.dynamics.A, dtype=float),
-            prediction_offset=np.ascontiguousarray(pred.gaussian.mean),
+            dynamics=dynamics,
+            prediction_offset=np.ascontiguousarray(pred.mean),
             prediction_icholesky=_inverse_cholesky(g_s.cov),
             dim=d,
             activation=activation,

@@ -90,7 +90,8 @@ class TableArrays(NamedTuple):
 
 class LearningParams(NamedTuple):
     """epsilon (eq. 8); eta, gamma (eq. 11); cost_column (0 ``P_dot``, 1 ``P_ddot``,
-    2 ``R_hat``: the policy); update (0 eq. 11, 1 Q-learning); learn (update the table)."""
+    2 ``R_hat``: the policy); update (0 eq. 11, 1 Q-learning); learn (update the table);
+    diagnostics (also evaluate every action's cost at every step)."""
 
     epsilon: float
     eta: float
@@ -98,6 +99,7 @@ class LearningParams(NamedTuple):
     cost_column: int
     update: int
     learn: bool
+    diagnostics: bool = False
 
 
 class RewardParams(NamedTuple):
@@ -128,7 +130,9 @@ class EpisodeBuffers(NamedTuple):
 
     positions ``(T + 1, 2)`` (row 0: the start, set by the caller); actions ``(T,)``;
     costs ``(T, 3)`` ``P_dot, P_ddot, R_hat``; rewards ``(T,)``; states ``(T,)`` the
-    Q-table column acted from; clusters ``(T,)`` the activated cluster (eq. 5).
+    Q-table column acted from; clusters ``(T,)`` the activated cluster (eq. 5);
+    best_costs ``(T,)`` the smallest cost of the policy any action would have had and
+    chose_best ``(T,)`` whether the chosen action had it (written with diagnostics only).
     """
 
     positions: np.ndarray
@@ -137,6 +141,8 @@ class EpisodeBuffers(NamedTuple):
     rewards: np.ndarray
     states: np.ndarray
     clusters: np.ndarray
+    best_costs: np.ndarray
+    chose_best: np.ndarray
 
 
 class MJPFModel(NamedTuple):

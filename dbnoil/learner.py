@@ -87,6 +87,12 @@ class EvaluationResult:
         ``(n, 3)`` episode means of ``p_dot``, ``p_ddot``, ``r_hat``.
     table:
         ``"q"`` (eq. 9) or ``"qstar"`` (eq. 10): the table that chose the actions.
+    best_costs:
+        With ``diagnostics``: ``n`` arrays ``(T_i,)``, per step the smallest cost of the
+        policy that any of the 8 actions would have had (None otherwise).
+    picked_best:
+        With ``diagnostics``: ``(n,)`` per run, the fraction of steps whose action had
+        that smallest cost (None otherwise).
     """
 
     starts: np.ndarray
@@ -96,6 +102,8 @@ class EvaluationResult:
     n_actions: np.ndarray
     costs: np.ndarray
     table: str
+    best_costs: list[np.ndarray] | None = None
+    picked_best: np.ndarray | None = None
 
     def rate(self, outcome: str) -> float:
         """Fraction of runs that ended with ``outcome``."""
@@ -170,7 +178,11 @@ class OILLearner:
             raise ConfigError(f"reward must be a RewardSpec, got {type(self.reward).__name__}")
         lc = self.config.learner
         self.costs = CostModel.from_expert(
-            expert, activation=lc.activation, kind=lc.abnormality, scale=lc.cost_scale
+            expert,
+            activation=lc.activation,
+            kind=lc.abnormality,
+            scale=lc.cost_scale,
+            reading=lc.state_cost,
         )
         self.seed = (
             int(seed)
@@ -241,7 +253,9 @@ class OILLearner:
             directions=np.ascontiguousarray(DIRECTIONS),
         )
 
-    def _learning_params(self, epsilon: float, learn: bool) -> LearningParams:
+    def _learning_params(
+        self, epsilon: float, learn: bool, diagnostics: bool = False
+    ) -> LearningParams:
         from dbnoil.kernel_params import LearningParams
 
         lc = self.config.learner
@@ -252,6 +266,7 @@ class OILLearner:
             cost_column=POLICY_COST_COLUMN[lc.policy],
             update=UPDATE_CODE[self.reward.update],
             learn=bool(learn),
+            diagnostics=bool(diagnostics),
         )
 
     def _run(
@@ -261,6 +276,7 @@ class OILLearner:
         epsilon: float,
         learn: bool,
         rng: np.random.Generator,
+        diagnostics: bool = False,
     ) -> tuple[int, int, EpisodeBuffers]:
         """One episode from ``start``: ``(outcome code, number of actions, buffers)``."""
         from dbnoil.episode import draw, new_buffers, run_episode
@@ -276,7 +292,7 @@ class OILLearner:
             self._world_params(),
             self._bundles[2],
             table.arrays_view(),
-            self._learning_params(epsilon, learn),
+            self._learning_params(epsilon, learn, diagnostics),
             self._bundles[1],
             draws,
             out,
@@ -438,6 +454,7 @@ class OILLearner:
         starts: np.ndarray | None = None,
         table: Literal["q", "qstar"] = "q",
         min_separation: float = 0.0,
+        diagnostics: bool = False,
     ) -> EvaluationResult:
         """Greedy runs (epsilon = 0, no learning) from ``n_starts`` new start positions.
 
@@ -445,7 +462,10 @@ class OILLearner:
         the paper's testing stage does: build it first with :meth:`build_qstar`
         (its seed is yours to choose). ``starts``, when given, is an ``(n, 2)`` array
         of finite positions. Ties between equal values are broken with the
-        generator seeded by ``seed``.
+        generator seeded by ``seed``. ``diagnostics=True`` also evaluates, at every
+        step, the policy's cost of each of the 8 actions (:attr:`EvaluationResult.best_costs`,
+        :attr:`EvaluationResult.picked_best`): how much of the cost the action set
+        leaves and how often greedy picks the cheapest action.
         """
         from dbnoil.world import sample_starts
 
@@ -476,8 +496,13 @@ class OILLearner:
         else:
             raise ConfigError(f"table must be 'q' or 'qstar', got {table!r}")
         trajs, acts, outs, nacts, costs = [], [], [], [], []
+        best: list[np.ndarray] = []
+        picked: list[float] = []
         for s in starts:
-            outcome, n, out = self._run(s, tab, 0.0, False, rng)
+            outcome, n, out = self._run(s, tab, 0.0, False, rng, diagnostics)
+            if diagnostics:
+                best.append(out.best_costs[:n].copy())
+                picked.append(float(np.mean(out.chose_best[:n])) if n else float("nan"))
             trajs.append(out.positions[: n + 1].copy())
             acts.append(out.actions[:n].copy())
             outs.append(OUTCOME_NAMES[outcome])
@@ -491,6 +516,8 @@ class OILLearner:
             n_actions=np.array(nacts, dtype=np.int64),
             costs=np.array(costs).reshape(-1, 3),
             table=table,
+            best_costs=best if diagnostics else None,
+            picked_best=np.array(picked) if diagnostics else None,
         )
 
     # ------------------------------------------------------------ persistence

@@ -58,6 +58,15 @@ class TrainingLog:
     def __len__(self) -> int:
         return len(self._rows)
 
+    def __repr__(self) -> str:
+        if not self._rows:
+            return "TrainingLog(episodes=0)"
+        last = min(len(self), 100)
+        return (
+            f"TrainingLog(episodes={len(self)}, success_rate_last_{last}="
+            f"{self.success_rate(last):.3f}, columns={list(self.columns)})"
+        )
+
     def __getitem__(self, column: str) -> np.ndarray:
         if column not in _LOG_COLUMNS:
             raise KeyError(f"no column {column!r}; columns are {_LOG_COLUMNS}")

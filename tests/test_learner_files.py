@@ -684,3 +684,27 @@ def test_logged_return_equals_the_trajectorys_rewards(expert, kind) -> None:
                 last[(int(out.states[t]), int(out.actions[t]))] = t
             for (k, a), t in last.items():
                 assert math.isclose(tables[i][k, a], rewards[t], rel_tol=1e-12, abs_tol=1e-12)
+
+
+def test_format_version_1_files_are_migrated(files, contents, tmp_path, monkeypatch) -> None:
+    """A version 1 file (wall times stored, no pair clusters) loads as the same learner."""
+    from dbnoil import persistence
+
+    header, arrays = contents["oil"]
+    v1 = {k: v for k, v in arrays.items() if k != "pairs/clusters"}
+    v1["log/wall_time"] = np.full(EPISODES, 0.01)
+    path = tmp_path / "v1.npz"
+    monkeypatch.setitem(persistence._FORMAT_VERSIONS, "learner", 1)
+    write_container(path, "learner", header, v1)
+    monkeypatch.undo()
+    old = OILLearner.load(path)
+    new = OILLearner.load(files["oil"])
+    np.testing.assert_array_equal(old.pair_clusters(), new.pair_clusters())
+    assert old.equals(new)
+    cfg = dict(header["config"])
+    cfg["learner"] = {**cfg["learner"], "activation": "generalized_state"}
+    monkeypatch.setitem(persistence._FORMAT_VERSIONS, "learner", 1)
+    write_container(path, "learner", {**header, "config": cfg}, v1)
+    monkeypatch.undo()
+    with pytest.raises(ModelFormatError, match="cannot be migrated"):
+        OILLearner.load(path)
