@@ -444,30 +444,37 @@ def _check_x_cov(x_cov: Any, B: int, D: int) -> np.ndarray:
     return np.broadcast_to(c, (B, D, D))
 
 
+#: Elements of the ``(P, M, B)`` blocks of one call of :func:`_predict_further`.
+_PREDICT_BLOCK = 1 << 16
+
+
 def _predict_further(
     A: np.ndarray,
     offsets: np.ndarray,
     noise: np.ndarray,
     T: np.ndarray,
     w: np.ndarray,
-    mean: np.ndarray,
-    cov: np.ndarray,
+    Ax: np.ndarray,
+    start_cov: np.ndarray | None,
     steps: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``steps`` more steps of the per-cluster moment recursion of
-    :func:`predict_generalized_state`, from weights ``w (B, M)`` and component moments
-    ``mean (B, M, D)``, ``cov (B, M, D, D)``.
+    """The per-cluster moment recursion of :func:`predict_generalized_state` from the
+    one-step components ``N(A x + B u_m, A x_cov A^T + Q_m)`` (``Ax (B, D)``,
+    ``start_cov (B, D, D)`` or ``None``) with weights ``w (B, M)``, ``steps`` more steps.
 
     Each step costs ``O(B M^2 D^2)`` in a few matrix products, so the total is linear
-    in ``steps`` (no ``(B, M, M, ...)`` array is formed). The work is done cluster-major
-    (``(M, B, ...)``), where mixing over the clusters with ``P(S = m | S' = n) = w_m T_mn /
-    w'_n`` is a single product with ``T^T``. The mixed covariance is the mixed second
-    moment about each state's overall mean minus the outer product of the mixed mean
-    offset (centring keeps the rounding at the scale of the spread), and ``A Sigma A^T``
-    is one product with ``kron(A, A)`` on the flattened covariances.
+    in ``steps`` (no ``(B, M, M, ...)`` array is formed). The work is done entry-major,
+    ``(D or P, M, B)`` with the covariances kept as their ``P = D (D + 1) / 2`` upper
+    entries: every elementwise operation then runs over long contiguous rows, and mixing
+    over the clusters with ``P(S = m | S' = n) = w_m T_mn / w'_n`` is one product with
+    ``T^T`` per entry. The mixed covariance is the mixed second moment about each state's
+    overall mean minus the outer product of the mixed mean offset (centring keeps the
+    rounding at the scale of the spread), and ``A Sigma A^T`` is one product with the
+    packed ``A (x) A``. Returns ``w (B, M)``, ``mean (B, M, D)``, ``cov (B, M, D, D)``.
     """
-    B, M, D = mean.shape
-    iu, ju = np.triu_indices(D)  # covariances are kept as their P = D (D + 1) / 2 upper entries
+    B, M = w.shape
+    D = A.shape[0]
+    iu, ju = np.triu_indices(D)
     P = iu.size
     # (A S A^T)_ij = sum_{k <= l} (A_ik A_jl + [k != l] A_il A_jk) S_kl on the packed entries
     AA = A[iu][:, iu] * A[ju][:, ju] + np.where(iu != ju, 1.0, 0.0)[None] * (
@@ -475,8 +482,12 @@ def _predict_further(
     )
     TT = np.ascontiguousarray(T.T)
     wc = np.ascontiguousarray(w.T)  # (M, B)
-    mc = np.ascontiguousarray(mean.transpose(2, 1, 0))  # (D, M, B)
-    cc = np.ascontiguousarray(cov[:, :, iu, ju].transpose(2, 1, 0))  # (P, M, B)
+    mc = Ax.T[:, None, :] + offsets.T[:, :, None]  # (D, M, B)
+    cc = np.empty((P, M, B))
+    for p in range(P):
+        cc[p] = noise[:, iu[p], ju[p]][:, None]
+        if start_cov is not None:
+            cc[p] += start_cov[:, iu[p], ju[p]][None, :]
     off = offsets.T[:, :, None]  # (D, M, 1)
     q = noise[:, iu, ju].T[:, :, None]  # (P, M, 1)
     mix_cov = np.empty_like(cc)  # buffers reused by every step
@@ -515,11 +526,17 @@ def _predict_further(
         np.matmul(AA, mix_cov.reshape(P, M * B), out=cc.reshape(P, M * B))
         cc += q
         wc = w_next
+    # back to (B, M, ...), entry by entry (exactly symmetric by construction)
     cov = np.empty((B, M, D, D))
-    packed = cc.transpose(2, 1, 0)
-    cov[:, :, iu, ju] = packed
-    cov[:, :, ju, iu] = packed
-    return np.ascontiguousarray(wc.T), np.ascontiguousarray(mc.transpose(2, 1, 0)), cov
+    for p in range(P):
+        v = cc[p].T
+        cov[:, :, iu[p], ju[p]] = v
+        if iu[p] != ju[p]:
+            cov[:, :, ju[p], iu[p]] = v
+    mean = np.empty((B, M, D))
+    for i in range(D):
+        mean[:, :, i] = mc[i].T
+    return np.ascontiguousarray(wc.T), mean, cov
 
 
 def predict_generalized_state(
@@ -599,15 +616,27 @@ def predict_generalized_state(
     xc = None if x_cov is None else _check_x_cov(x_cov, B, D)
     # step 1: all components start from the same X~_t
     w1 = w @ T
-    mean = np.einsum("de,be->bd", A, xb)[:, None, :] + offsets[None]  # (B, M, D)
-    if xc is None:
-        cov = np.broadcast_to(noise, (B, M, D, D)).copy()
+    Ax = np.einsum("de,be->bd", A, xb)  # (B, D)
+    start_cov = None if xc is None else A @ xc @ A.T  # (B, D, D)
+    if k > 1:  # in blocks of states that stay in cache (symmetric by construction)
+        w = np.empty((B, M))
+        mean = np.empty((B, M, D))
+        cov = np.empty((B, M, D, D))
+        step = max(1, _PREDICT_BLOCK // (M * D * D))
+        for lo in range(0, B, step):
+            blk = slice(lo, lo + step)
+            sc = None if start_cov is None else start_cov[blk]
+            w[blk], mean[blk], cov[blk] = _predict_further(
+                A, offsets, noise, T, w1[blk], Ax[blk], sc, k - 1
+            )
     else:
-        cov = (A @ xc @ A.T)[:, None] + noise[None]
-    w = w1
-    if k > 1:
-        w, mean, cov = _predict_further(A, offsets, noise, T, w, mean, cov, k - 1)
-    cov = 0.5 * (cov + np.swapaxes(cov, -1, -2))
+        w = w1
+        mean = Ax[:, None, :] + offsets[None]  # (B, M, D)
+        if start_cov is None:
+            cov = np.broadcast_to(noise, (B, M, D, D)).copy()
+        else:
+            cov = start_cov[:, None] + noise[None]
+        cov = 0.5 * (cov + np.swapaxes(cov, -1, -2))
     mixture = GaussianMixture(w, mean, cov, D // 2)
     pred = Prediction(mixture, mixture.moment_match())
     return pred[0] if (single and single_s) else pred
@@ -679,22 +708,19 @@ def hmm_forward(
     if not np.all(np.isfinite(mx)):
         bad = int(np.argmax(~np.isfinite(mx)))
         raise DataFormatError(f"evidence at step {bad} is impossible under every cluster")
+    from dbnoil import _sequence_kernel
+
     b = np.exp(L - mx[:, None])
-    post = np.empty((T_len, M))
-    steps = np.empty(T_len)
-    a = p0 * b[0]
-    c = a.sum()
-    if c <= 0:
+    # the recursion above, compiled (dbnoil._sequence_kernel.forward, one sequence)
+    post3, c3, bad_t, _ = _sequence_kernel.forward(
+        np.ascontiguousarray(p0), Tm, b[:, None, :].copy(), np.ones((T_len, 1), dtype=bool)
+    )
+    if bad_t == 0:
         raise DataFormatError("evidence at step 0 is impossible under P(S_0)")
-    post[0] = a / c
-    steps[0] = np.log(c)
-    for t in range(1, T_len):
-        a = (post[t - 1] @ Tm) * b[t]
-        c = a.sum()
-        if c <= 0:
-            raise DataFormatError(f"evidence at step {t} is impossible given the past")
-        post[t] = a / c
-        steps[t] = np.log(c)
+    if bad_t > 0:
+        raise DataFormatError(f"evidence at step {bad_t} is impossible given the past")
+    post = post3[:, 0]
+    steps = np.log(c3[:, 0])
     steps += mx
     return ClusterFilterResult(post, float(steps.sum()), steps)
 

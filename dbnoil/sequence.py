@@ -283,41 +283,33 @@ def _forward_backward(
     Returns ``alpha``, ``log_c`` (per-step log-likelihoods, 0 on padding) and, as asked,
     ``gamma`` and ``xi`` (the ``(M, M)`` expected transition counts summed over the batch).
     """
-    B, n, M = L.shape
+    from dbnoil import _sequence_kernel as kernel
+
+    M = L.shape[2]
     mx = _check_evidence(L, valid, index)
-    b = np.exp(L - mx[:, :, None])
-    alpha = np.empty((B, n, M))
-    c = np.ones((B, n))
-    a = p0[None, :] * b[:, 0]
-    for t in range(n):
-        if t:
-            a = (alpha[:, t - 1] @ Tm) * b[:, t]
-        ct = a.sum(axis=1)
-        v = valid[:, t]
-        if (v & ~(ct > 0)).any():
-            i = int(np.argmax(v & ~(ct > 0)))
-            where = "under P(S_0)" if t == 0 else "given the past"
-            raise DataFormatError(
-                f"evidence at step {t} of sequence {int(index[i])} is impossible {where}"
-            )
-        ct = np.where(v, ct, 1.0)
-        c[:, t] = ct
-        alpha[:, t] = a / ct[:, None]
+    # time-major inside the compiled loops: each step's (B, M) block is contiguous
+    bt = np.exp(L - mx[:, :, None]).transpose(1, 0, 2).copy()
+    vt = np.ascontiguousarray(valid.T)
+    alpha_t, c_t, bad_t, bad_i = kernel.forward(
+        np.ascontiguousarray(p0, dtype=float), np.ascontiguousarray(Tm, dtype=float), bt, vt
+    )
+    if bad_t >= 0:
+        where = "under P(S_0)" if bad_t == 0 else "given the past"
+        raise DataFormatError(
+            f"evidence at step {bad_t} of sequence {int(index[bad_i])} is impossible {where}"
+        )
+    alpha = alpha_t.transpose(1, 0, 2)
+    c = c_t.T
     out = {"alpha": alpha, "log_c": np.where(valid, np.log(c) + mx, 0.0)}
     if not backward:
         return out
-    beta = np.ones((B, n, M))
-    g = np.zeros((B, n, M))  # b_t beta_t / c_t on real steps t >= 1
-    TmT = np.ascontiguousarray(Tm.T)
-    for t in range(n - 1, 0, -1):
-        g[:, t] = np.where(valid[:, t, None], b[:, t] * beta[:, t] / c[:, t, None], 0.0)
-        beta[:, t - 1] = np.where(valid[:, t, None], g[:, t] @ TmT, 1.0)
-    gamma = alpha * beta
+    beta_t, g_t = kernel.backward(np.ascontiguousarray(Tm, dtype=float), bt, c_t, vt)
+    gamma = alpha_t * beta_t
     gamma /= gamma.sum(axis=2, keepdims=True)  # exact up to rounding; renormalised
-    out["gamma"] = gamma
+    out["gamma"] = gamma.transpose(1, 0, 2)
     if transitions:
-        lhs = alpha[:, :-1].reshape(-1, M)
-        rhs = g[:, 1:].reshape(-1, M)
+        lhs = alpha_t[:-1].reshape(-1, M)
+        rhs = g_t[1:].reshape(-1, M)
         out["xi"] = (lhs.T @ rhs) * Tm
     return out
 
@@ -328,30 +320,18 @@ def _viterbi_batch(
     """Max-product on a padded batch: ``delta_t(j) = max_i delta_{t-1}(i) + log T_ij + L_t(j)``;
     padded steps keep ``delta`` (identity back-pointers). Returns paths ``(B, T)`` and the
     ``(B,)`` log-probabilities."""
-    B, n, M = L.shape
+    from dbnoil import _sequence_kernel as kernel
+
     _check_evidence(L, valid, index)
     with np.errstate(divide="ignore"):
-        logT = np.log(Tm)
-        delta = np.log(p0)[None, :] + L[:, 0]
-    back = np.empty((B, n, M), dtype=np.int64)
-    back[:, 0] = np.arange(M)
-    ident = np.arange(M)[None, :]
-    rows = np.arange(B)[:, None]
-    for t in range(1, n):
-        scores = delta[:, :, None] + logT[None]  # (B, i, j)
-        best = np.argmax(scores, axis=1)  # (B, j)
-        new = scores[rows, best, ident] + L[:, t]
-        v = valid[:, t, None]
-        back[:, t] = np.where(v, best, ident)
-        delta = np.where(v, new, delta)
-    logp = delta.max(axis=1)
+        logT = np.log(np.asarray(Tm, dtype=float))
+        logp0 = np.log(np.asarray(p0, dtype=float))
+    paths, logp = kernel.viterbi(
+        logp0, logT, L.transpose(1, 0, 2).copy(), np.ascontiguousarray(valid.T)
+    )
     if not np.all(np.isfinite(logp)):
         i = int(np.argmax(~np.isfinite(logp)))
         raise DataFormatError(f"sequence {int(index[i])} has probability 0 under every path")
-    paths = np.empty((B, n), dtype=np.int64)
-    paths[:, -1] = np.argmax(delta, axis=1)
-    for t in range(n - 1, 0, -1):
-        paths[:, t - 1] = back[np.arange(B), t, paths[:, t]]
     return paths, logp
 
 

@@ -253,3 +253,18 @@ def test_sequence_queries_reject_bad_input() -> None:
         model.smooth_clusters(np.zeros((3, 4)), backend="jax")
     with pytest.raises(DataFormatError, match="impossible"):
         model.smooth_clusters(np.full((2, 4), 1e200))  # every density underflows
+
+
+def test_k_step_prediction_in_blocks_equals_one_block(monkeypatch) -> None:
+    """predict(k > 1) runs in blocks of states; the blocks do not change the answer."""
+    from dbnoil import inference
+
+    model = random_model(4, seed=9)
+    rng = np.random.default_rng(0)
+    x, s = rng.normal(size=(37, 4)), rng.integers(0, 4, 37)
+    whole = model.predict(x, s, 4, gs_cov=0.1 * np.eye(4))
+    monkeypatch.setattr(inference, "_PREDICT_BLOCK", 4 * 16 * 5)  # 5 states per block
+    blocks = model.predict(x, s, 4, gs_cov=0.1 * np.eye(4))
+    np.testing.assert_allclose(blocks.mixture.covs, whole.mixture.covs, atol=1e-12)
+    np.testing.assert_allclose(blocks.gaussian.mean, whole.gaussian.mean, atol=1e-12)
+    np.testing.assert_array_equal(blocks.mixture.covs, np.swapaxes(blocks.mixture.covs, -1, -2))
