@@ -248,7 +248,7 @@ def zeros_stream(n_chunks: int, prefix: bytes = b"", chunk: int = 2**24) -> tupl
 #: Members whose absence makes another valid file (demonstrations without true positions).
 OPTIONAL_MEMBERS = {"true_positions.npy", "time_origin_utf8.npy"}
 BAD_NAMES = ["../{}", "/{}", "a\\{}", "C:{}", "dir//{}", "./{}", "{}/", "x/../../{}"]
-BAD_JSON_VALUES = ["1e999", "NaN", "Infinity", "-Infinity", "9" * 5000]
+BAD_JSON_VALUES = ["1e999", "NaN", "Infinity", "-Infinity", "9" * 5000, "1" + "0" * 400]
 
 
 def byte_mutation(rng: np.random.Generator, data: bytes) -> tuple[str, bytes]:
@@ -414,10 +414,15 @@ def csv_mutation(rng: np.random.Generator, data: bytes) -> tuple[str, bytes]:
     text = data.decode()
     lines = text.split("\n")
     body = [k for k in range(2, len(lines)) if lines[k]]  # data lines (after comment, header)
-    op = int(rng.integers(9))
+    op = int(rng.integers(10))
     if op == 0:
         cut = int(rng.integers(1, len(text) - 1))
         return f"cut at byte {cut}", text[:cut].encode()
+    if op == 9 and "crc32=" in lines[0]:  # a digit changed: only the first line's CRC tells
+        positions = [p for p, ch in enumerate(text) if ch.isdigit() and p > len(lines[0])]
+        p = int(rng.choice(positions))
+        ch = str((int(text[p]) + int(rng.integers(1, 10))) % 10)
+        return f"digit {p} -> {ch}", (text[:p] + ch + text[p + 1 :]).encode()
     if op == 1:
         k = int(rng.choice(body))
         return f"cut before line {k}", "\n".join(lines[:k]).encode() + b"\n"
@@ -572,6 +577,68 @@ def _outcome(subject: Subject, path: Path) -> str | None:
 
 def test_the_suite_has_at_least_2000_cases():
     assert sum(N_CASES.values()) >= 2000
+
+
+def _with_header(data: bytes, change: Callable[[dict], None]) -> bytes:
+    """The archive with its header.json changed by ``change`` (every other member kept)."""
+    parts = members_of(data)
+    out = []
+    for name, content in parts:
+        if name == "header.json":
+            header = json.loads(content)
+            change(header)
+            content = json.dumps(header).encode()
+        out.append(member(name, content))
+    return raw_zip(out)
+
+
+@pytest.mark.parametrize(
+    ("where", "value"),
+    [
+        (("world", "max_steps"), 1_000_000_000),
+        (("learner", "cost_scale"), 1e-300),
+        (("world", "start_radius"), [0, 1e300]),
+        (("gng", "max_nodes"), 10**12),
+        (("world", "dt"), 10**400),
+    ],
+)
+def test_a_learner_header_goes_through_the_config_bounds(subjects, tmp_path, where, value):
+    """The config inside a learner file meets the same bounds as any config."""
+
+    def change(header: dict) -> None:
+        found = []
+
+        def walk(v: object) -> None:
+            if isinstance(v, dict):
+                if where[0] in v and isinstance(v[where[0]], dict) and where[1] in v[where[0]]:
+                    found.append(v[where[0]])
+                for x in v.values():
+                    walk(x)
+
+        walk(header)
+        assert found, f"no {where} in the learner header"
+        for section in found:
+            section[where[1]] = value
+
+    path = tmp_path / "l.npz"
+    path.write_bytes(_with_header(subjects["learner"].data, change))
+    with pytest.raises(DbnoilError) as info:
+        dbnoil.OILLearner.load(path)
+    assert where[1] in str(info.value) or "dt" in str(info.value)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=OverflowError,
+    reason="reported to the lead: the expert header check calls math.isfinite(dt), which "
+    "raises OverflowError for an integer beyond float range",
+)
+@pytest.mark.parametrize("field", ["dt"])
+def test_an_expert_header_dt_beyond_float_range(subjects, tmp_path, field):
+    path = tmp_path / "e.npz"
+    path.write_bytes(_with_header(subjects["expert"].data, lambda h: h.__setitem__(field, 10**400)))
+    with pytest.raises(DbnoilError):
+        dbnoil.ExpertDBN.load(path)
 
 
 @pytest.mark.parametrize("name", list(N_CASES))
