@@ -227,9 +227,16 @@ def _parse_vector(text: str, what: str) -> list[float]:
 
 
 # ----------------------------------------------------------------- commands
+def _output_file(path: str, what: str) -> None:
+    """A file to write must not name a directory (a wrong argument, exit 2)."""
+    if Path(path).is_dir():
+        raise UsageError(f"{what} {path} is a directory; name a file")
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from dbnoil.teacher import simulate_demonstrations
 
+    _output_file(args.out, "--out")
     cfg = _load_config(args.config)
     demos = simulate_demonstrations(args.n, seed=args.seed, config=cfg)
     demos.save(args.out)
@@ -247,6 +254,7 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
     from dbnoil.fitting import fit_expert
     from dbnoil.teacher import simulate_demonstrations
 
+    _output_file(args.out, "--out")
     cfg = _load_config(args.config)
     if args.demos:
         from dbnoil.errors import DataFormatError

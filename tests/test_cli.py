@@ -252,6 +252,8 @@ def test_reproduce_tiny_end_to_end(tmp_path, capsys) -> None:
         ["inspect", "MODEL", "--out", "FILE"],
         ["train", "--out", "FILE", "--episodes", "2"],
         ["reproduce", "--profile", "tiny", "--out", "FILE"],
+        ["simulate", "--n", "2", "--out", "DIR"],
+        ["fit-expert", "--n", "2", "--out", "DIR"],
         ["nonsense"],
         ["inspect"],
         [],
@@ -259,7 +261,13 @@ def test_reproduce_tiny_end_to_end(tmp_path, capsys) -> None:
 )
 def test_bad_arguments_get_one_line_and_exit_2(tmp_path, capsys, model_path, argv) -> None:
     (tmp_path / "file").write_text("a file, not a directory")
-    swap = {"MODEL": str(model_path), "OUT": str(tmp_path / "out"), "FILE": str(tmp_path / "file")}
+    (tmp_path / "dir.npz").mkdir()
+    swap = {
+        "MODEL": str(model_path),
+        "OUT": str(tmp_path / "out"),
+        "FILE": str(tmp_path / "file"),
+        "DIR": str(tmp_path / "dir.npz"),
+    }
     code, out, err = run(capsys, *(swap.get(a, a) for a in argv))
     assert code == 2
     if argv:
