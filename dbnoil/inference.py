@@ -230,6 +230,14 @@ def cluster_posterior(
     ``0 / 0 = NaN``. Only when the whitened residuals themselves overflow (a state
     near the largest float) is there no answer: then
     :class:`~dbnoil.errors.DataFormatError` says the state is too far from every cluster.
+
+    Beyond :data:`dbnoil.model_checks.FAR_MAHALANOBIS` (37.6) from every cluster
+    every density underflows relative to its peak and the model holds no
+    information: the posterior's mode (the smallest Mahalanobis distance) and the
+    activated cluster of eq. 5 (:func:`nearest_cluster`, the nearest centroid) may
+    then name different clusters, as they do in exact arithmetic.
+    :func:`dbnoil.model_checks.far_state_note` says so in words, and ``dbnoil query``
+    prints it (``far_from_every_cluster`` in its JSON).
     """
     means = _check_means(means)
     M = means.shape[0]
