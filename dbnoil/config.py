@@ -73,6 +73,7 @@ __all__ = [
     "MAX_PASSES",
     "MAX_SEED",
     "MAX_STEPS",
+    "MAX_SWIRL",
     "MAX_VARIANCE",
     "MIN_COST_SCALE",
     "MIN_DT",
@@ -115,6 +116,8 @@ MIN_DT, MAX_DT = 1e-6, 1e6
 MIN_COST_SCALE = 1e-6
 #: Seeds.
 MAX_SEED = 2**63 - 1
+#: ``teacher.swirl`` (degrees): at 90 the teacher would circle the goal forever.
+MAX_SWIRL = 89.0
 #: The IRL grid's cells, ``ceil(2 arena_half_size / irl_cell)^2``.
 MAX_IRL_CELLS = 10**6
 
@@ -342,6 +345,10 @@ class TeacherConfig:
     min_start_separation:
         Demonstrations start at distinct positions at least this far apart (units),
         as far as the annulus allows.
+    swirl:
+        Rotation of the field's direction (degrees, counter-clockwise, at most 89 in
+        absolute value): 0 is the paper's radial field; otherwise the teacher
+        spirals into the goal (a non-radial teacher, :mod:`dbnoil.scenarios`).
     """
 
     beta: float = 2.0
@@ -350,9 +357,11 @@ class TeacherConfig:
     motion_noise: float = 0.05
     odometry_noise: float = 0.1
     min_start_separation: float = 0.5
+    swirl: float = 0.0
 
     def __post_init__(self) -> None:
         _set(self, "beta", _positive("teacher.beta", self.beta, maximum=MAX_LENGTH))
+        _set(self, "swirl", _number("teacher.swirl", self.swirl, maximum=MAX_SWIRL))
         _set(self, "psi", _positive("teacher.psi", self.psi, maximum=MAX_VARIANCE))
         for name in ("lam", "motion_noise", "odometry_noise", "min_start_separation"):
             v = _positive(
@@ -639,6 +648,15 @@ class ExperimentConfig:
     test_seed:
         Test starts of seed ``s`` are drawn with seed ``test_seed + s``: every method
         of one seed is tested from the same starts.
+    tuning_seed, validation_seed:
+        The hyperparameter tuning (:mod:`dbnoil.tuning`) trains with the seeds
+        ``tuning_seed + i`` and validates from starts drawn with ``validation_seed + i``;
+        a reproduction refuses seeds that would overlap the reported seeds ``0 .. n-1``
+        or their test starts.
+    new_start_gap:
+        The "new starts" scenario tests from starts farther than
+        ``world.start_radius[1] + new_start_gap`` from the goal (units), where no
+        training episode or demonstration started.
     """
 
     baseline_gamma: float = 0.95
@@ -650,6 +668,9 @@ class ExperimentConfig:
     n_demonstrations: int = 100
     demo_seed: int = 0
     test_seed: int = 10_000
+    tuning_seed: int = 1_000_000
+    validation_seed: int = 2_000_000
+    new_start_gap: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("baseline_gamma", "baseline_eta"):
@@ -666,9 +687,13 @@ class ExperimentConfig:
             maximum=MAX_DEMONSTRATIONS,
         )
         _set(self, "n_demonstrations", v)
-        for name in ("demo_seed", "test_seed"):
+        for name in ("demo_seed", "test_seed", "tuning_seed", "validation_seed"):
             v = _integer(f"experiment.{name}", getattr(self, name), minimum=0, maximum=MAX_SEED)
             _set(self, name, v)
+        v = _positive(
+            "experiment.new_start_gap", self.new_start_gap, allow_zero=True, maximum=MAX_LENGTH
+        )
+        _set(self, "new_start_gap", v)
 
 
 _SECTIONS: dict[str, type] = {
