@@ -724,3 +724,60 @@ def test_bombs_fail_fast_with_bounded_memory(subjects, tmp_path, name, kind, req
         tracemalloc.stop()
     assert isinstance(raised, DbnoilError), f"{name}/{kind}: {raised!r:.300}"
     assert peak < PEAK_LIMIT, f"{name}/{kind}: peak {peak / 2**20:.0f} MiB"
+
+
+# ----------------------------------------------------------------- paths that are not files
+_READS_EVERYTHING = pytest.mark.xfail(
+    strict=True,
+    reason="reported to the lead: the expert/learner container opens and reads the whole path "
+    "(a FIFO blocks forever, /dev/zero reads gigabytes) until it reads through dbnoil.safe_zip",
+)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param("expert", marks=_READS_EVERYTHING),
+        pytest.param("learner", marks=_READS_EVERYTHING),
+        "demos_npz",
+        "demos_csv",
+        "irl_reward",
+        "timing",
+        "profile",
+        "config",
+    ],
+)
+def test_non_regular_paths_are_refused_at_once(subjects, tmp_path, name):
+    """A directory, a FIFO and /dev/zero (behind a symlink): one project error, no blocking."""
+    import os
+    import threading
+
+    subject = subjects[name]
+    directory = tmp_path / f"dir{subject.suffix}"
+    directory.mkdir()
+    with pytest.raises(DbnoilError):
+        subject.load(directory)
+    fifo = tmp_path / f"fifo{subject.suffix}"
+    os.mkfifo(fifo)
+    box: list[BaseException | None] = []
+
+    def load() -> None:
+        try:
+            subject.load(fifo)
+            box.append(None)
+        except BaseException as exc:
+            box.append(exc)
+
+    worker = threading.Thread(target=load, daemon=True)
+    worker.start()
+    worker.join(2.0)
+    if worker.is_alive():  # blocked in open(): give it an end of file, then fail
+        os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        worker.join(10.0)
+        pytest.fail(f"{name}: loading a FIFO blocked")
+    assert isinstance(box[0], DbnoilError), repr(box[0])
+    # only now is /dev/zero safe to try in this process: the same check refuses it
+    zero = tmp_path / f"zero{subject.suffix}"
+    zero.symlink_to("/dev/zero")
+    with pytest.raises(DbnoilError, match="device"):
+        subject.load(zero)
