@@ -430,6 +430,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                 f"{target}"
             )
         episodes = target
+        from dbnoil.resources import check_learner_memory
+
+        check_learner_memory(learner.config, episodes, expert=learner.expert)
         if args.episodes is not None:
             _write_run_file(out, episodes)
         _print(f"resuming from {ckpt} at episode {learner.episode} (target {episodes})")
@@ -494,6 +497,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     _regular_file(args.learner, "learner", ModelFormatError)
     learner = dbnoil.OILLearner.load(args.learner)
+    from dbnoil.resources import check_learner_memory
+
+    check_learner_memory(
+        learner.config, learner.episode, n_starts=args.starts, expert=learner.expert
+    )
     res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
     summary = {
         "learner": str(args.learner),

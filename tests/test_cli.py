@@ -613,3 +613,16 @@ def test_unencodable_output_is_no_failure(tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     assert target.exists() and b"d\\xe9mos.csv" in out
+
+
+def test_train_and_evaluate_refuse_what_memory_cannot_hold(tmp_path, capsys, monkeypatch, run30):
+    model = str(DEFAULT_MODEL)
+    monkeypatch.setenv("DBNOIL_MEMORY_LIMIT", str(2**20))  # 1 MiB
+    out = tmp_path / "run"
+    code, _, err = run(capsys, "train", "--model", model, "--episodes", "50", "--out", str(out))
+    assert code == 1
+    assert_one_line_error(err, "needs an estimated", "1.0 MiB available", "DBNOIL_MEMORY_LIMIT")
+    assert not out.exists()
+    code, _, err = run(capsys, "evaluate", str(run30 / "learner.npz"), "--starts", "100000")
+    assert code == 1
+    assert_one_line_error(err, "needs an estimated")
