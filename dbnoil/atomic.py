@@ -53,6 +53,7 @@ _TEMP_RE = re.compile(r"\.(?P<name>.+?)\.(?:(?P<pid>[0-9]{1,10})\.)?(?P<rand>[a-
 _in_flight: set[str] = set()
 _in_flight_lock = threading.Lock()
 _handlers_installed = False
+_atexit_installed = False
 
 
 def _pid_alive(pid: int) -> bool:
@@ -125,13 +126,15 @@ def _on_signal(signum: int, frame: Any) -> None:
 
 def _install_handlers() -> None:
     """Once per process: clean up in-flight temporary files at exit and on SIGTERM/SIGHUP."""
-    global _handlers_installed
+    global _handlers_installed, _atexit_installed
     if _handlers_installed:
         return
-    _handlers_installed = True
-    atexit.register(_cleanup_in_flight)
+    if not _atexit_installed:
+        _atexit_installed = True
+        atexit.register(_cleanup_in_flight)
     if threading.current_thread() is not threading.main_thread():
-        return
+        return  # signal handlers only from the main thread (a later write there installs them)
+    _handlers_installed = True
     for name in ("SIGTERM", "SIGHUP"):
         signum = getattr(signal, name, None)
         if signum is None:
