@@ -31,6 +31,10 @@ from dbnoil.sequence import (
 __all__ = ["expected_statistics", "run"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
+#: Padded elements per batch: larger than numpy's, as every torch call has a fixed cost.
+BATCH_ELEMENTS = 1 << 24
+#: Elements of the whitened ``(points, M D)`` block of the emissions.
+_EMISSION_BLOCK = 1 << 20
 
 
 def _torch() -> Any:
@@ -83,12 +87,17 @@ def _factors(torch: Any, means: np.ndarray, covs: np.ndarray, dev: Any, dt: Any)
 
 
 def _logpdf(torch: Any, fac: tuple, X: Any) -> Any:
-    """``(..., M)`` log-densities of ``(..., D)`` points ``X``."""
+    """``(..., M)`` log-densities of ``(..., D)`` points ``X``, in blocks of points."""
     W, shift, log_norm, center = fac
     M = log_norm.shape[0]
-    y = (X - center) @ W.T - shift
-    y = y.reshape(*X.shape[:-1], M, -1)
-    return log_norm - 0.5 * (y * y).sum(-1)
+    flat = X.reshape(-1, X.shape[-1])
+    out = torch.empty((flat.shape[0], M), dtype=X.dtype, device=X.device)
+    step = max(1, _EMISSION_BLOCK // W.shape[0])
+    for lo in range(0, flat.shape[0], step):
+        y = (flat[lo : lo + step] - center) @ W.T - shift
+        y = y.reshape(y.shape[0], M, -1)
+        out[lo : lo + step] = log_norm - 0.5 * (y * y).sum(-1)
+    return out.reshape(*X.shape[:-1], M)
 
 
 def _padded(torch: Any, seqs: list[np.ndarray], dev: Any, dt: Any) -> tuple[Any, Any]:
@@ -143,37 +152,41 @@ def _forward_backward(
         raise DataFormatError(
             f"evidence at step {t_} of sequence {int(index[b_])} is impossible under every cluster"
         )
-    b = torch.exp(L - mx[:, :, None])
-    alpha = torch.empty_like(L)
-    c = torch.ones((B, n), dtype=L.dtype, device=L.device)
-    a = p0[None, :] * b[:, 0]
+    # time-major (n, B, M): each step's block is contiguous
+    b = torch.exp(L - mx[:, :, None]).transpose(0, 1).contiguous()
+    vt = valid.T.contiguous()
+    alpha = torch.empty_like(b)
+    c = torch.ones((n, B), dtype=L.dtype, device=L.device)
+    one = torch.ones((), dtype=L.dtype, device=L.device)
+    a = p0[None, :] * b[0]
     for t in range(n):
         if t:
-            a = (alpha[:, t - 1] @ Tm) * b[:, t]
-        ct = a.sum(dim=1)
-        ct = torch.where(valid[:, t], ct, torch.ones_like(ct))
-        c[:, t] = ct
-        alpha[:, t] = a / ct[:, None]
-    bad = valid & ~(c > 0)
+            a = torch.mm(alpha[t - 1], Tm) * b[t]
+        ct = torch.where(vt[t], a.sum(dim=1), one)
+        c[t] = ct
+        torch.div(a, ct[:, None], out=alpha[t])
+    bad = vt & ~(c > 0)
     if bool(bad.any()):
-        b_, t_ = bad.nonzero()[0].tolist()
+        t_, b_ = bad.nonzero()[0].tolist()
         raise DataFormatError(
             f"evidence at step {t_} of sequence {int(index[b_])} is impossible given the past"
         )
-    out = {"alpha": alpha, "log_c": torch.where(valid, torch.log(c) + mx, torch.zeros_like(c))}
+    log_c = torch.where(vt, torch.log(c) + mx.T, torch.zeros_like(c))
+    out = {"alpha": alpha.transpose(0, 1), "log_c": log_c.T}
     if not backward:
         return out
-    beta = torch.ones_like(L)
-    g = torch.zeros_like(L)
+    beta = torch.ones_like(b)
+    g = torch.zeros_like(b)
     TmT = Tm.T.contiguous()
+    zero = torch.zeros((), dtype=L.dtype, device=L.device)
     for t in range(n - 1, 0, -1):
-        v = valid[:, t, None]
-        g[:, t] = torch.where(v, b[:, t] * beta[:, t] / c[:, t, None], torch.zeros_like(b[:, t]))
-        beta[:, t - 1] = torch.where(v, g[:, t] @ TmT, torch.ones_like(b[:, t]))
+        v = vt[t, :, None]
+        g[t] = torch.where(v, b[t] * beta[t] / c[t, :, None], zero)
+        beta[t - 1] = torch.where(v, torch.mm(g[t], TmT), one)
     gamma = alpha * beta
     gamma = gamma / gamma.sum(dim=2, keepdim=True)
-    out["gamma"] = gamma
-    out["xi"] = (alpha[:, :-1].reshape(-1, M).T @ g[:, 1:].reshape(-1, M)) * Tm
+    out["gamma"] = gamma.transpose(0, 1)
+    out["xi"] = (alpha[:-1].reshape(-1, M).T @ g[1:].reshape(-1, M)) * Tm
     return out
 
 
@@ -233,7 +246,7 @@ def run(
     results: list[Any] = [None] * len(seqs)
     per_step = M * (M if what == "viterbi" else 3)
     with torch.no_grad():
-        for idx in _chunks(lengths, per_step):
+        for idx in _chunks(lengths, per_step, BATCH_ELEMENTS):
             L, valid, _ = _emissions(torch, params, [seqs[i] for i in idx], model, facs, dev, dt)
             if what == "viterbi":
                 paths, logp = _viterbi(torch, p0, Tm, L, valid, idx)
@@ -287,7 +300,7 @@ def expected_statistics(
         "occ": torch.zeros(M, dtype=dt, device=dev),
     }
     with torch.no_grad():
-        for idx in _chunks(lengths, 3 * M + D * D):
+        for idx in _chunks(lengths, 3 * M + D * D, BATCH_ELEMENTS):
             L, valid, X = _emissions(torch, params, [seqs[i] for i in idx], model, facs, dev, dt)
             fb = _forward_backward(torch, p0, Tm, L, valid, idx, backward=True)
             gamma = fb["gamma"] * valid[:, :, None]

@@ -29,8 +29,9 @@ climbs the likelihood of the demonstrations from that start. :func:`refine` alte
 ``regularization="map"`` (the default) mirrors the vocabulary's own regularisation
 (:mod:`dbnoil.vocabulary`): the Dirichlet smoothing ``alpha`` of the transition
 counts and the covariance shrinkage ``kappa`` and floor, read from the model's
-configuration (``metadata["config"]["vocabulary"]``), so that EM maximises the
-posterior under those priors; and it holds out part of the demonstrations
+configuration (``metadata["config"]["vocabulary"]``), with ``kappa`` at least
+:data:`MAP_MIN_SHRINKAGE` (10 pseudo-steps of the pooled covariance), so that EM
+maximises the posterior under those priors; and it holds out part of the demonstrations
 (``validation``) and returns the iterate with the best held-out log-likelihood,
 *including the start*, so the result is never worse on held-out data than the GNG-U
 model. ``regularization="none"`` is plain maximum-likelihood Baum-Welch (``alpha = 0``,
@@ -65,6 +66,11 @@ __all__ = ["REGULARIZATIONS", "Refinement", "SufficientStatistics", "refine"]
 
 #: The choices of ``regularization=``.
 REGULARIZATIONS = ("map", "none")
+#: The least covariance shrinkage ``kappa`` (pseudo-steps) of ``regularization="map"``.
+#: The vocabulary's default of 2 lets EM overfit (one of three held-out tests in
+#: ``notebooks/02`` lost 80 nats); 10 gained on every one (+148 to +175 nats for 20
+#: held-out demonstrations under the HMM view, +66 to +116 under the switching model).
+MAP_MIN_SHRINKAGE = 10.0
 
 
 class SufficientStatistics(NamedTuple):
@@ -218,8 +224,9 @@ def _priors(expert: ExpertDBN, regularization: str, overrides: dict[str, Any]) -
         stored = cfg.get("vocabulary", {}) if isinstance(cfg, dict) else {}
         base = {
             "transition_prior": float(stored.get("transition_smoothing", voc.transition_smoothing)),
-            "covariance_shrinkage": float(
-                stored.get("covariance_shrinkage", voc.covariance_shrinkage)
+            "covariance_shrinkage": max(
+                MAP_MIN_SHRINKAGE,
+                float(stored.get("covariance_shrinkage", voc.covariance_shrinkage)),
             ),
             "covariance_floor": float(stored.get("covariance_floor", voc.covariance_floor)),
         }

@@ -276,8 +276,9 @@ def cholesky_factors(means: np.ndarray, covs: np.ndarray) -> CholeskyFactors:
     return CholeskyFactors(means, inv, -0.5 * (logdet + D * _LOG_2PI), covs)
 
 
-#: Elements of the ``(B, M, D)`` whitened block computed at once by :func:`factored_logpdf`.
-_BLOCK = 1 << 21
+#: Elements of the ``(B, M, D)`` whitened block computed at once by :func:`factored_logpdf`
+#: (small enough to stay in cache: 256 KiB).
+_BLOCK = 1 << 15
 
 
 def factored_logpdf(factors: CholeskyFactors, x: np.ndarray) -> np.ndarray:

@@ -336,15 +336,17 @@ def _viterbi_batch(
 
 
 # ------------------------------------------------------------------ dispatch over a list
-def _chunks(lengths: np.ndarray, per_step: int) -> list[np.ndarray]:
+def _chunks(lengths: np.ndarray, per_step: int, budget: int | None = None) -> list[np.ndarray]:
     """Indices of the sequences, sorted by length and cut into batches of at most about
-    ``_BATCH_ELEMENTS`` padded elements (``per_step`` elements per step and sequence)."""
+    ``budget`` (default ``_BATCH_ELEMENTS``) padded elements (``per_step`` elements per
+    step and sequence)."""
+    budget = _BATCH_ELEMENTS if budget is None else budget
     order = np.argsort(lengths, kind="stable")
     out: list[np.ndarray] = []
     start = 0
     for stop in range(1, len(order) + 1):
         if stop == len(order) or (stop - start + 1) * int(lengths[order[stop]]) * per_step > (
-            _BATCH_ELEMENTS
+            budget
         ):
             out.append(order[start:stop])
             start = stop

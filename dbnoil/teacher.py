@@ -7,6 +7,8 @@ the paper's ref. [11])::
 
 with ``r`` the distance to G and ``r_hat`` the unit vector pointing at G: cruise
 speed ``beta`` far away, slowing to ``beta - lam`` at the goal (``lam <= beta``).
+``teacher.swirl`` rotates that velocity by a fixed angle (0, the paper's radial
+field, by default), so that the teacher spirals into the goal instead.
 Its motion is integrated with Euler steps of ``dt`` plus a small Gaussian
 disturbance, and observed through a noisy odometry (the observations ``Z`` of
 eq. 1). :func:`simulate_demonstrations` turns ``n`` such runs from distinct
@@ -36,6 +38,7 @@ def force_field(
     beta: float,
     lam: float,
     psi: float,
+    swirl: float = 0.0,
 ) -> np.ndarray:
     """The teacher's velocity field, ``G(r) = (beta - lam exp(-r^2 / psi)) r_hat``.
 
@@ -55,6 +58,12 @@ def force_field(
         Slow-down at the goal (``0 <= lam <= beta``).
     psi:
         Squared length scale of the slow-down (``> 0``).
+    swirl:
+        Rotation of the velocity (degrees, counter-clockwise, ``|swirl| < 90``; 2-D
+        positions only): ``R(swirl) G(r)``. 0 is the paper's radial field; any other
+        angle keeps the speed and a radial component ``cos(swirl)`` of it, so the
+        teacher spirals into the goal (a non-radial teacher for the experiments'
+        ``swirl`` scenario).
 
     Returns
     -------
@@ -72,6 +81,9 @@ def force_field(
     beta = finite_number("beta", beta, positive=True)
     lam = finite_number("lam", lam)
     psi = finite_number("psi", psi, positive=True)
+    swirl = finite_number("swirl", swirl, signed=True)
+    if abs(swirl) >= 90.0:
+        raise ConfigError(f"swirl must lie in (-90, 90) degrees, got {swirl}")
     if lam > beta:
         raise ConfigError(
             f"lam must not exceed beta (lambda <= beta in the paper's force field), "
@@ -96,7 +108,13 @@ def force_field(
     r = np.hypot(d[..., 0], d[..., 1])
     speed = beta - lam * np.exp(-(r**2) / psi)
     scale = np.divide(speed, r, out=np.zeros_like(r), where=r > 0)
-    return d * scale[..., None]
+    v = d * scale[..., None]
+    if swirl != 0.0:
+        if v.shape[-1] != 2:
+            raise ConfigError("a swirl rotates plane velocities: positions must be 2-D")
+        c, s = np.cos(np.radians(swirl)), np.sin(np.radians(swirl))
+        v = np.stack((c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]), axis=-1)
+    return v
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,7 +197,7 @@ def teacher_trajectory(
     outcome: str | None = None
     k = 0
     while outcome is None:
-        v = force_field(x, goal, teacher.beta, teacher.lam, teacher.psi)
+        v = force_field(x, goal, teacher.beta, teacher.lam, teacher.psi, teacher.swirl)
         x = x + dt * v
         if gen is not None and motion_sigma > 0:
             x = x + gen.normal(0.0, motion_sigma, size=2)
