@@ -235,22 +235,25 @@ def test_a_second_reproduction_refuses_naming_the_first(tmp_path, capsys):
         assert (out / ".lock").read_text().strip() == str(os.getpid())
 
 
-def test_concurrent_reproductions_run_every_run_once(tmp_path):
-    """Start one reproduction; a second on the same --out meanwhile refuses; each run ran once."""
-    out = tmp_path / "run"
-    first = subprocess.Popen([sys.executable, "-c", SCRIPT, str(out), "40", "1"],
+def test_concurrent_reproductions_run_every_run_once(micro, tmp_path):
+    """While one reproduction runs, a second on the same --out refuses; each run ran once."""
+    out = copy(micro, tmp_path / "run")
+    todo = sorted((out / "runs").glob("*.json"))[:2]
+    for path in todo:  # the first reproduction has these two runs to do
+        path.unlink()
+    first = subprocess.Popen([sys.executable, "-c", SCRIPT, str(out), "6", "1"],
                              stderr=subprocess.PIPE)  # fmt: skip
     deadline = time.monotonic() + 60
-    while not (out / ".lock").exists() or not (out / ".lock").read_text().strip():
+    while (out / ".lock").read_text().strip() != str(first.pid):
         assert time.monotonic() < deadline and first.poll() is None
-        time.sleep(0.05)
+        time.sleep(0.02)
     with pytest.raises(ReproductionBusyError, match=f"pid {first.pid}"):
         reproduce(MICRO, out=out, config=MICRO_CONFIG)
     _, err = first.communicate(timeout=300)
     assert first.returncode == 0, err.decode()
     timings = read_timing(out / "timing.json")
-    assert len(timings) == 1
-    assert timings[0]["runs_executed"] == timings[0]["runs_total"] == len(plan_runs(MICRO))
+    assert [t["runs_executed"] for t in timings] == [len(plan_runs(MICRO)), 2]
+    assert all(read_run_result(p)["key"] == p.stem for p in todo)
 
 
 # ----------------------------------------------------------------- workers die with the parent
