@@ -40,7 +40,8 @@ SAFE_SQUARE = 1e-280
 
 @numba.njit(**_JIT)
 def cell_of(x: float, y: float, origin: np.ndarray, cell: float, gx: int, gy: int) -> int:
-    """The row-major grid cell ``cx * gy + cy`` of a point, clamped to the grid."""
+    """The row-major cell ``cx * gy + cy`` of a point in a 2-D grid, clamped (the IRL
+    reward grid's layout)."""
     cx = math.floor((x - origin[0]) / cell)
     cy = math.floor((y - origin[1]) / cell)
     cx = min(max(cx, 0), gx - 1)
@@ -49,57 +50,86 @@ def cell_of(x: float, y: float, origin: np.ndarray, cell: float, gx: int, gy: in
 
 
 @numba.njit(**_JIT)
-def nearest_state(table, x: float, y: float) -> tuple[int, float]:
-    """Nearest recorded state among the 3x3 grid cells around (x, y): (index, squared distance).
+def table_cell(table, x: np.ndarray) -> int:
+    """The Q-table grid's row-major cell of point ``x`` (``d`` coordinates), clamped;
+    in 2-D ``cx * gy + cy``."""
+    idx = 0
+    for i in range(x.shape[0]):
+        c = min(max(math.floor((x[i] - table.origin[i]) / table.cell), 0), table.shape[i] - 1)
+        idx = idx * table.shape[i] + c
+    return idx
 
-    Exact for any state within ``cell`` of the point; (-1, inf) if those cells are empty.
-    When ``rho^2`` underflows (a tiny ``rho``) the distance is returned unsquared
-    (:func:`distance_measure`), so that nothing underflows.
-    """
-    gx, gy, cell, origin = table.gx, table.gy, table.cell, table.origin
-    exact = table.rho2 < SAFE_SQUARE
-    cx = min(max(math.floor((x - origin[0]) / cell), 0), gx - 1)
-    cy = min(max(math.floor((y - origin[1]) / cell), 0), gy - 1)
+
+@numba.njit(**_JIT)
+def point_distance(table, k: int, x: np.ndarray) -> float:
+    """How :func:`nearest_state` measures the distance from recorded state ``k`` to
+    ``x``: squared, or unsquared (``hypot``-like, nothing underflows) when ``rho^2``
+    does."""
+    if table.rho2 >= SAFE_SQUARE:
+        d = 0.0
+        for i in range(x.shape[0]):
+            t = table.states[k, i] - x[i]
+            d += t * t
+        return d
+    m = 0.0
+    for i in range(x.shape[0]):
+        m = max(m, abs(table.states[k, i] - x[i]))
+    if m == 0.0:
+        return 0.0
+    d = 0.0
+    for i in range(x.shape[0]):
+        t = (table.states[k, i] - x[i]) / m
+        d += t * t
+    return m * math.sqrt(d)
+
+
+@numba.njit(**_JIT)
+def nearest_state(table, x: np.ndarray) -> tuple[int, float]:
+    """Nearest recorded state among the ``3^d`` grid cells around ``x``: (index, distance
+    as :func:`point_distance` measures it). Exact for any state within ``cell`` of the
+    point; (-1, inf) if those cells are empty."""
+    d = x.shape[0]
+    base = np.empty(d, dtype=np.int64)
+    for i in range(d):
+        base[i] = min(
+            max(math.floor((x[i] - table.origin[i]) / table.cell), 0), table.shape[i] - 1
+        )
     best = -1
     best_d = np.inf
-    for i in range(max(cx - 1, 0), min(cx + 2, gx)):
-        for j in range(max(cy - 1, 0), min(cy + 2, gy)):
-            k = table.head[i * gy + j]
-            while k >= 0:
-                dx = table.states[k, 0] - x
-                dy = table.states[k, 1] - y
-                d = math.hypot(dx, dy) if exact else dx * dx + dy * dy
-                if d < best_d or (d == best_d and k < best):
-                    best_d = d
-                    best = k
-                k = table.next[k]
+    for code in range(3**d):
+        idx = 0
+        ok = True
+        rest = code
+        for i in range(d):
+            c = base[i] + rest % 3 - 1
+            rest //= 3
+            if c < 0 or c >= table.shape[i]:
+                ok = False
+                break
+            idx = idx * table.shape[i] + c
+        if not ok:
+            continue
+        k = table.head[idx]
+        while k >= 0:
+            dk = point_distance(table, k, x)
+            if dk < best_d or (dk == best_d and k < best):
+                best_d = dk
+                best = k
+            k = table.next[k]
     return best, best_d
 
 
 @numba.njit(**_JIT)
-def nearest_state_global(table, x: float, y: float) -> tuple[int, float]:
+def nearest_state_global(table, x: np.ndarray) -> tuple[int, float]:
     """Nearest recorded state by a full scan (ties: lowest index)."""
-    exact = table.rho2 < SAFE_SQUARE
     best = -1
     best_d = np.inf
     for k in range(table.n[0]):
-        dx = table.states[k, 0] - x
-        dy = table.states[k, 1] - y
-        d = math.hypot(dx, dy) if exact else dx * dx + dy * dy
-        if d < best_d:
-            best_d = d
+        dk = point_distance(table, k, x)
+        if dk < best_d:
+            best_d = dk
             best = k
     return best, best_d
-
-
-@numba.njit(**_JIT)
-def nearest_any(table, x: float, y: float) -> tuple[int, float]:
-    """The exact nearest recorded state: the grid answer when it lies within one
-    cell (then nothing closer can be outside the 3x3 block), else a full scan."""
-    k, d = nearest_state(table, x, y)
-    if k < 0 or d > distance_measure(table, table.cell):
-        k, d = nearest_state_global(table, x, y)
-    return k, d
 
 
 @numba.njit(**_JIT)
@@ -110,14 +140,24 @@ def distance_measure(table, r: float) -> float:
 
 
 @numba.njit(**_JIT)
-def add_state(table, x: float, y: float) -> int:
+def nearest_any(table, x: np.ndarray) -> tuple[int, float]:
+    """The exact nearest recorded state: the grid answer when it lies within one
+    cell (then nothing closer can be outside the neighbouring cells), else a full scan."""
+    k, d = nearest_state(table, x)
+    if k < 0 or d > distance_measure(table, table.cell):
+        k, d = nearest_state_global(table, x)
+    return k, d
+
+
+@numba.njit(**_JIT)
+def add_state(table, x: np.ndarray) -> int:
     """Append a state with ``init_value`` in every action (the caller guarantees capacity)."""
     n = table.n[0]
-    table.states[n, 0] = x
-    table.states[n, 1] = y
+    for i in range(x.shape[0]):
+        table.states[n, i] = x[i]
     for a in range(table.values.shape[1]):
         table.values[n, a] = table.init_value
-    c = cell_of(x, y, table.origin, table.cell, table.gx, table.gy)
+    c = table_cell(table, x)
     table.next[n] = table.head[c]
     table.head[c] = n
     table.n[0] = n + 1
@@ -125,12 +165,12 @@ def add_state(table, x: float, y: float) -> int:
 
 
 @numba.njit(**_JIT)
-def lookup_or_add(table, x: float, y: float) -> int:
+def lookup_or_add(table, x: np.ndarray) -> int:
     """Eq. (9)'s growth rule: the nearest state within rho, else a new column."""
-    k, d = nearest_state(table, x, y)
+    k, d = nearest_state(table, x)
     if k >= 0 and d <= distance_measure(table, table.rho):
         return k
-    return add_state(table, x, y)
+    return add_state(table, x)
 
 
 @numba.njit(**_JIT)
@@ -185,18 +225,40 @@ def abnormality(d2: float, scale: float, dof: int, kind: int) -> float:
 
 
 @numba.njit(**_JIT)
-def classify(x: float, y: float, step: int, world) -> int:
-    """The stop rule of :func:`dbnoil.world.classify`: outside, then success, then lost."""
-    half = world.half_size
-    if not (abs(x) <= half and abs(y) <= half):
-        return OUTSIDE
-    dx = x - world.goal[0]
-    dy = y - world.goal[1]
-    if math.sqrt(dx * dx + dy * dy) <= world.goal_radius:
+def goal_distance(world, x: np.ndarray) -> float:
+    """Distance from ``x`` to the nearest goal point."""
+    best = np.inf
+    for g in range(world.goals.shape[0]):
+        s = 0.0
+        for i in range(x.shape[0]):
+            t = x[i] - world.goals[g, i]
+            s += t * t
+        best = min(best, math.sqrt(s))
+    return best
+
+
+@numba.njit(**_JIT)
+def classify(x: np.ndarray, step: int, world) -> int:
+    """The stop rule of :func:`dbnoil.world.classify` (which calls this): outside (a
+    coordinate beyond ``half_size`` of the centre, or not finite), then success (within
+    ``goal_radius`` of a goal), then lost (``max_steps`` reached)."""
+    for i in range(x.shape[0]):
+        if not (abs(x[i] - world.center[i]) <= world.half_size):
+            return OUTSIDE
+    if goal_distance(world, x) <= world.goal_radius:
         return SUCCESS
     if step >= world.max_steps:
         return LOST
     return RUNNING
+
+
+@numba.njit(**_JIT)
+def advance(world, x: np.ndarray, v: np.ndarray, step: int, out: np.ndarray) -> int:
+    """The step rule shared by the episode loop and :class:`dbnoil.world.GoalTrackingEnv`:
+    ``out = x + dt v``, then :func:`classify` of ``out`` after ``step`` steps."""
+    for i in range(x.shape[0]):
+        out[i] = x[i] + world.dt * v[i]
+    return classify(out, step, world)
 
 
 @numba.njit(**_JIT)
@@ -222,21 +284,22 @@ def greedy(values: np.ndarray, k: int, u: float) -> int:
 
 @numba.njit(**_JIT)
 def step_reward(
-    reward, p_costs: np.ndarray, cost_column: int, outcome: int, x0: float, y0: float,
-    x1: float, y1: float, step_length: float, world,
+    reward, p_costs: np.ndarray, cost_column: int, outcome: int, x0: np.ndarray,
+    x1: np.ndarray, step_length: float, world,
 ) -> float:  # fmt: skip
-    """The reward of one step (:meth:`dbnoil.rewards.RewardSpec.step_reward`)."""
+    """The reward of one step (:func:`dbnoil.rewards.step_reward`)."""
     if reward.kind == 0:
         r = 1.0 - p_costs[cost_column]
     elif reward.kind == 1:
         r = reward.outcome_rewards[outcome]
     elif reward.kind == 2:
-        d0 = math.sqrt((x0 - world.goal[0]) ** 2 + (y0 - world.goal[1]) ** 2)
-        d1 = math.sqrt((x1 - world.goal[0]) ** 2 + (y1 - world.goal[1]) ** 2)
+        d0 = goal_distance(world, x0)
+        d1 = goal_distance(world, x1)
         r = (d0 - d1) / step_length if step_length > 0 else 0.0
         r += reward.outcome_rewards[outcome]
     else:
-        c = cell_of(x1, y1, reward.grid_origin, reward.grid_cell, reward.grid_gx, reward.grid_gy)
+        c = cell_of(x1[0], x1[1], reward.grid_origin, reward.grid_cell, reward.grid_gx,
+                    reward.grid_gy)  # fmt: skip
         r = reward.grid[c] + reward.outcome_rewards[outcome]
     return reward.scale * r + reward.shift
 
@@ -261,23 +324,21 @@ def update_value(table, k: int, a: int, r: float, boot: float, learning) -> None
 
 
 @numba.njit(**_JIT)
-def step_costs(costs, gs, m, vx, vy, nx, ny, diff, pc) -> None:
-    """``pc = (P_dot, P_ddot, R_hat)`` of the action ``(vx, vy)`` from generalized state
-    ``gs`` in activated cluster ``m`` reaching ``(nx, ny)`` (eqs. 4, 6, 7)."""
-    d = 2
+def step_costs(costs, gs, m, v, x1, diff, pc) -> None:
+    """``pc = (P_dot, P_ddot, R_hat)`` of the action ``v`` from generalized state ``gs``
+    in activated cluster ``m`` reaching ``x1`` (eqs. 4, 6, 7)."""
+    d = v.shape[0]
     D = costs.dynamics.shape[0]
     # eq. (4): the action against g_a of the activated cluster
-    diff[0] = vx - costs.action_mean[m, 0]
-    diff[1] = vy - costs.action_mean[m, 1]
+    for i in range(d):
+        diff[i] = v[i] - costs.action_mean[m, i]
     pc[0] = abnormality(maha2(costs.action_icholesky[m], diff), costs.scale, d, costs.kind)
     # eq. (6): the reached position against g_s of P(X~_t | X~_{t-1}, S_{t-1} = m)
-    px = costs.prediction_offset[m, 0]
-    py = costs.prediction_offset[m, 1]
-    for j in range(D):
-        px += costs.dynamics[0, j] * gs[j]
-        py += costs.dynamics[1, j] * gs[j]
-    diff[0] = nx - px
-    diff[1] = ny - py
+    for i in range(d):
+        p = costs.prediction_offset[m, i]
+        for j in range(D):
+            p += costs.dynamics[i, j] * gs[j]
+        diff[i] = x1[i] - p
     pc[1] = abnormality(maha2(costs.prediction_icholesky[m], diff), costs.scale, d, costs.kind)
     pc[2] = 0.5 * (pc[0] + pc[1])  # eq. (7)
 
@@ -296,18 +357,24 @@ def run_episode(world, costs, table, learning, reward, draws, out) -> tuple[int,
     ``learning.diagnostics`` also the smallest cost any of the actions would have had
     and whether the chosen one had it.
     """
+    d = out.positions.shape[1]
     D = costs.dynamics.shape[0]
     gs = np.zeros(D)
-    new_gs = np.zeros(D)
-    diff = np.zeros(2)
+    x = np.zeros(d)
+    x1 = np.zeros(d)
+    xb = np.zeros(d)
+    v = np.zeros(d)
+    vb = np.zeros(d)
+    diff = np.zeros(d)
     pc = np.zeros(3)
     pb = np.zeros(3)
-    gs[0] = out.positions[0, 0]
-    gs[1] = out.positions[0, 1]
+    for i in range(d):
+        x[i] = out.positions[0, i]
+        gs[i] = x[i]
     if learning.learn:
-        k = lookup_or_add(table, gs[0], gs[1])
+        k = lookup_or_add(table, x)
     else:
-        k, _d0 = nearest_any(table, gs[0], gs[1])
+        k, _d0 = nearest_any(table, x)
     outcome = RUNNING
     t = 0
     while t < world.max_steps:
@@ -317,39 +384,28 @@ def run_episode(world, costs, table, learning, reward, draws, out) -> tuple[int,
         else:
             a = greedy(table.values, k, draws.u_tie[t])
         psi = costs.speeds[m]
-        vx = psi * world.directions[a, 0]
-        vy = psi * world.directions[a, 1]
-        nx = gs[0] + world.dt * vx
-        ny = gs[1] + world.dt * vy
-        step_costs(costs, gs, m, vx, vy, nx, ny, diff, pc)
+        for i in range(d):
+            v[i] = psi * world.directions[a, i]
+        outcome = advance(world, x, v, t + 1, x1)
+        step_costs(costs, gs, m, v, x1, diff, pc)
         if learning.diagnostics:
             best = np.inf
             for b in range(world.directions.shape[0]):
-                bvx = psi * world.directions[b, 0]
-                bvy = psi * world.directions[b, 1]
-                step_costs(
-                    costs, gs, m, bvx, bvy, gs[0] + world.dt * bvx, gs[1] + world.dt * bvy,
-                    diff, pb,
-                )  # fmt: skip
+                for i in range(d):
+                    vb[i] = psi * world.directions[b, i]
+                    xb[i] = x[i] + world.dt * vb[i]
+                step_costs(costs, gs, m, vb, xb, diff, pb)
                 if pb[learning.cost_column] < best:
                     best = pb[learning.cost_column]
             out.best_costs[t] = best
             out.chose_best[t] = pc[learning.cost_column] <= best
-        outcome = classify(nx, ny, t + 1, world)
-        r = step_reward(
-            reward, pc, learning.cost_column, outcome, gs[0], gs[1], nx, ny, world.dt * psi, world
-        )
-        new_gs[0] = nx
-        new_gs[1] = ny
-        if D >= 4:
-            new_gs[2] = vx
-            new_gs[3] = vy
+        r = step_reward(reward, pc, learning.cost_column, outcome, x, x1, world.dt * psi, world)
         terminal = outcome == SUCCESS or outcome == OUTSIDE
         if outcome == RUNNING or outcome == LOST:
             if learning.learn:
-                k2 = lookup_or_add(table, nx, ny)
+                k2 = lookup_or_add(table, x1)
             else:
-                k2, _d2 = nearest_any(table, nx, ny)
+                k2, _d2 = nearest_any(table, x1)
         else:
             k2 = k
         if learning.learn:
@@ -367,11 +423,13 @@ def run_episode(world, costs, table, learning, reward, draws, out) -> tuple[int,
         out.rewards[t] = r
         out.states[t] = k
         out.clusters[t] = m
-        out.positions[t + 1, 0] = nx
-        out.positions[t + 1, 1] = ny
+        for i in range(d):
+            out.positions[t + 1, i] = x1[i]
+            x[i] = x1[i]
+            gs[i] = x1[i]
+            if D >= 2 * d:
+                gs[d + i] = v[i]
         t += 1
-        for j in range(D):
-            gs[j] = new_gs[j]
         k = k2
         if outcome != RUNNING:
             break

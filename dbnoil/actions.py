@@ -6,15 +6,20 @@ plane (the paper's ``A = {a_1, ..., a_8}``). :func:`unit_directions` generalises
 to the ``3^d - 1`` directions of a ``d``-dimensional grid neighbourhood.
 
 This module is the one definition of both tables: every other module (the Q-table,
-the compiled episode loop, the plots) imports them from here.
+the compiled episode loop, the plots) imports them from here. :func:`classify_code` is
+the stop rule of Section III-C in numpy, the readable twin of the compiled loop's.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.kernel_params import WorldParams
 
 __all__ = [
     "ACTION_NAMES",
@@ -25,6 +30,8 @@ __all__ = [
     "OUTSIDE",
     "RUNNING",
     "SUCCESS",
+    "classify_code",
+    "goal_distance",
     "unit_directions",
 ]
 
@@ -71,3 +78,26 @@ def unit_directions(dim: int) -> np.ndarray:
     from dbnoil.errors import ConfigError
 
     raise ConfigError(f"positions must have 1, 2 or 3 dimensions, got {dim!r}")
+
+
+def goal_distance(world: WorldParams, x: np.ndarray) -> float:
+    """Distance from ``x`` to the nearest goal point (squares added in coordinate order)."""
+    best = math.inf
+    for g in world.goals:
+        s = 0.0
+        for i in range(x.shape[0]):
+            t = float(x[i] - g[i])
+            s += t * t
+        best = min(best, math.sqrt(s))
+    return best
+
+
+def classify_code(x: np.ndarray, step: int, world: WorldParams) -> int:
+    """The stop rule (:func:`dbnoil.world.classify`) as an outcome code, in numpy."""
+    if not np.all(np.abs(x - world.center) <= world.half_size):
+        return OUTSIDE
+    if goal_distance(world, x) <= world.goal_radius:
+        return SUCCESS
+    if step >= world.max_steps:
+        return LOST
+    return RUNNING

@@ -245,6 +245,40 @@ def _pair(name: str, value: Any, *, maximum: float = MAX_LENGTH) -> tuple[float,
     )
 
 
+def _point(name: str, value: Any, dim: int, *, origin: bool = False) -> tuple[float, ...]:
+    """``value`` as ``dim`` finite floats; ``None`` (or, with ``origin``, a zero point of
+    another length) is the origin."""
+    if value is None:
+        return (0.0,) * dim
+    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{name} must be {dim} numbers, got {_describe(value)}")
+    nums = tuple(_number(f"{name}[{i}]", v, maximum=MAX_LENGTH) for i, v in enumerate(value))
+    if len(nums) != dim:
+        if origin and all(v == 0 for v in nums):
+            return (0.0,) * dim
+        raise ConfigError(
+            f"{name} must have {dim} numbers (world.dim = {dim}), got {len(nums)}: {_show(value)}"
+        )
+    return nums
+
+
+#: ``world.extra_goals``, ``world.start_points``: at most this many points.
+MAX_POINTS = 100_000
+
+
+def _points(name: str, value: Any, dim: int) -> tuple[tuple[float, ...], ...]:
+    """``value`` as a tuple of points of ``dim`` finite floats each."""
+    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{name} must be a list of points, got {_describe(value)}")
+    if len(value) > MAX_POINTS:
+        raise ConfigError(f"{name} holds {len(value)} points; at most {MAX_POINTS}")
+    return tuple(_point(f"{name}[{i}]", p, dim) for i, p in enumerate(value))
+
+
 def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     """``value`` if it is one of the strings ``choices``."""
     if not isinstance(value, str) or value not in choices:
@@ -278,44 +312,88 @@ class WorldConfig:
     max_speed:
         Bound of the environment's continuous action (a velocity command, units/s).
     start_radius:
-        Start positions are drawn uniformly in area on the annulus with these inner
-        and outer radii around G.
+        Start positions are drawn uniformly in area (volume in 3-D, length in 1-D) on
+        the annulus (shell) with these inner and outer radii around G, unless
+        ``start_points`` are given.
+    dim:
+        Dimension ``d`` of positions: 1, 2 (the paper's plane) or 3. The arena is the
+        cube ``[-L, L]^d`` around ``arena_center``; the learner has ``3^d - 1`` actions.
+    arena_center:
+        Centre of the arena (the origin by default). A zero point of another length
+        means the origin in ``dim`` dimensions.
+    extra_goals:
+        Further goal points: success is within ``goal_radius`` of ``goal`` or of any
+        of these (a world fitted from recorded tracks may have several goal regions).
+    start_points, start_spread:
+        When given, a start is one of these points, chosen uniformly, moved uniformly
+        within ``start_spread`` of it (a world fitted from recorded tracks starts
+        where its demonstrations started).
+
+    ``goal`` defaults to the origin in ``dim`` dimensions (a zero ``goal`` of another
+    length is read the same way).
     """
 
     arena_half_size: float = 25.0
-    goal: tuple[float, float] = (0.0, 0.0)
+    goal: tuple[float, ...] | None = None
     goal_radius: float = 1.5
     dt: float = 0.5
     max_steps: int = 200
     max_speed: float = 4.0
     start_radius: tuple[float, float] = (12.0, 22.0)
+    dim: int = 2
+    arena_center: tuple[float, ...] | None = None
+    extra_goals: tuple[tuple[float, ...], ...] = ()
+    start_points: tuple[tuple[float, ...], ...] = ()
+    start_spread: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("arena_half_size", "goal_radius", "max_speed"):
             _set(self, name, _positive(f"world.{name}", getattr(self, name), maximum=MAX_LENGTH))
         _set(self, "dt", _positive("world.dt", self.dt, minimum=MIN_DT, maximum=MAX_DT))
-        _set(self, "goal", _pair("world.goal", self.goal))
+        d = _integer("world.dim", self.dim, minimum=1, maximum=3)
+        _set(self, "dim", d)
+        _set(self, "arena_center", _point("world.arena_center", self.arena_center, d, origin=True))
+        _set(self, "goal", _point("world.goal", self.goal, d, origin=True))
         _set(self, "start_radius", _pair("world.start_radius", self.start_radius))
         v = _integer("world.max_steps", self.max_steps, minimum=1, maximum=MAX_STEPS)
         _set(self, "max_steps", v)
-        if any(abs(g) >= self.arena_half_size for g in self.goal):
-            raise ConfigError(
-                f"world.goal must lie inside the arena (|x|, |y| < arena_half_size = "
-                f"{self.arena_half_size:g}), got {self.goal!r}"
-            )
+        _set(self, "extra_goals", _points("world.extra_goals", self.extra_goals, d))
+        _set(self, "start_points", _points("world.start_points", self.start_points, d))
+        v = _positive("world.start_spread", self.start_spread, maximum=MAX_LENGTH, allow_zero=True)
+        _set(self, "start_spread", v)
+        L = self.arena_half_size
+        c = self.arena_center
+        for name, pts in (("goal", (self.goal,)), ("extra_goals", self.extra_goals)):
+            for g in pts:
+                if any(abs(gi - ci) >= L for gi, ci in zip(g, c, strict=True)):
+                    raise ConfigError(
+                        f"world.{name} must lie inside the arena (each coordinate within "
+                        f"arena_half_size = {L:g} of arena_center {list(c)!r}), got {list(g)!r}"
+                    )
+        for g in self.start_points:
+            if any(abs(gi - ci) > L for gi, ci in zip(g, c, strict=True)):
+                raise ConfigError(
+                    f"world.start_points must lie inside the arena, got {list(g)!r}"
+                )
         lo, hi = self.start_radius
         if not (0 <= lo <= hi) or hi <= self.goal_radius:
             raise ConfigError(
                 f"world.start_radius must be (inner, outer) with 0 <= inner <= outer and "
                 f"outer > goal_radius, got {self.start_radius!r}"
             )
-        L = self.arena_half_size
-        farthest_corner = math.hypot(L + abs(self.goal[0]), L + abs(self.goal[1]))
-        if lo >= farthest_corner:
+        farthest_corner = math.sqrt(
+            sum((L + abs(gi - ci)) ** 2 for gi, ci in zip(self.goal, c, strict=True))
+        )
+        if not self.start_points and lo >= farthest_corner:
             raise ConfigError(
                 f"world.start_radius inner radius {lo} puts every start outside the arena "
                 f"(its farthest corner is {farthest_corner:.3g} from the goal)"
             )
+
+    @property
+    def goals(self) -> tuple[tuple[float, ...], ...]:
+        """Every goal point: ``goal`` then ``extra_goals``."""
+        return (self.goal, *self.extra_goals)  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from typing import Literal
 
 import numpy as np
 
-from dbnoil.actions import LOST, OUTSIDE, RUNNING, SUCCESS
+from dbnoil.actions import LOST, OUTSIDE, RUNNING, SUCCESS, classify_code
 from dbnoil.errors import ConfigError
 from dbnoil.kernel_params import (
     CostTables,
@@ -72,9 +72,10 @@ def draw(rng: np.random.Generator, max_steps: int, n_actions: int) -> Draws:
 
 
 def new_buffers(start: np.ndarray, max_steps: int) -> EpisodeBuffers:
-    """Empty output buffers for an episode from ``start``."""
-    positions = np.empty((max_steps + 1, 2))
-    positions[0] = np.asarray(start, dtype=float).reshape(2)
+    """Empty output buffers for an episode from ``start`` (``d`` coordinates)."""
+    start = np.asarray(start, dtype=float).ravel()
+    positions = np.empty((max_steps + 1, start.shape[0]))
+    positions[0] = start
     return EpisodeBuffers(
         positions=positions,
         actions=np.empty(max_steps, dtype=np.int64),
@@ -110,42 +111,52 @@ def run_episode(
 
 
 # ----------------------------------------------------------------- the reference
-def _grid_cell(x: float, y: float, origin: np.ndarray, cell: float, gx: int, gy: int) -> int:
-    cx = min(max(math.floor((x - origin[0]) / cell), 0), gx - 1)
-    cy = min(max(math.floor((y - origin[1]) / cell), 0), gy - 1)
-    return cx * gy + cy
+def _table_cell(table: TableArrays, x: np.ndarray) -> int:
+    idx = 0
+    for i in range(x.shape[0]):
+        c = min(max(math.floor((x[i] - table.origin[i]) / table.cell), 0), int(table.shape[i]) - 1)
+        idx = idx * int(table.shape[i]) + c
+    return idx
 
 
-def _squared_distances(table: TableArrays, x: float, y: float) -> np.ndarray:
-    """Squared distances to the recorded states (unsquared when ``rho^2`` underflows,
-    as the kernel measures them)."""
+def _distances(table: TableArrays, x: np.ndarray) -> np.ndarray:
+    """Distances to the recorded states as the kernel measures them: squared, or
+    unsquared (scaled, so nothing underflows) when ``rho^2`` underflows."""
     n = int(table.n[0])
-    dx = table.states[:n, 0] - x
-    dy = table.states[:n, 1] - y
-    if table.rho2 < _SAFE_SQUARE:
-        return np.hypot(dx, dy)
-    return dx * dx + dy * dy
+    diff = table.states[:n] - x
+    if table.rho2 >= _SAFE_SQUARE:
+        out = np.zeros(n)
+        for i in range(x.shape[0]):  # the kernel's order of additions
+            out = out + diff[:, i] * diff[:, i]
+        return out
+    m = np.abs(diff).max(axis=1) if n else np.zeros(0)
+    safe = np.where(m > 0, m, 1.0)
+    acc = np.zeros(n)
+    for i in range(x.shape[0]):
+        t = diff[:, i] / safe
+        acc = acc + t * t
+    return np.where(m > 0, m * np.sqrt(acc), 0.0)
 
 
-def _nearest_state(table: TableArrays, x: float, y: float) -> tuple[int, float]:
+def _nearest_state(table: TableArrays, x: np.ndarray) -> tuple[int, float]:
     """The exact nearest recorded state (ties: lowest index), ``(-1, inf)`` when empty."""
-    d = _squared_distances(table, x, y)
+    d = _distances(table, x)
     if d.size == 0:
         return -1, math.inf
     k = int(np.argmin(d))
     return k, float(d[k])
 
 
-def _lookup_or_add(table: TableArrays, x: float, y: float) -> int:
+def _lookup_or_add(table: TableArrays, x: np.ndarray) -> int:
     """Eq. (9)'s growth rule, see :meth:`dbnoil.qtable.QTable.lookup_or_add`."""
-    k, d2 = _nearest_state(table, x, y)
+    k, dk = _nearest_state(table, x)
     limit = table.rho if table.rho2 < _SAFE_SQUARE else table.rho2
-    if k >= 0 and d2 <= limit:
+    if k >= 0 and dk <= limit:
         return k
     n = int(table.n[0])
-    table.states[n] = (x, y)
+    table.states[n] = x
     table.values[n] = table.init_value
-    c = _grid_cell(x, y, table.origin, table.cell, table.gx, table.gy)
+    c = _table_cell(table, x)
     table.next[n] = table.head[c]
     table.head[c] = n
     table.n[0] = n + 1
@@ -170,17 +181,6 @@ def _maha2(icl: np.ndarray, dx: np.ndarray) -> float:
     for v in y:
         s += v * v
     return s
-
-
-def _classify(x: float, y: float, step: int, world: WorldParams) -> int:
-    half = world.half_size
-    if not (abs(x) <= half and abs(y) <= half):
-        return OUTSIDE
-    if math.sqrt((x - world.goal[0]) ** 2 + (y - world.goal[1]) ** 2) <= world.goal_radius:
-        return SUCCESS
-    if step >= world.max_steps:
-        return LOST
-    return RUNNING
 
 
 def _greedy(q: np.ndarray, u: float) -> int:
@@ -208,7 +208,7 @@ def reference_episode(
     3. ``P_dot = f(d_M(g_a(m), v_t))`` (eq. 4), ``P_ddot = f(d_M(g_s(m), x_{t+1}))``
        with ``g_s`` the position block of ``N(A x~_t + c_m, Sigma_m)`` (eq. 6),
        ``R_hat = (P_dot + P_ddot) / 2`` (eq. 7);
-    4. the reward (:meth:`dbnoil.rewards.RewardSpec.step_reward`) and, when learning,
+    4. the reward (:func:`dbnoil.rewards.step_reward`) and, when learning,
        the update of ``Q(s_t, a_t)`` by eq. (11) (:func:`dbnoil.qtable.probabilistic_update`)
        or Q-learning, bootstrapping on ``max_a Q(s_{t+1}, a)`` unless the step ended
        the episode in success or outside.
@@ -216,13 +216,15 @@ def reference_episode(
     from dbnoil.qtable import probabilistic_update, q_learning_update
     from dbnoil.rewards import step_reward
 
+    d = out.positions.shape[1]
     D = costs.dynamics.shape[0]
     gs = np.zeros(D)
-    gs[:2] = out.positions[0]
+    x = out.positions[0].copy()
+    gs[:d] = x
     if learning.learn:
-        k = _lookup_or_add(table, gs[0], gs[1])
+        k = _lookup_or_add(table, x)
     else:
-        k = _nearest_state(table, gs[0], gs[1])[0]
+        k = _nearest_state(table, x)[0]
     outcome = RUNNING
     t = 0
     while t < world.max_steps:
@@ -233,25 +235,25 @@ def reference_episode(
             a = _greedy(table.values[k], float(draws.u_tie[t]))
         psi = float(costs.speeds[m])
         v = psi * world.directions[a]
-        new = gs[:2] + world.dt * v
+        new = x + world.dt * v
         pc = _step_costs(costs, gs, m, v, new)
         if learning.diagnostics:
             every = [
-                _step_costs(costs, gs, m, psi * u, gs[:2] + world.dt * (psi * u))
+                _step_costs(costs, gs, m, psi * u, x + world.dt * (psi * u))
                 for u in world.directions
             ]
             best = min(c[learning.cost_column] for c in every)
             out.best_costs[t] = best
             out.chose_best[t] = pc[learning.cost_column] <= best
-        outcome = _classify(float(new[0]), float(new[1]), t + 1, world)
+        outcome = classify_code(new, t + 1, world)
         r = step_reward(
-            reward, pc, learning.cost_column, outcome, gs[:2], new, world.dt * psi, world
+            reward, pc, learning.cost_column, outcome, x, new, world.dt * psi, world
         )
         if outcome in (RUNNING, LOST):
             if learning.learn:
-                k2 = _lookup_or_add(table, float(new[0]), float(new[1]))
+                k2 = _lookup_or_add(table, new)
             else:
-                k2 = _nearest_state(table, float(new[0]), float(new[1]))[0]
+                k2 = _nearest_state(table, new)[0]
         else:
             k2 = k
         if learning.learn:
@@ -273,9 +275,10 @@ def reference_episode(
         out.clusters[t] = m
         out.positions[t + 1] = new
         t += 1
-        gs[:2] = new
-        if D >= 4:
-            gs[2:4] = v
+        x = new
+        gs[:d] = new
+        if D >= 2 * d:
+            gs[d : 2 * d] = v
         k = k2
         if outcome != RUNNING:
             break
@@ -286,13 +289,13 @@ def _step_costs(
     costs: CostTables, gs: np.ndarray, m: int, v: np.ndarray, new: np.ndarray
 ) -> np.ndarray:
     """``(P_dot, P_ddot, R_hat)`` (eqs. 4, 6, 7) of action ``v`` from ``gs`` in cluster ``m``."""
-    d = 2
+    d = v.shape[0]
     p_dot = _abnormality(
         _maha2(costs.action_icholesky[m], v - costs.action_mean[m]), costs.scale, d, costs.kind
     )
-    pred = costs.prediction_offset[m, :2].copy()
+    pred = costs.prediction_offset[m, :d].copy()
     for j in range(costs.dynamics.shape[0]):  # the kernel's order of additions
-        pred = pred + costs.dynamics[:2, j] * gs[j]
+        pred = pred + costs.dynamics[:d, j] * gs[j]
     p_ddot = _abnormality(
         _maha2(costs.prediction_icholesky[m], new - pred), costs.scale, d, costs.kind
     )

@@ -29,14 +29,16 @@ __all__ = [
 
 
 class WorldParams(NamedTuple):
-    """The world of an episode (:class:`~dbnoil.config.WorldConfig`).
+    """The world of an episode (:class:`~dbnoil.config.WorldConfig`), in ``d`` dimensions.
 
-    goal: ``(2,)``; half_size: the arena is ``[-half_size, half_size]^2``; goal_radius;
-    max_steps; dt (s); directions: ``(A, 2)`` unit directions of the actions
-    (:data:`dbnoil.actions.DIRECTIONS`).
+    goals: ``(G, d)`` the goal points; center ``(d,)`` and half_size: the arena is the
+    cube of that half side around the centre; goal_radius; max_steps; dt (s);
+    directions: ``(A, d)`` unit directions of the actions
+    (:func:`dbnoil.actions.unit_directions`).
     """
 
-    goal: np.ndarray
+    goals: np.ndarray
+    center: np.ndarray
     half_size: float
     goal_radius: float
     max_steps: int
@@ -67,10 +69,11 @@ class CostTables(NamedTuple):
 class TableArrays(NamedTuple):
     """A view of :class:`~dbnoil.qtable.QTable`'s arrays (written in place by an episode).
 
-    states ``(C, 2)``, values ``(C, A)``, visits ``(C,)`` with ``C`` the capacity;
-    n ``(1,)`` the number of recorded states; head ``(gx * gy,)`` and next ``(C,)`` the
-    grid index's linked lists; origin ``(2,)``, cell, gx, gy the grid; rho and rho2 the
-    new-state threshold and its square; init_value of a new column.
+    states ``(C, d)``, values ``(C, A)``, visits ``(C,)`` with ``C`` the capacity;
+    n ``(1,)`` the number of recorded states; head ``(prod(shape),)`` and next ``(C,)``
+    the grid index's linked lists; origin ``(d,)``, cell and shape ``(d,)`` the grid
+    (row-major cells); rho and rho2 the new-state threshold and its square;
+    init_value of a new column.
     """
 
     states: np.ndarray
@@ -81,8 +84,7 @@ class TableArrays(NamedTuple):
     next: np.ndarray
     origin: np.ndarray
     cell: float
-    gx: int
-    gy: int
+    shape: np.ndarray
     rho: float
     rho2: float
     init_value: float
@@ -128,7 +130,7 @@ class Draws(NamedTuple):
 class EpisodeBuffers(NamedTuple):
     """Per-step outputs; the first ``n`` rows are written (``n + 1`` for positions).
 
-    positions ``(T + 1, 2)`` (row 0: the start, set by the caller); actions ``(T,)``;
+    positions ``(T + 1, d)`` (row 0: the start, set by the caller); actions ``(T,)``;
     costs ``(T, 3)`` ``P_dot, P_ddot, R_hat``; rewards ``(T,)``; states ``(T,)`` the
     Q-table column acted from; clusters ``(T,)`` the activated cluster (eq. 5);
     best_costs ``(T,)`` the smallest cost of the policy any action would have had and

@@ -34,7 +34,13 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from dbnoil.actions import ACTION_NAMES, DIRECTIONS, N_ACTIONS, OUTCOME_NAMES
+from dbnoil.actions import (
+    ACTION_NAMES,
+    DIRECTIONS,
+    OUTCOME_NAMES,
+    goal_distance,
+    unit_directions,
+)
 from dbnoil.callbacks import Callback, StopOnSuccessRate, as_callbacks
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError, DataFormatError
@@ -44,6 +50,7 @@ from dbnoil.qtable import QTable
 from dbnoil.rewards import POLICY_COST_COLUMN, UPDATE_CODE, RewardSpec
 from dbnoil.seeding import SeedLike, as_generator
 from dbnoil.training_log import TrainingLog
+from dbnoil.world import world_params
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
@@ -155,14 +162,15 @@ class OILLearner:
 
         if not isinstance(expert, ExpertDBN):
             raise ConfigError(f"expert must be an ExpertDBN, got {type(expert).__name__}")
-        if expert.dim != 2:
-            raise ConfigError(
-                f"the learner moves in the plane; the expert has dimension {expert.dim}"
-            )
         self.expert = expert
         self.config = Config() if config is None else config
         if not isinstance(self.config, Config):
             raise ConfigError(f"config must be a dbnoil.Config, got {type(self.config).__name__}")
+        if expert.dim != self.config.world.dim:
+            raise ConfigError(
+                f"the expert's positions have {expert.dim} dimension(s) but the world has "
+                f"world.dim = {self.config.world.dim}"
+            )
         dt_world = self.config.world.dt
         if abs(expert.dt - dt_world) > _DT_TOLERANCE * max(expert.dt, dt_world):
             raise ConfigError(
@@ -176,6 +184,11 @@ class OILLearner:
         self.reward = RewardSpec() if reward is None else reward
         if not isinstance(self.reward, RewardSpec):
             raise ConfigError(f"reward must be a RewardSpec, got {type(self.reward).__name__}")
+        if self.reward.kind == "grid" and expert.dim != 2:
+            raise ConfigError("a 'grid' reward (IRL) is defined in the plane only (world.dim = 2)")
+        #: ``(A, d)`` the unit directions of the actions: the paper's 8 in the plane,
+        #: ``3^d - 1`` in ``d`` dimensions (:func:`dbnoil.actions.unit_directions`).
+        self.directions = unit_directions(expert.dim)
         lc = self.config.learner
         self.costs = CostModel.from_expert(
             expert,
@@ -190,9 +203,15 @@ class OILLearner:
             else None
         )
         self.rng = as_generator(seed)
-        init = 1.0 / N_ACTIONS if self.reward.update == "probabilistic" else 0.0
+        n_actions = self.directions.shape[0]
+        init = 1.0 / n_actions if self.reward.update == "probabilistic" else 0.0
         self.table = QTable(
-            rho=lc.rho, half_size=self.config.world.arena_half_size, init_value=init
+            rho=lc.rho,
+            half_size=self.config.world.arena_half_size,
+            init_value=init,
+            dim=expert.dim,
+            n_actions=n_actions,
+            center=self.config.world.arena_center,
         )
         self.log = TrainingLog()
         self.episode = 0
@@ -210,16 +229,21 @@ class OILLearner:
 
     @property
     def q_table(self) -> np.ndarray:
-        """``(n_states, 8)``: ``q_table[m, n] = P(a_n | s+_m)`` (eq. 9, transposed)."""
+        """``(n_states, A)``: ``q_table[m, n] = P(a_n | s+_m)`` (eq. 9, transposed)."""
         return self.table.q
 
     @property
     def state_positions(self) -> np.ndarray:
-        """``(n_states, 2)`` the recorded states ``s+``."""
+        """``(n_states, d)`` the recorded states ``s+``."""
         return self.table.state_positions
 
+    @property
+    def n_actions(self) -> int:
+        """``A``: 8 in the plane, ``3^d - 1`` in ``d`` dimensions."""
+        return int(self.directions.shape[0])
+
     def pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """All recorded state-action pairs: positions ``(N, 2)``, actions ``(N,)``, episodes ``(N,)``."""
+        """All recorded state-action pairs: positions ``(N, d)``, actions ``(N,)``, episodes ``(N,)``."""
         pos, act, ep, _ = self._all_pairs()
         return pos, act, ep
 
@@ -230,7 +254,7 @@ class OILLearner:
     def _all_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if not self._pairs:
             return (
-                np.zeros((0, 2)),
+                np.zeros((0, self.expert.dim)),
                 np.zeros(0, dtype=np.int8),
                 np.zeros(0, dtype=np.int64),
                 np.zeros(0, dtype=np.int64),
@@ -241,17 +265,8 @@ class OILLearner:
 
     # ------------------------------------------------------------ one episode
     def _world_params(self) -> WorldParams:
-        from dbnoil.kernel_params import WorldParams
-
         w = self.config.world
-        return WorldParams(
-            goal=np.asarray(w.goal, dtype=float),
-            half_size=float(w.arena_half_size),
-            goal_radius=float(w.goal_radius),
-            max_steps=int(w.max_steps),
-            dt=float(w.dt),
-            directions=np.ascontiguousarray(DIRECTIONS),
-        )
+        return world_params(w, self.directions)
 
     def _learning_params(
         self, epsilon: float, learn: bool, diagnostics: bool = False
@@ -282,7 +297,7 @@ class OILLearner:
         from dbnoil.episode import draw, new_buffers, run_episode
 
         T = self.config.world.max_steps
-        draws = draw(rng, T, N_ACTIONS)
+        draws = draw(rng, T, self.n_actions)
         if learn:
             table.ensure_capacity(T + 2)
         out = new_buffers(start, T)
@@ -354,7 +369,7 @@ class OILLearner:
             bar = tqdm(total=int(episodes), desc=f"{self.reward.name} training", unit="ep")
         w = self.config.world
         lc = self.config.learner
-        goal = np.asarray(w.goal, dtype=float)
+        world = self._world_params()
         saved_at = self.episode
         finished = False
         try:
@@ -382,7 +397,7 @@ class OILLearner:
                     "return": float(np.sum(out.rewards[:n])),
                     "epsilon": eps,
                     "n_states": self.table.n_states,
-                    "final_distance": float(np.linalg.norm(out.positions[n] - goal)),
+                    "final_distance": goal_distance(world, out.positions[n]),
                     "wall_time": time.perf_counter() - t0,
                 }
                 self.log.append(row)
@@ -439,6 +454,7 @@ class OILLearner:
             self.costs.speeds,
             self.table,
             self.config,
+            directions=self.directions,
             probabilistic=self.reward.update == "probabilistic",
             first_episode=first,
             seed=seed,
@@ -473,7 +489,7 @@ class OILLearner:
         if starts is None:
             starts = sample_starts(int(n_starts), rng, self.config.world, min_separation)
         else:
-            starts = _checked_starts(starts)
+            starts = _checked_starts(starts, self.expert.dim)
         if table == "q":
             tab = self.table
             if tab.n_states == 0:
@@ -492,6 +508,7 @@ class OILLearner:
                 qs.centers,
                 qs.values,
                 qs.counts.astype(np.int64),
+                center=self.config.world.arena_center,
             )
         else:
             raise ConfigError(f"table must be 'q' or 'qstar', got {table!r}")
@@ -586,15 +603,15 @@ def _same_arrays(a: np.ndarray | None, b: np.ndarray | None) -> bool:
     return a.dtype == b.dtype and a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
 
 
-def _checked_starts(starts: Any) -> np.ndarray:
-    """``starts`` as an ``(n, 2)`` float array of finite positions, else a DataFormatError."""
+def _checked_starts(starts: Any, dim: int) -> np.ndarray:
+    """``starts`` as an ``(n, dim)`` float array of finite positions, else a DataFormatError."""
     try:
         arr = np.asarray(starts, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise DataFormatError(f"starts must be an (n, 2) array of numbers: {exc}") from None
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] == 0:
+        raise DataFormatError(f"starts must be an (n, {dim}) array of numbers: {exc}") from None
+    if arr.ndim != 2 or arr.shape[1] != dim or arr.shape[0] == 0:
         raise DataFormatError(
-            f"starts must be an (n, 2) array of positions with n >= 1, got shape {arr.shape}"
+            f"starts must be an (n, {dim}) array of positions with n >= 1, got shape {arr.shape}"
         )
     bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
     if bad.size:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from dbnoil.actions import DIRECTIONS, N_ACTIONS
+from dbnoil.actions import DIRECTIONS
 from dbnoil.errors import ConfigError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -94,6 +94,7 @@ def build_qstar(
     table: QTable,
     config: Config,
     *,
+    directions: np.ndarray = DIRECTIONS,
     probabilistic: bool,
     first_episode: int = 0,
     seed: SeedLike = 0,
@@ -107,7 +108,9 @@ def build_qstar(
         with the expert's cluster that the episode loop activated for each.
     speeds:
         ``(M,)`` ``Psi`` of the expert's clusters: a pair's velocity is
-        ``speeds[cluster] * DIRECTIONS[action]``.
+        ``speeds[cluster] * directions[action]``.
+    directions:
+        ``(A, d)`` the actions' unit directions (the paper's 8 in the plane).
     table:
         The learner's Q-table; ``P(a | S^_k)`` is the visit-weighted mean of the
         columns of the recorded states nearest to each cluster (a greedy one-hot of
@@ -128,18 +131,20 @@ def build_qstar(
     ep = np.asarray(episodes, dtype=np.int64)
     if pos.shape[0] < 2:
         raise ConfigError("Q* needs at least 2 recorded state-action pairs; train first")
-    vel = speeds[np.asarray(clusters, dtype=np.int64)][:, None] * DIRECTIONS[act]
+    d = pos.shape[1]
+    vel = speeds[np.asarray(clusters, dtype=np.int64)][:, None] * directions[act]
     X = np.column_stack([pos, vel])
     wv = config.vocabulary.velocity_weight
     gcfg = dataclasses.replace(
         config.gng, max_nodes=config.learner.qstar_max_nodes, utility_k=None
     )
-    res = GNGU.from_config(gcfg, weights=np.array([1.0, 1.0, wv, wv]), seed=seed).fit(X)
+    weights = np.concatenate([np.ones(d), np.full(d, wv)])
+    res = GNGU.from_config(gcfg, weights=weights, seed=seed).fit(X)
     labels, remap = used_node_labels(res.labels, res.nodes.shape[0])
     K_ = int(remap.max()) + 1
     counts = np.bincount(labels, minlength=K_)
-    centers = np.zeros((K_, 2))
-    mean_act = np.zeros((K_, 2))
+    centers = np.zeros((K_, d))
+    mean_act = np.zeros((K_, d))
     np.add.at(centers, labels, pos)
     np.add.at(mean_act, labels, vel)
     centers /= counts[:, None]
@@ -154,12 +159,12 @@ def build_qstar(
         col = (q == q.max(axis=1, keepdims=True)).astype(float)
         col /= col.sum(axis=1, keepdims=True)
     vis = table.visit_counts.astype(float)
-    values = np.zeros((K_, N_ACTIONS))
+    values = np.zeros((K_, q.shape[1]))
     weight = np.zeros(K_)
     for i, k in enumerate(owner):
         values[k] += vis[i] * col[i]
         weight[k] += vis[i]
-    freq = np.zeros((K_, N_ACTIONS))
+    freq = np.zeros((K_, q.shape[1]))
     np.add.at(freq, (labels, act), 1.0)
     empty = weight == 0
     values[empty] = freq[empty]

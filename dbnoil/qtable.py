@@ -39,14 +39,30 @@ __all__ = [
     "ACTION_NAMES",
     "DIRECTIONS",
     "MAX_GRID_CELLS",
+    "MAX_GRID_TOTAL",
     "N_ACTIONS",
     "QTable",
+    "max_grid_cells",
     "probabilistic_update",
     "q_learning_update",
 ]
 
 #: The grid index has at most this many cells along each axis (plus one border cell).
 MAX_GRID_CELLS = 2048
+
+#: The grid index holds at most this many cells in any dimension ((2048 + 1)^2, 33 MB).
+MAX_GRID_TOTAL = (MAX_GRID_CELLS + 1) ** 2
+
+
+def max_grid_cells(dim: int) -> int:
+    """Cells along each axis (plus one border cell) that keep ``(side + 1)^dim`` within
+    :data:`MAX_GRID_TOTAL`: 2048 in the plane, 160 in 3-D."""
+    side = round(MAX_GRID_TOTAL ** (1.0 / dim))
+    while side**dim > MAX_GRID_TOTAL:
+        side -= 1
+    while (side + 1) ** dim <= MAX_GRID_TOTAL:
+        side += 1
+    return side - 1
 
 def probabilistic_update(
     column: np.ndarray, action: int, reward: float, boot: float, eta: float, gamma: float
@@ -86,22 +102,28 @@ class QTable:
     ----------
     rho:
         New-state threshold (units); also the grid's cell size, unless that would
-        put more than :data:`MAX_GRID_CELLS` cells along the arena (then the cell
-        is ``2 * half_size / MAX_GRID_CELLS``, still >= ``rho``).
+        put more than :func:`max_grid_cells` cells along the arena (then the cell
+        is ``2 * half_size / max_grid_cells(dim)``, still >= ``rho``).
     half_size:
-        The grid covers ``[-half_size, half_size]^2`` (points beyond are bucketed
-        in the border cells, which keeps lookups exact, only slower there).
+        The grid covers the cube of this half side around ``center`` (points beyond
+        are bucketed in the border cells, which keeps lookups exact, only slower there).
     init_value:
         Value of every action in a new column (``1/8`` for the probabilistic
         table, 0 for Q-learning).
     capacity:
         Initial number of preallocated columns; the arrays grow by doubling.
+    dim, n_actions, center:
+        Dimension of the states (1..3), number of actions (``3^d - 1`` for the
+        learner), the grid's centre (the origin by default).
     """
 
     rho: float
     half_size: float
     init_value: float = 1.0 / N_ACTIONS
     capacity: int = 1024
+    dim: int = 2
+    n_actions: int = N_ACTIONS
+    center: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         self.rho = finite_number("rho", self.rho, positive=True)
@@ -109,20 +131,31 @@ class QTable:
         if not math.isfinite(2 * self.half_size):
             raise ConfigError(f"half_size must be a finite number > 0, got {self.half_size!r}")
         self.init_value = finite_number("init_value", self.init_value, signed=True)
-        if not isinstance(self.capacity, numbers.Integral) or isinstance(self.capacity, bool):
-            raise ConfigError(f"capacity must be an integer, got {self.capacity!r}")
+        for name in ("capacity", "dim", "n_actions"):
+            value = getattr(self, name)
+            if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if self.dim > 3:
+            raise ConfigError(f"dim must be 1, 2 or 3, got {self.dim!r}")
+        d = int(self.dim)
+        center = np.zeros(d) if self.center is None else np.asarray(self.center, dtype=float)
+        if center.shape != (d,) or not np.all(np.isfinite(center)):
+            raise ConfigError(f"center must be {d} finite numbers, got {self.center!r}")
         cap = max(int(self.capacity), 16)
-        #: grid cell size: >= rho (exact 3x3 search), and at most MAX_GRID_CELLS cells a side
-        self.cell = max(self.rho, 2 * self.half_size / MAX_GRID_CELLS)
+        side = max_grid_cells(d)
+        #: grid cell size: >= rho (exact 3^d search), at most max_grid_cells(d) cells a side
+        self.cell = max(self.rho, 2 * self.half_size / side)
         #: squared threshold, as a product (a power raises OverflowError for a huge rho)
         self.rho2 = self.rho * self.rho
-        self.origin = np.array([-self.half_size, -self.half_size])
-        self.gx = self.gy = min(math.ceil(2 * self.half_size / self.cell), MAX_GRID_CELLS) + 1
-        self.states = np.zeros((cap, 2))
-        self.values = np.zeros((cap, N_ACTIONS))
+        self.origin = center - self.half_size
+        cells = min(math.ceil(2 * self.half_size / self.cell), side) + 1
+        self.shape = np.full(d, cells, dtype=np.int64)
+        self.gx = self.gy = cells
+        self.states = np.zeros((cap, d))
+        self.values = np.zeros((cap, int(self.n_actions)))
         self.visits = np.zeros(cap, dtype=np.int64)
         self.next = -np.ones(cap, dtype=np.int64)
-        self.head = -np.ones(self.gx * self.gy, dtype=np.int64)
+        self.head = -np.ones(cells**d, dtype=np.int64)
         self.n = np.zeros(1, dtype=np.int64)
 
     # ------------------------------------------------------------ size
@@ -141,8 +174,8 @@ class QTable:
         if need <= cap:
             return
         new = max(need, 2 * cap)
-        self.states = np.concatenate([self.states, np.zeros((new - cap, 2))])
-        self.values = np.concatenate([self.values, np.zeros((new - cap, N_ACTIONS))])
+        self.states = np.concatenate([self.states, np.zeros((new - cap, self.states.shape[1]))])
+        self.values = np.concatenate([self.values, np.zeros((new - cap, self.values.shape[1]))])
         self.visits = np.concatenate([self.visits, np.zeros(new - cap, dtype=np.int64)])
         self.next = np.concatenate([self.next, -np.ones(new - cap, dtype=np.int64)])
 
@@ -167,8 +200,8 @@ class QTable:
         """Index of the nearest recorded state and its distance ((-1, inf) when empty)."""
         from dbnoil import _episode_kernel as K
 
-        x, y = (float(v) for v in np.asarray(position, dtype=float).reshape(2))
-        k, d = K.nearest_any(self.arrays_view(), x, y)
+        x = np.array(position, dtype=float).reshape(self.states.shape[1])
+        k, d = K.nearest_any(self.arrays_view(), x)
         return int(k), (d if self.rho2 < K.SAFE_SQUARE else math.sqrt(d))
 
     def lookup_or_add(self, position: np.ndarray) -> int:
@@ -176,8 +209,8 @@ class QTable:
         from dbnoil import _episode_kernel as K
 
         self.ensure_capacity(1)
-        x, y = (float(v) for v in np.asarray(position, dtype=float).reshape(2))
-        return int(K.lookup_or_add(self.arrays_view(), x, y))
+        x = np.array(position, dtype=float).reshape(self.states.shape[1])
+        return int(K.lookup_or_add(self.arrays_view(), x))
 
     def arrays_view(self) -> TableArrays:
         """The table's arrays (not copies) as the episode loop takes them; valid until
@@ -191,8 +224,7 @@ class QTable:
             next=self.next,
             origin=self.origin,
             cell=float(self.cell),
-            gx=int(self.gx),
-            gy=int(self.gy),
+            shape=self.shape,
             rho=float(self.rho),
             rho2=float(self.rho2),
             init_value=float(self.init_value),
@@ -216,16 +248,21 @@ class QTable:
         states: np.ndarray,
         values: np.ndarray,
         visits: np.ndarray,
+        *,
+        center: tuple[float, ...] | None = None,
     ) -> QTable:
-        """Rebuild a table (and its index) from :meth:`arrays`; insertion order is kept."""
+        """Rebuild a table (and its index) from :meth:`arrays`; insertion order is kept.
+        The dimension and the number of actions are those of ``states`` and ``values``."""
         states = np.asarray(states, dtype=float)
         values = np.asarray(values, dtype=float)
         visits = np.asarray(visits, dtype=np.int64)
         n = states.shape[0]
         if (
             states.ndim != 2
-            or states.shape[1] != 2
-            or values.shape != (n, N_ACTIONS)
+            or not 1 <= states.shape[1] <= 3
+            or values.ndim != 2
+            or values.shape[0] != n
+            or values.shape[1] < 1
             or (visits.shape != (n,))
         ):
             raise ModelFormatError(
@@ -236,10 +273,18 @@ class QTable:
             raise ModelFormatError("the Q-table holds non-finite numbers")
         from dbnoil import _episode_kernel as K
 
-        table = cls(rho=rho, half_size=half_size, init_value=init_value, capacity=max(2 * n, 16))
+        table = cls(
+            rho=rho,
+            half_size=half_size,
+            init_value=init_value,
+            capacity=max(2 * n, 16),
+            dim=int(states.shape[1]),
+            n_actions=int(values.shape[1]),
+            center=center,
+        )
         view = table.arrays_view()
         for i in range(n):
-            K.add_state(view, states[i, 0], states[i, 1])
+            K.add_state(view, np.ascontiguousarray(states[i]))
         table.values[:n] = values
         table.visits[:n] = visits
         return table

@@ -79,9 +79,35 @@ MAX_IRL_BYTES = 256 * 2**20
 #: Seconds between two looks of a worker's watchdog at its parent.
 WATCH_INTERVAL_S = 0.5
 
-_PROFILE_FIELDS = ("name", "episodes", "test_starts", "seeds", "rhos", "main_rho")
+_PROFILE_FIELDS = (
+    "name",
+    "episodes",
+    "test_starts",
+    "seeds",
+    "rhos",
+    "main_rho",
+    "rho_seeds",
+    "scenarios",
+    "tuning_seeds",
+    "validation_starts",
+    "grid_gamma",
+    "grid_eta",
+    "grid_cost_scale",
+)
 _TIMING_FIELDS = ("runs_total", "runs_executed", "wall_time_s", "n_jobs", "cores")
-_SPEC_FIELDS = ("method", "policy", "rho", "seed", "episodes", "test_starts")
+_SPEC_FIELDS = (
+    "method",
+    "policy",
+    "rho",
+    "seed",
+    "episodes",
+    "test_starts",
+    "scenario",
+    "state_cost",
+    "gamma",
+    "eta",
+    "cost_scale",
+)
 _META_FIELDS = ("grid_origin", "grid_cell", "grid_shape")
 
 
@@ -127,10 +153,20 @@ def read_profile(path: PathLike) -> dict[str, Any]:
     _exact_keys(path, data, _PROFILE_FIELDS, "profile.json")
     if not isinstance(data["name"], str) or not data["name"]:
         raise _err(path, "profile name must be a non-empty string")
-    for key in ("episodes", "test_starts", "seeds"):
+    for key in ("episodes", "test_starts", "seeds", "rho_seeds", "tuning_seeds", "validation_starts"):
         v = data[key]
         if not _is_int(v) or not 1 <= v <= 10**9:
             raise _err(path, f"profile {key} must be an integer in [1, 10^9], got {v!r:.40}")
+    sc = data["scenarios"]
+    if not (isinstance(sc, list) and 1 <= len(sc) <= 100 and all(isinstance(s, str) for s in sc)):
+        raise _err(path, "profile scenarios must be a list of 1 to 100 names")
+    for key, hi in (("grid_gamma", 1.0), ("grid_eta", 1.0), ("grid_cost_scale", 1e6)):
+        g = data[key]
+        if not (isinstance(g, list) and 1 <= len(g) <= 100):
+            raise _err(path, f"profile {key} must be a list of 1 to 100 numbers")
+        for v in g:
+            if not _is_number(v) or not 0 <= v <= hi:
+                raise _err(path, f"profile {key} values must be numbers in [0, {hi:g}], got {v!r:.40}")
     rhos = data["rhos"]
     if not isinstance(rhos, list) or not rhos or len(rhos) > 1000:
         raise _err(path, "profile rhos must be a non-empty list (at most 1,000)")
@@ -139,7 +175,13 @@ def read_profile(path: PathLike) -> dict[str, Any]:
             raise _err(
                 path, f"profile rhos and main_rho must be numbers in (0, 1e6], got {v!r:.40}"
             )
-    return {**data, "rhos": tuple(float(r) for r in rhos), "main_rho": float(data["main_rho"])}
+    lists = ("scenarios", "grid_gamma", "grid_eta", "grid_cost_scale")
+    return {
+        **data,
+        **{k: tuple(data[k]) for k in lists},
+        "rhos": tuple(float(r) for r in rhos),
+        "main_rho": float(data["main_rho"]),
+    }
 
 
 def read_timing(path: PathLike) -> list[dict[str, Any]]:

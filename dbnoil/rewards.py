@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from dbnoil.actions import goal_distance
 from dbnoil.errors import ConfigError, ModelFormatError
 from dbnoil.kernel_params import RewardParams
 from dbnoil.validation import finite_number, finite_numbers
@@ -228,7 +229,7 @@ def step_reward(
 
     ``costs`` are the step's ``(P_dot, P_ddot, R_hat)``. ``"imitation"``: ``1 -
     costs[cost_column]``; ``"sparse"``: the outcome's reward; ``"distance"``: the
-    decrease of the distance to the goal divided by the step's length ``dt * Psi``, plus the
+    decrease of the distance to the nearest goal divided by the step's length ``dt * Psi``, plus the
     outcome's reward; ``"grid"``: the reward of the reached position's cell plus the
     outcome's reward. Then ``scale * r + shift``.
     """
@@ -238,9 +239,8 @@ def step_reward(
     elif reward.kind == 1:
         r = float(o[outcome])
     elif reward.kind == 2:
-        g = world.goal
-        d0 = math.sqrt((position[0] - g[0]) ** 2 + (position[1] - g[1]) ** 2)
-        d1 = math.sqrt((reached[0] - g[0]) ** 2 + (reached[1] - g[1]) ** 2)
+        d0 = goal_distance(world, position)
+        d1 = goal_distance(world, reached)
         r = (d0 - d1) / step_length if step_length > 0 else 0.0
         r += float(o[outcome])
     else:

@@ -49,7 +49,7 @@ def force_field(
     Parameters
     ----------
     positions:
-        Positions, shape ``(..., 2)``.
+        Positions, shape ``(..., d)`` with ``d`` in 1..3 (2 in the paper).
     goal:
         The goal, shape ``(2,)`` (or any shape that broadcasts with ``positions``).
     beta:
@@ -75,8 +75,8 @@ def force_field(
     Raises
     ------
     ConfigError
-        If a parameter is out of range (``lam > beta`` included) or the last axis
-        is not of length 2.
+        If a parameter is out of range (``lam > beta`` included) or the last axes
+        are not of one length in 1..3 (the field works in any of those dimensions).
     """
     beta = finite_number("beta", beta, positive=True)
     lam = finite_number("lam", lam)
@@ -94,10 +94,10 @@ def force_field(
         g = np.asarray(goal, dtype=np.float64)
     except (TypeError, ValueError):
         raise ConfigError("positions and goal must be numeric arrays") from None
-    if p.shape[-1:] != (2,) or g.shape[-1:] != (2,):
+    if p.shape[-1:] not in ((1,), (2,), (3,)) or g.shape[-1:] != p.shape[-1:]:
         raise ConfigError(
-            f"positions and goal must have a last axis of length 2, got shapes {p.shape} "
-            f"and {g.shape}"
+            f"positions and goal must have the same last axis of length 1, 2 or 3, got "
+            f"shapes {p.shape} and {g.shape}"
         )
     try:
         d = g - p
@@ -105,7 +105,7 @@ def force_field(
         raise ConfigError(
             f"positions {p.shape} and goal {g.shape} do not broadcast together"
         ) from None
-    r = np.hypot(d[..., 0], d[..., 1])
+    r = np.hypot(d[..., 0], d[..., 1]) if d.shape[-1] == 2 else np.sqrt((d * d).sum(-1))
     speed = beta - lam * np.exp(-(r**2) / psi)
     scale = np.divide(speed, r, out=np.zeros_like(r), where=r > 0)
     v = d * scale[..., None]
@@ -200,7 +200,7 @@ def teacher_trajectory(
         v = force_field(x, goal, teacher.beta, teacher.lam, teacher.psi, teacher.swirl)
         x = x + dt * v
         if gen is not None and motion_sigma > 0:
-            x = x + gen.normal(0.0, motion_sigma, size=2)
+            x = x + gen.normal(0.0, motion_sigma, size=x.shape[0])
         k += 1
         points.append(x)
         outcome = classify(x, k, world)

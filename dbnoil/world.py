@@ -3,35 +3,48 @@
 The paper's experiments (Section III-A and III-C) move an agent in a bounded plane
 towards a fixed goal G. An episode ends under the paper's *Stop condition*:
 
-* ``"outside"``: the agent left the arena ``[-L, L]^2`` (checked first);
-* ``"success"``: the agent is within ``goal_radius`` of G;
+* ``"outside"``: the agent left the arena, the cube ``[-L, L]^d`` around
+  ``arena_center`` (checked first);
+* ``"success"``: the agent is within ``goal_radius`` of G (or of another goal point);
 * ``"lost"``: the step count reached ``max_steps``.
 
-:func:`classify` is that rule as a pure function, shared by
-:class:`GoalTrackingEnv`, the teacher (:mod:`dbnoil.teacher`) and the learners, so
-that every part of dbnoil ends episodes in the same way.
+:func:`classify` is that rule as a pure function, shared by the teacher
+(:mod:`dbnoil.teacher`) and the tests; the learners' compiled episode loop and
+:class:`GoalTrackingEnv` share one compiled step rule (``x + dt v`` then the stop rule,
+``dbnoil._episode_kernel.advance``), so that the environment replays the loop's
+episodes exactly. :class:`LearnerActionsEnv` offers the learner's own ``3^d - 1``
+discrete actions (a direction times the expert's ``Psi``), for other RL libraries.
+Positions have ``world.dim`` = 1, 2 or 3 coordinates.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from functools import lru_cache
+from typing import TYPE_CHECKING, Any, Literal
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from dbnoil.actions import OUTCOME_NAMES, classify_code, unit_directions
 from dbnoil.config import Config, WorldConfig
 from dbnoil.errors import ConfigError
+from dbnoil.kernel_params import WorldParams
 from dbnoil.seeding import SeedLike, as_generator
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.dbn import ExpertDBN
 
 __all__ = [
     "OUTCOMES",
     "GoalTrackingEnv",
+    "LearnerActionsEnv",
     "Outcome",
     "classify",
     "sample_starts",
     "validate_start",
+    "world_params",
 ]
 
 Outcome = Literal["success", "outside", "lost"]
@@ -59,14 +72,35 @@ def _as_world(config: Config | WorldConfig | None) -> WorldConfig:
     raise ConfigError(f"expected a Config, a WorldConfig or None, got {type(config).__name__}")
 
 
-def _as_point(value: Any, name: str) -> np.ndarray:
-    """Return ``value`` as a finite float64 array of shape (2,), or raise ConfigError."""
+def world_params(world: WorldConfig, directions: np.ndarray | None = None) -> WorldParams:
+    """``world`` as the compiled episode loop takes it (:class:`~dbnoil.kernel_params.WorldParams`);
+    ``directions`` default to :func:`~dbnoil.actions.unit_directions` of ``world.dim``."""
+    if directions is None:
+        return _cached_params(world)
+    return WorldParams(
+        goals=np.array(world.goals, dtype=np.float64).reshape(-1, world.dim),
+        center=np.array(world.arena_center, dtype=np.float64),
+        half_size=float(world.arena_half_size),
+        goal_radius=float(world.goal_radius),
+        max_steps=int(world.max_steps),
+        dt=float(world.dt),
+        directions=np.ascontiguousarray(directions, dtype=np.float64),
+    )
+
+
+@lru_cache(maxsize=64)
+def _cached_params(world: WorldConfig) -> WorldParams:
+    return world_params(world, unit_directions(world.dim))
+
+
+def _as_point(value: Any, name: str, dim: int = 2) -> np.ndarray:
+    """Return ``value`` as a finite float64 array of shape (dim,), or raise ConfigError."""
     try:
         point = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a pair of numbers (x, y), got {value!r}") from None
-    if point.shape != (2,):
-        raise ConfigError(f"{name} must be a pair of numbers (x, y), got shape {point.shape}")
+        raise ConfigError(f"{name} must be {dim} numbers, got {value!r}") from None
+    if point.shape != (dim,):
+        raise ConfigError(f"{name} must be {dim} numbers, got shape {point.shape}")
     if not np.all(np.isfinite(point)):
         raise ConfigError(f"{name} must be finite, got {point.tolist()!r}")
     return point
@@ -78,9 +112,9 @@ def validate_start(start: Any, world: WorldConfig, name: str = "start") -> np.nd
     Parameters
     ----------
     start:
-        ``(x, y)``.
+        ``world.dim`` coordinates.
     world:
-        The arena: the start must satisfy ``|x|, |y| <= arena_half_size``.
+        The arena: every coordinate within ``arena_half_size`` of ``arena_center``.
     name:
         How error messages call the value.
 
@@ -89,10 +123,13 @@ def validate_start(start: Any, world: WorldConfig, name: str = "start") -> np.nd
     ConfigError
         If ``start`` is not two finite numbers or lies outside the arena.
     """
-    point = _as_point(start, name)
+    point = _as_point(start, name, world.dim)
     if classify(point, 0, world) == "outside":
         half = world.arena_half_size
-        raise ConfigError(f"{name} = {point.tolist()} lies outside the arena [-{half}, {half}]^2")
+        raise ConfigError(
+            f"{name} = {point.tolist()} lies outside the arena (the cube of half side {half:g} "
+            f"around {list(world.arena_center)})"
+        )
     return point
 
 
@@ -102,7 +139,7 @@ def classify(position: Any, step: int, world: WorldConfig) -> str | None:
     Parameters
     ----------
     position:
-        The agent's position ``(x, y)`` after ``step`` steps.
+        The agent's position (``world.dim`` coordinates) after ``step`` steps.
     step:
         The number of steps taken so far (0 at the start of an episode).
     world:
@@ -111,22 +148,18 @@ def classify(position: Any, step: int, world: WorldConfig) -> str | None:
     Returns
     -------
     str or None
-        ``"outside"`` if any coordinate of ``position`` is outside ``[-L, L]``
-        (a non-finite position counts as outside), else ``"success"`` if the
-        distance to the goal is at most ``world.goal_radius``, else ``"lost"`` if
-        ``step >= world.max_steps``, else ``None`` (the episode goes on). The
-        arena's border itself and the goal disk's circle belong to the inside.
+        ``"outside"`` if any coordinate is farther than ``arena_half_size`` from the
+        arena's centre (a non-finite position counts as outside), else ``"success"``
+        if the distance to a goal is at most ``world.goal_radius``, else ``"lost"`` if
+        ``step >= world.max_steps``, else ``None`` (the episode goes on). The arena's
+        border itself and the goal disk's circle belong to the inside. The same rule
+        as the compiled loop's (:func:`dbnoil.actions.classify_code`).
     """
-    x, y = float(position[0]), float(position[1])
-    half = world.arena_half_size
-    if not (abs(x) <= half and abs(y) <= half):  # also catches NaN
-        return "outside"
-    gx, gy = world.goal
-    if math.hypot(x - gx, y - gy) <= world.goal_radius:
-        return "success"
-    if step >= world.max_steps:
-        return "lost"
-    return None
+    x = np.asarray(position, dtype=np.float64).ravel()
+    if x.shape != (world.dim,):
+        raise ConfigError(f"position must have {world.dim} coordinates, got {x.shape}")
+    code = classify_code(x, int(step), world_params(world))
+    return None if code == 0 else OUTCOME_NAMES[code]
 
 
 def sample_starts(
@@ -135,11 +168,13 @@ def sample_starts(
     world: WorldConfig,
     min_separation: float = 0.0,
 ) -> np.ndarray:
-    """Draw start positions uniformly in area on the start annulus around the goal.
+    """Draw start positions uniformly on the start annulus (shell) around the goal.
 
-    A candidate is ``goal + r (cos a, sin a)`` with ``a ~ U[0, 2 pi)`` and
+    In the plane a candidate is ``goal + r (cos a, sin a)`` with ``a ~ U[0, 2 pi)`` and
     ``r = sqrt(U[r_in^2, r_out^2])`` (uniform in area on the annulus
-    ``world.start_radius``). Candidates outside the arena shrunk by
+    ``world.start_radius``); in ``d`` dimensions ``r = U[r_in^d, r_out^d]^(1/d)`` in a
+    uniform direction. With ``world.start_points`` a candidate is one of them, chosen
+    uniformly, moved uniformly within ``world.start_spread``. Candidates outside the arena shrunk by
     ``START_MARGIN_FRACTION * arena_half_size`` on every side, or closer than
     ``min_separation`` to a start already accepted, are rejected.
 
@@ -158,7 +193,7 @@ def sample_starts(
     Returns
     -------
     numpy.ndarray
-        Float64 array of shape ``(n, 2)``, in the order accepted.
+        Float64 array of shape ``(n, world.dim)``, in the order accepted.
 
     Raises
     ------
@@ -175,11 +210,12 @@ def sample_starts(
     ):
         raise ConfigError(f"min_separation must be a finite number >= 0, got {min_separation!r}")
     gen = as_generator(rng)
-    out = np.empty((n, 2), dtype=np.float64)
+    d = world.dim
+    out = np.empty((n, d), dtype=np.float64)
     if n == 0:
         return out
     goal = np.asarray(world.goal, dtype=np.float64)
-    r_in, r_out = world.start_radius
+    center = np.asarray(world.arena_center, dtype=np.float64)
     bound = world.arena_half_size * (1.0 - START_MARGIN_FRACTION)
     sep2 = float(min_separation) ** 2
     max_tries = _TRIES_BASE + _TRIES_PER_START * n
@@ -189,10 +225,8 @@ def sample_starts(
     while accepted < n and tried < max_tries:
         size = min(batch, max_tries - tried)
         tried += size
-        radius = np.sqrt(gen.uniform(r_in**2, r_out**2, size))
-        angle = gen.uniform(0.0, 2.0 * np.pi, size)
-        cand = goal + radius[:, None] * np.column_stack((np.cos(angle), np.sin(angle)))
-        inside = np.all(np.abs(cand) <= bound, axis=1)
+        cand = _candidates(gen, size, world, goal)
+        inside = np.all(np.abs(cand - center) <= bound, axis=1)
         for point in cand[inside]:
             if sep2 > 0.0 and accepted > 0:
                 d2 = np.sum((out[:accepted] - point) ** 2, axis=1)
@@ -203,13 +237,49 @@ def sample_starts(
             if accepted == n:
                 break
     if accepted < n:
+        where = (
+            f"around the {len(world.start_points)} start points (spread {world.start_spread:g})"
+            if world.start_points
+            else f"on the shell start_radius={world.start_radius} around goal={world.goal}"
+        )
         raise ConfigError(
-            f"could not place {n} start positions at least {min_separation} units apart on the "
-            f"annulus start_radius={world.start_radius} around goal={world.goal} inside the arena "
-            f"[-{bound:g}, {bound:g}]^2: only {accepted} placed after {tried} candidates. Lower n "
-            f"or min_separation, or widen world.start_radius."
+            f"could not place {n} start positions at least {min_separation} units apart "
+            f"{where} inside the arena (half side {bound:g} around {list(world.arena_center)}): "
+            f"only {accepted} placed after {tried} candidates. Lower n or min_separation, or "
+            f"widen the start region."
         )
     return out
+
+
+def _candidates(
+    gen: np.random.Generator, size: int, world: WorldConfig, goal: np.ndarray
+) -> np.ndarray:
+    """``size`` candidate starts: uniform on the shell around the goal (in area in the
+    plane, in volume in 3-D, in length in 1-D), or around the world's start points."""
+    d = world.dim
+    if world.start_points:
+        pts = np.asarray(world.start_points, dtype=np.float64)
+        pick = pts[gen.integers(0, len(pts), size)]
+        if world.start_spread == 0:
+            return pick
+        direction = gen.normal(size=(size, d))
+        norm = np.linalg.norm(direction, axis=1, keepdims=True)
+        direction = direction / np.where(norm > 0, norm, 1.0)
+        radius = world.start_spread * gen.random(size) ** (1.0 / d)
+        return pick + radius[:, None] * direction
+    r_in, r_out = world.start_radius
+    if d == 2:  # the paper's plane: these draws, in this order, since dbnoil 0.1
+        radius = np.sqrt(gen.uniform(r_in**2, r_out**2, size))
+        angle = gen.uniform(0.0, 2.0 * np.pi, size)
+        return goal + radius[:, None] * np.column_stack((np.cos(angle), np.sin(angle)))
+    radius = gen.uniform(r_in**d, r_out**d, size) ** (1.0 / d)
+    if d == 1:
+        direction = np.where(gen.random(size) < 0.5, -1.0, 1.0)[:, None]
+    else:
+        direction = gen.normal(size=(size, d))
+        norm = np.linalg.norm(direction, axis=1, keepdims=True)
+        direction = direction / np.where(norm > 0, norm, 1.0)
+    return goal + radius[:, None] * direction
 
 
 # Colours of the rgb_array rendering.
@@ -222,19 +292,22 @@ _AGENT_RGB = (220, 40, 40)
 
 
 class GoalTrackingEnv(gymnasium.Env):
-    """Reach a fixed goal in a square arena with continuous velocity commands.
+    """Reach a fixed goal in a cubic arena with continuous velocity commands.
 
-    The observation is the generalized state ``[x, y, vx, vy]`` (float64) of the
-    paper's eq. (1): the position and the last commanded velocity after clipping
-    (zero after :meth:`reset`). The action is a velocity command ``(vx, vy)`` in
-    ``[-max_speed, max_speed]^2``; each step moves the position by
-    ``dt * clip(action)``. Episodes end under :func:`classify`'s Stop condition:
-    ``"outside"`` and ``"success"`` terminate, ``"lost"`` (``max_steps`` reached)
-    truncates.
+    The observation is the generalized state ``[x, v]`` (float64, ``2 d`` numbers) of
+    the paper's eq. (1): the position and the last velocity (zero after
+    :meth:`reset`). The action is a velocity command as a fraction of
+    ``world.max_speed`` per axis, a float32 box ``[-1, 1]^d`` (the normalised,
+    symmetric box that Gymnasium's and Stable-Baselines3's checkers ask for); each
+    step moves the position by ``dt * max_speed * clip(action, -1, 1)`` through the
+    step rule the learners' compiled loop uses (``dbnoil._episode_kernel.advance``).
+    Episodes end under :func:`classify`'s Stop condition: ``"outside"`` and
+    ``"success"`` terminate, ``"lost"`` (``max_steps`` reached) truncates.
 
     The reward is the environment's own sparse task reward: ``+1`` on success,
     ``-1`` on going outside, ``0`` otherwise. dbnoil's learners ignore it and define
-    their own rewards (imitation costs, distances, ...).
+    their own rewards; :class:`dbnoil.wrappers.ImitationReward` replaces it by the
+    expert's imitation reward.
 
     Parameters
     ----------
@@ -242,19 +315,19 @@ class GoalTrackingEnv(gymnasium.Env):
         A :class:`~dbnoil.config.Config` (its ``world`` section is used), a
         :class:`~dbnoil.config.WorldConfig` or ``None`` (the defaults).
     render_mode:
-        ``None`` or ``"rgb_array"`` (a 200 x 200 x 3 ``uint8`` picture of the arena,
-        the goal disk, the path so far and the agent).
+        ``None`` or ``"rgb_array"`` (in the plane only: a 200 x 200 x 3 ``uint8``
+        picture of the arena, the goal disk, the path so far and the agent).
 
     Attributes
     ----------
     world : WorldConfig
         The arena, goal and limits.
     goal : numpy.ndarray
-        The goal, shape (2,), read-only.
+        The goal, shape (d,), read-only.
     position : numpy.ndarray
-        A copy of the current position, shape (2,).
+        A copy of the current position, shape (d,).
     path : numpy.ndarray
-        A copy of the positions visited this episode, start included, shape (k+1, 2).
+        A copy of the positions visited this episode, start included, shape (k+1, d).
     step_count : int
         Steps taken this episode.
     outcome : str or None
@@ -263,7 +336,8 @@ class GoalTrackingEnv(gymnasium.Env):
     Notes
     -----
     ``info`` (from :meth:`reset` and :meth:`step`) always holds ``"distance"``
-    (to the goal), ``"position"`` (a copy), ``"step"`` and ``"outcome"``.
+    (to the nearest goal), ``"position"`` (a copy), ``"velocity"``, ``"step"`` and
+    ``"outcome"``.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012
@@ -283,34 +357,56 @@ class GoalTrackingEnv(gymnasium.Env):
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
                 f"got {render_mode!r}"
             )
+        if render_mode is not None and self.world.dim != 2:
+            raise ConfigError(f"rendering is for the plane only; world.dim = {self.world.dim}")
         self.render_mode = render_mode
         # Real-time playback: one frame per step of dt seconds.
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.world.dt}
+        d = self.world.dim
         goal = np.array(self.world.goal, dtype=np.float64)
         goal.setflags(write=False)
         self.goal: np.ndarray = goal
+        self._params = world_params(self.world)
         speed = float(self.world.max_speed)
         reach = self.world.arena_half_size + speed * self.world.dt
         self._view = float(reach)  # half-width of the rendered square
-        high = np.array([reach, reach, speed, speed], dtype=np.float64)
-        self.observation_space = spaces.Box(-high, high, shape=(4,), dtype=np.float64)
-        self.action_space = spaces.Box(-speed, speed, shape=(2,), dtype=np.float64)
+        center = np.asarray(self.world.arena_center, dtype=np.float64)
+        vmax = self._velocity_bound()
+        reach = self.world.arena_half_size + vmax * self.world.dt
+        self._view = float(reach)
+        low = np.concatenate([center - reach, np.full(d, -vmax)])
+        high = np.concatenate([center + reach, np.full(d, vmax)])
+        self.observation_space = spaces.Box(low, high, shape=(2 * d,), dtype=np.float64)
+        self.action_space = self._make_action_space()
         self._position: np.ndarray | None = None
-        self._velocity = np.zeros(2, dtype=np.float64)
+        self._velocity = np.zeros(d, dtype=np.float64)
         self._path: list[np.ndarray] = []
         self.step_count: int = 0
         self.outcome: str | None = None
         self._background: np.ndarray | None = None
 
+    def _make_action_space(self) -> spaces.Space:
+        d = self.world.dim
+        return spaces.Box(-1.0, 1.0, shape=(d,), dtype=np.float32)
+
+    def _velocity_bound(self) -> float:
+        """The largest velocity component an action can command."""
+        return float(self.world.max_speed)
+
+    def _velocity_of(self, action: Any) -> np.ndarray:
+        """The velocity an action commands (a fraction of ``max_speed`` per axis)."""
+        command = _as_point(action, "action", self.world.dim)
+        return self.world.max_speed * np.clip(command, -1.0, 1.0)
+
     # ------------------------------------------------------------------ state
     @property
     def position(self) -> np.ndarray:
-        """A copy of the current position (shape (2,)); needs :meth:`reset` first."""
+        """A copy of the current position (shape (d,)); needs :meth:`reset` first."""
         return self._require_position().copy()
 
     @property
     def path(self) -> np.ndarray:
-        """A copy of this episode's positions so far, start included (shape (k+1, 2))."""
+        """A copy of this episode's positions so far, start included (shape (k+1, d))."""
         self._require_position()
         return np.array(self._path, dtype=np.float64)
 
@@ -323,10 +419,13 @@ class GoalTrackingEnv(gymnasium.Env):
         return np.concatenate((self._require_position(), self._velocity))
 
     def _info(self) -> dict[str, Any]:
+        from dbnoil.actions import goal_distance
+
         position = self._require_position()
         return {
-            "distance": float(np.hypot(*(position - self.goal))),
+            "distance": goal_distance(self._params, position),
             "position": position.copy(),
+            "velocity": self._velocity.copy(),
             "step": self.step_count,
             "outcome": self.outcome,
         }
@@ -345,14 +444,14 @@ class GoalTrackingEnv(gymnasium.Env):
         seed:
             Reseeds :attr:`np_random` (Gymnasium's convention); ``None`` keeps its stream.
         options:
-            ``{"start": (x, y)}`` fixes the start, which must lie inside the arena
-            (``|x|, |y| <= arena_half_size``). Without it (or with ``None``) the start comes
-            from :func:`sample_starts` with :attr:`np_random`. Other keys are an error.
+            ``{"start": point}`` fixes the start (``world.dim`` coordinates), which must
+            lie inside the arena. Without it (or with ``None``) the start comes from
+            :func:`sample_starts` with :attr:`np_random`. Other keys are an error.
 
         Returns
         -------
         observation, info
-            ``[x, y, 0, 0]`` and the info dict (``outcome`` is ``None``).
+            ``[x, 0]`` and the info dict (``outcome`` is ``None``).
 
         Raises
         ------
@@ -371,20 +470,19 @@ class GoalTrackingEnv(gymnasium.Env):
         else:
             start = sample_starts(1, self.np_random, self.world)[0]
         self._position = start
-        self._velocity = np.zeros(2, dtype=np.float64)
+        self._velocity = np.zeros(self.world.dim, dtype=np.float64)
         self._path = [start.copy()]
         self.step_count = 0
         self.outcome = None
         return self._observation(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Move by ``dt * clip(action)`` and apply the Stop condition.
+        """Move by ``dt`` times the commanded velocity and apply the Stop condition.
 
         Parameters
         ----------
         action:
-            Velocity command ``(vx, vy)``; each component is clipped to
-            ``[-max_speed, max_speed]``.
+            See :attr:`action_space` (the class documentation).
 
         Returns
         -------
@@ -396,21 +494,23 @@ class GoalTrackingEnv(gymnasium.Env):
         gymnasium.error.ResetNeeded
             Before the first :meth:`reset` or after the episode ended.
         ConfigError
-            If ``action`` is not two finite numbers.
+            If ``action`` is not a valid action.
         """
+        from dbnoil import _episode_kernel as K
+
         position = self._require_position()
         if self.outcome is not None:
             raise gymnasium.error.ResetNeeded(
                 f"the episode ended ({self.outcome!r}); call reset() before step()"
             )
-        command = _as_point(action, "action")
-        speed = self.world.max_speed
-        velocity = np.clip(command, -speed, speed)
-        self._position = position + self.world.dt * velocity
+        velocity = self._velocity_of(action)
+        new = np.empty_like(position)
+        code = K.advance(self._params, position, velocity, self.step_count + 1, new)
+        self._position = new
         self._velocity = velocity
         self.step_count += 1
-        self._path.append(self._position.copy())
-        self.outcome = classify(self._position, self.step_count, self.world)
+        self._path.append(new.copy())
+        self.outcome = None if code == 0 else OUTCOME_NAMES[code]
         terminated = self.outcome in ("success", "outside")
         truncated = self.outcome == "lost"
         reward = {"success": 1.0, "outside": -1.0}.get(self.outcome or "", 0.0)
@@ -422,8 +522,9 @@ class GoalTrackingEnv(gymnasium.Env):
         size = self.render_size
         view = self._view
         scale = (size - 1) / (2.0 * view)
-        col = np.rint((points[:, 0] + view) * scale)
-        row = np.rint((view - points[:, 1]) * scale)
+        cx, cy = self.world.arena_center
+        col = np.rint((points[:, 0] - cx + view) * scale)
+        row = np.rint((view - (points[:, 1] - cy)) * scale)
         return np.clip(np.column_stack((row, col)), 0, size - 1).astype(np.intp)
 
     def _draw_background(self) -> np.ndarray:
@@ -434,13 +535,16 @@ class GoalTrackingEnv(gymnasium.Env):
         image = np.empty((size, size, 3), dtype=np.uint8)
         image[:] = _OUTSIDE_RGB
         half = self.world.arena_half_size
-        arena = (np.abs(xx) <= half) & (np.abs(yy) <= half)
+        cx, cy = self.world.arena_center
+        xx, yy = xx + cx, yy + cy
+        arena = (np.abs(xx - cx) <= half) & (np.abs(yy - cy) <= half)
         image[arena] = _ARENA_RGB
         pixel = 2.0 * view / (size - 1)
-        edge = arena & ((np.abs(xx) > half - pixel) | (np.abs(yy) > half - pixel))
+        edge = arena & ((np.abs(xx - cx) > half - pixel) | (np.abs(yy - cy) > half - pixel))
         image[edge] = _BORDER_RGB
-        gx, gy = self.world.goal
-        goal_disk = (xx - gx) ** 2 + (yy - gy) ** 2 <= max(self.world.goal_radius, pixel) ** 2
+        goal_disk = np.zeros_like(arena)
+        for gx, gy in self.world.goals:
+            goal_disk |= (xx - gx) ** 2 + (yy - gy) ** 2 <= max(self.world.goal_radius, pixel) ** 2
         image[goal_disk] = _GOAL_RGB
         image.setflags(write=False)
         return image
@@ -479,3 +583,68 @@ class GoalTrackingEnv(gymnasium.Env):
     def close(self) -> None:
         """Release nothing (no window is ever opened); safe to call twice."""
         self._background = None
+
+
+class LearnerActionsEnv(GoalTrackingEnv):
+    """:class:`GoalTrackingEnv` with the OIL learner's own discrete actions.
+
+    Action ``k`` of ``Discrete(3^d - 1)`` moves along the unit direction
+    ``unit_directions(d)[k]`` (the paper's 8 in the plane, E, NE, N, ...) at the speed
+    ``Psi = ||xidot_m||`` of the expert's cluster activated for the current generalized
+    state (eqs. 5 and Section II-B.2), exactly as the learner's episode loop does, so
+    that a learner's episodes replay here step for step and other RL libraries act in
+    the learner's action space.
+
+    Parameters
+    ----------
+    expert:
+        The expert DBN (its cluster speeds and centroids; ``config.learner.activation``
+        chooses how eq. 5 activates).
+    config:
+        A :class:`~dbnoil.config.Config` (world and learner sections) or ``None``.
+    render_mode:
+        As :class:`GoalTrackingEnv`.
+    """
+
+    def __init__(
+        self, expert: ExpertDBN, config: Config | None = None, render_mode: str | None = None
+    ) -> None:
+        from dbnoil.imitation_cost import CostModel
+
+        cfg = Config() if config is None else config
+        if not isinstance(cfg, Config):
+            raise ConfigError(f"config must be a dbnoil.Config, got {type(cfg).__name__}")
+        if expert.dim != cfg.world.dim:
+            raise ConfigError(
+                f"the expert's positions have {expert.dim} dimension(s) but the world has "
+                f"world.dim = {cfg.world.dim}"
+            )
+        self.expert = expert
+        self.directions = unit_directions(cfg.world.dim)
+        lc = cfg.learner
+        self.costs = CostModel.from_expert(
+            expert, activation=lc.activation, kind=lc.abnormality, scale=lc.cost_scale
+        )
+        super().__init__(cfg, render_mode)
+
+    def _make_action_space(self) -> spaces.Space:
+        return spaces.Discrete(self.directions.shape[0])
+
+    def _velocity_bound(self) -> float:
+        return float(np.max(self.costs.speeds)) if self.costs.speeds.size else 0.0
+
+    def activated_cluster(self) -> int:
+        """Eq. (5) for the current generalized state, as the learner's loop finds it."""
+        from dbnoil import _episode_kernel as K
+
+        return int(K.nearest_center(self.costs.centers, self._observation()))
+
+    def _velocity_of(self, action: Any) -> np.ndarray:
+        if not self.action_space.contains(action) and not (
+            isinstance(action, (int, np.integer)) and 0 <= int(action) < self.action_space.n
+        ):
+            raise ConfigError(
+                f"action must be an integer in 0..{self.action_space.n - 1}, got {action!r}"
+            )
+        psi = self.costs.speeds[self.activated_cluster()]
+        return psi * self.directions[int(action)]

@@ -92,7 +92,7 @@ def test_force_field_lam_above_beta_and_bad_arguments_raise() -> None:
     for beta, lam, psi in ((0.0, 0.0, 1.0), (1.0, -0.1, 1.0), (1.0, 0.5, 0.0), (np.nan, 0, 1)):
         with pytest.raises(ConfigError):
             force_field([1.0, 1.0], (0.0, 0.0), beta, lam, psi)
-    with pytest.raises(ConfigError, match="length 2"):
+    with pytest.raises(ConfigError, match="length 1, 2 or 3"):
         force_field([1.0, 1.0, 1.0], (0.0, 0.0), 2.0, 1.0, 30.0)
     with pytest.raises(ConfigError, match="broadcast"):
         force_field(np.zeros((3, 2)), np.zeros((4, 2)), 2.0, 1.0, 30.0)

@@ -126,7 +126,7 @@ def test_driving_straight_to_the_goal_succeeds() -> None:
     world = env.world
 
     def to_goal(obs: np.ndarray) -> np.ndarray:
-        return (env.goal - obs[:2]) / world.dt  # clipped to max_speed by the env
+        return (env.goal - obs[:2]) / world.dt / world.max_speed  # clipped by the env
 
     rewards, info = _drive(env, to_goal)
     assert info["outcome"] == "success"
@@ -180,10 +180,12 @@ def test_observation_is_position_and_clipped_velocity() -> None:
     assert info == {
         "distance": pytest.approx(np.hypot(1, 2)),
         "position": pytest.approx(np.array([1.0, 2.0])),
+        "velocity": pytest.approx(np.zeros(2)),
         "step": 0,
         "outcome": None,
     }
-    obs, *_ = env.step(np.array([10.0, -1.0]))
+    # actions are fractions of max_speed (4) per axis, clipped to [-1, 1]
+    obs, *_ = env.step(np.array([2.5, -0.25], dtype=np.float32))
     np.testing.assert_array_equal(obs, [1.0 + 0.5 * 4.0, 2.0 - 0.5, 4.0, -1.0])
     np.testing.assert_array_equal(env.position, obs[:2])
     np.testing.assert_array_equal(env.path, [[1.0, 2.0], obs[:2]])
