@@ -31,7 +31,8 @@ Header keys besides the container's (no other key is allowed):
 ``has_qstar`` (bool)
     Whether the ``qstar/*`` arrays are present (they are exactly when it is true).
 
-Arrays (``S`` Q-table states, ``N`` recorded state-action pairs, ``n`` episodes,
+Arrays (``d = world.dim`` and ``A = 3^d - 1`` actions, ``S`` Q-table states, ``N``
+recorded state-action pairs, ``n`` episodes,
 ``G = grid_shape[0] * grid_shape[1]``, ``K`` Q* clusters, ``L`` clustered pairs,
 ``E`` Q* edges). "int" arrays may have any integer dtype and "float" arrays any
 floating dtype (this dbnoil writes the dtype in brackets); booleans are refused
@@ -41,12 +42,12 @@ for both. No array outside this table is allowed.
 name                         dtype         shape     content
 ===========================  ============  ========  ==============================================
 ``expert/*``                 as an expert  as one    the embedded expert's arrays
-``q/states``                 float (f8)    (S, 2)    the recorded states ``s+``, in the arena
+``q/states``                 float (f8)    (S, d)    the recorded states ``s+``, in the arena
                                                      ``[-L, L]^2`` (``world.arena_half_size``)
-``q/values``                 float (f8)    (S, 8)    finite; with the probabilistic update >= 0
+``q/values``                 float (f8)    (S, A)    finite; with the probabilistic update >= 0
                                                      and every row sums to 1 (within 1e-9)
 ``q/visits``                 int (i8)      (S,)      >= 0
-``pairs/positions``          float (f8)    (N, 2)    in the arena ``[-L, L]^2``
+``pairs/positions``          float (f8)    (N, d)    in the arena (``world``)
 ``pairs/actions``            int (i1)      (N,)      in ``0..7``
 ``pairs/episodes``           int (i8)      (N,)      non-decreasing in ``[0, n)``; episode ``e``
                                                      has ``log/n_actions[e]`` pairs
@@ -64,9 +65,9 @@ name                         dtype         shape     content
 ``log/n_states``             int (i8)      (n,)      >= 1, non-decreasing, at most ``S``
 ``log/final_distance``       float (f8)    (n,)      finite, >= 0
 ``reward/grid``              float (f8)    (G,)      finite; present exactly for a ``"grid"`` reward
-``qstar/centers``            float (f8)    (K, 2)    in the arena, ``K >= 1``
-``qstar/mean_actions``       float (f8)    (K, 2)    finite
-``qstar/values``             float (f8)    (K, 8)    >= 0, rows sum to 1
+``qstar/centers``            float (f8)    (K, d)    in the arena, ``K >= 1``
+``qstar/mean_actions``       float (f8)    (K, d)    finite
+``qstar/values``             float (f8)    (K, A)    >= 0, rows sum to 1
 ``qstar/counts``             int (i8)      (K,)      the number of labels of each cluster (>= 1)
 ``qstar/transition_matrix``  float (f8)    (K, K)    >= 0, rows sum to 1
 ``qstar/labels``             int (i8)      (L,)      in ``[0, K)``; ``L`` = pairs of episodes
@@ -94,7 +95,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dbnoil.actions import N_ACTIONS
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError, ModelFormatError
 from dbnoil.qstar import QStar
@@ -116,10 +116,10 @@ _LEARNER_HEADER_KEYS = ("expert", "config", "reward", "episode", "seed", "rng_st
 #: name -> (integer dtype?, shape: ints or size symbols) of the learner's own arrays
 _ArraySpec = dict[str, tuple[bool, tuple[int | str, ...]]]
 _CORE_ARRAYS: _ArraySpec = {
-    "q/states": (False, ("S", 2)),
-    "q/values": (False, ("S", N_ACTIONS)),
+    "q/states": (False, ("S", "d")),
+    "q/values": (False, ("S", "A")),
     "q/visits": (True, ("S",)),
-    "pairs/positions": (False, ("N", 2)),
+    "pairs/positions": (False, ("N", "d")),
     "pairs/actions": (True, ("N",)),
     "pairs/episodes": (True, ("N",)),
     "pairs/clusters": (True, ("N",)),
@@ -127,9 +127,9 @@ _CORE_ARRAYS: _ArraySpec = {
 }
 _GRID_ARRAYS: _ArraySpec = {"reward/grid": (False, ("G",))}
 _QSTAR_ARRAYS: _ArraySpec = {
-    "qstar/centers": (False, ("K", 2)),
-    "qstar/mean_actions": (False, ("K", 2)),
-    "qstar/values": (False, ("K", N_ACTIONS)),
+    "qstar/centers": (False, ("K", "d")),
+    "qstar/mean_actions": (False, ("K", "d")),
+    "qstar/values": (False, ("K", "A")),
     "qstar/counts": (True, ("K",)),
     "qstar/transition_matrix": (False, ("K", "K")),
     "qstar/labels": (True, ("L",)),
@@ -142,6 +142,8 @@ _SIZE_NAMES = {
     "S": "Q-table states",
     "N": "recorded pairs",
     "K": "Q* clusters",
+    "d": "world.dim",
+    "A": "3^d - 1 actions",
 }
 _ROW_SUM_TOLERANCE = 1e-9
 
@@ -297,7 +299,14 @@ def _parse_learner_file(header: dict[str, Any], arrays: dict[str, np.ndarray]) -
     reward = RewardSpec.from_dict(spec, grid)
 
     # ---- shapes
-    sizes = {"n": episode, "G": reward.grid_shape[0] * reward.grid_shape[1]}
+    d = config.world.dim
+    n_dirs = 3**d - 1
+    sizes = {
+        "n": episode,
+        "G": reward.grid_shape[0] * reward.grid_shape[1],
+        "d": d,
+        "A": n_dirs,
+    }
     _check_shapes(own, expected, sizes)
     a = {
         name: as_int64(name, own[name]) if integer else own[name].astype(np.float64)
@@ -318,10 +327,12 @@ def _parse_learner_file(header: dict[str, Any], arrays: dict[str, np.ndarray]) -
     # ---- the Q-table
     S = a["q/states"].shape[0]
     half = config.world.arena_half_size
+    center = np.asarray(config.world.arena_center, dtype=float)
+    arena = f"the arena (within {half:g} of {center.tolist()} on every axis)"
     if not np.all(np.isfinite(a["q/states"])):
         raise bad("invalid Q-table: q/states holds non-finite numbers")
-    if not np.all(np.abs(a["q/states"]) <= half):
-        raise bad(f"invalid Q-table: q/states must lie in the arena [-{half:g}, {half:g}]^2")
+    if not np.all(np.abs(a["q/states"] - center) <= half):
+        raise bad(f"invalid Q-table: q/states must lie in {arena}")
     values = a["q/values"]
     if not np.all(np.isfinite(values)):
         raise bad("invalid Q-table: q/values holds non-finite numbers")
@@ -342,10 +353,10 @@ def _parse_learner_file(header: dict[str, Any], arrays: dict[str, np.ndarray]) -
     pos, act, eps = a["pairs/positions"], a["pairs/actions"], a["pairs/episodes"]
     if not np.all(np.isfinite(pos)):
         raise bad("invalid pairs: pairs/positions holds non-finite numbers")
-    if not np.all(np.abs(pos) <= half):
-        raise bad(f"invalid pairs: pairs/positions must lie in the arena [-{half:g}, {half:g}]^2")
-    if act.size and (act.min() < 0 or act.max() >= N_ACTIONS):
-        raise bad(f"invalid pairs: pairs/actions must lie in 0..{N_ACTIONS - 1}")
+    if not np.all(np.abs(pos - center) <= half):
+        raise bad(f"invalid pairs: pairs/positions must lie in {arena}")
+    if act.size and (act.min() < 0 or act.max() >= n_dirs):
+        raise bad(f"invalid pairs: pairs/actions must lie in 0..{n_dirs - 1}")
     if eps.size and (eps.min() < 0 or eps.max() >= episode):
         raise bad(f"invalid pairs: pairs/episodes must lie in [0, {episode}) (the episode counter)")
     if np.any(np.diff(eps) < 0):
@@ -373,8 +384,8 @@ def _parse_learner_file(header: dict[str, Any], arrays: dict[str, np.ndarray]) -
             np.all(np.isfinite(a["qstar/centers"])) and np.all(np.isfinite(a["qstar/mean_actions"]))
         ):
             raise bad("invalid Q*: qstar/centers and qstar/mean_actions must be finite")
-        if not np.all(np.abs(a["qstar/centers"]) <= half * (1 + 1e-9)):
-            raise bad(f"invalid Q*: qstar/centers must lie in the arena [-{half:g}, {half:g}]^2")
+        if not np.all(np.abs(a["qstar/centers"] - center) <= half * (1 + 1e-9)):
+            raise bad(f"invalid Q*: qstar/centers must lie in {arena}")
         for name in ("qstar/values", "qstar/transition_matrix"):
             if not _rows_are_distributions(a[name]):
                 raise bad(
@@ -482,6 +493,7 @@ def load_learner(path: str | os.PathLike[str], cls: type[OILLearner]) -> OILLear
             parts["q/states"],
             parts["q/values"],
             parts["q/visits"],
+            center=parts["config"].world.arena_center,
         )
         learner.log = TrainingLog.from_arrays(parts["log"])
     except (ModelFormatError, ConfigError) as exc:

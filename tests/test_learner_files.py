@@ -381,7 +381,7 @@ CASES: list[tuple[str, str, Callable[[dict, dict], None], tuple[str, ...]]] = [
     ("states nan", "oil", _item("q/states", (0, 1), np.nan), ("q/states", "non-finite")),
     ("states 3 cols", "oil", _set("q/states", lambda a: np.c_[a, a[:, :1]]), ("'q/states'",)),
     ("values short", "oil", _set("q/values", lambda a: a[:-1]), ("'q/values'", "S = ")),
-    ("values 7", "oil", _set("q/values", lambda a: a[:, :7]), ("'q/values'", "(S, 8)")),
+    ("values 7", "oil", _set("q/values", lambda a: a[:, :7]), ("'q/values'", "(S, A)", "A = 8")),
     ("visits negative", "oil", _item("q/visits", 0, -1), ("q/visits", ">= 0")),
     ("states far", "oil", _item("q/states", (0, 1), 1e300), ("q/states", "arena")),
     # ---- the pairs
@@ -393,7 +393,7 @@ CASES: list[tuple[str, str, Callable[[dict, dict], None], tuple[str, ...]]] = [
     ("pair count", "oil", _move_a_pair, ("log/n_actions",)),
     ("pair positions nan", "oil", _item("pairs/positions", (3, 0), np.nan), ("non-finite",)),
     ("pair positions far", "oil", _item("pairs/positions", (3, 0), -30.0), ("arena",)),
-    ("pair positions 3", "oil", _set("pairs/positions", lambda a: np.c_[a, a[:, 0]]), ("(N, 2)",)),
+    ("pair positions 3", "oil", _set("pairs/positions", lambda a: np.c_[a, a[:, 0]]), ("(N, d)", "d = 2")),
     ("pair actions short", "oil", _set("pairs/actions", lambda a: a[:-1]), ("'pairs/actions'",)),
     # ---- Q*
     ("qstar values shape", "oil", _set("qstar/values", lambda a: a[:, :7]), ("'qstar/values'",)),
