@@ -490,28 +490,7 @@ class OILLearner:
             starts = sample_starts(int(n_starts), rng, self.config.world, min_separation)
         else:
             starts = _checked_starts(starts, self.expert.dim)
-        if table == "q":
-            tab = self.table
-            if tab.n_states == 0:
-                raise ConfigError("the learner has no recorded state yet; train it first")
-        elif table == "qstar":
-            if self.qstar is None:
-                raise ConfigError(
-                    "no Q* yet: call learner.build_qstar(seed=...) before evaluating on it"
-                    + (" (training since the last one discarded it)" if self.episode else "")
-                )
-            qs = self.qstar
-            tab = QTable.from_arrays(
-                self.config.learner.rho,
-                self.config.world.arena_half_size,
-                self.table.init_value,
-                qs.centers,
-                qs.values,
-                qs.counts.astype(np.int64),
-                center=self.config.world.arena_center,
-            )
-        else:
-            raise ConfigError(f"table must be 'q' or 'qstar', got {table!r}")
+        tab = self._acting_table(table)
         trajs, acts, outs, nacts, costs = [], [], [], [], []
         best: list[np.ndarray] = []
         picked: list[float] = []
@@ -536,6 +515,95 @@ class OILLearner:
             best_costs=best if diagnostics else None,
             picked_best=np.array(picked) if diagnostics else None,
         )
+
+    # ------------------------------------------------------------ acting in an env
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+        *,
+        table: Literal["q", "qstar"] = "q",
+        actions: Literal["discrete", "velocity"] = "discrete",
+    ) -> tuple[np.ndarray, None]:
+        """The greedy action (eq. 8) for generalized-state observations, Stable-Baselines3's way.
+
+        Parameters
+        ----------
+        observation:
+            ``(2 d,)`` or ``(n, 2 d)`` generalized states ``[x, v]``, as
+            :class:`~dbnoil.world.GoalTrackingEnv` and
+            :class:`~dbnoil.world.LearnerActionsEnv` observe them.
+        state, episode_start:
+            Ignored (the policy has no memory); accepted so that SB3's
+            ``evaluate_policy`` can call this.
+        deterministic:
+            Break ties between equal values at the lowest action (True) or uniformly
+            at random with the learner's generator (False, as :meth:`evaluate` does).
+        table:
+            ``"q"`` (eq. 9) or ``"qstar"`` (eq. 10; :meth:`build_qstar` first).
+        actions:
+            ``"discrete"``: action indices for :class:`~dbnoil.world.LearnerActionsEnv`;
+            ``"velocity"``: float32 commands for :class:`~dbnoil.world.GoalTrackingEnv`,
+            ``Psi * direction / max_speed`` (``Psi`` of the activated cluster, eq. 5).
+
+        Returns
+        -------
+        (actions, None)
+            ``int`` / ``(n,)`` indices, or ``(d,)`` / ``(n, d)`` float32 commands.
+        """
+        from dbnoil import _episode_kernel as K
+
+        d = self.expert.dim
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        obs = np.atleast_2d(obs)
+        if obs.ndim != 2 or obs.shape[1] != 2 * d or not np.all(np.isfinite(obs)):
+            raise DataFormatError(
+                f"observations must be finite generalized states of {2 * d} numbers, "
+                f"got shape {np.shape(observation)}"
+            )
+        if actions not in ("discrete", "velocity"):
+            raise ConfigError(f"actions must be 'discrete' or 'velocity', got {actions!r}")
+        tab = self._acting_table(table)
+        view = tab.arrays_view()
+        picks = np.empty(obs.shape[0], dtype=np.int64)
+        for i, gs in enumerate(obs):
+            k, _ = K.nearest_any(view, np.ascontiguousarray(gs[:d]))
+            q = tab.values[k]
+            best = np.flatnonzero(q == q.max())
+            picks[i] = best[0] if deterministic else best[self.rng.integers(best.size)]
+        if actions == "discrete":
+            return (int(picks[0]) if single else picks), None
+        tables = self.costs.tables()
+        m = np.array([K.nearest_center(tables.centers, g) for g in obs], dtype=np.int64)
+        velocity = self.costs.speeds[m][:, None] * self.directions[picks]
+        command = (velocity / self.config.world.max_speed).astype(np.float32)
+        return (command[0] if single else command), None
+
+    def _acting_table(self, table: str) -> QTable:
+        if table == "q":
+            if self.table.n_states == 0:
+                raise ConfigError("the learner has no recorded state yet; train it first")
+            return self.table
+        if table == "qstar":
+            if self.qstar is None:
+                raise ConfigError(
+                    "no Q* yet: call learner.build_qstar(seed=...) before acting on it"
+                    + (" (training since the last one discarded it)" if self.episode else "")
+                )
+            qs = self.qstar
+            return QTable.from_arrays(
+                self.config.learner.rho,
+                self.config.world.arena_half_size,
+                self.table.init_value,
+                qs.centers,
+                qs.values,
+                qs.counts.astype(np.int64),
+                center=self.config.world.arena_center,
+            )
+        raise ConfigError(f"table must be 'q' or 'qstar', got {table!r}")
 
     # ------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike[str]) -> Path:
