@@ -13,10 +13,12 @@
 3. ``predict`` at k = 1 and k = 5 on 18,000 states of the default expert.
 4. numpy against torch (CPU) on a batch of sequences (default 10,000 x T = 200, M = 100).
 
-Times are medians over ``--repeats``.
+Times are medians over ``--repeats``, on ``--cores`` cores (default one: the process is
+pinned, and numpy's BLAS and torch use that many threads).
 
     python benchmarks/bench_inference.py
     python benchmarks/bench_inference.py --batch-n 2000 --repeats 3
+    python benchmarks/bench_inference.py --cores 2     # BLAS and torch on two threads
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import argparse
 import warnings
 
 import numpy as np
-from _timing import median_time
+from _timing import median_time, pin_cores
 
 
 def discrete_section(args: argparse.Namespace) -> None:
@@ -263,7 +265,18 @@ def main() -> None:
     ap.add_argument("--pgmpy-repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", choices=["discrete", "gaussian", "predict", "torch"], action="append")
+    ap.add_argument("--cores", type=int, default=1, help="cores (BLAS and torch threads)")
     args = ap.parse_args()
+    pin_cores(args.cores)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(args.cores)  # numpy's BLAS
+    try:
+        import torch
+
+        torch.set_num_threads(args.cores)
+    except ImportError:
+        pass
     sections = {
         "discrete": discrete_section,
         "gaussian": gaussian_hmm_section,
