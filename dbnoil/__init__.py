@@ -53,6 +53,9 @@ _LAZY: dict[str, str] = {
     "Trajectory": "dbnoil.demonstrations",
     "classify": "dbnoil.world",
     "MJPFResult": "dbnoil.mjpf",
+    "SmoothedClusters": "dbnoil.sequence",
+    "ViterbiPath": "dbnoil.sequence",
+    "Refinement": "dbnoil.em",
     "markov_jump_particle_filter": "dbnoil.mjpf",
     "OILLearner": "dbnoil.learner",
     "RewardSpec": "dbnoil.rewards",
@@ -88,11 +91,14 @@ __all__ = [
     "ModelFormatError",
     "NullForceFilter",
     "OILLearner",
+    "Refinement",
     "RewardSpec",
+    "SmoothedClusters",
     "TeacherConfig",
     "TeacherTrajectory",
     "TrainingRecord",
     "Trajectory",
+    "ViterbiPath",
     "Vocabulary",
     "VocabularyConfig",
     "WorldConfig",
@@ -149,6 +155,7 @@ if TYPE_CHECKING:  # pragma: no cover
         WorldConfig,
     )
     from dbnoil.demonstrations import Demonstrations
+    from dbnoil.em import Refinement
     from dbnoil.errors import (
         ConfigError,
         DataFormatError,
@@ -165,6 +172,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.learner import OILLearner, train_learner
     from dbnoil.metrics import cdist, sspd, sted
     from dbnoil.mjpf import MJPFResult, markov_jump_particle_filter
+    from dbnoil.sequence import SmoothedClusters, ViterbiPath
     from dbnoil.teacher import force_field, simulate_demonstrations, teacher_trajectory
     from dbnoil.vocabulary import Vocabulary, fit_vocabulary
     from dbnoil.world import GoalTrackingEnv, sample_starts

@@ -18,15 +18,15 @@ from typing import Any
 
 import numpy as np
 
-from dbnoil.errors import ConfigError, DataFormatError
-from dbnoil.inference import ClusterFilterResult
-from dbnoil.sequence import (
+from dbnoil._sequence_base import (
     SequenceParams,
     SmoothedClusters,
     ViterbiPath,
     _chunks,
     _emissions_of,
 )
+from dbnoil.errors import ConfigError, DataFormatError
+from dbnoil.inference import ClusterFilterResult
 
 __all__ = ["expected_statistics", "run"]
 
@@ -280,11 +280,10 @@ def expected_statistics(
     *,
     device: Any = None,
     dtype: Any = None,
-) -> Any:
-    """One E-step of :func:`dbnoil.em.refine` in torch (see
+) -> tuple:
+    """One E-step of :func:`dbnoil.em.refine` in torch: the fields of
+    :class:`dbnoil.em.SufficientStatistics`, in order (see
     :func:`dbnoil.em.expected_statistics`)."""
-    from dbnoil.em import SufficientStatistics
-
     torch, dev, dt, facs, p0, Tm = _prepared(params, model, device, dtype)
     M, D = np.shape(params.means)
     lengths = np.array([len(x) for x in seqs])
@@ -316,7 +315,7 @@ def expected_statistics(
             acc["sums"] += g.T @ y
             acc["squares"] += g.T @ (y[:, :, None] * y[:, None, :]).reshape(-1, D * D)
     a = {k: v.double().cpu().numpy() for k, v in acc.items()}
-    return SufficientStatistics(
+    return (
         float(a["ll"]),
         a["first"],
         a["trans"],

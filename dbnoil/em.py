@@ -46,8 +46,7 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 
-from dbnoil.errors import ConfigError, DataFormatError, ModelError
-from dbnoil.sequence import (
+from dbnoil._sequence_base import (
     BACKENDS,
     MODELS,
     SequenceParams,
@@ -55,9 +54,9 @@ from dbnoil.sequence import (
     _check_choice,
     _chunks,
     _emissions_of,
-    _forward_backward,
     _pad,
 )
+from dbnoil.errors import ConfigError, DataFormatError, ModelError
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
@@ -141,6 +140,15 @@ class Refinement(NamedTuple):
 
 
 # ------------------------------------------------------------------ inputs
+def _is_expert(obj: Any) -> bool:
+    """Whether ``obj`` is an :class:`~dbnoil.dbn.ExpertDBN` (by its CPDs: this module does
+    not import :mod:`dbnoil.dbn`, which imports it)."""
+    return all(
+        hasattr(obj, name)
+        for name in ("initial", "transition", "emission", "dynamics", "observation", "metadata")
+    ) and callable(getattr(obj, "initial_distribution", None))
+
+
 def _sequences_of(expert: ExpertDBN, demos: Any) -> list[np.ndarray]:
     """The generalized-state sequences to fit: the model's training sequences (``None``),
     a Demonstrations object (through the Null Force Filter of the model's configuration),
@@ -249,6 +257,8 @@ def expected_statistics(
     params: SequenceParams, seqs: list[np.ndarray], model: str, center: np.ndarray
 ) -> SufficientStatistics:
     """One E-step (numpy): forward-backward on every sequence, in padded batches."""
+    from dbnoil import sequence
+
     M, D = np.shape(params.means)
     L_all = _emissions_of(params, seqs, model)
     lengths = np.array([len(x) for x in seqs])
@@ -260,9 +270,11 @@ def expected_statistics(
     sums = np.zeros((M, D))
     squares = np.zeros((M, D * D))
     occ = np.zeros(M)
-    for idx in _chunks(lengths, 3 * M + D * D):
+    for idx in _chunks(lengths, 3 * M + D * D, sequence._BATCH_ELEMENTS):
         L, valid = _pad([L_all[i] for i in idx])
-        fb = _forward_backward(params.initial, params.transition, L, valid, idx, transitions=True)
+        fb = sequence._forward_backward(
+            params.initial, params.transition, L, valid, idx, transitions=True
+        )
         ll += float(fb["log_c"].sum())
         gamma = fb["gamma"] * valid[:, :, None]
         first += gamma[:, 0].sum(axis=0)
@@ -426,11 +438,10 @@ def refine(
         InitialCPD,
         TransitionCPD,
     )
-    from dbnoil.dbn import ExpertDBN
     from dbnoil.inference import _check_int
     from dbnoil.sequence import log_likelihood, params_from_model
 
-    if not isinstance(expert, ExpertDBN):
+    if not _is_expert(expert):
         raise ModelError(f"refine needs an ExpertDBN, got {type(expert).__name__}")
     _check_choice(model, "model", MODELS)
     _check_choice(regularization, "regularization", REGULARIZATIONS)
@@ -463,7 +474,9 @@ def refine(
         from dbnoil import _torch_backend
 
         def estep(p: SequenceParams) -> SufficientStatistics:
-            return _torch_backend.expected_statistics(p, train, model, center, device=device)
+            return SufficientStatistics(
+                *_torch_backend.expected_statistics(p, train, model, center, device=device)
+            )
 
         def held_ll(p: SequenceParams) -> float:
             return float(sum(_torch_backend.run(p, held, model, "loglik", device=device)))
@@ -529,7 +542,7 @@ def refine(
     }
     metadata = dict(expert.metadata)
     metadata["refinement"] = report
-    refined = ExpertDBN(
+    refined = type(expert)(
         InitialCPD(p_best.initial),
         TransitionCPD(p_best.transition),
         ClusterGaussianCPD(p_best.means, p_best.covariances),
@@ -551,17 +564,18 @@ def refine(
     )
 
 
-def fit_and_refine(demos: Any, config: Any, seed: Any, options: Any) -> ExpertDBN:
+def fit_and_refine(fit: Any, demos: Any, config: Any, seed: Any, options: Any) -> ExpertDBN:
     """:func:`dbnoil.fit_expert` with ``refine=options``: GNG-U on the demonstrations not
     held out, then :func:`refine` from that vocabulary, with the held-out ones as the
     validation set (so that they are unseen by the start as well as by EM).
 
-    ``options`` is ``True`` (the defaults of :func:`refine`) or a dict of its keyword
+    ``fit`` is :func:`dbnoil.fitting.fit_expert` without ``refine`` (passed in, so that
+    this module does not import :mod:`dbnoil.fitting`, which imports it). ``options`` is
+    ``True`` (the defaults of :func:`refine`) or a dict of its keyword
     arguments; ``validation`` there is the fraction of the demonstrations held out
     (default 0.25; ``None`` fits GNG-U and EM on all of them, without validation).
     """
     from dbnoil.demonstrations import Demonstrations
-    from dbnoil.fitting import fit_expert
 
     if options is True:
         opts: dict[str, Any] = {}
@@ -573,7 +587,7 @@ def fit_and_refine(demos: Any, config: Any, seed: Any, options: Any) -> ExpertDB
         raise DataFormatError(f"demos must be Demonstrations, got {type(demos).__name__}")
     validation = opts.pop("validation", 0.25)
     if validation is None:
-        expert = fit_expert(demos, config, seed=seed)
+        expert = fit(demos, config, seed=seed)
         return refine(expert, demos, validation=None, **opts).expert
     if isinstance(validation, (list, tuple)):
         raise ConfigError("fit_expert(refine=...) takes validation as a fraction or None")
@@ -582,5 +596,5 @@ def fit_and_refine(demos: Any, config: Any, seed: Any, options: Any) -> ExpertDB
     train_idx, held_idx = _split(list(idx), validation, split_seed)
     train = demos.subset(np.asarray(train_idx))
     held = demos.subset(np.asarray(held_idx))
-    expert = fit_expert(train, config, seed=seed)
+    expert = fit(train, config, seed=seed)
     return refine(expert, train, validation=_sequences_of(expert, held), **opts).expert

@@ -93,7 +93,7 @@ def fit_expert(
     if refine:
         from dbnoil.em import fit_and_refine
 
-        return fit_and_refine(demos, config, seed, refine)
+        return fit_and_refine(fit_expert, demos, config, seed, refine)
     from dbnoil.config import Config
     from dbnoil.vocabulary import fit_vocabulary
 
