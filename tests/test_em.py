@@ -207,3 +207,66 @@ def test_fit_expert_refine_holds_out_demonstrations_from_gngu_and_em() -> None:
     assert v[report["best_iteration"]] == max(v) >= v[0]
     with pytest.raises(ConfigError):
         dbnoil.fit_expert(demos, seed=4, refine="yes")
+
+
+def test_one_switching_em_step_matches_enumeration_and_weighted_least_squares() -> None:
+    """Posteriors by enumerating every cluster path of a tiny model, then the closed-form
+    M-step written out independently: P(S_0), T, the GLS inputs u_m and the noise Q_m."""
+    import itertools
+
+    from scipy.stats import multivariate_normal
+
+    start = random_model(2, seed=12, generic_a=True)
+    seqs = [start.sample(n, seed=20 + n).states[0] for n in (7, 6)]
+    A, Bm = start.dynamics.A, start.dynamics.B
+    off, Q, T, p0 = (
+        start.dynamics.offsets,
+        start.dynamics.noise,
+        start.transition_matrix,
+        start.initial_probabilities,
+    )
+    M = 2
+    first, xi = np.zeros(M), np.zeros((M, M))
+    w, sr, resid_terms = np.zeros(M), np.zeros((M, 4)), []
+    for x in seqs:
+        n = len(x)
+        em = np.ones((M, n))
+        for m in range(M):
+            em[m, 0] = multivariate_normal(start.means[m], start.covariances[m]).pdf(x[0])
+            for t in range(1, n):
+                em[m, t] = multivariate_normal(A @ x[t - 1] + off[m], Q[m]).pdf(x[t])
+        joint = {}
+        for path in itertools.product(range(M), repeat=n):
+            p = p0[path[0]] * em[path[0], 0]
+            for t in range(1, n):
+                p *= T[path[t - 1], path[t]] * em[path[t], t]
+            joint[path] = p
+        Z = sum(joint.values())
+        for path, p in joint.items():
+            first[path[0]] += p / Z
+            for t in range(1, n):
+                xi[path[t - 1], path[t]] += p / Z
+                r = x[t] - A @ x[t - 1]
+                w[path[t]] += p / Z
+                sr[path[t]] += p / Z * r
+                resid_terms.append((path[t], p / Z, r))
+    u = np.zeros((M, Bm.shape[1]))
+    Qn = np.zeros((M, 4, 4))
+    for m in range(M):
+        Qi = np.linalg.inv(Q[m])
+        u[m] = np.linalg.solve(Bm.T @ Qi @ Bm, Bm.T @ Qi @ (sr[m] / w[m]))
+        c = Bm @ u[m]
+        Qn[m] = sum(g * np.outer(r - c, r - c) for k, g, r in resid_terms if k == m) / w[m]
+    new = refine(
+        start,
+        seqs,
+        iterations=1,
+        model="switching",
+        regularization="none",
+        validation=None,
+        tol=None,
+    ).expert
+    np.testing.assert_allclose(new.initial_probabilities, first / len(seqs), atol=1e-10)
+    np.testing.assert_allclose(new.transition_matrix, xi / xi.sum(1, keepdims=True), atol=1e-10)
+    np.testing.assert_allclose(new.dynamics.inputs, u, atol=1e-8)
+    np.testing.assert_allclose(new.dynamics.noise, Qn, atol=1e-8)
