@@ -377,6 +377,10 @@ def _prepare(out: Path, profile: Profile, config: Config) -> None:
             )
 
 
+#: Seconds an idle local worker waits for a task before it ends (loky's default is 300).
+IDLE_WORKER_TIMEOUT_S = 5
+
+
 def run_all(
     specs: Sequence[RunSpec],
     out: str | os.PathLike[str],
@@ -400,7 +404,14 @@ def run_all(
             from tqdm.auto import tqdm
 
             bar = tqdm(total=len(todo), desc="runs", unit="run")
-        with parallel_config(backend=backend) if backend else _nullcontext():
+        # idle loky workers end after IDLE_WORKER_TIMEOUT_S (busy ones watch this process):
+        # a killed reproduction leaves no worker waiting for tasks that never come
+        local = backend in (None, "loky")
+        with (
+            parallel_config(backend="loky", idle_worker_timeout=IDLE_WORKER_TIMEOUT_S)
+            if local
+            else parallel_config(backend=backend)
+        ):
             gen = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
                 delayed(_execute_in_worker)(s, str(outp), parent) for s in todo
             )
