@@ -92,11 +92,14 @@ def _logpdf(torch: Any, fac: tuple, X: Any) -> Any:
     M = log_norm.shape[0]
     flat = X.reshape(-1, X.shape[-1])
     out = torch.empty((flat.shape[0], M), dtype=X.dtype, device=X.device)
+    D = W.shape[0] // M
+    # sum of squares over each cluster's D whitened coordinates as one product (torch's
+    # reductions over a last axis of size D are slow)
+    blocks = torch.repeat_interleave(torch.eye(M, dtype=X.dtype, device=X.device), D, dim=0)
     step = max(1, _EMISSION_BLOCK // W.shape[0])
     for lo in range(0, flat.shape[0], step):
         y = (flat[lo : lo + step] - center) @ W.T - shift
-        y = y.reshape(y.shape[0], M, -1)
-        out[lo : lo + step] = log_norm - 0.5 * (y * y).sum(-1)
+        out[lo : lo + step] = log_norm - 0.5 * ((y * y) @ blocks)
     return out.reshape(*X.shape[:-1], M)
 
 
