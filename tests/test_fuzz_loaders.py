@@ -152,8 +152,12 @@ def subjects(tmp_path_factory) -> dict[str, Subject]:
     out["timing"] = Subject(
         "timing", ".json", (d / "timing.json").read_bytes(), read_timing, lambda v: v == t0, "json"
     )
-    prof = {"name": "micro", "episodes": 6, "test_starts": 2, "seeds": 1, "rhos": [2.0, 3.0],
-            "main_rho": 3.0}  # fmt: skip
+    import dataclasses
+
+    from dbnoil.experiments import PROFILES
+
+    # written as a reproduction writes it, whatever fields a Profile has
+    prof = dataclasses.asdict(PROFILES["tiny"])
     (d / "profile.json").write_text(json.dumps(prof, indent=2) + "\n")
     p0 = read_profile(d / "profile.json")
     out["profile"] = Subject(
