@@ -372,6 +372,31 @@ def _dtype_problem(dtype: Any) -> str | None:
     return None
 
 
+def _declared_member_count(fh: IO[bytes], size: int) -> int | None:
+    """The entry count an archive's end-of-central-directory record declares (None: not found).
+
+    Read from the last 64 KiB (the record and its comment) and, for zip64, the
+    zip64 record its locator points to; only a few bytes are parsed.
+    """
+    tail_len = min(size, 22 + 65535 + 20)
+    fh.seek(size - tail_len)
+    tail = fh.read(tail_len)
+    at = tail.rfind(b"PK\x05\x06")
+    if at < 0 or len(tail) - at < 22:
+        return None
+    count = struct.unpack("<H", tail[at + 10 : at + 12])[0]
+    if count != 0xFFFF or at < 20 or tail[at - 20 : at - 16] != b"PK\x06\x07":
+        return count
+    offset = struct.unpack("<Q", tail[at - 12 : at - 4])[0]
+    if offset + 56 > size:
+        return None
+    fh.seek(offset)
+    record = fh.read(56)
+    if record[:4] != b"PK\x06\x06":
+        return None
+    return int(struct.unpack("<Q", record[32:40])[0])
+
+
 class SafeZip:
     """A zip archive opened with every check of the module docstring; read members with bounds.
 
@@ -414,6 +439,12 @@ class SafeZip:
             archive_bytes = os.fstat(self._fh.fileno()).st_size
             if archive_bytes == 0:
                 raise self._err("the file is empty (0 bytes); truncated?")
+            declared = _declared_member_count(self._fh, archive_bytes)
+            if declared is not None and declared > max_members:
+                # refused before zipfile builds one object per directory entry
+                raise self._err(
+                    f"too many members ({declared} declared; the limit is {max_members})"
+                )
             try:
                 self._zf = zipfile.ZipFile(self._fh)
             except _READ_ERRORS as exc:

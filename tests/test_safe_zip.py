@@ -441,3 +441,28 @@ def test_read_json_file_types_and_fifo(tmp_path):
     os.mkfifo(fifo)
     with pytest.raises(DataFormatError, match="FIFO"):
         read_json_file(fifo, DataFormatError)
+
+
+def test_a_directory_of_millions_of_entries_is_refused_before_it_is_parsed(tmp_path):
+    """The end record declares the count: refused without building one object per entry."""
+    entry = raw_zip([{"name": "a.npy", "data": b"x"}])
+    eocd = entry[-22:]
+    lying = eocd[:8] + struct.pack("<HH", 60000, 60000) + eocd[12:]
+    path = write(tmp_path, entry[:-22] + lying)
+    peak, exc = peak_of(lambda: SafeZip(path, ModelFormatError))
+    assert isinstance(exc, ModelFormatError) and "60000 declared" in str(exc)
+    assert peak < 2**20
+    # zip64: the count is in the zip64 record the locator points to
+    cd_start = len(entry) - 22 - (len(entry) - 22 - entry.index(b"PK\x01\x02"))
+    body = entry[:-22]
+    z64_offset = len(body)
+    z64 = struct.pack("<4sQHHIIQQQQ", b"PK\x06\x06", 44, 45, 45, 0, 0, 10**7, 10**7,
+                      len(body) - cd_start, cd_start)  # fmt: skip
+    locator = struct.pack("<4sIQI", b"PK\x06\x07", 0, z64_offset, 1)
+    end = struct.pack("<4sHHHHIIH", b"PK\x05\x06", 0, 0, 0xFFFF, 0xFFFF, 0xFFFFFFFF,
+                      0xFFFFFFFF, 0)  # fmt: skip
+    path = write(tmp_path, body + z64 + locator + end, "z64.npz")
+    with pytest.raises(ModelFormatError, match="10000000 declared"):
+        SafeZip(path, ModelFormatError)
+    # an honest archive still opens
+    assert SafeZip(write(tmp_path, entry, "ok.npz"), ModelFormatError).names == ["a.npy"]
