@@ -31,8 +31,10 @@ from dbnoil.inference import ClusterFilterResult
 __all__ = ["expected_statistics", "run"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
-#: Padded elements per batch: larger than numpy's, as every torch call has a fixed cost.
+#: Padded elements per batch on an accelerator (every call there has a fixed cost) and on
+#: the CPU (where blocks that stay in cache are faster, as for numpy).
 BATCH_ELEMENTS = 1 << 24
+CPU_BATCH_ELEMENTS = 1 << 22
 #: Elements of the whitened ``(points, M D)`` block of the emissions.
 _EMISSION_BLOCK = 1 << 20
 
@@ -63,6 +65,10 @@ def _setup(device: Any, dtype: Any) -> tuple[Any, Any, Any]:
     else:
         raise ConfigError(f"dtype must be torch.float64 or torch.float32, got {dtype!r}")
     return torch, dev, dt
+
+
+def _budget(dev: Any) -> int:
+    return CPU_BATCH_ELEMENTS if dev.type == "cpu" else BATCH_ELEMENTS
 
 
 def _factors(torch: Any, means: np.ndarray, covs: np.ndarray, dev: Any, dt: Any) -> tuple:
@@ -249,7 +255,7 @@ def run(
     results: list[Any] = [None] * len(seqs)
     per_step = M * (M if what == "viterbi" else 3)
     with torch.no_grad():
-        for idx in _chunks(lengths, per_step, BATCH_ELEMENTS):
+        for idx in _chunks(lengths, per_step, _budget(dev)):
             L, valid, _ = _emissions(torch, params, [seqs[i] for i in idx], model, facs, dev, dt)
             if what == "viterbi":
                 paths, logp = _viterbi(torch, p0, Tm, L, valid, idx)
@@ -302,7 +308,7 @@ def expected_statistics(
         "occ": torch.zeros(M, dtype=dt, device=dev),
     }
     with torch.no_grad():
-        for idx in _chunks(lengths, 3 * M + D * D, BATCH_ELEMENTS):
+        for idx in _chunks(lengths, 3 * M + D * D, _budget(dev)):
             L, valid, X = _emissions(torch, params, [seqs[i] for i in idx], model, facs, dev, dt)
             fb = _forward_backward(torch, p0, Tm, L, valid, idx, backward=True)
             gamma = fb["gamma"] * valid[:, :, None]
