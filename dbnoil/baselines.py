@@ -15,6 +15,17 @@ IRL            the reward MaxEnt IRL learns from the teacher (grid cells)   Q-le
 SL             the decrease of the distance to the goal per unit step       Q-learning
 =============  ===========================================================  =========
 
+``OIL-Q`` is a documented variant, not one of the paper's methods: OIL's reward
+(``1 - cost``, in ``[0, 1]``) with the standard Q-learning update instead of the
+renormalised eq. (11). Eq. (11) renormalises a column after every update, so the
+first action that earns a good-enough reward keeps growing and the column locks
+in on it; the standard update compares actions by their own values and has no
+such fixed point.
+
+Every method's discount and learning rate (and OIL's cost scale) can be set per
+method with ``hyper`` (:func:`make_learner`); the reproduction tunes them on one
+grid for every method (:mod:`dbnoil.tuning`).
+
 IRL's reward is a cost per step (MaxEnt rewards are defined up to a constant;
 a positive one would make the agent wander until the time limit). The IRL
 model has no way out of the arena, so an episode that leaves it would end its
@@ -44,9 +55,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.seeding import SeedLike
 
 __all__ = [
+    "HYPERPARAMETERS",
     "METHODS",
+    "VARIANTS",
     "make_learner",
     "method_config",
+    "oil_q_reward",
     "oil_reward",
     "q_learning_reward",
     "self_learning_reward",
@@ -54,6 +68,10 @@ __all__ = [
 
 #: The methods of the comparison, in report order.
 METHODS = ("OIL", "Q-learning", "IRL", "SL")
+#: Documented variants beside them (not the paper's methods).
+VARIANTS = ("OIL-Q",)
+#: The hyperparameters ``hyper`` may set, as ``config.learner`` fields.
+HYPERPARAMETERS = ("gamma", "eta", "cost_scale")
 
 
 def oil_reward() -> RewardSpec:
@@ -77,14 +95,31 @@ def self_learning_reward() -> RewardSpec:
     return RewardSpec(kind="distance", update="q_learning", name="SL")
 
 
-def method_config(method: str, config: Config) -> Config:
-    """The configuration a method trains with: baselines take the Q-learning discount and rate."""
-    if method not in METHODS:
-        raise ConfigError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
-    if method == "OIL":
-        return config
-    ex = config.experiment
-    return config.with_updates(learner={"gamma": ex.baseline_gamma, "eta": ex.baseline_eta})
+def oil_q_reward() -> RewardSpec:
+    """OIL-Q: OIL's reward ``1 - cost`` with the standard Q-learning update (a variant)."""
+    return RewardSpec(kind="imitation", update="q_learning", name="OIL-Q")
+
+
+def method_config(method: str, config: Config, hyper: dict[str, float] | None = None) -> Config:
+    """The configuration a method trains with.
+
+    Without ``hyper``, OIL (and OIL-Q) keep ``config.learner``'s discount and rate
+    and the baselines take the Q-learning ones (``experiment.baseline_gamma`` and
+    ``baseline_eta``). ``hyper`` then sets any of :data:`HYPERPARAMETERS` (the
+    tuned values of :mod:`dbnoil.tuning`).
+    """
+    if method not in METHODS and method not in VARIANTS:
+        raise ConfigError(f"unknown method {method!r}; known: {', '.join(METHODS + VARIANTS)}")
+    cfg = config
+    if method not in ("OIL", "OIL-Q"):
+        ex = config.experiment
+        cfg = config.with_updates(learner={"gamma": ex.baseline_gamma, "eta": ex.baseline_eta})
+    if hyper:
+        bad = sorted(set(hyper) - set(HYPERPARAMETERS))
+        if bad:
+            raise ConfigError(f"unknown hyperparameter(s) {bad}; known: {list(HYPERPARAMETERS)}")
+        cfg = cfg.with_updates(learner=dict(hyper))
+    return cfg
 
 
 def make_learner(
@@ -94,15 +129,19 @@ def make_learner(
     seed: SeedLike = None,
     *,
     irl: IRLResult | RewardSpec | None = None,
+    hyper: dict[str, float] | None = None,
 ) -> OILLearner:
-    """A learner for ``method`` (one of :data:`METHODS`).
+    """A learner for ``method`` (one of :data:`METHODS` or :data:`VARIANTS`).
 
     IRL needs its learned reward: the result of :func:`dbnoil.irl.maxent_irl`, or
-    the grid :class:`~dbnoil.learner.RewardSpec` made from it.
+    the grid :class:`~dbnoil.learner.RewardSpec` made from it. ``hyper`` sets the
+    method's discount, rate or cost scale (:func:`method_config`).
     """
-    cfg = method_config(method, Config() if config is None else config)
+    cfg = method_config(method, Config() if config is None else config, hyper)
     if method == "OIL":
         reward = oil_reward()
+    elif method == "OIL-Q":
+        reward = oil_q_reward()
     elif method == "Q-learning":
         reward = q_learning_reward(cfg)
     elif method == "SL":

@@ -766,13 +766,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--profile",
         choices=["tiny", "quick", "paper"],
         default="quick",
-        help="budgets: quick (a first look, minutes) or paper (4,000 episodes, 300 starts)",
+        help="budgets: quick (5 seeds, a first look) or paper (20 seeds, 4,000 episodes, 300 "
+        "starts); each tunes every method, then runs 4 scenarios",
     )
     r.add_argument(
         "--seeds",
         type=_bounded_int(MAX_SEEDS),
         default=None,
-        help="number of seeds (default: 3 for quick, 5 for paper)",
+        help="number of reported seeds (default: 5 for quick, 20 for paper)",
     )
     r.add_argument("--n-jobs", type=_n_jobs, default=1, help="parallel runs (-1: all cores)")
     r.add_argument("--out", default="out/reproduce", help="output directory (resumed if it exists)")

@@ -1,17 +1,28 @@
-"""The paper's experiments (Section III), rerunnable with honest statistics.
+"""The paper's experiments (Section III), rerunnable, fair and with paired statistics.
 
-:func:`reproduce` runs every independent training run a profile asks for
-(method x seed x rho x imitation policy), in parallel through joblib, each one
-written to ``OUT/runs/<key>.json`` (and its training log to a CSV) as soon as it
-finishes, so an interrupted reproduction resumes from the runs already done.
-It then aggregates them into every table and figure of the paper (each figure a
-PNG, each number also in a CSV), and writes ``OUT/report.md``: our numbers as the
-mean and a 95% interval over seeds beside the paper's single-run numbers, and a
-"Deviations" section for every claim of the paper that our runs do not confirm.
+:func:`reproduce` runs, in order, each stage resuming from the files already in
+``OUT`` (an interrupted reproduction picks up where it stopped):
 
-Profiles (:data:`PROFILES`): ``paper`` runs the paper's budgets (4,000 episodes,
-300 test starts, 5 seeds, rho = 1 .. 5 by 0.5); ``quick`` a smaller version for a
-first look; ``tiny`` is for tests.
+1. *Worlds* (:mod:`dbnoil.scenarios`): the demonstrations, expert and IRL reward
+   of each scenario (``OUT/expert.npz`` and ``OUT/irl_reward.npz`` for the paper's
+   world; ``OUT/scenarios/<name>/[seed<k>/]`` for the others).
+2. *Tuning* (:mod:`dbnoil.tuning`): every method's discount and learning rate
+   (and OIL's cost scale) from one grid, on tuning seeds and validation starts
+   disjoint from the reported ones (``OUT/tuning/``).
+3. *Runs*: every independent training run a profile asks for (scenario x method
+   x seed, the imitation policies, both readings of eq. 6, the OIL-Q variant and
+   the rho sweep) with the tuned values, in parallel through joblib, each written
+   to ``OUT/runs/<key>.json`` (and its training log to a CSV) as it finishes.
+
+It then aggregates them into every table (``tables/*.csv``, each with a
+``scenario`` column) and figure of the paper, tests every claim of the paper
+that the runs can check with a paired Wilcoxon signed-rank test over seeds
+(Holm-corrected over the profile's claims, with an effect size,
+:mod:`dbnoil.stats`), and writes ``OUT/report.md``.
+
+Profiles (:data:`PROFILES`): ``paper`` runs the paper's budgets (4,000
+episodes, 300 test starts) over 20 seeds; ``quick`` a smaller version over 5
+seeds; ``tiny`` is for tests.
 """
 
 from __future__ import annotations
@@ -30,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from dbnoil.baselines import METHODS
+from dbnoil.baselines import METHODS, VARIANTS
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
 
@@ -39,22 +50,26 @@ __all__ = [
     "POLICIES",
     "POLICY_LABEL",
     "PROFILES",
+    "FitSpec",
     "Profile",
     "RunSpec",
     "aggregate",
     "execute_run",
     "markdown_table",
     "mean_ci",
+    "plan_fits",
     "plan_runs",
     "read_csv",
     "reproduce",
     "run_all",
+    "starts_for",
 ]
 
 POLICIES = ("global", "action", "state")
 _RATE = (0.0, 1.0)
 POLICY_LABEL = {"global": "R_hat", "action": "P_dot", "state": "P_ddot"}
 OUTCOMES = ("success", "lost", "outside")
+STATE_COSTS = ("clg_prediction", "predicted_cluster")
 
 #: The paper's reported numbers (single runs).
 PAPER: dict[str, Any] = {
@@ -87,15 +102,28 @@ class Profile:
     name:
         ``"tiny"``, ``"quick"`` or ``"paper"``.
     episodes:
-        Training episodes of every run.
+        Training episodes of every run (tuning runs included).
     test_starts:
         Greedy test runs per trained learner (new starts).
     seeds:
-        Default number of seeds.
+        Default number of reported seeds.
     rhos:
         The Table I sweep of the Q-table threshold.
     main_rho:
         The ``rho`` of every other experiment (the paper selects 3).
+    rho_seeds:
+        Seeds of the rho sweep (at most ``seeds``; the sweep's other values of rho
+        run on seeds ``0 .. rho_seeds-1`` only).
+    scenarios:
+        The worlds (:data:`dbnoil.scenarios.SCENARIOS`); ``"paper"`` first. The
+        defaults of the fields below make a minimal protocol (the paper's world, a
+        one-point grid); the named profiles set them all.
+    tuning_seeds:
+        Tuning seeds per configuration of the grid.
+    validation_starts:
+        Validation starts per tuning run.
+    grid_gamma, grid_eta, grid_cost_scale:
+        The tuning grid (the cost scale for OIL and OIL-Q only).
     """
 
     name: str
@@ -104,26 +132,90 @@ class Profile:
     seeds: int
     rhos: tuple[float, ...]
     main_rho: float = 3.0
+    rho_seeds: int = 5
+    scenarios: tuple[str, ...] = ("paper",)
+    tuning_seeds: int = 1
+    validation_starts: int = 10
+    grid_gamma: tuple[float, ...] = (0.3,)
+    grid_eta: tuple[float, ...] = (0.3,)
+    grid_cost_scale: tuple[float, ...] = (2.0,)
 
+    def grid(self) -> dict[str, tuple[float, ...]]:
+        return {"gamma": self.grid_gamma, "eta": self.grid_eta, "cost_scale": self.grid_cost_scale}
+
+
+_ALL_SCENARIOS = ("paper", "swirl", "new_starts", "own_demos")
+#: The tuning grid of the quick and paper profiles.
+_GRID_GAMMA = (0.3, 0.6, 0.95)
+_GRID_ETA = (0.1, 0.3)
+_GRID_COST_SCALE = (1.0, 2.0, 4.0)
 
 PROFILES: dict[str, Profile] = {
-    "tiny": Profile("tiny", episodes=120, test_starts=8, seeds=2, rhos=(2.0, 3.0)),
+    "tiny": Profile(
+        "tiny",
+        episodes=120,
+        test_starts=8,
+        seeds=2,
+        rhos=(2.0, 3.0),
+        rho_seeds=1,
+        scenarios=_ALL_SCENARIOS,
+        tuning_seeds=1,
+        validation_starts=6,
+        grid_gamma=(0.3, 0.95),
+        grid_eta=(0.3,),
+        grid_cost_scale=(2.0,),
+    ),
     "quick": Profile(
-        "quick", episodes=1500, test_starts=100, seeds=3, rhos=(1.0, 2.0, 3.0, 4.0, 5.0)
+        "quick",
+        episodes=1500,
+        test_starts=100,
+        seeds=5,
+        rhos=(1.0, 2.0, 3.0, 4.0, 5.0),
+        rho_seeds=3,
+        scenarios=_ALL_SCENARIOS,
+        tuning_seeds=1,
+        validation_starts=60,
+        grid_gamma=_GRID_GAMMA,
+        grid_eta=_GRID_ETA,
+        grid_cost_scale=_GRID_COST_SCALE,
     ),
     "paper": Profile(
         "paper",
         episodes=4000,
         test_starts=300,
-        seeds=5,
+        seeds=20,
         rhos=(1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0),
+        rho_seeds=5,
+        scenarios=_ALL_SCENARIOS,
+        tuning_seeds=2,
+        validation_starts=100,
+        grid_gamma=_GRID_GAMMA,
+        grid_eta=_GRID_ETA,
+        grid_cost_scale=_GRID_COST_SCALE,
     ),
 }
 
 
+def _checked_profile(profile: Profile) -> Profile:
+    from dbnoil.scenarios import get_scenario
+
+    for s in profile.scenarios:
+        get_scenario(s)
+    if not profile.scenarios or profile.scenarios[0] != "paper":
+        raise ConfigError("a profile's scenarios start with 'paper'")
+    for sc in profile.scenarios:
+        like = get_scenario(sc).trains_like
+        if like and like not in profile.scenarios:
+            raise ConfigError(f"scenario {sc!r} reuses the runs of {like!r}, which is not planned")
+    if profile.main_rho not in profile.rhos:
+        raise ConfigError(f"main_rho {profile.main_rho:g} must be one of the rhos")
+    return profile
+
+
+# ===================================================================== specs
 @dataclass(frozen=True)
 class RunSpec:
-    """One independent training run."""
+    """One independent training run (its hyperparameters are the tuned ones)."""
 
     method: str
     policy: str
@@ -131,69 +223,240 @@ class RunSpec:
     seed: int
     episodes: int
     test_starts: int
+    scenario: str = "paper"
+    state_cost: str = "clg_prediction"
+    gamma: float = 0.3
+    eta: float = 0.3
+    cost_scale: float = 2.0
 
     @property
     def key(self) -> str:
         rho = f"{self.rho:g}".replace(".", "p")
-        return f"{self.method}-{self.policy}_rho{rho}_seed{self.seed}"
+        pc = "-pc" if self.state_cost == "predicted_cluster" else ""
+        where = "" if self.scenario == "paper" else f"{self.scenario}-"
+        return f"{where}{self.method}-{self.policy}{pc}_rho{rho}_seed{self.seed}"
+
+    @property
+    def hyper(self) -> dict[str, float]:
+        return {"gamma": self.gamma, "eta": self.eta, "cost_scale": self.cost_scale}
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
-def plan_runs(profile: Profile, seeds: int | None = None) -> list[RunSpec]:
-    """Every run of a reproduction: the methods (Fig. 3, 6), the imitation policies
-    (Fig. 5, 8, Table II) and the rho sweep (Table I), each over ``seeds`` seeds."""
-    n = profile.seeds if seeds is None else int(seeds)
-    if n < 1:
+@dataclass(frozen=True)
+class FitSpec:
+    """The demonstrations, expert and IRL reward of one world (``seed`` None: shared)."""
+
+    scenario: str
+    seed: int | None
+
+    @property
+    def key(self) -> str:
+        return f"{self.scenario}" + ("" if self.seed is None else f"-seed{self.seed}")
+
+    def directory(self, out: Path) -> Path:
+        if self.scenario == "paper" and self.seed is None:
+            return out
+        d = out / "scenarios" / self.scenario
+        return d if self.seed is None else d / f"seed{self.seed}"
+
+
+def plan_fits(profile: Profile, seeds: int) -> list[FitSpec]:
+    """The worlds a reproduction fits: one per scenario that trains, one per seed where refitted."""
+    from dbnoil.scenarios import get_scenario
+
+    fits = []
+    for name in profile.scenarios:
+        sc = get_scenario(name)
+        if not sc.trains:
+            continue
+        if sc.own_demonstrations:
+            fits += [FitSpec(name, s) for s in range(seeds)]
+        else:
+            fits.append(FitSpec(name, None))
+    return fits
+
+
+def _fit_for(scenario: str, seed: int) -> FitSpec:
+    from dbnoil.scenarios import get_scenario
+
+    sc = get_scenario(scenario)
+    return FitSpec(scenario, seed if sc.own_demonstrations else None)
+
+
+def plan_runs(
+    profile: Profile,
+    seeds: int | None = None,
+    chosen: dict[str, dict[str, Any]] | None = None,
+) -> list[RunSpec]:
+    """Every run of a reproduction, each over the seeds.
+
+    Per scenario that trains: the methods (Fig. 3, 6). In the paper's world also the
+    imitation policies (Fig. 5, 8, Table II) under both readings of eq. (6), the
+    OIL-Q variant and the rho sweep (Table I, on ``rho_seeds`` seeds). ``chosen``
+    holds the tuned hyperparameters per method (:func:`dbnoil.tuning.select`);
+    without it, every method keeps its untuned defaults.
+    """
+    from dbnoil.scenarios import get_scenario
+
+    n = profile.seeds if seeds is None else seeds
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ConfigError(f"seeds must be a positive integer, got {seeds!r}")
+    n = int(n)
+    base = Config()
     runs: dict[str, RunSpec] = {}
 
-    def add(method: str, policy: str, rho: float, seed: int) -> None:
-        spec = RunSpec(method, policy, float(rho), seed, profile.episodes, profile.test_starts)
+    def hyper(method: str) -> dict[str, float]:
+        if chosen is not None and method in chosen:
+            c = chosen[method]
+            h = {"gamma": float(c["gamma"]), "eta": float(c["eta"])}
+            if c.get("cost_scale") is not None:
+                h["cost_scale"] = float(c["cost_scale"])
+            return {"cost_scale": base.learner.cost_scale, **h}
+        if method in ("OIL", "OIL-Q"):
+            lc = base.learner
+            return {"gamma": lc.gamma, "eta": lc.eta, "cost_scale": lc.cost_scale}
+        ex = base.experiment
+        return {
+            "gamma": ex.baseline_gamma,
+            "eta": ex.baseline_eta,
+            "cost_scale": base.learner.cost_scale,
+        }
+
+    def add(scenario: str, method: str, policy: str, rho: float, seed: int, sc: str) -> None:
+        h = hyper(method)
+        spec = RunSpec(
+            method,
+            policy,
+            float(rho),
+            seed,
+            profile.episodes,
+            profile.test_starts,
+            scenario,
+            sc,
+            h["gamma"],
+            h["eta"],
+            h["cost_scale"],
+        )
         runs.setdefault(spec.key, spec)
 
+    rho0 = profile.main_rho
     for seed in range(n):
-        for method in METHODS:
-            add(method, "global", profile.main_rho, seed)
-        for policy in POLICIES:
-            add("OIL", policy, profile.main_rho, seed)
-        for rho in profile.rhos:
-            add("OIL", "global", rho, seed)
+        for scenario in profile.scenarios:
+            if not get_scenario(scenario).trains:
+                continue
+            for method in METHODS:
+                add(scenario, method, "global", rho0, seed, "clg_prediction")
+            if scenario != "paper":
+                continue
+            for variant in VARIANTS:
+                add(scenario, variant, "global", rho0, seed, "clg_prediction")
+            for state_cost in STATE_COSTS:
+                for policy in POLICIES:
+                    if state_cost == "predicted_cluster" and policy == "action":
+                        continue  # P_dot does not depend on the reading of eq. 6
+                    add(scenario, "OIL", policy, rho0, seed, state_cost)
+            if seed < profile.rho_seeds:
+                for rho in profile.rhos:
+                    add(scenario, "OIL", "global", rho, seed, "clg_prediction")
     return list(runs.values())
 
 
+# ===================================================================== worlds
+def _fit_world(spec: FitSpec, out: str) -> dict[str, Any]:
+    """Simulate the demonstrations of a world and fit its expert and IRL reward (atomically)."""
+    from dbnoil.atomic import atomic_write
+    from dbnoil.config import load_config
+    from dbnoil.fitting import fit_expert
+    from dbnoil.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
+    from dbnoil.scenarios import demonstration_seed, scenario_config
+    from dbnoil.teacher import simulate_demonstrations
+
+    outp = Path(out)
+    config = scenario_config(spec.scenario, load_config(outp / "config.json"))
+    ex = config.experiment
+    demo_seed = demonstration_seed(spec.scenario, config, 0 if spec.seed is None else spec.seed)
+    d = spec.directory(outp)
+    d.mkdir(parents=True, exist_ok=True)
+    demos = simulate_demonstrations(ex.n_demonstrations, seed=demo_seed, config=config)
+    expert = fit_expert(demos, config, seed=demo_seed)
+    mdp = GridMDP.from_world(config.world, ex.irl_cell)
+    paths = demonstrations_to_cells(demos, mdp)
+    result = maxent_irl(mdp, paths, iterations=ex.irl_iterations)
+    spec_r = irl_reward_spec(result)
+    meta = {
+        "grid_origin": list(spec_r.grid_origin),
+        "grid_cell": spec_r.grid_cell,
+        "grid_shape": list(spec_r.grid_shape),
+    }
+    with atomic_write(d / "irl_reward.npz", "wb") as fh:
+        np.savez(
+            fh,
+            grid=np.asarray(spec_r.grid),
+            raw_reward=np.asarray(result.raw_reward),
+            meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
+        )
+    expert.save(d / "expert.npz")  # written last: its presence marks the world as done
+    return {"key": spec.key, "demo_seed": demo_seed}
+
+
+def _fit_is_done(spec: FitSpec, out: Path) -> bool:
+    d = spec.directory(out)
+    return (d / "expert.npz").exists() and (d / "irl_reward.npz").exists()
+
+
+def _check_world_files(out: Path, fits: Sequence[FitSpec]) -> None:
+    """Validate the worlds' files a resumed reproduction will read (before any run)."""
+    import dbnoil
+    from dbnoil.reproduction_files import read_irl_reward
+
+    for f in fits:
+        d = f.directory(out)
+        if d == out:
+            continue  # checked with the directory's other files
+        if os.path.lexists(d / "irl_reward.npz"):
+            read_irl_reward(d / "irl_reward.npz")
+        if os.path.lexists(d / "expert.npz"):
+            dbnoil.ExpertDBN.load(d / "expert.npz")
+
+
 # ===================================================================== one run
-_CACHE: dict[tuple[str, str, float, int], Any] = {}
+_CACHE: dict[tuple[Any, ...], Any] = {}
+_CACHE_SIZE = 8
+_WARM: set[int] = set()
 
 
-def _context_key(out: str) -> tuple[str, str, float, int]:
-    """What the cached context depends on: the directory, its config, its expert file."""
+def _context_key(out: str, fit: FitSpec) -> tuple[Any, ...]:
+    """What a cached context depends on: the directory, its config, its expert file."""
     outp = Path(out).resolve()
     cfg = (outp / "config.json").read_text()
-    st = (outp / "expert.npz").stat()
-    return (str(outp), cfg, st.st_mtime, st.st_size)
+    st = (fit.directory(outp) / "expert.npz").stat()
+    return (str(outp), fit.key, cfg, st.st_mtime_ns, st.st_size)
 
 
-def _load_context(out: str) -> tuple[Any, Any, Config]:
-    """The expert, the IRL reward and the configuration of a reproduction.
+def _load_context(out: str, scenario: str = "paper", seed: int = 0) -> tuple[Any, Any, Config]:
+    """The expert, the IRL reward and the configuration of a scenario (and seed).
 
-    Cached per process, keyed by the resolved directory, the text of its
-    ``config.json`` and the identity of its ``expert.npz`` (a worker that serves
-    several reproductions, or a directory made anew, never sees stale inputs).
+    Cached per process, keyed by the resolved directory, the world, the text of
+    ``config.json`` and the identity of the world's ``expert.npz`` (a worker that
+    serves several reproductions, or a directory made anew, never sees stale inputs).
     """
     from dbnoil.config import load_config
     from dbnoil.reproduction_files import read_irl_reward
+    from dbnoil.scenarios import scenario_config
 
-    key = _context_key(out)
+    fit = _fit_for(scenario, seed)
+    key = _context_key(out, fit)
     if key not in _CACHE:
         from dbnoil.dbn import ExpertDBN
         from dbnoil.rewards import RewardSpec
 
         outp = Path(out)
-        cfg = load_config(outp / "config.json")
-        expert = ExpertDBN.load(outp / "expert.npz")
-        grid, _, meta = read_irl_reward(outp / "irl_reward.npz")
+        d = fit.directory(outp)
+        cfg = scenario_config(scenario, load_config(outp / "config.json"))
+        expert = ExpertDBN.load(d / "expert.npz")
+        grid, _, meta = read_irl_reward(d / "irl_reward.npz")
         irl = RewardSpec(
             kind="grid",
             update="q_learning",
@@ -203,11 +466,14 @@ def _load_context(out: str) -> tuple[Any, Any, Config]:
             grid_shape=tuple(meta["grid_shape"]),
             name="IRL",
         )
-        # compile (or load from numba's cache) the episode loop before any run is timed
-        from dbnoil.learner import OILLearner
+        if os.getpid() not in _WARM:
+            # compile (or load from numba's cache) the episode loop before any run is timed
+            from dbnoil.learner import OILLearner
 
-        OILLearner(expert, cfg, seed=0).learn(1)
-        _CACHE.clear()
+            OILLearner(expert, cfg, seed=0).learn(1)
+            _WARM.add(os.getpid())
+        while len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
         _CACHE[key] = (expert, irl, cfg)
     return _CACHE[key]
 
@@ -216,48 +482,134 @@ def _outcome_fractions(outcomes: np.ndarray) -> dict[str, float]:
     return {o: float(np.mean(outcomes == o)) for o in OUTCOMES}
 
 
+def _two(t: np.ndarray) -> np.ndarray:  # a run has its start and at least one step
+    return t if len(t) >= 2 else np.repeat(t, 2, axis=0)
+
+
 def _test_summary(res: Any, teacher: list[np.ndarray], dt: float) -> dict[str, Any]:
-    """Outcome rates, actions, cost, and STED / SSPD of each test run against the teacher's."""
+    """Outcome rates, actions, cost, STED / SSPD against the teacher's, and the R_hat gap."""
     from dbnoil.metrics import sspd, sted
 
-    def two(t: np.ndarray) -> np.ndarray:  # a run has its start and at least one step
-        return t if len(t) >= 2 else np.repeat(t, 2, axis=0)
-
-    trajs = [two(t) for t in res.trajectories]
-    ref = [two(t) for t in teacher]
+    trajs = [_two(t) for t in res.trajectories]
+    ref = [_two(t) for t in teacher]
     sted_v = [sted(a, b, dt=dt) for a, b in zip(trajs, ref, strict=True)]
     sspd_v = [sspd(a, b) for a, b in zip(trajs, ref, strict=True)]
-    return {
+    out = {
         **_outcome_fractions(res.outcomes),
         "mean_actions": float(np.mean(res.n_actions)),
         "r_hat": float(np.nanmean(res.costs[:, 2])),
+        "best_cost": math.nan,
+        "picked_best": math.nan,
         "sted": float(np.mean(sted_v)),
         "sspd": float(np.mean(sspd_v)),
     }
+    if res.best_costs is not None:
+        steps = [b for b in res.best_costs if len(b)]
+        if steps:
+            out["best_cost"] = float(np.mean(np.concatenate(steps)))
+            out["picked_best"] = float(np.nanmean(res.picked_best))
+    return out
 
 
-def execute_run(spec: RunSpec, out: str) -> dict[str, Any]:
-    """Train and test one run; write ``runs/<key>.json`` and its log atomically."""
-    from dbnoil.atomic import atomic_write
-    from dbnoil.baselines import make_learner
+def _teacher_costs(expert: Any, starts: np.ndarray, cfg: Config, seed: int) -> dict[str, float]:
+    """The teacher's own R_hat (and the policy's cost) along its noise-free and noisy paths."""
+    from dbnoil.imitation_cost import trajectory_costs
     from dbnoil.teacher import teacher_trajectory
-    from dbnoil.world import sample_starts
 
-    expert, irl, cfg = _load_context(out)
-    # the epsilon schedule and Q*'s window scale with the budget (the defaults at 4,000 episodes)
-    cfg = cfg.with_updates(
-        learner={
-            "rho": spec.rho,
-            "policy": spec.policy,
-            "epsilon_decay_episodes": max(1, spec.episodes // 2),
-            "qstar_episodes": max(1, spec.episodes // 4),
-        }
-    )
-    learner = make_learner(spec.method, expert, cfg, seed=spec.seed, irl=irl)
-    t0 = time.perf_counter()
-    learner.learn(spec.episodes)
-    train_time = time.perf_counter() - t0
-    learner.build_qstar(seed=spec.seed)
+    rng = np.random.default_rng(seed)
+    clean, noisy = [], []
+    for s, t0 in zip(starts, _teacher_paths(starts, cfg), strict=True):
+        t1 = teacher_trajectory(s, cfg, rng).positions
+        for t, acc in ((t0, clean), (t1, noisy)):
+            if len(t) >= 2:
+                acc.append(trajectory_costs(expert, t, cfg.world.dt, config=cfg).r_hat)
+    return {
+        "r_hat": float(np.mean(np.concatenate(clean))) if clean else math.nan,
+        "r_hat_noisy": float(np.mean(np.concatenate(noisy))) if noisy else math.nan,
+    }
+
+
+class _single_thread:
+    """numba's kernels on one thread: a reproduction runs one process per core."""
+
+    def __enter__(self) -> None:
+        import numba
+
+        self._n = numba.get_num_threads()
+        numba.set_num_threads(1)
+
+    def __exit__(self, *exc: object) -> None:
+        import numba
+
+        numba.set_num_threads(self._n)
+
+
+_TEACHER_CACHE: dict[tuple[str, str, bytes], list[np.ndarray]] = {}
+
+
+def _teacher_paths(starts: np.ndarray, cfg: Config) -> list[np.ndarray]:
+    """The teacher's noise-free paths from ``starts`` (cached per process: every method of a
+    seed is tested from the same starts)."""
+    from dbnoil.teacher import teacher_trajectory
+
+    key = (repr(cfg.world), repr(cfg.teacher), np.ascontiguousarray(starts).tobytes())
+    if key not in _TEACHER_CACHE:
+        while len(_TEACHER_CACHE) >= 32:
+            _TEACHER_CACHE.pop(next(iter(_TEACHER_CACHE)))
+        _TEACHER_CACHE[key] = [
+            teacher_trajectory(s, cfg, noise=False).true_positions for s in starts
+        ]
+    return _TEACHER_CACHE[key]
+
+
+def _train_and_test(
+    out: str,
+    *,
+    scenario: str,
+    method: str,
+    policy: str,
+    rho: float | None,
+    seed: int,
+    episodes: int,
+    hyper: dict[str, float],
+    state_cost: str | None,
+    test_sets: dict[str, np.ndarray],
+    eval_seed: int,
+    tables: Sequence[str] = ("q", "qstar"),
+    diagnostics: bool = False,
+    world_seed: int | None = None,
+) -> dict[str, Any]:
+    """Train one learner and test it greedily from each set of starts (the shared core of
+    reported and tuning runs). Returns ``{"train": ..., "test": {set: {table: ...}}, "learner"}``."""
+    from dbnoil.baselines import make_learner
+
+    expert, irl, cfg = _load_context(out, scenario, seed if world_seed is None else world_seed)
+    learner_updates: dict[str, Any] = {
+        "policy": policy,
+        # the epsilon schedule and Q*'s window scale with the budget (the defaults at 4,000)
+        "epsilon_decay_episodes": max(1, episodes // 2),
+        "qstar_episodes": max(1, episodes // 4),
+    }
+    if rho is not None:
+        learner_updates["rho"] = rho
+    if state_cost is not None:
+        learner_updates["state_cost"] = state_cost
+    cfg = cfg.with_updates(learner=learner_updates)
+    with _single_thread():
+        learner = make_learner(method, expert, cfg, seed=seed, irl=irl, hyper=hyper)
+        t0 = time.perf_counter()
+        learner.learn(episodes)
+        train_time = time.perf_counter() - t0
+        learner.build_qstar(seed=seed)
+        tests: dict[str, dict[str, Any]] = {}
+        for name, starts in test_sets.items():
+            teacher = _teacher_paths(starts, cfg)
+            tests[name] = {}
+            for table in tables:
+                res = learner.evaluate(
+                    starts=starts, seed=eval_seed, table=table, diagnostics=diagnostics
+                )
+                tests[name][table] = _test_summary(res, teacher, cfg.world.dt)
     log = learner.log
     outcomes = log["outcome"]
     quarters = []
@@ -272,71 +624,159 @@ def execute_run(spec: RunSpec, out: str) -> dict[str, Any]:
                 "actions": float(np.mean(log["n_actions"][part])),
             }
         )
-    test_rng = np.random.default_rng(cfg.experiment.test_seed + spec.seed)
-    starts = sample_starts(spec.test_starts, test_rng, cfg.world)
-    teacher = [teacher_trajectory(s, cfg, noise=False).true_positions for s in starts]
-    tests = {}
-    for table in ("q", "qstar"):
-        res = learner.evaluate(
-            starts=starts, seed=cfg.experiment.test_seed + spec.seed, table=table
-        )
-        tests[table] = _test_summary(res, teacher, cfg.world.dt)
+    train = {
+        **_outcome_fractions(outcomes),
+        "mean_actions": float(np.mean(log["n_actions"])),
+        "time_s": train_time,
+        "n_states": learner.n_states,
+        "r_hat_after_3k": float(np.nanmean(log["r_hat"][3000:])) if len(log) > 3000 else None,
+        "quarters": quarters,
+    }
+    return {"train": train, "test": tests, "learner": learner, "expert": expert, "cfg": cfg}
+
+
+def starts_for(
+    spec: RunSpec | int, config: Config, region: str = "annulus", n: int = 0
+) -> np.ndarray:
+    """The test starts of a seed: from the training annulus, or beyond it (``"outside_annulus"``).
+
+    Seed ``s`` draws with ``experiment.test_seed + s`` (every method of one seed is
+    tested from the same starts).
+    """
+    from dbnoil.scenarios import sample_region_starts
+    from dbnoil.world import sample_starts
+
+    seed = spec.seed if isinstance(spec, RunSpec) else int(spec)
+    count = spec.test_starts if isinstance(spec, RunSpec) else int(n)
+    rng = np.random.default_rng(config.experiment.test_seed + seed)
+    if region == "annulus":
+        return sample_starts(count, rng, config.world)
+    if region == "outside_annulus":
+        return sample_region_starts(count, rng, config.world, config.experiment.new_start_gap)
+    raise ConfigError(f"unknown test region {region!r}")
+
+
+def execute_run(spec: RunSpec, out: str) -> dict[str, Any]:
+    """Train and test one run; write ``runs/<key>.json`` and its log atomically."""
+    from dbnoil.atomic import atomic_write
+    from dbnoil.scenarios import SCENARIOS
+
+    _, _, cfg = _load_context(out, spec.scenario, spec.seed)
+    sets = {"main": starts_for(spec, cfg)}
+    profile = _read_profile(out)
+    reused_by = [
+        s.name
+        for s in SCENARIOS.values()
+        if s.trains_like == spec.scenario and s.name in profile.scenarios
+    ]
+    if reused_by and spec.method in METHODS and spec.policy == "global" and _is_main(spec, profile):
+        sets["new"] = starts_for(spec, cfg, SCENARIOS[reused_by[0]].test_region)
+    r = _train_and_test(
+        out,
+        scenario=spec.scenario,
+        method=spec.method,
+        policy=spec.policy,
+        rho=spec.rho,
+        seed=spec.seed,
+        episodes=spec.episodes,
+        hyper=spec.hyper,
+        state_cost=spec.state_cost,
+        test_sets=sets,
+        eval_seed=cfg.experiment.test_seed + spec.seed,
+        diagnostics=True,
+    )
+    learner = r["learner"]
+    tests = {"q": r["test"]["main"]["q"], "qstar": r["test"]["main"]["qstar"]}
+    if "new" in r["test"]:
+        tests["q_new"] = r["test"]["new"]["q"]
+        tests["qstar_new"] = r["test"]["new"]["qstar"]
+    if spec.policy == "global" and spec.method == "OIL" and _is_main(spec, profile):
+        # the R_hat gap: the teacher's own cost along its paths from the same starts
+        with _single_thread():
+            tests["teacher"] = _teacher_costs(
+                r["expert"], sets["main"], r["cfg"], cfg.experiment.test_seed + spec.seed
+            )
     result = {
         "key": spec.key,
         "spec": spec.to_dict(),
-        "train": {
-            **_outcome_fractions(outcomes),
-            "mean_actions": float(np.mean(log["n_actions"])),
-            "time_s": train_time,
-            "n_states": learner.n_states,
-            "r_hat_after_3k": float(np.nanmean(log["r_hat"][3000:])) if len(log) > 3000 else None,
-            "quarters": quarters,
-        },
+        "train": r["train"],
         "test": tests,
         "qstar_clusters": learner.qstar.n_clusters if learner.qstar is not None else 0,
     }
     runs = Path(out) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
-    log.to_csv(runs / f"{spec.key}.log.csv")
-    if spec.seed == 0 and spec.method == "OIL" and spec.rho == _main_rho(out):
+    learner.log.to_csv(runs / f"{spec.key}.log.csv")
+    if spec.seed == 0 and spec.method == "OIL" and _is_main(spec, profile):
         learner.save(runs / f"{spec.key}.learner.npz")
     with atomic_write(runs / f"{spec.key}.json", "w") as fh:
-        fh.write(json.dumps(result, indent=1) + "\n")
+        fh.write(json.dumps(json_safe(result), indent=1) + "\n")
     return result
 
 
-def _main_rho(out: str) -> float:
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by ``None`` (strict JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
+def _is_main(spec: RunSpec, profile: Profile) -> bool:
+    """A run of the main comparison: the main rho and the default reading of eq. 6."""
+    return spec.rho == profile.main_rho and spec.state_cost == "clg_prediction"
+
+
+def _read_profile(out: str | Path) -> Profile:
     from dbnoil.reproduction_files import read_profile
 
-    return float(read_profile(Path(out) / "profile.json")["main_rho"])
+    return Profile(**read_profile(Path(out) / "profile.json"))
 
 
-def _run_is_done(spec: RunSpec, out: Path) -> bool:
-    """Whether ``runs/<key>.json`` holds this spec's finished run (a damaged one is rerun)."""
+def _run_is_done(spec: Any, out: Path) -> bool:
+    """Whether the spec's result file holds this spec's finished run (a damaged one is rerun)."""
     from dbnoil.errors import DataFormatError
-    from dbnoil.reproduction_files import read_run_result
 
-    path = out / "runs" / f"{spec.key}.json"
+    if isinstance(spec, FitSpec):
+        return _fit_is_done(spec, out)
+    from dbnoil.tuning import TuningSpec, read_tuning_result
+
+    if isinstance(spec, TuningSpec):
+        path = out / "tuning" / f"{spec.key}.json"
+        reader: Any = read_tuning_result
+    else:
+        from dbnoil.reproduction_files import read_run_result
+
+        path = out / "runs" / f"{spec.key}.json"
+        reader = read_run_result
     if not path.exists():
         return False
     try:
-        read_run_result(path, spec.to_dict())
+        reader(path, spec.to_dict())
     except DataFormatError:
         return False
     return True
 
 
-def _execute_in_worker(spec: RunSpec, out: str, parent: int | None) -> dict[str, Any]:
-    """:func:`execute_run` in a worker that ends itself once process ``parent`` is gone."""
+def _execute_in_worker(spec: Any, out: str, parent: int | None) -> dict[str, Any]:
+    """Run one job in a worker that ends itself once process ``parent`` is gone."""
     if parent is not None:
         from dbnoil.reproduction_files import watch_parent
 
         watch_parent(parent)
+    if isinstance(spec, FitSpec):
+        return _fit_world(spec, out)
+    from dbnoil.tuning import TuningSpec, execute_tuning_run
+
+    if isinstance(spec, TuningSpec):
+        return execute_tuning_run(spec, out)
     return execute_run(spec, out)
 
 
 def _prepare(out: Path, profile: Profile, config: Config) -> None:
-    """Demonstrations, expert and IRL reward of a reproduction (made once, reused on resume)."""
+    """``config.json`` and ``profile.json`` of a reproduction (made once, checked on resume)."""
     from dbnoil.atomic import atomic_write
 
     out.mkdir(parents=True, exist_ok=True)
@@ -350,31 +790,6 @@ def _prepare(out: Path, profile: Profile, config: Config) -> None:
             )
         with atomic_write(path, "w") as fh:
             fh.write(text)
-    ex = config.experiment
-    if not (out / "expert.npz").exists() or not (out / "irl_reward.npz").exists():
-        from dbnoil.fitting import fit_expert
-        from dbnoil.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
-        from dbnoil.teacher import simulate_demonstrations
-
-        demos = simulate_demonstrations(ex.n_demonstrations, seed=ex.demo_seed, config=config)
-        expert = fit_expert(demos, config, seed=ex.demo_seed)
-        expert.save(out / "expert.npz")
-        mdp = GridMDP.from_world(config.world, ex.irl_cell)
-        paths = demonstrations_to_cells(demos, mdp)
-        result = maxent_irl(mdp, paths, iterations=ex.irl_iterations)
-        spec = irl_reward_spec(result)
-        meta = {
-            "grid_origin": list(spec.grid_origin),
-            "grid_cell": spec.grid_cell,
-            "grid_shape": list(spec.grid_shape),
-        }
-        with atomic_write(out / "irl_reward.npz", "wb") as fh:
-            np.savez(
-                fh,
-                grid=np.asarray(spec.grid),
-                raw_reward=np.asarray(result.raw_reward),
-                meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
-            )
 
 
 #: Seconds an idle local worker waits for a task before it ends (loky's default is 300).
@@ -382,28 +797,39 @@ IDLE_WORKER_TIMEOUT_S = 5
 
 
 def run_all(
-    specs: Sequence[RunSpec],
+    specs: Sequence[Any],
     out: str | os.PathLike[str],
     *,
     n_jobs: int = 1,
     backend: str | None = None,
     progress: bool = False,
+    desc: str = "runs",
 ) -> tuple[list[dict[str, Any]], int]:
-    """Run the specs not yet done (in parallel through joblib); return all results and the number run."""
+    """Run the jobs not yet done (in parallel through joblib); return all results and the number run.
+
+    Jobs are :class:`RunSpec` (results read back from ``runs/``),
+    :class:`dbnoil.tuning.TuningSpec` (from ``tuning/``) or :class:`FitSpec`
+    (worlds; their results are ``{}``).
+    """
     from joblib import Parallel, delayed, parallel_config
 
     from dbnoil.reproduction_files import read_run_result
+    from dbnoil.tuning import TuningSpec, read_tuning_result
 
     outp = Path(out)
     todo = [s for s in specs if not _run_is_done(s, outp)]
     # local worker processes (loky) watch this process and end with it
     parent = os.getpid() if backend in (None, "loky") else None
-    if todo:
+    if len(todo) == 1 and backend in (None, "loky"):
+        # one job: run it here (a pool would start workers that never get a job, and so
+        # never start the watchdog that ends them with this process)
+        _execute_in_worker(todo[0], str(outp), None)
+    elif todo:
         bar = None
         if progress:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=len(todo), desc="runs", unit="run")
+            bar = tqdm(total=len(todo), desc=desc, unit="job")
         # idle loky workers end after IDLE_WORKER_TIMEOUT_S (busy ones watch this process):
         # a killed reproduction leaves no worker waiting for tasks that never come
         local = backend in (None, "loky")
@@ -420,7 +846,14 @@ def run_all(
                     bar.update()
         if bar is not None:
             bar.close()
-    results = [read_run_result(outp / "runs" / f"{s.key}.json", s.to_dict()) for s in specs]
+    results = []
+    for s in specs:
+        if isinstance(s, FitSpec):
+            results.append({})
+        elif isinstance(s, TuningSpec):
+            results.append(read_tuning_result(outp / "tuning" / f"{s.key}.json", s.to_dict()))
+        else:
+            results.append(read_run_result(outp / "runs" / f"{s.key}.json", s.to_dict()))
     return results, len(todo)
 
 
@@ -487,9 +920,18 @@ def read_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
-def markdown_table(path: str | os.PathLike[str], columns: Sequence[tuple[str, str]]) -> str:
-    """A markdown table of the CSV at ``path``: ``columns`` are (header, CSV column) pairs."""
+def markdown_table(
+    path: str | os.PathLike[str],
+    columns: Sequence[tuple[str, str]],
+    where: dict[str, str] | None = None,
+) -> str:
+    """A markdown table of the CSV at ``path``: ``columns`` are (header, CSV column) pairs.
+
+    ``where``: only the rows whose columns have these values.
+    """
     rows = read_csv(path)
+    if where:
+        rows = [r for r in rows if all(r.get(k) == v for k, v in where.items())]
     out = ["| " + " | ".join(h for h, _ in columns) + " |"]
     out.append("|" + "|".join("---" for _ in columns) + "|")
     for r in rows:
@@ -502,7 +944,7 @@ def _select(results: list[dict[str, Any]], **where: Any) -> list[dict[str, Any]]
     sel = []
     for r in results:
         s = r["spec"]
-        if all(s[k] == v for k, v in where.items()):
+        if all(s.get(k) == v for k, v in where.items()):
             sel.append(r)
     return sorted(sel, key=lambda r: r["spec"]["seed"])
 
@@ -534,12 +976,361 @@ def _binned_curves(
     return np.array(rows)
 
 
+def _scenario_runs(
+    results: list[dict[str, Any]], scenario: str, **where: Any
+) -> tuple[list[dict[str, Any]], str]:
+    """The runs behind a scenario, and the suffix of its test tables (``""`` or ``"_new"``)."""
+    from dbnoil.scenarios import get_scenario
+
+    sc = get_scenario(scenario)
+    if sc.trains:
+        return _select(results, scenario=scenario, **where), ""
+    return _select(results, scenario=sc.trains_like, **where), "_new"
+
+
+def _method_rows(
+    out: Path,
+    profile: Profile,
+    results: list[dict[str, Any]],
+    logs: dict[str, list[dict[str, str]]],
+    n_bins: int,
+) -> tuple[list[list[Any]], list[list[Any]]]:
+    from dbnoil.scenarios import get_scenario
+    from dbnoil.stats import collapsed_seeds
+
+    rows, fig3 = [], []
+    rho0 = profile.main_rho
+    for scenario in profile.scenarios:
+        trains = get_scenario(scenario).trains
+        for method in (*METHODS, *VARIANTS):
+            rs, sfx = _scenario_runs(
+                results,
+                scenario,
+                method=method,
+                policy="global",
+                rho=rho0,
+                state_cost="clg_prediction",
+            )
+            if not rs:
+                continue
+            if method in VARIANTS and not trains:
+                continue
+            row: list[Any] = [
+                scenario,
+                method,
+                len(rs),
+                rs[0]["spec"]["gamma"],
+                rs[0]["spec"]["eta"],
+            ]
+            row.append(rs[0]["spec"]["cost_scale"] if method in ("OIL", "OIL-Q") else "")
+            for stage in ("train", "q", "qstar"):
+                src = [r["train"] if stage == "train" else r["test"][stage + sfx] for r in rs]
+                for o in OUTCOMES:
+                    row += list(mean_ci([s[o] for s in src], bounds=_RATE))
+                row += list(mean_ci([s["mean_actions"] for s in src]))
+                row.append(collapsed_seeds([s["success"] for s in src]))
+            for stage in ("q", "qstar"):
+                for metric in ("sted", "sspd", "r_hat"):
+                    row += list(mean_ci([r["test"][stage + sfx][metric] for r in rs]))
+            row += list(mean_ci([r["train"]["time_s"] for r in rs]))
+            rows.append(row)
+            if trains:
+                a = _binned_curves(out, rs, "n_actions", n_bins, logs)
+                s = _binned_curves(out, rs, "success", n_bins, logs)
+                for b in range(n_bins):
+                    ep = (b + 0.5) * profile.episodes / n_bins
+                    fig3.append(
+                        [scenario, method, ep, *mean_ci(a[:, b]), *mean_ci(s[:, b], bounds=_RATE)]
+                    )
+    return rows, fig3
+
+
+METHODS_HEADER = ["scenario", "method", "n_seeds", "gamma", "eta", "cost_scale"]
+for _stage in ("train", "test_q", "test_qstar"):
+    for _q in (*OUTCOMES, "actions"):
+        METHODS_HEADER += [f"{_stage}_{_q}", f"{_stage}_{_q}_lo", f"{_stage}_{_q}_hi"]
+    METHODS_HEADER.append(f"{_stage}_collapsed")
+for _stage in ("test_q", "test_qstar"):
+    for _metric in ("sted", "sspd", "r_hat"):
+        METHODS_HEADER += [
+            f"{_stage}_{_metric}",
+            f"{_stage}_{_metric}_lo",
+            f"{_stage}_{_metric}_hi",
+        ]
+METHODS_HEADER += ["train_time_s", "train_time_s_lo", "train_time_s_hi"]
+
+
+def _claims(profile: Profile, results: list[dict[str, Any]]) -> list[list[Any]]:
+    """Every claim of the paper the runs can check, per scenario, with a paired test over seeds.
+
+    Rows: scenario, claim id, figure, statement, metric, a, b, direction ("higher" or
+    "lower" is better for ``a``), n_pairs, mean_a, mean_b, mean_diff, median_diff,
+    rank_biserial, p, p_holm, verdict. Holm's correction runs over all rows of the profile.
+    """
+    from dbnoil.scenarios import get_scenario
+    from dbnoil.stats import holm, paired_comparison
+
+    rho0 = profile.main_rho
+    raw: list[list[Any]] = []
+
+    def by_seed(rs: list[dict[str, Any]], get: Any) -> dict[int, float]:
+        vals = {r["spec"]["seed"]: get(r) for r in rs}
+        return {k: float(v) for k, v in vals.items() if v is not None}
+
+    def add(scenario, cid, fig, text, metric, a_name, b_name, a, b, higher):  # type: ignore[no-untyped-def]
+        seeds = sorted(set(a) & set(b))
+        if len(seeds) < 2:
+            return
+        x = np.array([a[s] for s in seeds])
+        y = np.array([b[s] for s in seeds])
+        t = paired_comparison(x, y)
+        raw.append(
+            [
+                scenario,
+                cid,
+                fig,
+                text,
+                metric,
+                a_name,
+                b_name,
+                "higher" if higher else "lower",
+                t.n_pairs,
+                float(x.mean()),
+                float(y.mean()),
+                t.mean_diff,
+                t.median_diff,
+                t.rank_biserial,
+                t.p_value,
+            ]
+        )
+
+    method_claims = (
+        (
+            "test_success_qstar",
+            "Fig. 3(b), 6(b)",
+            "OIL succeeds more often than {b} (test, Q*)",
+            "qstar",
+            "success",
+            True,
+            False,
+        ),
+        (
+            "test_success_q",
+            "Fig. 3(b), 6(b)",
+            "OIL succeeds more often than {b} (test, Q)",
+            "q",
+            "success",
+            True,
+            False,
+        ),
+        (
+            "train_success",
+            "Fig. 6(a)",
+            "OIL succeeds more often than {b} (training)",
+            "train",
+            "success",
+            True,
+            True,
+        ),
+        (
+            "train_actions",
+            "Fig. 3(a)",
+            "OIL takes fewer actions per episode than {b} (training)",
+            "train",
+            "mean_actions",
+            False,
+            True,
+        ),
+        (
+            "test_sted",
+            "Sec. III-C",
+            "OIL imitates the teacher more closely than {b} (STED, Q*)",
+            "qstar",
+            "sted",
+            False,
+            False,
+        ),
+    )
+    for scenario in profile.scenarios:
+        trains = get_scenario(scenario).trains
+        runs = {
+            m: _scenario_runs(
+                results,
+                scenario,
+                method=m,
+                policy="global",
+                rho=rho0,
+                state_cost="clg_prediction",
+            )
+            for m in METHODS
+        }
+        sfx = "" if trains else "_new"
+        for cid, fig, text, stage, metric, higher, training in method_claims:
+            if training and not trains:
+                continue  # the same training runs as the scenario it reuses
+
+            def get(
+                r: dict[str, Any], stage: str = stage, metric: str = metric, sfx: str = sfx
+            ) -> float:
+                return r["train"][metric] if stage == "train" else r["test"][stage + sfx][metric]
+
+            oil = by_seed(runs["OIL"][0], get)
+            for b in METHODS[1:]:
+                other = by_seed(runs[b][0], get)
+                add(
+                    scenario,
+                    f"{cid}:{b}",
+                    fig,
+                    text.format(b=b),
+                    metric,
+                    "OIL",
+                    b,
+                    oil,
+                    other,
+                    higher,
+                )
+        if scenario != "paper":
+            continue
+        pol = {
+            p: by_seed(
+                _select(
+                    results,
+                    scenario="paper",
+                    method="OIL",
+                    policy=p,
+                    rho=rho0,
+                    state_cost="clg_prediction",
+                ),
+                lambda r: r["test"]["qstar"]["success"],
+            )
+            for p in POLICIES
+        }
+        sted = {
+            p: by_seed(
+                _select(
+                    results,
+                    scenario="paper",
+                    method="OIL",
+                    policy=p,
+                    rho=rho0,
+                    state_cost="clg_prediction",
+                ),
+                lambda r: r["test"]["qstar"]["sted"],
+            )
+            for p in POLICIES
+        }
+        for p in ("action", "state"):
+            add(
+                "paper",
+                f"policy_success:{POLICY_LABEL[p]}",
+                "Table II",
+                f"R_hat tests more successfully than {POLICY_LABEL[p]} (Q*)",
+                "success",
+                "R_hat",
+                POLICY_LABEL[p],
+                pol["global"],
+                pol[p],
+                True,
+            )
+            add(
+                "paper",
+                f"policy_sted:{POLICY_LABEL[p]}",
+                "Table II",
+                f"R_hat's paths are closer to the teacher's than {POLICY_LABEL[p]}'s (STED, Q*)",
+                "sted",
+                "R_hat",
+                POLICY_LABEL[p],
+                sted["global"],
+                sted[p],
+                False,
+            )
+        rhos = {
+            rho: _select(
+                results,
+                scenario="paper",
+                method="OIL",
+                policy="global",
+                rho=float(rho),
+                state_cost="clg_prediction",
+            )
+            for rho in profile.rhos
+        }
+        if len(rhos) > 1 and rhos.get(rho0):
+            t0 = by_seed(rhos[rho0], lambda r: r["train"]["time_s"])
+            s0 = by_seed(rhos[rho0], lambda r: r["train"]["success"])
+            for rho, rs in rhos.items():
+                if rho == rho0 or not rs:
+                    continue
+                add(
+                    "paper",
+                    f"rho_time:{rho:g}",
+                    "Table I",
+                    f"rho = {rho0:g} trains faster than rho = {rho:g}",
+                    "time_s",
+                    f"rho {rho0:g}",
+                    f"rho {rho:g}",
+                    t0,
+                    by_seed(rs, lambda r: r["train"]["time_s"]),
+                    False,
+                )
+                if rho > rho0:
+                    add(
+                        "paper",
+                        f"rho_success:{rho:g}",
+                        "Table I",
+                        f"rho = {rho0:g} trains more successfully than rho = {rho:g}",
+                        "success",
+                        f"rho {rho0:g}",
+                        f"rho {rho:g}",
+                        s0,
+                        by_seed(rs, lambda r: r["train"]["success"]),
+                        True,
+                    )
+    adjusted = holm([r[-1] for r in raw])
+    rows = []
+    for r, p_holm in zip(raw, adjusted, strict=True):
+        higher = r[7] == "higher"
+        diff = r[11]
+        better = diff > 0 if higher else diff < 0
+        if r[14] == 1.0 and r[11] == 0.0:
+            verdict = "no difference"
+        elif p_holm < 0.05:
+            verdict = "holds" if better else "reversed"
+        else:
+            verdict = "not significant" + (
+                " (in the claimed direction)" if better else " (against the claim)"
+            )
+        rows.append([*r, float(p_holm), verdict])
+    return rows
+
+
+CLAIMS_HEADER = [
+    "scenario",
+    "claim",
+    "figure",
+    "statement",
+    "metric",
+    "a",
+    "b",
+    "better",
+    "n_pairs",
+    "mean_a",
+    "mean_b",
+    "mean_diff",
+    "median_diff",
+    "rank_biserial",
+    "p",
+    "p_holm",
+    "verdict",
+]
+
+
 def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None = None) -> Path:
     """Tables (CSV), figures (PNG) and ``report.md`` from the finished runs in ``out``."""
-    from dbnoil.reproduction_files import read_profile, read_run_result
+    from dbnoil.reproduction_files import read_run_result
 
     outp = Path(out)
-    profile = Profile(**read_profile(outp / "profile.json"))
+    profile = _read_profile(outp)
     if results is None:
         results = [read_run_result(p) for p in sorted((outp / "runs").glob("*.json"))]
     seeds = sorted({r["spec"]["seed"] for r in results})
@@ -551,47 +1342,13 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
     n_bins = min(40, max(4, profile.episodes // 25))
     logs: dict[str, list[dict[str, str]]] = {}
 
-    # -- methods: Fig. 3 and Fig. 6
-    method_rows = []
-    curves: dict[str, dict[str, np.ndarray]] = {}
-    for method in METHODS:
-        rs = _select(results, method=method, policy="global", rho=rho0)
-        if not rs:
-            continue
-        row = [method, len(rs)]
-        for stage in ("train", "q", "qstar"):
-            src = [r["train"] if stage == "train" else r["test"][stage] for r in rs]
-            for o in OUTCOMES:
-                row += list(mean_ci([s[o] for s in src], bounds=_RATE))
-            row += list(mean_ci([s["mean_actions"] for s in src]))
-        for stage in ("q", "qstar"):
-            for metric in ("sted", "sspd", "r_hat"):
-                row += list(mean_ci([r["test"][stage][metric] for r in rs]))
-        row += list(mean_ci([r["train"]["time_s"] for r in rs]))
-        method_rows.append(row)
-        curves[method] = {
-            "actions": _binned_curves(outp, rs, "n_actions", n_bins, logs),
-            "success": _binned_curves(outp, rs, "success", n_bins, logs),
-        }
-    header = ["method", "n_seeds"]
-    for stage in ("train", "test_q", "test_qstar"):
-        for q in (*OUTCOMES, "actions"):
-            header += [f"{stage}_{q}", f"{stage}_{q}_lo", f"{stage}_{q}_hi"]
-    for stage in ("test_q", "test_qstar"):
-        for metric in ("sted", "sspd", "r_hat"):
-            header += [f"{stage}_{metric}", f"{stage}_{metric}_lo", f"{stage}_{metric}_hi"]
-    header += ["train_time_s", "train_time_s_lo", "train_time_s_hi"]
-    _write_csv(tables / "methods.csv", header, method_rows)
-    fig3_rows = []
-    for method, c in curves.items():
-        for b in range(n_bins):
-            a = mean_ci(c["actions"][:, b])
-            s = mean_ci(c["success"][:, b], bounds=_RATE)
-            ep = (b + 0.5) * profile.episodes / n_bins
-            fig3_rows.append([method, ep, *a, *s])
+    # -- methods: Fig. 3 and Fig. 6, per scenario
+    method_rows, fig3_rows = _method_rows(outp, profile, results, logs, n_bins)
+    _write_csv(tables / "methods.csv", METHODS_HEADER, method_rows)
     _write_csv(
         tables / "fig3_curves.csv",
         [
+            "scenario",
             "method",
             "episode",
             "actions",
@@ -604,15 +1361,23 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
         fig3_rows,
     )
 
-    # -- Table I: the rho sweep
+    # -- Table I: the rho sweep (paper's world)
     t1_rows = []
     for rho in profile.rhos:
-        rs = _select(results, method="OIL", policy="global", rho=float(rho))
+        rs = _select(
+            results,
+            scenario="paper",
+            method="OIL",
+            policy="global",
+            rho=float(rho),
+            state_cost="clg_prediction",
+        )
         if not rs:
             continue
         ps, pt = PAPER["table1"].get(float(rho), (math.nan, math.nan))
         t1_rows.append(
             [
+                "paper",
                 f"{rho:g}",
                 len(rs),
                 *mean_ci([100 * r["train"]["success"] for r in rs], bounds=(0.0, 100.0)),
@@ -626,6 +1391,7 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
     _write_csv(
         tables / "table1.csv",
         [
+            "scenario",
             "rho",
             "n_seeds",
             "train_success",
@@ -646,43 +1412,75 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
         t1_rows,
     )
 
-    # -- Table II and Fig. 5: the imitation policies
+    # -- Table II and Fig. 5: the imitation policies under both readings of eq. 6,
+    #    and what the R_hat gap is made of
+    from dbnoil.stats import collapsed_seeds
+
     t2_rows = []
     fig5: dict[str, np.ndarray] = {}
-    for policy in POLICIES:
-        rs = _select(results, method="OIL", policy=policy, rho=rho0)
-        if not rs:
-            continue
-        paper = PAPER["table2"][policy]
-        row = [POLICY_LABEL[policy], len(rs)]
-        for metric in ("success", "lost", "outside"):
-            row += [
-                100 * v for v in mean_ci([r["test"]["qstar"][metric] for r in rs], bounds=_RATE)
-            ]
-        for metric in ("sted", "sspd"):
-            row += list(mean_ci([r["test"]["qstar"][metric] for r in rs]))
-        row += [100 * v for v in mean_ci([r["test"]["q"]["success"] for r in rs], bounds=_RATE)]
-        row += [paper[k] for k in ("success", "lost", "outside", "sted", "sspd")]
-        t2_rows.append(row)
-        if policy == "global":
-            for col in ("p_dot", "p_ddot", "r_hat"):
-                fig5[col] = _binned_curves(outp, rs, col, n_bins, logs)
-    t2_header = ["policy", "n_seeds"]
-    for metric in ("success", "lost", "outside", "sted", "sspd"):
+    for state_cost in STATE_COSTS:
+        for policy in POLICIES:
+            rs = _select(
+                results,
+                scenario="paper",
+                method="OIL",
+                policy=policy,
+                rho=rho0,
+                state_cost=state_cost,
+            )
+            if not rs:
+                continue
+            paper = PAPER["table2"][policy]
+            row: list[Any] = ["paper", POLICY_LABEL[policy], state_cost, len(rs)]
+            for metric in ("success", "lost", "outside"):
+                row += [
+                    100 * v for v in mean_ci([r["test"]["qstar"][metric] for r in rs], bounds=_RATE)
+                ]
+            row.append(collapsed_seeds([r["test"]["qstar"]["success"] for r in rs]))
+            for metric in ("sted", "sspd"):
+                row += list(mean_ci([r["test"]["qstar"][metric] for r in rs]))
+            row += [100 * v for v in mean_ci([r["test"]["q"]["success"] for r in rs], bounds=_RATE)]
+            # the gap: learner's R_hat (test, Q*), best of the 8 actions along its path, the
+            # teacher's own R_hat (noise-free, noisy), how often greedy picked the best
+            row += list(mean_ci([r["test"]["qstar"]["r_hat"] for r in rs], bounds=_RATE))
+            row += list(mean_ci([r["test"]["qstar"]["best_cost"] for r in rs], bounds=_RATE))
+            row += list(mean_ci([r["test"]["qstar"]["picked_best"] for r in rs], bounds=_RATE))
+            tc = [r["test"].get("teacher", {}) for r in rs]
+            row += list(mean_ci([t.get("r_hat", math.nan) for t in tc], bounds=_RATE))
+            row += list(mean_ci([t.get("r_hat_noisy", math.nan) for t in tc], bounds=_RATE))
+            row += [paper[k] for k in ("success", "lost", "outside", "sted", "sspd")]
+            t2_rows.append(row)
+            if policy == "global" and state_cost == "clg_prediction":
+                for col in ("p_dot", "p_ddot", "r_hat"):
+                    fig5[col] = _binned_curves(outp, rs, col, n_bins, logs)
+    t2_header = ["scenario", "policy", "state_cost", "n_seeds"]
+    for metric in ("success", "lost", "outside"):
         t2_header += [metric, f"{metric}_lo", f"{metric}_hi"]
-    t2_header += ["q_success", "q_success_lo", "q_success_hi"]
+    t2_header.append("collapsed")
+    for metric in (
+        "sted",
+        "sspd",
+        "q_success",
+        "r_hat",
+        "best_cost",
+        "picked_best",
+        "teacher_r_hat",
+        "teacher_r_hat_noisy",
+    ):
+        t2_header += [metric, f"{metric}_lo", f"{metric}_hi"]
     t2_header += ["paper_success", "paper_lost", "paper_outside", "paper_sted", "paper_sspd"]
     _write_csv(tables / "table2.csv", t2_header, t2_rows)
     f5_rows = []
     for b in range(n_bins):
         ep = (b + 0.5) * profile.episodes / n_bins
-        row = [ep]
+        row = ["paper", ep]
         for col in ("p_dot", "p_ddot", "r_hat"):
             row += list(mean_ci(fig5[col][:, b], bounds=_RATE)) if col in fig5 else [math.nan] * 3
         f5_rows.append(row)
     _write_csv(
         tables / "fig5_costs.csv",
         [
+            "scenario",
             "episode",
             "p_dot",
             "p_dot_lo",
@@ -698,16 +1496,24 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
     )
 
     # -- Fig. 4: per training quarter
-    rs = _select(results, method="OIL", policy="global", rho=rho0)
+    rs = _select(
+        results,
+        scenario="paper",
+        method="OIL",
+        policy="global",
+        rho=rho0,
+        state_cost="clg_prediction",
+    )
     f4_rows = []
     for q in range(4):
-        row = [q + 1]
+        row = ["paper", q + 1]
         for key in ("epsilon", "success", "r_hat"):
             row += list(mean_ci([r["train"]["quarters"][q][key] for r in rs], bounds=_RATE))
         f4_rows.append(row)
     _write_csv(
         tables / "fig4_quarters.csv",
         [
+            "scenario",
             "quarter",
             "exploration_rate",
             "exploration_rate_lo",
@@ -722,12 +1528,41 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
         f4_rows,
     )
 
+    # -- the paired tests of the paper's claims
+    _write_csv(tables / "claims.csv", CLAIMS_HEADER, _claims(profile, results))
+
     from dbnoil import report_figures
 
     report_figures.draw_all(outp, profile)
     from dbnoil.report import write_report
 
     return write_report(outp, profile, results, seeds)
+
+
+def _tuning_stage(
+    outp: Path,
+    prof: Profile,
+    cfg: Config,
+    seeds: int,
+    n_jobs: int,
+    backend: str | None,
+    progress: bool,
+) -> tuple[dict[str, dict[str, Any]], int]:
+    """Run (or reuse) the tuning runs; write ``tuning/chosen.json`` and ``tables/tuning.csv``."""
+    from dbnoil.atomic import atomic_write
+    from dbnoil.tuning import TUNING_HEADER, check_disjoint, plan_tuning, select
+
+    check_disjoint(seeds, prof.tuning_seeds, cfg)
+    specs = plan_tuning(prof.grid(), prof.tuning_seeds, prof.episodes, prof.validation_starts, cfg)
+    results, n_run = run_all(
+        specs, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="tuning"
+    )
+    chosen, rows = select(results)
+    (outp / "tables").mkdir(exist_ok=True)
+    _write_csv(outp / "tables" / "tuning.csv", TUNING_HEADER, rows)
+    with atomic_write(outp / "tuning" / "chosen.json", "w") as fh:
+        fh.write(json.dumps(chosen, indent=1) + "\n")
+    return chosen, n_run
 
 
 def reproduce(
@@ -743,10 +1578,13 @@ def reproduce(
     """Run (or resume) a whole reproduction and write ``out/report.md``; returns its path."""
     if isinstance(profile, str) and profile not in PROFILES:
         raise ConfigError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
-    prof = PROFILES[profile] if isinstance(profile, str) else profile
+    prof = _checked_profile(PROFILES[profile] if isinstance(profile, str) else profile)
     if n_jobs == 0 or n_jobs < -1:
         raise ConfigError(f"n_jobs must be a positive integer or -1, got {n_jobs}")
     cfg = Config() if config is None else config
+    n_seeds = prof.seeds if seeds is None else seeds
+    if isinstance(n_seeds, bool) or not isinstance(n_seeds, (int, np.integer)) or n_seeds < 1:
+        raise ConfigError(f"seeds must be a positive integer, got {seeds!r}")
     outp = Path(out)
     from dbnoil.reproduction_files import append_timing, check_reproduction_files, out_lock
 
@@ -756,8 +1594,14 @@ def reproduce(
     with out_lock(outp):
         t0 = time.perf_counter()
         check_reproduction_files(outp)
+        fits = plan_fits(prof, int(n_seeds))
+        _check_world_files(outp, fits)
         _prepare(outp, prof, cfg)
-        specs = plan_runs(prof, seeds)
+        _, n_fit = run_all(
+            fits, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="worlds"
+        )
+        chosen, n_tune = _tuning_stage(outp, prof, cfg, int(n_seeds), n_jobs, backend, progress)
+        specs = plan_runs(prof, int(n_seeds), chosen)
         results, n_run = run_all(specs, outp, n_jobs=n_jobs, backend=backend, progress=progress)
         elapsed = time.perf_counter() - t0
         append_timing(
@@ -770,4 +1614,5 @@ def reproduce(
                 "cores": os.cpu_count(),
             },
         )
+        _ = (n_fit, n_tune)
         return aggregate(outp, results)

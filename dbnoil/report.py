@@ -1,11 +1,12 @@
-"""``report.md`` of a reproduction: every table beside the paper's, the figures, and the deviations.
+"""``report.md`` of a reproduction: tuning, one section per scenario, the paper's tables, paired tests.
 
 Each table of the report is rendered from a *display* CSV (``tables/*_display.csv``:
 the numbers formatted as "mean [95% interval]"), itself made from the numeric CSV
 beside it, so the report, the display tables and the numbers cannot disagree (the
-tests check it). The "Deviations" section tests every claim of the paper that a
-reproduction can check and, for each one our runs do not confirm, says what we
-measured and what we think causes the difference.
+tests check it). Every verdict on a claim of the paper comes from
+``tables/claims.csv``: a paired Wilcoxon signed-rank test over seeds,
+Holm-corrected over all the claims of the profile, with the rank-biserial
+correlation as its effect size (:mod:`dbnoil.stats`).
 """
 
 from __future__ import annotations
@@ -15,8 +16,6 @@ import math
 import os
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from dbnoil.experiments import (
     PAPER,
@@ -30,28 +29,39 @@ from dbnoil.report_figures import FIGURES
 
 __all__ = ["DISPLAY_TABLES", "write_report"]
 
-#: display table -> its numeric source and its columns: (header, column, digits, percent).
-#: ``digits is None`` copies the column as it is.
-DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | None, bool]]]] = {
+#: display table -> its numeric source and its columns: (header, column, format, percent).
+#: ``format``: ``None`` copies the column as it is; an int: that many decimals (with the
+#: ``_lo`` / ``_hi`` interval when the source has one); ``"p"``: a p-value (2 significant
+#: digits).
+DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool]]]] = {
     "methods_display.csv": (
         "methods.csv",
         [
+            ("scenario", "scenario", None, False),
             ("method", "method", None, False),
             ("seeds", "n_seeds", None, False),
+            ("gamma", "gamma", None, False),
+            ("eta", "eta", None, False),
+            ("cost scale", "cost_scale", None, False),
             ("training success (%)", "train_success", 1, True),
+            ("collapsed (training)", "train_collapsed", None, False),
             ("training actions / episode", "train_actions", 1, False),
             ("test success, Q* (%)", "test_qstar_success", 1, True),
+            ("collapsed (Q*)", "test_qstar_collapsed", None, False),
             ("test success, Q (%)", "test_q_success", 1, True),
-            ("test actions, Q", "test_q_actions", 1, False),
+            ("collapsed (Q)", "test_q_collapsed", None, False),
+            ("outside, Q* (%)", "test_qstar_outside", 1, True),
+            ("test actions, Q*", "test_qstar_actions", 1, False),
             ("STED, Q*", "test_qstar_sted", 3, False),
             ("SSPD, Q*", "test_qstar_sspd", 3, False),
-            ("test R_hat, Q", "test_q_r_hat", 3, False),
+            ("test R_hat, Q*", "test_qstar_r_hat", 3, False),
             ("training time (s)", "train_time_s", 2, False),
         ],
     ),
     "table1_display.csv": (
         "table1.csv",
         [
+            ("scenario", "scenario", None, False),
             ("rho", "rho", None, False),
             ("seeds", "n_seeds", None, False),
             ("training success (%)", "train_success", 2, False),
@@ -65,9 +75,12 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | None, bool]]]] =
     "table2_display.csv": (
         "table2.csv",
         [
+            ("scenario", "scenario", None, False),
             ("imitation policy", "policy", None, False),
+            ("reading of eq. 6", "state_cost", None, False),
             ("seeds", "n_seeds", None, False),
             ("success (%)", "success", 2, False),
+            ("collapsed", "collapsed", None, False),
             ("paper", "paper_success", None, False),
             ("lost (%)", "lost", 2, False),
             ("paper", "paper_lost", None, False),
@@ -80,13 +93,59 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | None, bool]]]] =
             ("success with Q (%)", "q_success", 2, False),
         ],
     ),
+    "gap_display.csv": (
+        "table2.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("imitation policy", "policy", None, False),
+            ("reading of eq. 6", "state_cost", None, False),
+            ("learner's R_hat (test, Q*)", "r_hat", 3, False),
+            ("best of the 8 actions along the learner's path", "best_cost", 3, False),
+            ("greedy picks the cheapest action (%)", "picked_best", 1, True),
+            ("teacher's own R_hat, noise-free", "teacher_r_hat", 3, False),
+            ("teacher's own R_hat, with its noise", "teacher_r_hat_noisy", 3, False),
+        ],
+    ),
     "fig4_display.csv": (
         "fig4_quarters.csv",
         [
+            ("scenario", "scenario", None, False),
             ("quarter", "quarter", None, False),
             ("exploration rate", "exploration_rate", 3, False),
             ("learning rate (success)", "learning_rate", 3, False),
             ("imitation cost R_hat", "imitation_cost", 3, False),
+        ],
+    ),
+    "tuning_display.csv": (
+        "tuning.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("method", "method", None, False),
+            ("gamma", "gamma", None, False),
+            ("eta", "eta", None, False),
+            ("cost scale", "cost_scale", None, False),
+            ("tuning seeds", "n_seeds", None, False),
+            ("validation success (%)", "validation_success", 1, True),
+            ("validation STED", "validation_sted", 3, False),
+            ("validation actions", "validation_actions", 1, False),
+            ("training success (%)", "train_success", 1, True),
+            ("chosen", "chosen", None, False),
+        ],
+    ),
+    "claims_display.csv": (
+        "claims.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("claim", "figure", None, False),
+            ("statement", "statement", None, False),
+            ("seeds", "n_pairs", None, False),
+            ("mean, a", "mean_a", 3, False),
+            ("mean, b", "mean_b", 3, False),
+            ("median a - b", "median_diff", 3, False),
+            ("rank-biserial", "rank_biserial", 2, False),
+            ("p", "p", "p", False),
+            ("p (Holm)", "p_holm", "p", False),
+            ("verdict", "verdict", None, False),
         ],
     ),
 }
@@ -94,11 +153,17 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | None, bool]]]] =
 
 def _num(row: dict[str, str], name: str) -> float:
     v = row.get(name, "")
-    return float(v) if v not in ("", "nan") else math.nan
+    return float(v) if v not in ("", "nan", None) else math.nan
+
+
+def _p(v: float) -> str:
+    if not math.isfinite(v):
+        return "n/a"
+    return f"{v:.2g}" if v < 0.01 else f"{v:.2f}"
 
 
 def _display(
-    numeric: Path, display: Path, columns: list[tuple[str, str, int | None, bool]]
+    numeric: Path, display: Path, columns: list[tuple[str, str, int | str | None, bool]]
 ) -> None:
     rows = read_csv(numeric)
     out = []
@@ -107,220 +172,83 @@ def _display(
         for _, c, digits, pct in columns:
             if digits is None:
                 line.append(r[c])
-            else:
+            elif digits == "p":
+                line.append(_p(_num(r, c)))
+            elif f"{c}_lo" in r:
                 line.append(_fmt(_num(r, c), _num(r, f"{c}_lo"), _num(r, f"{c}_hi"), digits, pct))
+            else:
+                m = _num(r, c)
+                line.append(_fmt(m, m, m, int(digits), pct))
         out.append(line)
     _write_csv(display, [c for _, c, _, _ in columns], out)
 
 
-def _interval(r: dict[str, str], c: str) -> tuple[float, float, float]:
-    return _num(r, c), _num(r, f"{c}_lo"), _num(r, f"{c}_hi")
-
-
-CONFIRMED = "confirmed"
-CONSISTENT = "consistent, not significant"
-NOT_CONFIRMED = "**not confirmed**"
-
-_WHY_BETTER = {
+_WHY = {
     "SL": (
-        "SL's distance-decrease reward is a near-perfect shaping signal in this arena, where the "
-        "straight line to the goal is also the teacher's motion"
+        "SL's distance-decrease reward is a near-perfect shaping signal wherever the straight "
+        "line to the goal is also the teacher's motion"
     ),
     "Q-learning": "Q-learning's sparse reward suffices once the goal has been found often enough",
     "IRL": "the IRL reward, a cost per step toward the goal, acts like a shortest-path reward",
 }
 
 
-def _order(
-    rows: dict[str, dict[str, str]], col: str, best: str, others: list[str], higher: bool = True
-) -> str:
-    """Verdict on "``best`` beats every one of ``others`` in ``col``" from means and 95% intervals.
-
-    Confirmed: better in mean than each, with no interval overlapping ``best``'s. Consistent,
-    not significant: better or equal in mean, but an interval overlaps (or a tie). Not
-    confirmed: some other row is better in mean.
-    """
-    sign = 1.0 if higher else -1.0
-    m = sign * _num(rows[best], col)
-    lo, hi = _num(rows[best], f"{col}_lo"), _num(rows[best], f"{col}_hi")
-    worse = [o for o in others if sign * _num(rows[o], col) > m]
-    if worse:
-        return NOT_CONFIRMED
-    tie = any(sign * _num(rows[o], col) == m for o in others)
-    overlap = any(
-        _num(rows[o], f"{col}_hi") >= lo and _num(rows[o], f"{col}_lo") <= hi for o in others
-    )
-    return CONSISTENT if (tie or overlap) else CONFIRMED
+def _summary(claims: list[dict[str, str]]) -> str:
+    groups: dict[str, list[str]] = {}
+    for c in claims:
+        v = c["verdict"].split(" (")[0]
+        groups.setdefault(v, []).append(c["statement"])
+    parts = []
+    for v in ("holds", "reversed", "not significant", "no difference"):
+        if v in groups:
+            parts.append(f"**{v}** ({len(groups[v])}): " + "; ".join(groups[v]))
+    return " ".join(f"{p}." for p in parts)
 
 
-def _threshold(m: float, lo: float, hi: float, below: float) -> str:
-    """Verdict on "the quantity is below ``below``"."""
-    if hi < below:
-        return CONFIRMED
-    if lo >= below:
-        return NOT_CONFIRMED
-    return CONSISTENT if m < below else NOT_CONFIRMED
+def _scenario_title(name: str) -> str:
+    from dbnoil.scenarios import SCENARIOS
+
+    return SCENARIOS[name].title if name in SCENARIOS else name
 
 
-def _deviations(out: Path, profile: Profile) -> list[str]:
-    """Check each claim of the paper; return markdown paragraphs (confirmed ones included)."""
-    t = out / "tables"
-    methods = {r["method"]: r for r in read_csv(t / "methods.csv")}
-    table1 = read_csv(t / "table1.csv")
-    table2 = {r["policy"]: r for r in read_csv(t / "table2.csv")}
-    f5 = read_csv(t / "fig5_costs.csv")
-    items: list[str] = []
-
-    if "OIL" in methods and len(methods) > 1:
-        others = [m for m in methods if m != "OIL"]
-        claims = (
-            (
-                "test_qstar_success",
-                "Fig. 3(b), Fig. 6(b)",
-                "testing on Q* (as the paper tests)",
-                True,
-            ),
-            ("test_q_success", "Fig. 3(b), Fig. 6(b)", "testing on the Q-table (eq. 9)", True),
-            ("train_success", "Fig. 6(a)", "training", True),
+def _tuning_lines(t: Path) -> list[str]:
+    rows = read_csv(t / "tuning.csv")
+    if not rows:
+        return ["No tuning runs."]
+    chosen = [r for r in rows if r["chosen"] == "yes"]
+    lines = [
+        "Every method gets its discount gamma and learning rate eta from the same grid "
+        "(OIL and OIL-Q also their cost scale), each configuration trained with the reported "
+        "runs' budget on tuning seeds and tested greedily (Q*) from validation starts, neither "
+        "of which overlaps the reported seeds or their test starts "
+        "(`dbnoil/tuning.py`). The highest validation success wins; ties go to the lower "
+        "STED to the teacher. Chosen:",
+        "",
+        "| method | gamma | eta | cost scale | validation success (%) | validation STED |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in chosen:
+        lines.append(
+            f"| {r['method']} | {r['gamma']} | {r['eta']} | {r['cost_scale'] or '-'} | "
+            f"{100 * _num(r, 'validation_success'):.1f} | {_num(r, 'validation_sted'):.3f} |"
         )
-        for col, fig, stage, higher in claims:
-            v = _order(methods, col, "OIL", others, higher)
-            ours = ", ".join(f"{k} {100 * _num(r, col):.1f}%" for k, r in methods.items())
-            text = (
-                f"- *Claim ({fig}): OIL succeeds more often than SL, Q-learning and IRL; {stage}.* "
-                f"{v}. Ours: {ours}."
+    sl = [r for r in rows if r["method"] == "SL"]
+    if sl:
+        best_by_gamma: dict[str, float] = {}
+        for r in sl:
+            best_by_gamma[r["gamma"]] = max(
+                best_by_gamma.get(r["gamma"], -1.0), _num(r, "validation_success")
             )
-            better = [o for o in others if _num(methods[o], col) > _num(methods["OIL"], col)]
-            if better:
-                why = "; ".join(_WHY_BETTER.get(o, o) for o in better)
-                text += (
-                    f" {', '.join(better)} did better: {why}. The paper gives neither its arena "
-                    "nor its baselines' rewards and parameters, which decide this comparison; "
-                    "every baseline here keeps its standard form."
-                )
-            elif v == CONSISTENT:
-                text += " Some 95% intervals overlap OIL's, so the order is not significant."
-            items.append(text)
-        v = _order(methods, "train_actions", "OIL", others, higher=False)
-        ours = ", ".join(f"{k} {_num(r, 'train_actions'):.1f}" for k, r in methods.items())
-        text = (
-            "- *Claim (Fig. 3(a)): OIL takes fewer actions per episode than the other methods.* "
-            f"{v}. Mean actions per training episode: {ours}."
-        )
-        fewer = [
-            o
-            for o in others
-            if _num(methods[o], "train_actions") < _num(methods["OIL"], "train_actions")
+        lines += [
+            "",
+            "SL's best validation success per discount: "
+            + ", ".join(f"gamma {g}: {100 * v:.1f}%" for g, v in best_by_gamma.items())
+            + ".",
         ]
-        if fewer:
-            text += (
-                f" {', '.join(fewer)} needed fewer: every method moves by the expert's cluster "
-                "speed, so the number of actions reflects how direct the learned paths are and how "
-                "soon failed episodes end (leaving the arena ends an episode early)."
-            )
-        items.append(text)
-
-    if f5:
-        last = [r for r in f5 if _num(r, "episode") >= 3000] or f5[-max(1, len(f5) // 4) :]
-        r_end = float(np.nanmean([_num(r, "r_hat") for r in last]))
-        lo = float(np.nanmean([_num(r, "r_hat_lo") for r in last]))
-        hi = float(np.nanmean([_num(r, "r_hat_hi") for r in last]))
-        v = _threshold(r_end, lo, hi, 0.1)
-        span = (
-            "after 3,000 episodes" if profile.episodes > 3000 else "in the last quarter of training"
-        )
-        text = (
-            "- *Claim (Fig. 5): R_hat drops below 0.1 after 3k episodes, reaching about "
-            f"{PAPER['r_hat_after_3k']}.* {v}. Ours {span}: {r_end:.3f}."
-        )
-        if v == NOT_CONFIRMED:
-            text += (
-                " The paper does not say how a Mahalanobis distance becomes an abnormality in "
-                "[0, 1]; under ours (the chi-square CDF of (d/2)^2) the teacher's own motion costs "
-                "about 0.2, as its velocity varies within a cluster, and the learner moves in 8 "
-                "directions only, up to 22.5 degrees off the teacher's. Only the curve's shape (a "
-                "fast drop, then a plateau) is comparable."
-            )
-        items.append(text)
-
-    by_rho = {float(r["rho"]): r for r in table1}
-    if 3.0 in by_rho and len(by_rho) > 1:
-        keyed = {f"{k:g}": r for k, r in by_rho.items()}
-        v = _order(keyed, "time_s", "3", [k for k in keyed if k != "3"], higher=False)
-        times = {k: _num(r, "time_s") for k, r in keyed.items()}
-        fastest = min(times, key=times.get)
-        text = (
-            f"- *Claim (Table I): rho = 3 needs the least training time.* {v}. Fastest here: "
-            f"rho = {fastest} ({times[fastest]:.2f} s against {times['3']:.2f} s at rho = 3)."
-        )
-        if v != CONFIRMED:
-            text += (
-                " A run trains in well under a second here (a compiled loop) against the paper's "
-                "90 to 114 s, so the differences are tenths of a second, within the noise of a "
-                "shared machine; the time grows with the actions per episode and barely with the "
-                "table's size (lookups go through a grid)."
-            )
-        items.append(text)
-        bigger = [k for k in keyed if float(k) > 3.0]
-        if bigger:
-            v = _order(keyed, "train_success", "3", bigger, higher=True)
-            text = (
-                "- *Claim (Table I): training success falls for rho above 3 (96.5% at 3, 88.9% at "
-                f"5).* {v}. Ours: "
-                + ", ".join(f"rho {k}: {_num(r, 'train_success'):.1f}%" for k, r in keyed.items())
-                + "."
-            )
-            if v == NOT_CONFIRMED:
-                text += (
-                    " A coarser table generalises more here: the teacher's field is radial and "
-                    "smooth, so neighbouring positions want the same direction."
-                )
-            items.append(text)
-
-    if all(p in table2 for p in ("R_hat", "P_dot", "P_ddot")):
-        v = _order(table2, "success", "R_hat", ["P_dot", "P_ddot"], higher=True)
-        s = {p: _num(table2[p], "success") for p in table2}
-        text = (
-            "- *Claim (Table II): the global policy R_hat tests best (97.2% against 90.8% and "
-            f"89.0%).* {v}. Ours (Q*): R_hat {s['R_hat']:.1f}%, P_dot {s['P_dot']:.1f}%, "
-            f"P_ddot {s['P_ddot']:.1f}%."
-        )
-        if v == NOT_CONFIRMED:
-            text += (
-                " In a smooth radial field each cost alone already points the learner at the "
-                "goal; which single cost suffices depends on the costs' covariances, which the "
-                "paper does not report."
-            )
-        items.append(text)
-        v = _order(table2, "sted", "R_hat", ["P_dot", "P_ddot"], higher=False)
-        d = {p: _num(table2[p], "sted") for p in table2}
-        items.append(
-            "- *Claim (Table II): trajectories of R_hat are the closest to the teacher's (STED "
-            f"0.551 against 1.105 and 1.359).* {v}. Ours (STED in our arena's units): R_hat "
-            f"{d['R_hat']:.3f}, P_dot {d['P_dot']:.3f}, P_ddot {d['P_ddot']:.3f}."
-        )
-        for p in ("R_hat", "P_dot", "P_ddot"):
-            m, lo, hi = _interval(table2[p], "success")
-            paper = _num(table2[p], "paper_success")
-            inside = lo <= paper <= hi
-            text = (
-                f"- *Value (Table II, {p}): {paper:.2f}% success.* "
-                + ("consistent: it lies in our 95% interval" if inside else f"{NOT_CONFIRMED}")
-                + f", ours {m:.2f}% [{lo:.2f}, {hi:.2f}]."
-            )
-            if not inside:
-                easier = "easier" if m > paper else "harder"
-                text += (
-                    f" Our arena is {easier} for this policy; absolute rates depend on the arena, "
-                    "goal radius and time limit, which the paper leaves open (see the README's "
-                    "list of choices)."
-                )
-            items.append(text)
-        items.append(
-            "- *STED and SSPD values* are in our arena's units (25 units from the centre to a "
-            "wall); the paper's units are not given, so only the order of the policies compares."
-        )
-    return items
+    lines += ["", "The whole grid (`tables/tuning.csv`):", ""]
+    cols = DISPLAY_TABLES["tuning_display.csv"][1]
+    lines.append(markdown_table(t / "tuning_display.csv", [(h, c) for h, c, _, _ in cols]))
+    return lines
 
 
 def write_report(
@@ -332,7 +260,8 @@ def write_report(
 
     t = out / "tables"
     for disp, (src, cols) in DISPLAY_TABLES.items():
-        _display(t / src, t / disp, cols)
+        if (t / src).exists():
+            _display(t / src, t / disp, cols)
 
     timing = []
     if (out / "timing.json").exists():
@@ -340,40 +269,78 @@ def write_report(
     total = sum(x["wall_time_s"] for x in timing)
     jobs = timing[-1]["n_jobs"] if timing else 1
 
-    def table(name: str) -> str:
-        return markdown_table(t / name, [(h, c) for h, c, _, _ in DISPLAY_TABLES[name][1]])
+    def table(name: str, where: dict[str, str] | None = None) -> str:
+        cols = [(h, c) for h, c, _, _ in DISPLAY_TABLES[name][1]]
+        if where:
+            cols = [(h, c) for h, c in cols if c not in where]
+        return markdown_table(t / name, cols, where)
 
     def image(key: str, caption: str) -> str:
         path = out / "figures" / FIGURES[key]
         return f"![{caption}](figures/{FIGURES[key]})\n" if path.exists() else ""
 
+    claims = read_csv(t / "claims.csv")
+    n = len(seeds)
+    floor = 2.0 / 2**n if n else math.nan
     lines = [
         "# dbnoil reproduction report",
         "",
         f"Profile **{profile.name}**: {profile.episodes} training episodes per run, "
-        f"{profile.test_starts} test starts, {len(seeds)} seeds ({', '.join(map(str, seeds))}), "
-        f"rho = {profile.main_rho:g} unless stated, rho sweep {', '.join(f'{r:g}' for r in profile.rhos)}; "
-        f"{len(results)} runs; dbnoil {__version__}.",
-        f"Preparing and running the experiments took {total:.1f} s of wall time in "
+        f"{profile.test_starts} test starts, {n} seeds, rho = {profile.main_rho:g} unless "
+        f"stated (the rho sweep on {min(profile.rho_seeds, n)} seeds), scenarios "
+        f"{', '.join(profile.scenarios)}; {len(results)} runs; dbnoil {__version__}.",
+        f"Preparing, tuning and running the experiments took {total:.1f} s of wall time in "
         f"{len(timing)} invocation(s) of `reproduce`, {jobs} parallel job(s) on a machine with "
         f"{os.cpu_count()} cores (tables and figures not included).",
         "",
         "Numbers are the mean over seeds with a 95% Student-t interval in brackets; the paper "
-        "reports single runs. Every number is also in `tables/*.csv`, every figure in `figures/`. "
-        "Success, lost and outside are the paper's three stop conditions (III-C). Testing is "
-        "greedy (epsilon = 0) from new starts, with Q* (eq. 10) as in the paper and, for reference, "
-        "with the Q-table itself (eq. 9). STED and SSPD compare each test trajectory with the "
-        "teacher's (noise-free) trajectory from the same start.",
+        "reports single runs. Every method of one seed is tested from the same starts, so "
+        "each verdict rests on a paired Wilcoxon signed-rank test of the per-seed values "
+        f"(two-sided), Holm-corrected over all {len(claims)} claims of this profile, with the "
+        "rank-biserial correlation as effect size (+1: a beats b on every seed that differs). "
+        f"A claim *holds* when its Holm p-value is below 0.05 in the claimed direction. With "
+        f"{n} seeds the smallest two-sided p-value possible is {floor:.2g}"
+        + (
+            ", so no claim can be significant before Holm's correction even raises it"
+            if floor >= 0.05
+            else ""
+        )
+        + ". *Collapsed* counts the seeds whose success rate is below 50% (per-seed success "
+        "is bimodal: a seed reaches the goal from nearly every start or collapses). Testing is "
+        "greedy (epsilon = 0) from new starts, with Q* (eq. 10) as in the paper and with the "
+        "Q-table itself (eq. 9). STED and SSPD compare each test trajectory with the teacher's "
+        "(noise-free) trajectory from the same start. Every number is in `tables/*.csv` "
+        "(each with a `scenario` column), every figure in `figures/`.",
         "",
-        "## Methods compared (Fig. 3, Fig. 6)",
+        "## Tuning",
         "",
-        "OIL is trained by R_hat; the baselines share its world, "
-        "actions, state table, epsilon schedule and budget (see `dbnoil/baselines.py`).",
+        *_tuning_lines(t),
         "",
-        table("methods_display.csv"),
+        "## Scenarios",
         "",
-        image("fig3", "Fig. 3"),
-        image("fig6", "Fig. 6"),
+        "The same methods, tuned once in the paper's world, in each world "
+        "(`dbnoil/scenarios.py`). OIL-Q (OIL's reward with the standard Q-learning update) "
+        "is a documented variant, reported beside the methods but in no claim.",
+        "",
+    ]
+    for sc in profile.scenarios:
+        cl = [c for c in claims if c["scenario"] == sc]
+        lines += [
+            f"### Scenario `{sc}`: {_scenario_title(sc)}",
+            "",
+            table("methods_display.csv", {"scenario": sc}),
+            "",
+            "Which of the paper's claims hold here: " + (_summary(cl) or "none could be tested."),
+            "",
+            "Paired tests (a is the first named, b the other; means over seeds):",
+            "",
+            table("claims_display.csv", {"scenario": sc}) if cl else "",
+            "",
+        ]
+        if sc == "paper":
+            lines += [image("fig3", "Fig. 3"), image("fig6", "Fig. 6")]
+        lines.append("")
+    lines += [
         "## Table I: the Q-table threshold rho",
         "",
         table("table1_display.csv"),
@@ -386,7 +353,9 @@ def write_report(
         table("fig4_display.csv"),
         "",
         image("fig4", "Fig. 4"),
-        "## Fig. 5: imitation loss during training",
+        "## Fig. 5: imitation loss during training, and what the R_hat gap is made of",
+        "",
+        *_gap_lines(t),
         "",
         image("fig5", "Fig. 5"),
         "## Fig. 7 and Fig. 8: Q* clusters and the learner's transition matrix",
@@ -397,21 +366,101 @@ def write_report(
         "",
         image("fig7", "Fig. 7"),
         image("fig8", "Fig. 8"),
-        "## Table II: the three imitation policies (testing with Q*)",
+        "## Table II: the three imitation policies, under both readings of eq. 6 (testing with Q*)",
+        "",
+        "Eq. (6) compares the reached position with g_s(s_t|t-1), which can be read as the CLG "
+        "one-step prediction of the expert's dynamics (`clg_prediction`, our default) or as the "
+        "position Gaussian of the most probable next cluster (`predicted_cluster`); "
+        "`learner.state_cost` chooses. P_dot does not depend on it.",
         "",
         table("table2_display.csv"),
         "",
+        "## Deep-RL reference (PPO)",
+        "",
+        _deep_line(out),
+        "",
         "## Deviations",
         "",
-        "Each claim of the paper that these runs can check, with what we measured: *confirmed* "
-        "(the order holds and the 95% intervals do not overlap), *consistent, not significant* "
-        "(the order holds in the means, or the paper's value lies in our interval, but the "
-        "intervals overlap), or **not confirmed**, with what we think causes the difference.",
-        "",
-        *_deviations(out, profile),
+        *_deviations(t, profile),
         "",
     ]
     path = out / "report.md"
     with atomic_write(path, "w") as fh:
         fh.write("\n".join(lines))
     return path
+
+
+def _deep_line(out: Path) -> str:
+    p = out / "deep" / "summary.json"
+    if p.exists():
+        return "See `deep/summary.json`."
+    return (
+        "Skipped: PPO runs only with `dbnoil reproduce --deep` and the optional `deep` extra "
+        "(Stable-Baselines3 and the CPU build of torch); it is not part of this profile."
+    )
+
+
+def _gap_lines(t: Path) -> list[str]:
+    rows = read_csv(t / "table2.csv")
+    lines = [
+        "The learner's test R_hat beside two references along the same test starts: the best "
+        "of the 8 actions at every step of the learner's own path (what the action set allows: "
+        "the mapping's share of the gap), and the teacher's own R_hat along its noise-free and "
+        "its noisy paths (what the expert's model charges the teacher itself). The rest is "
+        "the learner's share; the greedy-picks-cheapest rate says how often the learned policy "
+        "took the action of least cost.",
+        "",
+        markdown_table(
+            t / "gap_display.csv",
+            [(h, c) for h, c, _, _ in DISPLAY_TABLES["gap_display.csv"][1]],
+        ),
+    ]
+    r = next(
+        (x for x in rows if x["policy"] == "R_hat" and x["state_cost"] == "clg_prediction"), None
+    )
+    if r is not None and math.isfinite(_num(r, "best_cost")):
+        lines += [
+            "",
+            f"With R_hat and the default reading: the learner's R_hat is "
+            f"{_num(r, 'r_hat'):.3f} against the paper's {PAPER['r_hat_after_3k']}; the best of "
+            f"the 8 actions along its path costs {_num(r, 'best_cost'):.3f}, the teacher itself "
+            f"{_num(r, 'teacher_r_hat'):.3f} noise-free and {_num(r, 'teacher_r_hat_noisy'):.3f} "
+            f"with its noise; greedy picked the cheapest action at "
+            f"{100 * _num(r, 'picked_best'):.1f}% of the steps.",
+        ]
+    return lines
+
+
+def _deviations(t: Path, profile: Profile) -> list[str]:
+    """What the paper's world does not confirm, and what we think causes it."""
+    claims = [c for c in read_csv(t / "claims.csv") if c["scenario"] == "paper"]
+    items = []
+    for c in claims:
+        if c["verdict"] == "holds":
+            continue
+        text = f"- *{c['statement']}* ({c['figure']}): {c['verdict']}."
+        b = c["b"]
+        if c["claim"].startswith("test_success") and b in _WHY and c["verdict"] != "holds":
+            text += f" {_WHY[b]}."
+        if c["claim"].startswith("rho_time"):
+            text += (
+                " A run trains in about a second here (a compiled loop) against the paper's 90 "
+                "to 114 s, so timing differences are within the noise of a shared machine."
+            )
+        items.append(text)
+    f5 = read_csv(t / "fig5_costs.csv")
+    if f5:
+        last = [r for r in f5 if _num(r, "episode") >= 3000] or f5[-max(1, len(f5) // 4) :]
+        r_end = sum(_num(r, "r_hat") for r in last) / len(last)
+        items.append(
+            f"- *R_hat drops below 0.1 after 3k episodes, to about {PAPER['r_hat_after_3k']}* "
+            f"(Fig. 5): ours ends at {r_end:.3f}. The paper does not say how a Mahalanobis "
+            "distance becomes an abnormality in [0, 1]; the decomposition above shows how much "
+            "of our plateau the mapping itself makes (the teacher's own cost and the best of "
+            "the 8 actions) and how much the learner."
+        )
+    items.append(
+        "- *STED and SSPD values* are in our arena's units (25 units from the centre to a "
+        "wall); the paper's units are not given, so only orders compare."
+    )
+    return items or ["- Every claim tested in the paper's world holds."]

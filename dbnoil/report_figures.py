@@ -59,7 +59,7 @@ def _band(
 def fig3(out: Path) -> None:
     from dbnoil.experiments import read_csv
 
-    rows = read_csv(out / "tables" / "fig3_curves.csv")
+    rows = [r for r in read_csv(out / "tables" / "fig3_curves.csv") if r["scenario"] == "paper"]
     fig = _figure(11, 4)
     axa, axb = fig.subplots(1, 2)
     for method in dict.fromkeys(r["method"] for r in rows):
@@ -82,7 +82,9 @@ def fig3(out: Path) -> None:
     for ax in (axa, axb):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle("Fig. 3 - learner performance (mean and 95% interval over seeds)")
+    fig.suptitle(
+        "Fig. 3 - learner performance, the paper's world (mean and 95% interval over seeds)"
+    )
     _save(fig, out / "figures" / FIGURES["fig3"])
 
 
@@ -118,6 +120,11 @@ def fig5(out: Path) -> None:
     from dbnoil.experiments import PAPER, read_csv
 
     rows = read_csv(out / "tables" / "fig5_costs.csv")
+    gap = [
+        r
+        for r in read_csv(out / "tables" / "table2.csv")
+        if r["policy"] == "R_hat" and r["state_cost"] == "clg_prediction"
+    ]
     fig = _figure(7, 4)
     ax = fig.subplots()
     x = _col(rows, "episode")
@@ -130,6 +137,17 @@ def fig5(out: Path) -> None:
     ax.axhline(
         PAPER["r_hat_after_3k"], color="k", ls=":", lw=1, label="paper: R_hat after 3k = 0.039"
     )
+    if gap:
+        # what the gap is made of: references along the test starts (horizontal lines)
+        for name, label, c, ls in (
+            ("r_hat", "learner's R_hat, greedy test (Q*)", "#1f77b4", "-."),
+            ("best_cost", "best of the 8 actions along the learner's path", "#2ca02c", "--"),
+            ("teacher_r_hat", "teacher's own R_hat, noise-free", "#d62728", "--"),
+            ("teacher_r_hat_noisy", "teacher's own R_hat, with its noise", "#ff7f0e", ":"),
+        ):
+            v = gap[0].get(name, "")
+            if v not in ("", "nan"):
+                ax.axhline(float(v), color=c, ls=ls, lw=1.2, label=label)
     ax.set(
         xlabel="training episode",
         ylabel="imitation cost",
@@ -145,9 +163,9 @@ def fig6(out: Path) -> None:
     from dbnoil.experiments import OUTCOMES, read_csv
 
     rows = read_csv(out / "tables" / "methods.csv")
-    fig = _figure(11, 4)
+    fig = _figure(max(11, 0.7 * len(rows)), 4.5)
     axes = fig.subplots(1, 2)
-    methods = [r["method"] for r in rows]
+    methods = [f"{r['method']}\n{r['scenario']}" for r in rows]
     for ax, stage, title in (
         (axes[0], "train", "(a) Training results"),
         (axes[1], "test_qstar", "(b) Testing results (Q*, epsilon = 0)"),
@@ -159,7 +177,9 @@ def fig6(out: Path) -> None:
             bottom += v
         ax.set(ylabel="fraction of episodes", ylim=(0, 1.05), title=title)
         ax.legend(fontsize=8, loc="lower right")
-    fig.suptitle("Fig. 6 - outcomes per method (means over seeds)")
+    for ax in axes:
+        ax.tick_params(axis="x", labelsize=6, rotation=90)
+    fig.suptitle("Fig. 6 - outcomes per method and scenario (means over seeds)")
     _save(fig, out / "figures" / FIGURES["fig6"])
 
 
@@ -197,19 +217,28 @@ def _qstar_panel(ax: Any, learner: Any, title: str) -> None:
     ax.legend(fontsize=7, loc="upper right")
 
 
-def _qstar_tables(out: Path, learner: Any, policy: str) -> None:
+def _qstar_tables(out: Path, learner: Any, policy: str, scenario: str = "paper") -> None:
     """The numbers behind Figs. 7 and 8: Q* clusters, and the learner's and expert's TMs."""
     from dbnoil.actions import ACTION_NAMES
     from dbnoil.experiments import _write_csv
 
     qs = learner.qstar
     rows = [
-        [k, *qs.centers[k], *qs.mean_actions[k], int(qs.counts[k]), *qs.values[k]]
+        [scenario, k, *qs.centers[k], *qs.mean_actions[k], int(qs.counts[k]), *qs.values[k]]
         for k in range(qs.n_clusters)
     ]
     _write_csv(
         out / "tables" / f"qstar_{policy}.csv",
-        ["cluster", "x", "y", "action_x", "action_y", "pairs", *(f"P_{a}" for a in ACTION_NAMES)],
+        [
+            "scenario",
+            "cluster",
+            "x",
+            "y",
+            "action_x",
+            "action_y",
+            "pairs",
+            *(f"P_{a}" for a in ACTION_NAMES),
+        ],
         rows,
     )
     for name, tm in (
@@ -218,8 +247,8 @@ def _qstar_tables(out: Path, learner: Any, policy: str) -> None:
     ):
         _write_csv(
             out / "tables" / name,
-            ["from", *(str(j) for j in range(tm.shape[1]))],
-            [[i, *map(float, tm[i])] for i in range(tm.shape[0])],
+            ["scenario", "from", *(str(j) for j in range(tm.shape[1]))],
+            [[scenario, i, *map(float, tm[i])] for i in range(tm.shape[0])],
         )
 
 

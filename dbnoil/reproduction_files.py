@@ -153,7 +153,14 @@ def read_profile(path: PathLike) -> dict[str, Any]:
     _exact_keys(path, data, _PROFILE_FIELDS, "profile.json")
     if not isinstance(data["name"], str) or not data["name"]:
         raise _err(path, "profile name must be a non-empty string")
-    for key in ("episodes", "test_starts", "seeds", "rho_seeds", "tuning_seeds", "validation_starts"):
+    for key in (
+        "episodes",
+        "test_starts",
+        "seeds",
+        "rho_seeds",
+        "tuning_seeds",
+        "validation_starts",
+    ):
         v = data[key]
         if not _is_int(v) or not 1 <= v <= 10**9:
             raise _err(path, f"profile {key} must be an integer in [1, 10^9], got {v!r:.40}")
@@ -166,7 +173,9 @@ def read_profile(path: PathLike) -> dict[str, Any]:
             raise _err(path, f"profile {key} must be a list of 1 to 100 numbers")
         for v in g:
             if not _is_number(v) or not 0 <= v <= hi:
-                raise _err(path, f"profile {key} values must be numbers in [0, {hi:g}], got {v!r:.40}")
+                raise _err(
+                    path, f"profile {key} values must be numbers in [0, {hi:g}], got {v!r:.40}"
+                )
     rhos = data["rhos"]
     if not isinstance(rhos, list) or not rhos or len(rhos) > 1000:
         raise _err(path, "profile rhos must be a non-empty list (at most 1,000)")
