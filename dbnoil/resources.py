@@ -11,37 +11,40 @@ compiled episode loop, as an upper bound (every episode running to
 exceeds the machine's memory with a :class:`~dbnoil.errors.ConfigError` that
 gives both numbers.
 
-What is counted (bytes; ``T = world.max_steps``, ``E`` the episodes the run
-reaches, ``P = E * T`` the pairs in the worst case)
+What is counted (bytes; ``T = world.max_steps``, ``d = world.dim`` coordinates,
+``A = 3^d - 1`` actions, ``E`` the episodes the run reaches, ``P = E * T`` the
+pairs in the worst case)
 
 ``episode buffers``
     One episode's inputs and outputs: three random streams (``8 T`` each, the
-    action stream drawn as int64 and copied once more), positions ``16 (T + 1)``,
-    actions, states and clusters ``8 T`` each, the three costs ``24 T``:
-    ``96 T + 16``.
+    action stream drawn as int64 and copied once more), positions ``8 d (T + 1)``,
+    actions, rewards, states, clusters and best costs ``8 T`` each, the three
+    costs ``24 T``, a flag ``T``: ``(97 + 8 d) T + 8 d``.
 ``Q-table``
-    ``96`` bytes per column (position 16, 8 action values 64, visits 8, the grid
-    chain 8), times 3 for the doubling growth (old and new arrays coexist while
-    it grows) for the columns and the ``T + 2`` the loop reserves before each
-    episode, plus the grid index ``8 (g + 1)^2`` with ``g`` the cells a side
-    (:data:`dbnoil.qtable.MAX_GRID_CELLS` at most). The columns are at most ``P +
-    2`` and at most the number of points at pairwise distance ``> rho`` in the
-    arena widened by one step: disks of radius ``rho / 2`` around them are
-    disjoint, so at most ``(2 L' + rho)^2 / (pi rho^2 / 4)``.
+    ``8 d + 8 A + 16`` bytes per column (position, action values, visits, the
+    grid chain: 96 in the plane), times 3 for the doubling growth (old and new
+    arrays coexist while it grows) for the columns and the ``T + 2`` the loop
+    reserves before each episode, plus the grid index ``8 (g + 1)^d`` with ``g``
+    the cells a side (:func:`dbnoil.qtable.max_grid_cells`). The columns are at
+    most ``P + 2`` and at most the number of points at pairwise distance
+    ``> rho`` in the arena widened by one step: balls of radius ``rho / 2``
+    around them are disjoint, so at most ``(2 L' + rho)^d / (V_d (rho / 2)^d)``
+    with ``V_d`` the unit ball's volume.
 ``state-action pairs``
-    Position, action and episode of every step, ``16 + 1 + 8 = 25`` bytes a pair,
-    twice (the lists and their concatenation).
+    Position, action, episode and activated cluster of every step, ``8 d + 17``
+    bytes a pair (41 in the plane), twice (the lists and their concatenation).
 ``training log``
     About 400 bytes an episode (a row of 11 Python values, and its arrays).
 ``Q*``
-    The pairs of the last ``learner.qstar_episodes`` episodes as 4 features (32
-    bytes a pair), GNG's permutations (``8`` bytes a pair per ``gng.passes``) and
-    its ``(n, n)`` edge ages (``8 n^2``, ``n = learner.qstar_max_nodes``).
+    The pairs of the last ``learner.qstar_episodes`` episodes as ``2 d`` features
+    (``16 d`` bytes a pair), GNG's permutations (``8`` bytes a pair per
+    ``gng.passes``) and its ``(n, n)`` edge ages (``8 n^2``,
+    ``n = learner.qstar_max_nodes``).
 ``file``
     Saving builds every array's ``.npy`` bytes and the compressed archive in
     memory: twice the pairs, the Q-table and the log again.
 ``evaluation``
-    ``n_starts`` greedy runs keep their trajectories: ``24 T + 16`` bytes each.
+    ``n_starts`` greedy runs keep their trajectories: ``(8 d + 8) T + 8 d`` bytes each.
 ``expert``
     When the expert is given: a learner file holds a copy of it, so saving builds
     its arrays' bytes twice more (``.npy`` bytes and the compressed archive).
@@ -71,10 +74,11 @@ __all__ = [
     "machine_memory_limit",
 ]
 
-#: Bytes a Q-table column takes (position, 8 action values, visits, grid chain).
+#: Bytes a Q-table column takes in the plane (position, 8 action values, visits, grid chain).
 QTABLE_COLUMN_BYTES = 16 + 64 + 8 + 8
-#: Bytes a recorded state-action pair takes (position, int8 action, int64 episode).
-PAIR_BYTES = 16 + 1 + 8
+#: Bytes a recorded state-action pair takes in the plane (position, int8 action, int64
+#: episode, int64 activated cluster).
+PAIR_BYTES = 16 + 1 + 8 + 8
 #: Bytes a training-log row takes (11 Python values, then its arrays).
 LOG_ROW_BYTES = 400
 
@@ -108,11 +112,17 @@ class MemoryEstimate:
         return f"{_size(self.total)} ({items})"
 
 
+def _dim(config: Config) -> int:
+    return int(getattr(config.world, "dim", 2))
+
+
 def _qtable_columns(config: Config, pairs: int) -> int:
     w = config.world
+    d = _dim(config)
     rho = config.learner.rho
     half = w.arena_half_size + w.max_speed * w.dt  # the last step may leave the arena
-    packing = (2 * half + rho) ** 2 / (math.pi * rho * rho / 4)
+    ball = math.pi ** (d / 2) / math.gamma(d / 2 + 1) * (rho / 2) ** d
+    packing = (2 * half + rho) ** d / ball
     return int(min(pairs + 2, math.ceil(packing)))
 
 
@@ -168,7 +178,7 @@ def estimate_learner_memory(
     >>> 10 * 2**20 < est.total < 2**30
     True
     """
-    from dbnoil.qtable import MAX_GRID_CELLS
+    from dbnoil import qtable
 
     if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 0:
         try:
@@ -182,26 +192,30 @@ def estimate_learner_memory(
     w = config.world
     lc = config.learner
     T = w.max_steps
+    d = _dim(config)
+    n_actions = 3**d - 1
+    column_bytes = 8 * d + 8 * n_actions + 16
+    pair_bytes = 8 * d + 17
     pairs = episodes * T
     columns = _qtable_columns(config, pairs)
-    cell = max(lc.rho, 2 * w.arena_half_size / MAX_GRID_CELLS)
-    side = min(math.ceil(2 * w.arena_half_size / cell), MAX_GRID_CELLS) + 1
+    side = getattr(qtable, "max_grid_cells", lambda _d: qtable.MAX_GRID_CELLS)(d)
+    cell = max(lc.rho, 2 * w.arena_half_size / side)
+    cells = min(math.ceil(2 * w.arena_half_size / cell), side) + 1
     # the loop reserves T + 2 free columns before every episode
-    qtable = 3 * QTABLE_COLUMN_BYTES * max(columns + T + 2, 16) + 8 * side * side
+    table = 3 * column_bytes * max(columns + T + 2, 16) + 8 * cells**d
     recent = episodes if lc.qstar_episodes is None else min(lc.qstar_episodes, episodes)
     qpairs = recent * T
     n = lc.qstar_max_nodes
-    qstar = qpairs * (32 + 8 * config.gng.passes) + 8 * n * n + 64 * n
-    pairs_bytes = 2 * PAIR_BYTES * pairs
+    qstar = qpairs * (16 * d + 8 * config.gng.passes) + 8 * n * n + 32 * d * n
     log = LOG_ROW_BYTES * episodes
     parts = {
-        "episode buffers": 96 * T + 16,
-        "Q-table": qtable,
-        "state-action pairs": pairs_bytes,
+        "episode buffers": (97 + 8 * d) * T + 8 * d,
+        "Q-table": table,
+        "state-action pairs": 2 * pair_bytes * pairs,
         "training log": log,
         "Q*": qstar,
-        "file": 2 * (PAIR_BYTES * pairs + QTABLE_COLUMN_BYTES * columns + 88 * episodes),
-        "evaluation": int(n_starts) * (24 * T + 16),
+        "file": 2 * (pair_bytes * pairs + column_bytes * columns + 88 * episodes),
+        "evaluation": int(n_starts) * ((8 * d + 8) * T + 8 * d),
     }
     if expert is not None:
         parts["expert"] = 2 * _array_bytes(expert)

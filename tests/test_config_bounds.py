@@ -173,8 +173,8 @@ def test_estimate_parts_match_the_documented_formulas():
     cfg = Config().with_updates(world={"max_steps": 300}, learner={"qstar_episodes": 10})
     est = estimate_learner_memory(cfg, 50, n_starts=7)
     T = 300
-    assert est.parts["episode buffers"] == 96 * T + 16
-    assert est.parts["state-action pairs"] == 2 * 25 * 50 * T
+    assert est.parts["episode buffers"] == 113 * T + 16
+    assert est.parts["state-action pairs"] == 2 * 33 * 50 * T
     assert est.parts["training log"] == 400 * 50
     n = cfg.learner.qstar_max_nodes
     assert est.parts["Q*"] == 10 * T * (32 + 8 * cfg.gng.passes) + 8 * n * n + 64 * n
@@ -228,3 +228,28 @@ def test_estimate_bounds_the_real_peak_of_a_training_run(tmp_path):
     assert est.parts["expert"] > 0
     assert peak - base <= est.total, (peak - base, str(est))
     assert np.isfinite(est.total)
+
+
+def test_estimate_bounds_the_real_peak_in_three_dimensions(tmp_path):
+    """The same bound for a learner in 3-D (26 actions, a 3^3-cell grid search)."""
+    rng = np.random.default_rng(0)
+    means = np.concatenate([rng.uniform(-15, 15, (4, 3)), rng.normal(0, 1, (4, 3))], axis=1)
+    expert = dbnoil.ExpertDBN.from_parameters(means, np.stack([np.eye(6)] * 4), np.eye(4))
+    cfg = Config().with_updates(
+        world={"dim": 3, "max_steps": 200}, learner={"qstar_episodes": 5, "qstar_max_nodes": 6},
+        gng={"passes": 2},
+    )  # fmt: skip
+    learner = dbnoil.OILLearner(expert, config=cfg, seed=0)
+    learner.learn(1)
+    learner.build_qstar(0)
+    learner.save(tmp_path / "warm.npz")
+    tracemalloc.start()
+    base, _ = tracemalloc.get_traced_memory()
+    learner.learn(9)
+    learner.build_qstar(0)
+    learner.save(tmp_path / "l.npz")
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    est = estimate_learner_memory(cfg, 10, expert=expert)
+    assert peak - base <= est.total, (peak - base, str(est))
+    assert est.total > estimate_learner_memory(Config(), 10, expert=expert).total
