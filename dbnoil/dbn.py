@@ -30,6 +30,7 @@ from dbnoil.gaussian import Gaussian
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
+    from dbnoil.config import WorldConfig
     from dbnoil.mjpf import MJPFResult
     from dbnoil.seeding import SeedLike
     from dbnoil.sequence import SmoothedClusters, ViterbiPath
@@ -353,6 +354,20 @@ class ExpertDBN:
         if self.training is not None:
             return self.training.dwell_time
         return self.expected_dwell_time
+
+    @property
+    def world(self) -> WorldConfig | None:
+        """The world the demonstrations imply (``metadata["world"]``, written by
+        :func:`~dbnoil.fitting.fit_expert`), or None for a model without one."""
+        from dbnoil.config import WorldConfig
+
+        data = self.metadata.get("world") if isinstance(self.metadata, dict) else None
+        if not isinstance(data, dict):
+            return None
+        try:
+            return WorldConfig(**data)
+        except TypeError as exc:  # unknown or missing fields
+            raise ModelError(f"the model's metadata['world'] is not a world: {exc}") from None
 
     @property
     def transition_matrix_no_self(self) -> np.ndarray:
@@ -827,12 +842,13 @@ class ExpertDBN:
         """The model from an expert file's header keys and arrays (also embedded in
         learner files); every problem raises :class:`~dbnoil.errors.ModelFormatError`."""
         from dbnoil.expert_format import expert_parts
+        from dbnoil.model_checks import check_magnitudes
         from dbnoil.persistence import format_error
 
         parts = expert_parts(path, header, arrays)
         training = None if parts["training"] is None else TrainingRecord(**parts["training"])
         try:
-            return cls(
+            model = cls(
                 *parts["cpds"],
                 dt=parts["dt"],
                 cluster_prior=parts["cluster_prior"],
@@ -842,6 +858,9 @@ class ExpertDBN:
         # ModelError is a ValueError; the others guard against numpy surprises in the checks.
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             raise format_error(path, f"the stored model is invalid: {exc}") from exc
+        # finite but absurd parameters (e.g. A = 1e300) would make queries NaN later
+        check_magnitudes(arrays, path=path)
+        return model
 
     def equals(self, other: ExpertDBN) -> bool:
         """True when both models have identical parameters (bit for bit)."""

@@ -85,7 +85,6 @@ record) before it touches the file.
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
@@ -101,6 +100,7 @@ from dbnoil.cpds import (
 )
 from dbnoil.errors import ModelError
 from dbnoil.persistence import RESERVED_KEYS, format_error, register_format
+from dbnoil.validation import is_finite_number
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
@@ -397,8 +397,8 @@ def expert_parts(
     dt = header["dt"]
     if (
         not isinstance(dt, (int, float))
-        or isinstance(dt, bool)
-        or not (math.isfinite(dt) and dt > 0)
+        or not is_finite_number(dt)  # also an integer beyond the float range
+        or not dt > 0
     ):
         raise format_error(path, f"header.json: dt must be a positive number, got {dt!r}")
     if not isinstance(header["metadata"], dict):

@@ -7,7 +7,7 @@ with each cluster's process noise estimated from one-step residuals.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -19,14 +19,14 @@ from dbnoil.cpds import (
     TransitionCPD,
 )
 from dbnoil.dbn import ExpertDBN, TrainingRecord
-from dbnoil.errors import ConfigError
+from dbnoil.errors import ConfigError, DataFormatError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.config import Config
+    from dbnoil.config import Config, WorldConfig
     from dbnoil.demonstrations import Demonstrations
     from dbnoil.seeding import SeedLike
 
-__all__ = ["EXPERT_SECTIONS", "fit_expert"]
+__all__ = ["EXPERT_SECTIONS", "fit_expert", "world_dict"]
 
 #: The configuration sections that shape an expert model (kept in its metadata).
 EXPERT_SECTIONS = ("world", "teacher", "filter", "gng", "vocabulary")
@@ -70,6 +70,7 @@ def fit_expert(
     seed: SeedLike = None,
     *,
     refine: bool | dict[str, Any] | None = None,
+    world: Literal["auto", "config", "data"] | WorldConfig = "auto",
 ) -> ExpertDBN:
     """Learn the expert DBN from a teacher's demonstrations (Section II-A, III-B).
 
@@ -83,6 +84,23 @@ def fit_expert(
     model by regularised EM, holding out part of the demonstrations (from GNG-U too)
     to stop on (see :func:`dbnoil.em.fit_and_refine`).
 
+    Units: the filter's and vocabulary's unit-bearing settings are read in the data's
+    units (``vocabulary.scale``, :func:`dbnoil.vocabulary.resolve_scale`), the DBN's
+    ``R`` and noise floor included; the scale is kept in ``metadata["data_scale"]``.
+
+    The expert carries the world its demonstrations imply, in ``metadata["world"]``
+    (:attr:`ExpertDBN.world <dbnoil.dbn.ExpertDBN.world>`), which learners use by
+    default: ``world="config"`` takes ``config.world`` (the demonstrations must fit in
+    it: same ``dt``, every position inside the arena, else a ConfigError naming both),
+    ``"data"`` derives it (:func:`dbnoil.world.world_from_demonstrations`), ``"auto"``
+    (the default) takes ``config.world`` when the demonstrations fit in it and derives
+    it otherwise; a :class:`~dbnoil.config.WorldConfig` is taken as it is.
+
+    Raises
+    ------
+    DataFormatError
+        No demonstrations, or demonstrations in which nothing moves.
+
     Examples
     --------
     >>> import dbnoil
@@ -90,17 +108,20 @@ def fit_expert(
     >>> expert.check_model()
     True
     """
-    if refine:
-        from dbnoil.em import fit_and_refine
-
-        return fit_and_refine(fit_expert, demos, config, seed, refine)
     from dbnoil.config import Config
-    from dbnoil.vocabulary import fit_vocabulary
+    from dbnoil.vocabulary import fit_vocabulary, resolve_scale
 
     cfg = Config() if config is None else config
     if not isinstance(cfg, Config):
         raise ConfigError(f"config must be a dbnoil.Config, got {type(cfg).__name__}")
-    voc = fit_vocabulary(demos, cfg, seed=seed)
+    _check_demonstrations(demos)
+    implied = _implied_world(demos, cfg, world)
+    if refine:
+        from dbnoil.em import fit_and_refine
+
+        return fit_and_refine(fit_expert, demos, config, seed, refine)
+    absolute, scale = resolve_scale(cfg, demos)
+    voc = fit_vocabulary(demos, absolute, seed=seed)
     D = voc.means.shape[1]
     d = D // 2
     dt = voc.dt
@@ -117,8 +138,8 @@ def fit_expert(
         lengths,
         A,
         offsets,
-        cfg.vocabulary.covariance_shrinkage,
-        cfg.vocabulary.covariance_floor,
+        absolute.vocabulary.covariance_shrinkage,
+        absolute.vocabulary.covariance_floor,
     )
     edges = np.array(sorted(voc.graph.edges), dtype=np.int64).reshape(-1, 2)
     training = TrainingRecord(
@@ -139,14 +160,65 @@ def fit_expert(
         "seed": seed if isinstance(seed, (int, type(None))) else repr(seed),
         "n_trajectories": int(lengths.size),
         "features": voc.features,
+        "data_scale": scale.to_dict(),
+        "world": world_dict(implied),
     }
     return ExpertDBN(
         InitialCPD(voc.initial_probabilities),
         TransitionCPD(voc.transition_matrix),
         ClusterGaussianCPD(voc.means, voc.covariances),
         ConditionalLinearGaussianCPD(A, B, inputs, Q),
-        LinearGaussianCPD(H=np.hstack([np.eye(d), np.zeros((d, d))]), R=cfg.filter.r * np.eye(d)),
+        LinearGaussianCPD(
+            H=np.hstack([np.eye(d), np.zeros((d, d))]), R=absolute.filter.r * np.eye(d)
+        ),
         dt=dt,
         training=training,
         metadata=metadata,
     )
+
+
+def world_dict(world: WorldConfig) -> dict[str, Any]:
+    """A world as JSON-ready metadata (as the ``world`` section of :meth:`Config.to_dict`)."""
+    import dataclasses
+    import json
+
+    return json.loads(json.dumps(dataclasses.asdict(world)))
+
+
+def _check_demonstrations(demos: Any) -> None:
+    from dbnoil.demonstrations import Demonstrations, check_moves
+
+    if not isinstance(demos, Demonstrations):
+        raise DataFormatError(
+            f"fit_expert needs Demonstrations, got {type(demos).__name__} "
+            "(load them with dbnoil.Demonstrations.load or simulate them)"
+        )
+    if len(demos) == 0:
+        raise DataFormatError("fit_expert needs at least one demonstration, got none")
+    check_moves(demos)
+
+
+def _implied_world(demos: Any, cfg: Config, world: Any) -> WorldConfig:
+    """The world the expert carries (see :func:`fit_expert`)."""
+    from dbnoil.config import WorldConfig
+    from dbnoil.world import world_fits, world_from_demonstrations
+
+    if isinstance(world, WorldConfig):
+        return world
+    if world == "data":
+        return world_from_demonstrations(demos)
+    if world not in ("auto", "config"):
+        raise ConfigError(
+            f"world must be 'auto', 'config', 'data' or a WorldConfig, got {world!r}"
+        )
+    if world_fits(cfg.world, demos):
+        return cfg.world
+    if world == "config":
+        lo, hi = (np.concatenate(demos.positions).min(axis=0),
+                  np.concatenate(demos.positions).max(axis=0))  # fmt: skip
+        raise ConfigError(
+            f"the demonstrations (dt = {demos.dt:g} s, positions from {lo.tolist()} to "
+            f"{hi.tolist()}) do not fit in config.world (dt = {cfg.world.dt:g} s, the cube of "
+            f"half side {cfg.world.arena_half_size:g} around {list(cfg.world.arena_center)})"
+        )
+    return world_from_demonstrations(demos)

@@ -67,6 +67,7 @@ __all__ = [
     "RewardSpec",
     "StopOnSuccessRate",
     "TrainingLog",
+    "default_config",
     "train_learner",
 ]
 
@@ -138,7 +139,9 @@ class OILLearner:
     config:
         ``config.world`` (arena, goal, ``dt``, time limit) and ``config.learner``
         (policy, ``rho``, ``eta``, ``gamma``, epsilon schedule, cost function).
-        ``config.world.dt`` must be the expert's ``dt``.
+        ``config.world.dt`` must be the expert's ``dt`` and its arena must hold the
+        expert's clusters. ``None``: :func:`default_config`, the world the expert's
+        demonstrations imply with the defaults read in the data's units.
     seed:
         Seed of all randomness (starts, exploration, tie breaking).
     reward:
@@ -163,7 +166,7 @@ class OILLearner:
         if not isinstance(expert, ExpertDBN):
             raise ConfigError(f"expert must be an ExpertDBN, got {type(expert).__name__}")
         self.expert = expert
-        self.config = Config() if config is None else config
+        self.config = default_config(expert) if config is None else config
         if not isinstance(self.config, Config):
             raise ConfigError(f"config must be a dbnoil.Config, got {type(self.config).__name__}")
         if expert.dim != self.config.world.dim:
@@ -178,6 +181,7 @@ class OILLearner:
                 f"{dt_world:g} s) differ: the learner would step at another rate than the "
                 "expert's dynamics predict"
             )
+        _check_extent(expert, self.config.world)
         if method not in ("fast", "reference"):
             raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
         self.method = method
@@ -661,6 +665,55 @@ class OILLearner:
         return (
             f"OILLearner(policy={self.config.learner.policy!r}, reward={self.reward.name!r}, "
             f"episodes={self.episode}, states={self.n_states})"
+        )
+
+
+def default_config(expert: ExpertDBN) -> Config:
+    """The configuration a learner of ``expert`` uses by default.
+
+    The world is the expert's (:attr:`ExpertDBN.world <dbnoil.dbn.ExpertDBN.world>`: the
+    world its demonstrations imply; the paper's arena for the simulated teacher), and
+    the unit-bearing defaults are read in the data's units as fitting read them
+    (``metadata["data_scale"]``): the filter and vocabulary settings by
+    :func:`dbnoil.vocabulary.scaled_config`, and ``learner.rho`` times the length unit.
+    For the paper's arena both units are 1: this is ``Config()``.
+    """
+    import dataclasses
+
+    from dbnoil.vocabulary import DataScale, scaled_config
+
+    cfg = Config()
+    world = expert.world
+    if world is not None and world != cfg.world:
+        # the IRL grid keeps the default arena's 25 cells a side
+        cell = 2 * world.arena_half_size / 25
+        cfg = Config(world=world, experiment=dataclasses.replace(cfg.experiment, irl_cell=cell))
+    meta = expert.metadata.get("data_scale") if isinstance(expert.metadata, dict) else None
+    if isinstance(meta, dict):
+        try:
+            scale = DataScale(**meta)
+        except TypeError:
+            scale = None
+        if scale is not None and (scale.length != 1.0 or scale.time != 1.0):
+            cfg = scaled_config(cfg, scale)
+            cfg = cfg.with_updates(learner={"rho": cfg.learner.rho * scale.length})
+    return cfg
+
+
+def _check_extent(expert: ExpertDBN, world: Any) -> None:
+    """The world's arena must hold the expert's clusters (else a ConfigError naming both)."""
+    pos = np.asarray(expert.means[:, : expert.dim], dtype=float)
+    center = np.asarray(world.arena_center, dtype=float)
+    if pos.shape[1] != center.shape[0]:
+        return  # the dimension check names this mismatch
+    half = world.arena_half_size
+    if np.any(np.abs(pos - center) > half * (1 + 1e-9)):
+        lo, hi = pos.min(axis=0), pos.max(axis=0)
+        raise ConfigError(
+            f"the expert's clusters lie from {np.round(lo, 6).tolist()} to "
+            f"{np.round(hi, 6).tolist()}, outside the world's arena (the cube of half side "
+            f"world.arena_half_size = {half:g} around world.arena_center = {center.tolist()}); "
+            "use the expert's own world (OILLearner(expert) or dbnoil.learner.default_config)"
         )
 
 

@@ -117,7 +117,6 @@ _NAME_RE = re.compile(r"[A-Za-z0-9_]+(/[A-Za-z0-9_]+)*")
 _SHA_RE = re.compile(r"[0-9a-f]{64}")
 _ALLOWED_KINDS = frozenset("biuf")
 _MAX_HEADER_BYTES = 64 * 2**20
-_NPY_HEADER_ALLOWANCE = 2**20  # an array member may exceed its data by at most its .npy header
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
@@ -233,83 +232,6 @@ def _json_object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _read_member(
-    path: PathLike, zf: zipfile.ZipFile, member: str, limit: int | None = None
-) -> bytes:
-    try:
-        info = zf.getinfo(member)
-        if limit is not None and info.file_size > limit:
-            raise format_error(
-                path, f"corrupted: member {member!r} is implausibly large ({info.file_size} bytes)"
-            )
-        return zf.read(info)  # checks the CRC-32
-    except ModelFormatError:
-        raise
-    except Exception as exc:  # zipfile's failure modes on damaged archives are many
-        why = f"{type(exc).__name__}: {exc}"
-        raise format_error(path, f"corrupted: member {member!r} cannot be read ({why})") from exc
-
-
-def _parse_npy(path: PathLike, name: str, data: bytes) -> np.ndarray:
-    fh = io.BytesIO(data)
-    try:
-        version = np.lib.format.read_magic(fh)
-        if version == (1, 0):
-            shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
-        elif version == (2, 0):
-            shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
-        else:
-            raise format_error(path, f"array {name!r}: unsupported .npy version {version}")
-        if not _dtype_allowed(dtype):
-            raise format_error(
-                path,
-                f"array {name!r} has dtype {dtype} in its .npy header; refused "
-                "(dbnoil files hold boolean, integer and floating arrays only)",
-            )
-        expected = fh.tell() + math.prod(int(n) for n in shape) * dtype.itemsize
-        if len(data) != expected:
-            raise format_error(
-                path,
-                f"array {name!r}: {len(data)} bytes, but its .npy header announces {expected}",
-            )
-        fh.seek(0)
-        arr = np.load(fh, allow_pickle=False)
-        if fh.read(1):
-            raise format_error(path, f"array {name!r}: trailing bytes after the array data")
-    except ModelFormatError:
-        raise
-    except Exception as exc:  # numpy raises ValueError, OSError, EOFError, SyntaxError, ...
-        raise format_error(
-            path, f"array {name!r} is not a valid .npy array ({type(exc).__name__}: {exc})"
-        ) from exc
-    if not isinstance(arr, np.ndarray) or tuple(arr.shape) != tuple(shape):
-        raise format_error(path, f"array {name!r} is not a valid .npy array")
-    return arr
-
-
-def _open_zip(path: PathLike) -> zipfile.ZipFile:
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except FileNotFoundError as exc:
-        raise format_error(path, "no such file") from exc
-    except IsADirectoryError as exc:
-        raise format_error(path, "is a directory, not a model file") from exc
-    except OSError as exc:
-        raise format_error(path, f"cannot read the file ({exc.strerror or exc})") from exc
-    if not data:
-        raise format_error(path, "the file is empty (0 bytes); truncated?")
-    try:
-        return zipfile.ZipFile(io.BytesIO(data))
-    except Exception as exc:  # BadZipFile, ValueError, OSError, struct.error, ...
-        if data.startswith(b"PK\x03\x04"):
-            raise format_error(
-                path,
-                f"truncated or corrupted: the zip archive cannot be opened ({type(exc).__name__}: {exc})",
-            ) from exc
-        raise format_error(path, "not a dbnoil model file (not a zip archive)") from exc
-
-
 def _check_table(path: PathLike, table: Any) -> list[dict[str, Any]]:
     if not isinstance(table, list):
         raise format_error(path, "header.json: 'arrays' must be a list")
@@ -356,15 +278,17 @@ def read_container(path: PathLike, kind: str) -> tuple[dict[str, Any], dict[str,
     an older version up to date. Every failure is a :class:`ModelFormatError`
     naming ``path``.
     """
+    from dbnoil.safe_zip import SafeZip
+
     current = _FORMAT_VERSIONS[kind]
     expected_format = f"dbnoil-{kind}"
-    with _open_zip(path) as zf:
-        names = [info.filename for info in zf.infolist()]
-        if len(set(names)) != len(names):
-            raise format_error(path, "corrupted: the zip archive lists a member twice")
+    # SafeZip: regular files only, bounded sizes, no duplicate or traversal member names,
+    # declared sizes checked before anything is inflated (dbnoil.safe_zip)
+    with SafeZip(path, ModelFormatError) as zf:
+        names = zf.names
         if _HEADER_MEMBER not in names:
             raise format_error(path, f"not a dbnoil model file (no {_HEADER_MEMBER} member)")
-        raw = _read_member(path, zf, _HEADER_MEMBER, _MAX_HEADER_BYTES)
+        raw = zf.read_bytes(_HEADER_MEMBER, max_bytes=_MAX_HEADER_BYTES)
         try:
             header = json.loads(
                 raw.decode("utf-8"),
@@ -409,26 +333,12 @@ def read_container(path: PathLike, kind: str) -> tuple[dict[str, Any], dict[str,
         arrays: dict[str, np.ndarray] = {}
         for entry in table:
             name = entry["name"]
-            limit = (
-                _NPY_HEADER_ALLOWANCE
-                + math.prod(entry["shape"]) * np.dtype(entry["dtype"]).itemsize
+            # the .npy header is checked against the table before anything is allocated
+            arr, digest = zf.read_npy(
+                entry["member"], shape=entry["shape"], dtype=entry["dtype"], digest=True
             )
-            data = _read_member(path, zf, entry["member"], limit)
-            if hashlib.sha256(data).hexdigest() != entry["sha256"]:
+            if digest != entry["sha256"]:
                 raise format_error(path, f"corrupted: array {name!r} does not match its SHA-256 digest")
-            arr = _parse_npy(path, name, data)
-            if arr.dtype.str != np.dtype(entry["dtype"]).str:
-                raise format_error(
-                    path,
-                    f"array {name!r} has dtype {arr.dtype.str} in its .npy header "
-                    f"but {entry['dtype']} in header.json",
-                )
-            if list(arr.shape) != entry["shape"]:
-                raise format_error(
-                    path,
-                    f"inconsistent shape: array {name!r} is {tuple(arr.shape)} in its .npy header "
-                    f"but {tuple(entry['shape'])} in header.json",
-                )
             arrays[name] = arr
     while version < current:
         migrate = _MIGRATIONS.get((kind, version))

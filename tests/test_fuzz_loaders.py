@@ -631,12 +631,6 @@ def test_a_learner_header_goes_through_the_config_bounds(subjects, tmp_path, whe
     assert where[1] in str(info.value) or "dt" in str(info.value)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason="reported to the lead: the expert header check calls math.isfinite(dt), which "
-    "raises OverflowError for an integer beyond float range",
-)
 @pytest.mark.parametrize("field", ["dt"])
 def test_an_expert_header_dt_beyond_float_range(subjects, tmp_path, field):
     path = tmp_path / "e.npz"
@@ -697,20 +691,9 @@ def _bomb_members(subject: Subject, kind: str) -> bytes:
     return raw_zip(ms)
 
 
-#: Known failures, reported to the lead (strict: the marker must go once they pass).
-#: The expert/learner container inflates a member whose header.json shape matches it
-#: before anything bounds the total: 512 MiB of zeros in 0.5 MiB reach a 1,070 MiB peak.
-_NOT_YET_BOUNDED = pytest.mark.xfail(
-    strict=True,
-    reason="expert/learner container not yet reading through dbnoil.safe_zip (peak 1,070 MiB)",
-)
-
-
 @pytest.mark.parametrize("kind", ["declared", "honest", "rows"])
 @pytest.mark.parametrize("name", ["expert", "learner", "demos_npz", "irl_reward"])
-def test_bombs_fail_fast_with_bounded_memory(subjects, tmp_path, name, kind, request):
-    if name in ("expert", "learner") and kind == "honest":
-        request.applymarker(_NOT_YET_BOUNDED)
+def test_bombs_fail_fast_with_bounded_memory(subjects, tmp_path, name, kind):
     subject = subjects[name]
     data = _bomb_members(subject, kind)
     assert len(data) < 1.2 * 2**20
@@ -731,18 +714,11 @@ def test_bombs_fail_fast_with_bounded_memory(subjects, tmp_path, name, kind, req
 
 
 # ----------------------------------------------------------------- paths that are not files
-_READS_EVERYTHING = pytest.mark.xfail(
-    strict=True,
-    reason="reported to the lead: the expert/learner container opens and reads the whole path "
-    "(a FIFO blocks forever, /dev/zero reads gigabytes) until it reads through dbnoil.safe_zip",
-)
-
-
 @pytest.mark.parametrize(
     "name",
     [
-        pytest.param("expert", marks=_READS_EVERYTHING),
-        pytest.param("learner", marks=_READS_EVERYTHING),
+        "expert",
+        "learner",
         "demos_npz",
         "demos_csv",
         "irl_reward",

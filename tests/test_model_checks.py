@@ -149,10 +149,6 @@ def test_cli_query_flags_far_states(expert, capsys):
     assert "note: the state is far from every cluster" in capsys.readouterr().out
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="for the lead: the expert loader does not call check_magnitudes yet",
-)
 def test_the_expert_loader_refuses_absurd_magnitudes(tmp_path):
     model = small(A=np.eye(4) * 1e300)
     path = tmp_path / "absurd.npz"

@@ -620,7 +620,7 @@ def test_raw_pickle_member_refused(saved: Path) -> None:
         if entry["name"] == "cluster_prior":
             entry["sha256"] = hashlib.sha256(data).hexdigest()
     write_zip(saved, header, members)
-    expect_error(saved, "cluster_prior", "not a valid .npy")
+    expect_error(saved, "cluster_prior", "not a readable .npy")
     assert not _RAN
 
 
@@ -643,7 +643,7 @@ def test_member_larger_than_its_table_entry(saved: Path) -> None:
             entry["shape"] = [0, 4]  # the member holds (3, 4): more bytes than the table allows
     members["emission/means.npy"] = members["emission/means.npy"] + b" " * (2**20 + 1)
     write_zip(saved, header, members)
-    expect_error(saved, "emission/means", "implausibly large")
+    expect_error(saved, "emission/means", "in its .npy header, expected")
 
 
 def test_shape_differs_from_table(saved: Path) -> None:
@@ -652,7 +652,7 @@ def test_shape_differs_from_table(saved: Path) -> None:
         if entry["name"] == "emission/means":
             entry["shape"] = [4, 4]
     write_zip(saved, header, members)
-    expect_error(saved, "inconsistent shape", "emission/means")
+    expect_error(saved, "has shape (3, 4) in its .npy header", "emission/means")
 
 
 def test_dtype_differs_from_table(saved: Path) -> None:
