@@ -46,6 +46,7 @@ __all__ = [
     "MAX_SPECTRAL_RADIUS",
     "MIN_EIGENVALUE",
     "check_magnitudes",
+    "check_near_clusters",
     "expert_arrays",
     "far_state_note",
     "magnitude_problems",
@@ -227,3 +228,23 @@ def far_state_note(expert: Any, x: Any) -> str | None:
         f"{FAR_MAHALANOBIS:.1f}: every density underflows); the model says nothing there: "
         f"activated cluster (eq. 5, nearest centroid) {act}, posterior mode {mode}"
     )
+
+
+def check_near_clusters(expert: Any, x: Any, max_distance: float = FAR_MAHALANOBIS) -> None:
+    """Raise :class:`~dbnoil.errors.DataFormatError` for a state the model says nothing about.
+
+    For callers that want an error rather than a note (:func:`far_state_note`)
+    when generalized state(s) ``x`` lie beyond ``max_distance`` Mahalanobis units
+    from every cluster; the message names the first such state and gives its
+    distance, activated cluster and posterior mode.
+    """
+    from dbnoil.errors import DataFormatError
+
+    xb = np.atleast_2d(np.asarray(x, dtype=float))
+    d = np.atleast_1d(nearest_mahalanobis(expert, xb))
+    far = np.flatnonzero(~(d <= max_distance))
+    if far.size:
+        i = int(far[0])
+        note = far_state_note(expert, xb[i]) if max_distance == FAR_MAHALANOBIS else None
+        what = note or f"the state is {d[i]:.3g} Mahalanobis units from every cluster"
+        raise DataFormatError(f"x[{i}]: {what} (the limit is {max_distance:.3g})")

@@ -135,6 +135,17 @@ def test_far_state_note_names_both_clusters(expert):
     assert FAR_MAHALANOBIS == pytest.approx(37.64, abs=0.01)
 
 
+def test_check_near_clusters_raises_for_far_states_only(expert):
+    from dbnoil.model_checks import check_near_clusters
+
+    check_near_clusters(expert, expert.means)  # every centroid is near itself
+    states = np.vstack([expert.means[:2], [[1e308, 1e308, 0.0, 0.0]]])
+    with pytest.raises(DataFormatError, match=r"x\[2\]: the state is far from every cluster"):
+        check_near_clusters(expert, states)
+    with pytest.raises(DataFormatError, match=r"the limit is 0\.001"):
+        check_near_clusters(expert, expert.means[0] + 1.0, max_distance=1e-3)
+
+
 def test_cli_query_flags_far_states(expert, capsys):
     from dbnoil.cli import main
 
