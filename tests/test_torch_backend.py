@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 
 import numpy as np
@@ -40,9 +41,13 @@ def test_missing_torch_names_the_install_command(monkeypatch) -> None:
         refine(model, seqs, iterations=1, validation=None, backend="torch")
 
 
-torch = pytest.importorskip("torch")
+needs_torch = pytest.mark.skipif(
+    importlib.util.find_spec("torch") is None,
+    reason="torch is not installed (pip install torch==2.13.0)",
+)
 
 
+@needs_torch
 @pytest.mark.parametrize("kind", ["hmm", "switching"])
 def test_every_batched_query_matches_numpy(kind) -> None:
     model, seqs = model_and_sequences(1)
@@ -61,6 +66,7 @@ def test_every_batched_query_matches_numpy(kind) -> None:
                 np.testing.assert_allclose(b.step_log_likelihood, a.step_log_likelihood, atol=1e-9)
 
 
+@needs_torch
 @pytest.mark.parametrize("kind", ["hmm", "switching"])
 def test_em_with_torch_matches_numpy(kind) -> None:
     model, seqs = model_and_sequences(2)
@@ -73,7 +79,10 @@ def test_em_with_torch_matches_numpy(kind) -> None:
     np.testing.assert_allclose(b.expert.dynamics.noise, a.expert.dynamics.noise, atol=1e-9)
 
 
+@needs_torch
 def test_torch_options() -> None:
+    import torch
+
     from dbnoil import sequence
 
     model, seqs = model_and_sequences(3)
