@@ -6,7 +6,6 @@ learns one from a teacher's demonstrations.
 
 from __future__ import annotations
 
-import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -86,14 +85,9 @@ class TrainingRecord:
 
 
 def _check_dt(dt: Any) -> float:
-    if (
-        isinstance(dt, (bool, np.bool_))
-        or not isinstance(dt, (int, float, np.integer, np.floating))
-        or not math.isfinite(dt)
-        or dt <= 0
-    ):
-        raise ModelError(f"dt must be a positive number, got {dt!r}")
-    return float(dt)
+    from dbnoil.validation import finite_number
+
+    return finite_number("dt", dt, positive=True, error=ModelError)
 
 
 def _parameter(value: Any, name: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -474,8 +468,9 @@ class ExpertDBN:
         """``N(xi~_m, Sigma~_m)`` of cluster(s) ``m``; use ``.action_block()`` for ``g_a`` (eq. 4)."""
         return Gaussian(self.means[m], self.covariances[m], self.dim)
 
-    def activated_cluster(self, gs: np.ndarray) -> np.ndarray:
-        """Eq. (5): the nearest centroid to generalized state(s) (or positions)."""
+    def activated_cluster(self, gs: np.ndarray) -> int | np.ndarray:
+        """Eq. (5): the nearest centroid to generalized state(s) (or positions): an int
+        for one state ``(D,)`` or ``(d,)``, ``(B,)`` ints for a batch."""
         return inf.nearest_cluster(self.means, gs)
 
     def cluster_posterior(self, gs: np.ndarray) -> np.ndarray:

@@ -27,9 +27,7 @@ seeds; ``tiny`` is for tests.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import json
 import math
 import os
@@ -44,6 +42,7 @@ import numpy as np
 from dbnoil.baselines import METHODS, VARIANTS
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
+from dbnoil.tables import read_csv
 
 __all__ = [
     "PAPER",
@@ -857,14 +856,6 @@ def run_all(
     return results, len(todo)
 
 
-class _nullcontext:
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-
 # ===================================================================== statistics
 def mean_ci(
     values: Sequence[float],
@@ -903,21 +894,10 @@ def _fmt(m: float, lo: float, hi: float, digits: int, pct: bool = False) -> str:
 
 
 def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
-    from dbnoil.atomic import atomic_write
+    """The reproduction's tables: :func:`dbnoil.tables.write_csv` with 6 significant digits."""
+    from dbnoil.tables import write_csv
 
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    for r in rows:
-        w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in r])
-    with atomic_write(path, "w") as fh:
-        fh.write(buf.getvalue())
-
-
-def read_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
-    """Rows of a CSV written by :func:`aggregate`."""
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+    write_csv(path, header, rows, float_format=".6g")
 
 
 def markdown_table(

@@ -36,6 +36,7 @@ from dbnoil.config import GNGUConfig
 from dbnoil.errors import ConfigError, DataFormatError
 from dbnoil.kernel_params import GNGParams
 from dbnoil.seeding import SeedLike, as_generator
+from dbnoil.validation import readonly
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx
@@ -462,10 +463,6 @@ def _nearest_reference(X: np.ndarray, nodes: np.ndarray, w: np.ndarray) -> np.nd
     return out
 
 
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a.flags.writeable = False
-    return a
-
 
 def _make_result(X: np.ndarray, w: np.ndarray, raw: tuple, *, n_signals: int) -> GNGResult:
     import networkx as nx
@@ -481,12 +478,12 @@ def _make_result(X: np.ndarray, w: np.ndarray, raw: tuple, *, n_signals: int) ->
         graph.add_edge(int(a), int(b), age=int(sub[a, b]))
     w = np.array(w, dtype=np.float64)
     return GNGResult(
-        nodes=_readonly(out_nodes),
+        nodes=readonly(out_nodes),
         edges=graph,
-        labels=_readonly(_nearest(X, out_nodes, w)),
-        errors=_readonly(np.array(E[slots], dtype=np.float64)),
-        utilities=_readonly(np.array(U[slots], dtype=np.float64)),
-        weights=_readonly(w),
+        labels=readonly(_nearest(X, out_nodes, w)),
+        errors=readonly(np.array(E[slots], dtype=np.float64)),
+        utilities=readonly(np.array(U[slots], dtype=np.float64)),
+        weights=readonly(w),
         n_signals=int(n_signals),
         n_inserted=int(n_ins),
         n_removed_utility=int(n_util),

@@ -149,7 +149,7 @@ import numpy as np
 
 from dbnoil.errors import ConfigError, DataFormatError
 from dbnoil.seeding import SeedLike, as_generator
-from dbnoil.validation import finite_number
+from dbnoil.validation import finite_number, readonly
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.config import WorldConfig
@@ -178,10 +178,6 @@ MOVES.setflags(write=False)
 
 _NEG_INF = -np.inf
 
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a.setflags(write=False)
-    return a
 
 
 # =========================================================================== MDP
@@ -266,10 +262,10 @@ class GridMDP:
         goal_mask[goals] = True
         valid[goal_mask] = False
         nxt = np.where(valid, nx * gy + ny, idx[:, None])
-        object.__setattr__(self, "moves", _readonly(moves))
-        object.__setattr__(self, "next_state", _readonly(nxt.astype(np.int64)))
-        object.__setattr__(self, "valid", _readonly(valid))
-        object.__setattr__(self, "goal_mask", _readonly(goal_mask))
+        object.__setattr__(self, "moves", readonly(moves))
+        object.__setattr__(self, "next_state", readonly(nxt.astype(np.int64)))
+        object.__setattr__(self, "valid", readonly(valid))
+        object.__setattr__(self, "goal_mask", readonly(goal_mask))
 
     # ------------------------------------------------------------ building
     @classmethod
@@ -503,7 +499,7 @@ def demonstrations_to_cells(
             path = np.concatenate((path, _line(last, target, mdp)))
             hit = np.flatnonzero(mdp.goal_mask[path])
             path = path[: hit[0] + 1]
-        out.append(_readonly(path.astype(np.int64)))
+        out.append(readonly(path.astype(np.int64)))
     return out
 
 
@@ -936,18 +932,18 @@ def maxent_irl(
         reward[goal & ~feasible] = top
         reward[~goal & ~feasible] = bottom
     return IRLResult(
-        theta=_readonly(theta),
-        reward=_readonly(reward),
-        raw_reward=_readonly(raw_reward),
-        policy=_readonly(policy),
-        expected_visitation=_readonly(visit),
-        expert_visitation=_readonly(expert_visitation),
-        history={key: _readonly(np.array(val)) for key, val in hist.items()},
+        theta=readonly(theta),
+        reward=readonly(reward),
+        raw_reward=readonly(raw_reward),
+        policy=readonly(policy),
+        expected_visitation=readonly(visit),
+        expert_visitation=readonly(expert_visitation),
+        history={key: readonly(np.array(val)) for key, val in hist.items()},
         mdp=mdp,
         horizon=horizon,
-        start_distribution=_readonly(start),
-        values=_readonly(values),
-        feasible=_readonly(feasible),
+        start_distribution=readonly(start),
+        values=readonly(values),
+        feasible=readonly(feasible),
     )
 
 

@@ -96,6 +96,7 @@ import numpy as np
 
 from dbnoil.errors import ConfigError, DataFormatError, ModelError
 from dbnoil.seeding import SeedLike, spawn
+from dbnoil.validation import readonly
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
@@ -452,10 +453,6 @@ def _draw_uniforms(
     return u_trans, u_res
 
 
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a.setflags(write=False)
-    return a
-
 
 def _run_kernel(
     model: dict[str, Any],
@@ -495,7 +492,7 @@ def _run_kernel(
     params = MJPFModel(**{f: model[f] for f in MJPFModel._fields})
     kernel(data, params, MJPFBuffers(**out))
     for arr in out.values():
-        _readonly(arr)
+        readonly(arr)
     results = []
     for k in range(len(lengths)):
         sl = slice(int(starts[k]), int(starts[k + 1]))
@@ -634,5 +631,5 @@ def _reference_filter(
         else:
             s_prev, mu, P = s, mu_u, P_u
     for arr in out.values():
-        _readonly(arr)
+        readonly(arr)
     return _make_result(out, N)

@@ -10,8 +10,6 @@ learner files leave it out (it reads NaN after loading), the CSV keeps it.
 
 from __future__ import annotations
 
-import csv
-import io
 import os
 from typing import Any
 
@@ -88,16 +86,10 @@ class TrainingLog:
         return float(np.mean(out == "success")) if out.size else float("nan")
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
-        """Write the log as CSV, atomically."""
-        from dbnoil.atomic import atomic_write
+        """Write the log as CSV, atomically; floats exactly (``repr``)."""
+        from dbnoil.tables import write_csv
 
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(_LOG_COLUMNS)
-        for r in self._rows:
-            w.writerow([repr(v) if isinstance(v, float) else v for v in r])
-        with atomic_write(path, "w") as fh:
-            fh.write(buf.getvalue())
+        write_csv(path, _LOG_COLUMNS, self._rows)
 
     def to_arrays(self, *, timing: bool = True) -> dict[str, np.ndarray]:
         """The columns as arrays (outcomes as codes); ``timing=False`` leaves out

@@ -13,7 +13,14 @@ import numpy as np
 
 from dbnoil.errors import ConfigError, DbnoilError
 
-__all__ = ["as_int64", "dtype_problem", "finite_number", "finite_numbers", "is_finite_number"]
+__all__ = [
+    "as_int64",
+    "dtype_problem",
+    "finite_number",
+    "finite_numbers",
+    "is_finite_number",
+    "readonly",
+]
 
 
 def is_finite_number(value: Any) -> bool:
@@ -87,3 +94,9 @@ def as_int64(name: str, arr: np.ndarray) -> np.ndarray:
     if arr.dtype.kind == "u" and arr.size and int(arr.max()) > np.iinfo(np.int64).max:
         raise ModelFormatError(f"array {name!r} holds integers beyond the int64 range")
     return arr.astype(np.int64)
+
+
+def readonly(a: np.ndarray) -> np.ndarray:
+    """``a`` made read-only in place (results handed to users are not to be edited)."""
+    a.setflags(write=False)
+    return a

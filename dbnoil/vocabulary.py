@@ -546,8 +546,7 @@ def fit_vocabulary(
     first = np.bincount([lab[0] for lab in per_traj], minlength=M).astype(float)
     first += vc.transition_smoothing
     p0 = first / first.sum()
-    for arr in (labels,):
-        arr.setflags(write=False)
+    labels.setflags(write=False)
     return Vocabulary(
         means=means,
         covariances=covs,

@@ -726,7 +726,7 @@ def world_from_demonstrations(
     )
     starts = np.array([z[0] for z in positions])
     durations = np.array([len(z) - 1 for z in positions], dtype=float)
-    max_steps = max(int(math.ceil(time_factor * float(durations.max()))), 1)
+    max_steps = max(math.ceil(time_factor * float(durations.max())), 1)
     return WorldConfig(
         arena_half_size=half,
         goal=tuple(float(v) for v in goals[0]),
