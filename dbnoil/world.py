@@ -176,7 +176,8 @@ def sample_starts(
     ``r = sqrt(U[r_in^2, r_out^2])`` (uniform in area on the annulus
     ``world.start_radius``); in ``d`` dimensions ``r = U[r_in^d, r_out^d]^(1/d)`` in a
     uniform direction. With ``world.start_points`` a candidate is one of them, chosen
-    uniformly, moved uniformly within ``world.start_spread``. Candidates outside the arena shrunk by
+    uniformly, moved uniformly within ``world.start_spread``. Candidates inside a goal disk,
+    outside the arena shrunk by
     ``START_MARGIN_FRACTION * arena_half_size`` on every side, or closer than
     ``min_separation`` to a start already accepted, are rejected.
 
@@ -229,6 +230,7 @@ def sample_starts(
         tried += size
         cand = _candidates(gen, size, world, goal)
         inside = np.all(np.abs(cand - center) <= bound, axis=1)
+        inside &= _farther_than_goals(cand, world)
         for point in cand[inside]:
             if sep2 > 0.0 and accepted > 0:
                 d2 = np.sum((out[:accepted] - point) ** 2, axis=1)
@@ -251,6 +253,13 @@ def sample_starts(
             f"widen the start region."
         )
     return out
+
+
+def _farther_than_goals(points: np.ndarray, world: WorldConfig) -> np.ndarray:
+    """Whether each point lies outside every goal disk (a start must not have succeeded)."""
+    goals = np.asarray(world.goals, dtype=np.float64)
+    d2 = ((points[:, None, :] - goals[None, :, :]) ** 2).sum(axis=2)
+    return np.all(d2 > world.goal_radius**2, axis=1)
 
 
 def _candidates(
@@ -675,8 +684,8 @@ def world_from_demonstrations(
     * goal regions: the last positions, joined greedily into at most
       :data:`MAX_GOAL_REGIONS` regions (an end within ``goal_join`` of the arena's half
       side of a region's first end joins it); the goals are the regions' means and
-      ``goal_radius`` the largest distance of an end to its region's goal (at least
-      one typical step);
+      ``goal_radius`` the median distance of an end to its region's goal (at least one
+      typical step), so that half the demonstrations end inside a goal disk;
     * the time limit: ``time_factor`` times the longest demonstration's duration;
     * ``max_speed`` (the continuous environment's bound): 1.5 times the fastest step.
 
@@ -720,10 +729,10 @@ def world_from_demonstrations(
         else:
             members[int(np.argmin(dist))].append(i)
     goals = [ends[m].mean(axis=0) for m in members]
-    radius = max(
-        [float(np.linalg.norm(ends[m] - g, axis=1).max()) for m, g in zip(members, goals, strict=True)]
-        + [typical, 1e-9]
+    to_goal = np.concatenate(
+        [np.linalg.norm(ends[m] - g, axis=1) for m, g in zip(members, goals, strict=True)]
     )
+    radius = max(float(np.median(to_goal)), typical, 1e-9)
     starts = np.array([z[0] for z in positions])
     durations = np.array([len(z) - 1 for z in positions], dtype=float)
     max_steps = max(math.ceil(time_factor * float(durations.max())), 1)

@@ -36,11 +36,13 @@ def test_the_world_holds_the_data_and_ends_in_its_goals(metres) -> None:
     longest = max(len(z) for z in metres.positions) - 1
     assert w.max_steps == int(np.ceil(1.5 * longest))
     goals = np.array(w.goals)
-    for end in metres.ends:  # every demonstration ends inside a goal region
-        assert np.min(np.linalg.norm(goals - end, axis=1)) <= w.goal_radius + 1e-9
+    to_goal = np.min(np.linalg.norm(metres.ends[:, None] - goals[None], axis=2), axis=1)
+    assert np.mean(to_goal <= w.goal_radius + 1e-9) >= 0.5  # the radius is the median's
     starts = dbnoil.sample_starts(50, 0, w)
     near = np.min(np.linalg.norm(starts[:, None] - np.array(w.start_points)[None], axis=2), 1)
     assert np.all(near <= w.start_spread + 1e-9)
+    away = np.min(np.linalg.norm(starts[:, None] - goals[None], axis=2), axis=1)
+    assert np.all(away > w.goal_radius)  # no start has already succeeded
     assert world_fits(w, metres) and not world_fits(Config().world, metres)
 
 
