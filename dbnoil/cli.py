@@ -562,10 +562,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             config=cfg,
             backend=backend,
             progress=_progress(args),
+            deep=args.deep,
         )
     finally:
         if client is not None:
             client.close()
+    if args.deep:
+        import json
+
+        summary = json.loads((Path(args.out) / "deep" / "summary.json").read_text())
+        if "skipped" in summary:
+            _print(f"PPO skipped: {summary['skipped']}")
     _print(f"wrote {path}")
     return 0
 
@@ -786,6 +793,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--scheduler", help="address of a running Dask scheduler (with --backend dask)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument(
+        "--deep",
+        action="store_true",
+        help="also train PPO (Stable-Baselines3, the optional 'deep' extra) with its own budget, "
+        "not counted in the profile's time; skipped with the reason when it is not installed",
+    )
     r.set_defaults(func=cmd_reproduce)
     return p
 

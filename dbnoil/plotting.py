@@ -462,7 +462,8 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     """Fig. 2-(d): the transition matrix ``T_ij = P(s_{t+1} = j | s_t = i)`` as an image.
 
     Rows are the current cluster ``s_t``, columns the next ``s_{t+1}``; the colour
-    scale is the probability on ``[0, 1]`` (colorbar beside the Axes).
+    scale is the probability on ``[0, 1]`` on a square-root scale (colorbar beside the
+    Axes, labelled so), which keeps small off-diagonal probabilities visible.
 
     Parameters
     ----------
@@ -492,7 +493,7 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     )
     cbar = ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
     cbar.set_ticks([0.0, 0.05, 0.1, 0.25, 0.5, 0.75, 1.0])
-    cbar.set_label("$P(s_{t+1} = j \\mid s_t = i)$")
+    cbar.set_label("$P(s_{t+1} = j \\mid s_t = i)$ (square-root scale)")
     ax.set_xlabel("$s_{t+1}$ = j (next cluster)")
     ax.set_ylabel("$s_t$ = i (current cluster)")
     for axis in (ax.xaxis, ax.yaxis):

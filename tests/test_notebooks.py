@@ -36,6 +36,8 @@ def kernel_env(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.setenv("JUPYTER_RUNTIME_DIR", str(tmp_path / "jupyter_runtime"))
     monkeypatch.setenv("IPYTHONDIR", str(tmp_path / "ipython"))
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))  # the kernel's temporary files
 
 
 def _execute(nb: object) -> object:
@@ -95,8 +97,9 @@ def test_notebook_is_committed_clean(path: Path) -> None:
 
 @pytest.mark.usefixtures("kernel_env")
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_executes(path: Path) -> None:
-    """Every cell runs without error, and nothing is written next to the notebooks."""
+def test_notebook_executes(path: Path, tmp_path: Path) -> None:
+    """Every cell runs without error, nothing is written next to the notebooks, and no
+    temporary file or folder is left behind."""
     nb = nbformat.read(path, as_version=4)
     before = _visible_files(NOTEBOOK_DIR)
     _execute(nb)
@@ -106,3 +109,5 @@ def test_notebook_executes(path: Path) -> None:
     assert not created, (
         f"{path.name} wrote {created} into {NOTEBOOK_DIR}; use a temporary directory"
     )
+    left = sorted(p.name for p in (tmp_path / "tmp").iterdir())
+    assert not left, f"{path.name} left {left} in the temporary directory; remove them"

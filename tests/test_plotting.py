@@ -257,8 +257,10 @@ def test_plot_transition_matrix_shows_the_matrix(which: str, request) -> None:
     np.testing.assert_array_equal(np.asarray(ax.images[0].get_array()), model.transition_matrix)
     assert "s_t" in ax.get_ylabel()
     assert "s_{t+1}" in ax.get_xlabel()
-    # the colorbar is a second Axes of the same figure
+    # the colorbar is a second Axes of the same figure, labelled with its square-root scale
     assert len(ax.figure.axes) == 2
+    assert "square-root" in ax.figure.axes[1].get_ylabel()
+    assert ax.images[0].norm.gamma == 0.5
 
 
 # --------------------------------------------------------------------- figure
