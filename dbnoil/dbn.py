@@ -71,6 +71,23 @@ class TrainingRecord:
     dwell_time: np.ndarray
     edges: np.ndarray
 
+    def split(self, field: str = "generalized_states") -> list[np.ndarray]:
+        """One array per training trajectory of ``field`` (a per-step field: the
+        generalized states, the generalized errors or the labels).
+
+        >>> import dbnoil
+        >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+        >>> [len(x) for x in expert.training.split()] == expert.training.lengths.tolist()
+        True
+        """
+        if field not in ("generalized_states", "generalized_errors", "labels"):
+            raise ModelError(
+                f"split() takes a per-step field (generalized_states, generalized_errors, "
+                f"labels), got {field!r}"
+            )
+        bounds = np.cumsum(self.lengths)[:-1]
+        return np.split(getattr(self, field), bounds)
+
     def arrays(self) -> dict[str, np.ndarray]:
         return {
             "generalized_states": self.generalized_states,
