@@ -806,7 +806,9 @@ class ExpertDBN:
         """Save the discrete layer (its 2-slice unrolled BN) as BIF through pgmpy, atomically."""
         from dbnoil.atomic import atomic_path
 
-        bn = self.to_pgmpy().get_constant_bn()
+        dbn = self.to_pgmpy()
+        bn = dbn.get_constant_bn()
+        bn.name = dbn.name  # get_constant_bn drops the network's name
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)
             from pgmpy.readwrite import BIFWriter

@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dbnoil._repr import dataclass_repr
 from dbnoil.errors import ConfigError, DataFormatError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -58,7 +59,7 @@ __all__ = ["FilterResult", "NullForceFilter", "generalized_velocity"]
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class FilterResult:
     """What the Null Force Filter returns for a batch of ``n`` trajectories.
 
@@ -90,6 +91,8 @@ class FilterResult:
     generalized_errors:
         ``(N, 3d)`` the couples ``(X~_t, upsilon_t)``.
     """
+
+    __repr__ = dataclass_repr
 
     lengths: np.ndarray
     means: np.ndarray

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from dbnoil._repr import dataclass_repr
 from dbnoil.errors import ConfigError, DataFormatError, ModelError
 from dbnoil.gaussian import (
     Gaussian,
@@ -391,7 +392,7 @@ def most_likely_next_cluster(transition: np.ndarray, s: np.ndarray | int, k: int
 
 
 # ------------------------------------------------------------- (c) predicted state
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Prediction:
     """``P(X~_{t+k} | X~_t, S_t)`` as a mixture over ``S_{t+k}``.
 
@@ -405,6 +406,8 @@ class Prediction:
         The moment-matched Gaussian ``(B, D)`` / ``(B, D, D)``, with the mixture's
         exact mean and covariance.
     """
+
+    __repr__ = dataclass_repr
 
     mixture: GaussianMixture
     gaussian: Gaussian
@@ -651,7 +654,7 @@ def predict_generalized_state(
 
 
 # ------------------------------------------------------------- (d) HMM filtering
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class ClusterFilterResult:
     """Exact discrete filtering ``P(S_t | X~_{1:t})``.
 
@@ -665,6 +668,8 @@ class ClusterFilterResult:
     step_log_likelihood:
         ``(T,)`` ``log p(X~_t | X~_{1:t-1})`` (they sum to ``log_likelihood``).
     """
+
+    __repr__ = dataclass_repr
 
     posteriors: np.ndarray
     log_likelihood: float

@@ -142,7 +142,17 @@ def test_a_finished_run_leaves_a_final_checkpoint(expert, tmp_path) -> None:
 
 
 def test_reprs_are_short(expert) -> None:
+    import dbnoil
+    from dbnoil.filtering import NullForceFilter
+
     lrn = OILLearner(expert, seed=0).learn(30)
-    for obj in (lrn, lrn.log, lrn.evaluate(4, seed=0), lrn.build_qstar(seed=0)):
+    x = np.array([10.0, 5.0, -1.5, -0.8])
+    demos = dbnoil.simulate_demonstrations(3, seed=0)
+    others = (
+        expert.predict(x, expert.activated_cluster(x), 1),
+        expert.filter_clusters(expert.training.split()[0]),
+        NullForceFilter.from_config(Config(), dim=2, dt=0.5).filter(demos),
+    )
+    for obj in (lrn, lrn.log, lrn.evaluate(4, seed=0), lrn.build_qstar(seed=0), *others):
         text = repr(obj)
         assert len(text) < 300 and "array(" not in text and " at 0x" not in text, text
