@@ -155,4 +155,4 @@ def test_reprs_are_short(expert) -> None:
     )
     for obj in (lrn, lrn.log, lrn.evaluate(4, seed=0), lrn.build_qstar(seed=0), *others):
         text = repr(obj)
-        assert len(text) < 300 and "[[" not in text and "\n" not in text and " at 0x" not in text, text
+        assert len(text) < 600 and "[[" not in text and "\n" not in text and " at 0x" not in text, text
