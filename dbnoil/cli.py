@@ -131,6 +131,14 @@ def _print(*parts: object, sep: str = " ", end: str = "\n") -> None:
         _silence_stdout()
 
 
+def _warn(text: str) -> None:
+    """One line on standard error (never fails the command)."""
+    try:
+        print(text, file=sys.stderr)
+    except (OSError, ValueError):
+        pass
+
+
 def _flush_stdout() -> None:
     if _stdout_closed:
         return
@@ -203,6 +211,30 @@ def _config_sets(path: str | None, section: str, name: str) -> bool:
     return isinstance(data, dict) and isinstance(data.get(section), dict) and name in data[section]
 
 
+def _expert_config(expert: Any, path: str | None) -> Any:
+    """:func:`dbnoil.learner.default_config` of ``expert`` with ``--config``'s fields on top."""
+    from dbnoil.errors import ConfigError
+    from dbnoil.learner import default_config
+    from dbnoil.safe_zip import read_json_file
+
+    base = default_config(expert)
+    if path is None:
+        return base
+    _load_config(path)  # the file's own checks and one-line errors
+    try:
+        data = read_json_file(path, ConfigError)
+        return base.with_updates(**data)
+    except ConfigError as exc:
+        raise CLIError(f"config file {_one_line(exc)}") from None
+
+
+def _column_list(text: str) -> list[str]:
+    names = [c.strip() for c in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected comma-separated column names, got {text!r}")
+    return names
+
+
 def _load_expert(path: str) -> Any:
     from dbnoil.errors import ModelFormatError
 
@@ -248,14 +280,28 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_fit_expert(args: argparse.Namespace) -> int:
+    import warnings
+
     from tqdm.auto import tqdm
 
-    from dbnoil.demonstrations import Demonstrations
+    from dbnoil.demonstrations import Demonstrations, DemonstrationsWarning
     from dbnoil.fitting import fit_expert
     from dbnoil.teacher import simulate_demonstrations
 
     _output_file(args.out, "--out")
     cfg = _load_config(args.config)
+    track_options = {
+        "id_column": args.id_column,
+        "time_column": args.time_column,
+        "position_columns": args.position_columns,
+        "resample": args.resample,
+        "max_gap": args.max_gap,
+    }
+    given = [f"--{k.replace('_', '-')}" for k, v in track_options.items() if v is not None]
+    if args.ignore_columns:
+        given.append("--ignore-columns")
+    if given and not args.demos:
+        raise UsageError(f"{', '.join(given)}: these options need a --demos file")
     if args.demos:
         from dbnoil.errors import DataFormatError
 
@@ -263,19 +309,33 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
     with tqdm(total=2, desc="fit-expert", disable=not _progress(args), leave=False) as bar:
         if args.demos:
             bar.set_postfix_str(f"loading {args.demos}")
-            demos = Demonstrations.load(args.demos)
+            options = {k: v for k, v in track_options.items() if v is not None}
+            if args.ignore_columns:
+                options["ignore_columns"] = args.ignore_columns
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", DemonstrationsWarning)
+                demos = Demonstrations.load(args.demos, **options)
+            for w in caught:
+                _warn(f"warning: {_one_line(w.message)}")
         else:
             bar.set_postfix_str(f"simulating {args.n} demonstrations")
             demos = simulate_demonstrations(args.n, seed=args.seed, config=cfg)
         bar.update()
         bar.set_postfix_str("NFF + GNG-U + CPDs")
-        expert = fit_expert(demos, cfg, seed=args.seed)
+        expert = fit_expert(demos, cfg, seed=args.seed, world=args.world)
         bar.update()
     expert.metadata["demonstrations"] = (
         str(args.demos) if args.demos else f"simulate_demonstrations({args.n}, seed={args.seed})"
     )
     expert.save(args.out)
     _print(f"wrote {expert!r} to {args.out}")
+    world = expert.world
+    if world is not None and args.demos:
+        _print(
+            f"its world: dt {world.dt:g} s, arena half side {world.arena_half_size:.4g} around "
+            f"{[round(c, 4) for c in world.arena_center]}, {len(world.goals)} goal region(s), "
+            f"time limit {world.max_steps} steps (dbnoil train --model {args.out} uses it)"
+        )
     return 0
 
 
@@ -440,14 +500,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         if final.exists() or ckpt.exists():
             raise UsageError(f"{out} already holds a run; use --resume or another --out")
         episodes = DEFAULT_EPISODES if args.episodes is None else args.episodes
-        cfg = _load_config(args.config)
-        updates: dict[str, Any] = {"policy": args.policy or "global"}
-        if args.rho is not None:
-            updates["rho"] = args.rho
-        if not _config_sets(args.config, "learner", "epsilon_decay_episodes"):
-            # epsilon decays over the same share of the run as the 2,000 of 4,000 default
-            updates["epsilon_decay_episodes"] = max(1, round(EPSILON_DECAY_SHARE * episodes))
-        cfg = cfg.with_updates(learner=updates)
         model = args.model or DEFAULT_MODEL
         seed = DEFAULT_SEED if args.seed is None else args.seed
         if args.model is None and not Path(DEFAULT_MODEL).exists():
@@ -460,6 +512,15 @@ def cmd_train(args: argparse.Namespace) -> int:
             expert = fit_expert(demos, seed=DEFAULT_SEED)
         else:
             expert = _load_expert(model)
+        # the expert's own world and units, with --config's overrides on top
+        cfg = _expert_config(expert, args.config)
+        updates: dict[str, Any] = {"policy": args.policy or "global"}
+        if args.rho is not None:
+            updates["rho"] = args.rho
+        if not _config_sets(args.config, "learner", "epsilon_decay_episodes"):
+            # epsilon decays over the same share of the run as the 2,000 of 4,000 default
+            updates["epsilon_decay_episodes"] = max(1, round(EPSILON_DECAY_SHARE * episodes))
+        cfg = cfg.with_updates(learner=updates)
         from dbnoil.resources import check_learner_memory
 
         check_learner_memory(cfg, episodes, expert=expert)
@@ -503,6 +564,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         learner.config, learner.episode, n_starts=args.starts, expert=learner.expert
     )
     res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
+    from dbnoil.metrics import sspd, sted
+
+    reference, paths = _reference_paths(learner, res.starts)
+    dt = learner.config.world.dt
     summary = {
         "learner": str(args.learner),
         "table": args.table,
@@ -513,16 +578,51 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         "outside": res.rate("outside"),
         "mean_actions": float(np.mean(res.n_actions)),
         "mean_r_hat": float(np.nanmean(res.costs[:, 2])),
+        "reference": reference,
+        "sted": None,
+        "sspd": None,
     }
+    if paths:
+        pairs = list(zip(res.trajectories, paths, strict=True))
+        summary["sted"] = float(np.mean([sted(a, b, dt=dt) for a, b in pairs]))
+        summary["sspd"] = float(np.mean([sspd(a, b) for a, b in pairs]))
     if args.json:
         _print(json.dumps(summary, indent=2))
     else:
+        shapes = (
+            f"; against the {reference}: STED {summary['sted']:.4g}, SSPD {summary['sspd']:.4g}"
+            if paths
+            else ""
+        )
         _print(
             f"{args.starts} test starts (epsilon = 0, table {args.table}): success "
             f"{summary['success']:.3f}, lost {summary['lost']:.3f}, outside {summary['outside']:.3f}, "
-            f"{summary['mean_actions']:.1f} actions per episode, mean R_hat {summary['mean_r_hat']:.3f}"
+            f"{summary['mean_actions']:.1f} actions per episode, mean R_hat "
+            f"{summary['mean_r_hat']:.3f}{shapes}"
         )
     return 0
+
+
+def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
+    """What test runs are compared with: in a world from recorded demonstrations, the
+    (filtered) demonstration that started nearest; in a teacher's world, the noise-free
+    teacher from the same start. ``(None, [])`` when neither is known."""
+    import numpy as np
+
+    world = learner.config.world
+    expert = learner.expert
+    if world.start_points:
+        if expert.training is None:
+            return None, []
+        demos = [gs[:, : expert.dim] for gs in expert.training.split()]
+        firsts = np.array([z[0] for z in demos])
+        nearest = [int(np.argmin(np.linalg.norm(firsts - s, axis=1))) for s in starts]
+        return "demonstrations", [demos[i] for i in nearest]
+    from dbnoil.teacher import teacher_trajectory
+
+    return "teacher", [
+        teacher_trajectory(s, learner.config, noise=False).true_positions for s in starts
+    ]
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -673,6 +773,31 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_N_DEMOS,
         help=f"demonstrations to simulate (at most {MAX_DEMOS:,})",
     )
+    f.add_argument("--id-column", help="--demos: the column of trajectory ids (strings allowed)")
+    f.add_argument("--time-column", help="--demos: the column of times (seconds or ISO 8601)")
+    f.add_argument(
+        "--position-columns",
+        type=_column_list,
+        help="--demos: the position columns, comma-separated (1 to 3: x,y or x,y,altitude)",
+    )
+    f.add_argument(
+        "--resample", type=_positive_float, help="--demos: resample every track to this dt (s)"
+    )
+    f.add_argument(
+        "--max-gap", type=_positive_float, help="--demos: split tracks at longer gaps (s)"
+    )
+    f.add_argument(
+        "--ignore-columns",
+        type=_column_list,
+        help="--demos: further columns that are meant to be unused (comma-separated)",
+    )
+    f.add_argument(
+        "--world",
+        choices=["auto", "config", "data"],
+        default="auto",
+        help="the world the expert carries: the config's, the data's, or the config's when "
+        "the data fit in it",
+    )
     f.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="seed for simulation and GNG-U")
     f.add_argument("--config", help="JSON file with configuration overrides")
     f.add_argument("--out", default=DEFAULT_MODEL, help=f"output model (default {DEFAULT_MODEL})")
@@ -763,7 +888,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="qstar",
         help="act on the Q-table (eq. 9) or on Q* (eq. 10, the paper's testing stage)",
     )
-    e.add_argument("--json", action="store_true", help="print JSON")
+    e.add_argument(
+        "--json",
+        action="store_true",
+        help="print JSON: success, lost, outside, mean actions, R_hat, and STED and SSPD against "
+        "the teacher (simulated worlds) or the nearest-starting demonstration (recorded ones)",
+    )
     e.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser(

@@ -363,6 +363,10 @@ class OILLearner:
             not isinstance(checkpoint_every, (int, np.integer)) or checkpoint_every < 1
         ):
             raise ConfigError("checkpoint_every must be a positive integer")
+        from dbnoil.resources import check_learner_memory
+
+        # refuse a run the machine cannot hold, before anything is allocated
+        check_learner_memory(self.config, self.episode + int(episodes), expert=self.expert)
         callbacks = as_callbacks(callback)
         for cb in callbacks:
             cb.on_training_start(self)

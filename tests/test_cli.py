@@ -193,8 +193,9 @@ def test_evaluate_prints_the_python_api_results(capsys, run30) -> None:
     summary = json.loads(text)
     assert set(summary) == {
         "learner", "table", "starts", "seed", "success", "lost", "outside", "mean_actions",
-        "mean_r_hat",
+        "mean_r_hat", "reference", "sted", "sspd",
     }  # fmt: skip
+    assert summary["reference"] == "teacher" and summary["sted"] > 0
     assert summary["learner"] == str(learner)
     assert (summary["table"], summary["starts"], summary["seed"]) == ("qstar", 6, 4)
     assert math.isclose(summary["success"] + summary["lost"] + summary["outside"], 1.0)

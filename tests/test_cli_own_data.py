@@ -1,0 +1,99 @@
+"""The command line with recorded tracks: loading options, the expert's world, evaluate --json."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import dbnoil
+from dbnoil.cli import main
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:  # argparse exits on usage errors
+        code = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def ais_csv(tmp_path_factory) -> Path:
+    """Teacher tracks as a recorded file: string ids, metres off the origin, a 60 s clock
+    with jitter (so it must be resampled), and an extra column."""
+    d = dbnoil.simulate_demonstrations(40, seed=3)
+    rows = []
+    for k, z in enumerate(d.positions):
+        for i, p in enumerate(z):
+            jitter = 7.0 if i % 3 == 0 and 0 < i < len(z) - 1 else 0.0
+            rows.append(
+                {"vessel": f"V{k:03d}", "t": 60.0 * i + jitter, "x_m": p[0] * 1000 + 52_000,
+                 "y_m": p[1] * 1000 - 13_000, "sog": 1.0}
+            )  # fmt: skip
+    path = tmp_path_factory.mktemp("ais") / "ais.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    return path
+
+
+def test_fit_expert_reads_recorded_tracks_and_train_uses_their_world(
+    ais_csv, tmp_path, capsys
+) -> None:
+    model = tmp_path / "ais.npz"
+    args = ["fit-expert", "--demos", str(ais_csv), "--id-column", "vessel", "--time-column", "t",
+            "--position-columns", "x_m,y_m", "--resample", "60", "--out", str(model)]  # fmt: skip
+    code, out, err = run(capsys, *args)
+    assert code == 0, err
+    assert "sog" in err and err.startswith("warning:")  # the unused column is named
+    assert "its world: dt 60 s" in out
+    expert = dbnoil.ExpertDBN.load(model)
+    assert expert.dt == 60.0 and expert.world is not None and expert.world.dt == 60.0
+    code, out, err = run(capsys, *args, "--ignore-columns", "sog")
+    assert code == 0 and "warning" not in err
+    code, out, err = run(capsys, "train", "--model", str(model), "--episodes", "300",
+                         "--out", str(tmp_path / "run"), "--quiet")  # fmt: skip
+    assert code == 0, err
+    learner = dbnoil.OILLearner.load(tmp_path / "run" / "learner.npz")
+    assert learner.config.world == expert.world
+    assert learner.config.learner.rho == 3.0 * expert.metadata["data_scale"]["length"]
+    code, out, err = run(capsys, "evaluate", str(tmp_path / "run" / "learner.npz"),
+                         "--starts", "20", "--json")  # fmt: skip
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["reference"] == "demonstrations"
+    for key in ("success", "lost", "outside", "mean_actions", "sted", "sspd"):
+        assert np.isfinite(summary[key]), key
+    assert abs(summary["success"] + summary["lost"] + summary["outside"] - 1) < 1e-12
+
+
+def test_evaluate_json_compares_with_the_teacher_in_its_world(tmp_path, capsys) -> None:
+    model = Path(__file__).resolve().parents[1] / "models" / "expert_default.npz"
+    code, _, err = run(capsys, "train", "--model", str(model), "--episodes", "200",
+                       "--out", str(tmp_path / "run"), "--quiet")  # fmt: skip
+    assert code == 0, err
+    code, out, err = run(capsys, "evaluate", str(tmp_path / "run" / "learner.npz"),
+                         "--starts", "10", "--json", "--table", "q")  # fmt: skip
+    summary = json.loads(out)
+    assert code == 0 and summary["reference"] == "teacher"
+    assert summary["sted"] > 0 and summary["sspd"] > 0
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["fit-expert", "--id-column", "vessel"],
+        ["fit-expert", "--demos", "x.csv", "--resample", "-1"],
+        ["fit-expert", "--demos", "x.csv", "--position-columns", "x,,y"],
+        ["fit-expert", "--world", "elsewhere"],
+    ],
+)
+def test_wrong_loading_arguments_exit_2_in_one_line(argv, tmp_path, capsys) -> None:
+    (tmp_path / "x.csv").write_text("trajectory_id,t,x,y\n")
+    code, _, err = run(capsys, *[a if a != "x.csv" else str(tmp_path / a) for a in argv],
+                         "--out", str(tmp_path / "m.npz"))  # fmt: skip
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 or "usage" in err
