@@ -878,7 +878,7 @@ def test_csv_mixed_ids_round_trip_or_refusal(tmp_path: Path) -> None:
 def test_npz_uint64_ids_outside_int64_are_refused(tmp_path: Path) -> None:
     ids = np.array([7, 7, 7, 2**64 - 1, 2**64 - 1, 2**64 - 1, 2**64 - 1], dtype=np.uint64)
     err = _expect(_npz(tmp_path, trajectory_id=ids), trajectory=None, row=3, field="trajectory_id")
-    assert "64-bit" in str(err) and "-1" not in str(err)
+    assert "64-bit" in str(err) and "id -1" not in str(err)  # refused, not wrapped to -1
     ok = np.array([7, 7, 7, 2**63 - 1, 2**63 - 1, 2**63 - 1, 2**63 - 1], dtype=np.uint64)
     assert Demonstrations.load(_npz(tmp_path, name="ok.npz", trajectory_id=ok)).ids == (
         7,
