@@ -31,6 +31,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from dbnoil.config import WorldConfig
     from dbnoil.mjpf import MJPFResult
+    from dbnoil.sampling import SampledTrajectories
     from dbnoil.seeding import SeedLike
     from dbnoil.sequence import SmoothedClusters, ViterbiPath
 
@@ -693,9 +694,11 @@ class ExpertDBN:
         start_cluster: int | np.ndarray | None = None,
         start_state: np.ndarray | None = None,
         seed: SeedLike = None,
-    ) -> inf.SampledTrajectories:
+    ) -> SampledTrajectories:
         """Generate ``n`` trajectories of ``n_steps`` slices from the DBN."""
-        return inf.sample_trajectories(
+        from dbnoil.sampling import sample_trajectories
+
+        return sample_trajectories(
             self.initial_probabilities,
             self.transition_matrix,
             self.means,
