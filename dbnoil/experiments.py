@@ -113,6 +113,9 @@ class Profile:
     rho_seeds:
         Seeds of the rho sweep (at most ``seeds``; the sweep's other values of rho
         run on seeds ``0 .. rho_seeds-1`` only).
+    variant_seeds:
+        Seeds of the variants beside the paper's runs (OIL-Q, and the other reading
+        of eq. 6): ``0 .. variant_seeds-1``. They enter no claim.
     scenarios:
         The worlds (:data:`dbnoil.scenarios.SCENARIOS`); ``"paper"`` first. The
         defaults of the fields below make a minimal protocol (the paper's world, a
@@ -132,6 +135,7 @@ class Profile:
     rhos: tuple[float, ...]
     main_rho: float = 3.0
     rho_seeds: int = 5
+    variant_seeds: int = 5
     scenarios: tuple[str, ...] = ("paper",)
     tuning_seeds: int = 1
     validation_starts: int = 10
@@ -184,9 +188,10 @@ PROFILES: dict[str, Profile] = {
         test_starts=300,
         seeds=20,
         rhos=(1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0),
-        rho_seeds=5,
+        rho_seeds=3,
+        variant_seeds=5,
         scenarios=_ALL_SCENARIOS,
-        tuning_seeds=2,
+        tuning_seeds=1,
         validation_starts=100,
         grid_gamma=_GRID_GAMMA,
         grid_eta=_GRID_ETA,
@@ -349,13 +354,13 @@ def plan_runs(
                 add(scenario, method, "global", rho0, seed, "clg_prediction")
             if scenario != "paper":
                 continue
-            for variant in VARIANTS:
-                add(scenario, variant, "global", rho0, seed, "clg_prediction")
-            for state_cost in STATE_COSTS:
-                for policy in POLICIES:
-                    if state_cost == "predicted_cluster" and policy == "action":
-                        continue  # P_dot does not depend on the reading of eq. 6
-                    add(scenario, "OIL", policy, rho0, seed, state_cost)
+            for policy in POLICIES:
+                add(scenario, "OIL", policy, rho0, seed, "clg_prediction")
+            if seed < profile.variant_seeds:
+                for variant in VARIANTS:
+                    add(scenario, variant, "global", rho0, seed, "clg_prediction")
+                for policy in ("global", "state"):  # P_dot does not depend on eq. 6's reading
+                    add(scenario, "OIL", policy, rho0, seed, "predicted_cluster")
             if seed < profile.rho_seeds:
                 for rho in profile.rhos:
                     add(scenario, "OIL", "global", rho, seed, "clg_prediction")
@@ -485,14 +490,17 @@ def _two(t: np.ndarray) -> np.ndarray:  # a run has its start and at least one s
     return t if len(t) >= 2 else np.repeat(t, 2, axis=0)
 
 
-def _test_summary(res: Any, teacher: list[np.ndarray], dt: float) -> dict[str, Any]:
-    """Outcome rates, actions, cost, STED / SSPD against the teacher's, and the R_hat gap."""
+def _test_summary(
+    res: Any, teacher: list[np.ndarray], dt: float, shapes: bool = True
+) -> dict[str, Any]:
+    """Outcome rates, actions, cost, STED (and SSPD with ``shapes``) against the teacher's,
+    and the R_hat gap."""
     from dbnoil.metrics import sspd, sted
 
     trajs = [_two(t) for t in res.trajectories]
     ref = [_two(t) for t in teacher]
     sted_v = [sted(a, b, dt=dt) for a, b in zip(trajs, ref, strict=True)]
-    sspd_v = [sspd(a, b) for a, b in zip(trajs, ref, strict=True)]
+    sspd_v = [sspd(a, b) for a, b in zip(trajs, ref, strict=True)] if shapes else [math.nan]
     out = {
         **_outcome_fractions(res.outcomes),
         "mean_actions": float(np.mean(res.n_actions)),
@@ -549,15 +557,13 @@ _TEACHER_CACHE: dict[tuple[str, str, bytes], list[np.ndarray]] = {}
 def _teacher_paths(starts: np.ndarray, cfg: Config) -> list[np.ndarray]:
     """The teacher's noise-free paths from ``starts`` (cached per process: every method of a
     seed is tested from the same starts)."""
-    from dbnoil.teacher import teacher_trajectory
+    from dbnoil.teacher import teacher_paths
 
     key = (repr(cfg.world), repr(cfg.teacher), np.ascontiguousarray(starts).tobytes())
     if key not in _TEACHER_CACHE:
         while len(_TEACHER_CACHE) >= 32:
             _TEACHER_CACHE.pop(next(iter(_TEACHER_CACHE)))
-        _TEACHER_CACHE[key] = [
-            teacher_trajectory(s, cfg, noise=False).true_positions for s in starts
-        ]
+        _TEACHER_CACHE[key] = teacher_paths(starts, cfg)
     return _TEACHER_CACHE[key]
 
 
@@ -608,7 +614,9 @@ def _train_and_test(
                 res = learner.evaluate(
                     starts=starts, seed=eval_seed, table=table, diagnostics=diagnostics
                 )
-                tests[name][table] = _test_summary(res, teacher, cfg.world.dt)
+                tests[name][table] = _test_summary(
+                    res, teacher, cfg.world.dt, shapes=table == "qstar"
+                )
     log = learner.log
     outcomes = log["outcome"]
     quarters = []
@@ -682,14 +690,15 @@ def execute_run(spec: RunSpec, out: str) -> dict[str, Any]:
         state_cost=spec.state_cost,
         test_sets=sets,
         eval_seed=cfg.experiment.test_seed + spec.seed,
-        diagnostics=True,
+        # every action's cost at every test step: the R_hat gap (OIL and OIL-Q only)
+        diagnostics=spec.method in ("OIL", "OIL-Q"),
     )
     learner = r["learner"]
     tests = {"q": r["test"]["main"]["q"], "qstar": r["test"]["main"]["qstar"]}
     if "new" in r["test"]:
         tests["q_new"] = r["test"]["new"]["q"]
         tests["qstar_new"] = r["test"]["new"]["qstar"]
-    if spec.policy == "global" and spec.method == "OIL" and _is_main(spec, profile):
+    if spec.scenario == "paper" and spec.method == "OIL" and _is_main(spec, profile):
         # the R_hat gap: the teacher's own cost along its paths from the same starts
         with _single_thread():
             tests["teacher"] = _teacher_costs(
@@ -1038,6 +1047,45 @@ for _stage in ("test_q", "test_qstar"):
             f"{_stage}_{_metric}_hi",
         ]
 METHODS_HEADER += ["train_time_s", "train_time_s_lo", "train_time_s_hi"]
+
+
+GAP_HEADER = ["scenario", "learner", "update", "policy", "state_cost", "n_seeds"]
+for _metric in (
+    "test_success",
+    "r_hat",
+    "best_cost",
+    "picked_best",
+    "teacher_r_hat",
+    "teacher_r_hat_noisy",
+):
+    GAP_HEADER += [_metric, f"{_metric}_lo", f"{_metric}_hi"]
+
+
+def _gap_rows(results: list[dict[str, Any]], rho0: float) -> list[list[Any]]:
+    """What the R_hat gap is made of, for OIL (each policy and reading) and for OIL-Q.
+
+    Greedy tests on Q*: the learner's cost, the best of the 8 actions at each step of
+    its own path, how often it took that cheapest action, and the teacher's own cost
+    along its paths from the same starts (noise-free and with its noise).
+    """
+    rows = []
+    learners = [("OIL", "eq. 11 (renormalised)", p, sc) for sc in STATE_COSTS for p in POLICIES]
+    learners.append(("OIL-Q", "Q-learning", "global", "clg_prediction"))
+    for method, update, policy, state_cost in learners:
+        rs = _select(
+            results, scenario="paper", method=method, policy=policy, rho=rho0, state_cost=state_cost
+        )
+        if not rs:
+            continue
+        row: list[Any] = ["paper", method, update, POLICY_LABEL[policy], state_cost, len(rs)]
+        row += list(mean_ci([r["test"]["qstar"]["success"] for r in rs], bounds=_RATE))
+        for metric in ("r_hat", "best_cost", "picked_best"):
+            row += list(mean_ci([r["test"]["qstar"][metric] for r in rs], bounds=_RATE))
+        tc = [r["test"].get("teacher", {}) for r in rs]
+        for metric in ("r_hat", "r_hat_noisy"):
+            row += list(mean_ci([t.get(metric, math.nan) for t in tc], bounds=_RATE))
+        rows.append(row)
+    return rows
 
 
 def _claims(profile: Profile, results: list[dict[str, Any]]) -> list[list[Any]]:
@@ -1450,6 +1498,7 @@ def aggregate(out: str | os.PathLike[str], results: list[dict[str, Any]] | None 
         t2_header += [metric, f"{metric}_lo", f"{metric}_hi"]
     t2_header += ["paper_success", "paper_lost", "paper_outside", "paper_sted", "paper_sspd"]
     _write_csv(tables / "table2.csv", t2_header, t2_rows)
+    _write_csv(tables / "gap.csv", GAP_HEADER, _gap_rows(results, rho0))
     f5_rows = []
     for b in range(n_bins):
         ep = (b + 0.5) * profile.episodes / n_bins
@@ -1554,8 +1603,14 @@ def reproduce(
     config: Config | None = None,
     backend: str | None = None,
     progress: bool = False,
+    deep: bool = False,
 ) -> Path:
-    """Run (or resume) a whole reproduction and write ``out/report.md``; returns its path."""
+    """Run (or resume) a whole reproduction and write ``out/report.md``; returns its path.
+
+    ``deep``: also train PPO (:mod:`dbnoil.deep`, the optional ``deep`` extra) with its own
+    budget after the runs, outside the profile's timing; without the extra the report
+    says it skipped PPO and why.
+    """
     if isinstance(profile, str) and profile not in PROFILES:
         raise ConfigError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
     prof = _checked_profile(PROFILES[profile] if isinstance(profile, str) else profile)
@@ -1595,4 +1650,8 @@ def reproduce(
             },
         )
         _ = (n_fit, n_tune)
+        if deep:
+            from dbnoil.deep import DEEP_BUDGETS, reproduce_deep
+
+            reproduce_deep(outp, prof.name if prof.name in DEEP_BUDGETS else "tiny")
         return aggregate(outp, results)

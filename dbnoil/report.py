@@ -94,12 +94,16 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
         ],
     ),
     "gap_display.csv": (
-        "table2.csv",
+        "gap.csv",
         [
             ("scenario", "scenario", None, False),
+            ("learner", "learner", None, False),
+            ("update", "update", None, False),
             ("imitation policy", "policy", None, False),
             ("reading of eq. 6", "state_cost", None, False),
-            ("learner's R_hat (test, Q*)", "r_hat", 3, False),
+            ("seeds", "n_seeds", None, False),
+            ("test success, Q* (%)", "test_success", 1, True),
+            ("learner's cost (test, Q*)", "r_hat", 3, False),
             ("best of the 8 actions along the learner's path", "best_cost", 3, False),
             ("greedy picks the cheapest action (%)", "picked_best", 1, True),
             ("teacher's own R_hat, noise-free", "teacher_r_hat", 3, False),
@@ -218,8 +222,8 @@ def _tuning_lines(t: Path) -> list[str]:
     chosen = [r for r in rows if r["chosen"] == "yes"]
     lines = [
         "Every method gets its discount gamma and learning rate eta from the same grid "
-        "(OIL and OIL-Q also their cost scale), each configuration trained with the reported "
-        "runs' budget on tuning seeds and tested greedily (Q*) from validation starts, neither "
+        "(OIL also its cost scale; OIL-Q keeps the default), each configuration trained with the "
+        "reported runs' budget on tuning seeds and tested greedily (Q*) from validation starts, neither "
         "of which overlaps the reported seeds or their test starts "
         "(`dbnoil/tuning.py`). The highest validation success wins; ties go to the lower "
         "STED to the teacher. Chosen:",
@@ -392,23 +396,48 @@ def write_report(
 
 def _deep_line(out: Path) -> str:
     p = out / "deep" / "summary.json"
-    if p.exists():
-        return "See `deep/summary.json`."
-    return (
-        "Skipped: PPO runs only with `dbnoil reproduce --deep` and the optional `deep` extra "
-        "(Stable-Baselines3 and the CPU build of torch); it is not part of this profile."
-    )
+    if not p.exists():
+        return (
+            "Not run: PPO runs only with `dbnoil reproduce --deep` and the optional `deep` extra "
+            "(Stable-Baselines3 and the CPU build of torch); it is not part of this profile's time."
+        )
+    summary = json.loads(p.read_text())
+    if "skipped" in summary:
+        return f"Asked for with `--deep` but skipped: {summary['skipped']}."
+    b = summary["budget"]
+    lines = [
+        "PPO (Stable-Baselines3, `dbnoil/deep.py`) is **not one of the paper's methods and not "
+        "in any claim**: it acts with the same 8 discrete actions at the expert's cluster speed "
+        "(`LearnerActionsEnv`), but through a neural policy on the continuous observation "
+        "[x, v] rather than a probabilistic Q-table over recorded states, and it learns from "
+        f"environment steps with its own budget: {b['timesteps']:,} steps per run, "
+        f"{b['seeds']} seed(s), tested greedily from the reproduction's test starts of the "
+        "same seeds. Its time is not counted in the profile's.",
+        "",
+        "| PPO reward | test success (%) | outside (%) | test actions | STED | training time (s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for reward, label in (("task", "task (+1 goal, -1 outside)"), ("imitation", "1 - R_hat")):
+        r = summary.get(reward, {})
+        lines.append(
+            f"| {label} | {100 * r.get('success', math.nan):.1f} | "
+            f"{100 * r.get('outside', math.nan):.1f} | {r.get('mean_actions', math.nan):.1f} | "
+            f"{r.get('sted', math.nan):.3f} | {r.get('train_time_s', math.nan):.1f} |"
+        )
+    return "\n".join(lines)
 
 
 def _gap_lines(t: Path) -> list[str]:
-    rows = read_csv(t / "table2.csv")
+    rows = read_csv(t / "gap.csv")
     lines = [
         "The learner's test R_hat beside two references along the same test starts: the best "
         "of the 8 actions at every step of the learner's own path (what the action set allows: "
         "the mapping's share of the gap), and the teacher's own R_hat along its noise-free and "
         "its noisy paths (what the expert's model charges the teacher itself). The rest is "
         "the learner's share; the greedy-picks-cheapest rate says how often the learned policy "
-        "took the action of least cost.",
+        "took the action of least cost (the policy's own cost: R_hat, P_dot or P_ddot). OIL-Q is "
+        "OIL's reward with the standard Q-learning update, the documented variant that has no "
+        "renormalisation fixed point.",
         "",
         markdown_table(
             t / "gap_display.csv",
@@ -416,8 +445,16 @@ def _gap_lines(t: Path) -> list[str]:
         ),
     ]
     r = next(
-        (x for x in rows if x["policy"] == "R_hat" and x["state_cost"] == "clg_prediction"), None
+        (
+            x
+            for x in rows
+            if x["learner"] == "OIL"
+            and x["policy"] == "R_hat"
+            and x["state_cost"] == "clg_prediction"
+        ),
+        None,
     )
+    q = next((x for x in rows if x["learner"] == "OIL-Q"), None)
     if r is not None and math.isfinite(_num(r, "best_cost")):
         lines += [
             "",
@@ -428,6 +465,15 @@ def _gap_lines(t: Path) -> list[str]:
             f"with its noise; greedy picked the cheapest action at "
             f"{100 * _num(r, 'picked_best'):.1f}% of the steps.",
         ]
+        if q is not None:
+            lines[-1] += (
+                f" OIL-Q, the same reward with the standard Q-learning update instead of the "
+                f"renormalised eq. (11) (`RewardSpec(kind='imitation', update='q_learning')`, "
+                f"method `OIL-Q` in `dbnoil.baselines`), picked it at "
+                f"{100 * _num(q, 'picked_best'):.1f}% of its steps, with a test cost of "
+                f"{_num(q, 'r_hat'):.3f} and {100 * _num(q, 'test_success'):.1f}% test success "
+                f"(OIL: {100 * _num(r, 'test_success'):.1f}%)."
+            )
     return lines
 
 

@@ -122,8 +122,8 @@ def fig5(out: Path) -> None:
     rows = read_csv(out / "tables" / "fig5_costs.csv")
     gap = [
         r
-        for r in read_csv(out / "tables" / "table2.csv")
-        if r["policy"] == "R_hat" and r["state_cost"] == "clg_prediction"
+        for r in read_csv(out / "tables" / "gap.csv")
+        if r["learner"] == "OIL" and r["policy"] == "R_hat" and r["state_cost"] == "clg_prediction"
     ]
     fig = _figure(7, 4)
     ax = fig.subplots()

@@ -87,6 +87,7 @@ _PROFILE_FIELDS = (
     "rhos",
     "main_rho",
     "rho_seeds",
+    "variant_seeds",
     "scenarios",
     "tuning_seeds",
     "validation_starts",
@@ -158,6 +159,7 @@ def read_profile(path: PathLike) -> dict[str, Any]:
         "test_starts",
         "seeds",
         "rho_seeds",
+        "variant_seeds",
         "tuning_seeds",
         "validation_starts",
     ):

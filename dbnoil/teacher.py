@@ -29,7 +29,13 @@ from dbnoil.seeding import SeedLike, as_generator
 from dbnoil.validation import finite_number
 from dbnoil.world import classify, sample_starts, validate_start
 
-__all__ = ["TeacherTrajectory", "force_field", "simulate_demonstrations", "teacher_trajectory"]
+__all__ = [
+    "TeacherTrajectory",
+    "force_field",
+    "simulate_demonstrations",
+    "teacher_paths",
+    "teacher_trajectory",
+]
 
 
 def force_field(
@@ -213,6 +219,61 @@ def teacher_trajectory(
     for arr in (true, observed, times):
         arr.setflags(write=False)
     return TeacherTrajectory(true_positions=true, positions=observed, times=times, outcome=outcome)
+
+
+def teacher_paths(starts: Any, config: Config | None = None) -> list[np.ndarray]:
+    """The teacher's noise-free true paths from many starts at once.
+
+    The same Euler steps and stop rule as ``teacher_trajectory(start, config,
+    noise=False).true_positions``, all starts advanced together (one vectorised
+    :func:`force_field` per step), for the experiments' references (STED and SSPD
+    against the teacher from every test start). Equal to the one-start function up to
+    the last bits of vectorised ``exp``.
+
+    Parameters
+    ----------
+    starts:
+        ``(n, d)`` start positions inside the arena.
+    config:
+        The configuration (``world`` and ``teacher``); defaults if ``None``.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        ``n`` arrays ``(K_i + 1, d)``, start included.
+    """
+    if config is None:
+        config = Config()
+    world, teacher = config.world, config.teacher
+    x = np.array([validate_start(s, world) for s in np.asarray(starts, dtype=float)])
+    if x.size == 0:
+        return []
+    goals = np.asarray(world.goals, dtype=np.float64)
+    center = np.asarray(world.arena_center, dtype=np.float64)
+    goal = np.asarray(world.goal, dtype=np.float64)
+    n = x.shape[0]
+    paths: list[list[np.ndarray]] = [[p.copy()] for p in x]
+    active = np.arange(n)
+    k = 0
+    while active.size:
+        xa = x[active]
+        xa = xa + world.dt * force_field(
+            xa, goal, teacher.beta, teacher.lam, teacher.psi, teacher.swirl
+        )
+        x[active] = xa
+        k += 1
+        for i, p in zip(active, xa, strict=True):
+            paths[i].append(p.copy())
+        # the stop rule of dbnoil.world.classify: outside, then success, then lost
+        outside = ~np.all(np.abs(xa - center) <= world.arena_half_size, axis=1)
+        diff = xa[:, None, :] - goals[None, :, :]
+        sq = np.zeros(diff.shape[:2])
+        for j in range(diff.shape[2]):  # squares added in coordinate order
+            sq = sq + diff[:, :, j] * diff[:, :, j]
+        success = np.sqrt(sq).min(axis=1) <= world.goal_radius
+        done = outside | success | (k >= world.max_steps)
+        active = active[~done]
+    return [np.array(p) for p in paths]
 
 
 def simulate_demonstrations(

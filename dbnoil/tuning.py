@@ -1,9 +1,9 @@
 """One tuning protocol for every method of the comparison (issue 8).
 
 Each method (OIL, the baselines and the OIL-Q variant) gets its discount
-``gamma`` and learning rate ``eta`` from the same grid; OIL and OIL-Q also get
-their cost scale ``s`` (``learner.cost_scale``) from it, the only method-specific
-knob of the imitation reward. Every configuration of the grid is trained with
+``gamma`` and learning rate ``eta`` from the same grid; OIL also gets its cost
+scale ``s`` (``learner.cost_scale``) from it, the only method-specific knob of the
+imitation reward (OIL-Q keeps the default scale). Every configuration of the grid is trained with
 the same budget as the reported runs (the profile's episodes) on the *tuning
 seeds* ``experiment.tuning_seed + i`` and tested greedily, with Q* as the
 reported tests are, from *validation starts* drawn with
@@ -48,8 +48,9 @@ __all__ = [
 
 #: The methods tuned, in report order (the comparison's methods and the OIL-Q variant).
 TUNED_METHODS = ("OIL", "Q-learning", "IRL", "SL", "OIL-Q")
-#: Methods whose grid also spans the cost scale of the imitation reward.
-_COST_SCALED = ("OIL", "OIL-Q")
+#: Methods whose grid also spans the cost scale of the imitation reward (OIL-Q, a
+#: variant, keeps the default scale: its gamma and eta are tuned).
+_COST_SCALED = ("OIL",)
 _FIELDS = ("method", "gamma", "eta", "cost_scale", "seed", "episodes", "validation_starts")
 
 

@@ -110,9 +110,10 @@ def test_plan_covers_every_experiment() -> None:
     assert {s.seed for s in specs} == set(range(6))
     assert {s.scenario for s in specs} == {"paper", "swirl", "own_demos"}  # new_starts reuses
     assert all(s.episodes == 4000 and s.test_starts == 300 for s in specs)
-    # per seed: paper 4 methods + OIL-Q + 2 policies + 2 under the other reading of eq. 6,
-    # swirl and own_demos 4 methods each; the 8 other rho values on rho_seeds seeds only
-    assert len(specs) == 6 * (4 + 1 + 2 + 2 + 4 + 4) + prof.rho_seeds * 8
+    # per seed: paper 4 methods + 2 policies, swirl and own_demos 4 methods each; OIL-Q and
+    # 2 runs under the other reading of eq. 6 on variant_seeds seeds, the 8 other rho values
+    # on rho_seeds seeds
+    assert len(specs) == 6 * (4 + 2 + 4 + 4) + prof.variant_seeds * 3 + prof.rho_seeds * 8
     # tuned values reach every run of their method
     chosen = {m: {"gamma": 0.6, "eta": 0.1, "cost_scale": None} for m in ("Q-learning", "SL")}
     chosen["OIL"] = {"gamma": 0.3, "eta": 0.3, "cost_scale": 4.0}
@@ -166,12 +167,17 @@ def test_tiny_profile_end_to_end(tiny: Path) -> None:
     for col in ("r_hat", "best_cost", "picked_best", "teacher_r_hat", "teacher_r_hat_noisy"):
         assert 0 <= float(row[col]) <= 1, col
     assert float(row["best_cost"]) <= float(row["r_hat"]) + 1e-12
+    gap = {r["learner"]: r for r in read_csv(tiny / "tables" / "gap.csv")
+           if r["policy"] == "R_hat" and r["state_cost"] == "clg_prediction"}
+    assert set(gap) == {"OIL", "OIL-Q"} and gap["OIL-Q"]["update"] == "Q-learning"
+    assert 0 <= float(gap["OIL-Q"]["picked_best"]) <= 1
     for p in runs:
         r = json.loads(p.read_text())
         for stage in ("q", "qstar"):
             t = r["test"][stage]
             assert abs(t["success"] + t["lost"] + t["outside"] - 1) < 1e-9
-            assert t["sted"] >= 0 and t["sspd"] >= 0
+            assert t["sted"] >= 0
+        assert r["test"]["qstar"]["sspd"] >= 0  # SSPD is reported for Q* only
 
 
 def test_report_tables_match_their_csvs(tiny: Path) -> None:

@@ -118,3 +118,17 @@ def test_tiny_reproduction_fits_each_world(tiny_reproduction: Path) -> None:
     rows = {(r["scenario"], r["method"]): r for r in read_csv(out / "tables" / "methods.csv")}
     assert rows["new_starts", "OIL"]["train_success"] == rows["paper", "OIL"]["train_success"]
     assert ("new_starts", "OIL-Q") not in rows
+
+
+def test_teacher_paths_match_the_one_start_teacher() -> None:
+    from dbnoil.teacher import teacher_paths
+
+    for cfg in (Config(), scenario_config("swirl", Config())):
+        starts = np.vstack(
+            [starts_for(0, cfg, "annulus", 40), starts_for(0, cfg, "outside_annulus", 20)]
+        )
+        paths = teacher_paths(starts, cfg)
+        for s, p in zip(starts, paths, strict=True):
+            ref = teacher_trajectory(s, cfg, noise=False).true_positions
+            assert p.shape == ref.shape
+            np.testing.assert_allclose(p, ref, rtol=0, atol=1e-12)

@@ -41,7 +41,7 @@ def test_same_grid_and_budget_for_every_method() -> None:
             (g, e) for g in prof.grid_gamma for e in prof.grid_eta
         }
         scales = {s.cost_scale for s in mine}
-        assert scales == (set(prof.grid_cost_scale) if m in ("OIL", "OIL-Q") else {None})
+        assert scales == (set(prof.grid_cost_scale) if m == "OIL" else {None})
         assert len({s.key for s in mine}) == len(mine)
 
 

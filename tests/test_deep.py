@@ -1,0 +1,33 @@
+"""The optional deep-RL reference: PPO on the learner's own actions, or a clear skip."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import dbnoil
+from dbnoil import deep
+from dbnoil.config import Config
+from dbnoil.world import sample_starts
+
+
+def test_skipped_with_the_reason_when_the_extra_is_missing(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(deep, "deep_available", lambda: (False, "Stable-Baselines3 is missing"))
+    path = deep.reproduce_deep(tmp_path, "tiny")
+    assert json.loads(path.read_text()) == {"skipped": "Stable-Baselines3 is missing"}
+
+
+def test_ppo_trains_and_tests_from_given_starts(expert) -> None:
+    pytest.importorskip("stable_baselines3")
+    cfg = Config()
+    starts = sample_starts(3, np.random.default_rng(0), cfg.world)
+    budget = deep.DEEP_BUDGETS["tiny"]
+    for reward in deep.REWARDS:
+        r = deep.run_ppo(expert, cfg, reward=reward, seed=0, budget=budget, starts=starts)
+        assert r["reward"] == reward and r["timesteps"] == budget.timesteps
+        np.testing.assert_allclose(r["success"] + r["lost"] + r["outside"], 1.0)
+        assert r["mean_actions"] >= 1 and r["sted"] >= 0
+    with pytest.raises(dbnoil.ConfigError):
+        deep.run_ppo(expert, cfg, reward="sparse", seed=0, budget=budget, starts=starts)
