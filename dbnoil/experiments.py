@@ -1323,10 +1323,12 @@ def _claims(profile: Profile, results: list[dict[str, Any]]) -> list[list[Any]]:
         if r[14] == 1.0 and r[11] == 0.0:
             verdict = "no difference"
         elif p_holm < 0.05:
-            verdict = "holds" if better else "reversed"
+            # the direction of the test itself: which side wins on more of the ranked pairs
+            rb = r[13]
+            verdict = "holds" if (rb > 0 if higher else rb < 0) else "reversed"
         else:
             verdict = "not significant" + (
-                " (in the claimed direction)" if better else " (against the claim)"
+                " (means in the claimed direction)" if better else " (means against the claim)"
             )
         rows.append([*r, float(p_holm), verdict])
     return rows
@@ -1579,13 +1581,25 @@ def _tuning_stage(
 ) -> tuple[dict[str, dict[str, Any]], int]:
     """Run (or reuse) the tuning runs; write ``tuning/chosen.json`` and ``tables/tuning.csv``."""
     from dbnoil.atomic import atomic_write
-    from dbnoil.tuning import TUNING_HEADER, check_disjoint, plan_tuning, select
+    from dbnoil.tuning import TUNED_METHODS, TUNING_HEADER, check_disjoint, plan_tuning, select
 
     check_disjoint(seeds, prof.tuning_seeds, cfg)
-    specs = plan_tuning(prof.grid(), prof.tuning_seeds, prof.episodes, prof.validation_starts, cfg)
+    # the methods first; then OIL-Q at OIL's chosen cost scale (the same reward, so the two
+    # updates are compared on one cost)
+    budget = (prof.tuning_seeds, prof.episodes, prof.validation_starts, cfg)
+    first = [m for m in TUNED_METHODS if m != "OIL-Q"]
+    specs = plan_tuning(prof.grid(), *budget, methods=first)
     results, n_run = run_all(
         specs, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="tuning"
     )
+    if "OIL-Q" in TUNED_METHODS:
+        scale = select(results)[0]["OIL"]["cost_scale"]
+        grid = {**prof.grid(), "cost_scale": (scale,)}
+        more = plan_tuning(grid, *budget, methods=("OIL-Q",), cost_scaled=("OIL-Q",))
+        r2, n2 = run_all(
+            more, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="tuning"
+        )
+        results, n_run = results + r2, n_run + n2
     chosen, rows = select(results)
     (outp / "tables").mkdir(exist_ok=True)
     _write_csv(outp / "tables" / "tuning.csv", TUNING_HEADER, rows)

@@ -222,7 +222,8 @@ def _tuning_lines(t: Path) -> list[str]:
     chosen = [r for r in rows if r["chosen"] == "yes"]
     lines = [
         "Every method gets its discount gamma and learning rate eta from the same grid "
-        "(OIL also its cost scale; OIL-Q keeps the default), each configuration trained with the "
+        "(OIL also its cost scale; OIL-Q is tuned afterwards at OIL's chosen scale), each "
+        "configuration trained with the "
         "reported runs' budget on tuning seeds and tested greedily (Q*) from validation starts, neither "
         "of which overlaps the reported seeds or their test starts "
         "(`dbnoil/tuning.py`). The highest validation success wins; ties go to the lower "

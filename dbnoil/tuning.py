@@ -3,7 +3,9 @@
 Each method (OIL, the baselines and the OIL-Q variant) gets its discount
 ``gamma`` and learning rate ``eta`` from the same grid; OIL also gets its cost
 scale ``s`` (``learner.cost_scale``) from it, the only method-specific knob of the
-imitation reward (OIL-Q keeps the default scale). Every configuration of the grid is trained with
+imitation reward. OIL-Q, the same reward with another update, is tuned afterwards
+at OIL's chosen scale, so that the two updates are compared on one cost. Every
+configuration of the grid is trained with
 the same budget as the reported runs (the profile's episodes) on the *tuning
 seeds* ``experiment.tuning_seed + i`` and tested greedily, with Q* as the
 reported tests are, from *validation starts* drawn with
@@ -48,9 +50,6 @@ __all__ = [
 
 #: The methods tuned, in report order (the comparison's methods and the OIL-Q variant).
 TUNED_METHODS = ("OIL", "Q-learning", "IRL", "SL", "OIL-Q")
-#: Methods whose grid also spans the cost scale of the imitation reward (OIL-Q, a
-#: variant, keeps the default scale: its gamma and eta are tuned).
-_COST_SCALED = ("OIL",)
 _FIELDS = ("method", "gamma", "eta", "cost_scale", "seed", "episodes", "validation_starts")
 
 
@@ -127,12 +126,17 @@ def plan_tuning(
     validation_starts: int,
     config: Config,
     methods: Sequence[str] = TUNED_METHODS,
+    cost_scaled: Sequence[str] = ("OIL",),
 ) -> list[TuningSpec]:
-    """Every tuning run: each method x its grid x each tuning seed, with one budget."""
+    """Every tuning run: each method x its grid x each tuning seed, with one budget.
+
+    The methods in ``cost_scaled`` also span ``grid["cost_scale"]``; the others keep
+    the default scale. A reproduction tunes OIL-Q after OIL, at OIL's chosen scale.
+    """
     specs = []
     for method in methods:
         scales: Sequence[float | None] = (
-            tuple(grid["cost_scale"]) if method in _COST_SCALED else (None,)
+            tuple(grid["cost_scale"]) if method in cost_scaled else (None,)
         )
         for gamma, eta, scale in itertools.product(grid["gamma"], grid["eta"], scales):
             for seed in tuning_seeds(n_tuning_seeds, config):

@@ -107,6 +107,10 @@ def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -
         run = read_run_result(out / "runs" / f"{spec.key}.json", spec.to_dict())
         assert run["spec"]["gamma"] == chosen[spec.method]["gamma"]
         assert run["spec"]["eta"] == chosen[spec.method]["eta"]
+    # OIL-Q, the same reward with the standard update, is tuned at OIL's chosen cost scale
+    oil_q = [r for r in rows if r["method"] == "OIL-Q"]
+    assert oil_q and {float(r["cost_scale"]) for r in oil_q} == {chosen["OIL"]["cost_scale"]}
+    assert chosen["OIL-Q"]["cost_scale"] == chosen["OIL"]["cost_scale"]
     report = (out / "report.md").read_text()
     for m, c in chosen.items():
         assert f"| {m} | {c['gamma']:g} | {c['eta']:g} |" in report
