@@ -29,6 +29,7 @@ an option out of range raises :class:`~dbnoil.errors.ConfigError`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -445,6 +446,27 @@ def _pack_segments(trajs: list[np.ndarray], chunk: int = _CHUNK) -> tuple[np.nda
     return (P, PO, S, V, L2, INV, LO, HI, CS, CO)
 
 
+#: Fewer pairs than this run on one thread: waking numba's pool costs more than they do
+#: (on a busy machine a parallel region of one pair took 36 ms, against 0.15 ms on one).
+PARALLEL_MIN_PAIRS = 64
+
+
+@contextlib.contextmanager
+def _threads_for(n_pairs: int) -> Iterator[None]:
+    """Run the enclosed kernel call on one thread when there are few pairs."""
+    if n_pairs >= PARALLEL_MIN_PAIRS:
+        yield
+        return
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
 def _sspd_fast(
     A: list[np.ndarray], B: list[np.ndarray], I: np.ndarray, J: np.ndarray
 ) -> np.ndarray:
@@ -452,7 +474,8 @@ def _sspd_fast(
 
     X = _pack_segments(A)
     Y = X if B is A else _pack_segments(B)
-    return K.sspd_pairs(I, J, X, Y, min(I.shape[0], _BLOCKS))
+    with _threads_for(I.shape[0]):
+        return K.sspd_pairs(I, J, X, Y, min(I.shape[0], _BLOCKS))
 
 
 def _sted_fast(
@@ -473,7 +496,10 @@ def _sted_fast(
     else:
         YP, YPO = _pack_points(B)
         YT = np.concatenate(TB) if TB else np.empty(0)
-    return K.sted_pairs(I, J, XP, XT, XPO, YP, YT, YPO, bool(common), min(I.shape[0], _BLOCKS))
+    with _threads_for(I.shape[0]):
+        return K.sted_pairs(
+            I, J, XP, XT, XPO, YP, YT, YPO, bool(common), min(I.shape[0], _BLOCKS)
+        )
 
 
 def _run_sspd(
