@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+# pytest-xdist runs one worker per core: each worker (and each notebook kernel it starts)
+# keeps to one BLAS/OpenMP thread, or the workers' thread pools contend for the same
+# two cores and spin (a notebook went from 10 s to 50 s that way).
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+try:  # numpy is already imported by the plugins: limit its running pools too
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+except ImportError:  # pragma: no cover - threadpoolctl comes with the test extra's libraries
+    pass
 
 
 @pytest.fixture(scope="session")
