@@ -410,14 +410,14 @@ def scaled_config(config: Config, scale: DataScale) -> Config:
     ConfigError
         If a scaled value leaves its configured bounds (data in absurd units).
     """
-    lam2 = scale.length**2
+    lam2 = scale.length * scale.length  # a product: exact under power-of-two scaling
     fc, vc = config.filter, config.vocabulary
     try:
         return config.with_updates(
             filter={
                 "r": fc.r * lam2,
                 "q_position": fc.q_position * lam2,
-                "q_velocity": fc.q_velocity * (scale.length / scale.time) ** 2,
+                "q_velocity": fc.q_velocity * (scale.length / scale.time) * (scale.length / scale.time),
                 "p0": fc.p0 * lam2,
             },
             vocabulary={

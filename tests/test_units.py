@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import dbnoil
@@ -175,6 +175,7 @@ TINY = {"gng": {"max_nodes": 8, "passes": 2, "insertion_interval": 50}}
 
 @settings(max_examples=12, deadline=None)
 @given(k=st.integers(-20, 16), seed=st.integers(0, 2**16))  # within the config's bounds
+@example(k=-1, seed=3732)  # lambda**2 (a pow) was 1 ulp off (lambda/2)**2 * 4 here
 def test_power_of_two_units_are_exactly_equivariant(k: int, seed: int) -> None:
     """Scaling by 2**k is exact in floating point, so 'data' mode must give the same bits up
     to the factor: the same labels, centroids times 2**k, covariances times 4**k."""
