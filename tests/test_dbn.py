@@ -16,8 +16,8 @@ from dbnoil.cpds import (
     TransitionCPD,
 )
 from dbnoil.dbn import ExpertDBN
-from dbnoil.fitting import fit_expert
 from dbnoil.errors import ModelError
+from dbnoil.fitting import fit_expert
 
 
 def two_cluster_cpds(**over):
