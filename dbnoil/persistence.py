@@ -68,7 +68,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import math
 import os
 import re
 import zipfile
@@ -212,26 +211,6 @@ def write_container(
             zf.writestr(_zip_info(member), data)
 
 
-def _json_constant(name: str) -> Any:
-    raise ValueError(f"non-finite number {name} is not allowed")
-
-
-def _json_float(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value):
-        raise ValueError(f"number {text} is out of range")
-    return value
-
-
-def _json_object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise ValueError(f"duplicate key {key!r}")
-        out[key] = value
-    return out
-
-
 def _check_table(path: PathLike, table: Any) -> list[dict[str, Any]]:
     if not isinstance(table, list):
         raise format_error(path, "header.json: 'arrays' must be a list")
@@ -278,7 +257,7 @@ def read_container(path: PathLike, kind: str) -> tuple[dict[str, Any], dict[str,
     an older version up to date. Every failure is a :class:`ModelFormatError`
     naming ``path``.
     """
-    from dbnoil.safe_zip import SafeZip
+    from dbnoil.safe_zip import SafeZip, parse_json
 
     current = _FORMAT_VERSIONS[kind]
     expected_format = f"dbnoil-{kind}"
@@ -289,15 +268,8 @@ def read_container(path: PathLike, kind: str) -> tuple[dict[str, Any], dict[str,
         if _HEADER_MEMBER not in names:
             raise format_error(path, f"not a dbnoil model file (no {_HEADER_MEMBER} member)")
         raw = zf.read_bytes(_HEADER_MEMBER, max_bytes=_MAX_HEADER_BYTES)
-        try:
-            header = json.loads(
-                raw.decode("utf-8"),
-                parse_constant=_json_constant,
-                parse_float=_json_float,
-                object_pairs_hook=_json_object,
-            )
-        except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-            raise format_error(path, f"corrupted: header.json is not valid JSON ({exc})") from exc
+        # strict JSON (unique keys, finite numbers, bounded integers): dbnoil.safe_zip's reader
+        header = parse_json(raw, ModelFormatError, path=path, what="corrupted: header.json")
         if not isinstance(header, dict):
             raise format_error(path, "corrupted: header.json is not a JSON object")
         fmt = header.get("format")

@@ -491,7 +491,7 @@ def fit_vocabulary(
     """
     from dbnoil.config import Config
     from dbnoil.filtering import FilterResult, NullForceFilter
-    from dbnoil.gng import GNGU
+    from dbnoil.gng import GNGU, used_node_labels
 
     cfg = Config() if config is None else config
     if isinstance(demos, FilterResult):
@@ -521,10 +521,8 @@ def fit_vocabulary(
 
     # drop nodes that won nothing, renumber the others in order
     raw_labels = np.asarray(gng.predict(X), dtype=np.int64)
-    used = np.unique(raw_labels)
-    remap = -np.ones(gng.nodes.shape[0], dtype=np.int64)
-    remap[used] = np.arange(used.size)
-    labels = remap[raw_labels]
+    labels, remap = used_node_labels(raw_labels, gng.nodes.shape[0])
+    used = np.flatnonzero(remap >= 0)
     M = int(used.size)
     import networkx as nx
 

@@ -628,7 +628,8 @@ def test_a_learner_header_goes_through_the_config_bounds(subjects, tmp_path, whe
     path.write_bytes(_with_header(subjects["learner"].data, change))
     with pytest.raises(DbnoilError) as info:
         dbnoil.OILLearner.load(path)
-    assert where[1] in str(info.value) or "dt" in str(info.value)
+    # a bound names its field; a 401-digit integer is refused by the strict JSON reader itself
+    assert where[1] in str(info.value) or "digits is out of range" in str(info.value)
 
 
 @pytest.mark.parametrize("field", ["dt"])
