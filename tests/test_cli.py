@@ -216,11 +216,13 @@ def test_evaluate_a_bad_learner_file_exits_1(tmp_path, capsys, model_path) -> No
         assert_one_line_error(err, "dbnoil evaluate: error:")
 
 
-def test_reproduce_tiny_end_to_end(tmp_path, capsys) -> None:
+def test_reproduce_tiny_end_to_end(tmp_path, capsys, tiny_reproduction) -> None:
+    """The command on the session's tiny reproduction (its runs are reused, the tables,
+    figures and report are written again): the CLI's path, without running it twice."""
     out = tmp_path / "repro"
-    code, text, _ = run(
-        capsys, "reproduce", "--profile", "tiny", "--seeds", "1", "--out", str(out), "--quiet"
-    )
+    shutil.copytree(tiny_reproduction, out)
+    (out / "report.md").unlink()
+    code, text, _ = run(capsys, "reproduce", "--profile", "tiny", "--out", str(out), "--quiet")
     assert code == 0 and str(out / "report.md") in text
     report = (out / "report.md").read_text()
     assert report.startswith("#") and "OIL" in report
