@@ -482,18 +482,24 @@ def _deviations(t: Path, profile: Profile) -> list[str]:
     """What the paper's world does not confirm, and what we think causes it."""
     claims = [c for c in read_csv(t / "claims.csv") if c["scenario"] == "paper"]
     items = []
+    rho = [c for c in claims if c["claim"].startswith("rho_")]
+    if rho:
+        held = [c for c in rho if c["verdict"] == "holds"]
+        n = min(int(c["n_pairs"]) for c in rho)
+        items.append(
+            f"- *Table I: rho = {profile.main_rho:g} trains fastest, and training success falls "
+            f"for larger rho*: {len(held)} of {len(rho)} paired tests hold, on {n} seeds (the "
+            f"smallest two-sided p-value {n} seeds allow is {2.0 / 2**n:.2g}). A run trains in "
+            "about a second here (a compiled loop) against the paper's 90 to 114 s, so timing "
+            "differences are within the noise of a shared machine."
+        )
     for c in claims:
-        if c["verdict"] == "holds":
+        if c["verdict"] == "holds" or c["claim"].startswith("rho_"):
             continue
         text = f"- *{c['statement']}* ({c['figure']}): {c['verdict']}."
         b = c["b"]
         if c["claim"].startswith("test_success") and b in _WHY and c["verdict"] != "holds":
             text += f" {_WHY[b]}."
-        if c["claim"].startswith("rho_time"):
-            text += (
-                " A run trains in about a second here (a compiled loop) against the paper's 90 "
-                "to 114 s, so timing differences are within the noise of a shared machine."
-            )
         items.append(text)
     f5 = read_csv(t / "fig5_costs.csv")
     if f5:

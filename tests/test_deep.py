@@ -31,3 +31,19 @@ def test_ppo_trains_and_tests_from_given_starts(expert) -> None:
         assert r["mean_actions"] >= 1 and r["sted"] >= 0
     with pytest.raises(dbnoil.ConfigError):
         deep.run_ppo(expert, cfg, reward="sparse", seed=0, budget=budget, starts=starts)
+
+
+def test_the_report_says_why_ppo_was_skipped(tiny_reproduction, tmp_path, monkeypatch) -> None:
+    import shutil
+
+    from dbnoil.experiments import aggregate
+
+    out = tmp_path / "copy"
+    shutil.copytree(tiny_reproduction, out)
+    assert (
+        "Not run: PPO runs only with `dbnoil reproduce --deep`" in (out / "report.md").read_text()
+    )
+    monkeypatch.setattr(deep, "deep_available", lambda: (False, "torch is not installed"))
+    deep.reproduce_deep(out, "tiny")
+    report = aggregate(out).read_text()
+    assert "Asked for with `--deep` but skipped: torch is not installed." in report
