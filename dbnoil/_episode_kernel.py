@@ -84,31 +84,35 @@ def point_distance(table, k: int, x: np.ndarray) -> float:
 
 
 @numba.njit(**_JIT)
+def _axis_cell(table, x: np.ndarray, i: int) -> int:
+    return min(max(math.floor((x[i] - table.origin[i]) / table.cell), 0), table.shape[i] - 1)
+
+
+@numba.njit(**_JIT)
 def nearest_state(table, x: np.ndarray) -> tuple[int, float]:
     """Nearest recorded state among the ``3^d`` grid cells around ``x``: (index, distance
     as :func:`point_distance` measures it). Exact for any state within ``cell`` of the
     point; (-1, inf) if those cells are empty."""
     d = x.shape[0]
-    base = np.empty(d, dtype=np.int64)
-    for i in range(d):
-        base[i] = min(
-            max(math.floor((x[i] - table.origin[i]) / table.cell), 0), table.shape[i] - 1
-        )
+    b0 = _axis_cell(table, x, 0)
+    b1 = _axis_cell(table, x, 1) if d > 1 else 0
+    b2 = _axis_cell(table, x, 2) if d > 2 else 0
     best = -1
     best_d = np.inf
-    for code in range(3**d):
-        idx = 0
-        ok = True
-        rest = code
-        for i in range(d):
-            c = base[i] + rest % 3 - 1
-            rest //= 3
-            if c < 0 or c >= table.shape[i]:
-                ok = False
-                break
-            idx = idx * table.shape[i] + c
-        if not ok:
+    for code in range(3**d):  # the neighbouring cells, row-major as table_cell
+        idx = b0 + code % 3 - 1
+        if idx < 0 or idx >= table.shape[0]:
             continue
+        if d > 1:
+            c = b1 + (code // 3) % 3 - 1
+            if c < 0 or c >= table.shape[1]:
+                continue
+            idx = idx * table.shape[1] + c
+        if d > 2:
+            c = b2 + (code // 9) % 3 - 1
+            if c < 0 or c >= table.shape[2]:
+                continue
+            idx = idx * table.shape[2] + c
         k = table.head[idx]
         while k >= 0:
             dk = point_distance(table, k, x)

@@ -222,8 +222,9 @@ class OILLearner:
         self._pairs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         #: Q* (eq. 10) once :meth:`build_qstar` made it; training more discards it (stale).
         self.qstar: QStar | None = None
-        # the reward's and the costs' kernel bundles, made once (both are immutable)
+        # the reward's, the costs' and the world's kernel bundles, made once (immutable)
         self._bundles: tuple[RewardSpec, Any, Any] | None = None
+        self._world_bundle: tuple[Any, WorldParams] | None = None
 
     # ------------------------------------------------------------ properties
     @property
@@ -270,7 +271,9 @@ class OILLearner:
     # ------------------------------------------------------------ one episode
     def _world_params(self) -> WorldParams:
         w = self.config.world
-        return world_params(w, self.directions)
+        if self._world_bundle is None or self._world_bundle[0] is not w:
+            self._world_bundle = (w, world_params(w, self.directions))
+        return self._world_bundle[1]
 
     def _learning_params(
         self, epsilon: float, learn: bool, diagnostics: bool = False

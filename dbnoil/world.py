@@ -221,6 +221,10 @@ def sample_starts(
     center = np.asarray(world.arena_center, dtype=np.float64)
     bound = world.arena_half_size * (1.0 - START_MARGIN_FRACTION)
     sep2 = float(min_separation) ** 2
+    # the shell around the one goal lies outside its disk when its inner radius does
+    may_reach_goal = bool(
+        world.start_points or world.extra_goals or world.start_radius[0] <= world.goal_radius
+    )
     max_tries = _TRIES_BASE + _TRIES_PER_START * n
     batch = max(256, 4 * n)
     accepted = 0
@@ -230,7 +234,8 @@ def sample_starts(
         tried += size
         cand = _candidates(gen, size, world, goal)
         inside = np.all(np.abs(cand - center) <= bound, axis=1)
-        inside &= _farther_than_goals(cand, world)
+        if may_reach_goal:
+            inside &= _farther_than_goals(cand, world)
         for point in cand[inside]:
             if sep2 > 0.0 and accepted > 0:
                 d2 = np.sum((out[:accepted] - point) ** 2, axis=1)
