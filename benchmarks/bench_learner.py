@@ -145,17 +145,17 @@ def main() -> None:
         dt = time.perf_counter() - t0
         steps = int(lrn.log["n_actions"].sum()) - steps0
         tab = lrn.table
-        q = rng.uniform(-L, L, (2000, 2))
+        q = np.ascontiguousarray(rng.uniform(-L, L, (2000, 2)))
 
         view = tab.arrays_view()
 
         def grid(view=view, q=q) -> None:
-            for x, y in q:
-                K.nearest_state(view, x, y)
+            for point in q:
+                K.nearest_state(view, point)
 
         def scan(view=view, q=q) -> None:
-            for x, y in q:
-                K.nearest_state_global(view, x, y)
+            for point in q:
+                K.nearest_state_global(view, point)
 
         grid()
         scan()

@@ -33,6 +33,9 @@ import numpy as np
 from dbnoil.actions import LOST, OUTSIDE, RUNNING, SUCCESS
 
 _JIT = {"cache": True, "nogil": True}
+#: The small helpers are inlined into the episode loop: passing the typed bundles to a
+#: call that numba does not inline copies them at every step.
+_INLINE = {**_JIT, "inline": "always"}
 
 #: Squares above this are far from the subnormal range: comparing them is exact enough.
 SAFE_SQUARE = 1e-280
@@ -49,7 +52,7 @@ def cell_of(x: float, y: float, origin: np.ndarray, cell: float, gx: int, gy: in
     return cx * gy + cy
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def table_cell(table, x: np.ndarray) -> int:
     """The Q-table grid's row-major cell of point ``x`` (``d`` coordinates), clamped;
     in 2-D ``cx * gy + cy``."""
@@ -60,40 +63,41 @@ def table_cell(table, x: np.ndarray) -> int:
     return idx
 
 
-@numba.njit(**_JIT)
-def point_distance(table, k: int, x: np.ndarray) -> float:
+@numba.njit(**_INLINE)
+def point_distance(states: np.ndarray, k: int, x: np.ndarray, rho2: float) -> float:
     """How :func:`nearest_state` measures the distance from recorded state ``k`` to
     ``x``: squared, or unsquared (``hypot``-like, nothing underflows) when ``rho^2``
-    does."""
-    if table.rho2 >= SAFE_SQUARE:
+    does. (Arrays, not the table, are passed: the hot loops then copy no bundle.)"""
+    if rho2 >= SAFE_SQUARE:
         d = 0.0
         for i in range(x.shape[0]):
-            t = table.states[k, i] - x[i]
+            t = states[k, i] - x[i]
             d += t * t
         return d
     m = 0.0
     for i in range(x.shape[0]):
-        m = max(m, abs(table.states[k, i] - x[i]))
+        m = max(m, abs(states[k, i] - x[i]))
     if m == 0.0:
         return 0.0
     d = 0.0
     for i in range(x.shape[0]):
-        t = (table.states[k, i] - x[i]) / m
+        t = (states[k, i] - x[i]) / m
         d += t * t
     return m * math.sqrt(d)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def _axis_cell(table, x: np.ndarray, i: int) -> int:
     return min(max(math.floor((x[i] - table.origin[i]) / table.cell), 0), table.shape[i] - 1)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def nearest_state(table, x: np.ndarray) -> tuple[int, float]:
     """Nearest recorded state among the ``3^d`` grid cells around ``x``: (index, distance
     as :func:`point_distance` measures it). Exact for any state within ``cell`` of the
     point; (-1, inf) if those cells are empty."""
     d = x.shape[0]
+    states, head, nxt, rho2 = table.states, table.head, table.next, table.rho2
     b0 = _axis_cell(table, x, 0)
     b1 = _axis_cell(table, x, 1) if d > 1 else 0
     b2 = _axis_cell(table, x, 2) if d > 2 else 0
@@ -113,37 +117,38 @@ def nearest_state(table, x: np.ndarray) -> tuple[int, float]:
             if c < 0 or c >= table.shape[2]:
                 continue
             idx = idx * table.shape[2] + c
-        k = table.head[idx]
+        k = head[idx]
         while k >= 0:
-            dk = point_distance(table, k, x)
+            dk = point_distance(states, k, x, rho2)
             if dk < best_d or (dk == best_d and k < best):
                 best_d = dk
                 best = k
-            k = table.next[k]
+            k = nxt[k]
     return best, best_d
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def nearest_state_global(table, x: np.ndarray) -> tuple[int, float]:
     """Nearest recorded state by a full scan (ties: lowest index)."""
+    states, rho2 = table.states, table.rho2
     best = -1
     best_d = np.inf
     for k in range(table.n[0]):
-        dk = point_distance(table, k, x)
+        dk = point_distance(states, k, x, rho2)
         if dk < best_d:
             best_d = dk
             best = k
     return best, best_d
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def distance_measure(table, r: float) -> float:
     """How :func:`nearest_state` measures a distance ``r``: squared, or as it is
     when ``rho^2`` underflows."""
     return r if table.rho2 < SAFE_SQUARE else r * r
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def nearest_any(table, x: np.ndarray) -> tuple[int, float]:
     """The exact nearest recorded state: the grid answer when it lies within one
     cell (then nothing closer can be outside the neighbouring cells), else a full scan."""
@@ -153,7 +158,7 @@ def nearest_any(table, x: np.ndarray) -> tuple[int, float]:
     return k, d
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def add_state(table, x: np.ndarray) -> int:
     """Append a state with ``init_value`` in every action (the caller guarantees capacity)."""
     n = table.n[0]
@@ -168,7 +173,7 @@ def add_state(table, x: np.ndarray) -> int:
     return n
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def lookup_or_add(table, x: np.ndarray) -> int:
     """Eq. (9)'s growth rule: the nearest state within rho, else a new column."""
     k, d = nearest_state(table, x)
@@ -177,7 +182,7 @@ def lookup_or_add(table, x: np.ndarray) -> int:
     return add_state(table, x)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def nearest_center(centers: np.ndarray, gs: np.ndarray) -> int:
     """Eq. (5): argmin_m sum_f (gs[f] - centers[m, f])^2, squares added in feature
     order (ties: lowest index)."""
@@ -195,7 +200,7 @@ def nearest_center(centers: np.ndarray, gs: np.ndarray) -> int:
     return best
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def maha2(icl: np.ndarray, dx: np.ndarray) -> float:
     """Squared Mahalanobis distance of ``dx`` with an inverse Cholesky factor ``icl``."""
     s = 0.0
@@ -207,7 +212,7 @@ def maha2(icl: np.ndarray, dx: np.ndarray) -> float:
     return s
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def abnormality(d2: float, scale: float, dof: int, kind: int) -> float:
     """A squared Mahalanobis distance of a ``dof``-dimensional block mapped to [0, 1]
     (:func:`dbnoil.imitation_cost.abnormality`): ``F_chi2(dof)((d / scale)^2)`` or
@@ -228,7 +233,7 @@ def abnormality(d2: float, scale: float, dof: int, kind: int) -> float:
     return min(max(p, 0.0), 1.0)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def goal_distance(world, x: np.ndarray) -> float:
     """Distance from ``x`` to the nearest goal point."""
     best = np.inf
@@ -241,7 +246,7 @@ def goal_distance(world, x: np.ndarray) -> float:
     return best
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def classify(x: np.ndarray, step: int, world) -> int:
     """The stop rule of :func:`dbnoil.world.classify` (which calls this): outside (a
     coordinate beyond ``half_size`` of the centre, or not finite), then success (within
@@ -256,7 +261,7 @@ def classify(x: np.ndarray, step: int, world) -> int:
     return RUNNING
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def advance(world, x: np.ndarray, v: np.ndarray, step: int, out: np.ndarray) -> int:
     """The step rule shared by the episode loop and :class:`dbnoil.world.GoalTrackingEnv`:
     ``out = x + dt v``, then :func:`classify` of ``out`` after ``step`` steps."""
@@ -265,7 +270,7 @@ def advance(world, x: np.ndarray, v: np.ndarray, step: int, out: np.ndarray) -> 
     return classify(out, step, world)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def greedy(values: np.ndarray, k: int, u: float) -> int:
     """Eq. (8): argmax_a values[k, a] with ties broken uniformly by ``u`` in [0, 1)."""
     A = values.shape[1]
@@ -286,7 +291,7 @@ def greedy(values: np.ndarray, k: int, u: float) -> int:
     return 0
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def step_reward(
     reward, p_costs: np.ndarray, cost_column: int, outcome: int, x0: np.ndarray,
     x1: np.ndarray, step_length: float, world,
@@ -308,7 +313,7 @@ def step_reward(
     return reward.scale * r + reward.shift
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def update_value(table, k: int, a: int, r: float, boot: float, learning) -> None:
     """Eq. (11) then the column renormalised (``update = 0``), or Q-learning (``1``)."""
     values = table.values
@@ -327,7 +332,7 @@ def update_value(table, k: int, a: int, r: float, boot: float, learning) -> None
     table.visits[k] += 1
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def step_costs(costs, gs, m, v, x1, diff, pc) -> None:
     """``pc = (P_dot, P_ddot, R_hat)`` of the action ``v`` from generalized state ``gs``
     in activated cluster ``m`` reaching ``x1`` (eqs. 4, 6, 7)."""
