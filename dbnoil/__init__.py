@@ -66,7 +66,7 @@ _LAZY: dict[str, str] = {
     "sted": "dbnoil.metrics",
     "sspd": "dbnoil.metrics",
     "cdist": "dbnoil.metrics",
-    "reproduce": "dbnoil.experiments",
+    "reproduce": "dbnoil.reproduction",
     "make_learner": "dbnoil.baselines",
 }
 
@@ -163,7 +163,6 @@ if TYPE_CHECKING:  # pragma: no cover
         ModelError,
         ModelFormatError,
     )
-    from dbnoil.experiments import reproduce
     from dbnoil.filtering import FilterResult, NullForceFilter
     from dbnoil.fitting import fit_expert
     from dbnoil.gng import GNGU, GNGResult
@@ -172,6 +171,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.learner import OILLearner, train_learner
     from dbnoil.metrics import cdist, sspd, sted
     from dbnoil.mjpf import MJPFResult, markov_jump_particle_filter
+    from dbnoil.reproduction import reproduce
     from dbnoil.sequence import SmoothedClusters, ViterbiPath
     from dbnoil.teacher import force_field, simulate_demonstrations, teacher_trajectory
     from dbnoil.vocabulary import Vocabulary, fit_vocabulary

@@ -626,7 +626,7 @@ def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from dbnoil.experiments import reproduce
+    from dbnoil.reproduction import reproduce
 
     backend = None if args.backend == "loky" else args.backend
     if args.scheduler and backend != "dask":

@@ -1,6 +1,6 @@
 """The files of a reproduction's ``--out`` directory: validated readers, the lock, worker lifetime.
 
-A reproduction (:func:`dbnoil.experiments.reproduce`) keeps its state in its
+A reproduction (:func:`dbnoil.reproduction.reproduce`) keeps its state in its
 output directory, and resumes from it. Every file it reads back goes through a
 reader here, which reads only regular files within a size limit
 (:mod:`dbnoil.safe_zip`), parses strict JSON (unique keys, finite numbers) and

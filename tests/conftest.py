@@ -42,7 +42,7 @@ def tiny_reproduction(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     Tests must not change it; a test that needs to alter or resume one copies it.
     """
-    from dbnoil.experiments import reproduce
+    from dbnoil.reproduction import reproduce
 
     out = tmp_path_factory.mktemp("repro") / "tiny"
     reproduce("tiny", out=out, n_jobs=1)

@@ -36,7 +36,7 @@ def test_ppo_trains_and_tests_from_given_starts(expert) -> None:
 def test_the_report_says_why_ppo_was_skipped(tiny_reproduction, tmp_path, monkeypatch) -> None:
     import shutil
 
-    from dbnoil.experiments import aggregate
+    from dbnoil.reproduction import aggregate
 
     out = tmp_path / "copy"
     shutil.copytree(tiny_reproduction, out)

@@ -13,17 +13,9 @@ import pytest
 from dbnoil.baselines import METHODS, make_learner, method_config
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
-from dbnoil.experiments import (
-    PROFILES,
-    Profile,
-    aggregate,
-    markdown_table,
-    mean_ci,
-    plan_runs,
-    read_csv,
-    reproduce,
-)
+from dbnoil.experiments import PROFILES, Profile, markdown_table, mean_ci, plan_runs, read_csv
 from dbnoil.report import DISPLAY_TABLES
+from dbnoil.reproduction import aggregate, reproduce
 
 REPO = Path(__file__).resolve().parents[1]
 #: A minimal protocol (the paper's world, a one-point tuning grid) for tests that need a

@@ -16,7 +16,8 @@ import pytest
 
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError
-from dbnoil.experiments import Profile, plan_runs, reproduce
+from dbnoil.experiments import Profile, plan_runs
+from dbnoil.reproduction import reproduce
 from dbnoil.reproduction_files import (
     ReproductionBusyError,
     append_timing,
@@ -34,7 +35,8 @@ MICRO_CONFIG = Config().with_updates(experiment={"n_demonstrations": 10, "irl_it
 SCRIPT = """
 import sys
 from dbnoil.config import Config
-from dbnoil.experiments import Profile, reproduce
+from dbnoil.experiments import Profile
+from dbnoil.reproduction import reproduce
 prof = Profile("micro", episodes=int(sys.argv[2]), test_starts=2, seeds=1, rhos=(3.0,))
 cfg = Config().with_updates(experiment={"n_demonstrations": 10, "irl_iterations": 3})
 reproduce(prof, out=sys.argv[1], config=cfg, n_jobs=int(sys.argv[3]))
