@@ -435,34 +435,25 @@ def _claims(profile: Profile, results: list[dict[str, Any]]) -> list[list[Any]]:
                 )
         if scenario != "paper":
             continue
-        pol = {
-            p: by_seed(
-                _select(
-                    results,
-                    scenario="paper",
-                    method="OIL",
-                    policy=p,
-                    rho=rho0,
-                    state_cost="clg_prediction",
-                ),
-                lambda r: r["test"]["qstar"]["success"],
-            )
-            for p in POLICIES
-        }
-        sted = {
-            p: by_seed(
-                _select(
-                    results,
-                    scenario="paper",
-                    method="OIL",
-                    policy=p,
-                    rho=rho0,
-                    state_cost="clg_prediction",
-                ),
-                lambda r: r["test"]["qstar"]["sted"],
-            )
-            for p in POLICIES
-        }
+        def per_policy(metric: str) -> dict[str, Any]:
+            """OIL's per-seed test value of ``metric`` on Q*, per imitation policy."""
+            return {
+                p: by_seed(
+                    _select(
+                        results,
+                        scenario="paper",
+                        method="OIL",
+                        policy=p,
+                        rho=rho0,
+                        state_cost="clg_prediction",
+                    ),
+                    lambda r: r["test"]["qstar"][metric],
+                )
+                for p in POLICIES
+            }
+
+        pol = per_policy("success")
+        sted = per_policy("sted")
         for p in ("action", "state"):
             add(
                 "paper",
