@@ -352,7 +352,7 @@ class OILLearner:
             training ends (also after an early stop), atomically; :meth:`load` and
             :meth:`learn` resume it exactly.
         """
-        from dbnoil.world import sample_starts
+        from dbnoil.world import StartSampler
 
         if (
             not isinstance(episodes, (int, np.integer))
@@ -381,12 +381,13 @@ class OILLearner:
         w = self.config.world
         lc = self.config.learner
         world = self._world_params()
+        sample_start = StartSampler(w)
         saved_at = self.episode
         finished = False
         try:
             for _ in range(int(episodes)):
                 t0 = time.perf_counter()
-                start = sample_starts(1, self.rng, w)[0]
+                start = sample_start(1, self.rng)[0]
                 eps = lc.epsilon(self.episode)
                 outcome, n, out = self._run(start, self.table, eps, True, self.rng)
                 self._pairs.append(

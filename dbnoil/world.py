@@ -41,6 +41,7 @@ __all__ = [
     "GoalTrackingEnv",
     "LearnerActionsEnv",
     "Outcome",
+    "StartSampler",
     "classify",
     "sample_starts",
     "validate_start",
@@ -212,52 +213,107 @@ def sample_starts(
         min_separation < 0
     ):
         raise ConfigError(f"min_separation must be a finite number >= 0, got {min_separation!r}")
-    gen = as_generator(rng)
-    d = world.dim
-    out = np.empty((n, d), dtype=np.float64)
-    if n == 0:
+    return StartSampler(world)(n, as_generator(rng), min_separation)
+
+
+class StartSampler:
+    """:func:`sample_starts` for one world, its constants computed once.
+
+    ``StartSampler(world)(n, gen, min_separation)`` is ``sample_starts(n, gen, world,
+    min_separation)`` without the argument checks: the same draws from ``gen`` and the
+    same bits. A learner keeps one and draws a start per episode. One start in the
+    plane's shell (the paper's case) skips the array work on the 255 candidates that
+    follow the first accepted one; they are still drawn, so the stream continues
+    where :func:`sample_starts` leaves it.
+    """
+
+    def __init__(self, world: WorldConfig) -> None:
+        self.world = world
+        self._goal = np.asarray(world.goal, dtype=np.float64)
+        self._center = np.asarray(world.arena_center, dtype=np.float64)
+        self._center_t = tuple(float(c) for c in world.arena_center)
+        self._goals_t = tuple(tuple(float(c) for c in g) for g in world.goals)
+        self._bound = world.arena_half_size * (1.0 - START_MARGIN_FRACTION)
+        # the shell around the one goal lies outside its disk when its inner radius does
+        self._may_reach_goal = bool(
+            world.start_points or world.extra_goals or world.start_radius[0] <= world.goal_radius
+        )
+        self._plane_shell = world.dim == 2 and not world.start_points
+
+    def __call__(
+        self, n: int, gen: np.random.Generator, min_separation: float = 0.0
+    ) -> np.ndarray:
+        world = self.world
+        out = np.empty((n, world.dim), dtype=np.float64)
+        if n == 0:
+            return out
+        sep2 = float(min_separation) ** 2
+        max_tries = _TRIES_BASE + _TRIES_PER_START * n
+        batch = max(256, 4 * n)
+        accepted = 0
+        tried = 0
+        while accepted < n and tried < max_tries:
+            size = min(batch, max_tries - tried)
+            tried += size
+            if n == 1 and self._plane_shell:
+                point = self._first_in_plane_shell(gen, size)
+                if point is not None:
+                    out[0] = point
+                    accepted = 1
+                continue
+            cand = _candidates(gen, size, world, self._goal)
+            inside = np.all(np.abs(cand - self._center) <= self._bound, axis=1)
+            if self._may_reach_goal:
+                inside &= _farther_than_goals(cand, world)
+            for point in cand[inside]:
+                if sep2 > 0.0 and accepted > 0:
+                    d2 = np.sum((out[:accepted] - point) ** 2, axis=1)
+                    if np.min(d2) < sep2:
+                        continue
+                out[accepted] = point
+                accepted += 1
+                if accepted == n:
+                    break
+        if accepted < n:
+            where = (
+                f"around the {len(world.start_points)} start points (spread {world.start_spread:g})"
+                if world.start_points
+                else f"on the shell start_radius={world.start_radius} around goal={world.goal}"
+            )
+            raise ConfigError(
+                f"could not place {n} start positions at least {min_separation} units apart "
+                f"{where} inside the arena (half side {self._bound:g} around "
+                f"{list(world.arena_center)}): only {accepted} placed after {tried} "
+                "candidates. Lower n or min_separation, or widen the start region."
+            )
         return out
-    goal = np.asarray(world.goal, dtype=np.float64)
-    center = np.asarray(world.arena_center, dtype=np.float64)
-    bound = world.arena_half_size * (1.0 - START_MARGIN_FRACTION)
-    sep2 = float(min_separation) ** 2
-    # the shell around the one goal lies outside its disk when its inner radius does
-    may_reach_goal = bool(
-        world.start_points or world.extra_goals or world.start_radius[0] <= world.goal_radius
-    )
-    max_tries = _TRIES_BASE + _TRIES_PER_START * n
-    batch = max(256, 4 * n)
-    accepted = 0
-    tried = 0
-    while accepted < n and tried < max_tries:
-        size = min(batch, max_tries - tried)
-        tried += size
-        cand = _candidates(gen, size, world, goal)
-        inside = np.all(np.abs(cand - center) <= bound, axis=1)
-        if may_reach_goal:
-            inside &= _farther_than_goals(cand, world)
-        for point in cand[inside]:
-            if sep2 > 0.0 and accepted > 0:
-                d2 = np.sum((out[:accepted] - point) ** 2, axis=1)
-                if np.min(d2) < sep2:
-                    continue
-            out[accepted] = point
-            accepted += 1
-            if accepted == n:
-                break
-    if accepted < n:
-        where = (
-            f"around the {len(world.start_points)} start points (spread {world.start_spread:g})"
-            if world.start_points
-            else f"on the shell start_radius={world.start_radius} around goal={world.goal}"
-        )
-        raise ConfigError(
-            f"could not place {n} start positions at least {min_separation} units apart "
-            f"{where} inside the arena (half side {bound:g} around {list(world.arena_center)}): "
-            f"only {accepted} placed after {tried} candidates. Lower n or min_separation, or "
-            f"widen the start region."
-        )
-    return out
+
+    def _first_in_plane_shell(
+        self, gen: np.random.Generator, size: int
+    ) -> tuple[float, float] | None:
+        """The first accepted of ``size`` candidates of :func:`_candidates` in the plane,
+        computed one by one with the same floating-point operations (the whole batch is
+        drawn, and its trigonometry done on whole arrays, as there)."""
+        r_in, r_out = self.world.start_radius
+        radius = np.sqrt(gen.uniform(r_in**2, r_out**2, size))
+        angle = gen.uniform(0.0, 2.0 * np.pi, size)
+        cos, sin = np.cos(angle), np.sin(angle)
+        g0, g1 = float(self._goal[0]), float(self._goal[1])
+        c0, c1 = self._center_t
+        bound = self._bound
+        r2 = self.world.goal_radius**2
+        for i in range(size):
+            r = radius[i]
+            x = float(g0 + r * cos[i])
+            y = float(g1 + r * sin[i])
+            if abs(x - c0) > bound or abs(y - c1) > bound:
+                continue
+            if self._may_reach_goal and not all(
+                (x - gx) ** 2 + (y - gy) ** 2 > r2 for gx, gy in self._goals_t
+            ):
+                continue
+            return x, y
+        return None
 
 
 def _farther_than_goals(points: np.ndarray, world: WorldConfig) -> np.ndarray:

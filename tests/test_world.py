@@ -15,6 +15,7 @@ from dbnoil.errors import ConfigError
 from dbnoil.world import (
     START_MARGIN_FRACTION,
     GoalTrackingEnv,
+    StartSampler,
     classify,
     sample_starts,
     validate_start,
@@ -332,6 +333,55 @@ def test_sample_starts_is_deterministic_and_continues_a_generator() -> None:
     c = sample_starts(5, gen, world, 0.5)
     d = sample_starts(5, gen, world, 0.5)
     assert c.tobytes() == a.tobytes() and d.tobytes() != c.tobytes()
+
+
+def _batch_starts(gen: np.random.Generator, world: WorldConfig) -> np.ndarray | None:
+    """One start as the vectorized path draws it: 256 candidates on the shell, the
+    first inside the shrunk arena and outside every goal disk."""
+    r_in, r_out = world.start_radius
+    radius = np.sqrt(gen.uniform(r_in**2, r_out**2, 256))
+    angle = gen.uniform(0.0, 2.0 * np.pi, 256)
+    cand = np.asarray(world.goal) + radius[:, None] * np.column_stack((np.cos(angle), np.sin(angle)))
+    bound = world.arena_half_size * (1.0 - START_MARGIN_FRACTION)
+    ok = np.all(np.abs(cand - np.asarray(world.arena_center)) <= bound, axis=1)
+    goals = np.asarray(world.goals)
+    ok &= np.all(((cand[:, None, :] - goals[None]) ** 2).sum(axis=2) > world.goal_radius**2, axis=1)
+    return cand[np.argmax(ok)] if ok.any() else None
+
+
+@pytest.mark.parametrize(
+    "world",
+    [
+        WorldConfig(),
+        WorldConfig(goal=(3.0, -2.0), arena_center=(1.0, 1.0)),
+        WorldConfig(extra_goals=((10.0, 10.0), (-14.0, 3.0)), goal_radius=3.0),
+        WorldConfig(start_radius=(0.5, 24.0), goal_radius=1.0),  # may start in the goal
+        WorldConfig(start_radius=(20.0, 40.0)),  # most candidates outside the arena
+    ],
+)
+def test_one_start_per_call_is_the_batch_path_bit_for_bit(world: WorldConfig) -> None:
+    """The learner's per-episode start (:class:`StartSampler`, one at a time in the plane)
+    is the vectorized path's, and leaves the generator where that path does."""
+    sampler = StartSampler(world)
+    for seed in range(40):
+        g1, g2 = np.random.default_rng(seed), np.random.default_rng(seed)
+        for _ in range(10):
+            want = None
+            while want is None:
+                want = _batch_starts(g2, world)
+            got = sampler(1, g1)
+            assert got.shape == (1, 2) and got[0].tobytes() == want.tobytes()
+            assert sample_starts(1, seed, world).tobytes() == StartSampler(world)(
+                1, np.random.default_rng(seed)
+            ).tobytes()
+        assert g1.random() == g2.random()
+
+
+def test_start_sampler_gives_up_like_sample_starts() -> None:
+    world = WorldConfig(arena_half_size=10.0, start_radius=(14.1, 14.1), goal_radius=1.0)
+    gen = np.random.default_rng(0)
+    with pytest.raises(ConfigError, match="could not place 1 start positions"):
+        StartSampler(world)(1, gen)
 
 
 def test_sample_starts_edge_cases() -> None:
