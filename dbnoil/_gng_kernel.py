@@ -52,14 +52,16 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
     use_utility, k = params.use_utility, params.k
     D = X.shape[1]
     M = max_nodes
-    nodes = np.zeros((M, D))
+    # the nodes stored transposed, (D, M): step 1 runs over all slots per coordinate
+    nt = np.zeros((D, M))
+    dist = np.empty(M)
     active = np.zeros(M, dtype=np.bool_)
     ages = np.full((M, M), -1, dtype=np.int64)
     E = np.zeros(M)
     U = np.zeros(M)
     for j in range(D):
-        nodes[0, j] = X[i0, j]
-        nodes[1, j] = X[i1, j]
+        nt[j, 0] = X[i0, j]
+        nt[j, 1] = X[i1, j]
     active[0] = True
     active[1] = True
     K = 2
@@ -74,7 +76,16 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
         for step in range(order.shape[1]):
             xi = order[row, step]
             t += 1
-            # 1. nearest and second-nearest node
+            # 1. nearest and second-nearest node: the squared weighted distance of every
+            # slot, its terms added in coordinate order; inactive slots are skipped
+            for i in range(M):
+                dist[i] = 0.0
+            for j in range(D):
+                xj = X[xi, j]
+                wj = w[j]
+                for i in range(M):
+                    diff = (xj - nt[j, i]) * wj
+                    dist[i] += diff * diff
             s1 = -1
             s2 = -1
             d1 = np.inf
@@ -82,10 +93,7 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
             for i in range(M):
                 if not active[i]:
                     continue
-                acc = 0.0
-                for j in range(D):
-                    diff = (X[xi, j] - nodes[i, j]) * w[j]
-                    acc += diff * diff
+                acc = dist[i]
                 if acc < d1:
                     s2 = s1
                     d2 = d1
@@ -94,27 +102,23 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
                 elif acc < d2:
                     s2 = i
                     d2 = acc
-            # 2. age the winner's edges; 4 (neighbours) is fused below
-            for n in range(M):
-                if ages[s1, n] >= 0:
-                    ages[s1, n] += 1
-                    ages[n, s1] += 1
             # 3. error and utility
             E[s1] += d1
             U[s1] += d2 - d1
-            # 4. move the winner and its neighbours
+            # 4. move the winner
             for j in range(D):
-                nodes[s1, j] += eps_b * (X[xi, j] - nodes[s1, j])
+                nt[j, s1] += eps_b * (X[xi, j] - nt[j, s1])
+            # 2., 4., 6. in one sweep over the winner's edges: age each, move its other
+            # end, and remove it once older than age_max (not the edge to s2, which step
+            # 5 refreshes), then its other end if left isolated
             for n in range(M):
-                if ages[s1, n] >= 0:
-                    for j in range(D):
-                        nodes[n, j] += eps_n * (X[xi, j] - nodes[n, j])
-            # 5. refresh or create the edge s1-s2
-            ages[s1, s2] = 0
-            ages[s2, s1] = 0
-            # 6. remove old edges (only the winner's aged), then isolated nodes
-            for n in range(M):
-                if ages[s1, n] > age_max:
+                a = ages[s1, n]
+                if a < 0:
+                    continue
+                a += 1
+                for j in range(D):
+                    nt[j, n] += eps_n * (X[xi, j] - nt[j, n])
+                if a > age_max and n != s2:
                     ages[s1, n] = -1
                     ages[n, s1] = -1
                     isolated = True
@@ -128,6 +132,12 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
                         U[n] = 0.0
                         K -= 1
                         n_removed_isolated += 1
+                else:
+                    ages[s1, n] = a
+                    ages[n, s1] = a
+            # 5. refresh or create the edge s1-s2
+            ages[s1, s2] = 0
+            ages[s2, s1] = 0
             # 7. insertion
             if t % lam == 0 and K < M:
                 q = -1
@@ -147,7 +157,7 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
                     while active[r]:
                         r += 1
                     for j in range(D):
-                        nodes[r, j] = 0.5 * (nodes[q, j] + nodes[f, j])
+                        nt[j, r] = 0.5 * (nt[j, q] + nt[j, f])
                     ages[q, f] = -1
                     ages[f, q] = -1
                     ages[q, r] = 0
@@ -209,4 +219,5 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
             for i in range(M):
                 E[i] *= keep
                 U[i] *= keep
+    nodes = np.ascontiguousarray(nt.T)
     return nodes, active, ages, E, U, n_inserted, n_removed_utility, n_removed_isolated

@@ -93,6 +93,31 @@ def test_kernel_matches_reference_with_removals():
     assert_same(fast, slow, atol=1e-12)
 
 
+@pytest.mark.parametrize("utility_k", [None, 1.5])
+def test_kernel_is_the_reference_bit_for_bit_under_frequent_removals(utility_k):
+    """Edges older than 1 to 3 signals: edges and isolated nodes go all the time, and the
+    kernel's one sweep over the winner's edges (age, move, remove) gives the reference's
+    bits, the plain GNG of Q* (no utility) included."""
+    rng = np.random.default_rng(11)
+    removed = 0
+    for trial in range(12):
+        X = rng.normal(size=(int(rng.integers(20, 120)), int(rng.integers(1, 5))))
+        gng = GNGU(
+            max_nodes=int(rng.integers(3, 20)),
+            insertion_interval=int(rng.integers(2, 8)),
+            age_max=int(rng.integers(1, 4)),
+            utility_k=utility_k,
+            passes=2,
+            seed=trial,
+        )
+        fast, slow = gng.fit(X), gng.fit(X, method="reference")
+        for name in ("nodes", "errors", "utilities", "labels"):
+            assert getattr(fast, name).tobytes() == getattr(slow, name).tobytes(), name
+        assert sorted(fast.edges.edges) == sorted(slow.edges.edges)
+        removed += fast.n_removed_isolated
+    assert removed > 20
+
+
 @pytest.mark.parametrize("loop", ["kernel", "reference"])
 def test_hand_computed_steps(loop):
     """Two signals, one insertion and one utility removal, worked out by hand.
