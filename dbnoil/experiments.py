@@ -493,12 +493,12 @@ def _test_summary(
 ) -> dict[str, Any]:
     """Outcome rates, actions, cost, STED (and SSPD with ``shapes``) against the teacher's,
     and the R_hat gap."""
-    from dbnoil.metrics import sspd, sted
+    from dbnoil.metrics import paired
 
     trajs = [_two(t) for t in res.trajectories]
     ref = [_two(t) for t in teacher]
-    sted_v = [sted(a, b, dt=dt) for a, b in zip(trajs, ref, strict=True)]
-    sspd_v = [sspd(a, b) for a, b in zip(trajs, ref, strict=True)] if shapes else [math.nan]
+    sted_v = paired(trajs, ref, "sted", dt=dt)
+    sspd_v = paired(trajs, ref, "sspd") if shapes else [math.nan]
     out = {
         **_outcome_fractions(res.outcomes),
         "mean_actions": float(np.mean(res.n_actions)),

@@ -10,7 +10,7 @@
   ``SPD(a, b)`` (:func:`spd`) is the mean over the points of ``a`` of the distance
   to the nearest segment of ``b``, and ``SSPD = (SPD(a, b) + SPD(b, a)) / 2``. It
   compares shapes and ignores time.
-* :func:`cdist` and :func:`pdist`: either distance for many pairs at once.
+* :func:`cdist`, :func:`pdist` and :func:`paired`: either distance for many pairs at once.
 
 Layout (after traj-dist): every function takes ``method="fast"`` (default) or
 ``method="reference"``. The fast path runs compiled loops
@@ -39,7 +39,7 @@ import numpy as np
 
 from dbnoil.errors import ConfigError, DataFormatError
 
-__all__ = ["cdist", "pdist", "spd", "sspd", "sted"]
+__all__ = ["cdist", "paired", "pdist", "spd", "sspd", "sted"]
 
 _METHODS = ("fast", "reference")
 _METRICS = ("sspd", "sted")
@@ -287,6 +287,51 @@ def pdist(
     full[I, J] = out
     full[J, I] = out
     return full
+
+
+def paired(
+    As: Any,
+    Bs: Any,
+    metric: str = "sspd",
+    *,
+    method: str = "fast",
+    n_jobs: int | None = None,
+    dt: float = 1.0,
+    times_a: Sequence[Any] | None = None,
+    times_b: Sequence[Any] | None = None,
+    unequal: str = "hold",
+) -> np.ndarray:
+    """The distance of ``As[i]`` and ``Bs[i]`` for every ``i``, in one compiled call.
+
+    The diagonal of :func:`cdist` without the rest of the matrix (like scikit-learn's
+    ``paired_distances``): entry ``i`` is ``sspd(As[i], Bs[i])`` or ``sted(As[i],
+    Bs[i], ...)``, the same bits. The parameters are those of :func:`cdist`; ``As``
+    and ``Bs`` must have the same number of trajectories.
+
+    >>> paired([[[0, 0], [2, 0]], [[0, 0], [1, 0]]], [[[0, 1], [2, 1]], [[0, 3], [1, 3]]], "sted")
+    array([1., 3.])
+    """
+    _check_metric(metric)
+    _check_method(method)
+    common = _check_unequal(unequal)
+    _check_sted_only(metric, dt=dt, times_a=times_a, times_b=times_b, unequal=unequal)
+    A = _as_collection(As, "As")
+    B = _as_collection(Bs, "Bs")
+    if len(A) != len(B):
+        raise _error(
+            f"paired distances need as many trajectories in Bs as in As, got {len(B)} "
+            f"and {len(A)}",
+            field="Bs",
+        )
+    _check_dims(A, "As", B, "Bs")
+    I = np.arange(len(A), dtype=np.int64)
+    if metric == "sspd":
+        return _run_sspd(A, B, I, I, method, n_jobs)
+    dt = _as_dt(dt)
+    TA = _as_times_list(times_a, A, dt, "times_a")
+    TB = _as_times_list(times_b, B, dt, "times_b")
+    _check_overlap(TA, TB, I, I, common, "As", "Bs")
+    return _run_sted(A, TA, B, TB, I, I, common, method, n_jobs)
 
 
 # ---------------------------------------------------------------------------

@@ -20,6 +20,7 @@ from dbnoil.metrics import (
     _mean_norm_linear_reference,
     _sspd_reference,
     cdist,
+    paired,
     pdist,
     spd,
     sspd,
@@ -431,6 +432,36 @@ def test_pdist_condensed_and_square(metric):
     np.testing.assert_allclose(cond, ref, rtol=1e-10)
     assert pdist(A[:1], metric).shape == (0,)
     assert pdist([], metric, square=True).shape == (0, 0)
+
+
+@pytest.mark.parametrize("metric", ["sspd", "sted"])
+def test_paired_is_each_pair_bit_for_bit_and_the_cdist_diagonal(metric):
+    rng = np.random.default_rng(15)
+    A = walks(rng, 70, (2, 30))  # above PARALLEL_MIN_PAIRS: the parallel region runs
+    B = walks(rng, 70, (2, 30))
+    one = sspd if metric == "sspd" else sted
+    got = paired(A, B, metric)
+    assert got.shape == (70,)
+    assert got.tobytes() == np.array([one(a, b) for a, b in zip(A, B, strict=True)]).tobytes()
+    assert got.tobytes() == np.diag(cdist(A, B, metric)).copy().tobytes()
+    np.testing.assert_allclose(paired(A, B, metric, method="reference"), got, rtol=1e-10)
+    np.testing.assert_array_equal(paired(A[:3], B[:3], metric, n_jobs=1), got[:3])
+    assert paired([], [], metric).shape == (0,)
+    if metric == "sted":
+        TA = [np.arange(len(a)) ** 1.5 for a in A[:4]]
+        want = [sted(a, b, dt=0.5, times_a=t) for a, b, t in zip(A, B, TA, strict=False)]
+        np.testing.assert_array_equal(paired(A[:4], B[:4], "sted", dt=0.5, times_a=TA), want)
+
+
+def test_paired_needs_as_many_on_each_side():
+    rng = np.random.default_rng(16)
+    A = walks(rng, 3, (2, 10))
+    with pytest.raises(DataFormatError, match="as many trajectories in Bs as in As, got 2 and 3"):
+        paired(A, A[:2])
+    with pytest.raises(DataFormatError, match=r"Bs\[1\]"):
+        paired(A[:2], [A[0], [[0.0, np.nan], [1.0, 1.0]]])
+    with pytest.raises(ConfigError):
+        paired(A, A, "sspd", dt=2.0)  # dt is STED's
 
 
 def test_cdist_sted_options_pass_through():
