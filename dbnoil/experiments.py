@@ -29,6 +29,7 @@ seeds; ``tiny`` is for tests.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -762,15 +763,21 @@ def mean_ci(
     m = float(x.mean())
     if x.size == 1:
         return (m, m, m)
-    from scipy.stats import t
-
-    half = float(t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    half = float(_t_quantile(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
     lo, hi = m - half, m + half
     if bounds[0] is not None:
         lo = max(lo, bounds[0])
     if bounds[1] is not None:
         hi = min(hi, bounds[1])
     return (m, lo, hi)
+
+
+@functools.lru_cache(maxsize=256)
+def _t_quantile(q: float, df: int) -> float:
+    """Student's t quantile (cached: an aggregation asks for a few values hundreds of times)."""
+    from scipy.stats import t
+
+    return float(t.ppf(q, df))
 
 
 def _fmt(m: float, lo: float, hi: float, digits: int, pct: bool = False) -> str:
