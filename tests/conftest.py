@@ -47,3 +47,11 @@ def tiny_reproduction(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("repro") / "tiny"
     reproduce("tiny", out=out, n_jobs=1)
     return out
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Every test that reads the tiny reproduction runs on one xdist worker (``--dist
+    loadgroup``), so the session builds it once instead of once per worker."""
+    for item in items:
+        if "tiny_reproduction" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("tiny_reproduction"))
