@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from dbnoil.errors import ConfigError
-from dbnoil.kernel_params import CostTables
+from dbnoil.kernel_params import CostTables, kernel_input
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.config import Config
@@ -345,13 +345,13 @@ class CostModel:
     def tables(self) -> CostTables:
         """These tables as the episode loop takes them (:class:`dbnoil.episode.CostTables`)."""
         return CostTables(
-            centers=self.centers,
-            speeds=self.speeds,
-            action_mean=self.action_mean,
-            action_icholesky=self.action_icholesky,
-            dynamics=self.dynamics,
-            prediction_offset=self.prediction_offset,
-            prediction_icholesky=self.prediction_icholesky,
+            centers=kernel_input(self.centers),
+            speeds=kernel_input(self.speeds),
+            action_mean=kernel_input(self.action_mean),
+            action_icholesky=kernel_input(self.action_icholesky),
+            dynamics=kernel_input(self.dynamics),
+            prediction_offset=kernel_input(self.prediction_offset),
+            prediction_icholesky=kernel_input(self.prediction_icholesky),
             scale=float(self.scale),
             kind=ABNORMALITY_CODE[self.kind],
         )

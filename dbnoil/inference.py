@@ -719,11 +719,12 @@ def hmm_forward(
         bad = int(np.argmax(~np.isfinite(mx)))
         raise DataFormatError(f"evidence at step {bad} is impossible under every cluster")
     from dbnoil import _sequence_kernel
+    from dbnoil.kernel_params import kernel_input
 
     b = np.exp(L - mx[:, None])
     # the recursion above, compiled (dbnoil._sequence_kernel.forward, one sequence)
     post3, c3, bad_t, _ = _sequence_kernel.forward(
-        np.ascontiguousarray(p0), Tm, b[:, None, :].copy(), np.ones((T_len, 1), dtype=bool)
+        kernel_input(p0), kernel_input(Tm), b[:, None, :].copy(), np.ones((T_len, 1), dtype=bool)
     )
     if bad_t == 0:
         raise DataFormatError("evidence at step 0 is impossible under P(S_0)")

@@ -25,7 +25,21 @@ __all__ = [
     "RewardParams",
     "TableArrays",
     "WorldParams",
+    "kernel_input",
 ]
+
+
+def kernel_input(a: object, dtype: type = np.float64) -> np.ndarray:
+    """``a`` as a read-only C-contiguous view, the one array type a kernel's inputs take.
+
+    numba compiles (and caches) one specialisation per combination of argument types,
+    and a read-only array is another type than a writable one: an expert loaded from
+    a file (read-only arrays) and one fitted in memory would otherwise each compile the
+    episode loop anew. The caller's array keeps its flags.
+    """
+    view = np.ascontiguousarray(a, dtype=dtype).view()
+    view.setflags(write=False)
+    return view
 
 
 class WorldParams(NamedTuple):

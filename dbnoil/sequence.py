@@ -57,6 +57,7 @@ from dbnoil._sequence_base import (
 )
 from dbnoil.errors import ConfigError, DataFormatError, ModelError
 from dbnoil.inference import ClusterFilterResult, _check_transition, _real_array
+from dbnoil.kernel_params import kernel_input
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.dbn import ExpertDBN
@@ -164,9 +165,7 @@ def _forward_backward(
     # time-major inside the compiled loops: each step's (B, M) block is contiguous
     bt = np.exp(L - mx[:, :, None]).transpose(1, 0, 2).copy()
     vt = np.ascontiguousarray(valid.T)
-    alpha_t, c_t, bad_t, bad_i = kernel.forward(
-        np.ascontiguousarray(p0, dtype=float), np.ascontiguousarray(Tm, dtype=float), bt, vt
-    )
+    alpha_t, c_t, bad_t, bad_i = kernel.forward(kernel_input(p0), kernel_input(Tm), bt, vt)
     if bad_t >= 0:
         where = "under P(S_0)" if bad_t == 0 else "given the past"
         raise DataFormatError(
@@ -177,7 +176,7 @@ def _forward_backward(
     out = {"alpha": alpha, "log_c": np.where(valid, np.log(c) + mx, 0.0)}
     if not backward:
         return out
-    beta_t, g_t = kernel.backward(np.ascontiguousarray(Tm, dtype=float), bt, c_t, vt)
+    beta_t, g_t = kernel.backward(kernel_input(Tm), bt, c_t, vt)
     gamma = alpha_t * beta_t
     gamma /= gamma.sum(axis=2, keepdims=True)  # exact up to rounding; renormalised
     out["gamma"] = gamma.transpose(1, 0, 2)
@@ -201,7 +200,8 @@ def _viterbi_batch(
         logT = np.log(np.asarray(Tm, dtype=float))
         logp0 = np.log(np.asarray(p0, dtype=float))
     paths, logp = kernel.viterbi(
-        logp0, logT, L.transpose(1, 0, 2).copy(), np.ascontiguousarray(valid.T)
+        kernel_input(logp0), kernel_input(logT), L.transpose(1, 0, 2).copy(),
+        np.ascontiguousarray(valid.T),
     )
     if not np.all(np.isfinite(logp)):
         i = int(np.argmax(~np.isfinite(logp)))

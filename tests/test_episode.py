@@ -156,3 +156,25 @@ def test_reprs_are_short(expert) -> None:
     for obj in (lrn, lrn.log, lrn.evaluate(4, seed=0), lrn.build_qstar(seed=0), *others):
         text = repr(obj)
         assert len(text) < 600 and "[[" not in text and "\n" not in text and " at 0x" not in text, text
+
+
+def test_the_cost_tables_have_one_kernel_type_whatever_the_arrays_flags(expert) -> None:
+    """The cost tables reach the kernel as read-only C-contiguous views: tables from a
+    loaded expert (read-only arrays) and from writable, Fortran-ordered copies have the
+    same numba type (one compiled specialisation), and the caller's arrays keep their
+    flags."""
+    import dataclasses
+
+    import numba
+
+    loaded = CostModel.from_expert(expert)
+    fields = ("centers", "speeds", "action_mean", "action_icholesky", "dynamics",
+              "prediction_offset", "prediction_icholesky")  # fmt: skip
+    copies = {f: np.asfortranarray(np.array(getattr(loaded, f))) for f in fields}
+    in_memory = dataclasses.replace(loaded, **copies)
+    for costs in (loaded, in_memory):
+        for name, value in costs.tables()._asdict().items():
+            if isinstance(value, np.ndarray):
+                assert not value.flags.writeable and value.flags.c_contiguous, name
+    assert numba.typeof(loaded.tables()) == numba.typeof(in_memory.tables())
+    assert all(a.flags.writeable for a in copies.values())
