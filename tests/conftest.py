@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -55,3 +57,32 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "tiny_reproduction" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.xdist_group("tiny_reproduction"))
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Before xdist starts its workers: compile the numba kernels into their cache, in two
+    processes side by side (``tests/warm_kernels.py``); a checkout whose cache is warm
+    loads it in about a second. A failure here only warns: the tests report it."""
+    config = session.config
+    if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
+        return
+    script = str(Path(__file__).with_name("warm_kernels.py"))
+    procs = [
+        subprocess.Popen(
+            [sys.executable, script, part],
+            cwd=REPO,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
+        for part in ("learner", "inference")
+    ]
+    for proc in procs:
+        _, err = proc.communicate()
+        if proc.returncode != 0:
+            import warnings
+
+            warnings.warn(
+                f"warming the numba cache failed: {err.decode(errors='replace')[-2000:]}",
+                stacklevel=1,
+            )
