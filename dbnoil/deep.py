@@ -83,6 +83,7 @@ def run_ppo(
         raise ConfigError(f"reward must be one of {REWARDS}, got {reward!r}")
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     from dbnoil.metrics import sted
     from dbnoil.teacher import teacher_trajectory
@@ -102,6 +103,8 @@ def run_ppo(
         device="cpu",
         verbose=0,
     )
+    # a logger with no output: SB3's default makes an empty /tmp/SB3-<time> folder per run
+    model.set_logger(Logger(folder=None, output_formats=[]))
     t0 = time.perf_counter()
     model.learn(total_timesteps=budget.timesteps)
     train_time = time.perf_counter() - t0

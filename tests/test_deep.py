@@ -19,8 +19,11 @@ def test_skipped_with_the_reason_when_the_extra_is_missing(tmp_path, monkeypatch
     assert json.loads(path.read_text()) == {"skipped": "Stable-Baselines3 is missing"}
 
 
-def test_ppo_trains_and_tests_from_given_starts(expert) -> None:
+def test_ppo_trains_and_tests_from_given_starts(expert, tmp_path, monkeypatch) -> None:
     pytest.importorskip("stable_baselines3")
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # SB3's default log folder
     cfg = Config()
     starts = sample_starts(3, np.random.default_rng(0), cfg.world)
     budget = deep.DEEP_BUDGETS["tiny"]
@@ -31,6 +34,7 @@ def test_ppo_trains_and_tests_from_given_starts(expert) -> None:
         assert r["mean_actions"] >= 1 and r["sted"] >= 0
     with pytest.raises(dbnoil.ConfigError):
         deep.run_ppo(expert, cfg, reward="sparse", seed=0, budget=budget, starts=starts)
+    assert not list(tmp_path.glob("SB3-*"))  # no empty SB3-<time> log folder left behind
 
 
 def test_the_report_says_why_ppo_was_skipped(tiny_reproduction, tmp_path, monkeypatch) -> None:
