@@ -28,7 +28,7 @@ import platform
 import numpy as np
 from _timing import timed
 
-from dbnoil.metrics import cdist
+from dbnoil.metrics import cdist, paired, sspd, sted
 
 
 def goal_walks(k: int, n: int, seed: int) -> list[np.ndarray]:
@@ -89,6 +89,20 @@ def main(argv: list[str] | None = None) -> None:
         t_ref = t_sub * args.pairs / rows
         results.append((metric, t_fast, t_ref, err, float(fast.mean())))
 
+    # paired distances (A[i] with B[i]): one compiled call against a loop of the
+    # one-pair functions, which is what a user would write
+    paired_rows = []
+    for metric, Bs, one in (("sspd", B, sspd), ("sted", B_sted, sted)):
+        paired(A[:2], Bs[:2], metric, n_jobs=args.n_jobs)
+        t_one, got = timed(
+            lambda Bs=Bs, metric=metric: paired(A, Bs, metric, n_jobs=args.n_jobs), args.repeats
+        )
+        t_loop, want = timed(
+            lambda Bs=Bs, one=one: [one(a, b) for a, b in zip(A, Bs, strict=True)], args.repeats
+        )
+        same = np.asarray(got).tobytes() == np.asarray(want).tobytes()
+        paired_rows.append((metric, t_one, t_loop, same))
+
     n_pairs = args.pairs * args.pairs
     print(
         f"{args.pairs} x {args.pairs} = {n_pairs} pairs of {args.points}-point 2-D goal-reaching "
@@ -113,6 +127,15 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"| {metric.upper()} | {t_fast:.3f} | {t_ref:.1f} | {t_ref / t_fast:.0f}x "
             f"| {err:.1e} | {mean:.4f} |"
+        )
+
+    print(f"\n{args.pairs} paired distances (A[i], B[i]), median of {args.repeats} runs:\n")
+    print("| metric | paired(As, Bs) (ms) | loop of the one-pair function (ms) | speed-up | same bits |")
+    print("|---|---:|---:|---:|---|")
+    for metric, t_one, t_loop, same in paired_rows:
+        print(
+            f"| {metric.upper()} | {1e3 * t_one:.2f} | {1e3 * t_loop:.2f} | "
+            f"{t_loop / t_one:.1f}x | {same} |"
         )
 
 
