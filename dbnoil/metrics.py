@@ -223,23 +223,10 @@ def cdist(
         ``(len(As), len(Bs))`` float64, entry ``[i, j]`` the distance of ``As[i]``
         and ``Bs[j]``.
     """
-    _check_metric(metric)
-    _check_method(method)
-    common = _check_unequal(unequal)
-    _check_sted_only(metric, dt=dt, times_a=times_a, times_b=times_b, unequal=unequal)
-    A = _as_collection(As, "As")
-    B = _as_collection(Bs, "Bs")
-    _check_dims(A, "As", B, "Bs")
+    A, B = _two_collections(As, Bs, metric, method, unequal, dt, times_a, times_b)
     I = np.repeat(np.arange(len(A), dtype=np.int64), len(B))
     J = np.tile(np.arange(len(B), dtype=np.int64), len(A))
-    if metric == "sspd":
-        out = _run_sspd(A, B, I, J, method, n_jobs)
-    else:
-        dt = _as_dt(dt)
-        TA = _as_times_list(times_a, A, dt, "times_a")
-        TB = _as_times_list(times_b, B, dt, "times_b")
-        _check_overlap(TA, TB, I, J, common, "As", "Bs")
-        out = _run_sted(A, TA, B, TB, I, J, common, method, n_jobs)
+    out = _of_pairs(A, B, I, J, metric, method, n_jobs, dt, times_a, times_b, unequal)
     return out.reshape(len(A), len(B))
 
 
@@ -311,27 +298,60 @@ def paired(
     >>> paired([[[0, 0], [2, 0]], [[0, 0], [1, 0]]], [[[0, 1], [2, 1]], [[0, 3], [1, 3]]], "sted")
     array([1., 3.])
     """
-    _check_metric(metric)
-    _check_method(method)
-    common = _check_unequal(unequal)
-    _check_sted_only(metric, dt=dt, times_a=times_a, times_b=times_b, unequal=unequal)
-    A = _as_collection(As, "As")
-    B = _as_collection(Bs, "Bs")
+    A, B = _two_collections(As, Bs, metric, method, unequal, dt, times_a, times_b)
     if len(A) != len(B):
         raise _error(
             f"paired distances need as many trajectories in Bs as in As, got {len(B)} "
             f"and {len(A)}",
             field="Bs",
         )
-    _check_dims(A, "As", B, "Bs")
     I = np.arange(len(A), dtype=np.int64)
+    return _of_pairs(A, B, I, I, metric, method, n_jobs, dt, times_a, times_b, unequal)
+
+
+def _two_collections(
+    As: Any,
+    Bs: Any,
+    metric: str,
+    method: str,
+    unequal: str,
+    dt: float,
+    times_a: Sequence[Any] | None,
+    times_b: Sequence[Any] | None,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The options and the two sets of :func:`cdist` and :func:`paired`, checked."""
+    _check_metric(metric)
+    _check_method(method)
+    _check_unequal(unequal)
+    _check_sted_only(metric, dt=dt, times_a=times_a, times_b=times_b, unequal=unequal)
+    A = _as_collection(As, "As")
+    B = _as_collection(Bs, "Bs")
+    _check_dims(A, "As", B, "Bs")
+    return A, B
+
+
+def _of_pairs(
+    A: list[np.ndarray],
+    B: list[np.ndarray],
+    I: np.ndarray,
+    J: np.ndarray,
+    metric: str,
+    method: str,
+    n_jobs: int | None,
+    dt: float,
+    times_a: Sequence[Any] | None,
+    times_b: Sequence[Any] | None,
+    unequal: str,
+) -> np.ndarray:
+    """The distances of the pairs ``(A[I[k]], B[J[k]])``."""
     if metric == "sspd":
-        return _run_sspd(A, B, I, I, method, n_jobs)
+        return _run_sspd(A, B, I, J, method, n_jobs)
+    common = _check_unequal(unequal)
     dt = _as_dt(dt)
     TA = _as_times_list(times_a, A, dt, "times_a")
     TB = _as_times_list(times_b, B, dt, "times_b")
-    _check_overlap(TA, TB, I, I, common, "As", "Bs")
-    return _run_sted(A, TA, B, TB, I, I, common, method, n_jobs)
+    _check_overlap(TA, TB, I, J, common, "As", "Bs")
+    return _run_sted(A, TA, B, TB, I, J, common, method, n_jobs)
 
 
 # ---------------------------------------------------------------------------
