@@ -540,7 +540,10 @@ class GoalTrackingEnv(gymnasium.Env):
         if options.get("start") is not None:
             start = validate_start(options["start"], self.world, "options['start']")
         else:
-            start = sample_starts(1, self.np_random, self.world)[0]
+            sampler = getattr(self, "_start_sampler", None)
+            if sampler is None or sampler.world is not self.world:
+                sampler = self._start_sampler = StartSampler(self.world)
+            start = sampler(1, self.np_random)[0]  # sample_starts(1, ...)'s start and bits
         self._position = start
         self._velocity = np.zeros(self.world.dim, dtype=np.float64)
         self._path = [start.copy()]

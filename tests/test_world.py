@@ -406,3 +406,20 @@ def test_sample_starts_annulus_outside_the_arena_is_a_config_error() -> None:
     world = WorldConfig(arena_half_size=10.0, start_radius=(14.1, 14.1), goal_radius=1.0)
     with pytest.raises(ConfigError, match="could not place"):
         sample_starts(1, 0, world)
+
+
+def test_reset_draws_sample_starts_start_from_np_random() -> None:
+    """The environment's random start is ``sample_starts(1, np_random, world)``, bit for bit,
+    episode after episode (also after its world is replaced)."""
+    from gymnasium.utils import seeding
+
+    env = GoalTrackingEnv()
+    rng, _ = seeding.np_random(5)
+    obs, _ = env.reset(seed=5)
+    assert obs[:2].tobytes() == sample_starts(1, rng, env.world)[0].tobytes()
+    for _ in range(3):
+        obs, _ = env.reset()
+        assert obs[:2].tobytes() == sample_starts(1, rng, env.world)[0].tobytes()
+    env.world = WorldConfig(goal=(5.0, 5.0))
+    obs, _ = env.reset()
+    assert obs[:2].tobytes() == sample_starts(1, rng, env.world)[0].tobytes()
