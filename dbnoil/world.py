@@ -308,8 +308,9 @@ class StartSampler:
             y = float(g1 + r * sin[i])
             if abs(x - c0) > bound or abs(y - c1) > bound:
                 continue
+            # squares as products: numpy's ** 2 is x * x, Python's float ** 2 is pow()
             if self._may_reach_goal and not all(
-                (x - gx) ** 2 + (y - gy) ** 2 > r2 for gx, gy in self._goals_t
+                (x - gx) * (x - gx) + (y - gy) * (y - gy) > r2 for gx, gy in self._goals_t
             ):
                 continue
             return x, y

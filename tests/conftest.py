@@ -59,6 +59,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.xdist_group("tiny_reproduction"))
 
 
+#: The warm-up's limit (it takes about 17 s cold on two cores): a hung one must not stall CI.
+WARM_UP_TIMEOUT_S = 300
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Before xdist starts its workers: compile the numba kernels into their cache, in two
@@ -77,11 +81,17 @@ def pytest_sessionstart(session: pytest.Session) -> None:
         )
         for part in ("learner", "inference")
     ]
-    for proc in procs:
-        _, err = proc.communicate()
-        if proc.returncode != 0:
-            import warnings
+    import warnings
 
+    for proc in procs:
+        try:
+            _, err = proc.communicate(timeout=WARM_UP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
+            warnings.warn(f"warming the numba cache took over {WARM_UP_TIMEOUT_S} s", stacklevel=1)
+            continue
+        if proc.returncode != 0:
             warnings.warn(
                 f"warming the numba cache failed: {err.decode(errors='replace')[-2000:]}",
                 stacklevel=1,

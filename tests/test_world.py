@@ -371,10 +371,37 @@ def test_one_start_per_call_is_the_batch_path_bit_for_bit(world: WorldConfig) ->
                 want = _batch_starts(g2, world)
             got = sampler(1, g1)
             assert got.shape == (1, 2) and got[0].tobytes() == want.tobytes()
-            assert sample_starts(1, seed, world).tobytes() == StartSampler(world)(
-                1, np.random.default_rng(seed)
-            ).tobytes()
         assert g1.random() == g2.random()
+
+
+class _Scripted:
+    """A stand-in generator whose ``uniform`` returns given values (then zeros)."""
+
+    def __init__(self, *batches: np.ndarray) -> None:
+        self.batches = list(batches)
+
+    def uniform(self, low: float, high: float, size: int) -> np.ndarray:
+        out = np.zeros(size)
+        if self.batches:
+            b = self.batches.pop(0)
+            out[: len(b)] = b
+        return out
+
+
+def test_one_start_on_a_goal_circle_is_decided_as_the_batch_path_decides() -> None:
+    """A candidate on a goal's circle where Python's ``x ** 2`` (``pow``) and numpy's
+    (``x * x``) round differently, so that the two decide the goal test differently (found
+    by a search over 200,000 draws): the one-at-a-time check decides as the batch path."""
+    world = WorldConfig(start_radius=(0.5, 24.0), goal_radius=1.5)
+    r2 = world.goal_radius**2
+    u, angle = 2.25, 1.3631751652185653
+    x, y = float(np.sqrt(u) * np.cos(angle)), float(np.sqrt(u) * np.sin(angle))
+    assert (x**2 + y**2 > r2) != (x * x + y * y > r2)  # the case is a tricky one
+    # the tricky candidate first, then one far from the goal that both paths accept
+    us, angles = np.array([u, 100.0]), np.array([angle, 0.3])
+    want = _batch_starts(_Scripted(us, angles), world)
+    got = StartSampler(world)(1, _Scripted(us, angles))  # type: ignore[arg-type]
+    assert want is not None and got[0].tobytes() == want.tobytes()
 
 
 def test_start_sampler_gives_up_like_sample_starts() -> None:
