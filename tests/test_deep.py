@@ -24,6 +24,7 @@ def test_ppo_trains_and_tests_from_given_starts(expert, tmp_path, monkeypatch) -
     import tempfile
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # SB3's default log folder
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)  # or the folder would go there
     cfg = Config()
     starts = sample_starts(3, np.random.default_rng(0), cfg.world)
     budget = deep.DEEP_BUDGETS["tiny"]
