@@ -257,7 +257,7 @@ def test_aggregate_rebuilds_the_report(tiny: Path) -> None:
 
 def test_dask_backend_with_a_local_cluster(tmp_path) -> None:
     distributed = pytest.importorskip("dask.distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True) as cluster, \
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True) as cluster, \
             distributed.Client(cluster):
         out = tmp_path / "dask"
         reproduce(MICRO, out=out, backend="dask")
