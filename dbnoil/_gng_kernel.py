@@ -38,6 +38,21 @@ def nearest_loops(X, nodes, w):
 
 
 @numba.njit(**_JIT)
+def drop_edge(ages, active, E, U, a, n):
+    """Remove the edge ``a``-``n``; if ``n`` is left without edges, remove it too (its slot
+    becomes free, its error and utility 0). Returns 1 if ``n`` was removed, else 0."""
+    ages[a, n] = -1
+    ages[n, a] = -1
+    for m in range(ages.shape[0]):
+        if ages[n, m] >= 0:
+            return 0
+    active[n] = False
+    E[n] = 0.0
+    U[n] = 0.0
+    return 1
+
+
+@numba.njit(**_JIT)
 def gngu_loops(X, w, order, i0, i1, passes, params):
     """GNG-U training as explicit loops over preallocated arrays (see :class:`GNGU`).
 
@@ -119,19 +134,9 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
                 for j in range(D):
                     nt[j, n] += eps_n * (X[xi, j] - nt[j, n])
                 if a > age_max and n != s2:
-                    ages[s1, n] = -1
-                    ages[n, s1] = -1
-                    isolated = True
-                    for m in range(M):
-                        if ages[n, m] >= 0:
-                            isolated = False
-                            break
-                    if isolated:
-                        active[n] = False
-                        E[n] = 0.0
-                        U[n] = 0.0
-                        K -= 1
-                        n_removed_isolated += 1
+                    gone = drop_edge(ages, active, E, U, s1, n)
+                    K -= gone
+                    n_removed_isolated += gone
                 else:
                     ages[s1, n] = a
                     ages[n, s1] = a
@@ -197,19 +202,9 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
                     if K - 1 - n_lonely >= 2:
                         for n in range(M):
                             if ages[u_min, n] >= 0:
-                                ages[u_min, n] = -1
-                                ages[n, u_min] = -1
-                                isolated = True
-                                for m in range(M):
-                                    if ages[n, m] >= 0:
-                                        isolated = False
-                                        break
-                                if isolated:
-                                    active[n] = False
-                                    E[n] = 0.0
-                                    U[n] = 0.0
-                                    K -= 1
-                                    n_removed_isolated += 1
+                                gone = drop_edge(ages, active, E, U, u_min, n)
+                                K -= gone
+                                n_removed_isolated += gone
                         active[u_min] = False
                         E[u_min] = 0.0
                         U[u_min] = 0.0
