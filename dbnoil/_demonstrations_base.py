@@ -243,16 +243,7 @@ def _check_trajectory(
             row=_row_of(rows, 0) if len(t) else None,
             field=t_name,
         )
-    bad = ~np.isfinite(z)
-    if bad.any():
-        i = _first_true(bad.any(axis=1))
-        raise DataFormatError(
-            f"position {z[i].tolist()} is not finite (NaN or infinity)",
-            path=path,
-            trajectory=tid,
-            row=_row_of(rows, i),
-            field=z_name,
-        )
+    _check_finite_points(z, "position", path, tid, rows, z_name)
     bad_t = ~np.isfinite(t)
     if bad_t.any():
         i = _first_true(bad_t)
@@ -282,16 +273,28 @@ def _check_trajectory(
                 trajectory=tid,
                 field=true_name,
             )
-        bad = ~np.isfinite(true_z)
-        if bad.any():
-            i = _first_true(bad.any(axis=1))
-            raise DataFormatError(
-                f"true position {true_z[i].tolist()} is not finite (NaN or infinity)",
-                path=path,
-                trajectory=tid,
-                row=_row_of(rows, i),
-                field=true_name,
-            )
+        _check_finite_points(true_z, "true position", path, tid, rows, true_name)
+
+
+def _check_finite_points(
+    points: np.ndarray,
+    what: str,
+    path: str | None,
+    tid: TrajectoryId,
+    rows: np.ndarray | None,
+    field: str,
+) -> None:
+    """A DataFormatError naming the first row of ``points`` with a NaN or an infinity."""
+    bad = ~np.isfinite(points)
+    if bad.any():
+        i = _first_true(bad.any(axis=1))
+        raise DataFormatError(
+            f"{what} {points[i].tolist()} is not finite (NaN or infinity)",
+            path=path,
+            trajectory=tid,
+            row=_row_of(rows, i),
+            field=field,
+        )
 
 
 def _float_array(value: Any, what: str, tid: object) -> np.ndarray:
