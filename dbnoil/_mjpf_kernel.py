@@ -25,6 +25,17 @@ _TINY = 1e-300
 
 
 @numba.njit(**_JIT)
+def symmetrize(a, n):
+    """The leading ``(n, n)`` block of ``a`` made exactly symmetric, in place: each pair
+    of off-diagonal entries becomes their mean."""
+    for r in range(n):
+        for j in range(r + 1, n):
+            x = 0.5 * (a[r, j] + a[j, r])
+            a[r, j] = x
+            a[j, r] = x
+
+
+@numba.njit(**_JIT)
 def cholesky(a, L):
     """Lower Cholesky factor of the leading ``n x n`` of ``a`` into ``L``; returns ``log det a``.
 
@@ -189,11 +200,7 @@ def mjpf_loops(data, model, out):
                         v = a_v[q]
                         for j in range(D):
                             Pp[j, r] += v * AP[j, c]
-                    for r in range(D):
-                        for j in range(r + 1, D):
-                            x = 0.5 * (Pp[r, j] + Pp[j, r])
-                            Pp[r, j] = x
-                            Pp[j, r] = x
+                    symmetrize(Pp, D)
                 # innovation y = z - H mp, PHt = Pp H^T, S = H Pp H^T + R
                 for r in range(d):
                     y[r] = z[t, r]
@@ -214,11 +221,7 @@ def mjpf_loops(data, model, out):
                     v = h_v[q]
                     for j in range(d):
                         S[r, j] += v * PHt[c, j]
-                for r in range(d):
-                    for j in range(r + 1, d):
-                        x = 0.5 * (S[r, j] + S[j, r])
-                        S[r, j] = x
-                        S[j, r] = x
+                symmetrize(S, d)
                 logdet_S = cholesky(S, Ls)
                 solve_lower(Ls, y, tmpd)
                 maha2 = 0.0
