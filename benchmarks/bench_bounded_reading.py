@@ -165,7 +165,7 @@ def main() -> None:
     meta = {"grid_origin": [-25.0, -25.0], "grid_cell": 12.5, "grid_shape": [3, 4]}
     np.savez(d / "irl.npz", grid=grid, raw_reward=grid,
              meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8))  # fmt: skip
-    from dbnoil.reproduction_files import read_irl_reward
+    from dbnoil.experiments.files import read_irl_reward
 
     loaders = {
         "expert": (dbnoil.ExpertDBN.load, d / "e.npz", True),

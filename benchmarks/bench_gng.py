@@ -4,7 +4,7 @@ The problem: D = 4 features, a mixture of 20 Gaussians, ``max_nodes = 50`` and t
 default GNGUConfig otherwise (lambda = 200, so the network has grown to 50 nodes
 after about 10,000 signals and stays near 50 afterwards), one pass over
 ``--signals`` inputs in random order. Both loops get the same arrays
-(:func:`dbnoil.gng._kernel_args`, a GNGParams bundle) and produce the same result, which is checked.
+(:func:`dbnoil.expert.gng._kernel_args`, a GNGParams bundle) and produce the same result, which is checked.
 
 Times are wall-clock medians over ``--repeats`` runs on one core. JIT compile time
 is excluded: the kernel is compiled (or loaded from numba's cache) and run once on
@@ -25,7 +25,7 @@ import numpy as np
 from _timing import timed
 
 from dbnoil.config import GNGUConfig
-from dbnoil.gng import GNGU, _compiled_kernel, _gngu_reference, _kernel_args
+from dbnoil.expert.gng import GNGU, _compiled_kernel, _gngu_reference, _kernel_args
 
 
 def problem(n: int, seed: int = 0) -> np.ndarray:

@@ -33,8 +33,8 @@ from _timing import median_time, pin_cores
 def discrete_section(args: argparse.Namespace) -> None:
     from hmmlearn import _hmmc
 
-    from dbnoil.dbn import ExpertDBN
-    from dbnoil.inference import hmm_forward
+    from dbnoil.expert.dbn import ExpertDBN
+    from dbnoil.expert.inference import hmm_forward
 
     rng = np.random.default_rng(args.seed)
     M, K, T = args.M, args.K, args.T
@@ -105,10 +105,10 @@ def machine_limits() -> tuple[float, float]:
 def gaussian_hmm_section(args: argparse.Namespace) -> None:
     from hmmlearn.hmm import GaussianHMM
 
-    from dbnoil import em, sequence
-    from dbnoil.dbn import ExpertDBN
-    from dbnoil.gaussian import gaussian_logpdf
-    from dbnoil.inference import log_emissions
+    from dbnoil.expert import em, sequence
+    from dbnoil.expert.dbn import ExpertDBN
+    from dbnoil.expert.gaussian import gaussian_logpdf
+    from dbnoil.expert.inference import log_emissions
 
     rng = np.random.default_rng(args.seed)
     M, T, D = args.gauss_M, args.gauss_T, 4
@@ -192,7 +192,7 @@ _ML = {"transition_prior": 0.0, "covariance_shrinkage": 0.0, "covariance_floor":
 def predict_section(args: argparse.Namespace) -> None:
     from pathlib import Path
 
-    from dbnoil.dbn import ExpertDBN
+    from dbnoil.expert.dbn import ExpertDBN
 
     path = Path(__file__).resolve().parents[1] / "models" / "expert_default.npz"
     expert = ExpertDBN.load(path)
@@ -212,8 +212,8 @@ def torch_section(args: argparse.Namespace) -> None:
     except ImportError:
         print("\ntorch is not installed: pip install torch==2.13.0 for the numpy vs torch table")
         return
-    from dbnoil import _torch_backend, em, sequence
-    from dbnoil.dbn import ExpertDBN
+    from dbnoil.expert import _torch_backend, em, sequence
+    from dbnoil.expert.dbn import ExpertDBN
 
     rng = np.random.default_rng(args.seed)
     M, D, T, N = args.gauss_M, 4, args.batch_T, args.batch_n

@@ -37,8 +37,8 @@ def _reference_time(expert, n_episodes: int) -> tuple[float, int]:
     sys.path.insert(0, str(REPO / "tests"))
     from test_learner import reference_episode
 
-    from dbnoil.learner import OILLearner
-    from dbnoil.world import sample_starts
+    from dbnoil.learner.oil import OILLearner
+    from dbnoil.world.arena import sample_starts
 
     learner = OILLearner(expert, seed=0)
     rng = np.random.default_rng(0)
@@ -67,10 +67,10 @@ def main() -> None:
     args = ap.parse_args()
     pin_cores(args.cores)
 
-    from dbnoil import _episode_kernel as K
-    from dbnoil.dbn import ExpertDBN
-    from dbnoil.learner import OILLearner
-    from dbnoil.qtable import QTable
+    from dbnoil._kernels import episode as K
+    from dbnoil.expert.dbn import ExpertDBN
+    from dbnoil.learner.oil import OILLearner
+    from dbnoil.learner.qtable import QTable
 
     expert = ExpertDBN.load(REPO / "models" / "expert_default.npz")
     OILLearner(expert, seed=0).learn(3)  # compile / load the numba cache

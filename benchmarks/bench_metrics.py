@@ -1,4 +1,4 @@
-"""Trajectory distances (dbnoil.metrics): the compiled cdist against the numpy reference.
+"""Trajectory distances (dbnoil.evaluation.metrics): the compiled cdist against the numpy reference.
 
 The problem: ``--pairs`` x ``--pairs`` pairs (default 300 x 300, the size of the
 paper's Table II evaluation) of ``--points``-point 2-D trajectories, made as noisy
@@ -28,7 +28,7 @@ import platform
 import numpy as np
 from _timing import timed
 
-from dbnoil.metrics import cdist, paired, sspd, sted
+from dbnoil.evaluation.metrics import cdist, paired, sspd, sted
 
 
 def goal_walks(k: int, n: int, seed: int) -> list[np.ndarray]:

@@ -8,7 +8,7 @@ model with ``--clusters`` clusters; ``--trajectories`` observation sequences of
 * ``markov_jump_particle_filter``: the whole public call on the batch (validation,
   drawing the uniforms, the one kernel call, splitting the results);
 * ``kernel only``: the compiled kernel on the prepared arrays;
-* ``numpy reference``: :func:`dbnoil.mjpf._reference_filter`, the same algorithm
+* ``numpy reference``: :func:`dbnoil.expert.mjpf._reference_filter`, the same algorithm
   vectorised over particles with one Python iteration per step, timed on the first
   ``--reference-trajectories`` trajectories and **extrapolated** linearly to the
   whole batch (its cost is proportional to the number of steps). It is checked to
@@ -32,8 +32,8 @@ import time
 import numpy as np
 from _timing import pin_cores, timed
 
-from dbnoil.dbn import ExpertDBN
-from dbnoil.mjpf import (
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.mjpf import (
     _compiled_kernel,
     _draw_uniforms,
     _model_arrays,
@@ -60,8 +60,8 @@ def synthetic_model(M: int) -> ExpertDBN:
 
 
 def fitted_model() -> ExpertDBN:
-    from dbnoil.fitting import fit_expert
-    from dbnoil.teacher import simulate_demonstrations
+    from dbnoil.expert.fitting import fit_expert
+    from dbnoil.world.teacher import simulate_demonstrations
 
     return fit_expert(simulate_demonstrations(30, seed=0), seed=0)
 

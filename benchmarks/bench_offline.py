@@ -31,7 +31,7 @@ def main() -> None:
     args = ap.parse_args()
 
     import dbnoil
-    from dbnoil.filtering import NullForceFilter
+    from dbnoil.expert.filtering import NullForceFilter
 
     t0 = time.perf_counter()
     demos = dbnoil.simulate_demonstrations(args.n_demos, seed=0)

@@ -14,10 +14,11 @@ the functions that need them. Importing registers the Gymnasium environment
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-__version__ = "0.1.0"
+from dbnoil._core import compat
+from dbnoil._core.lazy import lazy_exports
+from dbnoil._version import __version__
 
 # public name -> module that defines it
 _LAZY: dict[str, str] = {
@@ -33,41 +34,41 @@ _LAZY: dict[str, str] = {
     "DataFormatError": "dbnoil.errors",
     "ModelError": "dbnoil.errors",
     "ModelFormatError": "dbnoil.errors",
-    "GoalTrackingEnv": "dbnoil.world",
-    "sample_starts": "dbnoil.world",
-    "force_field": "dbnoil.teacher",
-    "teacher_trajectory": "dbnoil.teacher",
-    "simulate_demonstrations": "dbnoil.teacher",
-    "Demonstrations": "dbnoil.demonstrations",
-    "DemonstrationsWarning": "dbnoil.demonstrations",
-    "NullForceFilter": "dbnoil.filtering",
-    "FilterResult": "dbnoil.filtering",
-    "GNGU": "dbnoil.gng",
-    "GNGResult": "dbnoil.gng",
-    "Vocabulary": "dbnoil.vocabulary",
-    "fit_vocabulary": "dbnoil.vocabulary",
-    "ExpertDBN": "dbnoil.dbn",
-    "TrainingRecord": "dbnoil.dbn",
-    "fit_expert": "dbnoil.fitting",
-    "TeacherTrajectory": "dbnoil.teacher",
-    "Trajectory": "dbnoil.demonstrations",
-    "classify": "dbnoil.world",
-    "MJPFResult": "dbnoil.mjpf",
-    "SmoothedClusters": "dbnoil.sequence",
-    "ViterbiPath": "dbnoil.sequence",
-    "Refinement": "dbnoil.em",
-    "markov_jump_particle_filter": "dbnoil.mjpf",
-    "OILLearner": "dbnoil.learner",
-    "RewardSpec": "dbnoil.rewards",
-    "train_learner": "dbnoil.learner",
-    "imitation_costs": "dbnoil.imitation_cost",
-    "GridMDP": "dbnoil.irl",
-    "maxent_irl": "dbnoil.irl",
-    "sted": "dbnoil.metrics",
-    "sspd": "dbnoil.metrics",
-    "cdist": "dbnoil.metrics",
-    "reproduce": "dbnoil.reproduction",
-    "make_learner": "dbnoil.baselines",
+    "GoalTrackingEnv": "dbnoil.world.environment",
+    "sample_starts": "dbnoil.world.arena",
+    "force_field": "dbnoil.world.teacher",
+    "teacher_trajectory": "dbnoil.world.teacher",
+    "simulate_demonstrations": "dbnoil.world.teacher",
+    "Demonstrations": "dbnoil.data.demonstrations",
+    "DemonstrationsWarning": "dbnoil.data.demonstrations",
+    "NullForceFilter": "dbnoil.expert.filtering",
+    "FilterResult": "dbnoil.expert.filtering",
+    "GNGU": "dbnoil.expert.gng",
+    "GNGResult": "dbnoil.expert.gng",
+    "Vocabulary": "dbnoil.expert.vocabulary",
+    "fit_vocabulary": "dbnoil.expert.vocabulary",
+    "ExpertDBN": "dbnoil.expert.dbn",
+    "TrainingRecord": "dbnoil.expert.dbn",
+    "fit_expert": "dbnoil.expert.fitting",
+    "TeacherTrajectory": "dbnoil.world.teacher",
+    "Trajectory": "dbnoil.data.demonstrations",
+    "classify": "dbnoil.world.arena",
+    "MJPFResult": "dbnoil.expert.mjpf",
+    "SmoothedClusters": "dbnoil.expert.sequence",
+    "ViterbiPath": "dbnoil.expert.sequence",
+    "Refinement": "dbnoil.expert.em",
+    "markov_jump_particle_filter": "dbnoil.expert.mjpf",
+    "OILLearner": "dbnoil.learner.oil",
+    "RewardSpec": "dbnoil.learner.rewards",
+    "train_learner": "dbnoil.learner.oil",
+    "imitation_costs": "dbnoil.learner.imitation_cost",
+    "GridMDP": "dbnoil.baselines.irl",
+    "maxent_irl": "dbnoil.baselines.irl",
+    "sted": "dbnoil.evaluation.metrics",
+    "sspd": "dbnoil.evaluation.metrics",
+    "cdist": "dbnoil.evaluation.metrics",
+    "reproduce": "dbnoil.experiments.reproduction",
+    "make_learner": "dbnoil.baselines.methods",
 }
 
 __all__ = [
@@ -122,29 +123,23 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'dbnoil' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 
 
 def _register_envs() -> None:
     import gymnasium
 
     if "dbnoil/GoalTracking-v0" not in gymnasium.registry:
-        gymnasium.register(id="dbnoil/GoalTracking-v0", entry_point="dbnoil.world:GoalTrackingEnv")
+        gymnasium.register(
+            id="dbnoil/GoalTracking-v0", entry_point="dbnoil.world.environment:GoalTrackingEnv"
+        )
 
 
 _register_envs()
+compat.install()  # the flat layout's module paths (dbnoil.gng, ...), deprecated
 
 if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.baselines.irl import GridMDP, maxent_irl
     from dbnoil.config import (
         Config,
         FilterConfig,
@@ -154,8 +149,7 @@ if TYPE_CHECKING:  # pragma: no cover
         VocabularyConfig,
         WorldConfig,
     )
-    from dbnoil.demonstrations import Demonstrations
-    from dbnoil.em import Refinement
+    from dbnoil.data.demonstrations import Demonstrations
     from dbnoil.errors import (
         ConfigError,
         DataFormatError,
@@ -163,16 +157,17 @@ if TYPE_CHECKING:  # pragma: no cover
         ModelError,
         ModelFormatError,
     )
-    from dbnoil.filtering import FilterResult, NullForceFilter
-    from dbnoil.fitting import fit_expert
-    from dbnoil.gng import GNGU, GNGResult
-    from dbnoil.imitation_cost import imitation_costs
-    from dbnoil.irl import GridMDP, maxent_irl
-    from dbnoil.learner import OILLearner, train_learner
-    from dbnoil.metrics import cdist, sspd, sted
-    from dbnoil.mjpf import MJPFResult, markov_jump_particle_filter
-    from dbnoil.reproduction import reproduce
-    from dbnoil.sequence import SmoothedClusters, ViterbiPath
-    from dbnoil.teacher import force_field, simulate_demonstrations, teacher_trajectory
-    from dbnoil.vocabulary import Vocabulary, fit_vocabulary
-    from dbnoil.world import GoalTrackingEnv, sample_starts
+    from dbnoil.evaluation.metrics import cdist, sspd, sted
+    from dbnoil.experiments.reproduction import reproduce
+    from dbnoil.expert.em import Refinement
+    from dbnoil.expert.filtering import FilterResult, NullForceFilter
+    from dbnoil.expert.fitting import fit_expert
+    from dbnoil.expert.gng import GNGU, GNGResult
+    from dbnoil.expert.mjpf import MJPFResult, markov_jump_particle_filter
+    from dbnoil.expert.sequence import SmoothedClusters, ViterbiPath
+    from dbnoil.expert.vocabulary import Vocabulary, fit_vocabulary
+    from dbnoil.learner.imitation_cost import imitation_costs
+    from dbnoil.learner.oil import OILLearner, train_learner
+    from dbnoil.world.arena import sample_starts
+    from dbnoil.world.environment import GoalTrackingEnv
+    from dbnoil.world.teacher import force_field, simulate_demonstrations, teacher_trajectory

@@ -174,8 +174,8 @@ def _progress(args: argparse.Namespace) -> bool:
 
 def _regular_file(path: str, what: str, error_cls: type[Exception] | None = None) -> None:
     """Refuse what is not a regular file (FIFO, device, directory, missing) in one line, exit 1."""
+    from dbnoil._core.safe_reading import MAX_FILE_BYTES, check_regular_file
     from dbnoil.errors import DbnoilError
-    from dbnoil.safe_zip import MAX_FILE_BYTES, check_regular_file
 
     try:
         check_regular_file(path, MAX_FILE_BYTES, error_cls or DbnoilError)  # type: ignore[arg-type]
@@ -201,8 +201,8 @@ def _config_sets(path: str | None, section: str, name: str) -> bool:
     """Whether the ``--config`` file sets ``section.name`` itself (it was read before)."""
     if path is None:
         return False
+    from dbnoil._core.safe_reading import read_json_file
     from dbnoil.errors import ConfigError
-    from dbnoil.safe_zip import read_json_file
 
     try:
         data = read_json_file(path, ConfigError)
@@ -212,10 +212,10 @@ def _config_sets(path: str | None, section: str, name: str) -> bool:
 
 
 def _expert_config(expert: Any, path: str | None) -> Any:
-    """:func:`dbnoil.learner.default_config` of ``expert`` with ``--config``'s fields on top."""
+    """:func:`dbnoil.learner.oil.default_config` of ``expert`` with ``--config``'s fields on top."""
+    from dbnoil._core.safe_reading import read_json_file
     from dbnoil.errors import ConfigError
-    from dbnoil.learner import default_config
-    from dbnoil.safe_zip import read_json_file
+    from dbnoil.learner.oil import default_config
 
     base = default_config(expert)
     if path is None:
@@ -266,7 +266,7 @@ def _output_file(path: str, what: str) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from dbnoil.teacher import simulate_demonstrations
+    from dbnoil.world.teacher import simulate_demonstrations
 
     _output_file(args.out, "--out")
     cfg = _load_config(args.config)
@@ -284,9 +284,9 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
 
     from tqdm.auto import tqdm
 
-    from dbnoil.demonstrations import Demonstrations, DemonstrationsWarning
-    from dbnoil.fitting import fit_expert
-    from dbnoil.teacher import simulate_demonstrations
+    from dbnoil.data.demonstrations import Demonstrations, DemonstrationsWarning
+    from dbnoil.expert.fitting import fit_expert
+    from dbnoil.world.teacher import simulate_demonstrations
 
     _output_file(args.out, "--out")
     cfg = _load_config(args.config)
@@ -345,7 +345,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     expert = _load_expert(args.model)
     _print(expert.summary(top=args.top))
     if args.out:
-        from dbnoil.plotting import save_fig2_panels
+        from dbnoil.expert.plotting import save_fig2_panels
 
         out = Path(args.out)
         paths = save_fig2_panels(expert, out)
@@ -372,9 +372,9 @@ def cmd_query(args: argparse.Namespace) -> int:
         m = int(expert.activated_cluster(x))
         entry: dict[str, Any] = {"state": s, "activated_cluster": m}
         if len(s) == D:
-            from dbnoil.model_checks import far_state_note
+            from dbnoil.expert.checks import far_state_note
 
-            # far from every cluster, eq. 5 and the posterior may disagree: say so
+            # far from every cluster, eq. (5) and the posterior may disagree: say so
             note = far_state_note(expert, x)
             entry["far_from_every_cluster"] = note is not None
             if note is not None:
@@ -399,7 +399,7 @@ def cmd_query(args: argparse.Namespace) -> int:
     else:
         for e in results:
             _print(f"state {e['state']}")
-            _print(f"  activated cluster (eq. 5): {e['activated_cluster']}")
+            _print(f"  activated cluster (eq. (5)): {e['activated_cluster']}")
             if "posterior_top" in e:
                 top = ", ".join(f"{j} ({p:.3f})" for j, p in e["posterior_top"])
                 _print(f"  P(S | X~) top: {top}")
@@ -424,7 +424,7 @@ RUN_FILE = "run.json"
 
 
 def _write_run_file(out: Path, episodes: int) -> None:
-    from dbnoil.atomic import atomic_write
+    from dbnoil._core.atomic import atomic_write
 
     with atomic_write(out / RUN_FILE, "w") as fh:
         fh.write(json.dumps({"format": "dbnoil-train-run", "episodes": episodes}, indent=2) + "\n")
@@ -432,8 +432,8 @@ def _write_run_file(out: Path, episodes: int) -> None:
 
 def _read_run_target(out: Path) -> int | None:
     """The target episodes recorded in ``out/run.json``, or None for a run without one."""
+    from dbnoil._core.safe_reading import read_json_file
     from dbnoil.errors import DataFormatError
-    from dbnoil.safe_zip import read_json_file
 
     path = out / RUN_FILE
     if not path.exists():
@@ -490,7 +490,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 f"{target}"
             )
         episodes = target
-        from dbnoil.resources import check_learner_memory
+        from dbnoil.learner.memory import check_learner_memory
 
         check_learner_memory(learner.config, episodes, expert=learner.expert)
         if args.episodes is not None:
@@ -504,8 +504,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         seed = DEFAULT_SEED if args.seed is None else args.seed
         if args.model is None and not Path(DEFAULT_MODEL).exists():
             # outside the repository: the default expert is the defaults' fit, made on the spot
-            from dbnoil.fitting import fit_expert
-            from dbnoil.teacher import simulate_demonstrations
+            from dbnoil.expert.fitting import fit_expert
+            from dbnoil.world.teacher import simulate_demonstrations
 
             _print(f"{DEFAULT_MODEL} not found here; fitting the default expert (seed 0)")
             demos = simulate_demonstrations(DEFAULT_N_DEMOS, seed=DEFAULT_SEED)
@@ -521,12 +521,12 @@ def cmd_train(args: argparse.Namespace) -> int:
             # epsilon decays over the same share of the run as the 2,000 of 4,000 default
             updates["epsilon_decay_episodes"] = max(1, round(EPSILON_DECAY_SHARE * episodes))
         cfg = cfg.with_updates(learner=updates)
-        from dbnoil.resources import check_learner_memory
+        from dbnoil.learner.memory import check_learner_memory
 
         check_learner_memory(cfg, episodes, expert=expert)
         learner = OILLearner(expert, cfg, seed=seed)
         out.mkdir(parents=True, exist_ok=True)
-        from dbnoil.atomic import atomic_write
+        from dbnoil._core.atomic import atomic_write
 
         with atomic_write(out / "config.json", "w") as fh:
             fh.write(json.dumps(cfg.to_dict(), indent=2) + "\n")
@@ -558,13 +558,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     _regular_file(args.learner, "learner", ModelFormatError)
     learner = dbnoil.OILLearner.load(args.learner)
-    from dbnoil.resources import check_learner_memory
+    from dbnoil.learner.memory import check_learner_memory
 
     check_learner_memory(
         learner.config, learner.episode, n_starts=args.starts, expert=learner.expert
     )
     res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
-    from dbnoil.metrics import sspd, sted
+    from dbnoil.evaluation.metrics import sspd, sted
 
     reference, paths = _reference_paths(learner, res.starts)
     dt = learner.config.world.dt
@@ -618,7 +618,7 @@ def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
         firsts = np.array([z[0] for z in demos])
         nearest = [int(np.argmin(np.linalg.norm(firsts - s, axis=1))) for s in starts]
         return "demonstrations", [demos[i] for i in nearest]
-    from dbnoil.teacher import teacher_trajectory
+    from dbnoil.world.teacher import teacher_trajectory
 
     return "teacher", [
         teacher_trajectory(s, learner.config, noise=False).true_positions for s in starts
@@ -626,7 +626,7 @@ def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from dbnoil.reproduction import reproduce
+    from dbnoil.experiments.reproduction import reproduce
 
     backend = None if args.backend == "loky" else args.backend
     if args.scheduler and backend != "dask":
@@ -843,7 +843,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--policy",
         choices=["global", "action", "state"],
         default=None,
-        help="imitation policy: R_hat (eq. 7, the default), P_dot (eq. 4) or P_ddot (eq. 6)",
+        help="imitation policy: R_hat (eq. (7), the default), P_dot (eq. (4)) or P_ddot (eq. (6))",
     )
     t.add_argument(
         "--episodes",
@@ -886,7 +886,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--table",
         choices=["q", "qstar"],
         default="qstar",
-        help="act on the Q-table (eq. 9) or on Q* (eq. 10, the paper's testing stage)",
+        help="act on the Q-table (eq. (9)) or on Q* (eq. (10), the paper's testing stage)",
     )
     e.add_argument(
         "--json",

@@ -45,7 +45,7 @@ Numbers that do not fit a float (an integer of 400 digits in a float field) and
 integers too long to print are refused with the same :class:`ConfigError`, never
 an ``OverflowError`` or ``ValueError``. The combined memory of a training run
 (Q-table, episode buffers, logs, Q*) depends on several fields and on the number
-of episodes together; :func:`dbnoil.resources.check_learner_memory` estimates it
+of episodes together; :func:`dbnoil.learner.memory.check_learner_memory` estimates it
 and compares it with the machine's memory. Config files are read with
 :func:`load_config`, which refuses duplicate keys.
 """
@@ -426,7 +426,7 @@ class TeacherConfig:
     swirl:
         Rotation of the field's direction (degrees, counter-clockwise, at most 89 in
         absolute value): 0 is the paper's radial field; otherwise the teacher
-        spirals into the goal (a non-radial teacher, :mod:`dbnoil.scenarios`).
+        spirals into the goal (a non-radial teacher, :mod:`dbnoil.world.scenarios`).
     """
 
     beta: float = 2.0
@@ -455,7 +455,7 @@ class TeacherConfig:
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """Noise of the Null Force Filter (eqs. 1-3).
+    """Noise of the Null Force Filter (eqs. (1)-(3)).
 
     ``Q = q_position I`` on the position block and ``q_velocity I`` on the velocity
     block, ``R = r I``, ``P0 = p0 I``. The null-force model predicts no motion, so
@@ -479,7 +479,7 @@ class FilterConfig:
 
 @dataclass(frozen=True)
 class GNGUConfig:
-    """Growing Neural Gas with utility (Fritzke 1997); see :class:`dbnoil.gng.GNGU`.
+    """Growing Neural Gas with utility (Fritzke 1997); see :class:`dbnoil.expert.gng.GNGU`.
 
     Attributes
     ----------
@@ -535,7 +535,7 @@ class VocabularyConfig:
     ----------
     features:
         What GNG-U clusters: ``"generalized_error"`` (the paper: the couples
-        ``(X~, innovation)`` of eq. 3, the innovation expressed as a velocity,
+        ``(X~, innovation)`` of eq. (3), the innovation expressed as a velocity,
         i.e. divided by ``dt``) or ``"generalized_state"`` (``X~`` alone).
     velocity_weight:
         Weight of every velocity-like feature against the positions in GNG-U's
@@ -552,7 +552,7 @@ class VocabularyConfig:
     scale:
         How the quantities with a unit (``filter.r``, ``q_position``, ``q_velocity``,
         ``p0``, ``velocity_weight``, ``covariance_floor``) meet the data's units
-        (:func:`dbnoil.vocabulary.measure_scale`): ``"auto"`` (the default) measures
+        (:func:`dbnoil.expert.vocabulary.measure_scale`): ``"auto"`` (the default) measures
         the data's length and time scales against the paper arena's and rounds each
         ratio to a power of ten (a unit such as km or ms; exactly 1 for arena-sized
         data, so the simulated results are unchanged); ``"data"`` uses the ratios
@@ -587,15 +587,15 @@ class LearnerConfig:
     ----------
     policy:
         The imitation policy whose cost is the reward: ``"global"`` (``R_hat``,
-        eq. 7, the mean of both costs), ``"action"`` (``P_dot`` alone, eq. 4) or
-        ``"state"`` (``P_ddot`` alone, eq. 6).
+        eq. (7), the mean of both costs), ``"action"`` (``P_dot`` alone, eq. (4)) or
+        ``"state"`` (``P_ddot`` alone, eq. (6)).
     rho:
         A position farther than ``rho`` (units) from every recorded state becomes a
-        new Q-table column (eq. 9); otherwise it maps to the nearest recorded state.
+        new Q-table column (eq. (9)); otherwise it maps to the nearest recorded state.
     eta:
         Learning rate of eq. (11).
     gamma:
-        Discount of eq. (11). Eq. (11) bootstraps on probabilities, so its target
+        Discount of eq. (11). eq. (11) bootstraps on probabilities, so its target
         ``(1 - R_hat) + gamma max_a P(a | s')`` saturates at 1 for every fairly good
         action when ``gamma`` is near 1; 0.3 keeps actions apart.
     epsilon_start, epsilon_end, epsilon_decay_episodes, epsilon_schedule:
@@ -627,7 +627,7 @@ class LearnerConfig:
         the first compares the reached position with where the expert's dynamics
         would have gone, the second with where the expert's next cluster lies.
     qstar_max_nodes:
-        Largest number of GNG clusters of the learner's state-action pairs (Q*, eq. 10).
+        Largest number of GNG clusters of the learner's state-action pairs (Q*, eq. (10)).
     qstar_episodes:
         Q* clusters the pairs of the most recent ``qstar_episodes`` episodes
         (``None``: all of them, as the paper words it). Pairs of the early,
@@ -699,7 +699,7 @@ class LearnerConfig:
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """The baselines and the reproduction of Section III (see :mod:`dbnoil.experiments`).
+    """The baselines and the reproduction of Section III (see :mod:`dbnoil.experiments.runs`).
 
     The baselines share the OIL learner's world, actions, state table (``rho``),
     epsilon schedule and episode budget; they differ in their reward and, being
@@ -727,7 +727,7 @@ class ExperimentConfig:
         Test starts of seed ``s`` are drawn with seed ``test_seed + s``: every method
         of one seed is tested from the same starts.
     tuning_seed, validation_seed:
-        The hyperparameter tuning (:mod:`dbnoil.tuning`) trains with the seeds
+        The hyperparameter tuning (:mod:`dbnoil.experiments.tuning`) trains with the seeds
         ``tuning_seed + i`` and validates from starts drawn with ``validation_seed + i``;
         a reproduction refuses seeds that would overlap the reported seeds ``0 .. n-1``
         or their test starts.
@@ -882,7 +882,7 @@ def parse_config(text: str | bytes, *, source: str = "config") -> Config:
     ...
     dbnoil.errors.ConfigError: config is not valid JSON (duplicate key 'dt')
     """
-    from dbnoil.safe_zip import parse_json
+    from dbnoil._core.safe_reading import parse_json
 
     data = parse_json(text, ConfigError, what=source)
     return _config_from(data, source)
@@ -898,7 +898,7 @@ def load_config(path: str | os.PathLike[str]) -> Config:
         too large, not strict JSON (duplicate keys included), or holds a value out
         of bounds; the message names the file.
     """
-    from dbnoil.safe_zip import read_json_file
+    from dbnoil._core.safe_reading import read_json_file
 
     data = read_json_file(path, ConfigError, max_bytes=MAX_CONFIG_BYTES)
     return _config_from(data, os.fspath(path))

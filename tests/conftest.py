@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -24,6 +25,14 @@ except ImportError:  # pragma: no cover - threadpoolctl comes with the test extr
     pass
 
 
+# Hypothesis draws its examples from a fixed seed (its "ci" profile's way), so that the
+# suite tests the same cases on every run and a failure replays as it was seen; set
+# HYPOTHESIS_PROFILE=explore to search new examples.
+settings.register_profile("deterministic", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
+
+
 @pytest.fixture(scope="session")
 def repo() -> Path:
     """The repository's root (``models/``, ``notebooks/`` live there)."""
@@ -33,7 +42,7 @@ def repo() -> Path:
 @pytest.fixture(scope="session")
 def expert():
     """The committed default expert, ``models/expert_default.npz`` (read-only use)."""
-    from dbnoil.dbn import ExpertDBN
+    from dbnoil.expert.dbn import ExpertDBN
 
     return ExpertDBN.load(REPO / "models" / "expert_default.npz")
 
@@ -44,7 +53,7 @@ def tiny_reproduction(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
     Tests must not change it; a test that needs to alter or resume one copies it.
     """
-    from dbnoil.reproduction import reproduce
+    from dbnoil.experiments.reproduction import reproduce
 
     out = tmp_path_factory.mktemp("repro") / "tiny"
     reproduce("tiny", out=out, n_jobs=1)

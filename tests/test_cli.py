@@ -74,7 +74,7 @@ def run30(tmp_path_factory, model_path) -> Path:
 
 # ------------------------------------------------------------------ the commands
 def test_simulate_writes_loadable_demonstrations(tmp_path, capsys) -> None:
-    from dbnoil.demonstrations import Demonstrations
+    from dbnoil.data.demonstrations import Demonstrations
 
     for suffix in ("npz", "csv"):
         out = tmp_path / f"demos.{suffix}"
@@ -84,7 +84,7 @@ def test_simulate_writes_loadable_demonstrations(tmp_path, capsys) -> None:
 
 
 def test_fit_expert_from_a_demonstrations_file(tmp_path, capsys) -> None:
-    from dbnoil.dbn import ExpertDBN
+    from dbnoil.expert.dbn import ExpertDBN
 
     demos = tmp_path / "d.csv"
     assert main(["simulate", "--n", "15", "--seed", "3", "--out", str(demos)]) == 0
@@ -108,7 +108,7 @@ def test_inspect_prints_summary_and_draws_fig2(tmp_path, capsys, model_path) -> 
 
 
 def test_query_matches_the_python_api(capsys, model_path) -> None:
-    from dbnoil.dbn import ExpertDBN
+    from dbnoil.expert.dbn import ExpertDBN
 
     expert = ExpertDBN.load(model_path)
     code, text, _ = run(
@@ -130,7 +130,7 @@ def test_query_matches_the_python_api(capsys, model_path) -> None:
 def test_train_resumes_to_exactly_the_uninterrupted_run(
     tmp_path, capsys, model_path, run30
 ) -> None:
-    from dbnoil.learner import OILLearner
+    from dbnoil.learner.oil import OILLearner
 
     assert sorted(p.name for p in run30.iterdir()) == [
         "checkpoint.npz",
@@ -185,7 +185,7 @@ def test_train_refuses_to_overwrite_a_run_and_to_resume_without_a_checkpoint(
 
 
 def test_evaluate_prints_the_python_api_results(capsys, run30) -> None:
-    from dbnoil.learner import OILLearner
+    from dbnoil.learner.oil import OILLearner
 
     learner = run30 / "learner.npz"
     code, text, _ = run(capsys, "evaluate", str(learner), "--starts", "6", "--seed", "4", "--json")
@@ -387,27 +387,32 @@ def test_console_script_is_installed() -> None:
 
 def test_committed_default_model_regenerates_identically(tmp_path) -> None:
     """models/expert_default.npz is what `dbnoil fit-expert` produces with the defaults."""
-    from dbnoil.dbn import ExpertDBN
+    from dbnoil.expert.dbn import ExpertDBN
 
     out = tmp_path / "expert_default.npz"
     assert main(["fit-expert", "--out", str(out), "--quiet"]) == 0
     regenerated = ExpertDBN.load(out)
     committed = ExpertDBN.load(DEFAULT_MODEL)
-    assert regenerated.equals(committed)
+    # the same clustering, counts and transition matrix exactly; the Gaussians to the
+    # last bits a numpy or BLAS build rounds differently (numpy 2.4 on this machine
+    # differs from the build that wrote the file by at most 1.1e-16 in 39 covariances)
+    assert regenerated.equals(committed, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(regenerated.training.labels, committed.training.labels)
+    np.testing.assert_array_equal(regenerated.transition_matrix, committed.transition_matrix)
     assert regenerated.metadata == committed.metadata
 
 
 def test_train_outside_the_repository_fits_the_default_expert(
     tmp_path, monkeypatch, capsys
 ) -> None:
-    from dbnoil.dbn import ExpertDBN
-    from dbnoil.learner import OILLearner
+    from dbnoil.expert.dbn import ExpertDBN
+    from dbnoil.learner.oil import OILLearner
 
     monkeypatch.chdir(tmp_path)
     code, text, _ = run(capsys, "train", "--episodes", "5", "--out", "run", "--quiet")
     assert code == 0 and "fitting the default expert" in text
     learner = OILLearner.load(tmp_path / "run" / "learner.npz")
-    assert learner.expert.equals(ExpertDBN.load(DEFAULT_MODEL))
+    assert learner.expert.equals(ExpertDBN.load(DEFAULT_MODEL), rtol=1e-12, atol=1e-15)
 
 
 def test_resume_refuses_settings_it_would_ignore(tmp_path, capsys) -> None:
@@ -489,7 +494,7 @@ def test_resume_without_episodes_continues_to_the_runs_target(
 ):
     """An interrupted 24-episode run resumed without --episodes ends where the straight run ends."""
     import dbnoil
-    from dbnoil.learner import OILLearner as Learner
+    from dbnoil.learner.oil import OILLearner as Learner
 
     real_learn = dbnoil.OILLearner.learn
     interrupted = tmp_path / "interrupted"

@@ -14,7 +14,7 @@ import dbnoil
 from dbnoil import config as C
 from dbnoil.config import Config, load_config, parse_config
 from dbnoil.errors import ConfigError
-from dbnoil.resources import (
+from dbnoil.learner.memory import (
     check_learner_memory,
     estimate_learner_memory,
     machine_memory_limit,

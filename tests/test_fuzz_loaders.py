@@ -4,7 +4,7 @@ Five loaders, through their public entry points only (so the tests do not depend
 the module a format lives in): :meth:`dbnoil.ExpertDBN.load`,
 :meth:`dbnoil.OILLearner.load`, :meth:`dbnoil.Demonstrations.load` on an ``.npz``
 and on a ``.csv`` file, and the reproduction's own files
-(:mod:`dbnoil.reproduction_files`: the IRL reward, ``timing.json``,
+(:mod:`dbnoil.experiments.files`: the IRL reward, ``timing.json``,
 ``profile.json``; ``config.json`` through :func:`dbnoil.config.load_config`).
 
 Every corrupted file must either raise a :class:`~dbnoil.errors.DbnoilError`
@@ -93,7 +93,7 @@ def _expert():
 @pytest.fixture(scope="module")
 def subjects(tmp_path_factory) -> dict[str, Subject]:
     from dbnoil.config import Config, load_config
-    from dbnoil.reproduction_files import (
+    from dbnoil.experiments.files import (
         append_timing,
         read_irl_reward,
         read_profile,
@@ -154,7 +154,7 @@ def subjects(tmp_path_factory) -> dict[str, Subject]:
     )
     import dataclasses
 
-    from dbnoil.experiments import PROFILES
+    from dbnoil.experiments.runs import PROFILES
 
     # written as a reproduction writes it, whatever fields a Profile has
     prof = dataclasses.asdict(PROFILES["tiny"])

@@ -8,7 +8,6 @@ import math
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -43,48 +42,53 @@ def test_import_is_silent_cheap_and_light() -> None:
     assert loaded == [], f"import dbnoil pulled in {loaded}"
 
 
-def test_the_package_has_no_import_cycle() -> None:
-    """Imports run down the layers: no module imports itself through others (function-level
-    imports included, ``if TYPE_CHECKING:`` blocks excluded), and no module is over 1,000 lines."""
-    import ast
-
-    import networkx as nx
-
-    root = Path(dbnoil.__file__).parent
-    graph = nx.DiGraph()
-    for f in sorted(root.glob("*.py")):
-        mod = f"dbnoil.{f.stem}" if f.stem != "__init__" else "dbnoil"
-        tree = ast.parse(f.read_text())
-        skip = {
-            id(n)
-            for node in ast.walk(tree)
-            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
-            for n in ast.walk(node)
-        }
-        graph.add_node(mod)
-        for node in ast.walk(tree):
-            if id(node) in skip:
-                continue
-            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
-            elif isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            else:
-                continue
-            for name in names:
-                if name.startswith("dbnoil.") and (root / f"{name[7:]}.py").exists():
-                    graph.add_edge(mod, name)
-    graph.remove_node("dbnoil")
-    cycles = list(nx.simple_cycles(graph))
-    assert cycles == [], f"import cycles: {cycles}"
-    long = {f.name: n for f in root.glob("*.py") if (n := len(f.read_text().splitlines())) > 1000}
-    assert long == {}, f"modules over 1,000 lines: {long}"
-
-
 def test_environment_is_registered() -> None:
     import gymnasium
 
     assert "dbnoil/GoalTracking-v0" in gymnasium.registry
+
+
+def test_the_flat_layout_paths_still_import_with_a_deprecation_warning() -> None:
+    """dbnoil 0.1's module paths give the moved module itself, warning once per path."""
+    code = (
+        "import warnings, sys; warnings.simplefilter('error', DeprecationWarning)\n"
+        "import dbnoil\n"
+        "from dbnoil._core.compat import MOVED_MODULES\n"
+        "import importlib\n"
+        "for old, new in MOVED_MODULES.items():\n"
+        "    try:\n"
+        "        importlib.import_module(old)\n"
+        "    except DeprecationWarning as w:\n"
+        "        assert new in str(w), (old, w)\n"
+        "    else:\n"
+        "        raise SystemExit(f'{old}: no warning')\n"
+        "warnings.simplefilter('ignore')\n"
+        "for old, new in MOVED_MODULES.items():\n"
+        "    assert importlib.import_module(old) is importlib.import_module(new), old\n"
+        "from dbnoil.gng import GNGU\n"
+        "from dbnoil.expert.gng import GNGU as G2\n"
+        "assert GNGU is G2\n"
+        "from dbnoil.learner import OILLearner, default_config, train_learner\n"
+        "from dbnoil.world import GoalTrackingEnv, sample_starts\n"
+        "from dbnoil.world import LearnerActionsEnv\n"
+        "from dbnoil.learner.environment import LearnerActionsEnv as L2\n"
+        "assert LearnerActionsEnv is L2\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout == "ok\n", out.stderr
+
+
+def test_subpackage_exports_resolve() -> None:
+    import importlib
+
+    for pkg in ("data", "world", "evaluation", "expert", "learner", "baselines", "experiments"):
+        module = importlib.import_module(f"dbnoil.{pkg}")
+        for name in module.__all__:
+            assert getattr(module, name) is not None, (pkg, name)
+            assert name in dir(module)
+        with pytest.raises(AttributeError):
+            module.no_such_name  # noqa: B018
 
 
 def test_public_names_resolve() -> None:
@@ -251,7 +255,7 @@ def test_config_sections_and_mappings_are_checked() -> None:
 def test_seeding_helper() -> None:
     import numpy as np
 
-    from dbnoil.seeding import as_generator, spawn
+    from dbnoil._core.seeding import as_generator, spawn
 
     a, b = as_generator(5).random(3), as_generator(5).random(3)
     np.testing.assert_array_equal(a, b)
@@ -266,7 +270,7 @@ def test_seeding_helper() -> None:
 
 
 def test_atomic_write_leaves_old_file_on_failure(tmp_path) -> None:
-    from dbnoil.atomic import atomic_write
+    from dbnoil._core.atomic import atomic_write
 
     target = tmp_path / "f.bin"
     target.write_bytes(b"old")

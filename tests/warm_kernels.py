@@ -22,9 +22,9 @@ sys.path.insert(0, str(REPO))  # this checkout's dbnoil, whose __pycache__ is wa
 def learner() -> None:
     """The episode loop (training, greedy tests, diagnostics), GNG for Q*, GNG-U."""
     from dbnoil.config import Config
-    from dbnoil.dbn import ExpertDBN
-    from dbnoil.gng import GNGU
-    from dbnoil.learner import OILLearner
+    from dbnoil.expert.dbn import ExpertDBN
+    from dbnoil.expert.gng import GNGU
+    from dbnoil.learner.oil import OILLearner
 
     expert = ExpertDBN.load(REPO / "models" / "expert_default.npz")
     lrn = OILLearner(expert, Config(), seed=0)
@@ -34,8 +34,9 @@ def learner() -> None:
     lrn.evaluate(n_starts=2, seed=0)
     lrn.predict(np.array([15.0, 3.0, 0.0, 0.0]))
     # the environments' step rule, eq. (5) and the imitation reward, stepped from Python
-    from dbnoil.world import GoalTrackingEnv, LearnerActionsEnv
-    from dbnoil.wrappers import ImitationReward
+    from dbnoil.learner.environment import LearnerActionsEnv
+    from dbnoil.learner.wrappers import ImitationReward
+    from dbnoil.world.environment import GoalTrackingEnv
 
     env = ImitationReward(GoalTrackingEnv(), expert)
     env.reset(seed=0)
@@ -51,9 +52,9 @@ def learner() -> None:
 def inference() -> None:
     """The sequence recursions (filter, smoother, Viterbi), the MJPF and the metrics."""
     import dbnoil
-    from dbnoil.dbn import ExpertDBN
-    from dbnoil.metrics import cdist, sspd, sted
-    from dbnoil.mjpf import markov_jump_particle_filter
+    from dbnoil.evaluation.metrics import cdist, sspd, sted
+    from dbnoil.expert.dbn import ExpertDBN
+    from dbnoil.expert.mjpf import markov_jump_particle_filter
 
     expert = ExpertDBN.load(REPO / "models" / "expert_default.npz")
     demos = dbnoil.simulate_demonstrations(2, seed=0)

@@ -1,0 +1,58 @@
+"""The methods the paper compares OIL with (Section III-C), on equal terms.
+
+Q-learning, self-learning and the OIL-Q variant as reward choices of one learner
+(:mod:`~dbnoil.baselines.methods`), and Maximum Entropy IRL
+(:mod:`~dbnoil.baselines.irl`).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from dbnoil._core.lazy import lazy_exports
+
+__all__ = [
+    "HYPERPARAMETERS",
+    "METHODS",
+    "VARIANTS",
+    "GridMDP",
+    "IRLResult",
+    "make_learner",
+    "maxent_irl",
+    "method_config",
+    "oil_q_reward",
+    "oil_reward",
+    "q_learning_reward",
+    "self_learning_reward",
+]
+
+_EXPORTS = {
+    "GridMDP": "dbnoil.baselines.irl",
+    "HYPERPARAMETERS": "dbnoil.baselines.methods",
+    "IRLResult": "dbnoil.baselines.irl",
+    "METHODS": "dbnoil.baselines.methods",
+    "VARIANTS": "dbnoil.baselines.methods",
+    "make_learner": "dbnoil.baselines.methods",
+    "maxent_irl": "dbnoil.baselines.irl",
+    "method_config": "dbnoil.baselines.methods",
+    "oil_q_reward": "dbnoil.baselines.methods",
+    "oil_reward": "dbnoil.baselines.methods",
+    "q_learning_reward": "dbnoil.baselines.methods",
+    "self_learning_reward": "dbnoil.baselines.methods",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.baselines.irl import GridMDP, IRLResult, maxent_irl
+    from dbnoil.baselines.methods import (
+        HYPERPARAMETERS,
+        METHODS,
+        VARIANTS,
+        make_learner,
+        method_config,
+        oil_q_reward,
+        oil_reward,
+        q_learning_reward,
+        self_learning_reward,
+    )

@@ -1,0 +1,570 @@
+"""Reading recorded tracks: columns, ids, times, grouping, duplicates, gaps and resampling.
+
+The steps of :meth:`dbnoil.data.demonstrations.Demonstrations.load` and
+:meth:`~dbnoil.data.demonstrations.Demonstrations.from_dataframe` documented in
+:mod:`dbnoil.data.demonstrations`; the container is built by the constructor passed in
+(``make``), so that this module never imports it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dbnoil.data.trajectory import (
+    _INT64_MAX,
+    _INT64_MIN,
+    _INT_RE,
+    _NATIVE_ID,
+    _NATIVE_TIME,
+    MAX_DIM,
+    MAX_ROWS,
+    MIN_LENGTH,
+    DataSource,
+    DemonstrationsWarning,
+    LoadReport,
+    TrajectoryId,
+    _as_id,
+    _first_true,
+    _label_problem,
+    _positive_seconds,
+)
+from dbnoil.errors import ConfigError, DataFormatError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.data.demonstrations import Demonstrations
+
+
+# ---------------------------------------------------------------------------
+# columns
+
+
+@dataclass(frozen=True)
+class _Columns:
+    id: str
+    time: str
+    positions: tuple[str, ...]
+    true: tuple[str, ...]
+    unused: tuple[str, ...]
+
+    @property
+    def used(self) -> tuple[str, ...]:
+        return (self.id, self.time, *self.positions, *self.true)
+
+
+def _names(value: Sequence[str] | str | None, what: str) -> tuple[str, ...] | None:
+    if value is None:
+        return None
+    if isinstance(value, str):
+        parts = [p.strip() for p in value.split(",")]
+    else:
+        try:
+            parts = [p.strip() if isinstance(p, str) else p for p in value]
+        except TypeError:
+            raise ConfigError(f"{what} must be column names, got {value!r}") from None
+    if not all(isinstance(p, str) and p for p in parts):
+        raise ConfigError(f"{what} must be non-empty column names, got {value!r}")
+    return tuple(parts)
+
+
+def _resolve_columns(
+    header: list[str],
+    path: str | None,
+    header_row: int | None,
+    id_column: str | None,
+    time_column: str | None,
+    position_columns: Sequence[str] | str | None,
+    true_position_columns: Sequence[str] | str | None,
+    ignore_columns: Sequence[str] | str,
+) -> _Columns:
+    """Check the requested columns against ``header``; every error names the column."""
+
+    def missing(col: str, why: str) -> DataFormatError:
+        return DataFormatError(
+            f"missing column {col!r} ({why}); the header has {header}",
+            path=path,
+            row=header_row,
+            field=col,
+        )
+
+    for col in header:
+        if col and header.count(col) > 1:
+            raise DataFormatError(
+                f"column {col!r} appears more than once in the header",
+                path=path,
+                row=header_row,
+                field=col,
+            )
+    id_col = _NATIVE_ID if id_column is None else id_column
+    t_col = _NATIVE_TIME if time_column is None else time_column
+    for name, value in (("id_column", id_col), ("time_column", t_col)):
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"{name} must be a column name, got {value!r}")
+    pos = _names(position_columns, "position_columns")
+    if pos is None:
+        if "x" not in header:
+            raise missing("x", "the default position columns are x[, y[, z]]")
+        pos = ("x",)
+        for c in ("y", "z"):
+            if c not in header:
+                break
+            pos = (*pos, c)
+    if not 1 <= len(pos) <= MAX_DIM:
+        raise ConfigError(
+            f"position_columns must name 1 to {MAX_DIM} coordinates, got {len(pos)}: {list(pos)}"
+        )
+    true = _names(true_position_columns, "true_position_columns")
+    if true is None:
+        candidates = [f"true_{c}" for c in pos]
+        present = [c for c in candidates if c in header]
+        if present and len(present) != len(candidates):
+            other = next(c for c in candidates if c not in header)
+            raise missing(other, f"true positions need all of {candidates}")
+        true = tuple(present)
+    elif len(true) != len(pos):
+        raise ConfigError(
+            f"true_position_columns must name as many columns as position_columns "
+            f"({len(pos)}), got {list(true)}"
+        )
+    ignore = _names(ignore_columns, "ignore_columns") if ignore_columns else ()
+    used = (id_col, t_col, *pos, *true)
+    for col in used:
+        if used.count(col) > 1:
+            raise ConfigError(f"column {col!r} is given for two roles")
+    for col, role in (
+        [(id_col, "the id column"), (t_col, "the time column")]
+        + [(c, "a position column") for c in pos]
+        + [(c, "a true-position column") for c in true]
+    ):
+        if col not in header:
+            raise missing(col, role)
+    for col in ignore or ():
+        if col not in header:
+            raise missing(col, "named in ignore_columns")
+        if col in used:
+            raise ConfigError(f"column {col!r} is both used and in ignore_columns")
+    unused = tuple(c for c in header if c not in used and c not in (ignore or ()))
+    return _Columns(id_col, t_col, tuple(pos), tuple(true), unused)
+
+
+# ---------------------------------------------------------------------------
+# cells -> arrays
+
+
+def _parse_ids(
+    values: list[Any], rows: np.ndarray, path: str | None, col: str, kind: str
+) -> list[TrajectoryId]:
+    """Ids from cells: ``kind`` ``"auto"`` (ints if every cell is one), ``int``, ``str``, ``mixed``."""
+
+    def as_text(i: int, v: Any) -> str:
+        if isinstance(v, str):
+            return v.strip()
+        if isinstance(v, (bool, np.bool_)) or v is None:
+            raise DataFormatError(
+                f"trajectory id {v!r} is neither an integer nor a label",
+                path=path,
+                row=int(rows[i]),
+                field=col,
+            )
+        if isinstance(v, (int, np.integer)):
+            return str(int(v))
+        if isinstance(v, (float, np.floating)):
+            if math.isfinite(v) and float(v).is_integer():
+                return str(int(v))
+            raise DataFormatError(
+                f"trajectory id {v!r} is neither an integer nor a label (a missing value?)",
+                path=path,
+                row=int(rows[i]),
+                field=col,
+            )
+        return str(v).strip()
+
+    if kind == "given":  # already typed (an .npz file): only validated
+        out_given: list[TrajectoryId] = []
+        for i, v in enumerate(values):
+            try:
+                out_given.append(_as_id(v, i))
+            except DataFormatError as exc:
+                raise DataFormatError(
+                    str(exc).split(": ", 1)[-1], path=path, row=int(rows[i]), field=col
+                ) from None
+        return out_given
+    texts = [as_text(i, v) for i, v in enumerate(values)]
+    # "auto": numbers (a DataFrame's integer cells) are integer ids; text cells are all
+    # integers or all labels, whichever every text cell allows
+    is_text = [isinstance(v, str) for v in values]
+    text_kind = kind
+    if kind == "auto":
+        ints = all(_INT_RE.fullmatch(s) for s, tx in zip(texts, is_text, strict=True) if tx)
+        text_kind = "int" if ints else "str"
+    out: list[TrajectoryId] = []
+    for i, s in enumerate(texts):
+        cell_kind = "int" if kind == "auto" and not is_text[i] else text_kind
+        if cell_kind == "str" or (cell_kind == "mixed" and not _INT_RE.fullmatch(s)):
+            why = _label_problem(s)
+            if why is not None:
+                raise DataFormatError(
+                    f"trajectory label {s!r} is refused ({why})",
+                    path=path,
+                    row=int(rows[i]),
+                    field=col,
+                )
+            out.append(s)
+            continue
+        if not _INT_RE.fullmatch(s):
+            raise DataFormatError(
+                f"cannot parse {s!r} as an integer trajectory id",
+                path=path,
+                row=int(rows[i]),
+                field=col,
+            )
+        value = int(s)
+        if not _INT64_MIN <= value <= _INT64_MAX:
+            raise DataFormatError(
+                f"trajectory id {value} does not fit in a 64-bit integer (ids outside int64 are "
+                "refused rather than wrapped)",
+                path=path,
+                row=int(rows[i]),
+                field=col,
+            )
+        out.append(value)
+    return out
+
+
+def _parse_floats(
+    values: list[Any],
+    rows: np.ndarray,
+    tids: list[TrajectoryId],
+    path: str | None,
+    col: str,
+) -> np.ndarray:
+    if isinstance(values, np.ndarray) and values.dtype.kind in "iuf":
+        out = values.astype(np.float64)
+        bad = ~np.isfinite(out)
+        if bad.any():
+            i = _first_true(bad)
+            raise DataFormatError(
+                f"{float(out[i])!r} is not finite (NaN or infinity)",
+                path=path,
+                trajectory=tids[i],
+                row=int(rows[i]),
+                field=col,
+            )
+        return out
+    out = np.empty(len(values), dtype=np.float64)
+    for i, v in enumerate(values):
+        try:
+            if isinstance(v, (bool, np.bool_)):
+                raise TypeError
+            x = float(v)
+        except (TypeError, ValueError, OverflowError):
+            raise DataFormatError(
+                f"cannot parse {v!r} as a number",
+                path=path,
+                trajectory=tids[i],
+                row=int(rows[i]),
+                field=col,
+            ) from None
+        if not math.isfinite(x):
+            text = v.strip() if isinstance(v, str) else v
+            raise DataFormatError(
+                f"{text!r} is not finite (NaN, infinity or a missing value)",
+                path=path,
+                trajectory=tids[i],
+                row=int(rows[i]),
+                field=col,
+            )
+        out[i] = x
+    return out
+
+
+def _to_datetime(v: Any) -> _dt.datetime | None:
+    if isinstance(v, _dt.datetime) and v != v:  # pandas' NaT
+        return None
+    if isinstance(v, _dt.datetime):
+        return v.to_pydatetime() if hasattr(v, "to_pydatetime") else v
+    if isinstance(v, np.datetime64):
+        if np.isnat(v):
+            return None
+        us = v.astype("datetime64[us]").astype(np.int64)
+        return _dt.datetime(1970, 1, 1) + _dt.timedelta(microseconds=int(us))
+    if isinstance(v, str):
+        s = v.strip()
+        if s.endswith(("Z", "z")):
+            s = s[:-1] + "+00:00"
+        try:
+            return _dt.datetime.fromisoformat(s)
+        except ValueError:
+            return None
+    return None
+
+
+def _parse_times(
+    values: list[Any],
+    rows: np.ndarray,
+    tids: list[TrajectoryId],
+    path: str | None,
+    col: str,
+) -> tuple[np.ndarray, str | None]:
+    """Seconds from numbers, or from ISO 8601 date-times (since the earliest one)."""
+
+    def numeric(v: Any) -> bool:
+        if isinstance(v, (bool, np.bool_)):
+            return False
+        if isinstance(v, (int, float, np.integer, np.floating)):
+            return True
+        if isinstance(v, str):
+            try:
+                float(v)
+            except ValueError:
+                return False
+            return True
+        return False
+
+    if isinstance(values, np.ndarray) and values.dtype.kind in "iuf":
+        return _parse_floats(values, rows, tids, path, col), None
+    # the first value decides: numbers (seconds) or date-times; a later cell of the
+    # other kind is then an error naming that cell
+    if numeric(values[0]):
+        return _parse_floats(values, rows, tids, path, col), None
+    stamps: list[_dt.datetime] = []
+    aware: bool | None = None
+    for i, v in enumerate(values):
+        stamp = _to_datetime(v)
+        if stamp is None:
+            raise DataFormatError(
+                f"cannot parse {v!r} as a time: give seconds or ISO 8601 date-times "
+                "(e.g. 2020-06-30T00:01:07Z) in one column, not both",
+                path=path,
+                trajectory=tids[i],
+                row=int(rows[i]),
+                field=col,
+            )
+        is_aware = stamp.tzinfo is not None and stamp.utcoffset() is not None
+        if aware is None:
+            aware = is_aware
+        elif aware != is_aware:
+            raise DataFormatError(
+                f"date-time {v!r} {'has' if is_aware else 'lacks'} a UTC offset, unlike the "
+                "column's first one; give every time with an offset or none",
+                path=path,
+                trajectory=tids[i],
+                row=int(rows[i]),
+                field=col,
+            )
+        if is_aware:
+            stamp = stamp.astimezone(_dt.timezone.utc).replace(tzinfo=None)
+        stamps.append(stamp)
+    origin = min(stamps)
+    seconds = np.array([(s - origin).total_seconds() for s in stamps], dtype=np.float64)
+    text = origin.isoformat() + ("+00:00" if aware else "")
+    return seconds, text
+
+
+# ---------------------------------------------------------------------------
+# the common assembly of loaded tracks
+
+
+def _interpolate(t: np.ndarray, z: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(grid, t, z[:, k]) for k in range(z.shape[1])], axis=1)
+
+
+def _assemble(
+    path: str | None,
+    spec: _Columns,
+    cells: dict[str, list[Any]],
+    rows: np.ndarray,
+    resample: float | None,
+    max_gap: float | None,
+    *,
+    preamble: dict[str, str] | None,
+    id_kind: str = "auto",
+    stacklevel: int = 4,
+    make: Callable[..., Demonstrations],
+) -> Demonstrations:
+    """Parse the columns, group, drop duplicates, split, resample; see the module docs."""
+    resample = _positive_seconds("resample", resample)
+    max_gap = _positive_seconds("max_gap", max_gap)
+    tids = _parse_ids(cells[spec.id], rows, path, spec.id, id_kind)
+    t, origin = _parse_times(cells[spec.time], rows, tids, path, spec.time)
+    z = np.stack([_parse_floats(cells[c], rows, tids, path, c) for c in spec.positions], axis=1)
+    true_z = (
+        np.stack([_parse_floats(cells[c], rows, tids, path, c) for c in spec.true], axis=1)
+        if spec.true
+        else None
+    )
+    if preamble is not None:
+        origin = preamble.get("time_origin", origin)
+    groups: dict[TrajectoryId, list[int]] = {}
+    for i, tid in enumerate(tids):
+        groups.setdefault(tid, []).append(i)
+    if preamble is not None:
+        want_rows, want_traj = int(preamble["rows"]), int(preamble["trajectories"])
+        if want_rows != len(tids) or want_traj != len(groups):
+            raise DataFormatError(
+                f"the file is truncated or altered: its first line records {want_rows} rows and "
+                f"{want_traj} trajectories, but it holds {len(tids)} rows and {len(groups)} "
+                "trajectories",
+                path=path,
+                row=int(rows[-1]) if len(rows) else None,
+            )
+    values = z if true_z is None else np.concatenate([z, true_z], axis=1)
+    value_cols = (*spec.positions, *spec.true)
+    n_dup = n_reordered = n_splits = n_made = 0
+    dropped: list[str] = []
+    out_z: list[np.ndarray] = []
+    out_t: list[np.ndarray] = []
+    out_true: list[np.ndarray] = []
+    out_ids: list[TrajectoryId] = []
+    out_rows: list[np.ndarray | None] = []
+    taken = set(groups)
+    for tid, members in groups.items():
+        idx = np.array(members, dtype=np.int64)
+        order = np.argsort(t[idx], kind="stable")
+        if np.any(order != np.arange(len(idx))):
+            n_reordered += 1
+        idx = idx[order]
+        tt = t[idx]
+        same = np.flatnonzero(np.diff(tt) == 0) + 1
+        keep = np.ones(len(idx), dtype=bool)
+        for j in same:
+            a, b = idx[j - 1], idx[j]
+            # compare with the last kept sample at that time
+            differ = np.flatnonzero(values[a] != values[b])
+            if differ.size:
+                k = int(differ[0])
+                when = cells[spec.time][b]
+                when = when.strip() if isinstance(when, str) else when
+                raise DataFormatError(
+                    f"conflicting duplicate: rows {int(rows[a])} and {int(rows[b])} have the same "
+                    f"{spec.time} ({when!s}) but {value_cols[k]} {float(values[a, k])!r} and "
+                    f"{float(values[b, k])!r}",
+                    path=path,
+                    trajectory=tid,
+                    row=int(rows[b]),
+                    field=value_cols[k],
+                )
+            keep[j] = False
+            n_dup += 1
+        idx = idx[keep]
+        if len(idx) < MIN_LENGTH:
+            raise DataFormatError(
+                f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(idx)} "
+                "(remove it from the file)",
+                path=path,
+                trajectory=tid,
+                row=int(rows[idx[0]]),
+                field=spec.time,
+            )
+        pieces = [idx]
+        if max_gap is not None:
+            cuts = np.flatnonzero(np.diff(t[idx]) > max_gap) + 1
+            if cuts.size:
+                pieces = np.split(idx, cuts)
+                n_splits += len(pieces) - 1
+        for k, piece in enumerate(pieces, start=1):
+            label: TrajectoryId = tid if len(pieces) == 1 else f"{tid}#{k}"
+            if len(pieces) > 1:
+                if label in taken:
+                    raise DataFormatError(
+                        f"splitting at gaps longer than max_gap = {max_gap:g} s would label a "
+                        f"piece {label!r}, which is already an id of the input",
+                        path=path,
+                        trajectory=tid,
+                        row=int(rows[piece[0]]),
+                        field=spec.id,
+                    )
+                taken.add(label)
+            pt, pz = t[piece], z[piece]
+            ptrue = None if true_z is None else true_z[piece]
+            prow: np.ndarray | None = rows[piece]
+            if resample is not None:
+                n = math.floor((pt[-1] - pt[0]) / resample * (1 + 1e-12) + 1e-9) + 1
+                n_made += n
+                if n_made > MAX_ROWS:
+                    raise DataFormatError(
+                        f"resample={resample:g} s would make more than {MAX_ROWS} samples "
+                        f"(this trajectory alone spans {pt[-1] - pt[0]:g} s); give a longer step "
+                        "or a max_gap",
+                        path=path,
+                        trajectory=label,
+                        row=int(rows[piece[0]]),
+                        field=spec.time,
+                    )
+                grid = pt[0] + resample * np.arange(n, dtype=np.float64)
+                pz = _interpolate(pt, pz, grid)
+                ptrue = None if ptrue is None else _interpolate(pt, ptrue, grid)
+                pt, prow = grid, None
+            if len(pt) < MIN_LENGTH:
+                dropped.append(str(label))
+                continue
+            out_ids.append(label)
+            out_t.append(pt)
+            out_z.append(pz)
+            out_rows.append(prow)
+            if ptrue is not None:
+                out_true.append(ptrue)
+    report = LoadReport(
+        n_rows=len(tids),
+        n_trajectories=len(groups),
+        n_duplicates=n_dup,
+        n_reordered=n_reordered,
+        n_splits=n_splits,
+        dropped=tuple(dropped),
+        unused_columns=spec.unused,
+        resample=resample,
+        max_gap=max_gap,
+    )
+    where = "" if path is None else f"{path}: "
+    if spec.unused:
+        warnings.warn(
+            f"{where}column(s) {list(spec.unused)} not used (give them in position_columns to "
+            "use them as coordinates, or in ignore_columns to silence this warning)",
+            DemonstrationsWarning,
+            stacklevel=stacklevel,
+        )
+    if n_dup:
+        warnings.warn(
+            f"{where}dropped {n_dup} exact duplicate row(s) (same id, time and values)",
+            DemonstrationsWarning,
+            stacklevel=stacklevel,
+        )
+    if dropped:
+        shown = ", ".join(repr(d) for d in dropped[:5]) + (" ..." if len(dropped) > 5 else "")
+        warnings.warn(
+            f"{where}dropped {len(dropped)} piece(s) with fewer than {MIN_LENGTH} samples after "
+            f"max_gap/resample: {shown}",
+            DemonstrationsWarning,
+            stacklevel=stacklevel,
+        )
+    if not out_ids:
+        raise DataFormatError(
+            f"no trajectory of at least {MIN_LENGTH} samples is left after max_gap/resample "
+            f"({len(dropped)} piece(s) dropped)",
+            path=path,
+        )
+    source = DataSource(
+        path=path,
+        id_column=spec.id,
+        time_column=spec.time,
+        position_columns=spec.positions,
+        true_position_columns=spec.true,
+        rows=tuple(out_rows),
+        time_origin=origin,
+        report=report,
+    )
+    return make(
+        positions=tuple(out_z),
+        times=tuple(out_t),
+        ids=tuple(out_ids),
+        true_positions=tuple(out_true) if true_z is not None else None,
+        source=source,
+    )
+
+

@@ -1,0 +1,353 @@
+"""The building blocks of :class:`dbnoil.data.demonstrations.Demonstrations`: constants,
+the load report, the data source, one trajectory, and the checks of ids and samples.
+
+Kept apart so that the loaders (:mod:`dbnoil.data.tracks`, :mod:`dbnoil.data.files`)
+and the container (:mod:`dbnoil.data.demonstrations`) import one way.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import (
+    Callable,  # noqa: F401
+    Sequence,
+)
+from dataclasses import dataclass, replace
+from typing import Any, Union
+
+import numpy as np
+
+from dbnoil.errors import ConfigError, DataFormatError
+
+__all__ = [
+    "DIM",
+    "DT_TOLERANCE",
+    "FORMAT_VERSION",
+    "MAX_CSV_BYTES",
+    "MAX_DIM",
+    "MAX_ROWS",
+    "MIN_LENGTH",
+    "DataSource",
+    "DemonstrationsWarning",
+    "LoadReport",
+    "Trajectory",
+]
+
+#: Dimension of the paper's positions (the plane); the default of the simulated world.
+DIM = 2
+#: Largest dimension of a position.
+MAX_DIM = 3
+#: Fewest samples a trajectory may have (a velocity and a change of velocity).
+MIN_LENGTH = 3
+#: Newest version written to, and accepted from, ``.npz`` files (1 is written when
+#: every id is an integer, so that older readers still read such files).
+FORMAT_VERSION = 2
+#: Largest relative deviation of a time step from the median that :attr:`Demonstrations.dt`
+#: accepts.
+DT_TOLERANCE = 0.01
+
+TrajectoryId = Union[int, str]  # noqa: UP007 (used at run time in isinstance-free aliases)
+
+_NATIVE_POSITIONS = ("x", "y", "z")
+_NATIVE_ID, _NATIVE_TIME = "trajectory_id", "t"
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
+_INT_RE = re.compile(r"[+-]?[0-9]+")
+_CONTROL_RE = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+_PREAMBLE = "# dbnoil"
+_NPZ_MEMBERS = {
+    "format_version",
+    "trajectory_id",
+    "t",
+    "positions",
+    "true_positions",
+    "labels_utf8",
+    "labels_offsets",
+    "labels_kind",
+    "time_origin_utf8",
+}
+#: Largest number of rows a file or frame may hold, and of samples ``resample`` may make
+#: (beyond it: DataFormatError). Reading a CSV at the limit takes about 3 GB of memory.
+MAX_ROWS = 10_000_000
+#: Largest CSV file read (bytes).
+MAX_CSV_BYTES = 2**30
+
+class DemonstrationsWarning(UserWarning):
+    """Something in recorded tracks was dropped or left unused (never silently)."""
+
+
+@dataclass(frozen=True)
+class LoadReport:
+    """What a loader did to a file or frame on the way to :class:`Demonstrations`.
+
+    Attributes
+    ----------
+    n_rows:
+        Data rows read.
+    n_trajectories:
+        Distinct ids in the input.
+    n_duplicates:
+        Exact duplicate rows dropped.
+    n_reordered:
+        Trajectories whose rows were not in time order (they were sorted).
+    n_splits:
+        Extra trajectories made by ``max_gap``.
+    dropped:
+        Labels of the pieces dropped for having fewer than 3 samples.
+    unused_columns:
+        Columns neither used nor listed in ``ignore_columns`` (each gave a warning).
+    resample:
+        The ``resample`` step (s), or ``None``.
+    max_gap:
+        The ``max_gap`` (s), or ``None``.
+    """
+
+    n_rows: int
+    n_trajectories: int
+    n_duplicates: int = 0
+    n_reordered: int = 0
+    n_splits: int = 0
+    dropped: tuple[str, ...] = ()
+    unused_columns: tuple[str, ...] = ()
+    resample: float | None = None
+    max_gap: float | None = None
+
+
+@dataclass(frozen=True)
+class DataSource:
+    """Where loaded demonstrations came from, so later errors name the file and columns.
+
+    Attributes
+    ----------
+    path:
+        The file, or ``None`` (a DataFrame).
+    id_column, time_column:
+        The input's own names of the id and time columns.
+    position_columns, true_position_columns:
+        Its names of the coordinates (``true_position_columns`` empty when absent).
+    rows:
+        Per trajectory, the input row of each sample, or ``None`` for a resampled
+        trajectory (its samples are not rows).
+    time_origin:
+        ISO 8601 time of ``t = 0`` when the times were date-times, else ``None``.
+    report:
+        The :class:`LoadReport`.
+    """
+
+    path: str | None
+    id_column: str = _NATIVE_ID
+    time_column: str = _NATIVE_TIME
+    position_columns: tuple[str, ...] = ("x", "y")
+    true_position_columns: tuple[str, ...] = ()
+    rows: tuple[np.ndarray | None, ...] | None = None
+    time_origin: str | None = None
+    report: LoadReport | None = None
+
+    def row_of(self, trajectory: int, sample: int) -> int:
+        """The input row of ``sample`` of trajectory ``trajectory`` (or ``sample`` itself)."""
+        if self.rows is None or self.rows[trajectory] is None:
+            return int(sample)
+        return int(self.rows[trajectory][sample])  # type: ignore[index]
+
+    def subset(self, indices: Sequence[int]) -> DataSource:
+        rows = None if self.rows is None else tuple(self.rows[i] for i in indices)
+        return replace(self, rows=rows)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """One demonstration: a read-only view into a :class:`Demonstrations`.
+
+    Attributes
+    ----------
+    id : int or str
+        The trajectory id (an integer or a label).
+    t : numpy.ndarray
+        Times, shape ``(T,)``, strictly increasing.
+    z : numpy.ndarray
+        Observed (odometry) positions, shape ``(T, d)``.
+    true_z : numpy.ndarray or None
+        True positions, shape ``(T, d)``, when known.
+    """
+
+    id: int | str
+    t: np.ndarray
+    z: np.ndarray
+    true_z: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        """Number of samples ``T``."""
+        return len(self.t)
+
+    def __repr__(self) -> str:
+        return f"Trajectory(id={self.id!r}, T={len(self.t)})"
+
+
+# ---------------------------------------------------------------------------
+# validation shared by the class and the loaders
+
+
+def _row_of(rows: np.ndarray | None, index: int) -> int:
+    return int(index) if rows is None else int(rows[index])
+
+
+def _first_true(mask: np.ndarray) -> int:
+    return int(np.flatnonzero(mask)[0])
+
+
+def _check_trajectory(
+    z: np.ndarray,
+    t: np.ndarray,
+    tid: TrajectoryId,
+    *,
+    true_z: np.ndarray | None = None,
+    dim: int | None = None,
+    path: str | None = None,
+    rows: np.ndarray | None = None,
+    fields: tuple[str, str, str] = ("positions", "times", "true_positions"),
+) -> None:
+    """Validate one trajectory's float64 arrays; raise DataFormatError on the first problem.
+
+    ``rows[i]`` is how sample ``i`` is reported (``None``: ``i`` itself); ``fields``
+    names the position, time and true-position data in messages; ``dim`` is the
+    dimension the other trajectories have.
+    """
+    z_name, t_name, true_name = fields
+    if z.ndim != 2 or not 1 <= z.shape[1] <= MAX_DIM:
+        raise DataFormatError(
+            f"positions must be coordinates of dimension 1 to {MAX_DIM}, an array of shape "
+            f"(T, d); got shape {z.shape}",
+            path=path,
+            trajectory=tid,
+            field=z_name,
+        )
+    if dim is not None and z.shape[1] != dim:
+        raise DataFormatError(
+            f"positions of dimension {z.shape[1]}, but the first trajectory's have {dim}",
+            path=path,
+            trajectory=tid,
+            field=z_name,
+        )
+    if t.ndim != 1 or len(t) != len(z):
+        raise DataFormatError(
+            f"times must have shape ({len(z)},) to match the positions, got {t.shape}",
+            path=path,
+            trajectory=tid,
+            field=t_name,
+        )
+    if len(t) < MIN_LENGTH:
+        raise DataFormatError(
+            f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(t)}",
+            path=path,
+            trajectory=tid,
+            row=_row_of(rows, 0) if len(t) else None,
+            field=t_name,
+        )
+    _check_finite_points(z, "position", path, tid, rows, z_name)
+    bad_t = ~np.isfinite(t)
+    if bad_t.any():
+        i = _first_true(bad_t)
+        raise DataFormatError(
+            f"time {t[i]!r} is not finite",
+            path=path,
+            trajectory=tid,
+            row=_row_of(rows, i),
+            field=t_name,
+        )
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = _first_true(steps <= 0) + 1
+        raise DataFormatError(
+            f"{t_name} must be strictly increasing within a trajectory: {t_name} = "
+            f"{float(t[i])!r} follows {t_name} = {float(t[i - 1])!r}",
+            path=path,
+            trajectory=tid,
+            row=_row_of(rows, i),
+            field=t_name,
+        )
+    if true_z is not None:
+        if true_z.shape != z.shape:
+            raise DataFormatError(
+                f"true positions must have the positions' shape {z.shape}, got {true_z.shape}",
+                path=path,
+                trajectory=tid,
+                field=true_name,
+            )
+        _check_finite_points(true_z, "true position", path, tid, rows, true_name)
+
+
+def _check_finite_points(
+    points: np.ndarray,
+    what: str,
+    path: str | None,
+    tid: TrajectoryId,
+    rows: np.ndarray | None,
+    field: str,
+) -> None:
+    """A DataFormatError naming the first row of ``points`` with a NaN or an infinity."""
+    bad = ~np.isfinite(points)
+    if bad.any():
+        i = _first_true(bad.any(axis=1))
+        raise DataFormatError(
+            f"{what} {points[i].tolist()} is not finite (NaN or infinity)",
+            path=path,
+            trajectory=tid,
+            row=_row_of(rows, i),
+            field=field,
+        )
+
+
+def _float_array(value: Any, what: str, tid: object) -> np.ndarray:
+    """A read-only float64 copy of ``value`` or a DataFormatError."""
+    try:
+        arr = np.array(value, dtype=np.float64, copy=True)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise DataFormatError(
+            f"cannot be read as an array of floats ({exc})", trajectory=tid, field=what
+        ) from None
+    arr.setflags(write=False)
+    return arr
+
+
+def _label_problem(value: str) -> str | None:
+    if not value:
+        return "an empty label"
+    if value != value.strip():
+        return "white space around the label"
+    if _CONTROL_RE.search(value):
+        return "a control character or line break (newline, tab, NUL, ...)"
+    return None
+
+
+def _as_id(value: Any, index: int) -> TrajectoryId:
+    if isinstance(value, str):
+        why = _label_problem(value)
+        if why is not None:
+            raise DataFormatError(
+                f"trajectory label {value!r} at index {index} is refused ({why})", field="ids"
+            )
+        return value
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise DataFormatError(
+            f"trajectory ids must be integers or strings, got {value!r} at index {index}",
+            field="ids",
+        )
+    if not _INT64_MIN <= int(value) <= _INT64_MAX:
+        raise DataFormatError(
+            f"trajectory id {int(value)} at index {index} does not fit in a 64-bit integer",
+            field="ids",
+        )
+    return int(value)
+
+
+def _positive_seconds(name: str, value: Any) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"{name} must be a number of seconds > 0, got {value!r}")
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"{name} must be a finite number of seconds > 0, got {value!r}")
+    return v
+
+

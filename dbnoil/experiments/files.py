@@ -1,0 +1,403 @@
+"""The files of a reproduction's ``--out`` directory: validated readers, the lock, worker lifetime.
+
+A reproduction (:func:`dbnoil.experiments.reproduction.reproduce`) keeps its state in its
+output directory, and resumes from it. Every file it reads back goes through a
+reader here, which reads only regular files within a size limit
+(:mod:`dbnoil._core.safe_reading`), parses strict JSON (unique keys, finite numbers) and
+checks every key and type, so that a damaged file gives one
+:class:`~dbnoil.errors.DataFormatError` naming it (a ``config.json`` with a bad
+value: :class:`~dbnoil.errors.ConfigError`), and :func:`check_reproduction_files`
+checks them all *before* any run starts:
+
+``config.json``
+    The :class:`~dbnoil.config.Config` (:func:`dbnoil.config.load_config`).
+``profile.json``
+    The :class:`~dbnoil.experiments.runs.Profile`: exactly its fields (``name`` str,
+    ``episodes``, ``test_starts``, ``seeds`` positive ints, ``rhos`` a non-empty
+    list of positive numbers, ``main_rho`` a positive number).
+``timing.json``
+    A list of objects with exactly ``runs_total``, ``runs_executed`` (ints,
+    ``0 <= runs_executed <= runs_total``), ``wall_time_s`` (a number >= 0),
+    ``n_jobs`` (int) and ``cores`` (int or null). It is read and rewritten only
+    under the lock, atomically (:func:`append_timing`).
+``irl_reward.npz``
+    The IRL reward: the arrays ``grid`` (float64, ``(gx * gy,)``, finite),
+    ``raw_reward`` (float64, ``(gx * gy,)``, finite) and ``meta`` (uint8, UTF-8 JSON
+    with exactly ``grid_origin`` (2 numbers), ``grid_cell`` (> 0) and
+    ``grid_shape`` (2 positive ints)), read with the bounds of
+    :func:`dbnoil._core.safe_reading.load_npz`.
+``expert.npz``
+    The expert (:meth:`dbnoil.ExpertDBN.load`).
+``runs/<key>.json``
+    One finished run (:func:`read_run_result`); a damaged one is run again.
+
+The lock. A reproduction holds an exclusive :func:`fcntl.flock` on ``OUT/.lock``
+for as long as it runs, with its PID written in the file; a second reproduction
+on the same directory refuses at once with :class:`ReproductionBusyError` naming
+that PID. The kernel releases the lock when the process ends, however it ends.
+
+Workers. A worker process of the local (loky) backend runs :func:`watch_parent`:
+a daemon thread that ends the worker within about half a second once the
+reproduction's process is gone (its parent PID changes, or the PID no longer
+exists), so a ``kill -9`` of the reproduction leaves no worker behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import threading
+import time
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+from dbnoil.errors import ConfigError, DataFormatError, DbnoilError
+
+__all__ = [
+    "LOCK_NAME",
+    "ReproductionBusyError",
+    "append_timing",
+    "check_reproduction_files",
+    "out_lock",
+    "read_irl_reward",
+    "read_profile",
+    "read_run_result",
+    "read_timing",
+    "watch_parent",
+]
+
+PathLike = str | os.PathLike[str]
+
+#: The lock file inside the output directory.
+LOCK_NAME = ".lock"
+#: Largest JSON file of a reproduction (bytes).
+MAX_JSON_BYTES = 16 * 2**20
+#: Largest IRL reward file (bytes).
+MAX_IRL_BYTES = 256 * 2**20
+#: Seconds between two looks of a worker's watchdog at its parent.
+WATCH_INTERVAL_S = 0.5
+
+_PROFILE_FIELDS = (
+    "name",
+    "episodes",
+    "test_starts",
+    "seeds",
+    "rhos",
+    "main_rho",
+    "rho_seeds",
+    "variant_seeds",
+    "scenarios",
+    "tuning_seeds",
+    "validation_starts",
+    "grid_gamma",
+    "grid_eta",
+    "grid_cost_scale",
+)
+_TIMING_FIELDS = ("runs_total", "runs_executed", "wall_time_s", "n_jobs", "cores")
+_SPEC_FIELDS = (
+    "method",
+    "policy",
+    "rho",
+    "seed",
+    "episodes",
+    "test_starts",
+    "scenario",
+    "state_cost",
+    "gamma",
+    "eta",
+    "cost_scale",
+)
+_META_FIELDS = ("grid_origin", "grid_cell", "grid_shape")
+
+
+class ReproductionBusyError(DbnoilError, RuntimeError):
+    """Another reproduction is running in the same output directory."""
+
+
+def _err(path: PathLike, message: str) -> DataFormatError:
+    return DataFormatError(message, path=os.fspath(path))
+
+
+def _json(path: PathLike, expect: type) -> Any:
+    from dbnoil._core.safe_reading import read_json_file
+
+    return read_json_file(path, DataFormatError, max_bytes=MAX_JSON_BYTES, expect=expect)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    if isinstance(v, int):
+        return abs(v) < 2**1000  # math.isfinite would overflow
+    return math.isfinite(v)
+
+
+def _exact_keys(path: PathLike, obj: Mapping[str, Any], keys: tuple[str, ...], where: str) -> None:
+    if set(obj) != set(keys):
+        missing = [k for k in keys if k not in obj]
+        extra = sorted(k for k in obj if k not in keys)
+        raise _err(
+            path, f"{where} must have exactly {list(keys)} (missing {missing}, extra {extra})"
+        )
+
+
+# ===================================================================== readers
+def read_profile(path: PathLike) -> dict[str, Any]:
+    """The validated fields of ``profile.json`` (``rhos`` as a tuple), for ``Profile(**fields)``."""
+    data = _json(path, dict)
+    _exact_keys(path, data, _PROFILE_FIELDS, "profile.json")
+    if not isinstance(data["name"], str) or not data["name"]:
+        raise _err(path, "profile name must be a non-empty string")
+    for key in (
+        "episodes",
+        "test_starts",
+        "seeds",
+        "rho_seeds",
+        "variant_seeds",
+        "tuning_seeds",
+        "validation_starts",
+    ):
+        v = data[key]
+        if not _is_int(v) or not 1 <= v <= 10**9:
+            raise _err(path, f"profile {key} must be an integer in [1, 10^9], got {v!r:.40}")
+    sc = data["scenarios"]
+    if not (isinstance(sc, list) and 1 <= len(sc) <= 100 and all(isinstance(s, str) for s in sc)):
+        raise _err(path, "profile scenarios must be a list of 1 to 100 names")
+    for key, hi in (("grid_gamma", 1.0), ("grid_eta", 1.0), ("grid_cost_scale", 1e6)):
+        g = data[key]
+        if not (isinstance(g, list) and 1 <= len(g) <= 100):
+            raise _err(path, f"profile {key} must be a list of 1 to 100 numbers")
+        for v in g:
+            if not _is_number(v) or not 0 <= v <= hi:
+                raise _err(
+                    path, f"profile {key} values must be numbers in [0, {hi:g}], got {v!r:.40}"
+                )
+    rhos = data["rhos"]
+    if not isinstance(rhos, list) or not rhos or len(rhos) > 1000:
+        raise _err(path, "profile rhos must be a non-empty list (at most 1,000)")
+    for v in [*rhos, data["main_rho"]]:
+        if not _is_number(v) or not 0 < v <= 1e6:
+            raise _err(
+                path, f"profile rhos and main_rho must be numbers in (0, 1e6], got {v!r:.40}"
+            )
+    lists = ("scenarios", "grid_gamma", "grid_eta", "grid_cost_scale")
+    return {
+        **data,
+        **{k: tuple(data[k]) for k in lists},
+        "rhos": tuple(float(r) for r in rhos),
+        "main_rho": float(data["main_rho"]),
+    }
+
+
+def read_timing(path: PathLike) -> list[dict[str, Any]]:
+    """The validated entries of ``timing.json`` (an empty list when the file does not exist)."""
+    if not os.path.lexists(path):
+        return []
+    data = _json(path, list)
+    for i, entry in enumerate(data):
+        where = f"timing.json entry {i}"
+        if not isinstance(entry, dict):
+            raise _err(path, f"{where} must be an object")
+        _exact_keys(path, entry, _TIMING_FIELDS, where)
+        total, done = entry["runs_total"], entry["runs_executed"]
+        if not (_is_int(total) and _is_int(done) and 0 <= done <= total):
+            raise _err(
+                path, f"{where}: runs_executed and runs_total must be ints, 0 <= executed <= total"
+            )
+        if not _is_number(entry["wall_time_s"]) or entry["wall_time_s"] < 0:
+            raise _err(path, f"{where}: wall_time_s must be a number >= 0")
+        if not _is_int(entry["n_jobs"]):
+            raise _err(path, f"{where}: n_jobs must be an integer")
+        if entry["cores"] is not None and not (_is_int(entry["cores"]) and entry["cores"] >= 1):
+            raise _err(path, f"{where}: cores must be a positive integer or null")
+    return data
+
+
+def append_timing(path: PathLike, entry: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Append ``entry`` to ``timing.json`` atomically (call under :func:`out_lock`)."""
+    import json
+
+    from dbnoil._core.atomic import atomic_write
+
+    timings = [*read_timing(path), dict(entry)]
+    with atomic_write(path, "w") as fh:
+        fh.write(json.dumps(timings, indent=1) + "\n")
+    read_timing(path)  # what was written reads back
+    return timings
+
+
+def read_irl_reward(path: PathLike) -> tuple[Any, Any, dict[str, Any]]:
+    """``(grid, raw_reward, meta)`` of ``irl_reward.npz``, every array and key checked."""
+    import numpy as np
+
+    from dbnoil._core.safe_reading import load_npz, parse_json
+
+    arrays = load_npz(
+        path,
+        DataFormatError,
+        expected={"grid": (None,), "raw_reward": (None,), "meta": (None,)},
+        dtypes={"grid": "<f8", "raw_reward": "<f8", "meta": "|u1"},
+        max_file_bytes=MAX_IRL_BYTES,
+    )
+    meta = parse_json(arrays["meta"].tobytes(), DataFormatError, path=path, what="array 'meta'")
+    if not isinstance(meta, dict):
+        raise _err(path, "array 'meta' must hold a JSON object")
+    _exact_keys(path, meta, _META_FIELDS, "meta")
+    origin, cell, shape = meta["grid_origin"], meta["grid_cell"], meta["grid_shape"]
+    if not (isinstance(origin, list) and len(origin) == 2 and all(map(_is_number, origin))):
+        raise _err(path, "meta grid_origin must be 2 finite numbers")
+    if not _is_number(cell) or not 0 < cell <= 1e6:
+        raise _err(path, "meta grid_cell must be a number in (0, 1e6]")
+    if not (
+        isinstance(shape, list) and len(shape) == 2 and all(_is_int(n) and n >= 1 for n in shape)
+    ):
+        raise _err(path, "meta grid_shape must be 2 positive integers")
+    n = shape[0] * shape[1]
+    for name in ("grid", "raw_reward"):
+        arr = arrays[name]
+        if arr.shape != (n,):
+            raise _err(
+                path, f"array {name!r} has {arr.shape[0]} cells, grid_shape {shape} needs {n}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise _err(path, f"array {name!r} holds non-finite values")
+    return arrays["grid"], arrays["raw_reward"], meta
+
+
+def read_run_result(path: PathLike, spec: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """A finished run's ``runs/<key>.json``: its keys and spec checked (and equal to ``spec``)."""
+    data = _json(path, dict)
+    for key, kind in (("key", str), ("spec", dict), ("train", dict), ("test", dict)):
+        if not isinstance(data.get(key), kind):
+            raise _err(path, f"run result {key!r} must be a JSON {kind.__name__}")
+    _exact_keys(path, data["spec"], _SPEC_FIELDS, "spec")
+    if spec is not None and data["spec"] != dict(spec):
+        raise _err(path, "the run's spec differs from the one planned")
+    for table in ("q", "qstar"):
+        if not isinstance(data["test"].get(table), dict):
+            raise _err(path, f"run result test.{table} must be an object")
+    return data
+
+
+def check_reproduction_files(out: PathLike) -> None:
+    """Validate every file a resumed reproduction will read; a missing file is no error.
+
+    Raises
+    ------
+    DataFormatError, ConfigError, ModelFormatError
+        Naming the first damaged file, before any run starts.
+    """
+    outp = Path(out)
+    if os.path.lexists(outp / "config.json"):
+        from dbnoil.config import load_config
+
+        load_config(outp / "config.json")
+    if os.path.lexists(outp / "profile.json"):
+        read_profile(outp / "profile.json")
+    read_timing(outp / "timing.json")
+    if os.path.lexists(outp / "irl_reward.npz"):
+        read_irl_reward(outp / "irl_reward.npz")
+    if os.path.lexists(outp / "expert.npz"):
+        import dbnoil
+
+        dbnoil.ExpertDBN.load(outp / "expert.npz")
+
+
+# ===================================================================== the lock
+def _lock_holder(fd: int) -> str:
+    try:
+        os.lseek(fd, 0, os.SEEK_SET)
+        text = os.read(fd, 64).decode("ascii", "replace").strip()
+    except OSError:
+        return "unknown"
+    return text if text.isdigit() else "unknown"
+
+
+@contextlib.contextmanager
+def out_lock(out: PathLike) -> Iterator[Path]:
+    """Hold the exclusive lock of the output directory ``out`` (created if needed).
+
+    Raises
+    ------
+    ReproductionBusyError
+        Another process holds it; the message names its PID.
+    """
+    import fcntl
+
+    outp = Path(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    path = outp / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    except OSError as exc:
+        raise ConfigError(f"{outp}: cannot create the lock file ({exc.strerror or exc})") from exc
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ReproductionBusyError(
+                f"{outp} is in use by another reproduction (pid {_lock_holder(fd)}); "
+                "wait for it to finish or use another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield path
+    finally:
+        os.close(fd)  # releases the lock
+
+
+# ===================================================================== workers
+_watched: int | None = None
+_watch_lock = threading.Lock()
+
+
+def _parent_gone(parent: int, first_ppid: int) -> bool:
+    if first_ppid == parent:
+        return os.getppid() != parent  # reparented: the parent died (no PID-reuse race)
+    try:
+        os.kill(parent, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
+def _end_worker() -> None:
+    try:
+        from dbnoil._core.atomic import _cleanup_in_flight
+
+        _cleanup_in_flight()
+    finally:
+        os._exit(1)
+
+
+def watch_parent(parent: int, interval: float = WATCH_INTERVAL_S) -> bool:
+    """End this (worker) process once process ``parent`` is gone; idempotent per process.
+
+    Returns True when a watchdog was started now, False when one already runs or
+    ``parent`` is this process.
+    """
+    global _watched
+    if parent == os.getpid():
+        return False
+    with _watch_lock:
+        if _watched is not None:
+            return False
+        _watched = parent
+    first_ppid = os.getppid()
+
+    def loop() -> None:
+        while True:
+            if _parent_gone(parent, first_ppid):
+                _end_worker()
+            time.sleep(interval)
+
+    threading.Thread(target=loop, name="dbnoil-parent-watchdog", daemon=True).start()
+    return True

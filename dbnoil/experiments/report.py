@@ -1,0 +1,519 @@
+"""``report.md`` of a reproduction: tuning, one section per scenario, the paper's tables, paired tests.
+
+Each table of the report is rendered from a *display* CSV (``tables/*_display.csv``:
+the numbers formatted as "mean [95% interval]"), itself made from the numeric CSV
+beside it, so the report, the display tables and the numbers cannot disagree (the
+tests check it). Every verdict on a claim of the paper comes from
+``tables/claims.csv``: a paired Wilcoxon signed-rank test over seeds,
+Holm-corrected over all the claims of the profile, with the rank-biserial
+correlation as its effect size (:mod:`dbnoil.evaluation.stats`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from dbnoil.experiments.figures import FIGURES
+from dbnoil.experiments.runs import (
+    PAPER,
+    Profile,
+    _fmt,
+    _write_csv,
+    markdown_table,
+    read_csv,
+)
+
+__all__ = ["DISPLAY_TABLES", "write_report"]
+
+#: display table -> its numeric source and its columns: (header, column, format, percent).
+#: ``format``: ``None`` copies the column as it is; an int: that many decimals (with the
+#: ``_lo`` / ``_hi`` interval when the source has one); ``"p"``: a p-value (2 significant
+#: digits).
+DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool]]]] = {
+    "methods_display.csv": (
+        "methods.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("method", "method", None, False),
+            ("seeds", "n_seeds", None, False),
+            ("gamma", "gamma", None, False),
+            ("eta", "eta", None, False),
+            ("cost scale", "cost_scale", None, False),
+            ("training success (%)", "train_success", 1, True),
+            ("collapsed (training)", "train_collapsed", None, False),
+            ("training actions / episode", "train_actions", 1, False),
+            ("test success, Q* (%)", "test_qstar_success", 1, True),
+            ("collapsed (Q*)", "test_qstar_collapsed", None, False),
+            ("test success, Q (%)", "test_q_success", 1, True),
+            ("collapsed (Q)", "test_q_collapsed", None, False),
+            ("outside, Q* (%)", "test_qstar_outside", 1, True),
+            ("test actions, Q*", "test_qstar_actions", 1, False),
+            ("STED, Q*", "test_qstar_sted", 3, False),
+            ("SSPD, Q*", "test_qstar_sspd", 3, False),
+            ("test R_hat, Q*", "test_qstar_r_hat", 3, False),
+            ("training time (s)", "train_time_s", 2, False),
+        ],
+    ),
+    "table1_display.csv": (
+        "table1.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("rho", "rho", None, False),
+            ("seeds", "n_seeds", None, False),
+            ("training success (%)", "train_success", 2, False),
+            ("paper success (%)", "paper_success", None, False),
+            ("test success, Q* (%)", "test_success", 1, False),
+            ("training time (s)", "time_s", 2, False),
+            ("paper time (s)", "paper_time_s", None, False),
+            ("Q-table states", "n_states", 0, False),
+        ],
+    ),
+    "table2_display.csv": (
+        "table2.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("imitation policy", "policy", None, False),
+            ("reading of eq. (6)", "state_cost", None, False),
+            ("seeds", "n_seeds", None, False),
+            ("success (%)", "success", 2, False),
+            ("collapsed", "collapsed", None, False),
+            ("paper", "paper_success", None, False),
+            ("lost (%)", "lost", 2, False),
+            ("paper", "paper_lost", None, False),
+            ("outside (%)", "outside", 2, False),
+            ("paper", "paper_outside", None, False),
+            ("STED", "sted", 3, False),
+            ("paper", "paper_sted", None, False),
+            ("SSPD", "sspd", 3, False),
+            ("paper", "paper_sspd", None, False),
+            ("success with Q (%)", "q_success", 2, False),
+        ],
+    ),
+    "gap_display.csv": (
+        "gap.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("learner", "learner", None, False),
+            ("update", "update", None, False),
+            ("imitation policy", "policy", None, False),
+            ("reading of eq. (6)", "state_cost", None, False),
+            ("seeds", "n_seeds", None, False),
+            ("test success, Q* (%)", "test_success", 1, True),
+            ("learner's cost (test, Q*)", "r_hat", 3, False),
+            ("best of the 8 actions along the learner's path", "best_cost", 3, False),
+            ("greedy picks the cheapest action (%)", "picked_best", 1, True),
+            ("teacher's own R_hat, noise-free", "teacher_r_hat", 3, False),
+            ("teacher's own R_hat, with its noise", "teacher_r_hat_noisy", 3, False),
+        ],
+    ),
+    "fig4_display.csv": (
+        "fig4_quarters.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("quarter", "quarter", None, False),
+            ("exploration rate", "exploration_rate", 3, False),
+            ("learning rate (success)", "learning_rate", 3, False),
+            ("imitation cost R_hat", "imitation_cost", 3, False),
+        ],
+    ),
+    "tuning_display.csv": (
+        "tuning.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("method", "method", None, False),
+            ("gamma", "gamma", None, False),
+            ("eta", "eta", None, False),
+            ("cost scale", "cost_scale", None, False),
+            ("tuning seeds", "n_seeds", None, False),
+            ("validation success (%)", "validation_success", 1, True),
+            ("validation STED", "validation_sted", 3, False),
+            ("validation actions", "validation_actions", 1, False),
+            ("training success (%)", "train_success", 1, True),
+            ("chosen", "chosen", None, False),
+        ],
+    ),
+    "claims_display.csv": (
+        "claims.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("claim", "figure", None, False),
+            ("statement", "statement", None, False),
+            ("seeds", "n_pairs", None, False),
+            ("mean, a", "mean_a", 3, False),
+            ("mean, b", "mean_b", 3, False),
+            ("median a - b", "median_diff", 3, False),
+            ("rank-biserial", "rank_biserial", 2, False),
+            ("p", "p", "p", False),
+            ("p (Holm)", "p_holm", "p", False),
+            ("verdict", "verdict", None, False),
+        ],
+    ),
+}
+
+
+def _num(row: dict[str, str], name: str) -> float:
+    v = row.get(name, "")
+    return float(v) if v not in ("", "nan", None) else math.nan
+
+
+def _p(v: float) -> str:
+    if not math.isfinite(v):
+        return "n/a"
+    return f"{v:.2g}" if v < 0.01 else f"{v:.2f}"
+
+
+def _display(
+    numeric: Path, display: Path, columns: list[tuple[str, str, int | str | None, bool]]
+) -> None:
+    rows = read_csv(numeric)
+    out = []
+    for r in rows:
+        line = []
+        for _, c, digits, pct in columns:
+            if digits is None:
+                line.append(r[c])
+            elif digits == "p":
+                line.append(_p(_num(r, c)))
+            elif f"{c}_lo" in r:
+                line.append(_fmt(_num(r, c), _num(r, f"{c}_lo"), _num(r, f"{c}_hi"), digits, pct))
+            else:
+                m = _num(r, c)
+                line.append(_fmt(m, m, m, int(digits), pct))
+        out.append(line)
+    _write_csv(display, [c for _, c, _, _ in columns], out)
+
+
+_WHY = {
+    "SL": (
+        "SL's distance-decrease reward is a near-perfect shaping signal wherever the straight "
+        "line to the goal is also the teacher's motion"
+    ),
+    "Q-learning": "Q-learning's sparse reward suffices once the goal has been found often enough",
+    "IRL": "the IRL reward, a cost per step toward the goal, acts like a shortest-path reward",
+}
+
+
+def _summary(claims: list[dict[str, str]]) -> str:
+    groups: dict[str, list[str]] = {}
+    for c in claims:
+        v = c["verdict"].split(" (")[0]
+        groups.setdefault(v, []).append(c["statement"])
+    parts = []
+    for v in ("holds", "reversed", "not significant", "no difference"):
+        if v in groups:
+            parts.append(f"**{v}** ({len(groups[v])}): " + "; ".join(groups[v]))
+    return " ".join(f"{p}." for p in parts)
+
+
+def _scenario_title(name: str) -> str:
+    from dbnoil.world.scenarios import SCENARIOS
+
+    return SCENARIOS[name].title if name in SCENARIOS else name
+
+
+def _tuning_lines(t: Path) -> list[str]:
+    rows = read_csv(t / "tuning.csv")
+    if not rows:
+        return ["No tuning runs."]
+    chosen = [r for r in rows if r["chosen"] == "yes"]
+    lines = [
+        "Every method gets its discount gamma and learning rate eta from the same grid "
+        "(OIL also its cost scale; OIL-Q is tuned afterwards at OIL's chosen scale), each "
+        "configuration trained with the "
+        "reported runs' budget on tuning seeds and tested greedily (Q*) from validation starts, neither "
+        "of which overlaps the reported seeds or their test starts "
+        "(`dbnoil/experiments/tuning.py`). The highest validation success wins; ties go to the lower "
+        "STED to the teacher. Chosen:",
+        "",
+        "| method | gamma | eta | cost scale | validation success (%) | validation STED |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in chosen:
+        lines.append(
+            f"| {r['method']} | {r['gamma']} | {r['eta']} | {r['cost_scale'] or '-'} | "
+            f"{100 * _num(r, 'validation_success'):.1f} | {_num(r, 'validation_sted'):.3f} |"
+        )
+    sl = [r for r in rows if r["method"] == "SL"]
+    if sl:
+        best_by_gamma: dict[str, float] = {}
+        for r in sl:
+            best_by_gamma[r["gamma"]] = max(
+                best_by_gamma.get(r["gamma"], -1.0), _num(r, "validation_success")
+            )
+        lines += [
+            "",
+            "SL's best validation success per discount: "
+            + ", ".join(f"gamma {g}: {100 * v:.1f}%" for g, v in best_by_gamma.items())
+            + ".",
+        ]
+    lines += ["", "The whole grid (`tables/tuning.csv`):", ""]
+    cols = DISPLAY_TABLES["tuning_display.csv"][1]
+    lines.append(markdown_table(t / "tuning_display.csv", [(h, c) for h, c, _, _ in cols]))
+    return lines
+
+
+def write_report(
+    out: Path, profile: Profile, results: list[dict[str, Any]], seeds: list[int]
+) -> Path:
+    """Write the display tables and ``report.md``; return the report's path."""
+    from dbnoil import __version__
+    from dbnoil._core.atomic import atomic_write
+
+    t = out / "tables"
+    for disp, (src, cols) in DISPLAY_TABLES.items():
+        if (t / src).exists():
+            _display(t / src, t / disp, cols)
+
+    timing = []
+    if (out / "timing.json").exists():
+        timing = json.loads((out / "timing.json").read_text())
+    total = sum(x["wall_time_s"] for x in timing)
+    jobs = timing[-1]["n_jobs"] if timing else 1
+
+    def table(name: str, where: dict[str, str] | None = None) -> str:
+        cols = [(h, c) for h, c, _, _ in DISPLAY_TABLES[name][1]]
+        if where:
+            cols = [(h, c) for h, c in cols if c not in where]
+        return markdown_table(t / name, cols, where)
+
+    def image(key: str, caption: str) -> str:
+        path = out / "figures" / FIGURES[key]
+        return f"![{caption}](figures/{FIGURES[key]})\n" if path.exists() else ""
+
+    claims = read_csv(t / "claims.csv")
+    n = len(seeds)
+    floor = 2.0 / 2**n if n else math.nan
+    lines = [
+        "# dbnoil reproduction report",
+        "",
+        f"Profile **{profile.name}**: {profile.episodes} training episodes per run, "
+        f"{profile.test_starts} test starts, {n} seeds, rho = {profile.main_rho:g} unless "
+        f"stated (the rho sweep on {min(profile.rho_seeds, n)} seeds), scenarios "
+        f"{', '.join(profile.scenarios)}; {len(results)} runs; dbnoil {__version__}.",
+        f"Preparing, tuning and running the experiments took {total:.1f} s of wall time in "
+        f"{len(timing)} invocation(s) of `reproduce`, {jobs} parallel job(s) on a machine with "
+        f"{os.cpu_count()} cores (tables and figures not included).",
+        "",
+        "Numbers are the mean over seeds with a 95% Student-t interval in brackets; the paper "
+        "reports single runs. Every method of one seed is tested from the same starts, so "
+        "each verdict rests on a paired Wilcoxon signed-rank test of the per-seed values "
+        f"(two-sided), Holm-corrected over all {len(claims)} claims of this profile, with the "
+        "rank-biserial correlation as effect size (+1: a beats b on every seed that differs). "
+        f"A claim *holds* when its Holm p-value is below 0.05 in the claimed direction. With "
+        f"{n} seeds the smallest two-sided p-value possible is {floor:.2g}"
+        + (
+            ", so no claim can be significant before Holm's correction even raises it"
+            if floor >= 0.05
+            else ""
+        )
+        + ". *Collapsed* counts the seeds whose success rate is below 50% (per-seed success "
+        "is bimodal: a seed reaches the goal from nearly every start or collapses). Testing is "
+        "greedy (epsilon = 0) from new starts, with Q* (eq. (10)) as in the paper and with the "
+        "Q-table itself (eq. (9)). STED and SSPD compare each test trajectory with the teacher's "
+        "(noise-free) trajectory from the same start. Every number is in `tables/*.csv` "
+        "(each with a `scenario` column), every figure in `figures/`.",
+        "",
+        "## Tuning",
+        "",
+        *_tuning_lines(t),
+        "",
+        "## Scenarios",
+        "",
+        "The same methods, tuned once in the paper's world, in each world "
+        "(`dbnoil/world/scenarios.py`). OIL-Q (OIL's reward with the standard Q-learning update) "
+        "is a documented variant, reported beside the methods but in no claim.",
+        "",
+    ]
+    for sc in profile.scenarios:
+        cl = [c for c in claims if c["scenario"] == sc]
+        lines += [
+            f"### Scenario `{sc}`: {_scenario_title(sc)}",
+            "",
+            table("methods_display.csv", {"scenario": sc}),
+            "",
+            "Which of the paper's claims hold here: " + (_summary(cl) or "none could be tested."),
+            "",
+            "Paired tests (a is the first named, b the other; means over seeds):",
+            "",
+            table("claims_display.csv", {"scenario": sc}) if cl else "",
+            "",
+        ]
+        if sc == "paper":
+            lines += [image("fig3", "Fig. 3"), image("fig6", "Fig. 6")]
+        lines.append("")
+    lines += [
+        "## Table I: the Q-table threshold rho",
+        "",
+        table("table1_display.csv"),
+        "",
+        image("table1", "Table I"),
+        "## Fig. 4: exploration, learning rate and imitation cost per training quarter",
+        "",
+        "The paper does not define its 'learning rate'; we show the success rate of each quarter.",
+        "",
+        table("fig4_display.csv"),
+        "",
+        image("fig4", "Fig. 4"),
+        "## Fig. 5: imitation loss during training, and what the R_hat gap is made of",
+        "",
+        *_gap_lines(t),
+        "",
+        image("fig5", "Fig. 5"),
+        "## Fig. 7 and Fig. 8: Q* clusters and the learner's transition matrix",
+        "",
+        "The clusters' positions, mean actions and P(a | S^) are in `tables/qstar_<policy>.csv`, "
+        "the learners' transition matrices in `tables/tm_learner_<policy>.csv` and the expert's "
+        "in `tables/tm_expert.csv`.",
+        "",
+        image("fig7", "Fig. 7"),
+        image("fig8", "Fig. 8"),
+        "## Table II: the three imitation policies, under both readings of eq. (6) (testing with Q*)",
+        "",
+        "eq. (6) compares the reached position with g_s(s_t|t-1), which can be read as the CLG "
+        "one-step prediction of the expert's dynamics (`clg_prediction`, our default) or as the "
+        "position Gaussian of the most probable next cluster (`predicted_cluster`); "
+        "`learner.state_cost` chooses. P_dot does not depend on it.",
+        "",
+        table("table2_display.csv"),
+        "",
+        "## Deep-RL reference (PPO)",
+        "",
+        _deep_line(out),
+        "",
+        "## Deviations",
+        "",
+        *_deviations(t, profile),
+        "",
+    ]
+    path = out / "report.md"
+    with atomic_write(path, "w") as fh:
+        fh.write("\n".join(lines))
+    return path
+
+
+def _deep_line(out: Path) -> str:
+    p = out / "deep" / "summary.json"
+    if not p.exists():
+        return (
+            "Not run: PPO runs only with `dbnoil reproduce --deep` and the optional `deep` extra "
+            "(Stable-Baselines3 and the CPU build of torch); it is not part of this profile's time."
+        )
+    summary = json.loads(p.read_text())
+    if "skipped" in summary:
+        return f"Asked for with `--deep` but skipped: {summary['skipped']}."
+    b = summary["budget"]
+    lines = [
+        "PPO (Stable-Baselines3, `dbnoil/experiments/deep.py`) is **not one of the paper's methods and not "
+        "in any claim**: it acts with the same 8 discrete actions at the expert's cluster speed "
+        "(`LearnerActionsEnv`), but through a neural policy on the continuous observation "
+        "[x, v] rather than a probabilistic Q-table over recorded states, and it learns from "
+        f"environment steps with its own budget: {b['timesteps']:,} steps per run, "
+        f"{b['seeds']} seed(s), tested greedily from the reproduction's test starts of the "
+        "same seeds. Its time is not counted in the profile's.",
+        "",
+        "| PPO reward | test success (%) | outside (%) | test actions | STED | training time (s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for reward, label in (("task", "task (+1 goal, -1 outside)"), ("imitation", "1 - R_hat")):
+        r = summary.get(reward, {})
+        lines.append(
+            f"| {label} | {100 * r.get('success', math.nan):.1f} | "
+            f"{100 * r.get('outside', math.nan):.1f} | {r.get('mean_actions', math.nan):.1f} | "
+            f"{r.get('sted', math.nan):.3f} | {r.get('train_time_s', math.nan):.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def _gap_lines(t: Path) -> list[str]:
+    rows = read_csv(t / "gap.csv")
+    lines = [
+        "The learner's test R_hat beside two references along the same test starts: the best "
+        "of the 8 actions at every step of the learner's own path (what the action set allows: "
+        "the mapping's share of the gap), and the teacher's own R_hat along its noise-free and "
+        "its noisy paths (what the expert's model charges the teacher itself). The rest is "
+        "the learner's share; the greedy-picks-cheapest rate says how often the learned policy "
+        "took the action of least cost (the policy's own cost: R_hat, P_dot or P_ddot). OIL-Q is "
+        "OIL's reward with the standard Q-learning update, the documented variant that has no "
+        "renormalisation fixed point.",
+        "",
+        markdown_table(
+            t / "gap_display.csv",
+            [(h, c) for h, c, _, _ in DISPLAY_TABLES["gap_display.csv"][1]],
+        ),
+    ]
+    r = next(
+        (
+            x
+            for x in rows
+            if x["learner"] == "OIL"
+            and x["policy"] == "R_hat"
+            and x["state_cost"] == "clg_prediction"
+        ),
+        None,
+    )
+    q = next((x for x in rows if x["learner"] == "OIL-Q"), None)
+    if r is not None and math.isfinite(_num(r, "best_cost")):
+        lines += [
+            "",
+            f"With R_hat and the default reading: the learner's R_hat is "
+            f"{_num(r, 'r_hat'):.3f} against the paper's {PAPER['r_hat_after_3k']}; the best of "
+            f"the 8 actions along its path costs {_num(r, 'best_cost'):.3f}, the teacher itself "
+            f"{_num(r, 'teacher_r_hat'):.3f} noise-free and {_num(r, 'teacher_r_hat_noisy'):.3f} "
+            f"with its noise; greedy picked the cheapest action at "
+            f"{100 * _num(r, 'picked_best'):.1f}% of the steps.",
+        ]
+        if q is not None:
+            lines[-1] += (
+                f" OIL-Q, the same reward with the standard Q-learning update instead of the "
+                f"renormalised eq. (11) (`RewardSpec(kind='imitation', update='q_learning')`, "
+                f"method `OIL-Q` in `dbnoil.baselines.methods`), picked it at "
+                f"{100 * _num(q, 'picked_best'):.1f}% of its steps, with a test cost of "
+                f"{_num(q, 'r_hat'):.3f} and {100 * _num(q, 'test_success'):.1f}% test success "
+                f"(OIL: {100 * _num(r, 'test_success'):.1f}%)."
+            )
+    return lines
+
+
+def _deviations(t: Path, profile: Profile) -> list[str]:
+    """What the paper's world does not confirm, and what we think causes it."""
+    claims = [c for c in read_csv(t / "claims.csv") if c["scenario"] == "paper"]
+    items = []
+    rho = [c for c in claims if c["claim"].startswith("rho_")]
+    if rho:
+        held = [c for c in rho if c["verdict"] == "holds"]
+        n = min(int(c["n_pairs"]) for c in rho)
+        items.append(
+            f"- *Table I: rho = {profile.main_rho:g} trains fastest, and training success falls "
+            f"for larger rho*: {len(held)} of {len(rho)} paired tests hold, on {n} seeds (the "
+            f"smallest two-sided p-value {n} seeds allow is {2.0 / 2**n:.2g}). A run trains in "
+            "about a second here (a compiled loop) against the paper's 90 to 114 s, so timing "
+            "differences are within the noise of a shared machine."
+        )
+    for c in claims:
+        if c["verdict"] == "holds" or c["claim"].startswith("rho_"):
+            continue
+        text = f"- *{c['statement']}* ({c['figure']}): {c['verdict']}."
+        b = c["b"]
+        if c["claim"].startswith("test_success") and b in _WHY and c["verdict"] != "holds":
+            text += f" {_WHY[b]}."
+        items.append(text)
+    f5 = read_csv(t / "fig5_costs.csv")
+    if f5:
+        last = [r for r in f5 if _num(r, "episode") >= 3000] or f5[-max(1, len(f5) // 4) :]
+        r_end = sum(_num(r, "r_hat") for r in last) / len(last)
+        items.append(
+            f"- *R_hat drops below 0.1 after 3k episodes, to about {PAPER['r_hat_after_3k']}* "
+            f"(Fig. 5): ours ends at {r_end:.3f}. The paper does not say how a Mahalanobis "
+            "distance becomes an abnormality in [0, 1]; the decomposition above shows how much "
+            "of our plateau the mapping itself makes (the teacher's own cost and the best of "
+            "the 8 actions) and how much the learner."
+        )
+    items.append(
+        "- *STED and SSPD values* are in our arena's units (25 units from the centre to a "
+        "wall); the paper's units are not given, so only orders compare."
+    )
+    return items or ["- Every claim tested in the paper's world holds."]

@@ -1,0 +1,866 @@
+"""The paper's experiments (Section III), rerunnable, fair and with paired statistics.
+
+This module holds the profiles, the plans and the execution of one run;
+:func:`dbnoil.experiments.reproduction.reproduce` runs, in order, each stage resuming from the
+files already in ``OUT`` (an interrupted reproduction picks up where it stopped):
+
+1. *Worlds* (:mod:`dbnoil.world.scenarios`): the demonstrations, expert and IRL reward
+   of each scenario (``OUT/expert.npz`` and ``OUT/irl_reward.npz`` for the paper's
+   world; ``OUT/scenarios/<name>/[seed<k>/]`` for the others).
+2. *Tuning* (:mod:`dbnoil.experiments.tuning`): every method's discount and learning rate
+   (and OIL's cost scale) from one grid, on tuning seeds and validation starts
+   disjoint from the reported ones (``OUT/tuning/``).
+3. *Runs*: every independent training run a profile asks for (scenario x method
+   x seed, the imitation policies, both readings of eq. (6), the OIL-Q variant and
+   the rho sweep) with the tuned values, in parallel through joblib, each written
+   to ``OUT/runs/<key>.json`` (and its training log to a CSV) as it finishes.
+
+:func:`dbnoil.experiments.reproduction.aggregate` then aggregates them into every table
+(``tables/*.csv``, each with a
+``scenario`` column) and figure of the paper, tests every claim of the paper
+that the runs can check with a paired Wilcoxon signed-rank test over seeds
+(Holm-corrected over the profile's claims, with an effect size,
+:mod:`dbnoil.evaluation.stats`), and writes ``OUT/report.md``.
+
+Profiles (:data:`PROFILES`): ``paper`` runs the paper's budgets (4,000
+episodes, 300 test starts) over 20 seeds; ``quick`` a smaller version over 5
+seeds; ``tiny`` is for tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dbnoil._core.tables import read_csv
+from dbnoil.baselines.methods import METHODS, VARIANTS
+from dbnoil.config import Config
+from dbnoil.errors import ConfigError
+
+__all__ = [
+    "PAPER",
+    "POLICIES",
+    "POLICY_LABEL",
+    "PROFILES",
+    "FitSpec",
+    "Profile",
+    "RunSpec",
+    "execute_run",
+    "markdown_table",
+    "mean_ci",
+    "plan_fits",
+    "plan_runs",
+    "read_csv",
+    "starts_for",
+]
+
+POLICIES = ("global", "action", "state")
+_RATE = (0.0, 1.0)
+POLICY_LABEL = {"global": "R_hat", "action": "P_dot", "state": "P_ddot"}
+OUTCOMES = ("success", "lost", "outside")
+STATE_COSTS = ("clg_prediction", "predicted_cluster")
+
+#: The paper's reported numbers (single runs).
+PAPER: dict[str, Any] = {
+    "table1": {
+        1.0: (96.74, 110.49),
+        1.5: (95.99, 93.71),
+        2.0: (96.11, 102.02),
+        2.5: (96.04, 99.89),
+        3.0: (96.52, 90.24),
+        3.5: (94.87, 97.83),
+        4.0: (93.01, 100.04),
+        4.5: (91.56, 109.33),
+        5.0: (88.93, 114.26),
+    },
+    "table2": {
+        "global": {"success": 97.22, "lost": 1.05, "outside": 1.73, "sted": 0.551, "sspd": 0.164},
+        "action": {"success": 90.76, "lost": 4.23, "outside": 5.01, "sted": 1.105, "sspd": 0.362},
+        "state": {"success": 89.01, "lost": 4.96, "outside": 6.03, "sted": 1.359, "sspd": 0.411},
+    },
+    "r_hat_after_3k": 0.039,
+}
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Budgets of a reproduction.
+
+    Attributes
+    ----------
+    name:
+        ``"tiny"``, ``"quick"`` or ``"paper"``.
+    episodes:
+        Training episodes of every run (tuning runs included).
+    test_starts:
+        Greedy test runs per trained learner (new starts).
+    seeds:
+        Default number of reported seeds.
+    rhos:
+        The Table I sweep of the Q-table threshold.
+    main_rho:
+        The ``rho`` of every other experiment (the paper selects 3).
+    rho_seeds:
+        Seeds of the rho sweep (at most ``seeds``; the sweep's other values of rho
+        run on seeds ``0 .. rho_seeds-1`` only).
+    variant_seeds:
+        Seeds of the variants beside the paper's runs (OIL-Q, and the other reading
+        of eq. (6)): ``0 .. variant_seeds-1``. They enter no claim.
+    scenarios:
+        The worlds (:data:`dbnoil.world.scenarios.SCENARIOS`); ``"paper"`` first. The
+        defaults of the fields below make a minimal protocol (the paper's world, a
+        one-point grid); the named profiles set them all.
+    tuning_seeds:
+        Tuning seeds per configuration of the grid.
+    validation_starts:
+        Validation starts per tuning run.
+    grid_gamma, grid_eta, grid_cost_scale:
+        The tuning grid (the cost scale for OIL and OIL-Q only).
+    """
+
+    name: str
+    episodes: int
+    test_starts: int
+    seeds: int
+    rhos: tuple[float, ...]
+    main_rho: float = 3.0
+    rho_seeds: int = 5
+    variant_seeds: int = 5
+    scenarios: tuple[str, ...] = ("paper",)
+    tuning_seeds: int = 1
+    validation_starts: int = 10
+    grid_gamma: tuple[float, ...] = (0.3,)
+    grid_eta: tuple[float, ...] = (0.3,)
+    grid_cost_scale: tuple[float, ...] = (2.0,)
+
+    def grid(self) -> dict[str, tuple[float, ...]]:
+        return {"gamma": self.grid_gamma, "eta": self.grid_eta, "cost_scale": self.grid_cost_scale}
+
+
+_ALL_SCENARIOS = ("paper", "swirl", "new_starts", "own_demos")
+#: The tuning grid of the quick and paper profiles.
+_GRID_GAMMA = (0.3, 0.6, 0.95)
+_GRID_ETA = (0.1, 0.3)
+_GRID_COST_SCALE = (1.0, 2.0, 4.0)
+
+PROFILES: dict[str, Profile] = {
+    "tiny": Profile(
+        "tiny",
+        episodes=120,
+        test_starts=8,
+        seeds=2,
+        rhos=(2.0, 3.0),
+        rho_seeds=1,
+        scenarios=_ALL_SCENARIOS,
+        tuning_seeds=1,
+        validation_starts=6,
+        grid_gamma=(0.3, 0.95),
+        grid_eta=(0.3,),
+        grid_cost_scale=(2.0,),
+    ),
+    "quick": Profile(
+        "quick",
+        episodes=1500,
+        test_starts=100,
+        seeds=5,
+        rhos=(1.0, 2.0, 3.0, 4.0, 5.0),
+        rho_seeds=3,
+        scenarios=_ALL_SCENARIOS,
+        tuning_seeds=1,
+        validation_starts=60,
+        grid_gamma=_GRID_GAMMA,
+        grid_eta=_GRID_ETA,
+        grid_cost_scale=_GRID_COST_SCALE,
+    ),
+    "paper": Profile(
+        "paper",
+        episodes=4000,
+        test_starts=300,
+        seeds=20,
+        rhos=(1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0),
+        rho_seeds=3,
+        variant_seeds=5,
+        scenarios=_ALL_SCENARIOS,
+        tuning_seeds=1,
+        validation_starts=100,
+        grid_gamma=_GRID_GAMMA,
+        grid_eta=_GRID_ETA,
+        grid_cost_scale=_GRID_COST_SCALE,
+    ),
+}
+
+
+def _checked_profile(profile: Profile) -> Profile:
+    from dbnoil.world.scenarios import get_scenario
+
+    for s in profile.scenarios:
+        get_scenario(s)
+    if not profile.scenarios or profile.scenarios[0] != "paper":
+        raise ConfigError("a profile's scenarios start with 'paper'")
+    for sc in profile.scenarios:
+        like = get_scenario(sc).trains_like
+        if like and like not in profile.scenarios:
+            raise ConfigError(f"scenario {sc!r} reuses the runs of {like!r}, which is not planned")
+    if profile.main_rho not in profile.rhos:
+        raise ConfigError(f"main_rho {profile.main_rho:g} must be one of the rhos")
+    return profile
+
+
+# ===================================================================== specs
+@dataclass(frozen=True)
+class RunSpec:
+    """One independent training run (its hyperparameters are the tuned ones)."""
+
+    method: str
+    policy: str
+    rho: float
+    seed: int
+    episodes: int
+    test_starts: int
+    scenario: str = "paper"
+    state_cost: str = "clg_prediction"
+    gamma: float = 0.3
+    eta: float = 0.3
+    cost_scale: float = 2.0
+
+    @property
+    def key(self) -> str:
+        rho = f"{self.rho:g}".replace(".", "p")
+        pc = "-pc" if self.state_cost == "predicted_cluster" else ""
+        where = "" if self.scenario == "paper" else f"{self.scenario}-"
+        return f"{where}{self.method}-{self.policy}{pc}_rho{rho}_seed{self.seed}"
+
+    @property
+    def hyper(self) -> dict[str, float]:
+        return {"gamma": self.gamma, "eta": self.eta, "cost_scale": self.cost_scale}
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class FitSpec:
+    """The demonstrations, expert and IRL reward of one world (``seed`` None: shared)."""
+
+    scenario: str
+    seed: int | None
+
+    @property
+    def key(self) -> str:
+        return f"{self.scenario}" + ("" if self.seed is None else f"-seed{self.seed}")
+
+    def directory(self, out: Path) -> Path:
+        if self.scenario == "paper" and self.seed is None:
+            return out
+        d = out / "scenarios" / self.scenario
+        return d if self.seed is None else d / f"seed{self.seed}"
+
+
+def plan_fits(profile: Profile, seeds: int) -> list[FitSpec]:
+    """The worlds a reproduction fits: one per scenario that trains, one per seed where refitted."""
+    from dbnoil.world.scenarios import get_scenario
+
+    fits = []
+    for name in profile.scenarios:
+        sc = get_scenario(name)
+        if not sc.trains:
+            continue
+        if sc.own_demonstrations:
+            fits += [FitSpec(name, s) for s in range(seeds)]
+        else:
+            fits.append(FitSpec(name, None))
+    return fits
+
+
+def _fit_for(scenario: str, seed: int) -> FitSpec:
+    from dbnoil.world.scenarios import get_scenario
+
+    sc = get_scenario(scenario)
+    return FitSpec(scenario, seed if sc.own_demonstrations else None)
+
+
+def plan_runs(
+    profile: Profile,
+    seeds: int | None = None,
+    chosen: dict[str, dict[str, Any]] | None = None,
+) -> list[RunSpec]:
+    """Every run of a reproduction, each over the seeds.
+
+    Per scenario that trains: the methods (Fig. 3, 6). In the paper's world also the
+    imitation policies (Fig. 5, 8, Table II) under both readings of eq. (6), the
+    OIL-Q variant and the rho sweep (Table I, on ``rho_seeds`` seeds). ``chosen``
+    holds the tuned hyperparameters per method (:func:`dbnoil.experiments.tuning.select`);
+    without it, every method keeps its untuned defaults.
+    """
+    from dbnoil.world.scenarios import get_scenario
+
+    n = profile.seeds if seeds is None else seeds
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ConfigError(f"seeds must be a positive integer, got {seeds!r}")
+    n = int(n)
+    base = Config()
+    runs: dict[str, RunSpec] = {}
+
+    def hyper(method: str) -> dict[str, float]:
+        if chosen is not None and method in chosen:
+            c = chosen[method]
+            h = {"gamma": float(c["gamma"]), "eta": float(c["eta"])}
+            if c.get("cost_scale") is not None:
+                h["cost_scale"] = float(c["cost_scale"])
+            return {"cost_scale": base.learner.cost_scale, **h}
+        if method in ("OIL", "OIL-Q"):
+            lc = base.learner
+            return {"gamma": lc.gamma, "eta": lc.eta, "cost_scale": lc.cost_scale}
+        ex = base.experiment
+        return {
+            "gamma": ex.baseline_gamma,
+            "eta": ex.baseline_eta,
+            "cost_scale": base.learner.cost_scale,
+        }
+
+    def add(scenario: str, method: str, policy: str, rho: float, seed: int, sc: str) -> None:
+        h = hyper(method)
+        spec = RunSpec(
+            method,
+            policy,
+            float(rho),
+            seed,
+            profile.episodes,
+            profile.test_starts,
+            scenario,
+            sc,
+            h["gamma"],
+            h["eta"],
+            h["cost_scale"],
+        )
+        runs.setdefault(spec.key, spec)
+
+    rho0 = profile.main_rho
+    for seed in range(n):
+        for scenario in profile.scenarios:
+            if not get_scenario(scenario).trains:
+                continue
+            for method in METHODS:
+                add(scenario, method, "global", rho0, seed, "clg_prediction")
+            if scenario != "paper":
+                continue
+            for policy in POLICIES:
+                add(scenario, "OIL", policy, rho0, seed, "clg_prediction")
+            if seed < profile.variant_seeds:
+                for variant in VARIANTS:
+                    add(scenario, variant, "global", rho0, seed, "clg_prediction")
+                for policy in ("global", "state"):  # P_dot does not depend on eq. (6)'s reading
+                    add(scenario, "OIL", policy, rho0, seed, "predicted_cluster")
+            if seed < profile.rho_seeds:
+                for rho in profile.rhos:
+                    add(scenario, "OIL", "global", rho, seed, "clg_prediction")
+    return list(runs.values())
+
+
+# ===================================================================== worlds
+def _fit_world(spec: FitSpec, out: str) -> dict[str, Any]:
+    """Simulate the demonstrations of a world and fit its expert and IRL reward (atomically)."""
+    from dbnoil._core.atomic import atomic_write
+    from dbnoil.baselines.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
+    from dbnoil.config import load_config
+    from dbnoil.expert.fitting import fit_expert
+    from dbnoil.world.scenarios import demonstration_seed, scenario_config
+    from dbnoil.world.teacher import simulate_demonstrations
+
+    outp = Path(out)
+    config = scenario_config(spec.scenario, load_config(outp / "config.json"))
+    ex = config.experiment
+    demo_seed = demonstration_seed(spec.scenario, config, 0 if spec.seed is None else spec.seed)
+    d = spec.directory(outp)
+    d.mkdir(parents=True, exist_ok=True)
+    demos = simulate_demonstrations(ex.n_demonstrations, seed=demo_seed, config=config)
+    expert = fit_expert(demos, config, seed=demo_seed)
+    mdp = GridMDP.from_world(config.world, ex.irl_cell)
+    paths = demonstrations_to_cells(demos, mdp)
+    result = maxent_irl(mdp, paths, iterations=ex.irl_iterations)
+    spec_r = irl_reward_spec(result)
+    meta = {
+        "grid_origin": list(spec_r.grid_origin),
+        "grid_cell": spec_r.grid_cell,
+        "grid_shape": list(spec_r.grid_shape),
+    }
+    with atomic_write(d / "irl_reward.npz", "wb") as fh:
+        np.savez(
+            fh,
+            grid=np.asarray(spec_r.grid),
+            raw_reward=np.asarray(result.raw_reward),
+            meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
+        )
+    expert.save(d / "expert.npz")  # written last: its presence marks the world as done
+    return {"key": spec.key, "demo_seed": demo_seed}
+
+
+def _fit_is_done(spec: FitSpec, out: Path) -> bool:
+    d = spec.directory(out)
+    return (d / "expert.npz").exists() and (d / "irl_reward.npz").exists()
+
+
+def _check_world_files(out: Path, fits: Sequence[FitSpec]) -> None:
+    """Validate the worlds' files a resumed reproduction will read (before any run)."""
+    import dbnoil
+    from dbnoil.experiments.files import read_irl_reward
+
+    for f in fits:
+        d = f.directory(out)
+        if d == out:
+            continue  # checked with the directory's other files
+        if os.path.lexists(d / "irl_reward.npz"):
+            read_irl_reward(d / "irl_reward.npz")
+        if os.path.lexists(d / "expert.npz"):
+            dbnoil.ExpertDBN.load(d / "expert.npz")
+
+
+# ===================================================================== one run
+_CACHE: dict[tuple[Any, ...], Any] = {}
+_CACHE_SIZE = 8
+_WARM: set[int] = set()
+
+
+def _context_key(out: str, fit: FitSpec) -> tuple[Any, ...]:
+    """What a cached context depends on: the directory, its config, its expert file."""
+    outp = Path(out).resolve()
+    cfg = (outp / "config.json").read_text()
+    st = (fit.directory(outp) / "expert.npz").stat()
+    return (str(outp), fit.key, cfg, st.st_mtime_ns, st.st_size)
+
+
+def _load_context(out: str, scenario: str = "paper", seed: int = 0) -> tuple[Any, Any, Config]:
+    """The expert, the IRL reward and the configuration of a scenario (and seed).
+
+    Cached per process, keyed by the resolved directory, the world, the text of
+    ``config.json`` and the identity of the world's ``expert.npz`` (a worker that
+    serves several reproductions, or a directory made anew, never sees stale inputs).
+    """
+    from dbnoil.config import load_config
+    from dbnoil.experiments.files import read_irl_reward
+    from dbnoil.world.scenarios import scenario_config
+
+    fit = _fit_for(scenario, seed)
+    key = _context_key(out, fit)
+    if key not in _CACHE:
+        from dbnoil.expert.dbn import ExpertDBN
+        from dbnoil.learner.rewards import RewardSpec
+
+        outp = Path(out)
+        d = fit.directory(outp)
+        cfg = scenario_config(scenario, load_config(outp / "config.json"))
+        expert = ExpertDBN.load(d / "expert.npz")
+        grid, _, meta = read_irl_reward(d / "irl_reward.npz")
+        irl = RewardSpec(
+            kind="grid",
+            update="q_learning",
+            grid=grid,
+            grid_origin=tuple(meta["grid_origin"]),
+            grid_cell=float(meta["grid_cell"]),
+            grid_shape=tuple(meta["grid_shape"]),
+            name="IRL",
+        )
+        if os.getpid() not in _WARM:
+            # compile (or load from numba's cache) the episode loop before any run is timed
+            from dbnoil.learner.oil import OILLearner
+
+            OILLearner(expert, cfg, seed=0).learn(1)
+            _WARM.add(os.getpid())
+        while len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = (expert, irl, cfg)
+    return _CACHE[key]
+
+
+def _outcome_fractions(outcomes: np.ndarray) -> dict[str, float]:
+    return {o: float(np.mean(outcomes == o)) for o in OUTCOMES}
+
+
+def _two(t: np.ndarray) -> np.ndarray:  # a run has its start and at least one step
+    return t if len(t) >= 2 else np.repeat(t, 2, axis=0)
+
+
+def _test_summary(
+    res: Any, teacher: list[np.ndarray], dt: float, shapes: bool = True
+) -> dict[str, Any]:
+    """Outcome rates, actions, cost, STED (and SSPD with ``shapes``) against the teacher's,
+    and the R_hat gap."""
+    from dbnoil.evaluation.metrics import paired
+
+    trajs = [_two(t) for t in res.trajectories]
+    ref = [_two(t) for t in teacher]
+    sted_v = paired(trajs, ref, "sted", dt=dt)
+    sspd_v = paired(trajs, ref, "sspd") if shapes else [math.nan]
+    out = {
+        **_outcome_fractions(res.outcomes),
+        "mean_actions": float(np.mean(res.n_actions)),
+        "r_hat": float(np.nanmean(res.costs[:, 2])),
+        "best_cost": math.nan,
+        "picked_best": math.nan,
+        "sted": float(np.mean(sted_v)),
+        "sspd": float(np.mean(sspd_v)),
+    }
+    if res.best_costs is not None:
+        steps = [b for b in res.best_costs if len(b)]
+        if steps:
+            out["best_cost"] = float(np.mean(np.concatenate(steps)))
+            out["picked_best"] = float(np.nanmean(res.picked_best))
+    return out
+
+
+def _teacher_costs(expert: Any, starts: np.ndarray, cfg: Config, seed: int) -> dict[str, float]:
+    """The teacher's own R_hat (and the policy's cost) along its noise-free and noisy paths."""
+    from dbnoil.learner.imitation_cost import trajectory_costs
+    from dbnoil.world.teacher import teacher_trajectory
+
+    rng = np.random.default_rng(seed)
+    clean, noisy = [], []
+    for s, t0 in zip(starts, _teacher_paths(starts, cfg), strict=True):
+        t1 = teacher_trajectory(s, cfg, rng).positions
+        for t, acc in ((t0, clean), (t1, noisy)):
+            if len(t) >= 2:
+                acc.append(trajectory_costs(expert, t, cfg.world.dt, config=cfg).r_hat)
+    return {
+        "r_hat": float(np.mean(np.concatenate(clean))) if clean else math.nan,
+        "r_hat_noisy": float(np.mean(np.concatenate(noisy))) if noisy else math.nan,
+    }
+
+
+class _single_thread:
+    """numba's kernels on one thread: a reproduction runs one process per core."""
+
+    def __enter__(self) -> None:
+        import numba
+
+        self._n = numba.get_num_threads()
+        numba.set_num_threads(1)
+
+    def __exit__(self, *exc: object) -> None:
+        import numba
+
+        numba.set_num_threads(self._n)
+
+
+_TEACHER_CACHE: dict[tuple[str, str, bytes], list[np.ndarray]] = {}
+
+
+def _teacher_paths(starts: np.ndarray, cfg: Config) -> list[np.ndarray]:
+    """The teacher's noise-free paths from ``starts`` (cached per process: every method of a
+    seed is tested from the same starts)."""
+    from dbnoil.world.teacher import teacher_paths
+
+    key = (repr(cfg.world), repr(cfg.teacher), np.ascontiguousarray(starts).tobytes())
+    if key not in _TEACHER_CACHE:
+        while len(_TEACHER_CACHE) >= 32:
+            _TEACHER_CACHE.pop(next(iter(_TEACHER_CACHE)))
+        _TEACHER_CACHE[key] = teacher_paths(starts, cfg)
+    return _TEACHER_CACHE[key]
+
+
+def _train_and_test(
+    out: str,
+    *,
+    scenario: str,
+    method: str,
+    policy: str,
+    rho: float | None,
+    seed: int,
+    episodes: int,
+    hyper: dict[str, float],
+    state_cost: str | None,
+    test_sets: dict[str, np.ndarray],
+    eval_seed: int,
+    tables: Sequence[str] = ("q", "qstar"),
+    diagnostics: bool = False,
+    world_seed: int | None = None,
+) -> dict[str, Any]:
+    """Train one learner and test it greedily from each set of starts (the shared core of
+    reported and tuning runs). Returns ``{"train": ..., "test": {set: {table: ...}}, "learner"}``."""
+    from dbnoil.baselines.methods import make_learner
+
+    expert, irl, cfg = _load_context(out, scenario, seed if world_seed is None else world_seed)
+    learner_updates: dict[str, Any] = {
+        "policy": policy,
+        # the epsilon schedule and Q*'s window scale with the budget (the defaults at 4,000)
+        "epsilon_decay_episodes": max(1, episodes // 2),
+        "qstar_episodes": max(1, episodes // 4),
+    }
+    if rho is not None:
+        learner_updates["rho"] = rho
+    if state_cost is not None:
+        learner_updates["state_cost"] = state_cost
+    cfg = cfg.with_updates(learner=learner_updates)
+    with _single_thread():
+        learner = make_learner(method, expert, cfg, seed=seed, irl=irl, hyper=hyper)
+        t0 = time.perf_counter()
+        learner.learn(episodes)
+        train_time = time.perf_counter() - t0
+        learner.build_qstar(seed=seed)
+        tests: dict[str, dict[str, Any]] = {}
+        for name, starts in test_sets.items():
+            teacher = _teacher_paths(starts, cfg)
+            tests[name] = {}
+            for table in tables:
+                res = learner.evaluate(
+                    starts=starts, seed=eval_seed, table=table, diagnostics=diagnostics
+                )
+                tests[name][table] = _test_summary(
+                    res, teacher, cfg.world.dt, shapes=table == "qstar"
+                )
+    log = learner.log
+    outcomes = log["outcome"]
+    quarters = []
+    for part in np.array_split(np.arange(len(log)), 4):
+        quarters.append(
+            {
+                "epsilon": float(np.mean(log["epsilon"][part])),
+                "success": float(np.mean(outcomes[part] == "success")),
+                "r_hat": float(np.nanmean(log["r_hat"][part])),
+                "p_dot": float(np.nanmean(log["p_dot"][part])),
+                "p_ddot": float(np.nanmean(log["p_ddot"][part])),
+                "actions": float(np.mean(log["n_actions"][part])),
+            }
+        )
+    train = {
+        **_outcome_fractions(outcomes),
+        "mean_actions": float(np.mean(log["n_actions"])),
+        "time_s": train_time,
+        "n_states": learner.n_states,
+        "r_hat_after_3k": float(np.nanmean(log["r_hat"][3000:])) if len(log) > 3000 else None,
+        "quarters": quarters,
+    }
+    return {"train": train, "test": tests, "learner": learner, "expert": expert, "cfg": cfg}
+
+
+def starts_for(
+    spec: RunSpec | int, config: Config, region: str = "annulus", n: int = 0
+) -> np.ndarray:
+    """The test starts of a seed: from the training annulus, or beyond it (``"outside_annulus"``).
+
+    Seed ``s`` draws with ``experiment.test_seed + s`` (every method of one seed is
+    tested from the same starts).
+    """
+    from dbnoil.world.arena import sample_starts
+    from dbnoil.world.scenarios import sample_region_starts
+
+    seed = spec.seed if isinstance(spec, RunSpec) else int(spec)
+    count = spec.test_starts if isinstance(spec, RunSpec) else int(n)
+    rng = np.random.default_rng(config.experiment.test_seed + seed)
+    if region == "annulus":
+        return sample_starts(count, rng, config.world)
+    if region == "outside_annulus":
+        return sample_region_starts(count, rng, config.world, config.experiment.new_start_gap)
+    raise ConfigError(f"unknown test region {region!r}")
+
+
+def execute_run(spec: RunSpec, out: str) -> dict[str, Any]:
+    """Train and test one run; write ``runs/<key>.json`` and its log atomically."""
+    from dbnoil._core.atomic import atomic_write
+    from dbnoil.world.scenarios import SCENARIOS
+
+    _, _, cfg = _load_context(out, spec.scenario, spec.seed)
+    sets = {"main": starts_for(spec, cfg)}
+    profile = _read_profile(out)
+    reused_by = [
+        s.name
+        for s in SCENARIOS.values()
+        if s.trains_like == spec.scenario and s.name in profile.scenarios
+    ]
+    if reused_by and spec.method in METHODS and spec.policy == "global" and _is_main(spec, profile):
+        sets["new"] = starts_for(spec, cfg, SCENARIOS[reused_by[0]].test_region)
+    r = _train_and_test(
+        out,
+        scenario=spec.scenario,
+        method=spec.method,
+        policy=spec.policy,
+        rho=spec.rho,
+        seed=spec.seed,
+        episodes=spec.episodes,
+        hyper=spec.hyper,
+        state_cost=spec.state_cost,
+        test_sets=sets,
+        eval_seed=cfg.experiment.test_seed + spec.seed,
+        # every action's cost at every test step: the R_hat gap (OIL and OIL-Q only)
+        diagnostics=spec.method in ("OIL", "OIL-Q"),
+    )
+    learner = r["learner"]
+    tests = {"q": r["test"]["main"]["q"], "qstar": r["test"]["main"]["qstar"]}
+    if "new" in r["test"]:
+        tests["q_new"] = r["test"]["new"]["q"]
+        tests["qstar_new"] = r["test"]["new"]["qstar"]
+    if spec.scenario == "paper" and spec.method == "OIL" and _is_main(spec, profile):
+        # the R_hat gap: the teacher's own cost along its paths from the same starts
+        with _single_thread():
+            tests["teacher"] = _teacher_costs(
+                r["expert"], sets["main"], r["cfg"], cfg.experiment.test_seed + spec.seed
+            )
+    result = {
+        "key": spec.key,
+        "spec": spec.to_dict(),
+        "train": r["train"],
+        "test": tests,
+        "qstar_clusters": learner.qstar.n_clusters if learner.qstar is not None else 0,
+    }
+    runs = Path(out) / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    learner.log.to_csv(runs / f"{spec.key}.log.csv")
+    if spec.seed == 0 and spec.method == "OIL" and _is_main(spec, profile):
+        learner.save(runs / f"{spec.key}.learner.npz")
+    with atomic_write(runs / f"{spec.key}.json", "w") as fh:
+        fh.write(json.dumps(json_safe(result), indent=1) + "\n")
+    return result
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by ``None`` (strict JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
+def _is_main(spec: RunSpec, profile: Profile) -> bool:
+    """A run of the main comparison: the main rho and the default reading of eq. (6)."""
+    return spec.rho == profile.main_rho and spec.state_cost == "clg_prediction"
+
+
+def _read_profile(out: str | Path) -> Profile:
+    from dbnoil.experiments.files import read_profile
+
+    return Profile(**read_profile(Path(out) / "profile.json"))
+
+
+#: Seconds an idle local worker waits for a task before it ends (loky's default is 300).
+IDLE_WORKER_TIMEOUT_S = 5
+
+
+# ===================================================================== statistics
+def mean_ci(
+    values: Sequence[float],
+    level: float = 0.95,
+    bounds: tuple[float | None, float | None] = (0.0, None),
+) -> tuple[float, float, float]:
+    """Mean and the two-sided Student-t interval over independent seeds ((m, m, m) for one value).
+
+    The interval is clipped to ``bounds``, the quantity's possible range (every
+    quantity reported is non-negative; rates are also at most 1).
+    """
+    x = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    if x.size == 0:
+        return (math.nan, math.nan, math.nan)
+    m = float(x.mean())
+    if x.size == 1:
+        return (m, m, m)
+    half = float(_t_quantile(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    lo, hi = m - half, m + half
+    if bounds[0] is not None:
+        lo = max(lo, bounds[0])
+    if bounds[1] is not None:
+        hi = min(hi, bounds[1])
+    return (m, lo, hi)
+
+
+@functools.lru_cache(maxsize=256)
+def _t_quantile(q: float, df: int) -> float:
+    """Student's t quantile (cached: an aggregation asks for a few values hundreds of times)."""
+    from scipy.stats import t
+
+    return float(t.ppf(q, df))
+
+
+def _fmt(m: float, lo: float, hi: float, digits: int, pct: bool = False) -> str:
+    k = 100.0 if pct else 1.0
+    if not np.isfinite(m):
+        return "n/a"
+    if lo == hi:
+        return f"{m * k:.{digits}f}"
+    return f"{m * k:.{digits}f} [{lo * k:.{digits}f}, {hi * k:.{digits}f}]"
+
+
+def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
+    """The reproduction's tables: :func:`dbnoil._core.tables.write_csv` with 6 significant digits."""
+    from dbnoil._core.tables import write_csv
+
+    write_csv(path, header, rows, float_format=".6g")
+
+
+def markdown_table(
+    path: str | os.PathLike[str],
+    columns: Sequence[tuple[str, str]],
+    where: dict[str, str] | None = None,
+) -> str:
+    """A markdown table of the CSV at ``path``: ``columns`` are (header, CSV column) pairs.
+
+    ``where``: only the rows whose columns have these values.
+    """
+    rows = read_csv(path)
+    if where:
+        rows = [r for r in rows if all(r.get(k) == v for k, v in where.items())]
+    out = ["| " + " | ".join(h for h, _ in columns) + " |"]
+    out.append("|" + "|".join("---" for _ in columns) + "|")
+    for r in rows:
+        out.append("| " + " | ".join(r[c] for _, c in columns) + " |")
+    return "\n".join(out)
+
+
+METHODS_HEADER = ["scenario", "method", "n_seeds", "gamma", "eta", "cost_scale"]
+for _stage in ("train", "test_q", "test_qstar"):
+    for _q in (*OUTCOMES, "actions"):
+        METHODS_HEADER += [f"{_stage}_{_q}", f"{_stage}_{_q}_lo", f"{_stage}_{_q}_hi"]
+    METHODS_HEADER.append(f"{_stage}_collapsed")
+for _stage in ("test_q", "test_qstar"):
+    for _metric in ("sted", "sspd", "r_hat"):
+        METHODS_HEADER += [
+            f"{_stage}_{_metric}",
+            f"{_stage}_{_metric}_lo",
+            f"{_stage}_{_metric}_hi",
+        ]
+METHODS_HEADER += ["train_time_s", "train_time_s_lo", "train_time_s_hi"]
+
+
+GAP_HEADER = ["scenario", "learner", "update", "policy", "state_cost", "n_seeds"]
+for _metric in (
+    "test_success",
+    "r_hat",
+    "best_cost",
+    "picked_best",
+    "teacher_r_hat",
+    "teacher_r_hat_noisy",
+):
+    GAP_HEADER += [_metric, f"{_metric}_lo", f"{_metric}_hi"]
+
+
+CLAIMS_HEADER = [
+    "scenario",
+    "claim",
+    "figure",
+    "statement",
+    "metric",
+    "a",
+    "b",
+    "better",
+    "n_pairs",
+    "mean_a",
+    "mean_b",
+    "mean_diff",
+    "median_diff",
+    "rank_biserial",
+    "p",
+    "p_holm",
+    "verdict",
+]
+
+

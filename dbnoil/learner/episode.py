@@ -1,0 +1,311 @@
+"""One episode of the online phase (Section II-B): the typed kernel boundary and its reference.
+
+An episode is a pure function of typed bundles (``NamedTuple`` s, as dynamax passes its
+parameters) that writes per-step arrays::
+
+    outcome, n = run_episode(world, costs, table, learning, reward, draws, out)
+
+* :class:`WorldParams` -- the goal, arena, time limit, ``dt`` and the action directions;
+* :class:`CostTables` -- the expert's answers to the cost queries (eqs. (4)-(7)), from
+  :class:`~dbnoil.learner.imitation_cost.CostModel`;
+* :class:`TableArrays` -- the Q-table of eq. (9) and its grid index
+  (:meth:`dbnoil.learner.qtable.QTable.arrays_view`), updated in place;
+* :class:`LearningParams` -- epsilon (eq. (8)), ``eta`` and ``gamma`` (eq. (11)), the policy's
+  cost column and the update rule;
+* :class:`RewardParams` -- what rewards the learner (:class:`~dbnoil.learner.rewards.RewardSpec`);
+* :class:`Draws` -- the episode's random numbers, drawn beforehand;
+* :class:`EpisodeBuffers` -- the outputs: positions, actions, costs, rewards, Q-table
+  states and activated clusters of every step.
+
+The bundles are defined in :mod:`dbnoil._kernels.params` (below every module that
+fills them). ``method="fast"`` runs the compiled loop of :mod:`dbnoil._kernels.episode`;
+``method="reference"`` runs :func:`reference_episode`, the same steps written plainly
+with the readable update of :func:`dbnoil.learner.qtable.probabilistic_update` (eq. (11)). The
+tests check that both give the same bits.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+
+from dbnoil._kernels.params import (
+    CostTables,
+    Draws,
+    EpisodeBuffers,
+    LearningParams,
+    RewardParams,
+    TableArrays,
+    WorldParams,
+)
+from dbnoil.errors import ConfigError
+from dbnoil.world.actions import LOST, OUTSIDE, RUNNING, SUCCESS, classify_code
+
+__all__ = [
+    "CostTables",
+    "Draws",
+    "EpisodeBuffers",
+    "LearningParams",
+    "RewardParams",
+    "TableArrays",
+    "WorldParams",
+    "draw",
+    "new_buffers",
+    "reference_episode",
+    "run_episode",
+]
+
+Method = Literal["fast", "reference"]
+
+#: The kernel's ``SAFE_SQUARE``: below it, distances are compared unsquared.
+_SAFE_SQUARE = 1e-280
+
+
+def draw(rng: np.random.Generator, max_steps: int, n_actions: int) -> Draws:
+    """The episode's random numbers, in the order the learner has always drawn them."""
+    u_eps = rng.random(max_steps)
+    rand_act = rng.integers(0, n_actions, max_steps).astype(np.int64)
+    u_tie = rng.random(max_steps)
+    return Draws(u_eps, rand_act, u_tie)
+
+
+def new_buffers(start: np.ndarray, max_steps: int) -> EpisodeBuffers:
+    """Empty output buffers for an episode from ``start`` (``d`` coordinates)."""
+    start = np.asarray(start, dtype=float).ravel()
+    positions = np.empty((max_steps + 1, start.shape[0]))
+    positions[0] = start
+    return EpisodeBuffers(
+        positions=positions,
+        actions=np.empty(max_steps, dtype=np.int64),
+        costs=np.empty((max_steps, 3)),
+        rewards=np.empty(max_steps),
+        states=np.empty(max_steps, dtype=np.int64),
+        clusters=np.empty(max_steps, dtype=np.int64),
+        best_costs=np.full(max_steps, np.nan),
+        chose_best=np.zeros(max_steps, dtype=np.bool_),
+    )
+
+
+def run_episode(
+    world: WorldParams,
+    costs: CostTables,
+    table: TableArrays,
+    learning: LearningParams,
+    reward: RewardParams,
+    draws: Draws,
+    out: EpisodeBuffers,
+    *,
+    method: Method = "fast",
+) -> tuple[int, int]:
+    """Run one episode; returns ``(outcome code, number of actions)`` (see the module doc)."""
+    if method == "fast":
+        from dbnoil._kernels import episode as K
+
+        outcome, n = K.run_episode(world, costs, table, learning, reward, draws, out)
+        return int(outcome), int(n)
+    if method == "reference":
+        return reference_episode(world, costs, table, learning, reward, draws, out)
+    raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
+
+
+# ----------------------------------------------------------------- the reference
+def _table_cell(table: TableArrays, x: np.ndarray) -> int:
+    idx = 0
+    for i in range(x.shape[0]):
+        c = min(max(math.floor((x[i] - table.origin[i]) / table.cell), 0), int(table.shape[i]) - 1)
+        idx = idx * int(table.shape[i]) + c
+    return idx
+
+
+def _distances(table: TableArrays, x: np.ndarray) -> np.ndarray:
+    """Distances to the recorded states as the kernel measures them: squared, or
+    unsquared (scaled, so nothing underflows) when ``rho^2`` underflows."""
+    n = int(table.n[0])
+    diff = table.states[:n] - x
+    if table.rho2 >= _SAFE_SQUARE:
+        out = np.zeros(n)
+        for i in range(x.shape[0]):  # the kernel's order of additions
+            out = out + diff[:, i] * diff[:, i]
+        return out
+    m = np.abs(diff).max(axis=1) if n else np.zeros(0)
+    safe = np.where(m > 0, m, 1.0)
+    acc = np.zeros(n)
+    for i in range(x.shape[0]):
+        t = diff[:, i] / safe
+        acc = acc + t * t
+    return np.where(m > 0, m * np.sqrt(acc), 0.0)
+
+
+def _nearest_state(table: TableArrays, x: np.ndarray) -> tuple[int, float]:
+    """The exact nearest recorded state (ties: lowest index), ``(-1, inf)`` when empty."""
+    d = _distances(table, x)
+    if d.size == 0:
+        return -1, math.inf
+    k = int(np.argmin(d))
+    return k, float(d[k])
+
+
+def _lookup_or_add(table: TableArrays, x: np.ndarray) -> int:
+    """eq. (9)'s growth rule, see :meth:`dbnoil.learner.qtable.QTable.lookup_or_add`."""
+    k, dk = _nearest_state(table, x)
+    limit = table.rho if table.rho2 < _SAFE_SQUARE else table.rho2
+    if k >= 0 and dk <= limit:
+        return k
+    n = int(table.n[0])
+    table.states[n] = x
+    table.values[n] = table.init_value
+    c = _table_cell(table, x)
+    table.next[n] = table.head[c]
+    table.head[c] = n
+    table.n[0] = n + 1
+    return n
+
+
+def _abnormality(d2: float, scale: float, dof: int, kind: int) -> float:
+    """:func:`dbnoil.learner.imitation_cost.abnormality` of a squared distance, one value."""
+    from dbnoil.learner.imitation_cost import chi2_cdf
+
+    y = 0.5 * d2 / (scale * scale)
+    if kind == 1 or dof == 2:
+        return -math.expm1(-y)
+    return float(chi2_cdf(2.0 * y, dof))
+
+
+def _maha2(icl: np.ndarray, dx: np.ndarray) -> float:
+    y = np.zeros(icl.shape[0])
+    for j in range(icl.shape[1]):  # the kernel's order of additions
+        y = y + icl[:, j] * dx[j]
+    s = 0.0
+    for v in y:
+        s += v * v
+    return s
+
+
+def _greedy(q: np.ndarray, u: float) -> int:
+    """eq. (8): the best action, ties broken uniformly by ``u``."""
+    best = np.flatnonzero(q == q.max())
+    return int(best[min(int(u * best.size), best.size - 1)])
+
+
+def reference_episode(
+    world: WorldParams,
+    costs: CostTables,
+    table: TableArrays,
+    learning: LearningParams,
+    reward: RewardParams,
+    draws: Draws,
+    out: EpisodeBuffers,
+) -> tuple[int, int]:
+    """:func:`run_episode` written plainly in numpy (the compiled loop's reference).
+
+    Per step ``t`` with generalized state ``x~_t = [x_t, v_{t-1}]``:
+
+    1. ``m = argmin_m ||x_t - xi_m||^2`` (eq. (5)) and ``Psi = ||xidot_m||``;
+    2. ``a_t`` epsilon-greedy on ``Q(s_t, .)`` (eq. (8)), ``v_t = Psi A[a_t]``,
+       ``x_{t+1} = x_t + dt v_t`` (II-B.2);
+    3. ``P_dot = f(d_M(g_a(m), v_t))`` (eq. (4)), ``P_ddot = f(d_M(g_s(m), x_{t+1}))``
+       with ``g_s`` the position block of ``N(A x~_t + c_m, Sigma_m)`` (eq. (6)),
+       ``R_hat = (P_dot + P_ddot) / 2`` (eq. (7));
+    4. the reward (:func:`dbnoil.learner.rewards.step_reward`) and, when learning,
+       the update of ``Q(s_t, a_t)`` by eq. (11) (:func:`dbnoil.learner.qtable.probabilistic_update`)
+       or Q-learning, bootstrapping on ``max_a Q(s_{t+1}, a)`` unless the step ended
+       the episode in success or outside.
+    """
+    from dbnoil.learner.qtable import probabilistic_update, q_learning_update
+    from dbnoil.learner.rewards import step_reward
+
+    d = out.positions.shape[1]
+    D = costs.dynamics.shape[0]
+    gs = np.zeros(D)
+    x = out.positions[0].copy()
+    gs[:d] = x
+    if learning.learn:
+        k = _lookup_or_add(table, x)
+    else:
+        k = _nearest_state(table, x)[0]
+    outcome = RUNNING
+    t = 0
+    while t < world.max_steps:
+        m = int(np.argmin(_feature_order_sums(gs, costs.centers)))  # eq. (5)
+        if draws.u_eps[t] < learning.epsilon:
+            a = int(draws.rand_act[t])
+        else:
+            a = _greedy(table.values[k], float(draws.u_tie[t]))
+        psi = float(costs.speeds[m])
+        v = psi * world.directions[a]
+        new = x + world.dt * v
+        pc = _step_costs(costs, gs, m, v, new)
+        if learning.diagnostics:
+            every = [
+                _step_costs(costs, gs, m, psi * u, x + world.dt * (psi * u))
+                for u in world.directions
+            ]
+            best = min(c[learning.cost_column] for c in every)
+            out.best_costs[t] = best
+            out.chose_best[t] = pc[learning.cost_column] <= best
+        outcome = classify_code(new, t + 1, world)
+        r = step_reward(
+            reward, pc, learning.cost_column, outcome, x, new, world.dt * psi, world
+        )
+        if outcome in (RUNNING, LOST):
+            if learning.learn:
+                k2 = _lookup_or_add(table, new)
+            else:
+                k2 = _nearest_state(table, new)[0]
+        else:
+            k2 = k
+        if learning.learn:
+            terminal = outcome in (SUCCESS, OUTSIDE)
+            boot = 0.0 if terminal else float(table.values[k2].max())
+            if learning.update == 0:
+                table.values[k] = probabilistic_update(
+                    table.values[k], a, r, boot, learning.eta, learning.gamma
+                )
+            else:
+                table.values[k] = q_learning_update(
+                    table.values[k], a, r, boot, learning.eta, learning.gamma
+                )
+            table.visits[k] += 1
+        out.actions[t] = a
+        out.costs[t] = pc
+        out.rewards[t] = r
+        out.states[t] = k
+        out.clusters[t] = m
+        out.positions[t + 1] = new
+        t += 1
+        x = new
+        gs[:d] = new
+        if D >= 2 * d:
+            gs[d : 2 * d] = v
+        k = k2
+        if outcome != RUNNING:
+            break
+    return outcome, t
+
+
+def _step_costs(
+    costs: CostTables, gs: np.ndarray, m: int, v: np.ndarray, new: np.ndarray
+) -> np.ndarray:
+    """``(P_dot, P_ddot, R_hat)`` (eqs. (4), (6), (7)) of action ``v`` from ``gs`` in cluster ``m``."""
+    d = v.shape[0]
+    p_dot = _abnormality(
+        _maha2(costs.action_icholesky[m], v - costs.action_mean[m]), costs.scale, d, costs.kind
+    )
+    pred = costs.prediction_offset[m, :d].copy()
+    for j in range(costs.dynamics.shape[0]):  # the kernel's order of additions
+        pred = pred + costs.dynamics[:d, j] * gs[j]
+    p_ddot = _abnormality(
+        _maha2(costs.prediction_icholesky[m], new - pred), costs.scale, d, costs.kind
+    )
+    return np.array([p_dot, p_ddot, 0.5 * (p_dot + p_ddot)])
+
+
+def _feature_order_sums(gs: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """``sum_f (gs_f - c_mf)^2`` per cluster, the squares added in feature order."""
+    s = np.zeros(centers.shape[0])
+    for f in range(centers.shape[1]):
+        t = gs[f] - centers[:, f]
+        s = s + t * t
+    return s

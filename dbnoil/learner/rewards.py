@@ -1,0 +1,252 @@
+"""What rewards a learner: the imitation reward of OIL and the baselines' rewards.
+
+OIL is rewarded by ``1 - cost`` of its imitation policy (eq. (11)'s normalised reward
+``1 - R_hat``, or ``1 - P_dot`` / ``1 - P_ddot`` when trained with one policy alone,
+Section III-C.2). The baselines of the experiments are the same learner with another
+:class:`RewardSpec`: a sparse task reward (Q-learning), the decrease of the distance to
+the goal (self-learning) or a reward per grid cell learned by IRL.
+
+:func:`step_reward` is the readable definition of one step's reward; the compiled
+episode loop computes the same (``dbnoil._kernels.episode.step_reward``) and writes it
+per step, so nothing recomputes rewards after an episode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from dbnoil._core.validation import finite_number, finite_numbers
+from dbnoil._kernels.params import RewardParams
+from dbnoil.errors import ConfigError, ModelFormatError
+from dbnoil.world.actions import goal_distance
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil._kernels.params import WorldParams
+
+__all__ = ["POLICY_COST_COLUMN", "REWARD_CODE", "UPDATE_CODE", "RewardSpec", "step_reward"]
+
+#: Reward kinds and table updates as the episode loop codes them.
+REWARD_CODE = {"imitation": 0, "sparse": 1, "distance": 2, "grid": 3}
+UPDATE_CODE = {"probabilistic": 0, "q_learning": 1}
+
+#: The imitation policy (``config.learner.policy``) -> the cost it minimises, as a column
+#: of the per-step costs ``(P_dot, P_ddot, R_hat)`` (eqs. (4), (6), (7)).
+POLICY_COST_COLUMN = {"action": 0, "state": 1, "global": 2}
+
+
+@dataclass(frozen=True)
+class RewardSpec:
+    """What rewards the learner and how its table is updated.
+
+    Attributes
+    ----------
+    kind:
+        ``"imitation"``: ``1 - cost`` of the learner's imitation policy (OIL);
+        ``"sparse"``: only the outcome rewards below; ``"distance"``: the decrease
+        of the distance to the goal per unit of step length (in ``[-1, 1]``) plus
+        the outcome rewards; ``"grid"``: a reward per grid cell of the reached
+        position (e.g. learned by IRL) plus the outcome rewards.
+    update:
+        ``"probabilistic"`` (eq. (11), the column renormalised: rewards must lie in
+        ``[0, 1]``) or ``"q_learning"`` (``Q += eta (r + gamma max Q' - Q)``).
+    outcome_rewards:
+        Added on the step that ends an episode as ``(running, success, lost, outside)``.
+    scale, shift:
+        The reward used is ``scale * r + shift``.
+    grid, grid_origin, grid_cell:
+        The ``"grid"`` reward: a row-major ``(gx * gy,)`` array over cells of size
+        ``grid_cell`` starting at ``grid_origin`` (the same layout as
+        :class:`~dbnoil.learner.qtable.QTable`'s index).
+    name:
+        A label for reports.
+    """
+
+    kind: Literal["imitation", "sparse", "distance", "grid"] = "imitation"
+    update: Literal["probabilistic", "q_learning"] = "probabilistic"
+    outcome_rewards: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    scale: float = 1.0
+    shift: float = 0.0
+    grid: np.ndarray | None = field(default=None, compare=False)
+    grid_origin: tuple[float, float] = (0.0, 0.0)
+    grid_cell: float = 1.0
+    grid_shape: tuple[int, int] = (1, 1)
+    name: str = "OIL"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, str) or self.kind not in REWARD_CODE:
+            raise ConfigError(
+                f"reward kind must be one of {sorted(REWARD_CODE)}, got {self.kind!r}"
+            )
+        if not isinstance(self.update, str) or self.update not in UPDATE_CODE:
+            raise ConfigError(f"update must be one of {sorted(UPDATE_CODE)}, got {self.update!r}")
+        outcome = finite_numbers("outcome_rewards", self.outcome_rewards, 4)
+        object.__setattr__(self, "outcome_rewards", outcome)
+        for name in ("scale", "shift"):
+            object.__setattr__(self, name, finite_number(name, getattr(self, name), signed=True))
+        object.__setattr__(self, "grid_origin", finite_numbers("grid_origin", self.grid_origin, 2))
+        cell = finite_number("grid_cell", self.grid_cell, positive=True)
+        object.__setattr__(self, "grid_cell", cell)
+        shape = self.grid_shape
+        if (
+            not isinstance(shape, (list, tuple))
+            or len(shape) != 2
+            or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in shape)
+            or min(int(v) for v in shape) < 1
+        ):
+            raise ConfigError(f"grid_shape must be 2 integers >= 1, got {shape!r}")
+        object.__setattr__(self, "grid_shape", tuple(int(v) for v in shape))
+        if not isinstance(self.name, str):
+            raise ConfigError(f"name must be a string, got {self.name!r}")
+        if self.kind == "grid":
+            if self.grid is None:
+                raise ConfigError("a 'grid' reward needs its grid")
+            g = np.ascontiguousarray(self.grid, dtype=float).ravel()
+            gx, gy = self.grid_shape
+            if g.size != gx * gy or not np.all(np.isfinite(g)):
+                raise ConfigError(
+                    "the reward grid must be finite with grid_shape[0] * grid_shape[1] cells"
+                )
+            object.__setattr__(self, "grid", g)
+        if self.update == "probabilistic" and self.kind == "sparse":
+            raise ConfigError("the probabilistic update needs rewards in [0, 1]; use q_learning")
+        if self.update == "probabilistic":
+            lo, hi = self.reward_bounds()
+            if not (lo >= 0.0 and hi <= 1.0):
+                raise ConfigError(
+                    f"the probabilistic update needs rewards in [0, 1]; this {self.kind!r} "
+                    f"reward spans [{lo:g}, {hi:g}] (use scale/shift or q_learning)"
+                )
+
+    def reward_bounds(self) -> tuple[float, float]:
+        """The smallest and largest reward of one step (after ``scale`` and ``shift``)."""
+        o = self.outcome_rewards
+        if self.kind == "imitation":
+            lo, hi = 0.0, 1.0  # 1 - cost; no outcome rewards
+        elif self.kind == "sparse":
+            lo, hi = min(o), max(o)
+        elif self.kind == "distance":
+            lo, hi = -1.0 + min(o), 1.0 + max(o)
+        else:
+            g = np.asarray(self.grid, dtype=float)
+            lo, hi = float(g.min()) + min(o), float(g.max()) + max(o)
+        a, b = self.scale * lo + self.shift, self.scale * hi + self.shift
+        return (min(a, b), max(a, b))
+
+    def params(self) -> RewardParams:
+        """This reward as the episode loop takes it (:class:`dbnoil.learner.episode.RewardParams`)."""
+        return RewardParams(
+            kind=REWARD_CODE[self.kind],
+            outcome_rewards=np.asarray(self.outcome_rewards, dtype=float),
+            grid=self.grid if self.grid is not None else np.zeros(1),
+            grid_origin=np.asarray(self.grid_origin, dtype=float),
+            grid_cell=float(self.grid_cell),
+            grid_gx=int(self.grid_shape[0]),
+            grid_gy=int(self.grid_shape[1]),
+            scale=float(self.scale),
+            shift=float(self.shift),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "update": self.update,
+            "outcome_rewards": list(self.outcome_rewards),
+            "scale": self.scale,
+            "shift": self.shift,
+            "grid_origin": list(self.grid_origin),
+            "grid_cell": self.grid_cell,
+            "grid_shape": list(self.grid_shape),
+            "name": self.name,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], grid: np.ndarray | None = None) -> RewardSpec:
+        """The inverse of :meth:`to_dict` (``grid`` for a ``"grid"`` reward).
+
+        Exactly the keys of :meth:`to_dict` with values of their types; anything
+        else raises :class:`~dbnoil.errors.ModelFormatError`.
+        """
+        if not isinstance(data, dict):
+            raise ModelFormatError(
+                f"invalid reward specification: must be an object, got {type(data).__name__}"
+            )
+        missing = [k for k in _REWARD_KEYS if k not in data]
+        unknown = sorted(set(data) - set(_REWARD_KEYS))
+        if missing or unknown:
+            raise ModelFormatError(
+                f"invalid reward specification: missing key(s) {missing}, unknown key(s) {unknown}"
+            )
+        for key in ("outcome_rewards", "grid_origin", "grid_shape"):
+            if not isinstance(data[key], list):
+                raise ModelFormatError(
+                    f"invalid reward specification: {key} must be a list, got {data[key]!r}"
+                )
+        try:
+            return cls(
+                kind=data["kind"],
+                update=data["update"],
+                outcome_rewards=tuple(data["outcome_rewards"]),  # type: ignore[arg-type]
+                scale=data["scale"],
+                shift=data["shift"],
+                grid=grid,
+                grid_origin=tuple(data["grid_origin"]),  # type: ignore[arg-type]
+                grid_cell=data["grid_cell"],
+                grid_shape=tuple(data["grid_shape"]),  # type: ignore[arg-type]
+                name=data["name"],
+            )
+        except (ConfigError, TypeError, ValueError) as exc:
+            raise ModelFormatError(f"invalid reward specification: {exc}") from None
+
+
+_REWARD_KEYS = (
+    "kind",
+    "update",
+    "outcome_rewards",
+    "scale",
+    "shift",
+    "grid_origin",
+    "grid_cell",
+    "grid_shape",
+    "name",
+)
+
+
+def step_reward(
+    reward: RewardParams,
+    costs: np.ndarray,
+    cost_column: int,
+    outcome: int,
+    position: np.ndarray,
+    reached: np.ndarray,
+    step_length: float,
+    world: WorldParams,
+) -> float:
+    """The reward of one step from ``position`` to ``reached`` that ended with ``outcome``.
+
+    ``costs`` are the step's ``(P_dot, P_ddot, R_hat)``. ``"imitation"``: ``1 -
+    costs[cost_column]``; ``"sparse"``: the outcome's reward; ``"distance"``: the
+    decrease of the distance to the nearest goal divided by the step's length ``dt * Psi``, plus the
+    outcome's reward; ``"grid"``: the reward of the reached position's cell plus the
+    outcome's reward. Then ``scale * r + shift``.
+    """
+    o = reward.outcome_rewards
+    if reward.kind == 0:
+        r = 1.0 - float(costs[cost_column])
+    elif reward.kind == 1:
+        r = float(o[outcome])
+    elif reward.kind == 2:
+        d0 = goal_distance(world, position)
+        d1 = goal_distance(world, reached)
+        r = (d0 - d1) / step_length if step_length > 0 else 0.0
+        r += float(o[outcome])
+    else:
+        cx = min(max(math.floor((reached[0] - reward.grid_origin[0]) / reward.grid_cell), 0),
+                 reward.grid_gx - 1)  # fmt: skip
+        cy = min(max(math.floor((reached[1] - reward.grid_origin[1]) / reward.grid_cell), 0),
+                 reward.grid_gy - 1)  # fmt: skip
+        r = float(reward.grid[cx * reward.grid_gy + cy]) + float(o[outcome])
+    return reward.scale * r + reward.shift

@@ -1,0 +1,347 @@
+"""The goal-tracking arena: its parameters, start positions and the stop rule.
+
+The paper's experiments (Section III-A and III-C) move an agent in a bounded plane
+towards a fixed goal G. An episode ends under the paper's *Stop condition*:
+
+* ``"outside"``: the agent left the arena, the cube ``[-L, L]^d`` around
+  ``arena_center`` (checked first);
+* ``"success"``: the agent is within ``goal_radius`` of G (or of another goal point);
+* ``"lost"``: the step count reached ``max_steps``.
+
+:func:`classify` is that rule as a pure function, shared by the teacher
+(:mod:`dbnoil.world.teacher`) and the tests; the learners' compiled episode loop and
+:class:`GoalTrackingEnv` share one compiled step rule (``x + dt v`` then the stop rule,
+``dbnoil._kernels.episode.advance``), so that the environment replays the loop's
+episodes exactly. :class:`LearnerActionsEnv` offers the learner's own ``3^d - 1``
+discrete actions (a direction times the expert's ``Psi``), for other RL libraries.
+Positions have ``world.dim`` = 1, 2 or 3 coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import Any, Literal
+
+import numpy as np
+
+from dbnoil._core.seeding import SeedLike, as_generator
+from dbnoil._kernels.params import WorldParams
+from dbnoil.config import Config, WorldConfig
+from dbnoil.errors import ConfigError
+from dbnoil.world.actions import OUTCOME_NAMES, classify_code, unit_directions
+
+__all__ = [
+    "OUTCOMES",
+    "Outcome",
+    "StartSampler",
+    "classify",
+    "sample_starts",
+    "validate_start",
+    "world_params",
+]
+
+Outcome = Literal["success", "outside", "lost"]
+
+#: The three ways an episode ends, in the order :func:`classify` tests them
+#: (``"outside"`` before ``"success"`` before ``"lost"``).
+OUTCOMES: tuple[str, ...] = ("outside", "success", "lost")
+
+#: Starts are kept this fraction of ``arena_half_size`` away from the arena's edge.
+START_MARGIN_FRACTION = 0.01
+
+#: :func:`sample_starts` gives up after this many candidates per requested start
+#: (plus a fixed allowance), see its documentation.
+_TRIES_PER_START = 1000
+_TRIES_BASE = 10_000
+
+
+def _as_world(config: Config | WorldConfig | None) -> WorldConfig:
+    if config is None:
+        return WorldConfig()
+    if isinstance(config, Config):
+        return config.world
+    if isinstance(config, WorldConfig):
+        return config
+    raise ConfigError(f"expected a Config, a WorldConfig or None, got {type(config).__name__}")
+
+
+def world_params(world: WorldConfig, directions: np.ndarray | None = None) -> WorldParams:
+    """``world`` as the compiled episode loop takes it (:class:`~dbnoil._kernels.params.WorldParams`);
+    ``directions`` default to :func:`~dbnoil.world.actions.unit_directions` of ``world.dim``."""
+    if directions is None:
+        return _cached_params(world)
+    return WorldParams(
+        goals=np.array(world.goals, dtype=np.float64).reshape(-1, world.dim),
+        center=np.array(world.arena_center, dtype=np.float64),
+        half_size=float(world.arena_half_size),
+        goal_radius=float(world.goal_radius),
+        max_steps=int(world.max_steps),
+        dt=float(world.dt),
+        directions=np.ascontiguousarray(directions, dtype=np.float64),
+    )
+
+
+@lru_cache(maxsize=64)
+def _cached_params(world: WorldConfig) -> WorldParams:
+    return world_params(world, unit_directions(world.dim))
+
+
+def _as_point(value: Any, name: str, dim: int = 2) -> np.ndarray:
+    """Return ``value`` as a finite float64 array of shape (dim,), or raise ConfigError."""
+    try:
+        point = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be {dim} numbers, got {value!r}") from None
+    if point.shape != (dim,):
+        raise ConfigError(f"{name} must be {dim} numbers, got shape {point.shape}")
+    if not np.all(np.isfinite(point)):
+        raise ConfigError(f"{name} must be finite, got {point.tolist()!r}")
+    return point
+
+
+def validate_start(start: Any, world: WorldConfig, name: str = "start") -> np.ndarray:
+    """Check a start position and return it as a new float64 array of shape (2,).
+
+    Parameters
+    ----------
+    start:
+        ``world.dim`` coordinates.
+    world:
+        The arena: every coordinate within ``arena_half_size`` of ``arena_center``.
+    name:
+        How error messages call the value.
+
+    Raises
+    ------
+    ConfigError
+        If ``start`` is not two finite numbers or lies outside the arena.
+    """
+    point = _as_point(start, name, world.dim)
+    if classify(point, 0, world) == "outside":
+        half = world.arena_half_size
+        raise ConfigError(
+            f"{name} = {point.tolist()} lies outside the arena (the cube of half side {half:g} "
+            f"around {list(world.arena_center)})"
+        )
+    return point
+
+
+def classify(position: Any, step: int, world: WorldConfig) -> str | None:
+    """Apply the paper's Stop condition (Section III-C) to one state.
+
+    Parameters
+    ----------
+    position:
+        The agent's position (``world.dim`` coordinates) after ``step`` steps.
+    step:
+        The number of steps taken so far (0 at the start of an episode).
+    world:
+        The arena, goal and limits.
+
+    Returns
+    -------
+    str or None
+        ``"outside"`` if any coordinate is farther than ``arena_half_size`` from the
+        arena's centre (a non-finite position counts as outside), else ``"success"``
+        if the distance to a goal is at most ``world.goal_radius``, else ``"lost"`` if
+        ``step >= world.max_steps``, else ``None`` (the episode goes on). The arena's
+        border itself and the goal disk's circle belong to the inside. The same rule
+        as the compiled loop's (:func:`dbnoil.world.actions.classify_code`).
+    """
+    x = np.asarray(position, dtype=np.float64).ravel()
+    if x.shape != (world.dim,):
+        raise ConfigError(f"position must have {world.dim} coordinates, got {x.shape}")
+    code = classify_code(x, int(step), world_params(world))
+    return None if code == 0 else OUTCOME_NAMES[code]
+
+
+def sample_starts(
+    n: int,
+    rng: SeedLike,
+    world: WorldConfig,
+    min_separation: float = 0.0,
+) -> np.ndarray:
+    """Draw start positions uniformly on the start annulus (shell) around the goal.
+
+    In the plane a candidate is ``goal + r (cos a, sin a)`` with ``a ~ U[0, 2 pi)`` and
+    ``r = sqrt(U[r_in^2, r_out^2])`` (uniform in area on the annulus
+    ``world.start_radius``); in ``d`` dimensions ``r = U[r_in^d, r_out^d]^(1/d)`` in a
+    uniform direction. With ``world.start_points`` a candidate is one of them, chosen
+    uniformly, moved uniformly within ``world.start_spread``. Candidates inside a goal disk,
+    outside the arena shrunk by
+    ``START_MARGIN_FRACTION * arena_half_size`` on every side, or closer than
+    ``min_separation`` to a start already accepted, are rejected.
+
+    Parameters
+    ----------
+    n:
+        Number of starts (``>= 0``).
+    rng:
+        A :class:`numpy.random.Generator` (its stream continues) or anything that
+        :func:`dbnoil._core.seeding.as_generator` accepts.
+    world:
+        The arena, goal and start annulus.
+    min_separation:
+        Smallest allowed distance between any two starts (units, ``>= 0``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Float64 array of shape ``(n, world.dim)``, in the order accepted.
+
+    Raises
+    ------
+    ConfigError
+        If ``n`` or ``min_separation`` is invalid, or if ``n`` starts could not be
+        placed within ``10_000 + 1000 n`` candidates (the annulus inside the arena
+        is too small for ``n`` starts that far apart).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ConfigError(f"n must be a non-negative integer, got {n!r}")
+    n = int(n)
+    if not (isinstance(min_separation, (int, float)) and math.isfinite(min_separation)) or (
+        min_separation < 0
+    ):
+        raise ConfigError(f"min_separation must be a finite number >= 0, got {min_separation!r}")
+    return StartSampler(world)(n, as_generator(rng), min_separation)
+
+
+class StartSampler:
+    """:func:`sample_starts` for one world, its constants computed once.
+
+    ``StartSampler(world)(n, gen, min_separation)`` is ``sample_starts(n, gen, world,
+    min_separation)`` without the argument checks: the same draws from ``gen`` and the
+    same bits. A learner keeps one and draws a start per episode. One start in the
+    plane's shell (the paper's case) skips the array work on the 255 candidates that
+    follow the first accepted one; they are still drawn, so the stream continues
+    where :func:`sample_starts` leaves it.
+    """
+
+    def __init__(self, world: WorldConfig) -> None:
+        self.world = world
+        self._goal = np.asarray(world.goal, dtype=np.float64)
+        self._center = np.asarray(world.arena_center, dtype=np.float64)
+        self._center_t = tuple(float(c) for c in world.arena_center)
+        self._goals_t = tuple(tuple(float(c) for c in g) for g in world.goals)
+        self._bound = world.arena_half_size * (1.0 - START_MARGIN_FRACTION)
+        # the shell around the one goal lies outside its disk when its inner radius does
+        self._may_reach_goal = bool(
+            world.start_points or world.extra_goals or world.start_radius[0] <= world.goal_radius
+        )
+        self._plane_shell = world.dim == 2 and not world.start_points
+
+    def __call__(
+        self, n: int, gen: np.random.Generator, min_separation: float = 0.0
+    ) -> np.ndarray:
+        world = self.world
+        out = np.empty((n, world.dim), dtype=np.float64)
+        if n == 0:
+            return out
+        sep2 = float(min_separation) ** 2
+        max_tries = _TRIES_BASE + _TRIES_PER_START * n
+        batch = max(256, 4 * n)
+        accepted = 0
+        tried = 0
+        while accepted < n and tried < max_tries:
+            size = min(batch, max_tries - tried)
+            tried += size
+            if n == 1 and self._plane_shell:
+                point = self._first_in_plane_shell(gen, size)
+                if point is not None:
+                    out[0] = point
+                    accepted = 1
+                continue
+            cand = _candidates(gen, size, world, self._goal)
+            inside = np.all(np.abs(cand - self._center) <= self._bound, axis=1)
+            if self._may_reach_goal:
+                inside &= _farther_than_goals(cand, world)
+            for point in cand[inside]:
+                if sep2 > 0.0 and accepted > 0:
+                    d2 = np.sum((out[:accepted] - point) ** 2, axis=1)
+                    if np.min(d2) < sep2:
+                        continue
+                out[accepted] = point
+                accepted += 1
+                if accepted == n:
+                    break
+        if accepted < n:
+            where = (
+                f"around the {len(world.start_points)} start points (spread {world.start_spread:g})"
+                if world.start_points
+                else f"on the shell start_radius={world.start_radius} around goal={world.goal}"
+            )
+            raise ConfigError(
+                f"could not place {n} start positions at least {min_separation} units apart "
+                f"{where} inside the arena (half side {self._bound:g} around "
+                f"{list(world.arena_center)}): only {accepted} placed after {tried} "
+                "candidates. Lower n or min_separation, or widen the start region."
+            )
+        return out
+
+    def _first_in_plane_shell(
+        self, gen: np.random.Generator, size: int
+    ) -> tuple[float, float] | None:
+        """The first accepted of ``size`` candidates of :func:`_candidates` in the plane,
+        computed one by one with the same floating-point operations (the whole batch is
+        drawn, and its trigonometry done on whole arrays, as there)."""
+        r_in, r_out = self.world.start_radius
+        radius = np.sqrt(gen.uniform(r_in**2, r_out**2, size))
+        angle = gen.uniform(0.0, 2.0 * np.pi, size)
+        cos, sin = np.cos(angle), np.sin(angle)
+        g0, g1 = float(self._goal[0]), float(self._goal[1])
+        c0, c1 = self._center_t
+        bound = self._bound
+        r2 = self.world.goal_radius**2
+        for i in range(size):
+            r = radius[i]
+            x = float(g0 + r * cos[i])
+            y = float(g1 + r * sin[i])
+            if abs(x - c0) > bound or abs(y - c1) > bound:
+                continue
+            # squares as products: numpy's ** 2 is x * x, Python's float ** 2 is pow()
+            if self._may_reach_goal and not all(
+                (x - gx) * (x - gx) + (y - gy) * (y - gy) > r2 for gx, gy in self._goals_t
+            ):
+                continue
+            return x, y
+        return None
+
+
+def _farther_than_goals(points: np.ndarray, world: WorldConfig) -> np.ndarray:
+    """Whether each point lies outside every goal disk (a start must not have succeeded)."""
+    goals = np.asarray(world.goals, dtype=np.float64)
+    d2 = ((points[:, None, :] - goals[None, :, :]) ** 2).sum(axis=2)
+    return np.all(d2 > world.goal_radius**2, axis=1)
+
+
+def _candidates(
+    gen: np.random.Generator, size: int, world: WorldConfig, goal: np.ndarray
+) -> np.ndarray:
+    """``size`` candidate starts: uniform on the shell around the goal (in area in the
+    plane, in volume in 3-D, in length in 1-D), or around the world's start points."""
+    d = world.dim
+    if world.start_points:
+        pts = np.asarray(world.start_points, dtype=np.float64)
+        pick = pts[gen.integers(0, len(pts), size)]
+        if world.start_spread == 0:
+            return pick
+        direction = gen.normal(size=(size, d))
+        norm = np.linalg.norm(direction, axis=1, keepdims=True)
+        direction = direction / np.where(norm > 0, norm, 1.0)
+        radius = world.start_spread * gen.random(size) ** (1.0 / d)
+        return pick + radius[:, None] * direction
+    r_in, r_out = world.start_radius
+    if d == 2:  # the paper's plane: these draws, in this order, since dbnoil 0.1
+        radius = np.sqrt(gen.uniform(r_in**2, r_out**2, size))
+        angle = gen.uniform(0.0, 2.0 * np.pi, size)
+        return goal + radius[:, None] * np.column_stack((np.cos(angle), np.sin(angle)))
+    radius = gen.uniform(r_in**d, r_out**d, size) ** (1.0 / d)
+    if d == 1:
+        direction = np.where(gen.random(size) < 0.5, -1.0, 1.0)[:, None]
+    else:
+        direction = gen.normal(size=(size, d))
+        norm = np.linalg.norm(direction, axis=1, keepdims=True)
+        direction = direction / np.where(norm > 0, norm, 1.0)
+    return goal + radius[:, None] * direction
+

@@ -1,0 +1,118 @@
+"""The world that recorded demonstrations imply, and whether demonstrations fit a world."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from dbnoil.config import WorldConfig
+
+__all__ = ["MAX_GOAL_REGIONS", "world_fits", "world_from_demonstrations"]
+
+#: :func:`world_from_demonstrations`: at most this many goal regions.
+MAX_GOAL_REGIONS = 20
+
+
+def world_from_demonstrations(
+    demos: Any,
+    *,
+    margin: float = 0.1,
+    time_factor: float = 1.5,
+    goal_join: float = 0.1,
+    dt: float | None = None,
+) -> WorldConfig:
+    """The world that recorded demonstrations imply (issue 9's "a world from the data").
+
+    * ``dt``: the demonstrations' sampling time (``demos.dt``);
+    * ``dim`` and the arena: the cube around the middle of the data's bounding box whose
+      half side is the box's largest half side times ``1 + margin``, plus one typical
+      step;
+    * starts: the demonstrations' first positions (``start_points``), spread by the
+      median distance between consecutive samples;
+    * goal regions: the last positions, joined greedily into at most
+      :data:`MAX_GOAL_REGIONS` regions (an end within ``goal_join`` of the arena's half
+      side of a region's first end joins it); the goals are the regions' means and
+      ``goal_radius`` the median distance of an end to its region's goal (at least one
+      typical step), so that half the demonstrations end inside a goal disk;
+    * the time limit: ``time_factor`` times the longest demonstration's duration;
+    * ``max_speed`` (the continuous environment's bound): 1.5 times the fastest step.
+
+    Parameters
+    ----------
+    demos:
+        :class:`~dbnoil.data.demonstrations.Demonstrations` (uniformly sampled: resample
+        recorded tracks first).
+    margin, time_factor, goal_join:
+        The choices above.
+    dt:
+        The sampling time, when not ``demos.dt``.
+    """
+    positions = [np.asarray(z, dtype=np.float64) for z in demos.positions]
+    if not positions:
+        from dbnoil.errors import DataFormatError
+
+        raise DataFormatError("a world needs at least one demonstration")
+    step_dt = float(demos.dt if dt is None else dt)
+    allz = np.concatenate(positions)
+    d = allz.shape[1]
+    lo, hi = allz.min(axis=0), allz.max(axis=0)
+    steps = np.concatenate([np.linalg.norm(np.diff(z, axis=0), axis=1) for z in positions])
+    moving = steps[steps > 0]
+    typical = float(np.median(moving)) if moving.size else 0.0
+    fastest = float(moving.max()) / step_dt if moving.size else 1.0
+    center = 0.5 * (lo + hi)
+    half = float(np.max(0.5 * (hi - lo))) * (1.0 + margin) + typical
+    half = max(half, 10 * typical, 1e-9)
+    ends = np.array([z[-1] for z in positions])
+    join = goal_join * half
+    members: list[list[int]] = []
+    heads: list[np.ndarray] = []
+    for i, e in enumerate(ends):
+        dist = [float(np.linalg.norm(e - h)) for h in heads]
+        if dist and min(dist) <= join:
+            members[int(np.argmin(dist))].append(i)
+        elif len(heads) < MAX_GOAL_REGIONS:
+            heads.append(e)
+            members.append([i])
+        else:
+            members[int(np.argmin(dist))].append(i)
+    goals = [ends[m].mean(axis=0) for m in members]
+    to_goal = np.concatenate(
+        [np.linalg.norm(ends[m] - g, axis=1) for m, g in zip(members, goals, strict=True)]
+    )
+    radius = max(float(np.median(to_goal)), typical, 1e-9)
+    starts = np.array([z[0] for z in positions])
+    durations = np.array([len(z) - 1 for z in positions], dtype=float)
+    max_steps = max(math.ceil(time_factor * float(durations.max())), 1)
+    return WorldConfig(
+        arena_half_size=half,
+        goal=tuple(float(v) for v in goals[0]),
+        goal_radius=radius,
+        dt=step_dt,
+        max_steps=max_steps,
+        max_speed=max(1.5 * fastest, 1e-9),
+        start_radius=(0.0, max(2 * radius, half)),
+        dim=d,
+        arena_center=tuple(float(v) for v in center),
+        extra_goals=tuple(tuple(float(v) for v in g) for g in goals[1:]),
+        start_points=tuple(tuple(float(v) for v in s) for s in starts),
+        start_spread=typical,
+    )
+
+
+def world_fits(world: WorldConfig, demos: Any) -> bool:
+    """Whether ``demos`` could come from ``world``: the same sampling time (to 1e-6
+    relative) and every position inside its arena."""
+    try:
+        dt = float(demos.dt)
+    except Exception:  # non-uniform sampling: not this world's demonstrations
+        return False
+    if abs(dt - world.dt) > 1e-6 * max(dt, world.dt):
+        return False
+    allz = np.concatenate([np.asarray(z, dtype=np.float64) for z in demos.positions])
+    if allz.shape[1] != world.dim:
+        return False
+    center = np.asarray(world.arena_center)
+    return bool(np.all(np.abs(allz - center) <= world.arena_half_size))

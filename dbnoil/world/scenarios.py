@@ -1,0 +1,189 @@
+"""Worlds beside the paper's, where the methods of the comparison can differ (issue 8).
+
+The paper's radial world cannot tell the methods apart: any policy with a net
+inward drift reaches the goal, test starts come from the training annulus, and
+one expert serves every seed. A reproduction therefore also runs:
+
+``paper``
+    The paper's world: a radial teacher, one expert and one IRL reward fitted
+    from ``experiment.n_demonstrations`` demonstrations, test starts from the
+    training annulus.
+``swirl``
+    A non-radial teacher: its field rotated by ``SWIRL_DEGREES`` (60 degrees, so
+    it spirals into the goal, ``teacher.swirl``); expert and IRL reward fitted
+    from its own demonstrations. The straight line to the goal is no longer the
+    teacher's motion.
+``new_starts``
+    The paper's trained learners tested from starts in a region where no
+    training episode and no demonstration started: farther than
+    ``world.start_radius[1] + experiment.new_start_gap`` from the goal, inside
+    the arena (its corners), :func:`sample_region_starts`. Its runs are the
+    ``paper`` runs, tested from these other starts.
+``own_demos``
+    The paper's world, but the expert and the IRL reward are refitted for every
+    seed from that seed's own demonstrations (demonstration seed
+    ``experiment.demo_seed + 1 + seed``), so the seed-to-seed spread includes the
+    variability of the demonstrations.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dbnoil._core.seeding import SeedLike, as_generator
+from dbnoil.config import Config, WorldConfig
+from dbnoil.errors import ConfigError
+
+__all__ = [
+    "SCENARIOS",
+    "SWIRL_DEGREES",
+    "Scenario",
+    "demonstration_seed",
+    "get_scenario",
+    "region_inner_radius",
+    "sample_region_starts",
+    "scenario_config",
+]
+
+#: The swirl scenario's rotation of the teacher's field (degrees).
+SWIRL_DEGREES = 60.0
+
+#: Starts are kept this fraction of ``arena_half_size`` away from the arena's edge
+#: (as :func:`dbnoil.world.arena.sample_starts` does).
+_MARGIN_FRACTION = 0.01
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One world of a reproduction.
+
+    Attributes
+    ----------
+    name:
+        Its key (``tables/*.csv``'s ``scenario`` column).
+    title:
+        One line for the report.
+    swirl:
+        ``teacher.swirl`` in this world (degrees).
+    own_demonstrations:
+        The expert and the IRL reward are refitted per seed from that seed's own
+        demonstrations.
+    test_region:
+        ``"annulus"``: test starts from the training annulus (``world.start_radius``);
+        ``"outside_annulus"``: from beyond it (:func:`sample_region_starts`).
+    trains_like:
+        The scenario whose training runs this one reuses (its own name when it trains).
+    """
+
+    name: str
+    title: str
+    swirl: float = 0.0
+    own_demonstrations: bool = False
+    test_region: str = "annulus"
+    trains_like: str = ""
+
+    @property
+    def trains(self) -> bool:
+        """Whether it has training runs of its own."""
+        return self.trains_like in ("", self.name)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "paper": Scenario("paper", "the paper's radial world"),
+    "swirl": Scenario(
+        "swirl",
+        f"a non-radial teacher (its field rotated by {SWIRL_DEGREES:g} degrees)",
+        swirl=SWIRL_DEGREES,
+    ),
+    "new_starts": Scenario(
+        "new_starts",
+        "test starts where no training episode started (beyond the training annulus)",
+        test_region="outside_annulus",
+        trains_like="paper",
+    ),
+    "own_demos": Scenario(
+        "own_demos",
+        "expert and IRL reward refitted per seed from the seed's own demonstrations",
+        own_demonstrations=True,
+    ),
+}
+
+
+def get_scenario(name: str) -> Scenario:
+    """The scenario called ``name`` (a :class:`ConfigError` naming the known ones otherwise)."""
+    if not isinstance(name, str) or name not in SCENARIOS:
+        raise ConfigError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
+    return SCENARIOS[name]
+
+
+def scenario_config(scenario: Scenario | str, config: Config) -> Config:
+    """The configuration of ``scenario``: ``config`` with the scenario's teacher."""
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    if sc.swirl == config.teacher.swirl:
+        return config
+    return config.with_updates(teacher={"swirl": sc.swirl})
+
+
+def demonstration_seed(scenario: Scenario | str, config: Config, seed: int) -> int:
+    """The seed of the demonstrations behind seed ``seed``'s expert in ``scenario``.
+
+    ``experiment.demo_seed`` for a scenario with one shared expert;
+    ``demo_seed + 1 + seed`` when it refits per seed (never the shared one's).
+    """
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    base = config.experiment.demo_seed
+    return base + 1 + int(seed) if sc.own_demonstrations else base
+
+
+def region_inner_radius(world: WorldConfig, gap: float) -> float:
+    """The distance to the goal beyond which the new-start region lies."""
+    return float(world.start_radius[1]) + float(gap)
+
+
+def sample_region_starts(n: int, rng: SeedLike, world: WorldConfig, gap: float) -> np.ndarray:
+    """``n`` starts uniform in area on the arena's part farther than ``r_out + gap`` from G.
+
+    ``r_out`` is the training annulus's outer radius (``world.start_radius[1]``):
+    no training episode (and no demonstration) starts there, so every start is at
+    least ``gap`` from each of theirs. Candidates are drawn uniformly in the arena
+    shrunk by 1% of ``arena_half_size`` on every side (as training starts are) and
+    kept when they lie in the region.
+
+    Raises
+    ------
+    ConfigError
+        If ``n`` is not a non-negative integer, ``world`` is not a plane, or the
+        region holds less than 0.1% of the arena (no room for new starts).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ConfigError(f"n must be a non-negative integer, got {n!r}")
+    if len(world.goal) != 2:
+        raise ConfigError("new-start regions are defined for the plane (world.dim = 2)")
+    gen = as_generator(rng)
+    goal = np.asarray(world.goal, dtype=float)
+    center = np.asarray(getattr(world, "arena_center", (0.0, 0.0)), dtype=float)
+    bound = world.arena_half_size * (1.0 - _MARGIN_FRACTION)
+    inner = region_inner_radius(world, gap)
+    # the region's share of the arena, estimated on a fixed grid: refuse an empty region
+    xx, yy = np.meshgrid(
+        np.linspace(-bound, bound, 201) + center[0], np.linspace(-bound, bound, 201) + center[1]
+    )
+    share = float(np.mean(np.hypot(xx - goal[0], yy - goal[1]) > inner))
+    if share < 1e-3:
+        raise ConfigError(
+            f"no room for new starts: the arena holds no point farther than {inner:g} from "
+            f"the goal (world.start_radius[1] + experiment.new_start_gap)"
+        )
+    out = np.empty((int(n), 2))
+    got = 0
+    batch = max(256, math.ceil(4 * n / share))
+    while got < n:
+        cand = center + gen.uniform(-bound, bound, size=(batch, 2))
+        keep = cand[np.hypot(cand[:, 0] - goal[0], cand[:, 1] - goal[1]) > inner]
+        take = min(len(keep), n - got)
+        out[got : got + take] = keep[:take]
+        got += take
+    return out

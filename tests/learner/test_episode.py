@@ -1,0 +1,180 @@
+"""One episode: the compiled loop against its public numpy reference, bit for bit, and the
+learner-side contracts that ride on it (dt, starts, Q*, equality, byte-identical files)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dbnoil.config import Config
+from dbnoil.errors import ConfigError, DataFormatError
+from dbnoil.learner.imitation_cost import CostModel, imitation_costs, trajectory_costs
+from dbnoil.learner.oil import OILLearner
+from dbnoil.learner.rewards import RewardSpec
+
+REWARDS = {
+    "imitation": None,
+    "imitation-q": RewardSpec(kind="imitation", update="q_learning", name="OIL-Q"),
+    "sparse": RewardSpec(kind="sparse", update="q_learning", outcome_rewards=(0, 1, 0, -1)),
+    "distance": RewardSpec(kind="distance", update="q_learning", outcome_rewards=(0, 1, 0, -1)),
+}
+
+
+@pytest.mark.parametrize("reward", sorted(REWARDS))
+@pytest.mark.parametrize("reading", ["clg_prediction", "predicted_cluster"])
+def test_compiled_loop_equals_the_numpy_reference(expert, reward, reading) -> None:
+    cfg = Config().with_updates(learner={"state_cost": reading, "policy": "global"})
+    fast = OILLearner(expert, cfg, seed=4, reward=REWARDS[reward]).learn(15)
+    ref = OILLearner(expert, cfg, seed=4, reward=REWARDS[reward], method="reference").learn(15)
+    np.testing.assert_array_equal(fast.q_table, ref.q_table)
+    np.testing.assert_array_equal(fast.state_positions, ref.state_positions)
+    np.testing.assert_array_equal(fast.table.visit_counts, ref.table.visit_counts)
+    for col in ("outcome", "n_actions", "p_dot", "p_ddot", "r_hat", "return"):
+        np.testing.assert_array_equal(fast.log[col], ref.log[col])
+    for a, b in zip(fast._all_pairs(), ref._all_pairs(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    ev_f = fast.evaluate(5, seed=2, diagnostics=True)
+    ref.method = "reference"
+    ev_r = ref.evaluate(5, seed=2, diagnostics=True)
+    np.testing.assert_array_equal(ev_f.picked_best, ev_r.picked_best)
+    for a, b in zip(ev_f.best_costs, ev_r.best_costs, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_diagnostics_bound_the_chosen_cost(expert) -> None:
+    lrn = OILLearner(expert, seed=1).learn(60)
+    ev = lrn.evaluate(8, seed=3, diagnostics=True)
+    for costs, best in zip(ev.costs, ev.best_costs, strict=True):
+        assert np.all((best >= 0) & (best <= 1))
+        assert best.mean() <= costs[2] + 1e-12  # R_hat of the chosen actions >= the best
+    assert np.all((ev.picked_best >= 0) & (ev.picked_best <= 1))
+    assert lrn.evaluate(3, seed=3).picked_best is None
+
+
+def test_predicted_cluster_reading_matches_the_queries(expert) -> None:
+    rng = np.random.default_rng(0)
+    gs = np.column_stack([rng.uniform(-20, 20, (30, 2)), rng.normal(0, 1, (30, 2))])
+    act = rng.normal(0, 1.5, (30, 2))
+    reached = gs[:, :2] + 0.5 * act
+    for reading in ("clg_prediction", "predicted_cluster"):
+        model = CostModel.from_expert(expert, reading=reading)
+        ref = imitation_costs(expert, gs, act, reached, reading=reading)
+        got = model.costs(gs, act, reached)
+        np.testing.assert_allclose(got.p_ddot, ref.p_ddot, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(got.p_dot, ref.p_dot, rtol=1e-9, atol=1e-12)
+    a = imitation_costs(expert, gs, act, reached, reading="clg_prediction").p_ddot
+    b = imitation_costs(expert, gs, act, reached, reading="predicted_cluster").p_ddot
+    assert not np.allclose(a, b)  # the two readings are different costs
+    with pytest.raises(ConfigError, match="state_cost"):
+        CostModel.from_expert(expert, reading="nearest")
+
+
+def test_trajectory_costs_are_the_learners_costs_of_that_path(expert) -> None:
+    x = np.array([[10.0, 5.0], [9.2, 4.6], [8.3, 4.1], [7.5, 3.7]])
+    c = trajectory_costs(expert, x, 0.5)
+    v = np.diff(x, axis=0) / 0.5
+    gs = np.hstack([x[:-1], np.vstack([np.zeros((1, 2)), v[:-1]])])
+    ref = imitation_costs(expert, gs, v, x[1:])
+    np.testing.assert_array_equal(c.r_hat, ref.r_hat)
+    assert c.r_hat.shape == (3,)
+    with pytest.raises(ConfigError, match="positions"):
+        trajectory_costs(expert, x[:1], 0.5)
+
+
+def test_expert_and_world_must_share_dt(expert) -> None:
+    cfg = Config().with_updates(world={"dt": 0.25})
+    with pytest.raises(ConfigError, match=r"expert's dt \(0.5 s\).*world.dt = 0.25"):
+        OILLearner(expert, cfg)
+
+
+def test_evaluate_validates_starts_and_needs_a_built_qstar(expert) -> None:
+    lrn = OILLearner(expert, seed=0).learn(20)
+    for bad in (np.zeros((2, 3)), np.zeros(3), np.array([[0.0, np.nan]]), np.zeros((0, 2))):
+        with pytest.raises(DataFormatError, match="starts"):
+            lrn.evaluate(starts=bad)
+    with pytest.raises(ConfigError, match="build_qstar"):
+        lrn.evaluate(3, table="qstar")
+    lrn.build_qstar(seed=5)
+    assert lrn.evaluate(3, seed=0, table="qstar").outcomes.shape == (3,)
+    lrn.learn(1)
+    assert lrn.qstar is None  # stale after training: built again explicitly
+    with pytest.raises(ConfigError, match="discarded"):
+        lrn.evaluate(3, table="qstar")
+
+
+def test_same_seed_gives_byte_identical_files_also_after_kill_and_resume(
+    expert, tmp_path
+) -> None:
+    a = OILLearner(expert, seed=9).learn(40)
+    b = OILLearner(expert, seed=9).learn(40)
+    a.build_qstar(seed=1)
+    b.build_qstar(seed=1)
+    a.save(tmp_path / "a.npz")
+    b.save(tmp_path / "b.npz")
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    assert a.equals(b) and OILLearner.load(tmp_path / "a.npz").equals(a)
+
+    class Kill(Exception):
+        pass
+
+    def killer(lrn, row):
+        if lrn.episode == 27:
+            raise Kill
+
+    run = OILLearner(expert, seed=9)
+    with pytest.raises(Kill):
+        run.learn(40, callback=killer, checkpoint_every=10, checkpoint_path=tmp_path / "c.npz")
+    resumed = OILLearner.load(tmp_path / "c.npz")
+    assert resumed.episode == 20
+    resumed.learn(20)
+    resumed.build_qstar(seed=1)
+    resumed.save(tmp_path / "r.npz")
+    assert (tmp_path / "r.npz").read_bytes() == (tmp_path / "a.npz").read_bytes()
+    assert not a.equals(OILLearner(expert, seed=8).learn(40))
+
+
+def test_a_finished_run_leaves_a_final_checkpoint(expert, tmp_path) -> None:
+    ckpt = tmp_path / "ckpt.npz"
+    OILLearner(expert, seed=2).learn(7, checkpoint_every=50, checkpoint_path=ckpt)
+    assert OILLearner.load(ckpt).episode == 7
+    lrn = OILLearner.load(ckpt).learn(5, checkpoint_every=50, checkpoint_path=ckpt)
+    assert OILLearner.load(ckpt).episode == 12 == lrn.episode
+
+
+def test_reprs_are_short(expert) -> None:
+    import dbnoil
+    from dbnoil.expert.filtering import NullForceFilter
+
+    lrn = OILLearner(expert, seed=0).learn(30)
+    x = np.array([10.0, 5.0, -1.5, -0.8])
+    demos = dbnoil.simulate_demonstrations(3, seed=0)
+    others = (
+        expert.predict(x, expert.activated_cluster(x), 1),
+        expert.filter_clusters(expert.training.split()[0]),
+        NullForceFilter.from_config(Config(), dim=2, dt=0.5).filter(demos),
+    )
+    for obj in (lrn, lrn.log, lrn.evaluate(4, seed=0), lrn.build_qstar(seed=0), *others):
+        text = repr(obj)
+        assert len(text) < 600 and "[[" not in text and "\n" not in text and " at 0x" not in text, text
+
+
+def test_the_cost_tables_have_one_kernel_type_whatever_the_arrays_flags(expert) -> None:
+    """The cost tables reach the kernel as read-only C-contiguous views: tables from a
+    loaded expert (read-only arrays) and from writable, Fortran-ordered copies have the
+    same numba type (one compiled specialisation), and the caller's arrays keep their
+    flags."""
+    import dataclasses
+
+    import numba
+
+    loaded = CostModel.from_expert(expert)
+    fields = ("centers", "speeds", "action_mean", "action_icholesky", "dynamics",
+              "prediction_offset", "prediction_icholesky")  # fmt: skip
+    copies = {f: np.asfortranarray(np.array(getattr(loaded, f))) for f in fields}
+    in_memory = dataclasses.replace(loaded, **copies)
+    for costs in (loaded, in_memory):
+        for name, value in costs.tables()._asdict().items():
+            if isinstance(value, np.ndarray):
+                assert not value.flags.writeable and value.flags.c_contiguous, name
+    assert numba.typeof(loaded.tables()) == numba.typeof(in_memory.tables())
+    assert all(a.flags.writeable for a in copies.values())
