@@ -12,6 +12,15 @@ from hypothesis import settings
 
 REPO = Path(__file__).resolve().parents[1]
 
+# Matplotlib reads its configuration and font cache from MPLCONFIGDIR: the tests use a folder
+# of this checkout (built once, ignored by git), so that no test depends on the user's
+# matplotlibrc or on a font cache built elsewhere; a runner that sets MPLCONFIGDIR itself
+# (to test with another font cache) keeps its own. The workers, the notebooks' kernels and
+# the CLI subprocesses inherit both variables.
+os.environ.setdefault("MPLCONFIGDIR", str(REPO / ".pytest_cache" / "mplconfig"))
+os.environ.setdefault("MPLBACKEND", "Agg")
+Path(os.environ["MPLCONFIGDIR"]).mkdir(parents=True, exist_ok=True)
+
 # pytest-xdist runs one worker per core: each worker (and each notebook kernel it starts)
 # keeps to one BLAS/OpenMP thread, or the workers' thread pools contend for the same
 # two cores and spin (a notebook went from 10 s to 50 s that way).

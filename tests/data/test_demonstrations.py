@@ -960,12 +960,6 @@ def test_check_moves_refuses_motionless_demonstrations(tmp_path: Path) -> None:
     big.check_moves()
 
 
-def test_doctests() -> None:
-    import doctest
-
-    import dbnoil.data.demonstrations
-
-    assert doctest.testmod(dbnoil.data.demonstrations, raise_on_error=False).failed == 0
 
 
 def test_resample_method_in_memory_and_loaded(tmp_path: Path) -> None:

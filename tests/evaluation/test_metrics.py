@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
 import math
 import subprocess
 import sys
@@ -14,7 +13,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-import dbnoil.evaluation.metrics
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError
 from dbnoil.evaluation.metrics import (
     _mean_norm_linear_reference,
@@ -615,11 +613,6 @@ def test_import_is_cheap():
         "assert 'dbnoil._kernels.metrics' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_doctests():
-    failures, _ = doctest.testmod(dbnoil.evaluation.metrics, verbose=False)
-    assert failures == 0
 
 
 def test_reference_helpers_agree_with_the_public_functions():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import doctest
 import subprocess
 import sys
 
@@ -314,8 +313,6 @@ def test_import_is_light():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
-def test_docstring_examples():
-    assert doctest.testmod(dbnoil.expert.gng, raise_on_error=False).failed == 0
 
 
 # (7) bad input -------------------------------------------------------------

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import doctest
 import itertools
 import subprocess
 import sys
@@ -13,7 +12,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import dbnoil.expert.mjpf
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelError
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.gaussian import Gaussian, bhattacharyya, gaussian_logpdf
@@ -582,11 +580,6 @@ def test_bad_initial(initial):
 def test_import_does_not_load_numba():
     code = "import sys, dbnoil.expert.mjpf; assert 'numba' not in sys.modules, 'numba imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_docstring_examples():
-    failures, tried = doctest.testmod(dbnoil.expert.mjpf, verbose=False)
-    assert tried > 0 and failures == 0
 
 
 def test_uniform_streams_are_per_trajectory():

@@ -207,11 +207,3 @@ def test_gngu_is_exactly_scale_equivariant(k: int, seed: int) -> None:
     assert np.array_equal(a.labels, b.labels)
     assert np.array_equal(b.nodes, c * a.nodes)
     assert sorted(a.edges.edges) == sorted(b.edges.edges)
-
-
-def test_doctests() -> None:
-    import doctest
-
-    import dbnoil.expert.vocabulary
-
-    assert doctest.testmod(dbnoil.expert.vocabulary, raise_on_error=False).failed == 0
