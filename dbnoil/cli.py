@@ -40,11 +40,32 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from dbnoil._core.atomic import atomic_write
+from dbnoil._core.safe_reading import MAX_FILE_BYTES, check_regular_file, read_json_file
+from dbnoil._version import __version__
+from dbnoil.config import Config, load_config
+from dbnoil.data.demonstrations import Demonstrations, DemonstrationsWarning
+from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelFormatError
+from dbnoil.evaluation.metrics import sspd, sted
+from dbnoil.experiments.reproduction import reproduce
+from dbnoil.expert.checks import far_state_note
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.fitting import fit_expert
+from dbnoil.expert.plotting import save_fig2_panels
+from dbnoil.learner.memory import check_learner_memory
+from dbnoil.learner.oil import OILLearner, default_config
+from dbnoil.world.teacher import simulate_demonstrations, teacher_trajectory
 
 __all__ = ["main"]
 
@@ -174,8 +195,6 @@ def _progress(args: argparse.Namespace) -> bool:
 
 def _regular_file(path: str, what: str, error_cls: type[Exception] | None = None) -> None:
     """Refuse what is not a regular file (FIFO, device, directory, missing) in one line, exit 1."""
-    from dbnoil._core.safe_reading import MAX_FILE_BYTES, check_regular_file
-    from dbnoil.errors import DbnoilError
 
     try:
         check_regular_file(path, MAX_FILE_BYTES, error_cls or DbnoilError)  # type: ignore[arg-type]
@@ -186,8 +205,6 @@ def _regular_file(path: str, what: str, error_cls: type[Exception] | None = None
 # ----------------------------------------------------------------- helpers
 def _load_config(path: str | None) -> Any:
     """The config of ``--config`` (strict JSON, bounds, a regular file), else the defaults."""
-    from dbnoil.config import Config, load_config
-    from dbnoil.errors import ConfigError
 
     if path is None:
         return Config()
@@ -201,8 +218,6 @@ def _config_sets(path: str | None, section: str, name: str) -> bool:
     """Whether the ``--config`` file sets ``section.name`` itself (it was read before)."""
     if path is None:
         return False
-    from dbnoil._core.safe_reading import read_json_file
-    from dbnoil.errors import ConfigError
 
     try:
         data = read_json_file(path, ConfigError)
@@ -213,9 +228,6 @@ def _config_sets(path: str | None, section: str, name: str) -> bool:
 
 def _expert_config(expert: Any, path: str | None) -> Any:
     """:func:`dbnoil.learner.oil.default_config` of ``expert`` with ``--config``'s fields on top."""
-    from dbnoil._core.safe_reading import read_json_file
-    from dbnoil.errors import ConfigError
-    from dbnoil.learner.oil import default_config
 
     base = default_config(expert)
     if path is None:
@@ -236,16 +248,13 @@ def _column_list(text: str) -> list[str]:
 
 
 def _load_expert(path: str) -> Any:
-    from dbnoil.errors import ModelFormatError
 
     _regular_file(path, "model", ModelFormatError)
-    import dbnoil
 
-    return dbnoil.ExpertDBN.load(path)
+    return ExpertDBN.load(path)
 
 
 def _parse_vector(text: str, what: str) -> list[float]:
-    import math
 
     try:
         values = [float(v) for v in text.replace(";", ",").split(",") if v.strip()]
@@ -266,7 +275,6 @@ def _output_file(path: str, what: str) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from dbnoil.world.teacher import simulate_demonstrations
 
     _output_file(args.out, "--out")
     cfg = _load_config(args.config)
@@ -280,13 +288,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_fit_expert(args: argparse.Namespace) -> int:
-    import warnings
-
-    from tqdm.auto import tqdm
-
-    from dbnoil.data.demonstrations import Demonstrations, DemonstrationsWarning
-    from dbnoil.expert.fitting import fit_expert
-    from dbnoil.world.teacher import simulate_demonstrations
 
     _output_file(args.out, "--out")
     cfg = _load_config(args.config)
@@ -303,8 +304,6 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
     if given and not args.demos:
         raise UsageError(f"{', '.join(given)}: these options need a --demos file")
     if args.demos:
-        from dbnoil.errors import DataFormatError
-
         _regular_file(args.demos, "--demos", DataFormatError)
     with tqdm(total=2, desc="fit-expert", disable=not _progress(args), leave=False) as bar:
         if args.demos:
@@ -345,8 +344,6 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     expert = _load_expert(args.model)
     _print(expert.summary(top=args.top))
     if args.out:
-        from dbnoil.expert.plotting import save_fig2_panels
-
         out = Path(args.out)
         paths = save_fig2_panels(expert, out)
         expert.plot_fig2(str(out / "fig2.png"))
@@ -355,7 +352,6 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_query(args: argparse.Namespace) -> int:
-    import numpy as np
 
     expert = _load_expert(args.model)
     D = 2 * expert.dim
@@ -372,8 +368,6 @@ def cmd_query(args: argparse.Namespace) -> int:
         m = int(expert.activated_cluster(x))
         entry: dict[str, Any] = {"state": s, "activated_cluster": m}
         if len(s) == D:
-            from dbnoil.expert.checks import far_state_note
-
             # far from every cluster, eq. (5) and the posterior may disagree: say so
             note = far_state_note(expert, x)
             entry["far_from_every_cluster"] = note is not None
@@ -424,7 +418,6 @@ RUN_FILE = "run.json"
 
 
 def _write_run_file(out: Path, episodes: int) -> None:
-    from dbnoil._core.atomic import atomic_write
 
     with atomic_write(out / RUN_FILE, "w") as fh:
         fh.write(json.dumps({"format": "dbnoil-train-run", "episodes": episodes}, indent=2) + "\n")
@@ -432,8 +425,6 @@ def _write_run_file(out: Path, episodes: int) -> None:
 
 def _read_run_target(out: Path) -> int | None:
     """The target episodes recorded in ``out/run.json``, or None for a run without one."""
-    from dbnoil._core.safe_reading import read_json_file
-    from dbnoil.errors import DataFormatError
 
     path = out / RUN_FILE
     if not path.exists():
@@ -453,9 +444,7 @@ def _read_run_target(out: Path) -> int | None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    import dbnoil
 
-    OILLearner = dbnoil.OILLearner
     out = Path(args.out)
     ckpt = out / "checkpoint.npz"
     final = out / "learner.npz"
@@ -473,7 +462,6 @@ def cmd_train(args: argparse.Namespace) -> int:
             )
         if not ckpt.exists() and not os.path.lexists(ckpt):
             raise UsageError(f"--resume: no checkpoint at {ckpt} (is --out the run's directory?)")
-        from dbnoil.errors import ModelFormatError
 
         _regular_file(str(ckpt), "checkpoint", ModelFormatError)
         target = args.episodes
@@ -490,7 +478,6 @@ def cmd_train(args: argparse.Namespace) -> int:
                 f"{target}"
             )
         episodes = target
-        from dbnoil.learner.memory import check_learner_memory
 
         check_learner_memory(learner.config, episodes, expert=learner.expert)
         if args.episodes is not None:
@@ -504,8 +491,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         seed = DEFAULT_SEED if args.seed is None else args.seed
         if args.model is None and not Path(DEFAULT_MODEL).exists():
             # outside the repository: the default expert is the defaults' fit, made on the spot
-            from dbnoil.expert.fitting import fit_expert
-            from dbnoil.world.teacher import simulate_demonstrations
 
             _print(f"{DEFAULT_MODEL} not found here; fitting the default expert (seed 0)")
             demos = simulate_demonstrations(DEFAULT_N_DEMOS, seed=DEFAULT_SEED)
@@ -521,12 +506,10 @@ def cmd_train(args: argparse.Namespace) -> int:
             # epsilon decays over the same share of the run as the 2,000 of 4,000 default
             updates["epsilon_decay_episodes"] = max(1, round(EPSILON_DECAY_SHARE * episodes))
         cfg = cfg.with_updates(learner=updates)
-        from dbnoil.learner.memory import check_learner_memory
 
         check_learner_memory(cfg, episodes, expert=expert)
         learner = OILLearner(expert, cfg, seed=seed)
         out.mkdir(parents=True, exist_ok=True)
-        from dbnoil._core.atomic import atomic_write
 
         with atomic_write(out / "config.json", "w") as fh:
             fh.write(json.dumps(cfg.to_dict(), indent=2) + "\n")
@@ -551,20 +534,14 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    import dbnoil
-    from dbnoil.errors import ModelFormatError
 
     _regular_file(args.learner, "learner", ModelFormatError)
-    learner = dbnoil.OILLearner.load(args.learner)
-    from dbnoil.learner.memory import check_learner_memory
+    learner = OILLearner.load(args.learner)
 
     check_learner_memory(
         learner.config, learner.episode, n_starts=args.starts, expert=learner.expert
     )
     res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
-    from dbnoil.evaluation.metrics import sspd, sted
 
     reference, paths = _reference_paths(learner, res.starts)
     dt = learner.config.world.dt
@@ -607,7 +584,6 @@ def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
     """What test runs are compared with: in a world from recorded demonstrations, the
     (filtered) demonstration that started nearest; in a teacher's world, the noise-free
     teacher from the same start. ``(None, [])`` when neither is known."""
-    import numpy as np
 
     world = learner.config.world
     expert = learner.expert
@@ -618,7 +594,6 @@ def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
         firsts = np.array([z[0] for z in demos])
         nearest = [int(np.argmin(np.linalg.norm(firsts - s, axis=1))) for s in starts]
         return "demonstrations", [demos[i] for i in nearest]
-    from dbnoil.world.teacher import teacher_trajectory
 
     return "teacher", [
         teacher_trajectory(s, learner.config, noise=False).true_positions for s in starts
@@ -626,7 +601,6 @@ def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from dbnoil.experiments.reproduction import reproduce
 
     backend = None if args.backend == "loky" else args.backend
     if args.scheduler and backend != "dask":
@@ -668,8 +642,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if client is not None:
             client.close()
     if args.deep:
-        import json
-
         summary = json.loads((Path(args.out) / "deep" / "summary.json").read_text())
         if "skipped" in summary:
             _print(f"PPO skipped: {summary['skipped']}")
@@ -715,7 +687,6 @@ def _demos_file(text: str) -> str:
 
 
 def _positive_float(text: str) -> float:
-    import math
 
     try:
         v = float(text)
@@ -728,13 +699,12 @@ def _positive_float(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``dbnoil`` command."""
-    import dbnoil
 
     p = _Parser(
         prog="dbnoil",
         description="Probabilistic incremental imitation learning with Dynamic Bayesian Networks.",
     )
-    p.add_argument("--version", action="version", version=f"dbnoil {dbnoil.__version__}")
+    p.add_argument("--version", action="version", version=f"dbnoil {__version__}")
     debug_help = "show the traceback of an error instead of a one-line message"
     p.add_argument("--debug", action="store_true", help=debug_help)
     # --debug is also accepted after the command; SUPPRESS keeps an absent one from
@@ -939,7 +909,6 @@ def _one_line(exc: BaseException) -> str:
 
 def _report(exc: Exception) -> tuple[int, str]:
     """The exit status and the one-line message for an error a command raised."""
-    from dbnoil.errors import DbnoilError
 
     if isinstance(exc, CLIError):
         return exc.exit_status, f"error: {_one_line(exc) or type(exc).__name__}"

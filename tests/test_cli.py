@@ -375,6 +375,25 @@ def test_help_on_every_command(capsys) -> None:
         assert code == 0 and f"usage: dbnoil {cmd}" in out_cmd, cmd
 
 
+def test_the_command_line_starts_without_heavy_imports() -> None:
+    """The CLI imports its commands at module top; ``dbnoil --help`` (and every
+    command's ``--help``) must still load none of the heavy dependencies."""
+    heavy = ("numba", "matplotlib", "pgmpy", "scipy.stats", "torch", "pandas")
+    code = (
+        "import sys, json, contextlib, io\n"
+        "from dbnoil.cli import main\n"
+        "for argv in (['--help'], ['train', '--help'], ['reproduce', '--help']):\n"
+        "    with contextlib.redirect_stdout(io.StringIO()):\n"
+        "        try:\n"
+        "            main(argv)\n"
+        "        except SystemExit:\n"
+        "            pass\n"
+        f"print(json.dumps([m for m in {heavy!r} if m in sys.modules]))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout) == [], f"dbnoil --help imported {out.stdout}"
+
+
 def test_console_script_is_installed() -> None:
     exe = shutil.which("dbnoil") or str(Path(sys.executable).with_name("dbnoil"))
     if not Path(exe).exists():

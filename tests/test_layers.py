@@ -211,7 +211,6 @@ REMAINING: dict[str, list] = {
         ["dbnoil._core.validation", 1],
         ["dbnoil.baselines.irl", 3],
         ["dbnoil.baselines.methods", 1],
-        ["dbnoil.cli", 40],
         ["dbnoil.config", 2],
         ["dbnoil.data.demonstrations", 7],
         ["dbnoil.data.files", 1],
@@ -245,7 +244,6 @@ REMAINING: dict[str, list] = {
     ],
     "private": [["dbnoil.experiments.files", "dbnoil._core.atomic._cleanup_in_flight"]],
     "up": [
-        ["dbnoil.cli", "dbnoil"],
         ["dbnoil.experiments.files", "dbnoil"],
         ["dbnoil.experiments.report", "dbnoil"],
         ["dbnoil.experiments.runs", "dbnoil"],
