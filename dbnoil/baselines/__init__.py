@@ -1,8 +1,9 @@
 """The methods the paper compares OIL with (Section III-C), on equal terms.
 
 Q-learning, self-learning and the OIL-Q variant as reward choices of one learner
-(:mod:`~dbnoil.baselines.methods`), and Maximum Entropy IRL
-(:mod:`~dbnoil.baselines.irl`).
+(:mod:`~dbnoil.baselines.methods`), Maximum Entropy IRL (:mod:`~dbnoil.baselines.irl`),
+and the hyperparameters every method is tuned on
+(:mod:`~dbnoil.baselines.hyperparameters`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ __all__ = [
     "METHODS",
     "VARIANTS",
     "GridMDP",
+    "Hyperparameters",
     "IRLResult",
     "make_learner",
     "maxent_irl",
@@ -28,7 +30,8 @@ __all__ = [
 
 _EXPORTS = {
     "GridMDP": "dbnoil.baselines.irl",
-    "HYPERPARAMETERS": "dbnoil.baselines.methods",
+    "HYPERPARAMETERS": "dbnoil.baselines.hyperparameters",
+    "Hyperparameters": "dbnoil.baselines.hyperparameters",
     "IRLResult": "dbnoil.baselines.irl",
     "METHODS": "dbnoil.baselines.methods",
     "VARIANTS": "dbnoil.baselines.methods",
@@ -44,9 +47,9 @@ _EXPORTS = {
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
 if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.baselines.hyperparameters import HYPERPARAMETERS, Hyperparameters
     from dbnoil.baselines.irl import GridMDP, IRLResult, maxent_irl
     from dbnoil.baselines.methods import (
-        HYPERPARAMETERS,
         METHODS,
         VARIANTS,
         make_learner,

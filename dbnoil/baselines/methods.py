@@ -42,22 +42,29 @@ computed for every method, so their imitation loss can be compared too.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Literal
 
+from dbnoil._core.seeding import SeedLike
+from dbnoil.baselines.hyperparameters import HYPERPARAMETERS, Hyperparameters
+from dbnoil.baselines.irl import IRLResult, irl_reward_spec
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
 from dbnoil.learner.oil import OILLearner
 from dbnoil.learner.rewards import RewardSpec
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil._core.seeding import SeedLike
-    from dbnoil.baselines.irl import IRLResult
     from dbnoil.expert.dbn import ExpertDBN
 
 __all__ = [
     "HYPERPARAMETERS",
+    "IMITATION_METHODS",
     "METHODS",
     "VARIANTS",
+    "Hyperparameters",
+    "Method",
+    "as_hyperparameters",
+    "default_hyperparameters",
     "make_learner",
     "method_config",
     "oil_q_reward",
@@ -66,12 +73,14 @@ __all__ = [
     "self_learning_reward",
 ]
 
+#: A method of the comparison or a documented variant.
+Method = Literal["OIL", "Q-learning", "IRL", "SL", "OIL-Q"]
 #: The methods of the comparison, in report order.
-METHODS = ("OIL", "Q-learning", "IRL", "SL")
+METHODS: tuple[Method, ...] = ("OIL", "Q-learning", "IRL", "SL")
 #: Documented variants beside them (not the paper's methods).
-VARIANTS = ("OIL-Q",)
-#: The hyperparameters ``hyper`` may set, as ``config.learner`` fields.
-HYPERPARAMETERS = ("gamma", "eta", "cost_scale")
+VARIANTS: tuple[Method, ...] = ("OIL-Q",)
+#: The methods rewarded by the imitation cost (the only ones whose cost scale is tuned).
+IMITATION_METHODS: tuple[Method, ...] = ("OIL", "OIL-Q")
 
 
 def oil_reward() -> RewardSpec:
@@ -100,7 +109,37 @@ def oil_q_reward() -> RewardSpec:
     return RewardSpec(kind="imitation", update="q_learning", name="OIL-Q")
 
 
-def method_config(method: str, config: Config, hyper: dict[str, float] | None = None) -> Config:
+def as_hyperparameters(hyper: Hyperparameters | Mapping[str, float] | None) -> Hyperparameters:
+    """``hyper`` as :class:`Hyperparameters` (a mapping of some of :data:`HYPERPARAMETERS`,
+    or ``None`` for none of them)."""
+    if hyper is None:
+        return Hyperparameters()
+    if isinstance(hyper, Hyperparameters):
+        return hyper
+    return Hyperparameters.from_mapping(hyper)
+
+
+def default_hyperparameters(method: Method, config: Config) -> Hyperparameters:
+    """What ``method`` trains with before any tuning: OIL and OIL-Q keep ``config.learner``'s
+    discount and rate, the baselines take ``experiment.baseline_gamma`` and
+    ``baseline_eta``; every method keeps ``learner.cost_scale``."""
+    _check_method(method)
+    lc, ex = config.learner, config.experiment
+    if method in IMITATION_METHODS:
+        return Hyperparameters(lc.gamma, lc.eta, lc.cost_scale)
+    return Hyperparameters(ex.baseline_gamma, ex.baseline_eta, lc.cost_scale)
+
+
+def _check_method(method: str) -> None:
+    if not isinstance(method, str) or (method not in METHODS and method not in VARIANTS):
+        raise ConfigError(f"unknown method {method!r}; known: {', '.join(METHODS + VARIANTS)}")
+
+
+def method_config(
+    method: Method,
+    config: Config,
+    hyper: Hyperparameters | Mapping[str, float] | None = None,
+) -> Config:
     """The configuration a method trains with.
 
     Without ``hyper``, OIL (and OIL-Q) keep ``config.learner``'s discount and rate
@@ -108,34 +147,67 @@ def method_config(method: str, config: Config, hyper: dict[str, float] | None = 
     ``baseline_eta``). ``hyper`` then sets any of :data:`HYPERPARAMETERS` (the
     tuned values of :mod:`dbnoil.experiments.tuning`).
     """
-    if method not in METHODS and method not in VARIANTS:
-        raise ConfigError(f"unknown method {method!r}; known: {', '.join(METHODS + VARIANTS)}")
+    _check_method(method)
+    h = as_hyperparameters(hyper)
     cfg = config
-    if method not in ("OIL", "OIL-Q"):
+    if method not in IMITATION_METHODS:
         ex = config.experiment
         cfg = config.with_updates(learner={"gamma": ex.baseline_gamma, "eta": ex.baseline_eta})
-    if hyper:
-        bad = sorted(set(hyper) - set(HYPERPARAMETERS))
-        if bad:
-            raise ConfigError(f"unknown hyperparameter(s) {bad}; known: {list(HYPERPARAMETERS)}")
-        cfg = cfg.with_updates(learner=dict(hyper))
+    updates = h.updates()
+    if updates:
+        cfg = cfg.with_updates(learner=updates)
     return cfg
 
 
 def make_learner(
-    method: str,
+    method: Method,
     expert: ExpertDBN,
     config: Config | None = None,
     seed: SeedLike = None,
     *,
     irl: IRLResult | RewardSpec | None = None,
-    hyper: dict[str, float] | None = None,
+    hyper: Hyperparameters | Mapping[str, float] | None = None,
 ) -> OILLearner:
     """A learner for ``method`` (one of :data:`METHODS` or :data:`VARIANTS`).
 
-    IRL needs its learned reward: the result of :func:`dbnoil.baselines.irl.maxent_irl`, or
-    the grid :class:`~dbnoil.learner.oil.RewardSpec` made from it. ``hyper`` sets the
-    method's discount, rate or cost scale (:func:`method_config`).
+    Parameters
+    ----------
+    method:
+        ``"OIL"``, ``"Q-learning"``, ``"IRL"``, ``"SL"`` or the variant ``"OIL-Q"``.
+    expert:
+        The expert DBN (every method computes the imitation costs and moves at its
+        clusters' speed ``Psi``).
+    config:
+        The world and learner settings (``Config()`` by default).
+    seed:
+        The learner's seed.
+    irl:
+        IRL's learned reward: the result of :func:`dbnoil.baselines.irl.maxent_irl`, or
+        the grid :class:`~dbnoil.learner.rewards.RewardSpec` made from it (IRL only).
+    hyper:
+        The method's discount, rate or cost scale (:class:`Hyperparameters`, or a
+        mapping of some of :data:`HYPERPARAMETERS`; :func:`method_config`).
+
+    Returns
+    -------
+    OILLearner
+        The learner, untrained, with the method's reward.
+
+    Raises
+    ------
+    ConfigError
+        An unknown method or hyperparameter, or IRL without its reward.
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> from dbnoil.baselines.methods import Hyperparameters, make_learner
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(20, seed=1), seed=1)
+    >>> sl = make_learner("SL", expert, seed=0, hyper=Hyperparameters(gamma=0.6, eta=0.3))
+    >>> sl.reward.name, sl.config.learner.gamma
+    ('SL', 0.6)
+    >>> sl.learn(5).episode
+    5
     """
     cfg = method_config(method, Config() if config is None else config, hyper)
     if method == "OIL":
@@ -148,13 +220,15 @@ def make_learner(
         reward = self_learning_reward()
     else:
         if irl is None:
-            raise ConfigError("the IRL baseline needs the result of dbnoil.baselines.irl.maxent_irl")
+            raise ConfigError(
+                "the IRL baseline needs the result of dbnoil.baselines.irl.maxent_irl"
+            )
         if isinstance(irl, RewardSpec):
             reward = irl
-        else:
-            from dbnoil.baselines.irl import irl_reward_spec
-
+        elif isinstance(irl, IRLResult):
             reward = irl_reward_spec(irl, name="IRL")
+        else:
+            raise ConfigError(f"irl must be an IRLResult or a RewardSpec, got {type(irl).__name__}")
         gamma = cfg.learner.gamma
         exit_cost = -1.0 / (1.0 - gamma) if gamma < 1 else -float(cfg.world.max_steps)
         reward = dataclasses.replace(reward, outcome_rewards=(0.0, 0.0, 0.0, exit_cost))

@@ -1,8 +1,11 @@
 """The paper's experiments (Section III), rerunnable, fair and with paired statistics.
 
-Profiles, plans and one run (:mod:`~dbnoil.experiments.runs`), tuning
+Profiles, plans and one run (:mod:`~dbnoil.experiments.runs`), the typed specs and
+results of the runs (:mod:`~dbnoil.experiments.results`), tuning
 (:mod:`~dbnoil.experiments.tuning`), the orchestration
-(:mod:`~dbnoil.experiments.reproduction`), the files of ``--out``
+(:mod:`~dbnoil.experiments.reproduction`), the tables and the claims' paired tests
+(:mod:`~dbnoil.experiments.aggregation`, :mod:`~dbnoil.experiments.claims`,
+:mod:`~dbnoil.experiments.selection`), the files of ``--out``
 (:mod:`~dbnoil.experiments.files`), the report and its figures
 (:mod:`~dbnoil.experiments.report`, :mod:`~dbnoil.experiments.figures`) and the
 optional PPO reference (:mod:`~dbnoil.experiments.deep`).
@@ -21,7 +24,12 @@ __all__ = [
     "PROFILES",
     "FitSpec",
     "Profile",
+    "RunResult",
     "RunSpec",
+    "TestSummary",
+    "TrainSummary",
+    "TuningResult",
+    "TuningSpec",
     "aggregate",
     "execute_run",
     "markdown_table",
@@ -38,12 +46,17 @@ __all__ = [
 _EXPORTS = {
     "FitSpec": "dbnoil.experiments.runs",
     "PAPER": "dbnoil.experiments.runs",
-    "POLICIES": "dbnoil.experiments.runs",
+    "POLICIES": "dbnoil.experiments.results",
     "POLICY_LABEL": "dbnoil.experiments.runs",
     "PROFILES": "dbnoil.experiments.runs",
     "Profile": "dbnoil.experiments.runs",
-    "RunSpec": "dbnoil.experiments.runs",
-    "aggregate": "dbnoil.experiments.reproduction",
+    "RunResult": "dbnoil.experiments.results",
+    "RunSpec": "dbnoil.experiments.results",
+    "TestSummary": "dbnoil.experiments.results",
+    "TrainSummary": "dbnoil.experiments.results",
+    "TuningResult": "dbnoil.experiments.results",
+    "TuningSpec": "dbnoil.experiments.results",
+    "aggregate": "dbnoil.experiments.aggregation",
     "execute_run": "dbnoil.experiments.runs",
     "markdown_table": "dbnoil.experiments.runs",
     "mean_ci": "dbnoil.experiments.runs",
@@ -59,16 +72,24 @@ _EXPORTS = {
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
 if TYPE_CHECKING:  # pragma: no cover
+    from dbnoil.experiments.aggregation import aggregate
     from dbnoil.experiments.report import write_report
-    from dbnoil.experiments.reproduction import aggregate, reproduce, run_all
+    from dbnoil.experiments.reproduction import reproduce, run_all
+    from dbnoil.experiments.results import (
+        POLICIES,
+        RunResult,
+        RunSpec,
+        TestSummary,
+        TrainSummary,
+        TuningResult,
+        TuningSpec,
+    )
     from dbnoil.experiments.runs import (
         PAPER,
-        POLICIES,
         POLICY_LABEL,
         PROFILES,
         FitSpec,
         Profile,
-        RunSpec,
         execute_run,
         markdown_table,
         mean_ci,

@@ -28,7 +28,14 @@ from typing import Any
 
 import numpy as np
 
+from dbnoil._core.atomic import atomic_write
 from dbnoil.errors import ConfigError
+from dbnoil.evaluation.metrics import sted
+from dbnoil.experiments.files import read_profile
+from dbnoil.experiments.runs import load_run_context, starts_for
+from dbnoil.learner.environment import LearnerActionsEnv
+from dbnoil.learner.wrappers import ImitationReward
+from dbnoil.world.teacher import teacher_trajectory
 
 __all__ = ["DEEP_BUDGETS", "DeepBudget", "deep_available", "reproduce_deep", "run_ppo"]
 
@@ -85,11 +92,6 @@ def run_ppo(
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import Logger
 
-    from dbnoil.evaluation.metrics import sted
-    from dbnoil.learner.environment import LearnerActionsEnv
-    from dbnoil.learner.wrappers import ImitationReward
-    from dbnoil.world.teacher import teacher_trajectory
-
     torch.set_num_threads(1)
     env: Any = LearnerActionsEnv(expert, config)
     if reward == "imitation":
@@ -144,8 +146,6 @@ def reproduce_deep(out: str | Path, profile: str = "quick") -> Path:
     ``OUT/deep/summary.json``: the results, or ``{"skipped": reason}`` when the extra
     is missing. Returns the summary's path.
     """
-    from dbnoil._core.atomic import atomic_write
-
     outp = Path(out)
     d = outp / "deep"
     d.mkdir(parents=True, exist_ok=True)
@@ -155,14 +155,11 @@ def reproduce_deep(out: str | Path, profile: str = "quick") -> Path:
     else:
         if profile not in DEEP_BUDGETS:
             raise ConfigError(f"unknown profile {profile!r}; known: {', '.join(DEEP_BUDGETS)}")
-        from dbnoil.experiments.files import read_profile
-        from dbnoil.experiments.runs import _load_context, starts_for
-
         budget = DEEP_BUDGETS[profile]
         test_starts = int(read_profile(outp / "profile.json")["test_starts"])
         runs = []
         for seed in range(budget.seeds):
-            expert, _, cfg = _load_context(str(outp), "paper", seed)
+            expert, _, cfg = load_run_context(outp, "paper", seed)
             starts = starts_for(seed, cfg, "annulus", test_starts)
             for reward in REWARDS:
                 path = d / f"{reward}_seed{seed}.json"

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.experiments.runs import Profile
+from dbnoil._core.atomic import atomic_path
+from dbnoil.experiments.runs import OUTCOMES, PAPER, Profile, read_csv, write_table
+from dbnoil.learner.oil import OILLearner
+from dbnoil.world.actions import ACTION_NAMES
 
 __all__ = ["FIGURES", "draw_all"]
 
@@ -38,8 +40,6 @@ def _figure(w: float, h: float) -> Any:
 
 
 def _save(fig: Any, path: Path) -> None:
-    from dbnoil._core.atomic import atomic_path
-
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=120)
 
@@ -57,8 +57,6 @@ def _band(
 
 
 def fig3(out: Path) -> None:
-    from dbnoil.experiments.runs import read_csv
-
     rows = [r for r in read_csv(out / "tables" / "fig3_curves.csv") if r["scenario"] == "paper"]
     fig = _figure(11, 4)
     axa, axb = fig.subplots(1, 2)
@@ -89,8 +87,6 @@ def fig3(out: Path) -> None:
 
 
 def fig4(out: Path) -> None:
-    from dbnoil.experiments.runs import read_csv
-
     rows = read_csv(out / "tables" / "fig4_quarters.csv")
     fig = _figure(7, 4)
     ax = fig.subplots()
@@ -117,8 +113,6 @@ def fig4(out: Path) -> None:
 
 
 def fig5(out: Path) -> None:
-    from dbnoil.experiments.runs import PAPER, read_csv
-
     rows = read_csv(out / "tables" / "fig5_costs.csv")
     gap = [
         r
@@ -160,8 +154,6 @@ def fig5(out: Path) -> None:
 
 
 def fig6(out: Path) -> None:
-    from dbnoil.experiments.runs import OUTCOMES, read_csv
-
     rows = read_csv(out / "tables" / "methods.csv")
     fig = _figure(max(11, 0.7 * len(rows)), 4.5)
     axes = fig.subplots(1, 2)
@@ -219,15 +211,12 @@ def _qstar_panel(ax: Any, learner: Any, title: str) -> None:
 
 def _qstar_tables(out: Path, learner: Any, policy: str, scenario: str = "paper") -> None:
     """The numbers behind Figs. 7 and 8: Q* clusters, and the learner's and expert's TMs."""
-    from dbnoil.experiments.runs import _write_csv
-    from dbnoil.world.actions import ACTION_NAMES
-
     qs = learner.qstar
     rows = [
         [scenario, k, *qs.centers[k], *qs.mean_actions[k], int(qs.counts[k]), *qs.values[k]]
         for k in range(qs.n_clusters)
     ]
-    _write_csv(
+    write_table(
         out / "tables" / f"qstar_{policy}.csv",
         [
             "scenario",
@@ -245,7 +234,7 @@ def _qstar_tables(out: Path, learner: Any, policy: str, scenario: str = "paper")
         (f"tm_learner_{policy}.csv", qs.transition_matrix),
         ("tm_expert.csv", learner.expert.transition_matrix),
     ):
-        _write_csv(
+        write_table(
             out / "tables" / name,
             ["scenario", "from", *(str(j) for j in range(tm.shape[1]))],
             [[scenario, i, *map(float, tm[i])] for i in range(tm.shape[0])],
@@ -253,8 +242,6 @@ def _qstar_tables(out: Path, learner: Any, policy: str, scenario: str = "paper")
 
 
 def fig7(out: Path, profile: Profile) -> None:
-    from dbnoil.learner.oil import OILLearner
-
     key = f"OIL-global_rho{profile.main_rho:g}_seed0".replace(".", "p")
     path = out / "runs" / f"{key}.learner.npz"
     if not path.exists():
@@ -278,8 +265,6 @@ def fig7(out: Path, profile: Profile) -> None:
 
 
 def fig8(out: Path, profile: Profile) -> None:
-    from dbnoil.learner.oil import OILLearner
-
     fig = _figure(10, 4.8)
     axes = fig.subplots(1, 2)
     drawn = False
@@ -300,8 +285,6 @@ def fig8(out: Path, profile: Profile) -> None:
 
 
 def table1_figure(out: Path) -> None:
-    from dbnoil.experiments.runs import read_csv
-
     rows = read_csv(out / "tables" / "table1.csv")
     fig = _figure(11, 4)
     a, b = fig.subplots(1, 2)

@@ -28,8 +28,9 @@ checks them all *before* any run starts:
     :func:`dbnoil._core.safe_reading.load_npz`.
 ``expert.npz``
     The expert (:meth:`dbnoil.ExpertDBN.load`).
-``runs/<key>.json``
-    One finished run (:func:`read_run_result`); a damaged one is run again.
+``runs/<key>.json``, ``tuning/<key>.json``
+    One finished run or tuning run (:func:`read_run_result`, :func:`read_tuning_result`:
+    the layouts of :mod:`dbnoil.experiments.results`); a damaged one is run again.
 
 The lock. A reproduction holds an exclusive :func:`fcntl.flock` on ``OUT/.lock``
 for as long as it runs, with its PID written in the file; a second reproduction
@@ -45,6 +46,8 @@ exists), so a ``kill -9`` of the reproduction leaves no worker behind.
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import json
 import math
 import os
 import threading
@@ -53,7 +56,14 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from dbnoil._core.atomic import atomic_write
+from dbnoil._core.safe_reading import load_npz, parse_json, read_json_file
+from dbnoil.config import load_config
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError
+from dbnoil.experiments.results import RunResult, RunSpec, TuningResult, TuningSpec
+from dbnoil.expert.dbn import ExpertDBN
 
 __all__ = [
     "LOCK_NAME",
@@ -65,6 +75,7 @@ __all__ = [
     "read_profile",
     "read_run_result",
     "read_timing",
+    "read_tuning_result",
     "watch_parent",
 ]
 
@@ -96,19 +107,6 @@ _PROFILE_FIELDS = (
     "grid_cost_scale",
 )
 _TIMING_FIELDS = ("runs_total", "runs_executed", "wall_time_s", "n_jobs", "cores")
-_SPEC_FIELDS = (
-    "method",
-    "policy",
-    "rho",
-    "seed",
-    "episodes",
-    "test_starts",
-    "scenario",
-    "state_cost",
-    "gamma",
-    "eta",
-    "cost_scale",
-)
 _META_FIELDS = ("grid_origin", "grid_cell", "grid_shape")
 
 
@@ -121,8 +119,6 @@ def _err(path: PathLike, message: str) -> DataFormatError:
 
 
 def _json(path: PathLike, expect: type) -> Any:
-    from dbnoil._core.safe_reading import read_json_file
-
     return read_json_file(path, DataFormatError, max_bytes=MAX_JSON_BYTES, expect=expect)
 
 
@@ -221,10 +217,6 @@ def read_timing(path: PathLike) -> list[dict[str, Any]]:
 
 def append_timing(path: PathLike, entry: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Append ``entry`` to ``timing.json`` atomically (call under :func:`out_lock`)."""
-    import json
-
-    from dbnoil._core.atomic import atomic_write
-
     timings = [*read_timing(path), dict(entry)]
     with atomic_write(path, "w") as fh:
         fh.write(json.dumps(timings, indent=1) + "\n")
@@ -234,10 +226,6 @@ def append_timing(path: PathLike, entry: Mapping[str, Any]) -> list[dict[str, An
 
 def read_irl_reward(path: PathLike) -> tuple[Any, Any, dict[str, Any]]:
     """``(grid, raw_reward, meta)`` of ``irl_reward.npz``, every array and key checked."""
-    import numpy as np
-
-    from dbnoil._core.safe_reading import load_npz, parse_json
-
     arrays = load_npz(
         path,
         DataFormatError,
@@ -270,19 +258,43 @@ def read_irl_reward(path: PathLike) -> tuple[Any, Any, dict[str, Any]]:
     return arrays["grid"], arrays["raw_reward"], meta
 
 
-def read_run_result(path: PathLike, spec: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """A finished run's ``runs/<key>.json``: its keys and spec checked (and equal to ``spec``)."""
+def read_run_result(path: PathLike, spec: RunSpec | Mapping[str, Any] | None = None) -> RunResult:
+    """A finished run's ``runs/<key>.json``: every key and type checked
+    (:meth:`RunResult.from_dict <dbnoil.experiments.results.RunResult.from_dict>`), and its
+    spec equal to ``spec`` when given.
+
+    Raises
+    ------
+    DataFormatError
+        Naming the file and what is wrong with it.
+    """
     data = _json(path, dict)
-    for key, kind in (("key", str), ("spec", dict), ("train", dict), ("test", dict)):
-        if not isinstance(data.get(key), kind):
-            raise _err(path, f"run result {key!r} must be a JSON {kind.__name__}")
-    _exact_keys(path, data["spec"], _SPEC_FIELDS, "spec")
-    if spec is not None and data["spec"] != dict(spec):
-        raise _err(path, "the run's spec differs from the one planned")
-    for table in ("q", "qstar"):
-        if not isinstance(data["test"].get(table), dict):
-            raise _err(path, f"run result test.{table} must be an object")
-    return data
+    result = RunResult.from_dict(data, os.fspath(path))
+    if spec is not None:
+        want = spec.to_dict() if isinstance(spec, RunSpec) else dict(spec)
+        if data["spec"] != want:
+            raise _err(path, "the run's spec differs from the one planned")
+    return result
+
+
+def read_tuning_result(
+    path: PathLike, spec: TuningSpec | Mapping[str, Any] | None = None
+) -> TuningResult:
+    """A tuning run's ``tuning/<key>.json``: every key and type checked, and its spec equal
+    to ``spec`` when given.
+
+    Raises
+    ------
+    DataFormatError
+        Naming the file and what is wrong with it.
+    """
+    data = read_json_file(path, DataFormatError, max_bytes=2**20, expect=dict)
+    result = TuningResult.from_dict(data, os.fspath(path))
+    if spec is not None:
+        want = spec.to_dict() if isinstance(spec, TuningSpec) else dict(spec)
+        if data["spec"] != want:
+            raise _err(path, "the tuning run's spec differs from the one planned")
+    return result
 
 
 def check_reproduction_files(out: PathLike) -> None:
@@ -295,8 +307,6 @@ def check_reproduction_files(out: PathLike) -> None:
     """
     outp = Path(out)
     if os.path.lexists(outp / "config.json"):
-        from dbnoil.config import load_config
-
         load_config(outp / "config.json")
     if os.path.lexists(outp / "profile.json"):
         read_profile(outp / "profile.json")
@@ -304,9 +314,7 @@ def check_reproduction_files(out: PathLike) -> None:
     if os.path.lexists(outp / "irl_reward.npz"):
         read_irl_reward(outp / "irl_reward.npz")
     if os.path.lexists(outp / "expert.npz"):
-        import dbnoil
-
-        dbnoil.ExpertDBN.load(outp / "expert.npz")
+        ExpertDBN.load(outp / "expert.npz")
 
 
 # ===================================================================== the lock
@@ -328,8 +336,6 @@ def out_lock(out: PathLike) -> Iterator[Path]:
     ReproductionBusyError
         Another process holds it; the message names its PID.
     """
-    import fcntl
-
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
     path = outp / LOCK_NAME

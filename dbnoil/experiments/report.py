@@ -14,20 +14,17 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
+from dbnoil._core.atomic import atomic_write
+from dbnoil._version import __version__
 from dbnoil.experiments.figures import FIGURES
-from dbnoil.experiments.runs import (
-    PAPER,
-    Profile,
-    _fmt,
-    _write_csv,
-    markdown_table,
-    read_csv,
-)
+from dbnoil.experiments.results import RunResult
+from dbnoil.experiments.runs import PAPER, Profile, markdown_table, read_csv, write_table
+from dbnoil.world.scenarios import SCENARIOS
 
-__all__ = ["DISPLAY_TABLES", "write_report"]
+__all__ = ["DISPLAY_TABLES", "format_interval", "write_report"]
 
 #: display table -> its numeric source and its columns: (header, column, format, percent).
 #: ``format``: ``None`` copies the column as it is; an int: that many decimals (with the
@@ -155,6 +152,17 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
 }
 
 
+def format_interval(m: float, lo: float, hi: float, digits: int, pct: bool = False) -> str:
+    """``"m [lo, hi]"`` with ``digits`` decimals (times 100 with ``pct``); ``"m"`` when
+    ``lo == hi``; ``"n/a"`` when ``m`` is not finite."""
+    k = 100.0 if pct else 1.0
+    if not math.isfinite(m):
+        return "n/a"
+    if lo == hi:
+        return f"{m * k:.{digits}f}"
+    return f"{m * k:.{digits}f} [{lo * k:.{digits}f}, {hi * k:.{digits}f}]"
+
+
 def _num(row: dict[str, str], name: str) -> float:
     v = row.get(name, "")
     return float(v) if v not in ("", "nan", None) else math.nan
@@ -179,12 +187,14 @@ def _display(
             elif digits == "p":
                 line.append(_p(_num(r, c)))
             elif f"{c}_lo" in r:
-                line.append(_fmt(_num(r, c), _num(r, f"{c}_lo"), _num(r, f"{c}_hi"), digits, pct))
+                line.append(
+                    format_interval(_num(r, c), _num(r, f"{c}_lo"), _num(r, f"{c}_hi"), digits, pct)
+                )
             else:
                 m = _num(r, c)
-                line.append(_fmt(m, m, m, int(digits), pct))
+                line.append(format_interval(m, m, m, int(digits), pct))
         out.append(line)
-    _write_csv(display, [c for _, c, _, _ in columns], out)
+    write_table(display, [c for _, c, _, _ in columns], out)
 
 
 _WHY = {
@@ -210,8 +220,6 @@ def _summary(claims: list[dict[str, str]]) -> str:
 
 
 def _scenario_title(name: str) -> str:
-    from dbnoil.world.scenarios import SCENARIOS
-
     return SCENARIOS[name].title if name in SCENARIOS else name
 
 
@@ -257,12 +265,9 @@ def _tuning_lines(t: Path) -> list[str]:
 
 
 def write_report(
-    out: Path, profile: Profile, results: list[dict[str, Any]], seeds: list[int]
+    out: Path, profile: Profile, results: Sequence[RunResult], seeds: list[int]
 ) -> Path:
     """Write the display tables and ``report.md``; return the report's path."""
-    from dbnoil import __version__
-    from dbnoil._core.atomic import atomic_write
-
     t = out / "tables"
     for disp, (src, cols) in DISPLAY_TABLES.items():
         if (t / src).exists():

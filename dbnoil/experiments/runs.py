@@ -29,46 +29,92 @@ seeds; ``tiny`` is for tests.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import json
 import math
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-from dbnoil._core.tables import read_csv
-from dbnoil.baselines.methods import METHODS, VARIANTS
-from dbnoil.config import Config
+from dbnoil._core.atomic import atomic_write
+from dbnoil._core.tables import read_csv, write_csv
+from dbnoil.baselines.hyperparameters import Hyperparameters
+from dbnoil.baselines.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
+from dbnoil.baselines.methods import (
+    IMITATION_METHODS,
+    METHODS,
+    VARIANTS,
+    default_hyperparameters,
+    make_learner,
+)
+from dbnoil.config import Config, load_config
 from dbnoil.errors import ConfigError
+from dbnoil.evaluation.metrics import paired
+from dbnoil.experiments.files import read_irl_reward, read_profile
+from dbnoil.experiments.results import (
+    POLICIES,
+    STATE_COSTS,
+    RunResult,
+    RunSpec,
+    TeacherCosts,
+    TestSummary,
+    TrainingQuarter,
+    TrainSummary,
+    TuningChoice,
+    json_safe,
+)
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.fitting import fit_expert
+from dbnoil.learner.imitation_cost import trajectory_costs
+from dbnoil.learner.oil import EvaluationResult, OILLearner
+from dbnoil.learner.rewards import RewardSpec
+from dbnoil.world.arena import sample_starts
+from dbnoil.world.scenarios import (
+    SCENARIOS,
+    demonstration_seed,
+    get_scenario,
+    sample_region_starts,
+    scenario_config,
+)
+from dbnoil.world.teacher import simulate_demonstrations, teacher_paths, teacher_trajectory
 
 __all__ = [
     "PAPER",
     "POLICIES",
     "POLICY_LABEL",
     "PROFILES",
+    "RATE",
+    "STATE_COSTS",
     "FitSpec",
     "Profile",
+    "RunContext",
     "RunSpec",
+    "TrainedRun",
     "execute_run",
+    "json_safe",
+    "load_run_context",
     "markdown_table",
     "mean_ci",
     "plan_fits",
     "plan_runs",
     "read_csv",
+    "read_run_profile",
     "starts_for",
+    "train_and_test",
+    "write_table",
 ]
 
-POLICIES = ("global", "action", "state")
-_RATE = (0.0, 1.0)
+#: The bounds of a rate (success, lost, outside) for :func:`mean_ci`.
+RATE = (0.0, 1.0)
 POLICY_LABEL = {"global": "R_hat", "action": "P_dot", "state": "P_ddot"}
 OUTCOMES = ("success", "lost", "outside")
-STATE_COSTS = ("clg_prediction", "predicted_cluster")
+#: Where test starts come from: the training annulus, or beyond it.
+TestRegion = Literal["annulus", "outside_annulus"]
 
 #: The paper's reported numbers (single runs).
 PAPER: dict[str, Any] = {
@@ -200,9 +246,8 @@ PROFILES: dict[str, Profile] = {
 }
 
 
-def _checked_profile(profile: Profile) -> Profile:
-    from dbnoil.world.scenarios import get_scenario
-
+def checked_profile(profile: Profile) -> Profile:
+    """``profile`` if its scenarios, their reuse and its main rho are consistent."""
     for s in profile.scenarios:
         get_scenario(s)
     if not profile.scenarios or profile.scenarios[0] != "paper":
@@ -217,37 +262,6 @@ def _checked_profile(profile: Profile) -> Profile:
 
 
 # ===================================================================== specs
-@dataclass(frozen=True)
-class RunSpec:
-    """One independent training run (its hyperparameters are the tuned ones)."""
-
-    method: str
-    policy: str
-    rho: float
-    seed: int
-    episodes: int
-    test_starts: int
-    scenario: str = "paper"
-    state_cost: str = "clg_prediction"
-    gamma: float = 0.3
-    eta: float = 0.3
-    cost_scale: float = 2.0
-
-    @property
-    def key(self) -> str:
-        rho = f"{self.rho:g}".replace(".", "p")
-        pc = "-pc" if self.state_cost == "predicted_cluster" else ""
-        where = "" if self.scenario == "paper" else f"{self.scenario}-"
-        return f"{where}{self.method}-{self.policy}{pc}_rho{rho}_seed{self.seed}"
-
-    @property
-    def hyper(self) -> dict[str, float]:
-        return {"gamma": self.gamma, "eta": self.eta, "cost_scale": self.cost_scale}
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-
 @dataclass(frozen=True)
 class FitSpec:
     """The demonstrations, expert and IRL reward of one world (``seed`` None: shared)."""
@@ -268,8 +282,6 @@ class FitSpec:
 
 def plan_fits(profile: Profile, seeds: int) -> list[FitSpec]:
     """The worlds a reproduction fits: one per scenario that trains, one per seed where refitted."""
-    from dbnoil.world.scenarios import get_scenario
-
     fits = []
     for name in profile.scenarios:
         sc = get_scenario(name)
@@ -283,8 +295,6 @@ def plan_fits(profile: Profile, seeds: int) -> list[FitSpec]:
 
 
 def _fit_for(scenario: str, seed: int) -> FitSpec:
-    from dbnoil.world.scenarios import get_scenario
-
     sc = get_scenario(scenario)
     return FitSpec(scenario, seed if sc.own_demonstrations else None)
 
@@ -292,7 +302,7 @@ def _fit_for(scenario: str, seed: int) -> FitSpec:
 def plan_runs(
     profile: Profile,
     seeds: int | None = None,
-    chosen: dict[str, dict[str, Any]] | None = None,
+    chosen: Mapping[str, TuningChoice | Hyperparameters] | None = None,
 ) -> list[RunSpec]:
     """Every run of a reproduction, each over the seeds.
 
@@ -302,8 +312,6 @@ def plan_runs(
     holds the tuned hyperparameters per method (:func:`dbnoil.experiments.tuning.select`);
     without it, every method keeps its untuned defaults.
     """
-    from dbnoil.world.scenarios import get_scenario
-
     n = profile.seeds if seeds is None else seeds
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ConfigError(f"seeds must be a positive integer, got {seeds!r}")
@@ -311,37 +319,26 @@ def plan_runs(
     base = Config()
     runs: dict[str, RunSpec] = {}
 
-    def hyper(method: str) -> dict[str, float]:
-        if chosen is not None and method in chosen:
-            c = chosen[method]
-            h = {"gamma": float(c["gamma"]), "eta": float(c["eta"])}
-            if c.get("cost_scale") is not None:
-                h["cost_scale"] = float(c["cost_scale"])
-            return {"cost_scale": base.learner.cost_scale, **h}
-        if method in ("OIL", "OIL-Q"):
-            lc = base.learner
-            return {"gamma": lc.gamma, "eta": lc.eta, "cost_scale": lc.cost_scale}
-        ex = base.experiment
-        return {
-            "gamma": ex.baseline_gamma,
-            "eta": ex.baseline_eta,
-            "cost_scale": base.learner.cost_scale,
-        }
+    def hyper(method: str) -> Hyperparameters:
+        default = default_hyperparameters(method, base)  # type: ignore[arg-type]
+        if chosen is None or method not in chosen:
+            return default
+        c = chosen[method]
+        h = c.hyper if isinstance(c, TuningChoice) else c
+        # the tuned values; a value not tuned (the baselines' cost scale) keeps its default
+        return default.replace(**h.updates())
 
     def add(scenario: str, method: str, policy: str, rho: float, seed: int, sc: str) -> None:
-        h = hyper(method)
         spec = RunSpec(
             method,
-            policy,
+            policy,  # type: ignore[arg-type]
             float(rho),
             seed,
             profile.episodes,
             profile.test_starts,
             scenario,
-            sc,
-            h["gamma"],
-            h["eta"],
-            h["cost_scale"],
+            sc,  # type: ignore[arg-type]
+            hyper(method),
         )
         runs.setdefault(spec.key, spec)
 
@@ -368,15 +365,8 @@ def plan_runs(
 
 
 # ===================================================================== worlds
-def _fit_world(spec: FitSpec, out: str) -> dict[str, Any]:
+def fit_world(spec: FitSpec, out: str) -> dict[str, Any]:
     """Simulate the demonstrations of a world and fit its expert and IRL reward (atomically)."""
-    from dbnoil._core.atomic import atomic_write
-    from dbnoil.baselines.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
-    from dbnoil.config import load_config
-    from dbnoil.expert.fitting import fit_expert
-    from dbnoil.world.scenarios import demonstration_seed, scenario_config
-    from dbnoil.world.teacher import simulate_demonstrations
-
     outp = Path(out)
     config = scenario_config(spec.scenario, load_config(outp / "config.json"))
     ex = config.experiment
@@ -405,16 +395,13 @@ def _fit_world(spec: FitSpec, out: str) -> dict[str, Any]:
     return {"key": spec.key, "demo_seed": demo_seed}
 
 
-def _fit_is_done(spec: FitSpec, out: Path) -> bool:
+def fit_is_done(spec: FitSpec, out: Path) -> bool:
     d = spec.directory(out)
     return (d / "expert.npz").exists() and (d / "irl_reward.npz").exists()
 
 
-def _check_world_files(out: Path, fits: Sequence[FitSpec]) -> None:
+def check_world_files(out: Path, fits: Sequence[FitSpec]) -> None:
     """Validate the worlds' files a resumed reproduction will read (before any run)."""
-    import dbnoil
-    from dbnoil.experiments.files import read_irl_reward
-
     for f in fits:
         d = f.directory(out)
         if d == out:
@@ -422,13 +409,22 @@ def _check_world_files(out: Path, fits: Sequence[FitSpec]) -> None:
         if os.path.lexists(d / "irl_reward.npz"):
             read_irl_reward(d / "irl_reward.npz")
         if os.path.lexists(d / "expert.npz"):
-            dbnoil.ExpertDBN.load(d / "expert.npz")
+            ExpertDBN.load(d / "expert.npz")
 
 
 # ===================================================================== one run
-_CACHE: dict[tuple[Any, ...], Any] = {}
+_CACHE: dict[tuple[Any, ...], RunContext] = {}
 _CACHE_SIZE = 8
 _WARM: set[int] = set()
+
+
+class RunContext(NamedTuple):
+    """What a run of a scenario (and seed) trains with: the expert, the IRL reward and the
+    configuration (:func:`load_run_context`)."""
+
+    expert: ExpertDBN
+    irl: RewardSpec
+    config: Config
 
 
 def _context_key(out: str, fit: FitSpec) -> tuple[Any, ...]:
@@ -439,23 +435,19 @@ def _context_key(out: str, fit: FitSpec) -> tuple[Any, ...]:
     return (str(outp), fit.key, cfg, st.st_mtime_ns, st.st_size)
 
 
-def _load_context(out: str, scenario: str = "paper", seed: int = 0) -> tuple[Any, Any, Config]:
-    """The expert, the IRL reward and the configuration of a scenario (and seed).
+def load_run_context(
+    out: str | os.PathLike[str], scenario: str = "paper", seed: int = 0
+) -> RunContext:
+    """The expert, the IRL reward and the configuration of a scenario (and seed) in ``out``.
 
     Cached per process, keyed by the resolved directory, the world, the text of
     ``config.json`` and the identity of the world's ``expert.npz`` (a worker that
     serves several reproductions, or a directory made anew, never sees stale inputs).
     """
-    from dbnoil.config import load_config
-    from dbnoil.experiments.files import read_irl_reward
-    from dbnoil.world.scenarios import scenario_config
-
+    out = os.fspath(out)
     fit = _fit_for(scenario, seed)
     key = _context_key(out, fit)
     if key not in _CACHE:
-        from dbnoil.expert.dbn import ExpertDBN
-        from dbnoil.learner.rewards import RewardSpec
-
         outp = Path(out)
         d = fit.directory(outp)
         cfg = scenario_config(scenario, load_config(outp / "config.json"))
@@ -472,13 +464,11 @@ def _load_context(out: str, scenario: str = "paper", seed: int = 0) -> tuple[Any
         )
         if os.getpid() not in _WARM:
             # compile (or load from numba's cache) the episode loop before any run is timed
-            from dbnoil.learner.oil import OILLearner
-
             OILLearner(expert, cfg, seed=0).learn(1)
             _WARM.add(os.getpid())
         while len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = (expert, irl, cfg)
+        _CACHE[key] = RunContext(expert, irl, cfg)
     return _CACHE[key]
 
 
@@ -490,39 +480,34 @@ def _two(t: np.ndarray) -> np.ndarray:  # a run has its start and at least one s
     return t if len(t) >= 2 else np.repeat(t, 2, axis=0)
 
 
-def _test_summary(
-    res: Any, teacher: list[np.ndarray], dt: float, shapes: bool = True
-) -> dict[str, Any]:
-    """Outcome rates, actions, cost, STED (and SSPD with ``shapes``) against the teacher's,
-    and the R_hat gap."""
-    from dbnoil.evaluation.metrics import paired
-
+def summarize_test(
+    res: EvaluationResult, teacher: list[np.ndarray], dt: float, shapes: bool = True
+) -> TestSummary:
+    """Outcome rates, actions, cost, STED (and SSPD with ``shapes``) against the teacher's
+    paths ``teacher`` from the same starts, and the R_hat gap (with diagnostics)."""
     trajs = [_two(t) for t in res.trajectories]
     ref = [_two(t) for t in teacher]
     sted_v = paired(trajs, ref, "sted", dt=dt)
     sspd_v = paired(trajs, ref, "sspd") if shapes else [math.nan]
-    out = {
-        **_outcome_fractions(res.outcomes),
-        "mean_actions": float(np.mean(res.n_actions)),
-        "r_hat": float(np.nanmean(res.costs[:, 2])),
-        "best_cost": math.nan,
-        "picked_best": math.nan,
-        "sted": float(np.mean(sted_v)),
-        "sspd": float(np.mean(sspd_v)),
-    }
+    best_cost = picked_best = math.nan
     if res.best_costs is not None:
         steps = [b for b in res.best_costs if len(b)]
         if steps:
-            out["best_cost"] = float(np.mean(np.concatenate(steps)))
-            out["picked_best"] = float(np.nanmean(res.picked_best))
-    return out
+            best_cost = float(np.mean(np.concatenate(steps)))
+            picked_best = float(np.nanmean(res.picked_best))
+    return TestSummary(
+        **_outcome_fractions(res.outcomes),
+        mean_actions=float(np.mean(res.n_actions)),
+        r_hat=float(np.nanmean(res.costs[:, 2])),
+        best_cost=best_cost,
+        picked_best=picked_best,
+        sted=float(np.mean(sted_v)),
+        sspd=float(np.mean(sspd_v)),
+    )
 
 
-def _teacher_costs(expert: Any, starts: np.ndarray, cfg: Config, seed: int) -> dict[str, float]:
-    """The teacher's own R_hat (and the policy's cost) along its noise-free and noisy paths."""
-    from dbnoil.learner.imitation_cost import trajectory_costs
-    from dbnoil.world.teacher import teacher_trajectory
-
+def _teacher_costs(expert: ExpertDBN, starts: np.ndarray, cfg: Config, seed: int) -> TeacherCosts:
+    """The teacher's own R_hat along its noise-free and noisy paths."""
     rng = np.random.default_rng(seed)
     clean, noisy = [], []
     for s, t0 in zip(starts, _teacher_paths(starts, cfg), strict=True):
@@ -530,10 +515,10 @@ def _teacher_costs(expert: Any, starts: np.ndarray, cfg: Config, seed: int) -> d
         for t, acc in ((t0, clean), (t1, noisy)):
             if len(t) >= 2:
                 acc.append(trajectory_costs(expert, t, cfg.world.dt, config=cfg).r_hat)
-    return {
-        "r_hat": float(np.mean(np.concatenate(clean))) if clean else math.nan,
-        "r_hat_noisy": float(np.mean(np.concatenate(noisy))) if noisy else math.nan,
-    }
+    return TeacherCosts(
+        r_hat=float(np.mean(np.concatenate(clean))) if clean else math.nan,
+        r_hat_noisy=float(np.mean(np.concatenate(noisy))) if noisy else math.nan,
+    )
 
 
 class _single_thread:
@@ -557,8 +542,6 @@ _TEACHER_CACHE: dict[tuple[str, str, bytes], list[np.ndarray]] = {}
 def _teacher_paths(starts: np.ndarray, cfg: Config) -> list[np.ndarray]:
     """The teacher's noise-free paths from ``starts`` (cached per process: every method of a
     seed is tested from the same starts)."""
-    from dbnoil.world.teacher import teacher_paths
-
     key = (repr(cfg.world), repr(cfg.teacher), np.ascontiguousarray(starts).tobytes())
     if key not in _TEACHER_CACHE:
         while len(_TEACHER_CACHE) >= 32:
@@ -567,8 +550,46 @@ def _teacher_paths(starts: np.ndarray, cfg: Config) -> list[np.ndarray]:
     return _TEACHER_CACHE[key]
 
 
-def _train_and_test(
-    out: str,
+class TrainedRun(NamedTuple):
+    """A trained and tested learner (:func:`train_and_test`).
+
+    ``tests[set][table]``: the :class:`TestSummary` of each set of starts and each table.
+    """
+
+    train: TrainSummary
+    tests: dict[str, dict[str, TestSummary]]
+    learner: OILLearner
+    expert: ExpertDBN
+    config: Config
+
+
+def _train_summary(learner: OILLearner, train_time: float) -> TrainSummary:
+    log = learner.log
+    outcomes = log["outcome"]
+    quarters = []
+    for part in np.array_split(np.arange(len(log)), 4):
+        quarters.append(
+            TrainingQuarter(
+                epsilon=float(np.mean(log["epsilon"][part])),
+                success=float(np.mean(outcomes[part] == "success")),
+                r_hat=float(np.nanmean(log["r_hat"][part])),
+                p_dot=float(np.nanmean(log["p_dot"][part])),
+                p_ddot=float(np.nanmean(log["p_ddot"][part])),
+                actions=float(np.mean(log["n_actions"][part])),
+            )
+        )
+    return TrainSummary(
+        **_outcome_fractions(outcomes),
+        mean_actions=float(np.mean(log["n_actions"])),
+        time_s=train_time,
+        n_states=learner.n_states,
+        r_hat_after_3k=float(np.nanmean(log["r_hat"][3000:])) if len(log) > 3000 else math.nan,
+        quarters=tuple(quarters),
+    )
+
+
+def train_and_test(
+    out: str | os.PathLike[str],
     *,
     scenario: str,
     method: str,
@@ -576,19 +597,24 @@ def _train_and_test(
     rho: float | None,
     seed: int,
     episodes: int,
-    hyper: dict[str, float],
+    hyper: Hyperparameters,
     state_cost: str | None,
-    test_sets: dict[str, np.ndarray],
+    test_sets: Mapping[str, np.ndarray],
     eval_seed: int,
-    tables: Sequence[str] = ("q", "qstar"),
+    tables: Sequence[Literal["q", "qstar"]] = ("q", "qstar"),
     diagnostics: bool = False,
     world_seed: int | None = None,
-) -> dict[str, Any]:
-    """Train one learner and test it greedily from each set of starts (the shared core of
-    reported and tuning runs). Returns ``{"train": ..., "test": {set: {table: ...}}, "learner"}``."""
-    from dbnoil.baselines.methods import make_learner
+) -> TrainedRun:
+    """Train one learner and test it greedily from each set of starts.
 
-    expert, irl, cfg = _load_context(out, scenario, seed if world_seed is None else world_seed)
+    The shared core of reported and tuning runs: the learner of ``method`` in
+    ``scenario``'s world of ``out`` (:func:`load_run_context`, with the world of seed
+    ``world_seed``, by default ``seed``), trained for ``episodes`` episodes with
+    ``hyper`` and the imitation ``policy`` (``rho`` and ``state_cost`` when given),
+    its Q* built, then tested from every set of ``test_sets`` on every table of
+    ``tables`` with the tie-breaking seed ``eval_seed``.
+    """
+    expert, irl, cfg = load_run_context(out, scenario, seed if world_seed is None else world_seed)
     learner_updates: dict[str, Any] = {
         "policy": policy,
         # the epsilon schedule and Q*'s window scale with the budget (the defaults at 4,000)
@@ -601,12 +627,12 @@ def _train_and_test(
         learner_updates["state_cost"] = state_cost
     cfg = cfg.with_updates(learner=learner_updates)
     with _single_thread():
-        learner = make_learner(method, expert, cfg, seed=seed, irl=irl, hyper=hyper)
+        learner = make_learner(method, expert, cfg, seed=seed, irl=irl, hyper=hyper)  # type: ignore[arg-type]
         t0 = time.perf_counter()
         learner.learn(episodes)
         train_time = time.perf_counter() - t0
         learner.build_qstar(seed=seed)
-        tests: dict[str, dict[str, Any]] = {}
+        tests: dict[str, dict[str, TestSummary]] = {}
         for name, starts in test_sets.items():
             teacher = _teacher_paths(starts, cfg)
             tests[name] = {}
@@ -614,45 +640,20 @@ def _train_and_test(
                 res = learner.evaluate(
                     starts=starts, seed=eval_seed, table=table, diagnostics=diagnostics
                 )
-                tests[name][table] = _test_summary(
+                tests[name][table] = summarize_test(
                     res, teacher, cfg.world.dt, shapes=table == "qstar"
                 )
-    log = learner.log
-    outcomes = log["outcome"]
-    quarters = []
-    for part in np.array_split(np.arange(len(log)), 4):
-        quarters.append(
-            {
-                "epsilon": float(np.mean(log["epsilon"][part])),
-                "success": float(np.mean(outcomes[part] == "success")),
-                "r_hat": float(np.nanmean(log["r_hat"][part])),
-                "p_dot": float(np.nanmean(log["p_dot"][part])),
-                "p_ddot": float(np.nanmean(log["p_ddot"][part])),
-                "actions": float(np.mean(log["n_actions"][part])),
-            }
-        )
-    train = {
-        **_outcome_fractions(outcomes),
-        "mean_actions": float(np.mean(log["n_actions"])),
-        "time_s": train_time,
-        "n_states": learner.n_states,
-        "r_hat_after_3k": float(np.nanmean(log["r_hat"][3000:])) if len(log) > 3000 else None,
-        "quarters": quarters,
-    }
-    return {"train": train, "test": tests, "learner": learner, "expert": expert, "cfg": cfg}
+    return TrainedRun(_train_summary(learner, train_time), tests, learner, expert, cfg)
 
 
 def starts_for(
-    spec: RunSpec | int, config: Config, region: str = "annulus", n: int = 0
+    spec: RunSpec | int, config: Config, region: TestRegion = "annulus", n: int = 0
 ) -> np.ndarray:
     """The test starts of a seed: from the training annulus, or beyond it (``"outside_annulus"``).
 
     Seed ``s`` draws with ``experiment.test_seed + s`` (every method of one seed is
     tested from the same starts).
     """
-    from dbnoil.world.arena import sample_starts
-    from dbnoil.world.scenarios import sample_region_starts
-
     seed = spec.seed if isinstance(spec, RunSpec) else int(spec)
     count = spec.test_starts if isinstance(spec, RunSpec) else int(n)
     rng = np.random.default_rng(config.experiment.test_seed + seed)
@@ -663,22 +664,19 @@ def starts_for(
     raise ConfigError(f"unknown test region {region!r}")
 
 
-def execute_run(spec: RunSpec, out: str) -> dict[str, Any]:
+def execute_run(spec: RunSpec, out: str | os.PathLike[str]) -> RunResult:
     """Train and test one run; write ``runs/<key>.json`` and its log atomically."""
-    from dbnoil._core.atomic import atomic_write
-    from dbnoil.world.scenarios import SCENARIOS
-
-    _, _, cfg = _load_context(out, spec.scenario, spec.seed)
+    cfg = load_run_context(out, spec.scenario, spec.seed).config
     sets = {"main": starts_for(spec, cfg)}
-    profile = _read_profile(out)
+    profile = read_run_profile(out)
     reused_by = [
         s.name
         for s in SCENARIOS.values()
         if s.trains_like == spec.scenario and s.name in profile.scenarios
     ]
     if reused_by and spec.method in METHODS and spec.policy == "global" and _is_main(spec, profile):
-        sets["new"] = starts_for(spec, cfg, SCENARIOS[reused_by[0]].test_region)
-    r = _train_and_test(
+        sets["new"] = starts_for(spec, cfg, SCENARIOS[reused_by[0]].test_region)  # type: ignore[arg-type]
+    r = train_and_test(
         out,
         scenario=spec.scenario,
         method=spec.method,
@@ -691,45 +689,36 @@ def execute_run(spec: RunSpec, out: str) -> dict[str, Any]:
         test_sets=sets,
         eval_seed=cfg.experiment.test_seed + spec.seed,
         # every action's cost at every test step: the R_hat gap (OIL and OIL-Q only)
-        diagnostics=spec.method in ("OIL", "OIL-Q"),
+        diagnostics=spec.method in IMITATION_METHODS,
     )
-    learner = r["learner"]
-    tests = {"q": r["test"]["main"]["q"], "qstar": r["test"]["main"]["qstar"]}
-    if "new" in r["test"]:
-        tests["q_new"] = r["test"]["new"]["q"]
-        tests["qstar_new"] = r["test"]["new"]["qstar"]
+    learner = r.learner
+    tests = {"q": r.tests["main"]["q"], "qstar": r.tests["main"]["qstar"]}
+    if "new" in r.tests:
+        tests["q_new"] = r.tests["new"]["q"]
+        tests["qstar_new"] = r.tests["new"]["qstar"]
+    teacher = None
     if spec.scenario == "paper" and spec.method == "OIL" and _is_main(spec, profile):
         # the R_hat gap: the teacher's own cost along its paths from the same starts
         with _single_thread():
-            tests["teacher"] = _teacher_costs(
-                r["expert"], sets["main"], r["cfg"], cfg.experiment.test_seed + spec.seed
+            teacher = _teacher_costs(
+                r.expert, sets["main"], r.config, cfg.experiment.test_seed + spec.seed
             )
-    result = {
-        "key": spec.key,
-        "spec": spec.to_dict(),
-        "train": r["train"],
-        "test": tests,
-        "qstar_clusters": learner.qstar.n_clusters if learner.qstar is not None else 0,
-    }
+    result = RunResult(
+        key=spec.key,
+        spec=spec,
+        train=r.train,
+        tests=tests,
+        teacher=teacher,
+        qstar_clusters=learner.qstar.n_clusters if learner.qstar is not None else 0,
+    )
     runs = Path(out) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
     learner.log.to_csv(runs / f"{spec.key}.log.csv")
     if spec.seed == 0 and spec.method == "OIL" and _is_main(spec, profile):
         learner.save(runs / f"{spec.key}.learner.npz")
     with atomic_write(runs / f"{spec.key}.json", "w") as fh:
-        fh.write(json.dumps(json_safe(result), indent=1) + "\n")
+        fh.write(json.dumps(json_safe(result.to_dict()), indent=1) + "\n")
     return result
-
-
-def json_safe(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by ``None`` (strict JSON has no NaN)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    return value
 
 
 def _is_main(spec: RunSpec, profile: Profile) -> bool:
@@ -737,9 +726,8 @@ def _is_main(spec: RunSpec, profile: Profile) -> bool:
     return spec.rho == profile.main_rho and spec.state_cost == "clg_prediction"
 
 
-def _read_profile(out: str | Path) -> Profile:
-    from dbnoil.experiments.files import read_profile
-
+def read_run_profile(out: str | os.PathLike[str]) -> Profile:
+    """The :class:`Profile` of the reproduction in ``out`` (its validated ``profile.json``)."""
     return Profile(**read_profile(Path(out) / "profile.json"))
 
 
@@ -781,19 +769,8 @@ def _t_quantile(q: float, df: int) -> float:
     return float(t.ppf(q, df))
 
 
-def _fmt(m: float, lo: float, hi: float, digits: int, pct: bool = False) -> str:
-    k = 100.0 if pct else 1.0
-    if not np.isfinite(m):
-        return "n/a"
-    if lo == hi:
-        return f"{m * k:.{digits}f}"
-    return f"{m * k:.{digits}f} [{lo * k:.{digits}f}, {hi * k:.{digits}f}]"
-
-
-def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
+def write_table(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
     """The reproduction's tables: :func:`dbnoil._core.tables.write_csv` with 6 significant digits."""
-    from dbnoil._core.tables import write_csv
-
     write_csv(path, header, rows, float_format=".6g")
 
 
@@ -814,53 +791,3 @@ def markdown_table(
     for r in rows:
         out.append("| " + " | ".join(r[c] for _, c in columns) + " |")
     return "\n".join(out)
-
-
-METHODS_HEADER = ["scenario", "method", "n_seeds", "gamma", "eta", "cost_scale"]
-for _stage in ("train", "test_q", "test_qstar"):
-    for _q in (*OUTCOMES, "actions"):
-        METHODS_HEADER += [f"{_stage}_{_q}", f"{_stage}_{_q}_lo", f"{_stage}_{_q}_hi"]
-    METHODS_HEADER.append(f"{_stage}_collapsed")
-for _stage in ("test_q", "test_qstar"):
-    for _metric in ("sted", "sspd", "r_hat"):
-        METHODS_HEADER += [
-            f"{_stage}_{_metric}",
-            f"{_stage}_{_metric}_lo",
-            f"{_stage}_{_metric}_hi",
-        ]
-METHODS_HEADER += ["train_time_s", "train_time_s_lo", "train_time_s_hi"]
-
-
-GAP_HEADER = ["scenario", "learner", "update", "policy", "state_cost", "n_seeds"]
-for _metric in (
-    "test_success",
-    "r_hat",
-    "best_cost",
-    "picked_best",
-    "teacher_r_hat",
-    "teacher_r_hat_noisy",
-):
-    GAP_HEADER += [_metric, f"{_metric}_lo", f"{_metric}_hi"]
-
-
-CLAIMS_HEADER = [
-    "scenario",
-    "claim",
-    "figure",
-    "statement",
-    "metric",
-    "a",
-    "b",
-    "better",
-    "n_pairs",
-    "mean_a",
-    "mean_b",
-    "mean_diff",
-    "median_diff",
-    "rank_biserial",
-    "p",
-    "p_holm",
-    "verdict",
-]
-
-

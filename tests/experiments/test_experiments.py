@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dbnoil.baselines.hyperparameters import Hyperparameters
 from dbnoil.baselines.methods import METHODS, make_learner, method_config
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
@@ -107,14 +108,15 @@ def test_plan_covers_every_experiment() -> None:
     # on rho_seeds seeds
     assert len(specs) == 6 * (4 + 2 + 4 + 4) + prof.variant_seeds * 3 + prof.rho_seeds * 8
     # tuned values reach every run of their method
-    chosen = {m: {"gamma": 0.6, "eta": 0.1, "cost_scale": None} for m in ("Q-learning", "SL")}
-    chosen["OIL"] = {"gamma": 0.3, "eta": 0.3, "cost_scale": 4.0}
+    chosen = {m: Hyperparameters(0.6, 0.1) for m in ("Q-learning", "SL")}
+    chosen["OIL"] = Hyperparameters(0.3, 0.3, 4.0)
     tuned = plan_runs(prof, 2, chosen)
+    default_scale = Config().learner.cost_scale
     for s in tuned:
         if s.method in ("Q-learning", "SL"):
-            assert (s.gamma, s.eta) == (0.6, 0.1)
+            assert s.hyper == Hyperparameters(0.6, 0.1, default_scale)
         if s.method == "OIL":
-            assert s.cost_scale == 4.0
+            assert s.hyper.cost_scale == 4.0
 
 
 def test_mean_ci() -> None:
@@ -271,9 +273,9 @@ def test_a_directory_made_anew_is_not_served_from_a_stale_cache(tmp_path) -> Non
     shutil.rmtree(out)
     cfg = Config().with_updates(world={"goal_radius": 3.0})
     reproduce(MICRO, out=out, config=cfg)
-    from dbnoil.experiments.runs import _load_context
+    from dbnoil.experiments.runs import load_run_context
 
-    _, _, used = _load_context(str(out))
+    _, _, used = load_run_context(out)
     assert used.world.goal_radius == 3.0
     on_disk = Config.from_dict(json.loads((out / "config.json").read_text()))
     assert on_disk.world.goal_radius == 3.0

@@ -25,8 +25,10 @@ from dbnoil.experiments.files import (
     read_profile,
     read_run_result,
     read_timing,
+    read_tuning_result,
 )
 from dbnoil.experiments.reproduction import reproduce
+from dbnoil.experiments.results import RunResult, json_safe
 from dbnoil.experiments.runs import Profile, plan_runs
 
 REPO = Path(__file__).resolve().parents[2]
@@ -70,7 +72,13 @@ def test_readers_accept_what_a_reproduction_writes(micro):
         assert meta == json.loads(z["meta"].tobytes())
     for path in sorted((micro / "runs").glob("*.json")):
         run = read_run_result(path)
-        assert path.name == f"{run['key']}.json"
+        assert path.name == f"{run.key}.json" == f"{run.spec.key}.json"
+        # the typed result writes back the file it was read from, byte for byte
+        text = json.dumps(json_safe(run.to_dict()), indent=1) + "\n"
+        assert text == path.read_text()
+    for path in sorted((micro / "tuning").glob("*_seed*.json")):
+        result = read_tuning_result(path)
+        assert path.read_text() == json.dumps(json_safe(result.to_dict()), indent=1) + "\n"
 
 
 @pytest.mark.parametrize(
@@ -146,6 +154,70 @@ def test_damaged_irl_reward(micro, tmp_path):
         assert what
 
 
+#: A run file as the code before the typed results wrote it (``runs/OIL-global_rho3_seed0.json``
+#: of a quick reproduction, its quarters cut to two): a resumed reproduction reads it as it is.
+OLD_RUN = {
+    "key": "OIL-global_rho3_seed0",
+    "spec": {"method": "OIL", "policy": "global", "rho": 3.0, "seed": 0, "episodes": 1500,
+             "test_starts": 100, "scenario": "paper", "state_cost": "clg_prediction",
+             "gamma": 0.6, "eta": 0.1, "cost_scale": 1.0},
+    "train": {"success": 0.9806666666666667, "lost": 0.014, "outside": 0.005333333333333333,
+              "mean_actions": 33.281333333333336, "time_s": 0.37907040599998254,
+              "n_states": 147, "r_hat_after_3k": None,
+              "quarters": [{"epsilon": 0.44008932230152953, "success": 0.9226666666666666,
+                            "r_hat": 0.7071620176992024, "p_dot": 0.7604986928891749,
+                            "p_ddot": 0.65382534250923, "actions": 57.01866666666667},
+                           {"epsilon": 0.062238028825440724, "success": 1.0,
+                            "r_hat": 0.5817018109637158, "p_dot": 0.6507328593160535,
+                            "p_ddot": 0.512670762611378, "actions": 26.162666666666667}]},
+    "test": {"q": {"success": 1.0, "lost": 0.0, "outside": 0.0, "mean_actions": 24.15,
+                   "r_hat": 0.6042670249138381, "best_cost": 0.40832074792186,
+                   "picked_best": 0.6003999392745262, "sted": 1.0576566648101595,
+                   "sspd": None},
+             "qstar": {"success": 1.0, "lost": 0.0, "outside": 0.0, "mean_actions": 23.87,
+                       "r_hat": 0.6165369887965202, "best_cost": 0.4083371026308885,
+                       "picked_best": 0.5703849135020713, "sted": 1.0131440248821122,
+                       "sspd": 0.7819869851979078},
+             "teacher": {"r_hat": 0.12717438476895537, "r_hat_noisy": 0.2814251693014072}},
+    "qstar_clusters": 40,
+}  # fmt: skip
+
+
+def test_a_run_file_of_the_earlier_layout_reads_and_writes_back_unchanged(tmp_path):
+    path = tmp_path / "OIL-global_rho3_seed0.json"
+    path.write_text(json.dumps(OLD_RUN, indent=1) + "\n")
+    run = read_run_result(path, OLD_RUN["spec"])
+    assert run.spec.hyper.cost_scale == 1.0 and run.train.n_states == 147
+    assert run.test("qstar").sspd == 0.7819869851979078 and np.isnan(run.test("q").sspd)
+    assert np.isnan(run.train.r_hat_after_3k) and run.teacher.r_hat_noisy == 0.2814251693014072
+    assert json_safe(run.to_dict()) == OLD_RUN
+    assert read_run_result(path, run.spec) == run  # a typed spec compares as its layout
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        (lambda d: d["train"].pop("n_states"), "train must have exactly"),
+        (lambda d: d["test"]["qstar"].update(success="1"), "test.qstar.success must be a number"),
+        (lambda d: d["test"].update(q_other={}), "unknown sets"),
+        (lambda d: d["spec"].update(policy="everything"), "spec.policy"),
+        (lambda d: d["spec"].update(gamma=1.5), "gamma must lie in"),
+        (lambda d: d["train"]["quarters"][0].pop("p_dot"), r"train.quarters\[0\]"),
+        (lambda d: d.pop("qstar_clusters"), "a run result must have exactly"),
+    ],
+)
+def test_a_damaged_run_file_names_itself_and_the_field(tmp_path, change, words):
+    data = json.loads(json.dumps(OLD_RUN))
+    change(data)
+    path = tmp_path / "run.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(DataFormatError, match=words) as info:
+        read_run_result(path)
+    assert str(path) in str(info.value)
+    with pytest.raises(DataFormatError):
+        RunResult.from_dict(data)
+
+
 def _meta(meta: dict) -> np.ndarray:
     return np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
 
@@ -158,7 +230,7 @@ def test_damaged_run_result_is_run_again(micro, tmp_path):
         read_run_result(victim)
     reproduce(MICRO, out=out, config=MICRO_CONFIG)
     assert read_timing(out / "timing.json")[-1]["runs_executed"] == 1
-    assert read_run_result(victim)["key"] == victim.stem
+    assert read_run_result(victim).key == victim.stem
 
 
 # ----------------------------------------------------------------- checked before any run
@@ -255,7 +327,7 @@ def test_concurrent_reproductions_run_every_run_once(micro, tmp_path):
     assert first.returncode == 0, err.decode()
     timings = read_timing(out / "timing.json")
     assert [t["runs_executed"] for t in timings] == [len(plan_runs(MICRO)), 2]
-    assert all(read_run_result(p)["key"] == p.stem for p in todo)
+    assert all(read_run_result(p).key == p.stem for p in todo)
 
 
 # ----------------------------------------------------------------- workers die with the parent

@@ -8,9 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dbnoil.baselines.hyperparameters import Hyperparameters
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
 from dbnoil.experiments.files import read_run_result
+from dbnoil.experiments.results import TestSummary, TuningChoice, TuningResult, TuningSpec
 from dbnoil.experiments.runs import PROFILES, plan_runs, read_csv, starts_for
 from dbnoil.experiments.tuning import (
     TUNED_METHODS,
@@ -37,10 +39,10 @@ def test_same_grid_and_budget_for_every_method() -> None:
     assert {(s.episodes, s.validation_starts) for s in specs} == {(prof.episodes, 100)}
     for m in TUNED_METHODS:
         mine = [s for s in specs if s.method == m]
-        assert {(s.gamma, s.eta) for s in mine} == {
+        assert {(s.hyper.gamma, s.hyper.eta) for s in mine} == {
             (g, e) for g in prof.grid_gamma for e in prof.grid_eta
         }
-        scales = {s.cost_scale for s in mine}
+        scales = {s.hyper.cost_scale for s in mine}
         assert scales == (set(prof.grid_cost_scale) if m == "OIL" else {None})
         assert len({s.key for s in mine}) == len(mine)
 
@@ -72,11 +74,10 @@ def test_tuning_seeds_and_starts_never_overlap_the_reported_ones() -> None:
 
 
 def _result(method, gamma, eta, scale, seed, success, sted):
-    return {
-        "spec": {"method": method, "gamma": gamma, "eta": eta, "cost_scale": scale, "seed": seed},
-        "validation": {"success": success, "sted": sted, "mean_actions": 30.0},
-        "train_success": 0.9,
-    }
+    spec = TuningSpec(method, Hyperparameters(gamma, eta, scale), seed, 100, 10)
+    nan = float("nan")
+    validation = TestSummary(success, 0.0, 1 - success, 30.0, 0.5, nan, nan, sted, 1.0)
+    return TuningResult(spec.key, spec, 0.9, validation)
 
 
 def test_select_takes_the_best_success_then_the_lower_sted() -> None:
@@ -89,8 +90,8 @@ def test_select_takes_the_best_success_then_the_lower_sted() -> None:
         _result("OIL", 0.3, 0.3, 4.0, 0, 1.0, 1.2),  # tie on success: lower STED wins
     ]
     chosen, rows = select(rs)
-    assert (chosen["SL"]["gamma"], chosen["SL"]["success"]) == (0.95, 1.0)
-    assert chosen["OIL"]["cost_scale"] == 4.0
+    assert (chosen["SL"].hyper.gamma, chosen["SL"].success) == (0.95, 1.0)
+    assert chosen["OIL"].hyper.cost_scale == 4.0
     assert [r[-1] for r in rows] == ["", "yes", "", "yes"]
     assert all(r[0] == "paper" for r in rows)
 
@@ -103,10 +104,12 @@ def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -
     prof = PROFILES["tiny"]
     assert len(rows) == len({(r["method"], r["gamma"], r["eta"], r["cost_scale"]) for r in rows})
     assert {r["method"] for r in rows if r["chosen"] == "yes"} == set(TUNED_METHODS)
-    for spec in plan_runs(prof, prof.seeds, chosen):
-        run = read_run_result(out / "runs" / f"{spec.key}.json", spec.to_dict())
-        assert run["spec"]["gamma"] == chosen[spec.method]["gamma"]
-        assert run["spec"]["eta"] == chosen[spec.method]["eta"]
+    choices = {m: TuningChoice.from_dict(c) for m, c in chosen.items()}
+    for spec in plan_runs(prof, prof.seeds, choices):
+        run = read_run_result(out / "runs" / f"{spec.key}.json", spec)
+        assert run.spec == spec
+        assert run.spec.hyper.gamma == chosen[spec.method]["gamma"]
+        assert run.spec.hyper.eta == chosen[spec.method]["eta"]
     # OIL-Q, the same reward with the standard update, is tuned at OIL's chosen cost scale
     oil_q = [r for r in rows if r["method"] == "OIL-Q"]
     assert oil_q and {float(r["cost_scale"]) for r in oil_q} == {chosen["OIL"]["cost_scale"]}

@@ -1,0 +1,100 @@
+"""The knobs every method of the comparison is tuned on, declared once.
+
+:class:`Hyperparameters` is what :func:`dbnoil.baselines.methods.make_learner` takes as
+``hyper``, what a reproduction's run and tuning specs carry
+(:mod:`dbnoil.experiments.results`) and what its tuning chooses
+(:mod:`dbnoil.experiments.tuning`). Its field names are the names of the
+:class:`~dbnoil.config.LearnerConfig` fields they set; :data:`HYPERPARAMETERS` lists
+them, read from the dataclass itself, so no other module repeats them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from dbnoil.errors import ConfigError
+
+__all__ = ["HYPERPARAMETERS", "Hyperparameters"]
+
+
+@dataclass(frozen=True)
+class Hyperparameters:
+    """A method's discount, learning rate and (for the imitation reward) cost scale.
+
+    Each field sets the :class:`~dbnoil.config.LearnerConfig` field of the same name;
+    ``None`` keeps the value the method would use without tuning
+    (:func:`dbnoil.baselines.methods.method_config`).
+
+    Parameters
+    ----------
+    gamma:
+        The discount of eq. (11) or of the Q-learning update, in ``[0, 1]``.
+    eta:
+        The learning rate, in ``[0, 1]``.
+    cost_scale:
+        The scale of the imitation costs (``learner.cost_scale``, positive): OIL's
+        and OIL-Q's only method-specific knob.
+
+    Raises
+    ------
+    ConfigError
+        A value that is not a finite number in its range.
+
+    Examples
+    --------
+    >>> from dbnoil.baselines.hyperparameters import Hyperparameters
+    >>> h = Hyperparameters(gamma=0.3, eta=0.1)
+    >>> h.updates()
+    {'gamma': 0.3, 'eta': 0.1}
+    >>> Hyperparameters.from_mapping({"gamma": 0.95, "cost_scale": 2}).to_dict()
+    {'gamma': 0.95, 'eta': None, 'cost_scale': 2.0}
+    """
+
+    gamma: float | None = None
+    eta: float | None = None
+    cost_scale: float | None = None
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ConfigError(f"hyperparameter {f.name} must be a finite number, got {v!r}")
+            v = float(v)
+            if f.name == "cost_scale":
+                if v <= 0:
+                    raise ConfigError(f"hyperparameter cost_scale must be positive, got {v:g}")
+            elif not 0.0 <= v <= 1.0:
+                raise ConfigError(f"hyperparameter {f.name} must lie in [0, 1], got {v:g}")
+            object.__setattr__(self, f.name, v)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any]) -> Hyperparameters:
+        """Hyperparameters from a mapping of some of :data:`HYPERPARAMETERS` (unknown keys refused)."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"hyperparameters must be a mapping, got {type(data).__name__}")
+        bad = sorted(set(data) - set(HYPERPARAMETERS))
+        if bad:
+            raise ConfigError(f"unknown hyperparameter(s) {bad}; known: {list(HYPERPARAMETERS)}")
+        return cls(**dict(data))
+
+    def updates(self) -> dict[str, float]:
+        """The :class:`~dbnoil.config.LearnerConfig` updates these values make (``None`` left out)."""
+        return {k: v for k, v in self.to_dict().items() if v is not None}
+
+    def to_dict(self) -> dict[str, float | None]:
+        """Every field by name, ``None`` included."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    def replace(self, **changes: float | None) -> Hyperparameters:
+        """A copy with ``changes`` applied."""
+        return dataclasses.replace(self, **changes)
+
+
+#: The hyperparameters a method may be tuned on, as ``config.learner`` fields.
+HYPERPARAMETERS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Hyperparameters))

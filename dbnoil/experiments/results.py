@@ -1,0 +1,516 @@
+"""What a reproduction's runs are and what they give: typed specs and results, and their JSON.
+
+A run of a reproduction is planned as a :class:`RunSpec` (a tuning run as a
+:class:`TuningSpec`), and gives a :class:`RunResult` (a :class:`TuningResult`): its
+training summary (:class:`TrainSummary`, with one :class:`TrainingQuarter` per quarter
+of its episodes) and one :class:`TestSummary` per set of greedy test runs. Each is a
+small frozen dataclass whose ``to_dict`` is the layout of the JSON files a
+reproduction writes (``runs/<key>.json``, ``tuning/<key>.json``) and whose
+``from_dict`` reads it back, every key and type checked
+(:mod:`dbnoil.experiments.files` reads the files through them). The layout is the one
+reproductions have always written, so a reproduction begun by earlier code resumes.
+
+A quantity that could not be measured (the SSPD of a test on the Q-table, the cost
+of the best action without diagnostics) is ``nan`` here and ``null`` in the JSON
+(:func:`json_safe`: strict JSON has no NaN).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from dbnoil.baselines.hyperparameters import Hyperparameters
+from dbnoil.errors import ConfigError, DataFormatError
+
+__all__ = [
+    "POLICIES",
+    "STATE_COSTS",
+    "Policy",
+    "RunResult",
+    "RunSpec",
+    "StateCost",
+    "TeacherCosts",
+    "TestSummary",
+    "TrainSummary",
+    "TrainingQuarter",
+    "TuningChoice",
+    "TuningResult",
+    "TuningSpec",
+    "json_safe",
+]
+
+#: The imitation policy a run is trained with (``config.learner.policy``).
+Policy = Literal["global", "action", "state"]
+#: The reading of eq. (6) (``config.learner.state_cost``).
+StateCost = Literal["clg_prediction", "predicted_cluster"]
+POLICIES: tuple[Policy, ...] = ("global", "action", "state")
+STATE_COSTS: tuple[StateCost, ...] = ("clg_prediction", "predicted_cluster")
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by ``None`` (strict JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
+# ===================================================================== checks
+def _bad(path: str | None, message: str) -> DataFormatError:
+    return DataFormatError(message, path=path)
+
+
+def _obj(data: Any, where: str, keys: tuple[str, ...], path: str | None) -> Mapping[str, Any]:
+    if not isinstance(data, Mapping):
+        raise _bad(path, f"{where} must be a JSON object")
+    if set(data) != set(keys):
+        missing = [k for k in keys if k not in data]
+        extra = sorted(k for k in data if k not in keys)
+        raise _bad(
+            path, f"{where} must have exactly {list(keys)} (missing {missing}, extra {extra})"
+        )
+    return data
+
+
+def _float(v: Any, where: str, path: str | None, *, optional: bool = False) -> float:
+    """A finite JSON number as a float (``null`` as ``nan`` where ``optional``)."""
+    if v is None and optional:
+        return math.nan
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise _bad(path, f"{where} must be a number" + (" or null" if optional else ""))
+    if isinstance(v, int) and abs(v) >= 2**1000:
+        raise _bad(path, f"{where} is out of range")
+    if not math.isfinite(v):
+        raise _bad(path, f"{where} must be finite")
+    return float(v)
+
+
+def _int(v: Any, where: str, path: str | None) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 10**12:
+        raise _bad(path, f"{where} must be an integer in [0, 10^12]")
+    return v
+
+
+def _str(v: Any, where: str, path: str | None) -> str:
+    if not isinstance(v, str) or not v or len(v) > 200:
+        raise _bad(path, f"{where} must be a non-empty string (at most 200 characters)")
+    return v
+
+
+def _fields(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+def _floats_from(
+    cls: type, data: Any, where: str, path: str | None, optional: bool = True
+) -> dict[str, float]:
+    names = _fields(cls)
+    obj = _obj(data, where, names, path)
+    return {k: _float(obj[k], f"{where}.{k}", path, optional=optional) for k in names}
+
+
+def _hyper(values: dict[str, float | None], path: str | None) -> Hyperparameters:
+    try:
+        return Hyperparameters(**values)
+    except ConfigError as exc:  # out of range
+        raise _bad(path, f"spec: {exc}") from None
+
+
+# ===================================================================== specs
+_DEFAULT_HYPER = Hyperparameters(gamma=0.3, eta=0.3, cost_scale=2.0)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One independent training run of a reproduction (with the tuned hyperparameters).
+
+    Attributes
+    ----------
+    method:
+        The method (:data:`dbnoil.baselines.methods.METHODS` or a variant).
+    policy:
+        The imitation policy (``"global"``: R_hat, ``"action"``: P_dot, ``"state"``: P_ddot).
+    rho:
+        The Q-table threshold of eq. (9).
+    seed:
+        The learner's seed (also the seed of its test starts, ``experiment.test_seed + seed``).
+    episodes, test_starts:
+        Training episodes and greedy test runs.
+    scenario:
+        The world (:data:`dbnoil.world.scenarios.SCENARIOS`).
+    state_cost:
+        The reading of eq. (6).
+    hyper:
+        The discount, rate and cost scale it trains with (all three set).
+
+    Its JSON layout (``spec`` of ``runs/<key>.json``) is flat: the fields above with
+    ``hyper``'s fields in its place.
+    """
+
+    method: str
+    policy: Policy
+    rho: float
+    seed: int
+    episodes: int
+    test_starts: int
+    scenario: str = "paper"
+    state_cost: StateCost = "clg_prediction"
+    hyper: Hyperparameters = field(default=_DEFAULT_HYPER)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.hyper, Hyperparameters) or None in self.hyper.to_dict().values():
+            raise DataFormatError(f"a run's hyperparameters are all set, got {self.hyper!r}")
+
+    @property
+    def key(self) -> str:
+        """The run's file name (without ``.json``)."""
+        rho = f"{self.rho:g}".replace(".", "p")
+        pc = "-pc" if self.state_cost == "predicted_cluster" else ""
+        where = "" if self.scenario == "paper" else f"{self.scenario}-"
+        return f"{where}{self.method}-{self.policy}{pc}_rho{rho}_seed{self.seed}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The flat JSON layout."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            if f.name == "hyper":
+                out.update(self.hyper.to_dict())
+            else:
+                out[f.name] = getattr(self, f.name)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str | None = None) -> RunSpec:
+        """The inverse of :meth:`to_dict`, every key and type checked."""
+        names = tuple(n for n in _fields(cls) if n != "hyper")
+        hyper_names = tuple(Hyperparameters().to_dict())
+        obj = _obj(data, "spec", names + hyper_names, path)
+        for k in ("method", "policy", "scenario", "state_cost"):
+            _str(obj[k], f"spec.{k}", path)
+        if obj["policy"] not in POLICIES:
+            raise _bad(path, f"spec.policy must be one of {list(POLICIES)}")
+        if obj["state_cost"] not in STATE_COSTS:
+            raise _bad(path, f"spec.state_cost must be one of {list(STATE_COSTS)}")
+        hyper = _hyper({k: _float(obj[k], f"spec.{k}", path) for k in hyper_names}, path)
+        return cls(
+            method=obj["method"],
+            policy=obj["policy"],
+            rho=_float(obj["rho"], "spec.rho", path),
+            seed=_int(obj["seed"], "spec.seed", path),
+            episodes=_int(obj["episodes"], "spec.episodes", path),
+            test_starts=_int(obj["test_starts"], "spec.test_starts", path),
+            scenario=obj["scenario"],
+            state_cost=obj["state_cost"],
+            hyper=hyper,
+        )
+
+
+@dataclass(frozen=True)
+class TuningSpec:
+    """One tuning run: a method with one configuration of the grid, on one tuning seed.
+
+    ``hyper.cost_scale`` is ``None`` for the methods whose cost scale is not tuned
+    (they keep the configuration's). Its JSON layout is flat, as :class:`RunSpec`'s.
+    """
+
+    method: str
+    hyper: Hyperparameters
+    seed: int
+    episodes: int
+    validation_starts: int
+
+    @property
+    def key(self) -> str:
+        """The run's file name (without ``.json``)."""
+        h = self.hyper
+        s = "" if h.cost_scale is None else f"_s{h.cost_scale:g}"
+        return f"{self.method}_g{h.gamma:g}_e{h.eta:g}{s}_seed{self.seed}".replace(".", "p")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The flat JSON layout: method, the hyperparameters, seed, episodes, validation_starts."""
+        return {
+            "method": self.method,
+            **self.hyper.to_dict(),
+            "seed": self.seed,
+            "episodes": self.episodes,
+            "validation_starts": self.validation_starts,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str | None = None) -> TuningSpec:
+        """The inverse of :meth:`to_dict`, every key and type checked."""
+        hyper_names = tuple(Hyperparameters().to_dict())
+        keys = ("method", *hyper_names, "seed", "episodes", "validation_starts")
+        obj = _obj(data, "a tuning result's spec", keys, path)
+        values = {
+            k: None if k == "cost_scale" and obj[k] is None else _float(obj[k], f"spec.{k}", path)
+            for k in hyper_names
+        }
+        hyper = _hyper(values, path)
+        return cls(
+            method=_str(obj["method"], "spec.method", path),
+            hyper=hyper,
+            seed=_int(obj["seed"], "spec.seed", path),
+            episodes=_int(obj["episodes"], "spec.episodes", path),
+            validation_starts=_int(obj["validation_starts"], "spec.validation_starts", path),
+        )
+
+
+# ===================================================================== results
+@dataclass(frozen=True)
+class TestSummary:
+    """Greedy test runs of a trained learner from one set of starts.
+
+    Attributes
+    ----------
+    success, lost, outside:
+        Fractions of the runs by outcome.
+    mean_actions:
+        Actions per run.
+    r_hat:
+        Mean R_hat along the runs (eq. (7)).
+    best_cost, picked_best:
+        With diagnostics: the mean cost of the best of the actions at every step of
+        the learner's path, and the fraction of steps whose action had it (else nan).
+    sted, sspd:
+        Mean STED and SSPD to the teacher's noise-free paths from the same starts
+        (SSPD nan where not computed).
+    """
+
+    __test__ = False  # a result, not a test class for pytest
+
+    success: float
+    lost: float
+    outside: float
+    mean_actions: float
+    r_hat: float
+    best_cost: float
+    picked_best: float
+    sted: float
+    sspd: float
+
+    def to_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "test", path: str | None = None) -> TestSummary:
+        return cls(**_floats_from(cls, data, where, path))
+
+
+@dataclass(frozen=True)
+class TrainingQuarter:
+    """Means over one quarter of the training episodes (Fig. 4)."""
+
+    epsilon: float
+    success: float
+    r_hat: float
+    p_dot: float
+    p_ddot: float
+    actions: float
+
+    def to_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str, path: str | None = None) -> TrainingQuarter:
+        return cls(**_floats_from(cls, data, where, path))
+
+
+@dataclass(frozen=True)
+class TrainSummary:
+    """A run's training: outcome fractions, actions, time, the Q-table's size, per quarter.
+
+    ``r_hat_after_3k``: the mean R_hat after episode 3,000 (Fig. 5's number; nan for a
+    shorter run).
+    """
+
+    success: float
+    lost: float
+    outside: float
+    mean_actions: float
+    time_s: float
+    n_states: int
+    r_hat_after_3k: float
+    quarters: tuple[TrainingQuarter, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["quarters"] = [q.to_dict() for q in self.quarters]
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str | None = None) -> TrainSummary:
+        obj = _obj(data, "train", _fields(cls), path)
+        q = obj["quarters"]
+        if not isinstance(q, list) or len(q) > 100:
+            raise _bad(path, "train.quarters must be a list (at most 100)")
+        return cls(
+            **{
+                k: _float(obj[k], f"train.{k}", path, optional=True)
+                for k in ("success", "lost", "outside", "mean_actions", "time_s", "r_hat_after_3k")
+            },
+            n_states=_int(obj["n_states"], "train.n_states", path),
+            quarters=tuple(
+                TrainingQuarter.from_dict(x, f"train.quarters[{i}]", path) for i, x in enumerate(q)
+            ),
+        )
+
+
+@dataclass(frozen=True)
+class TeacherCosts:
+    """The teacher's own R_hat along its noise-free and its noisy paths from the test starts."""
+
+    r_hat: float
+    r_hat_noisy: float
+
+    def to_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str | None = None) -> TeacherCosts:
+        return cls(**_floats_from(cls, data, "test.teacher", path))
+
+
+#: The test sets a run may hold: the table it acted on, ``_new`` for the new-start region.
+TEST_TABLES = ("q", "qstar", "q_new", "qstar_new")
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A finished run: its spec, training summary and test summaries.
+
+    Attributes
+    ----------
+    key:
+        :attr:`RunSpec.key`.
+    spec:
+        The run.
+    train:
+        The training summary.
+    tests:
+        One :class:`TestSummary` per test set: ``"q"`` (greedy on the Q-table,
+        eq. (9)), ``"qstar"`` (on Q*, eq. (10)), and ``"q_new"``, ``"qstar_new"``
+        from the new-start region where a scenario reuses the run.
+    teacher:
+        The teacher's own costs from the same starts (the R_hat gap; OIL's main runs
+        in the paper's world), else ``None``.
+    qstar_clusters:
+        The number of Q*'s clusters.
+    """
+
+    key: str
+    spec: RunSpec
+    train: TrainSummary
+    tests: Mapping[str, TestSummary]
+    teacher: TeacherCosts | None = None
+    qstar_clusters: int = 0
+
+    def test(self, table: str, suffix: str = "") -> TestSummary:
+        """The test summary of ``table`` (``"q"`` or ``"qstar"``) with ``suffix`` (``"_new"``)."""
+        return self.tests[table + suffix]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The layout of ``runs/<key>.json`` (non-finite numbers still to be nulled,
+        :func:`json_safe`)."""
+        test: dict[str, Any] = {k: v.to_dict() for k, v in self.tests.items()}
+        if self.teacher is not None:
+            test["teacher"] = self.teacher.to_dict()
+        return {
+            "key": self.key,
+            "spec": self.spec.to_dict(),
+            "train": self.train.to_dict(),
+            "test": test,
+            "qstar_clusters": self.qstar_clusters,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str | None = None) -> RunResult:
+        """The inverse of :meth:`to_dict`, every key and type checked."""
+        obj = _obj(data, "a run result", ("key", "spec", "train", "test", "qstar_clusters"), path)
+        test = obj["test"]
+        if not isinstance(test, Mapping):
+            raise _bad(path, "run result 'test' must be a JSON object")
+        for table in ("q", "qstar"):
+            if not isinstance(test.get(table), Mapping):
+                raise _bad(path, f"run result test.{table} must be an object")
+        extra = sorted(set(test) - {*TEST_TABLES, "teacher"})
+        if extra:
+            raise _bad(path, f"run result test has unknown sets {extra}")
+        tests = {
+            k: TestSummary.from_dict(test[k], f"test.{k}", path) for k in TEST_TABLES if k in test
+        }
+        teacher = TeacherCosts.from_dict(test["teacher"], path) if "teacher" in test else None
+        return cls(
+            key=_str(obj["key"], "key", path),
+            spec=RunSpec.from_dict(obj["spec"], path),
+            train=TrainSummary.from_dict(obj["train"], path),
+            tests=tests,
+            teacher=teacher,
+            qstar_clusters=_int(obj["qstar_clusters"], "qstar_clusters", path),
+        )
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """A finished tuning run: its spec, training success and validation test (on Q*)."""
+
+    key: str
+    spec: TuningSpec
+    train_success: float
+    validation: TestSummary
+
+    def to_dict(self) -> dict[str, Any]:
+        """The layout of ``tuning/<key>.json``."""
+        return {
+            "key": self.key,
+            "spec": self.spec.to_dict(),
+            "train_success": self.train_success,
+            "validation": self.validation.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str | None = None) -> TuningResult:
+        """The inverse of :meth:`to_dict`, every key and type checked."""
+        obj = _obj(data, "a tuning result", ("key", "spec", "train_success", "validation"), path)
+        validation = TestSummary.from_dict(obj["validation"], "validation", path)
+        for k in ("success", "sted", "mean_actions"):
+            if not math.isfinite(getattr(validation, k)):
+                raise _bad(path, f"validation.{k} must be a finite number")
+        return cls(
+            key=_str(obj["key"], "key", path),
+            spec=TuningSpec.from_dict(obj["spec"], path),
+            train_success=_float(obj["train_success"], "train_success", path),
+            validation=validation,
+        )
+
+
+@dataclass(frozen=True)
+class TuningChoice:
+    """The configuration a method's tuning chose, with its mean validation scores."""
+
+    hyper: Hyperparameters
+    success: float
+    sted: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The layout of one entry of ``tuning/chosen.json``."""
+        return {**self.hyper.to_dict(), "success": self.success, "sted": self.sted}
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str | None = None) -> TuningChoice:
+        """The inverse of :meth:`to_dict`, every key and type checked."""
+        names = tuple(Hyperparameters().to_dict())
+        obj = _obj(data, "a tuning choice", (*names, "success", "sted"), path)
+        values = {k: None if obj[k] is None else _float(obj[k], k, path) for k in names}
+        return cls(
+            hyper=_hyper(values, path),
+            success=_float(obj["success"], "success", path),
+            sted=_float(obj["sted"], "sted", path),
+        )
