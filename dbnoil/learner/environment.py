@@ -8,18 +8,17 @@ and a learner's episodes replay here step for step.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.learner.imitation_cost import CostModel
 from dbnoil.world.actions import unit_directions
 from dbnoil.world.environment import GoalTrackingEnv
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.expert.dbn import ExpertDBN
 
 __all__ = ["LearnerActionsEnv"]
 
@@ -48,8 +47,6 @@ class LearnerActionsEnv(GoalTrackingEnv):
     def __init__(
         self, expert: ExpertDBN, config: Config | None = None, render_mode: str | None = None
     ) -> None:
-        from dbnoil.learner.imitation_cost import CostModel
-
         cfg = Config() if config is None else config
         if not isinstance(cfg, Config):
             raise ConfigError(f"config must be a dbnoil.Config, got {type(cfg).__name__}")

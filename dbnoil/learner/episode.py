@@ -41,6 +41,9 @@ from dbnoil._kernels.params import (
     WorldParams,
 )
 from dbnoil.errors import ConfigError
+from dbnoil.learner.imitation_cost import chi2_cdf
+from dbnoil.learner.qtable import probabilistic_update, q_learning_update
+from dbnoil.learner.rewards import step_reward
 from dbnoil.world.actions import LOST, OUTSIDE, RUNNING, SUCCESS, classify_code
 
 __all__ = [
@@ -165,8 +168,6 @@ def _lookup_or_add(table: TableArrays, x: np.ndarray) -> int:
 
 def _abnormality(d2: float, scale: float, dof: int, kind: int) -> float:
     """:func:`dbnoil.learner.imitation_cost.abnormality` of a squared distance, one value."""
-    from dbnoil.learner.imitation_cost import chi2_cdf
-
     y = 0.5 * d2 / (scale * scale)
     if kind == 1 or dof == 2:
         return -math.expm1(-y)
@@ -213,9 +214,6 @@ def reference_episode(
        or Q-learning, bootstrapping on ``max_a Q(s_{t+1}, a)`` unless the step ended
        the episode in success or outside.
     """
-    from dbnoil.learner.qtable import probabilistic_update, q_learning_update
-    from dbnoil.learner.rewards import step_reward
-
     d = out.positions.shape[1]
     D = costs.dynamics.shape[0]
     gs = np.zeros(D)

@@ -91,25 +91,33 @@ velocities of its pairs were not stored) and is refused with a clear error.
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from dbnoil._core.persistence import (
+    RESERVED_KEYS,
+    format_error,
+    read_container,
+    register_format,
+    write_container,
+)
 from dbnoil._core.validation import as_int64, dtype_problem
 from dbnoil.config import Config
-from dbnoil.errors import ConfigError, ModelFormatError
+from dbnoil.errors import ConfigError, DbnoilError, ModelFormatError
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.file_format import expert_payload
+from dbnoil.expert.inference import nearest_cluster
 from dbnoil.learner.qstar import QStar
 from dbnoil.learner.qtable import QTable
 from dbnoil.learner.rewards import RewardSpec
+from dbnoil.learner.state import LearnerState, Pairs, empty_pairs, initial_q_value
 from dbnoil.learner.training_log import (
     LOG_INT_COLUMNS,
     STORED_COLUMNS,
     TrainingLog,
     checked_log_arrays,
 )
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.learner.oil import OILLearner
 
 __all__ = ["LEARNER_FORMAT", "LEARNER_FORMAT_VERSION", "load_learner", "save_learner"]
 
@@ -230,9 +238,6 @@ def _rng_from_state(state: Any) -> np.random.Generator:
 def _parse_learner_file(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
     """Check everything of a learner file but the embedded expert (see the module
     docstring); return its parts converted, or raise :class:`ModelFormatError`."""
-    from dbnoil._core.persistence import RESERVED_KEYS
-    from dbnoil.errors import DbnoilError
-
     def bad(what: str) -> ModelFormatError:
         return ModelFormatError(what)
 
@@ -437,46 +442,41 @@ def _parse_learner_file(header: dict[str, Any], arrays: dict[str, np.ndarray]) -
     }
 
 
-def save_learner(learner: OILLearner, path: str | os.PathLike[str]) -> None:
-    """Write ``learner`` to ``path`` in this format, atomically."""
-    from dbnoil._core.persistence import write_container
-    from dbnoil.expert.file_format import expert_payload
-
-    eh, ea = expert_payload(learner.expert, path)
+def save_learner(state: LearnerState, path: str | os.PathLike[str]) -> None:
+    """Write a learner's state (:meth:`OILLearner.state <dbnoil.learner.oil.OILLearner.state>`)
+    to ``path`` in this format, atomically."""
+    eh, ea = expert_payload(state.expert, path)
     arrays: dict[str, np.ndarray] = {f"expert/{k}": v for k, v in ea.items()}
-    for k, v in learner.table.arrays().items():
+    for k, v in state.table.arrays().items():
         arrays[f"q/{k}"] = v
-    pos, act, ep = learner.pairs()
-    arrays["pairs/positions"] = pos
-    arrays["pairs/actions"] = act.astype(np.int8)
-    arrays["pairs/episodes"] = ep.astype(np.int64)
-    arrays["pairs/clusters"] = learner.pair_clusters().astype(np.int64)
-    for k, v in learner.log.to_arrays(timing=False).items():
+    pairs = state.pairs
+    arrays["pairs/positions"] = pairs.positions
+    arrays["pairs/actions"] = pairs.actions.astype(np.int8)
+    arrays["pairs/episodes"] = pairs.episodes.astype(np.int64)
+    arrays["pairs/clusters"] = pairs.clusters.astype(np.int64)
+    for k, v in state.log.to_arrays(timing=False).items():
         arrays[f"log/{k}"] = v
-    if learner.reward.kind == "grid":
-        arrays["reward/grid"] = np.asarray(learner.reward.grid, dtype=np.float64)
-    if learner.qstar is not None:
-        for k, v in learner.qstar.arrays().items():
+    if state.reward.kind == "grid":
+        arrays["reward/grid"] = np.asarray(state.reward.grid, dtype=np.float64)
+    if state.qstar is not None:
+        for k, v in state.qstar.arrays().items():
             arrays[f"qstar/{k}"] = np.asarray(v)
     header = {
         "expert": eh,
-        "config": learner.config.to_dict(),
-        "reward": learner.reward.to_dict(),
-        "episode": int(learner.episode),
-        "seed": learner.seed,
-        "rng_state": learner.rng.bit_generator.state,
-        "has_qstar": learner.qstar is not None,
+        "config": state.config.to_dict(),
+        "reward": state.reward.to_dict(),
+        "episode": int(state.episode),
+        "seed": state.seed,
+        "rng_state": state.rng.bit_generator.state,
+        "has_qstar": state.qstar is not None,
     }
     write_container(path, "learner", header, arrays)
 
 
-def load_learner(path: str | os.PathLike[str], cls: type[OILLearner]) -> OILLearner:
-    """Read a learner file (see the module docstring) into a ``cls`` (an
-    :class:`~dbnoil.learner.oil.OILLearner`); every problem raises
-    :class:`~dbnoil.errors.ModelFormatError` naming ``path``."""
-    from dbnoil._core.persistence import format_error, read_container
-    from dbnoil.expert.dbn import ExpertDBN
-
+def load_learner(path: str | os.PathLike[str]) -> LearnerState:
+    """Read a learner file (see the module docstring) as a :class:`LearnerState`
+    (:meth:`OILLearner.load <dbnoil.learner.oil.OILLearner.load>` builds the learner from
+    it); every problem raises :class:`~dbnoil.errors.ModelFormatError` naming ``path``."""
     header, arrays = read_container(path, "learner")
     try:
         parts = _parse_learner_file(header, arrays)
@@ -484,37 +484,43 @@ def load_learner(path: str | os.PathLike[str], cls: type[OILLearner]) -> OILLear
         raise format_error(path, str(exc)) from None
     ea = {k[len("expert/") :]: v for k, v in arrays.items() if k.startswith("expert/")}
     expert = ExpertDBN.from_payload(path, header["expert"], ea)
+    config: Config = parts["config"]
+    reward: RewardSpec = parts["reward"]
     try:
-        learner = cls(expert, parts["config"], None, reward=parts["reward"])
-    except (ConfigError, ValueError, TypeError, ArithmeticError) as exc:
-        raise format_error(path, f"the stored learner is invalid: {exc}") from None
-    learner.seed = parts["seed"]
-    learner.rng = parts["rng"]
-    try:
-        learner.table = QTable.from_arrays(
-            parts["config"].learner.rho,
-            parts["config"].world.arena_half_size,
-            learner.table.init_value,
+        table = QTable.from_arrays(
+            config.learner.rho,
+            config.world.arena_half_size,
+            initial_q_value(reward, 3**config.world.dim - 1),
             parts["q/states"],
             parts["q/values"],
             parts["q/visits"],
-            center=parts["config"].world.arena_center,
+            center=config.world.arena_center,
         )
-        learner.log = TrainingLog.from_arrays(parts["log"])
+        log = TrainingLog.from_arrays(parts["log"])
     except (ModelFormatError, ConfigError) as exc:
         raise format_error(path, str(exc)) from None
-    learner.episode = parts["episode"]
-    if parts["pairs/positions"].shape[0]:
-        learner._pairs = [
-            (
-                parts["pairs/positions"],
-                parts["pairs/actions"],
-                parts["pairs/episodes"],
-                parts["pairs/clusters"],
-            )
-        ]
-    learner.qstar = parts["qstar"]
-    return learner
+    pairs = (
+        Pairs(
+            parts["pairs/positions"],
+            parts["pairs/actions"],
+            parts["pairs/episodes"],
+            parts["pairs/clusters"],
+        )
+        if parts["pairs/positions"].shape[0]
+        else empty_pairs(config.world.dim)
+    )
+    return LearnerState(
+        expert=expert,
+        config=config,
+        reward=reward,
+        episode=parts["episode"],
+        seed=parts["seed"],
+        rng=parts["rng"],
+        table=table,
+        log=log,
+        pairs=pairs,
+        qstar=parts["qstar"],
+    )
 
 
 def _migrate_v1(
@@ -535,8 +541,6 @@ def _migrate_v1(
         raise ModelFormatError("format version 1 lacks pairs/positions or the expert's means")
     if pos.ndim != 2 or means.ndim != 2 or pos.shape[1] * 2 != means.shape[1]:
         raise ModelFormatError("format version 1: inconsistent pairs/positions and expert means")
-    from dbnoil.expert.inference import nearest_cluster
-
     if pos.shape[0]:
         clusters = np.atleast_1d(nearest_cluster(means.astype(float), pos.astype(float)))
     else:
@@ -545,10 +549,4 @@ def _migrate_v1(
     return header, arrays
 
 
-def _register() -> None:
-    from dbnoil._core.persistence import register_format
-
-    register_format("learner", LEARNER_FORMAT_VERSION, {1: _migrate_v1})
-
-
-_register()
+register_format("learner", LEARNER_FORMAT_VERSION, {1: _migrate_v1})

@@ -35,10 +35,11 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from dbnoil._kernels.params import CostTables, kernel_input
+from dbnoil.config import Config
 from dbnoil.errors import ConfigError
+from dbnoil.expert.inference import nearest_cluster
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.config import Config
     from dbnoil.expert.dbn import ExpertDBN
 
 __all__ = [
@@ -218,8 +219,6 @@ def trajectory_costs(
     abnormality, scale, activation and reading of eq. (6). Useful for the teacher's
     own cost along its path (how much of a learner's cost the mapping itself makes).
     """
-    from dbnoil.config import Config
-
     cfg = Config() if config is None else config
     lc = cfg.learner
     x = np.asarray(positions, dtype=float)
@@ -359,8 +358,6 @@ class CostModel:
 
     def activated(self, gs: np.ndarray) -> np.ndarray:
         """eq. (5) on this table (equal to ``expert.activated_cluster``)."""
-        from dbnoil.expert.inference import nearest_cluster
-
         gs = np.atleast_2d(gs)
         return np.atleast_1d(nearest_cluster(self.centers, gs[:, : self.centers.shape[1]]))
 

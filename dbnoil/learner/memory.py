@@ -63,6 +63,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from dbnoil.errors import ConfigError
+from dbnoil.learner import qtable
 
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.config import Config
@@ -178,8 +179,6 @@ def estimate_learner_memory(
     >>> 10 * 2**20 < est.total < 2**30
     True
     """
-    from dbnoil.learner import qtable
-
     if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 0:
         try:
             episodes = int(episodes)  # numpy integers

@@ -26,22 +26,31 @@ Usage, in the manner of Stable-Baselines3::
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 
+from dbnoil._core.persistence import format_error
 from dbnoil._core.seeding import SeedLike, as_generator
+from dbnoil._kernels.params import EpisodeBuffers, LearningParams, WorldParams
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError, DataFormatError
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.vocabulary import DataScale, scaled_config
 from dbnoil.learner.callbacks import Callback, StopOnSuccessRate, as_callbacks
+from dbnoil.learner.episode import draw, new_buffers, run_episode
+from dbnoil.learner.file_format import load_learner, save_learner
 from dbnoil.learner.imitation_cost import CostModel
+from dbnoil.learner.memory import check_learner_memory
 from dbnoil.learner.qstar import QStar, build_qstar
 from dbnoil.learner.qtable import QTable
 from dbnoil.learner.rewards import POLICY_COST_COLUMN, UPDATE_CODE, RewardSpec
+from dbnoil.learner.state import LearnerState, Pairs, empty_pairs, initial_q_value
 from dbnoil.learner.training_log import TrainingLog
 from dbnoil.world.actions import (
     ACTION_NAMES,
@@ -50,11 +59,7 @@ from dbnoil.world.actions import (
     goal_distance,
     unit_directions,
 )
-from dbnoil.world.arena import world_params
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil._kernels.params import EpisodeBuffers, LearningParams, WorldParams
-    from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.world.arena import StartSampler, sample_starts, world_params
 
 __all__ = [
     "ACTION_NAMES",
@@ -161,8 +166,6 @@ class OILLearner:
         reward: RewardSpec | None = None,
         method: Literal["fast", "reference"] = "fast",
     ) -> None:
-        from dbnoil.expert.dbn import ExpertDBN
-
         if not isinstance(expert, ExpertDBN):
             raise ConfigError(f"expert must be an ExpertDBN, got {type(expert).__name__}")
         self.expert = expert
@@ -208,7 +211,7 @@ class OILLearner:
         )
         self.rng = as_generator(seed)
         n_actions = self.directions.shape[0]
-        init = 1.0 / n_actions if self.reward.update == "probabilistic" else 0.0
+        init = initial_q_value(self.reward, n_actions)
         self.table = QTable(
             rho=lc.rho,
             half_size=self.config.world.arena_half_size,
@@ -258,12 +261,7 @@ class OILLearner:
 
     def _all_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if not self._pairs:
-            return (
-                np.zeros((0, self.expert.dim)),
-                np.zeros(0, dtype=np.int8),
-                np.zeros(0, dtype=np.int64),
-                np.zeros(0, dtype=np.int64),
-            )
+            return empty_pairs(self.expert.dim).as_tuple()
         if len(self._pairs) > 1:
             self._pairs = [tuple(np.concatenate(c) for c in zip(*self._pairs, strict=True))]
         return self._pairs[0]
@@ -278,8 +276,6 @@ class OILLearner:
     def _learning_params(
         self, epsilon: float, learn: bool, diagnostics: bool = False
     ) -> LearningParams:
-        from dbnoil._kernels.params import LearningParams
-
         lc = self.config.learner
         return LearningParams(
             epsilon=float(epsilon),
@@ -301,8 +297,6 @@ class OILLearner:
         diagnostics: bool = False,
     ) -> tuple[int, int, EpisodeBuffers]:
         """One episode from ``start``: ``(outcome code, number of actions, buffers)``."""
-        from dbnoil.learner.episode import draw, new_buffers, run_episode
-
         T = self.config.world.max_steps
         draws = draw(rng, T, self.n_actions)
         if learn:
@@ -352,8 +346,6 @@ class OILLearner:
             training ends (also after an early stop), atomically; :meth:`load` and
             :meth:`learn` resume it exactly.
         """
-        from dbnoil.world.arena import StartSampler
-
         if (
             not isinstance(episodes, (int, np.integer))
             or isinstance(episodes, bool)
@@ -366,8 +358,6 @@ class OILLearner:
             not isinstance(checkpoint_every, (int, np.integer)) or checkpoint_every < 1
         ):
             raise ConfigError("checkpoint_every must be a positive integer")
-        from dbnoil.learner.memory import check_learner_memory
-
         # refuse a run the machine cannot hold, before anything is allocated
         check_learner_memory(self.config, self.episode + int(episodes), expert=self.expert)
         callbacks = as_callbacks(callback)
@@ -495,8 +485,6 @@ class OILLearner:
         :attr:`EvaluationResult.picked_best`): how much of the cost the action set
         leaves and how often greedy picks the cheapest action.
         """
-        from dbnoil.world.arena import sample_starts
-
         rng = as_generator(seed)
         if starts is None:
             starts = sample_starts(int(n_starts), rng, self.config.world, min_separation)
@@ -618,6 +606,57 @@ class OILLearner:
         raise ConfigError(f"table must be 'q' or 'qstar', got {table!r}")
 
     # ------------------------------------------------------------ persistence
+    def state(self) -> LearnerState:
+        """The learner's whole state as one typed value (what :meth:`save` writes).
+
+        The arrays are the learner's own (not copies): treat them as read-only.
+
+        Examples
+        --------
+        >>> import dbnoil
+        >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+        >>> learner = dbnoil.OILLearner(expert, seed=0).learn(3)
+        >>> state = learner.state()
+        >>> state.episode, len(state.log), len(state.pairs) == int(state.log["n_actions"].sum())
+        (3, 3, True)
+        >>> OILLearner.from_state(state).equals(learner)
+        True
+        """
+        return LearnerState(
+            expert=self.expert,
+            config=self.config,
+            reward=self.reward,
+            episode=self.episode,
+            seed=self.seed,
+            rng=self.rng,
+            table=self.table,
+            log=self.log,
+            pairs=Pairs(*self._all_pairs()),
+            qstar=self.qstar,
+        )
+
+    @classmethod
+    def from_state(
+        cls, state: LearnerState, *, method: Literal["fast", "reference"] = "fast"
+    ) -> OILLearner:
+        """A learner that continues from ``state`` exactly (its generator included).
+
+        The state's expert, config and reward are checked as the constructor checks
+        them (:class:`~dbnoil.errors.ConfigError`); the learner takes the state's
+        Q-table, log, pairs and generator as they are (not copies).
+        """
+        if not isinstance(state, LearnerState):
+            raise ConfigError(f"state must be a LearnerState, got {type(state).__name__}")
+        learner = cls(state.expert, state.config, None, reward=state.reward, method=method)
+        learner.seed = state.seed
+        learner.rng = state.rng
+        learner.table = state.table
+        learner.log = state.log
+        learner.episode = int(state.episode)
+        learner._pairs = [state.pairs.as_tuple()] if len(state.pairs) else []
+        learner.qstar = state.qstar
+        return learner
+
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Save the learner, its expert and its random state in the versioned
         ``dbnoil-learner`` format (:mod:`dbnoil.learner.file_format`; no pickle), atomically.
@@ -625,9 +664,7 @@ class OILLearner:
         The same seed and training give the same bytes (wall times are not stored).
         Returns the path written.
         """
-        from dbnoil.learner.file_format import save_learner
-
-        save_learner(self, path)
+        save_learner(self.state(), path)
         return Path(path)
 
     @classmethod
@@ -637,9 +674,11 @@ class OILLearner:
         Runs no code from the file. Every problem with the file raises
         :class:`~dbnoil.errors.ModelFormatError` naming ``path`` and what is wrong.
         """
-        from dbnoil.learner.file_format import load_learner
-
-        return load_learner(path, cls)
+        state = load_learner(path)
+        try:
+            return cls.from_state(state)
+        except (ConfigError, ValueError, TypeError, ArithmeticError) as exc:
+            raise format_error(path, f"the stored learner is invalid: {exc}") from None
 
     def equals(self, other: OILLearner) -> bool:
         """True when both learners hold the same state bit for bit: expert, config,
@@ -686,10 +725,6 @@ def default_config(expert: ExpertDBN) -> Config:
     :func:`dbnoil.expert.vocabulary.scaled_config`, and ``learner.rho`` times the length unit.
     For the paper's arena both units are 1: this is ``Config()``.
     """
-    import dataclasses
-
-    from dbnoil.expert.vocabulary import DataScale, scaled_config
-
     cfg = Config()
     world = expert.world
     if world is not None and world != cfg.world:

@@ -10,17 +10,17 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dbnoil._core.seeding import SeedLike
+from dbnoil.config import Config
 from dbnoil.errors import ConfigError
+from dbnoil.expert.gng import GNGU, used_node_labels
+from dbnoil.expert.inference import nearest_cluster
+from dbnoil.expert.vocabulary import transition_counts, transition_matrix
+from dbnoil.learner.qtable import QTable
 from dbnoil.world.actions import DIRECTIONS
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil._core.seeding import SeedLike
-    from dbnoil.config import Config
-    from dbnoil.learner.qtable import QTable
 
 __all__ = ["QStar", "build_qstar"]
 
@@ -122,10 +122,6 @@ def build_qstar(
     first_episode, seed:
         Recorded in the result; the GNG's seed.
     """
-    from dbnoil.expert.gng import GNGU, used_node_labels
-    from dbnoil.expert.inference import nearest_cluster
-    from dbnoil.expert.vocabulary import transition_counts, transition_matrix
-
     pos = np.asarray(positions, dtype=float)
     act = np.asarray(actions, dtype=np.int64)
     ep = np.asarray(episodes, dtype=np.int64)

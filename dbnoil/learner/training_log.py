@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from dbnoil._core.tables import write_csv
 from dbnoil._core.validation import as_int64, dtype_problem
 from dbnoil.errors import ModelFormatError
 from dbnoil.world.actions import OUTCOME_NAMES
@@ -87,8 +88,6 @@ class TrainingLog:
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write the log as CSV, atomically; floats exactly (``repr``)."""
-        from dbnoil._core.tables import write_csv
-
         write_csv(path, _LOG_COLUMNS, self._rows)
 
     def to_arrays(self, *, timing: bool = True) -> dict[str, np.ndarray]:

@@ -18,17 +18,16 @@ for instance) is trained on the same signal as OIL::
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import gymnasium
 import numpy as np
 
+from dbnoil.config import Config
 from dbnoil.errors import ConfigError
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.learner.imitation_cost import CostModel
 from dbnoil.learner.rewards import POLICY_COST_COLUMN
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.config import Config
-    from dbnoil.expert.dbn import ExpertDBN
 
 __all__ = ["ImitationReward"]
 
@@ -66,9 +65,6 @@ class ImitationReward(gymnasium.Wrapper):
         config: Config | None = None,
     ) -> None:
         super().__init__(env)
-        from dbnoil.config import Config
-        from dbnoil.learner.imitation_cost import CostModel
-
         cfg = Config() if config is None else config
         if not isinstance(cfg, Config):
             raise ConfigError(f"config must be a dbnoil.Config, got {type(cfg).__name__}")

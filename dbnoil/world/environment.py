@@ -16,7 +16,7 @@ from gymnasium import spaces
 
 from dbnoil.config import Config, WorldConfig
 from dbnoil.errors import ConfigError
-from dbnoil.world.actions import OUTCOME_NAMES
+from dbnoil.world.actions import OUTCOME_NAMES, goal_distance
 from dbnoil.world.arena import StartSampler, _as_point, _as_world, validate_start, world_params
 
 __all__ = ["GoalTrackingEnv"]
@@ -158,8 +158,6 @@ class GoalTrackingEnv(gymnasium.Env):
         return np.concatenate((self._require_position(), self._velocity))
 
     def _info(self) -> dict[str, Any]:
-        from dbnoil.world.actions import goal_distance
-
         position = self._require_position()
         return {
             "distance": goal_distance(self._params, position),

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from dbnoil.config import WorldConfig
+from dbnoil.errors import DataFormatError
 
 __all__ = ["MAX_GOAL_REGIONS", "world_fits", "world_from_demonstrations"]
 
@@ -51,8 +52,6 @@ def world_from_demonstrations(
     """
     positions = [np.asarray(z, dtype=np.float64) for z in demos.positions]
     if not positions:
-        from dbnoil.errors import DataFormatError
-
         raise DataFormatError("a world needs at least one demonstration")
     step_dt = float(demos.dt if dt is None else dt)
     allz = np.concatenate(positions)
