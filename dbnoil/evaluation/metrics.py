@@ -33,17 +33,24 @@ import contextlib
 import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
 from dbnoil.errors import ConfigError, DataFormatError
 
-__all__ = ["cdist", "paired", "pdist", "spd", "sspd", "sted"]
+__all__ = ["Method", "Metric", "Unequal", "cdist", "paired", "pdist", "spd", "sspd", "sted"]
 
-_METHODS = ("fast", "reference")
-_METRICS = ("sspd", "sted")
-_UNEQUAL = ("hold", "common")
+#: ``"fast"`` (compiled) or ``"reference"`` (the numpy reference).
+Method = Literal["fast", "reference"]
+#: :func:`sspd` or :func:`sted`.
+Metric = Literal["sspd", "sted"]
+#: What :func:`sted` does where two trajectories do not cover the same time span.
+Unequal = Literal["hold", "common"]
+
+_METHODS = get_args(Method)
+_METRICS = get_args(Metric)
+_UNEQUAL = get_args(Unequal)
 #: consecutive segments per bounding box in the fast SSPD (8 to 16 time about the same)
 _CHUNK = 8
 #: blocks of pairs the parallel kernels share among numba's threads
@@ -57,7 +64,7 @@ _MAX_ABS = 1e150
 # ---------------------------------------------------------------------------
 
 
-def spd(a: Any, b: Any, *, method: str = "fast") -> float:
+def spd(a: Any, b: Any, *, method: Method = "fast") -> float:
     """Segment-Path Distance from ``a`` to ``b`` (directed; Besse et al. 2016).
 
     The mean over the points ``a_i`` of ``min_j dist(a_i, [b_j, b_{j+1}])``, the
@@ -90,16 +97,40 @@ def spd(a: Any, b: Any, *, method: str = "fast") -> float:
     return float(K.spd_one(P, 0, P.shape[0], S, V, L2, INV, LO, HI, CS, 0, CO[1], lbs, buf))
 
 
-def sspd(a: Any, b: Any, *, method: str = "fast") -> float:
+def sspd(a: Any, b: Any, *, method: Method = "fast") -> float:
     """Symmetrized Segment-Path Distance (Besse et al. 2016): ``(SPD(a,b) + SPD(b,a)) / 2``.
 
     A shape distance: it does not depend on the sampling times, on the direction of
     travel, nor on where along a straight stretch the samples lie (inserting
     collinear points into a segment of ``b`` leaves ``SPD(a, b)`` unchanged). It is
     0 when both trajectories have the same points, is symmetric and is >= 0.
-    See :func:`spd` for the parameters and errors.
+
+    Parameters
+    ----------
+    a, b:
+        Trajectories, array-likes of shape ``(n, d)`` and ``(m, d)``, ``n, m >= 2``.
+    method:
+        ``"fast"`` (compiled) or ``"reference"`` (numpy).
+
+    Returns
+    -------
+    float
+        The distance, in the trajectories' units.
+
+    Raises
+    ------
+    DataFormatError
+        As :func:`spd`.
+    ConfigError
+        ``method`` is not one of the allowed values.
+
+    Examples
+    --------
+    Two parallel segments one unit apart, the second sampled at three points:
 
     >>> sspd([[0, 0], [2, 0]], [[0, 1], [1, 1], [2, 1]])
+    1.0
+    >>> sspd([[0, 0], [2, 0]], [[0, 1], [1, 1], [2, 1]], method="reference")
     1.0
     """
     _check_method(method)
@@ -116,8 +147,8 @@ def sted(
     dt: float = 1.0,
     times_a: Any = None,
     times_b: Any = None,
-    unequal: str = "hold",
-    method: str = "fast",
+    unequal: Unequal = "hold",
+    method: Method = "fast",
 ) -> float:
     """Spatio-Temporal Euclidean Distance (Nanni and Pedreschi 2006).
 
@@ -160,8 +191,26 @@ def sted(
     ConfigError
         ``unequal`` or ``method`` is not one of the allowed values.
 
+    Returns
+    -------
+    float
+        The time-averaged distance, in the trajectories' units.
+
+    Examples
+    --------
+    Two walks side by side, three units apart at every moment:
+
     >>> sted([[0, 0], [1, 0]], [[0, 3], [1, 3]])
     3.0
+
+    A walk of one step against an agent that stays at the start for two steps:
+    ``"hold"`` keeps the walker at its end for the second step, ``"common"``
+    compares the first step only.
+
+    >>> sted([[0, 0], [1, 0]], [[0, 0], [0, 0], [0, 0]])
+    0.75
+    >>> sted([[0, 0], [1, 0]], [[0, 0], [0, 0], [0, 0]], unequal="common")
+    0.5
     """
     _check_method(method)
     common = _check_unequal(unequal)
@@ -185,14 +234,14 @@ def sted(
 def cdist(
     As: Any,
     Bs: Any,
-    metric: str = "sspd",
+    metric: Metric = "sspd",
     *,
-    method: str = "fast",
+    method: Method = "fast",
     n_jobs: int | None = None,
     dt: float = 1.0,
     times_a: Sequence[Any] | None = None,
     times_b: Sequence[Any] | None = None,
-    unequal: str = "hold",
+    unequal: Unequal = "hold",
 ) -> np.ndarray:
     """Distances between every trajectory of ``As`` and every trajectory of ``Bs``.
 
@@ -222,6 +271,25 @@ def cdist(
     numpy.ndarray
         ``(len(As), len(Bs))`` float64, entry ``[i, j]`` the distance of ``As[i]``
         and ``Bs[j]``.
+
+    Raises
+    ------
+    DataFormatError
+        A trajectory is malformed (as :func:`spd` says), naming it by its index.
+    ConfigError
+        An option is out of range, or a STED option is given for SSPD.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> line = [[0, 0], [1, 0], [2, 0]]
+    >>> above = [[0, 1], [2, 1]]
+    >>> cdist([line, above], [line, above]).round(6)
+    array([[0., 1.],
+           [1., 0.]])
+    >>> beside = [[0, 1], [1, 1], [2, 1]]  # one unit away at every sample time
+    >>> cdist([line], [beside, line], "sted", dt=0.5).round(6)
+    array([[1., 0.]])
     """
     A, B = _two_collections(As, Bs, metric, method, unequal, dt, times_a, times_b)
     I = np.repeat(np.arange(len(A), dtype=np.int64), len(B))
@@ -232,14 +300,14 @@ def cdist(
 
 def pdist(
     As: Any,
-    metric: str = "sspd",
+    metric: Metric = "sspd",
     *,
     square: bool = False,
-    method: str = "fast",
+    method: Method = "fast",
     n_jobs: int | None = None,
     dt: float = 1.0,
     times: Sequence[Any] | None = None,
-    unequal: str = "hold",
+    unequal: Unequal = "hold",
 ) -> np.ndarray:
     """Distances between all pairs of trajectories of ``As``, each pair computed once.
 
@@ -279,14 +347,14 @@ def pdist(
 def paired(
     As: Any,
     Bs: Any,
-    metric: str = "sspd",
+    metric: Metric = "sspd",
     *,
-    method: str = "fast",
+    method: Method = "fast",
     n_jobs: int | None = None,
     dt: float = 1.0,
     times_a: Sequence[Any] | None = None,
     times_b: Sequence[Any] | None = None,
-    unequal: str = "hold",
+    unequal: Unequal = "hold",
 ) -> np.ndarray:
     """The distance of ``As[i]`` and ``Bs[i]`` for every ``i``, in one compiled call.
 

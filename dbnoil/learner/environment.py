@@ -8,7 +8,7 @@ and a learner's episodes replay here step for step.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from gymnasium import spaces
@@ -17,7 +17,9 @@ from dbnoil.config import Config
 from dbnoil.errors import ConfigError
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.learner.imitation_cost import CostModel
+from dbnoil.learner.oil import default_config
 from dbnoil.world.actions import unit_directions
+from dbnoil.world.arena import check_expert_world
 from dbnoil.world.environment import GoalTrackingEnv
 
 __all__ = ["LearnerActionsEnv"]
@@ -39,22 +41,43 @@ class LearnerActionsEnv(GoalTrackingEnv):
         The expert DBN (its cluster speeds and centroids; ``config.learner.activation``
         chooses how eq. (5) activates).
     config:
-        A :class:`~dbnoil.config.Config` (world and learner sections) or ``None``.
+        A :class:`~dbnoil.config.Config` (world and learner sections), or ``None``: the
+        configuration a learner of ``expert`` uses by default
+        (:func:`dbnoil.learner.oil.default_config`: the expert's own world, in 1, 2 or 3
+        dimensions, and the paper's arena for the simulated teacher).
     render_mode:
         As :class:`GoalTrackingEnv`.
+
+    Raises
+    ------
+    ConfigError
+        If the world's dimension or ``dt`` is not the expert's, or its arena does not
+        hold the expert's clusters (:func:`dbnoil.world.arena.check_expert_world`).
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+    >>> env = LearnerActionsEnv(expert)
+    >>> env.action_space
+    Discrete(8)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(0)
+    >>> obs.shape, info["step"]
+    ((4,), 1)
     """
 
     def __init__(
-        self, expert: ExpertDBN, config: Config | None = None, render_mode: str | None = None
+        self, expert: ExpertDBN, config: Config | None = None, render_mode: Literal["rgb_array"] | None = None
     ) -> None:
-        cfg = Config() if config is None else config
+        if not isinstance(expert, ExpertDBN):
+            raise ConfigError(f"expert must be an ExpertDBN, got {type(expert).__name__}")
+        cfg = default_config(expert) if config is None else config
         if not isinstance(cfg, Config):
             raise ConfigError(f"config must be a dbnoil.Config, got {type(cfg).__name__}")
-        if expert.dim != cfg.world.dim:
-            raise ConfigError(
-                f"the expert's positions have {expert.dim} dimension(s) but the world has "
-                f"world.dim = {cfg.world.dim}"
-            )
+        check_expert_world(
+            cfg.world, dim=expert.dim, dt=expert.dt, positions=expert.means[:, : expert.dim]
+        )
         self.expert = expert
         self.directions = unit_directions(cfg.world.dim)
         lc = cfg.learner

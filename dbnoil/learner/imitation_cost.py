@@ -200,7 +200,48 @@ def imitation_costs(
     reading: StateReading = "clg_prediction",
 ) -> ImitationCosts:
     """``P_dot``, ``P_ddot`` and ``R_hat`` (eqs. (4), (6), (7)) of transitions
-    ``gs_prev --action--> reached``."""
+    ``gs_prev --action--> reached``.
+
+    Parameters
+    ----------
+    expert:
+        The expert DBN.
+    gs_prev:
+        ``(B, 2 d)`` generalized states ``[x, v]`` the actions start from.
+    action:
+        ``(B, d)`` the velocities taken.
+    reached:
+        ``(B, d)`` the positions reached.
+    activation:
+        eq. (5) on the position (``"position"``, the learner's default) or on the whole
+        generalized state.
+    kind, scale:
+        How a Mahalanobis distance becomes a cost in ``[0, 1]`` (:func:`abnormality`).
+    reading:
+        The reading of eq. (6)'s ``g_s(s_t|t-1)`` (:func:`state_cost`).
+
+    Returns
+    -------
+    ImitationCosts
+        ``(B,)`` arrays ``p_dot``, ``p_ddot`` and ``r_hat = (p_dot + p_ddot) / 2``.
+
+    Raises
+    ------
+    ConfigError
+        If an option is not one of the allowed values.
+
+    Examples
+    --------
+    Heading for the goal, as the teacher does, costs little; heading away costs all:
+
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+    >>> gs = np.array([[10.0, 0.0, 0.0, 0.0]])
+    >>> toward = imitation_costs(expert, gs, np.array([[-2.0, 0.0]]), np.array([[9.0, 0.0]]))
+    >>> away = imitation_costs(expert, gs, np.array([[2.0, 0.0]]), np.array([[11.0, 0.0]]))
+    >>> bool(toward.r_hat[0] < 0.5 < away.r_hat[0]), round(float(away.p_dot[0]), 3)
+    (True, 1.0)
+    """
     p_dot = action_cost(expert, gs_prev, action, activation=activation, kind=kind, scale=scale)
     p_ddot = state_cost(
         expert, gs_prev, reached, activation=activation, kind=kind, scale=scale, reading=reading

@@ -59,7 +59,7 @@ from dbnoil.world.actions import (
     goal_distance,
     unit_directions,
 )
-from dbnoil.world.arena import StartSampler, sample_starts, world_params
+from dbnoil.world.arena import StartSampler, check_expert_world, sample_starts, world_params
 
 __all__ = [
     "ACTION_NAMES",
@@ -75,10 +75,6 @@ __all__ = [
     "default_config",
     "train_learner",
 ]
-
-#: How many seconds two dt values may differ in relative terms and still be "the same".
-_DT_TOLERANCE = 1e-9
-
 
 @dataclass(frozen=True, repr=False)
 class EvaluationResult:
@@ -155,6 +151,26 @@ class OILLearner:
     method:
         ``"fast"`` (the compiled episode loop) or ``"reference"`` (its numpy
         reference, :func:`dbnoil.learner.episode.reference_episode`: the same bits, slower).
+
+    Raises
+    ------
+    ConfigError
+        If ``expert`` is not an :class:`~dbnoil.expert.dbn.ExpertDBN`, the world does
+        not fit it (:func:`dbnoil.world.arena.check_expert_world`: dimension, ``dt``,
+        extent), or ``reward`` or ``method`` is invalid.
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+    >>> learner = OILLearner(expert, seed=0).learn(30)
+    >>> learner
+    OILLearner(policy='global', reward='OIL', episodes=30, states=122)
+    >>> result = learner.evaluate(5, seed=1)             # greedy, on the Q-table
+    >>> result.outcomes.shape, 0.0 <= result.success_rate <= 1.0
+    ((5,), True)
+    >>> OILLearner(expert, seed=0).learn(30).equals(learner)   # same seed, same bits
+    True
     """
 
     def __init__(
@@ -172,19 +188,12 @@ class OILLearner:
         self.config = default_config(expert) if config is None else config
         if not isinstance(self.config, Config):
             raise ConfigError(f"config must be a dbnoil.Config, got {type(self.config).__name__}")
-        if expert.dim != self.config.world.dim:
-            raise ConfigError(
-                f"the expert's positions have {expert.dim} dimension(s) but the world has "
-                f"world.dim = {self.config.world.dim}"
-            )
-        dt_world = self.config.world.dt
-        if abs(expert.dt - dt_world) > _DT_TOLERANCE * max(expert.dt, dt_world):
-            raise ConfigError(
-                f"the expert's dt ({expert.dt:g} s) and the world's dt (world.dt = "
-                f"{dt_world:g} s) differ: the learner would step at another rate than the "
-                "expert's dynamics predict"
-            )
-        _check_extent(expert, self.config.world)
+        check_expert_world(
+            self.config.world,
+            dim=expert.dim,
+            dt=expert.dt,
+            positions=expert.means[:, : expert.dim],
+        )
         if method not in ("fast", "reference"):
             raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
         self.method = method
@@ -743,23 +752,6 @@ def default_config(expert: ExpertDBN) -> Config:
     return cfg
 
 
-def _check_extent(expert: ExpertDBN, world: Any) -> None:
-    """The world's arena must hold the expert's clusters (else a ConfigError naming both)."""
-    pos = np.asarray(expert.means[:, : expert.dim], dtype=float)
-    center = np.asarray(world.arena_center, dtype=float)
-    if pos.shape[1] != center.shape[0]:
-        return  # the dimension check names this mismatch
-    half = world.arena_half_size
-    if np.any(np.abs(pos - center) > half * (1 + 1e-9)):
-        lo, hi = pos.min(axis=0), pos.max(axis=0)
-        raise ConfigError(
-            f"the expert's clusters lie from {np.round(lo, 6).tolist()} to "
-            f"{np.round(hi, 6).tolist()}, outside the world's arena (the cube of half side "
-            f"world.arena_half_size = {half:g} around world.arena_center = {center.tolist()}); "
-            "use the expert's own world (OILLearner(expert) or dbnoil.learner.oil.default_config)"
-        )
-
-
 def _same_arrays(a: np.ndarray | None, b: np.ndarray | None) -> bool:
     if a is None or b is None:
         return a is None and b is None
@@ -794,6 +786,22 @@ def train_learner(
 ) -> OILLearner:
     """Build an :class:`OILLearner` and train it for ``episodes`` episodes.
 
+    Parameters
+    ----------
+    expert, config, seed:
+        As :class:`OILLearner`.
+    episodes:
+        Training episodes (the paper's 4,000 by default).
+    progress_bar, callback:
+        As :meth:`OILLearner.learn`.
+
+    Returns
+    -------
+    OILLearner
+        The trained learner.
+
+    Examples
+    --------
     >>> import dbnoil
     >>> from dbnoil.learner.oil import train_learner
     >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(20, seed=1), seed=1)

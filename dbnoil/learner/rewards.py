@@ -63,6 +63,22 @@ class RewardSpec:
         :class:`~dbnoil.learner.qtable.QTable`'s index).
     name:
         A label for reports.
+
+    Raises
+    ------
+    ConfigError
+        If a field is out of range, or the probabilistic update would get rewards
+        outside ``[0, 1]`` (:meth:`reward_bounds`).
+
+    Examples
+    --------
+    The OIL reward (``1 - R_hat``, eq. (11)'s update), and the baselines' sparse reward:
+
+    >>> RewardSpec().reward_bounds()
+    (0.0, 1.0)
+    >>> q = RewardSpec(kind="sparse", update="q_learning", outcome_rewards=(0, 1, 0, -1))
+    >>> q.kind, q.reward_bounds()
+    ('sparse', (-1.0, 1.0))
     """
 
     kind: Literal["imitation", "sparse", "distance", "grid"] = "imitation"

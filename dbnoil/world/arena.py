@@ -32,9 +32,11 @@ from dbnoil.errors import ConfigError
 from dbnoil.world.actions import OUTCOME_NAMES, classify_code, unit_directions
 
 __all__ = [
+    "DT_TOLERANCE",
     "OUTCOMES",
     "Outcome",
     "StartSampler",
+    "check_expert_world",
     "classify",
     "sample_starts",
     "validate_start",
@@ -56,14 +58,26 @@ _TRIES_PER_START = 1000
 _TRIES_BASE = 10_000
 
 
-def _as_world(config: Config | WorldConfig | None) -> WorldConfig:
+def _as_world(config: Any) -> WorldConfig:
+    """The world of a Config, a WorldConfig, None (the defaults) or an expert (anything with a
+    ``world`` attribute that is a WorldConfig or None, as :class:`~dbnoil.expert.dbn.ExpertDBN`)."""
     if config is None:
         return WorldConfig()
     if isinstance(config, Config):
         return config.world
     if isinstance(config, WorldConfig):
         return config
-    raise ConfigError(f"expected a Config, a WorldConfig or None, got {type(config).__name__}")
+    world = getattr(config, "world", _NO_WORLD)
+    if world is None:
+        return WorldConfig()
+    if isinstance(world, WorldConfig):
+        return world
+    raise ConfigError(
+        f"expected a Config, a WorldConfig, an expert or None, got {type(config).__name__}"
+    )
+
+
+_NO_WORLD = object()
 
 
 def world_params(world: WorldConfig, directions: np.ndarray | None = None) -> WorldParams:
@@ -127,6 +141,68 @@ def validate_start(start: Any, world: WorldConfig, name: str = "start") -> np.nd
     return point
 
 
+#: How much two sampling times may differ, relative to the larger, and still be "the same".
+DT_TOLERANCE = 1e-9
+
+
+def check_expert_world(
+    world: WorldConfig, *, dim: int, dt: float, positions: np.ndarray, what: str = "the expert"
+) -> None:
+    """Check that a model of ``dim``-D motion sampled every ``dt`` s can act in ``world``.
+
+    The one check of an expert against the world a learner or an environment uses: the
+    same dimension, the same ``dt`` (within :data:`DT_TOLERANCE`, relative) and every
+    cluster position inside the arena.
+
+    Parameters
+    ----------
+    world:
+        The world.
+    dim, dt:
+        The model's dimension and sampling time (s).
+    positions:
+        ``(M, dim)`` the model's cluster positions (the position block of its centroids).
+    what:
+        How the messages name the model.
+
+    Raises
+    ------
+    ConfigError
+        Naming both sides of the first mismatch.
+
+    Examples
+    --------
+    >>> from dbnoil.config import WorldConfig
+    >>> check_expert_world(WorldConfig(), dim=2, dt=0.5, positions=np.zeros((1, 2)))
+    >>> check_expert_world(WorldConfig(), dim=2, dt=0.5, positions=np.array([[30.0, 0.0]]))
+    Traceback (most recent call last):
+    ...
+    dbnoil.errors.ConfigError: the expert's clusters lie from [30.0, 0.0] to [30.0, 0.0], ...
+    """
+    if dim != world.dim:
+        raise ConfigError(
+            f"{what}'s positions have {dim} dimension(s) but the world has "
+            f"world.dim = {world.dim}"
+        )
+    if abs(dt - world.dt) > DT_TOLERANCE * max(dt, world.dt):
+        raise ConfigError(
+            f"{what}'s dt ({dt:g} s) and the world's dt (world.dt = "
+            f"{world.dt:g} s) differ: the learner would step at another rate than the "
+            "expert's dynamics predict"
+        )
+    pos = np.asarray(positions, dtype=float)
+    center = np.asarray(world.arena_center, dtype=float)
+    half = world.arena_half_size
+    if pos.size and np.any(np.abs(pos - center) > half * (1 + 1e-9)):
+        lo, hi = pos.min(axis=0), pos.max(axis=0)
+        raise ConfigError(
+            f"{what}'s clusters lie from {np.round(lo, 6).tolist()} to "
+            f"{np.round(hi, 6).tolist()}, outside the world's arena (the box of half side "
+            f"world.arena_half_size = {half:g} around world.arena_center = {center.tolist()}); "
+            "use the expert's own world (OILLearner(expert) or dbnoil.learner.oil.default_config)"
+        )
+
+
 def classify(position: Any, step: int, world: WorldConfig) -> str | None:
     """Apply the paper's Stop condition (Section III-C) to one state.
 
@@ -148,6 +224,22 @@ def classify(position: Any, step: int, world: WorldConfig) -> str | None:
         ``step >= world.max_steps``, else ``None`` (the episode goes on). The arena's
         border itself and the goal disk's circle belong to the inside. The same rule
         as the compiled loop's (:func:`dbnoil.world.actions.classify_code`).
+
+    Raises
+    ------
+    ConfigError
+        If ``position`` does not have ``world.dim`` coordinates.
+
+    Examples
+    --------
+    In the paper's arena (half side 25, goal radius 1.5 around the origin, 200 steps):
+
+    >>> from dbnoil.config import WorldConfig
+    >>> world = WorldConfig()
+    >>> classify([0.5, 0.0], 3, world), classify([30.0, 0.0], 3, world)
+    ('success', 'outside')
+    >>> classify([10.0, 0.0], 200, world), classify([10.0, 0.0], 3, world) is None
+    ('lost', True)
     """
     x = np.asarray(position, dtype=np.float64).ravel()
     if x.shape != (world.dim,):
@@ -196,6 +288,19 @@ def sample_starts(
         If ``n`` or ``min_separation`` is invalid, or if ``n`` starts could not be
         placed within ``10_000 + 1000 n`` candidates (the annulus inside the arena
         is too small for ``n`` starts that far apart).
+
+    Examples
+    --------
+    >>> from dbnoil.config import WorldConfig
+    >>> world = WorldConfig()                  # the paper's arena, starts 12 to 22 from G
+    >>> starts = sample_starts(3, 0, world)
+    >>> starts.shape
+    (3, 2)
+    >>> r = np.linalg.norm(starts - np.array(world.goal), axis=1)
+    >>> bool(np.all((r >= 12) & (r <= 22)))
+    True
+    >>> bool(np.array_equal(starts, sample_starts(3, 0, world)))  # same seed, same bits
+    True
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
         raise ConfigError(f"n must be a non-negative integer, got {n!r}")

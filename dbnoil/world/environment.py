@@ -8,7 +8,7 @@ offers the learner's own discrete actions on top of it.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium
 import numpy as np
@@ -52,7 +52,10 @@ class GoalTrackingEnv(gymnasium.Env):
     ----------
     config:
         A :class:`~dbnoil.config.Config` (its ``world`` section is used), a
-        :class:`~dbnoil.config.WorldConfig` or ``None`` (the defaults).
+        :class:`~dbnoil.config.WorldConfig`, an expert
+        (:class:`~dbnoil.expert.dbn.ExpertDBN`: its own world,
+        :attr:`~dbnoil.expert.dbn.ExpertDBN.world`, in 1, 2 or 3 dimensions, or the
+        paper's arena for a model without one) or ``None`` (the paper's arena).
     render_mode:
         ``None`` or ``"rgb_array"`` (in the plane only: a 200 x 200 x 3 ``uint8``
         picture of the arena, the goal disk, the path so far and the agent).
@@ -72,11 +75,31 @@ class GoalTrackingEnv(gymnasium.Env):
     outcome : str or None
         ``None`` while the episode runs, else how it ended.
 
+    Raises
+    ------
+    ConfigError
+        If ``config`` or ``render_mode`` is not one of the above.
+
     Notes
     -----
     ``info`` (from :meth:`reset` and :meth:`step`) always holds ``"distance"``
     (to the nearest goal), ``"position"`` (a copy), ``"velocity"``, ``"step"`` and
     ``"outcome"``.
+
+    Examples
+    --------
+    Full speed towards the goal from a fixed start, in the paper's arena:
+
+    >>> env = GoalTrackingEnv()
+    >>> obs, info = env.reset(seed=0, options={"start": [10.0, 0.0]})
+    >>> obs.tolist(), info["distance"]
+    ([10.0, 0.0, 0.0, 0.0], 10.0)
+    >>> obs, reward, terminated, truncated, info = env.step(np.array([-1.0, 0.0], np.float32))
+    >>> info["distance"] < 10.0, reward, terminated
+    (True, 0.0, False)
+
+    ``gymnasium.make`` builds it too (``"dbnoil:dbnoil/GoalTracking-v0"`` imports dbnoil
+    first), and an expert's own world is passed as ``config=expert``.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012
@@ -86,8 +109,8 @@ class GoalTrackingEnv(gymnasium.Env):
 
     def __init__(
         self,
-        config: Config | WorldConfig | None = None,
-        render_mode: str | None = None,
+        config: Config | WorldConfig | Any = None,
+        render_mode: Literal["rgb_array"] | None = None,
     ) -> None:
         super().__init__()
         self.world: WorldConfig = _as_world(config)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -82,7 +83,7 @@ class Scenario:
     title: str
     swirl: float = 0.0
     own_demonstrations: bool = False
-    test_region: str = "annulus"
+    test_region: Literal["annulus", "outside_annulus"] = "annulus"
     trains_like: str = ""
 
     @property

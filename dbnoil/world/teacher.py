@@ -83,6 +83,18 @@ def force_field(
     ConfigError
         If a parameter is out of range (``lam > beta`` included) or the last axes
         are not of one length in 1..3 (the field works in any of those dimensions).
+
+    Examples
+    --------
+    Far from the goal the speed is ``beta``, pointing at the goal; at ``r^2 = psi`` it
+    is ``beta - lam / e``:
+
+    >>> force_field([[10.0, 0.0], [0.0, 2.0]], [0.0, 0.0], beta=2.0, lam=1.0, psi=4.0).round(4)
+    array([[-2.    ,  0.    ],
+           [ 0.    , -1.6321]])
+    >>> v = force_field([10.0, 0.0], [0.0, 0.0], 2.0, 1.0, 4.0, swirl=60.0)  # spirals in
+    >>> round(float(np.hypot(*v)), 4), v.round(4).tolist()
+    (2.0, [-1.0, -1.7321])
     """
     beta = finite_number("beta", beta, positive=True)
     lam = finite_number("lam", lam)
@@ -138,6 +150,14 @@ class TeacherTrajectory:
     outcome : str
         How the run ended under :func:`dbnoil.world.arena.classify`: ``"success"``,
         ``"outside"`` or ``"lost"``.
+
+    Examples
+    --------
+    >>> run = teacher_trajectory([10.0, 0.0], noise=False)
+    >>> run.outcome, len(run), run.positions.shape
+    ('success', 15, (15, 2))
+    >>> bool((run.positions == run.true_positions).all()), run.times[:3].tolist()
+    (True, [0.0, 0.5, 1.0])
     """
 
     true_positions: np.ndarray
@@ -187,6 +207,14 @@ def teacher_trajectory(
     ------
     ConfigError
         If ``start`` is not a finite point inside the arena, or ``config`` is not a Config.
+
+    Examples
+    --------
+    >>> run = teacher_trajectory([10.0, 0.0], rng=0)     # the paper's teacher, noisy
+    >>> run.outcome, len(run)
+    ('success', 14)
+    >>> bool(np.array_equal(run.positions, teacher_trajectory([10.0, 0.0], rng=0).positions))
+    True
     """
     if config is None:
         config = Config()
@@ -312,6 +340,15 @@ def simulate_demonstrations(
     ConfigError
         If ``n < 1``, if the starts cannot be placed, or if a run ends with fewer
         than 3 points (a start annulus reaching into the goal disk).
+
+    Examples
+    --------
+    >>> demos = simulate_demonstrations(3, seed=0)
+    >>> len(demos), demos.dt, [len(z) for z in demos.positions]
+    (3, 0.5, [24, 20, 17])
+    >>> again = simulate_demonstrations(3, seed=0)
+    >>> all(np.array_equal(a, b) for a, b in zip(demos.positions, again.positions))
+    True
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ConfigError(f"n must be a positive integer, got {n!r}")

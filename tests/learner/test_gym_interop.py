@@ -146,10 +146,27 @@ def test_the_envs_pass_gymnasiums_checker(expert, expert3d) -> None:
     assert box.dtype == np.float32 and np.all(box.low == -1) and np.all(box.high == 1)
 
 
+def test_the_envs_default_to_the_experts_world_in_2d_and_3d(expert, expert3d) -> None:
+    exp3, cfg3 = expert3d
+    env3 = LearnerActionsEnv(exp3)
+    assert env3.world == cfg3.world and env3.action_space == gymnasium.spaces.Discrete(26)
+    assert GoalTrackingEnv(exp3).world == cfg3.world
+    assert LearnerActionsEnv(expert).world == GoalTrackingEnv(expert).world == Config().world
+    obs, _ = env3.reset(seed=0)
+    assert obs.shape == (6,)
+
+
 def test_mismatched_expert_and_env_are_refused(expert, expert3d) -> None:
     exp3, _ = expert3d
     with pytest.raises(ConfigError, match=r"world\.dim = 2"):
-        LearnerActionsEnv(exp3)
+        LearnerActionsEnv(exp3, Config())
+    with pytest.raises(ConfigError, match=r"dt"):
+        LearnerActionsEnv(expert, Config().with_updates(world={"dt": 0.25}))
+    with pytest.raises(ConfigError, match=r"outside the world's arena"):
+        small = {"arena_half_size": 5.0, "start_radius": (1.6, 4.0)}
+        LearnerActionsEnv(expert, Config().with_updates(world=small))
+    with pytest.raises(ConfigError, match="expert must be an ExpertDBN"):
+        LearnerActionsEnv(Config())
     with pytest.raises(ConfigError, match="generalized states of 6"):
         ImitationReward(GoalTrackingEnv(), exp3)
     with pytest.raises(ConfigError, match="policy"):

@@ -22,7 +22,6 @@ from dbnoil.learner.imitation_cost import (
     state_cost,
 )
 from dbnoil.learner.oil import OILLearner, StopOnSuccessRate
-from dbnoil.learner.qtable import QTable
 from dbnoil.world.arena import classify
 
 REPO = Path(__file__).resolve().parents[2]
@@ -129,47 +128,6 @@ def test_teacher_like_motion_is_cheaper_than_moving_away(expert) -> None:
     teacher = imitation_costs(expert, gs, nxt[:, 2:], nxt[:, :2], scale=2.0)
     away = imitation_costs(expert, gs, -nxt[:, 2:], gs[:, :2] - 0.5 * nxt[:, 2:], scale=2.0)
     assert np.median(teacher.r_hat) < 0.4 < 0.9 < np.median(away.r_hat)
-
-
-# ------------------------------------------------------------------ Q-table
-@settings(max_examples=40, deadline=None)
-@given(
-    points=st.lists(st.tuples(st.floats(-25, 25), st.floats(-25, 25)), min_size=1, max_size=80),
-    rho=st.sampled_from([0.5, 1.0, 3.0, 5.0]),
-)
-def test_a_state_is_added_exactly_when_it_lies_beyond_rho(points, rho) -> None:
-    table = QTable(rho=rho, half_size=25.0)
-    ref: list[tuple[float, float]] = []
-    for p in points:
-        p = np.array(p)
-        before = table.n_states
-        k = table.lookup_or_add(p)
-        d = [math.dist(p, q) for q in ref]
-        if not d or min(d) > rho:
-            assert table.n_states == before + 1 and k == before
-            ref.append(tuple(p))
-        else:
-            assert table.n_states == before
-            best = min(range(len(d)), key=lambda i: (d[i], i))
-            assert math.isclose(d[k], d[best], rel_tol=0, abs_tol=1e-12)
-    np.testing.assert_allclose(table.state_positions, np.array(ref).reshape(-1, 2))
-    np.testing.assert_allclose(table.q, 1 / 8)
-
-
-def test_qtable_nearest_matches_brute_force_and_survives_a_round_trip() -> None:
-    rng = np.random.default_rng(1)
-    table = QTable(rho=1.0, half_size=25.0, capacity=16)
-    for p in rng.uniform(-25, 25, (500, 2)):
-        table.lookup_or_add(p)
-    assert table.states.shape[0] >= table.n_states  # grew beyond its first capacity
-    back = QTable.from_arrays(1.0, 25.0, 1 / 8, **table.arrays())
-    for p in rng.uniform(-30, 30, (200, 2)):
-        d = np.linalg.norm(table.state_positions - p, axis=1)
-        k, dist = table.nearest(p)
-        assert math.isclose(dist, d.min(), abs_tol=1e-12)
-        assert back.nearest(p) == (k, dist)
-    with pytest.raises(ModelFormatError):
-        QTable.from_arrays(1.0, 25.0, 1 / 8, np.zeros((3, 2)), np.zeros((2, 8)), np.zeros(3))
 
 
 # ------------------------------------------------------------------ the episode loop

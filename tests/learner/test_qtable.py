@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dbnoil.errors import ConfigError
+from dbnoil.errors import ConfigError, ModelFormatError
 from dbnoil.learner.qtable import MAX_GRID_CELLS, QTable
 
 GRID_LIMIT = (MAX_GRID_CELLS + 1) ** 2
@@ -53,29 +53,58 @@ def test_a_tiny_rho_gets_a_bounded_grid_and_stays_exact(rho) -> None:
         assert table.n_states < 400  # states of the patch within 0.002 of another merged
 
 
+#: (points' spread around a corner, rhos, corners): an ordinary rho over the whole arena,
+#: and rhos around the grid's cap (cell 50/2048 = 0.024) at the arena's border cells.
+GROWTH_REGIMES = {
+    "ordinary": (25.0, [0.5, 1.0, 3.0, 5.0], [(0.0, 0.0)]),
+    "capped grid, border cells": (
+        0.2,
+        [1e-300, 1e-6, 0.002, 0.01, 0.03, 0.1],
+        [(0.0, 0.0), (24.9, 24.9), (-24.95, 10.0)],
+    ),
+}
+
+
+@pytest.mark.parametrize("regime", list(GROWTH_REGIMES))
 @settings(max_examples=40, deadline=None)
-@given(
-    points=st.lists(st.tuples(st.floats(-0.2, 0.2), st.floats(-0.2, 0.2)), min_size=1, max_size=60),
-    rho=st.sampled_from([1e-300, 1e-6, 0.002, 0.01, 0.03, 0.1]),
-    corner=st.sampled_from([(0.0, 0.0), (24.9, 24.9), (-24.95, 10.0)]),
-)
-def test_states_are_added_exactly_beyond_rho_on_a_capped_grid(points, rho, corner) -> None:
-    """Around the grid's cap (cell 50/2048 = 0.024) and at the arena's border cells."""
+@given(data=st.data())
+def test_states_are_added_exactly_beyond_rho(regime, data) -> None:
+    """eq. (9)'s growth: a state is added exactly when it lies beyond rho of every other."""
+    spread, rhos, corners = GROWTH_REGIMES[regime]
+    coord = st.floats(-spread, spread)
+    points = data.draw(st.lists(st.tuples(coord, coord), min_size=1, max_size=80), "points")
+    rho = data.draw(st.sampled_from(rhos), "rho")
+    corner = data.draw(st.sampled_from(corners), "corner")
     table = QTable(rho=rho, half_size=25.0)
     check_against_brute_force(table, np.array(points) + np.array(corner))
+    np.testing.assert_array_equal(table.q, 1 / 8)  # every new column starts uniform
 
 
-def test_nearest_and_round_trip_with_a_capped_grid() -> None:
+@pytest.mark.parametrize(
+    ("rho", "spread", "n_points"),
+    [(1.0, 25.0, 500), (1e-3, 1.0, 400)],
+    ids=["ordinary grid", "capped grid"],
+)
+def test_nearest_matches_brute_force_and_survives_a_round_trip(rho, spread, n_points) -> None:
     rng = np.random.default_rng(4)
-    table = QTable(rho=1e-3, half_size=25.0, capacity=16)
-    for p in rng.uniform(-1, 1, (400, 2)):
+    table = QTable(rho=rho, half_size=25.0, capacity=16)
+    for p in rng.uniform(-spread, spread, (n_points, 2)):
         table.lookup_or_add(p)
-    back = QTable.from_arrays(1e-3, 25.0, 1 / 8, **table.arrays())
-    for p in np.concatenate([rng.uniform(-1.2, 1.2, (100, 2)), rng.uniform(-30, 30, (50, 2))]):
+    assert table.n_states > 16 and table.states.shape[0] >= table.n_states  # grew
+    back = QTable.from_arrays(rho, 25.0, 1 / 8, **table.arrays())
+    probes = np.concatenate(
+        [rng.uniform(-1.2 * spread, 1.2 * spread, (100, 2)), rng.uniform(-30, 30, (50, 2))]
+    )
+    for p in probes:
         d = np.linalg.norm(table.state_positions - p, axis=1)
         k, dist = table.nearest(p)
         assert math.isclose(dist, d.min(), abs_tol=1e-12)
         assert back.nearest(p) == (k, dist)
+
+
+def test_from_arrays_refuses_inconsistent_arrays() -> None:
+    with pytest.raises(ModelFormatError):
+        QTable.from_arrays(1.0, 25.0, 1 / 8, np.zeros((3, 2)), np.zeros((2, 8)), np.zeros(3))
 
 
 def test_an_ordinary_rho_keeps_its_grid() -> None:
