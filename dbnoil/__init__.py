@@ -127,12 +127,17 @@ __getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 
 
 def _register_envs() -> None:
+    """``gymnasium.make("dbnoil/GoalTracking-v0")`` and ``make("dbnoil/LearnerActions-v0",
+    expert=...)``; without importing dbnoil first, ``make("dbnoil:dbnoil/GoalTracking-v0")``
+    (Gymnasium 1.x imports the module named before the colon)."""
     import gymnasium
 
-    if "dbnoil/GoalTracking-v0" not in gymnasium.registry:
-        gymnasium.register(
-            id="dbnoil/GoalTracking-v0", entry_point="dbnoil.world.environment:GoalTrackingEnv"
-        )
+    for env_id, entry_point in (
+        ("dbnoil/GoalTracking-v0", "dbnoil.world.environment:GoalTrackingEnv"),
+        ("dbnoil/LearnerActions-v0", "dbnoil.learner.environment:LearnerActionsEnv"),
+    ):
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry_point)
 
 
 _register_envs()

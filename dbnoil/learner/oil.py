@@ -67,6 +67,7 @@ __all__ = [
     "OUTCOME_NAMES",
     "Callback",
     "EvaluationResult",
+    "LearnerPolicy",
     "OILLearner",
     "QStar",
     "RewardSpec",
@@ -127,6 +128,48 @@ class EvaluationResult:
         return (
             f"EvaluationResult(table={self.table!r}, n={self.outcomes.shape[0]}, {rates}, "
             f"mean_actions={float(np.mean(self.n_actions)) if self.n_actions.size else 0:.1f})"
+        )
+
+
+@dataclass(frozen=True)
+class LearnerPolicy:
+    """A learner's greedy policy (eq. (8)) with Stable-Baselines3's ``predict`` signature.
+
+    Made by :meth:`OILLearner.as_policy`; ``predict(obs, state, episode_start,
+    deterministic)`` is :meth:`OILLearner.predict` with this object's ``actions`` and
+    ``table``, so that ``stable_baselines3.common.evaluation.evaluate_policy(policy, env)``
+    runs the learner on :class:`~dbnoil.world.environment.GoalTrackingEnv` (``actions =
+    "velocity"``) or :class:`~dbnoil.learner.environment.LearnerActionsEnv`
+    (``"discrete"``).
+
+    Attributes
+    ----------
+    learner : OILLearner
+        The learner (its tables at the time of each call).
+    actions : str
+        ``"discrete"`` or ``"velocity"``.
+    table : str
+        ``"q"`` or ``"qstar"``.
+    deterministic : bool
+        Used when a caller passes ``deterministic=None``.
+    """
+
+    learner: OILLearner
+    actions: Literal["discrete", "velocity"]
+    table: Literal["q", "qstar"]
+    deterministic: bool = True
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool | None = None,
+    ) -> tuple[np.ndarray, None]:
+        """The greedy action for ``observation`` (see :meth:`OILLearner.predict`)."""
+        det = self.deterministic if deterministic is None else bool(deterministic)
+        return self.learner.predict(
+            observation, state, episode_start, det, table=self.table, actions=self.actions
         )
 
 
@@ -590,6 +633,51 @@ class OILLearner:
         velocity = self.costs.speeds[m][:, None] * self.directions[picks]
         command = (velocity / self.config.world.max_speed).astype(np.float32)
         return (command[0] if single else command), None
+
+    def as_policy(
+        self,
+        *,
+        actions: Literal["discrete", "velocity"] = "discrete",
+        table: Literal["q", "qstar"] = "q",
+        deterministic: bool = True,
+    ) -> LearnerPolicy:
+        """The greedy policy as an object with SB3's ``predict`` for either action space.
+
+        Stable-Baselines3's ``evaluate_policy(model, env)`` calls ``model.predict(obs,
+        state=..., episode_start=..., deterministic=...)`` with no way to pass
+        :meth:`predict`'s ``actions`` or ``table``: the returned
+        :class:`LearnerPolicy` fixes them.
+
+        Parameters
+        ----------
+        actions:
+            ``"discrete"`` for :class:`~dbnoil.learner.environment.LearnerActionsEnv`,
+            ``"velocity"`` for :class:`~dbnoil.world.environment.GoalTrackingEnv`.
+        table:
+            ``"q"`` (eq. (9)) or ``"qstar"`` (eq. (10); :meth:`build_qstar` first).
+        deterministic:
+            Used when the caller passes ``deterministic=None``; see :meth:`predict`.
+
+        Returns
+        -------
+        LearnerPolicy
+
+        Examples
+        --------
+        >>> import dbnoil
+        >>> from dbnoil.world.environment import GoalTrackingEnv
+        >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+        >>> policy = dbnoil.OILLearner(expert, seed=0).learn(20).as_policy(actions="velocity")
+        >>> env = GoalTrackingEnv(expert)
+        >>> obs, _ = env.reset(seed=0)
+        >>> action, _ = policy.predict(obs)
+        >>> env.action_space.contains(action)
+        True
+        """
+        if actions not in ("discrete", "velocity"):
+            raise ConfigError(f"actions must be 'discrete' or 'velocity', got {actions!r}")
+        self._acting_table(table)  # the same error now as at the first predict
+        return LearnerPolicy(self, actions, table, bool(deterministic))
 
     def _acting_table(self, table: str) -> QTable:
         if table == "q":

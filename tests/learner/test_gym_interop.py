@@ -3,6 +3,8 @@ learner acts in the env (``predict``), and ``ImitationReward`` is the learner's 
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import warnings
 
 import gymnasium
@@ -123,13 +125,81 @@ def test_the_learner_acts_in_both_envs_with_predict(trained) -> None:
         trained.predict(np.zeros(3))
 
 
-def test_sb3_evaluate_policy_runs_the_learner(trained) -> None:
+@pytest.mark.parametrize("actions", ["discrete", "velocity"])
+def test_sb3_evaluate_policy_runs_the_learner_on_either_action_space(trained, actions) -> None:
     sb3 = pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
 
-    env = ImitationReward(LearnerActionsEnv(trained.expert, trained.config), trained.expert)
-    mean, _ = evaluate_policy(trained, env, n_eval_episodes=5)
-    assert 0 < mean and sb3.__version__
+    base = (
+        LearnerActionsEnv(trained.expert, trained.config)
+        if actions == "discrete"
+        else GoalTrackingEnv(trained.config)
+    )
+    env = Monitor(ImitationReward(base, trained.expert, config=trained.config))
+    policy = trained.as_policy(actions=actions)
+    rewards, lengths = evaluate_policy(
+        policy, env, n_eval_episodes=5, deterministic=True, return_episode_rewards=True
+    )
+    assert len(rewards) == 5 and all(r > 0 for r in rewards) and sb3.__version__
+    assert all(1 <= n <= trained.config.world.max_steps for n in lengths)
+    with pytest.raises(ConfigError, match="actions"):
+        trained.as_policy(actions="both")
+
+
+def test_imitation_reward_passes_check_env_around_gymnasium_make(expert) -> None:
+    for form in ("paper", "cost"):
+        for made in (
+            gymnasium.make("dbnoil/GoalTracking-v0"),
+            gymnasium.make("dbnoil/LearnerActions-v0", expert=expert),
+        ):
+            env = ImitationReward(made, expert, form=form)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                check_env(env)
+            # Gymnasium warns that a wrapper is checked; nothing else may be said
+            assert [
+                str(w.message) for w in caught if "different from the unwrapped" not in str(w.message)
+            ] == []
+            assert env.spec is not None and env.spec.additional_wrappers[-1].name == "ImitationReward"
+
+
+def test_the_cost_form_is_minus_the_cost_and_penalises_leaving(expert) -> None:
+    paper = ImitationReward(GoalTrackingEnv(), expert, form="paper")
+    cost = ImitationReward(GoalTrackingEnv(), expert, form="cost")
+    start = {"start": [20.0, 20.0]}
+    paper.reset(options=start)
+    cost.reset(options=start)
+    step = np.array([1.0, 1.0], np.float32)  # straight out of the arena (max_speed 4, dt 0.5)
+    for k in range(1, 10):
+        _, rp, term_p, _, ip = paper.step(step)
+        _, rc, term_c, _, ic = cost.step(step)
+        assert rp == 1.0 - ip["r_hat"]
+        assert term_p == term_c and ip["outcome"] == ic["outcome"]
+        if term_c:
+            assert ic["outcome"] == "outside" and ic["exit_penalty"] == 200 - k
+            assert rc == -ic["r_hat"] - (200 - k)
+            break
+        assert rc == -ic["r_hat"] and ic["exit_penalty"] == 0.0
+    else:
+        raise AssertionError("the walk never left the arena")
+    with pytest.raises(ConfigError, match="form"):
+        ImitationReward(GoalTrackingEnv(), expert, form="reward")
+
+
+def test_gymnasium_make_with_the_module_prefix_needs_no_import(repo) -> None:
+    code = (
+        "import sys, gymnasium\n"
+        "assert 'dbnoil' not in sys.modules\n"
+        "env = gymnasium.make('dbnoil:dbnoil/GoalTracking-v0')\n"
+        "obs, _ = env.reset(seed=0)\n"
+        "print(obs.shape)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=repo, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "(4,)"
 
 
 def test_the_envs_pass_gymnasiums_checker(expert, expert3d) -> None:
