@@ -45,6 +45,7 @@ import os
 import sys
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -58,6 +59,7 @@ from dbnoil.config import Config, load_config
 from dbnoil.data.demonstrations import Demonstrations, DemonstrationsWarning
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelFormatError
 from dbnoil.evaluation.metrics import sspd, sted
+from dbnoil.experiments.comparison import compare_with_baselines
 from dbnoil.experiments.reproduction import reproduce
 from dbnoil.expert.checks import far_state_note
 from dbnoil.expert.dbn import ExpertDBN
@@ -533,22 +535,53 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _held_out(args: argparse.Namespace, learner: OILLearner) -> Demonstrations | None:
+    """The ``--held-out`` tracks, read with the track options and resampled to the
+    learner's dt (warnings about them go to standard error)."""
+    options = {
+        "id_column": args.id_column,
+        "time_column": args.time_column,
+        "position_columns": args.position_columns,
+        "max_gap": args.max_gap,
+        "ignore_columns": args.ignore_columns,
+    }
+    given = [f"--{k.replace('_', '-')}" for k, v in options.items() if v]
+    if not args.held_out:
+        if given:
+            raise UsageError(f"{', '.join(given)}: these options need a --held-out file")
+        return None
+    _regular_file(args.held_out, "--held-out", DataFormatError)
+    options = {k: v for k, v in options.items() if v}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DemonstrationsWarning)
+        demos = Demonstrations.load(args.held_out, **options).resample(learner.config.world.dt)
+    for w in caught:
+        _warn(f"warning: {_one_line(w.message)}")
+    return demos
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
 
     _regular_file(args.learner, "learner", ModelFormatError)
     learner = OILLearner.load(args.learner)
-
+    held_out = _held_out(args, learner)
+    n_starts = len(held_out) if held_out is not None else args.starts
     check_learner_memory(
-        learner.config, learner.episode, n_starts=args.starts, expert=learner.expert
+        learner.config, learner.episode, n_starts=n_starts, expert=learner.expert
     )
-    res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
-
-    reference, paths = _reference_paths(learner, res.starts)
+    if held_out is not None:
+        tracks = [np.asarray(z, dtype=float) for z in held_out.positions]
+        starts = np.array([z[0] for z in tracks])
+        res = learner.evaluate(starts=starts, seed=args.seed, table=args.table)
+        reference, paths = "held-out tracks", tracks
+    else:
+        res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
+        reference, paths = _reference_paths(learner, res.starts)
     dt = learner.config.world.dt
-    summary = {
+    summary: dict[str, Any] = {
         "learner": str(args.learner),
         "table": args.table,
-        "starts": int(args.starts),
+        "starts": int(n_starts),
         "seed": args.seed,
         "success": res.rate("success"),
         "lost": res.rate("lost"),
@@ -556,6 +589,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         "mean_actions": float(np.mean(res.n_actions)),
         "mean_r_hat": float(np.nanmean(res.costs[:, 2])),
         "reference": reference,
+        "held_out": str(args.held_out) if args.held_out else None,
         "sted": None,
         "sspd": None,
     }
@@ -563,6 +597,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         pairs = list(zip(res.trajectories, paths, strict=True))
         summary["sted"] = float(np.mean([sted(a, b, dt=dt) for a, b in pairs]))
         summary["sspd"] = float(np.mean([sspd(a, b) for a, b in pairs]))
+    comparison = compare_with_baselines(
+        learner,
+        starts=res.starts,
+        references=paths or None,
+        reference_name=reference or "reference",
+        seed=args.seed,
+        table=args.table,
+        warn=False,
+    )
+    summary["baselines"] = [asdict(s) for s in comparison.scores[1:]]
+    summary["warnings"] = list(comparison.warnings)
+    for text in comparison.warnings:
+        _warn(f"warning: {text}")
     if args.json:
         _print(json.dumps(summary, indent=2))
     else:
@@ -572,11 +619,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             else ""
         )
         _print(
-            f"{args.starts} test starts (epsilon = 0, table {args.table}): success "
+            f"{n_starts} test starts (epsilon = 0, table {args.table}): success "
             f"{summary['success']:.3f}, lost {summary['lost']:.3f}, outside {summary['outside']:.3f}, "
             f"{summary['mean_actions']:.1f} actions per episode, mean R_hat "
             f"{summary['mean_r_hat']:.3f}{shapes}"
         )
+        for b in comparison.scores[1:]:
+            dist = (
+                f", STED {b.sted:.4g}, SSPD {b.sspd:.4g}" if b.sted is not None else ""
+            )
+            _print(
+                f"  {b.name}: success {b.success:.3f}, lost {b.lost:.3f}, outside "
+                f"{b.outside:.3f}, {b.mean_actions:.1f} actions per episode{dist}"
+            )
     return 0
 
 
@@ -855,14 +910,35 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--table",
         choices=["q", "qstar"],
-        default="qstar",
-        help="act on the Q-table (eq. (9)) or on Q* (eq. (10), the paper's testing stage)",
+        default="q",
+        help="act on the Q-table (eq. (9), the default, as OILLearner.evaluate) or on Q* "
+        "(eq. (10), the paper's testing stage)",
+    )
+    e.add_argument(
+        "--held-out",
+        type=_demos_file,
+        help="recorded tracks the expert was not fitted on (.csv or .npz, in the learner's "
+        "units): every policy starts where each track starts and is compared with it "
+        "(STED, SSPD); resampled to the learner's dt",
+    )
+    e.add_argument("--id-column", help="--held-out: the column of trajectory ids")
+    e.add_argument("--time-column", help="--held-out: the column of times (s or ISO 8601)")
+    e.add_argument(
+        "--position-columns", type=_column_list, help="--held-out: the position columns"
+    )
+    e.add_argument(
+        "--max-gap", type=_positive_float, help="--held-out: split tracks at longer gaps (s)"
+    )
+    e.add_argument(
+        "--ignore-columns", type=_column_list, help="--held-out: columns meant to be unused"
     )
     e.add_argument(
         "--json",
         action="store_true",
         help="print JSON: success, lost, outside, mean actions, R_hat, and STED and SSPD against "
-        "the teacher (simulated worlds) or the nearest-starting demonstration (recorded ones)",
+        "the held-out tracks, the teacher (simulated worlds) or the nearest-starting "
+        "demonstration (recorded ones); the same for the baselines (random, nearest goal, "
+        "behaviour cloning when installed), and the warnings",
     )
     e.set_defaults(func=cmd_evaluate)
 

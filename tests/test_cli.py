@@ -193,18 +193,42 @@ def test_evaluate_prints_the_python_api_results(capsys, run30) -> None:
     summary = json.loads(text)
     assert set(summary) == {
         "learner", "table", "starts", "seed", "success", "lost", "outside", "mean_actions",
-        "mean_r_hat", "reference", "sted", "sspd",
+        "mean_r_hat", "reference", "held_out", "sted", "sspd", "baselines", "warnings",
     }  # fmt: skip
     assert summary["reference"] == "teacher" and summary["sted"] > 0
-    assert summary["learner"] == str(learner)
-    assert (summary["table"], summary["starts"], summary["seed"]) == ("qstar", 6, 4)
+    assert summary["learner"] == str(learner) and summary["held_out"] is None
+    # one default for Python and the command line: the Q-table
+    assert (summary["table"], summary["starts"], summary["seed"]) == ("q", 6, 4)
     assert math.isclose(summary["success"] + summary["lost"] + summary["outside"], 1.0)
     assert summary["mean_actions"] >= 1 and 0 <= summary["mean_r_hat"] <= 1
-    ref = OILLearner.load(learner).evaluate(6, seed=4, table="qstar")
+    ref = OILLearner.load(learner).evaluate(6, seed=4)
     assert summary["success"] == ref.rate("success")
     assert summary["mean_actions"] == float(np.mean(ref.n_actions))
-    code, text, _ = run(capsys, "evaluate", str(learner), "--starts", "3", "--table", "q")
-    assert code == 0 and "3 test starts" in text and "table q" in text
+    names = [b["name"] for b in summary["baselines"]]
+    assert names[:2] == ["random", "nearest goal"]
+    assert all(b["sted"] is not None and b["sspd"] is not None for b in summary["baselines"])
+    code, text, _ = run(capsys, "evaluate", str(learner), "--starts", "3", "--table", "qstar")
+    assert code == 0 and "3 test starts" in text and "table qstar" in text
+    assert "  random: success" in text and "  nearest goal: success" in text
+
+
+def test_evaluate_on_held_out_tracks_compares_every_policy_with_them(
+    capsys, run30, tmp_path
+) -> None:
+    from dbnoil.world.teacher import simulate_demonstrations
+
+    held = tmp_path / "held.csv"
+    simulate_demonstrations(4, seed=99).save(held)
+    code, text, err = run(
+        capsys, "evaluate", str(run30 / "learner.npz"), "--held-out", str(held), "--json"
+    )
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["reference"] == "held-out tracks" and summary["starts"] == 4
+    assert summary["held_out"] == str(held) and summary["sted"] > 0
+    assert [b["name"] for b in summary["baselines"]][:2] == ["random", "nearest goal"]
+    code, _, err = run(capsys, "evaluate", str(run30 / "learner.npz"), "--id-column", "id")
+    assert code == 2 and "--held-out" in err
 
 
 def test_evaluate_a_bad_learner_file_exits_1(tmp_path, capsys, model_path) -> None:

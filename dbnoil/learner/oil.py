@@ -525,6 +525,7 @@ class OILLearner:
         table: Literal["q", "qstar"] = "q",
         min_separation: float = 0.0,
         diagnostics: bool = False,
+        epsilon: float = 0.0,
     ) -> EvaluationResult:
         """Greedy runs (epsilon = 0, no learning) from ``n_starts`` new start positions.
 
@@ -535,8 +536,17 @@ class OILLearner:
         generator seeded by ``seed``. ``diagnostics=True`` also evaluates, at every
         step, the policy's cost of each of the 8 actions (:attr:`EvaluationResult.best_costs`,
         :attr:`EvaluationResult.picked_best`): how much of the cost the action set
-        leaves and how often greedy picks the cheapest action.
+        leaves and how often greedy picks the cheapest action. ``epsilon`` > 0 acts
+        epsilon-greedily instead (no learning); ``epsilon=1`` is the random policy of the
+        learner's own actions (a uniform direction at the activated cluster's speed
+        ``Psi``), the chance level a learner should beat.
         """
+        if (
+            isinstance(epsilon, bool)
+            or not isinstance(epsilon, (int, float, np.floating))
+            or not 0.0 <= float(epsilon) <= 1.0
+        ):
+            raise ConfigError(f"epsilon must be a number in [0, 1], got {epsilon!r}")
         rng = as_generator(seed)
         if starts is None:
             starts = sample_starts(int(n_starts), rng, self.config.world, min_separation)
@@ -547,7 +557,7 @@ class OILLearner:
         best: list[np.ndarray] = []
         picked: list[float] = []
         for s in starts:
-            outcome, n, out = self._run(s, tab, 0.0, False, rng, diagnostics)
+            outcome, n, out = self._run(s, tab, float(epsilon), False, rng, diagnostics)
             if diagnostics:
                 best.append(out.best_costs[:n].copy())
                 picked.append(float(np.mean(out.chose_best[:n])) if n else float("nan"))
