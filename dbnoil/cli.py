@@ -58,7 +58,6 @@ from dbnoil._version import __version__
 from dbnoil.config import Config, load_config
 from dbnoil.data.demonstrations import Demonstrations, DemonstrationsWarning
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelFormatError
-from dbnoil.evaluation.metrics import sspd, sted
 from dbnoil.experiments.comparison import compare_with_baselines
 from dbnoil.experiments.reproduction import reproduce
 from dbnoil.expert.checks import far_state_note
@@ -67,7 +66,7 @@ from dbnoil.expert.fitting import fit_expert
 from dbnoil.expert.plotting import save_fig2_panels
 from dbnoil.learner.memory import check_learner_memory
 from dbnoil.learner.oil import OILLearner, default_config
-from dbnoil.world.teacher import simulate_demonstrations, teacher_trajectory
+from dbnoil.world.teacher import simulate_demonstrations
 
 __all__ = ["main"]
 
@@ -569,90 +568,43 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     check_learner_memory(
         learner.config, learner.episode, n_starts=n_starts, expert=learner.expert
     )
-    if held_out is not None:
-        tracks = [np.asarray(z, dtype=float) for z in held_out.positions]
-        starts = np.array([z[0] for z in tracks])
-        res = learner.evaluate(starts=starts, seed=args.seed, table=args.table)
-        reference, paths = "held-out tracks", tracks
-    else:
-        res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
-        reference, paths = _reference_paths(learner, res.starts)
-    dt = learner.config.world.dt
+    # the learner's runs are learner.evaluate(n_starts, seed=args.seed)'s, bit for bit
+    comparison = compare_with_baselines(
+        learner, held_out, n_starts=args.starts, seed=args.seed, table=args.table, warn=False
+    )
+    me = comparison.scores[0]
     summary: dict[str, Any] = {
         "learner": str(args.learner),
         "table": args.table,
-        "starts": int(n_starts),
+        "starts": comparison.n_starts,
         "seed": args.seed,
-        "success": res.rate("success"),
-        "lost": res.rate("lost"),
-        "outside": res.rate("outside"),
-        "mean_actions": float(np.mean(res.n_actions)),
-        "mean_r_hat": float(np.nanmean(res.costs[:, 2])),
-        "reference": reference,
+        **{k: getattr(me, k) for k in ("success", "lost", "outside", "mean_actions")},
+        "mean_r_hat": me.mean_r_hat,
+        "reference": comparison.reference,
         "held_out": str(args.held_out) if args.held_out else None,
-        "sted": None,
-        "sspd": None,
+        "sted": me.sted,
+        "sspd": me.sspd,
+        "baselines": [asdict(s) for s in comparison.scores[1:]],
+        "warnings": list(comparison.warnings),
     }
-    if paths:
-        pairs = list(zip(res.trajectories, paths, strict=True))
-        summary["sted"] = float(np.mean([sted(a, b, dt=dt) for a, b in pairs]))
-        summary["sspd"] = float(np.mean([sspd(a, b) for a, b in pairs]))
-    comparison = compare_with_baselines(
-        learner,
-        starts=res.starts,
-        references=paths or None,
-        reference_name=reference or "reference",
-        seed=args.seed,
-        table=args.table,
-        warn=False,
-    )
-    summary["baselines"] = [asdict(s) for s in comparison.scores[1:]]
-    summary["warnings"] = list(comparison.warnings)
     for text in comparison.warnings:
         _warn(f"warning: {text}")
     if args.json:
         _print(json.dumps(summary, indent=2))
-    else:
-        shapes = (
-            f"; against the {reference}: STED {summary['sted']:.4g}, SSPD {summary['sspd']:.4g}"
-            if paths
-            else ""
-        )
-        _print(
-            f"{n_starts} test starts (epsilon = 0, table {args.table}): success "
-            f"{summary['success']:.3f}, lost {summary['lost']:.3f}, outside {summary['outside']:.3f}, "
-            f"{summary['mean_actions']:.1f} actions per episode, mean R_hat "
-            f"{summary['mean_r_hat']:.3f}{shapes}"
-        )
-        for b in comparison.scores[1:]:
-            dist = (
-                f", STED {b.sted:.4g}, SSPD {b.sspd:.4g}" if b.sted is not None else ""
-            )
-            _print(
-                f"  {b.name}: success {b.success:.3f}, lost {b.lost:.3f}, outside "
-                f"{b.outside:.3f}, {b.mean_actions:.1f} actions per episode{dist}"
-            )
+        return 0
+    shapes = (
+        f"; against the {comparison.reference}: STED {me.sted:.4g}, SSPD {me.sspd:.4g}"
+        if me.sted is not None
+        else ""
+    )
+    _print(
+        f"{comparison.n_starts} test starts (epsilon = 0, table {args.table}): success "
+        f"{me.success:.3f}, lost {me.lost:.3f}, outside {me.outside:.3f}, "
+        f"{me.mean_actions:.1f} actions per episode, mean R_hat {me.mean_r_hat or math.nan:.3f}{shapes}"
+    )
+    for b in comparison.scores[1:]:
+        _print(f"  {b.line()}")
     return 0
-
-
-def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
-    """What test runs are compared with: in a world from recorded demonstrations, the
-    (filtered) demonstration that started nearest; in a teacher's world, the noise-free
-    teacher from the same start. ``(None, [])`` when neither is known."""
-
-    world = learner.config.world
-    expert = learner.expert
-    if world.start_points:
-        if expert.training is None:
-            return None, []
-        demos = [gs[:, : expert.dim] for gs in expert.training.split()]
-        firsts = np.array([z[0] for z in demos])
-        nearest = [int(np.argmin(np.linalg.norm(firsts - s, axis=1))) for s in starts]
-        return "demonstrations", [demos[i] for i in nearest]
-
-    return "teacher", [
-        teacher_trajectory(s, learner.config, noise=False).true_positions for s in starts
-    ]
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -921,17 +873,14 @@ def build_parser() -> argparse.ArgumentParser:
         "units): every policy starts where each track starts and is compared with it "
         "(STED, SSPD); resampled to the learner's dt",
     )
-    e.add_argument("--id-column", help="--held-out: the column of trajectory ids")
-    e.add_argument("--time-column", help="--held-out: the column of times (s or ISO 8601)")
-    e.add_argument(
-        "--position-columns", type=_column_list, help="--held-out: the position columns"
-    )
-    e.add_argument(
-        "--max-gap", type=_positive_float, help="--held-out: split tracks at longer gaps (s)"
-    )
-    e.add_argument(
-        "--ignore-columns", type=_column_list, help="--held-out: columns meant to be unused"
-    )
+    for flag, kind, what in (
+        ("--id-column", str, "the column of trajectory ids"),
+        ("--time-column", str, "the column of times (s or ISO 8601)"),
+        ("--position-columns", _column_list, "the position columns"),
+        ("--max-gap", _positive_float, "split tracks at longer gaps (s)"),
+        ("--ignore-columns", _column_list, "columns meant to be unused"),
+    ):
+        e.add_argument(flag, type=kind, help=f"--held-out: {what}")
     e.add_argument(
         "--json",
         action="store_true",

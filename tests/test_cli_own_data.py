@@ -64,9 +64,12 @@ def test_fit_expert_reads_recorded_tracks_and_train_uses_their_world(
                          "--starts", "20", "--json")  # fmt: skip
     assert code == 0, err
     summary = json.loads(out)
-    assert summary["reference"] == "demonstrations"
+    assert summary["reference"] == "training demonstrations"
     for key in ("success", "lost", "outside", "mean_actions", "sted", "sspd"):
         assert np.isfinite(summary[key]), key
+    # in a world from data: said, and read beside the baselines from the same starts
+    assert "fitted on" in err and any("fitted on" in w for w in summary["warnings"])
+    assert [b["name"] for b in summary["baselines"]][:2] == ["random", "nearest goal"]
     assert abs(summary["success"] + summary["lost"] + summary["outside"] - 1) < 1e-12
 
 

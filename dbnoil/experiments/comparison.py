@@ -38,7 +38,7 @@ from dbnoil.evaluation.metrics import paired
 from dbnoil.learner.environment import LearnerActionsEnv
 from dbnoil.learner.oil import EvaluationResult, OILLearner
 from dbnoil.world.arena import sample_starts
-from dbnoil.world.teacher import teacher_paths
+from dbnoil.world.teacher import teacher_trajectory
 
 __all__ = [
     "CHANCE_MARGIN",
@@ -47,6 +47,7 @@ __all__ = [
     "NearestGoalPolicy",
     "PolicyScore",
     "compare_with_baselines",
+    "reference_paths",
 ]
 
 #: A learner whose success rate is within this many points (fractions of 1) of the random
@@ -79,6 +80,9 @@ class PolicyScore:
     sted, sspd : float or None
         Means over the runs of the distance of the path to the reference path from the
         same start (None without references).
+    mean_r_hat : float or None
+        The mean over the runs of the episode's mean ``R_hat`` (eq. (7)), for the policies
+        run by the learner's loop (the learner and random; None for the others).
     """
 
     name: str
@@ -88,6 +92,15 @@ class PolicyScore:
     mean_actions: float
     sted: float | None
     sspd: float | None
+    mean_r_hat: float | None = None
+
+    def line(self) -> str:
+        """One line of text: the name, the outcome rates, actions and distances."""
+        dist = f", STED {self.sted:.4g}, SSPD {self.sspd:.4g}" if self.sted is not None else ""
+        return (
+            f"{self.name}: success {self.success:.3f}, lost {self.lost:.3f}, outside "
+            f"{self.outside:.3f}, {self.mean_actions:.1f} actions per episode{dist}"
+        )
 
 
 @dataclass(frozen=True)
@@ -170,6 +183,7 @@ def _score(
     n_actions: list[int],
     references: list[np.ndarray] | None,
     dt: float,
+    mean_r_hat: float | None = None,
 ) -> PolicyScore:
     out = np.asarray(outcomes, dtype=object)
     sted = sspd = None
@@ -188,6 +202,7 @@ def _score(
         mean_actions=float(np.mean(n_actions)) if n_actions else math.nan,
         sted=sted,
         sspd=sspd,
+        mean_r_hat=mean_r_hat,
     )
 
 
@@ -201,7 +216,31 @@ def _from_evaluation(
         [int(n) for n in res.n_actions],
         references,
         dt,
+        float(np.nanmean(res.costs[:, 2])) if np.isfinite(res.costs[:, 2]).any() else None,
     )
+
+
+def reference_paths(learner: OILLearner, starts: np.ndarray) -> tuple[str | None, list[np.ndarray]]:
+    """What runs from ``starts`` are compared with when no held-out tracks are given.
+
+    In a teacher's world (``world.start_points`` empty), the noise-free teacher from each
+    start (:func:`dbnoil.world.teacher.teacher_trajectory`): ``"teacher"``. In a world
+    from recorded demonstrations, the (filtered) demonstration of the expert's training
+    set that started nearest: ``"training demonstrations"`` (tracks the expert was fitted
+    on, a weaker test than held-out ones). ``(None, [])`` when neither is known.
+    """
+    world = learner.config.world
+    expert = learner.expert
+    if world.start_points:
+        if expert.training is None:
+            return None, []
+        demos = [gs[:, : expert.dim] for gs in expert.training.split()]
+        firsts = np.array([z[0] for z in demos])
+        nearest = [int(np.argmin(np.linalg.norm(firsts - s, axis=1))) for s in starts]
+        return "training demonstrations", [demos[i] for i in nearest]
+    return "teacher", [
+        teacher_trajectory(s, learner.config, noise=False).true_positions for s in starts
+    ]
 
 
 def _run_policy(
@@ -246,8 +285,10 @@ def compare_with_baselines(
         units, sampled at its ``dt``): every policy starts from each track's first
         position, and its path is compared with the track. ``None``: ``n_starts``
         starts drawn from the world (:func:`~dbnoil.world.arena.sample_starts`), compared
-        with the noise-free teacher from the same start in a teacher's world
-        (``world.start_points`` empty) and with nothing in a world from data.
+        with :func:`reference_paths` (the noise-free teacher from the same start in a
+        teacher's world; the expert's nearest training demonstration in a world from
+        data, with a warning). With ``seed``, the learner's runs are then those of
+        ``learner.evaluate(n_starts, seed=seed, table=table)``, bit for bit.
     n_starts:
         Starts without ``held_out``.
     seed:
@@ -320,11 +361,10 @@ def compare_with_baselines(
             references = [np.asarray(r, dtype=np.float64) for r in references]
         reference = reference_name if references is not None else None
     else:
+        # the draws of OILLearner.evaluate(n_starts, seed=seed): the same starts and runs
         starts = sample_starts(int(n_starts), rng, world)
-        if world.start_points:
-            references, reference = None, None
-        else:
-            references, reference = teacher_paths(starts, learner.config), "teacher"
+        reference, found = reference_paths(learner, starts)
+        references = found or None
     scores = [
         _from_evaluation(
             "learner", learner.evaluate(starts=starts, seed=rng, table=table), references, dt
@@ -356,6 +396,11 @@ def compare_with_baselines(
         said.append(
             "no reference paths (a world from data and no held-out tracks): STED and SSPD "
             "are not measured; pass held-out recordings"
+        )
+    elif reference == "training demonstrations":
+        said.append(
+            "STED and SSPD are against the demonstrations the expert was fitted on (no "
+            "held-out tracks given): pass held-out recordings for a test of imitation"
         )
     if warn:
         for text in said:
