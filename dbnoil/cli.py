@@ -298,8 +298,12 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
         "position_columns": args.position_columns,
         "resample": args.resample,
         "max_gap": args.max_gap,
+        "coordinates": "lonlat" if args.lonlat else None,
+        "jumps": args.jumps,
+        "min_speed": args.min_speed,
     }
-    given = [f"--{k.replace('_', '-')}" for k, v in track_options.items() if v is not None]
+    flag = {"coordinates": "lonlat"}
+    given = [f"--{flag.get(k, k).replace('_', '-')}" for k, v in track_options.items() if v]
     if args.ignore_columns:
         given.append("--ignore-columns")
     if given and not args.demos:
@@ -768,6 +772,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=_column_list,
         help="--demos: further columns that are meant to be unused (comma-separated)",
     )
+    f.add_argument("--lonlat", action="store_true", help="--demos: the first two position "
+                   "columns are longitude, latitude (degrees), projected to metres")  # fmt: skip
+    f.add_argument("--jumps", choices=["warn", "split", "drop"], help="--demos: tracks that "
+                   "jump (a step 20x their and the data's median speed): warn, split or drop")  # fmt: skip
+    f.add_argument("--min-speed", type=_positive_float, help="--demos: drop tracks whose "
+                   "median speed is below this (units/s; m/s with --lonlat)")  # fmt: skip
     f.add_argument(
         "--world",
         choices=["auto", "config", "data"],
@@ -863,7 +873,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--table",
         choices=["q", "qstar"],
         default="q",
-        help="act on the Q-table (eq. (9), the default, as OILLearner.evaluate) or on Q* "
+        help="act on the Q-table (eq. (9), as OILLearner.evaluate does) or on Q* "
         "(eq. (10), the paper's testing stage)",
     )
     e.add_argument(
@@ -886,8 +896,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="print JSON: success, lost, outside, mean actions, R_hat, and STED and SSPD against "
         "the held-out tracks, the teacher (simulated worlds) or the nearest-starting "
-        "demonstration (recorded ones); the same for the baselines (random, nearest goal, "
-        "behaviour cloning when installed), and the warnings",
+        "demonstration (recorded ones); the same for the baselines (random, nearest goal), "
+        "and the warnings",
     )
     e.set_defaults(func=cmd_evaluate)
 

@@ -601,7 +601,7 @@ def test_help_shows_the_defaults(capsys):
     assert code == 0 and "(default: 500)" in text and "default: 4,000" in text
     code, text, _ = run(capsys, "evaluate", "--help")
     text = " ".join(text.split())
-    assert "(default: 300)" in text and "(default: 12345)" in text and "(default: qstar)" in text
+    assert "(default: 300)" in text and "(default: 12345)" in text and "(default: q)" in text
     code, text, _ = run(capsys, "reproduce", "--help")
     text = " ".join(text.split())
     assert "(default: quick)" in text and "(default: loky)" in text

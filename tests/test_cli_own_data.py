@@ -100,3 +100,30 @@ def test_wrong_loading_arguments_exit_2_in_one_line(argv, tmp_path, capsys) -> N
                          "--out", str(tmp_path / "m.npz"))  # fmt: skip
     assert code == 2
     assert len(err.strip().splitlines()) == 1 or "usage" in err
+
+
+def test_the_harbour_export_fits_with_lonlat_and_fig2_lies_in_its_world(tmp_path, capsys) -> None:
+    """Issue 18's harbour: raw lon/lat, ISO times, string ids, 1- and 2-row tracks, moored
+    vessels (a documented synthetic export: no AIS file ships in a package here)."""
+    from dbnoil.expert.plotting import plot_fig2
+    from tests.data.synthetic_tracks import harbour_csv
+
+    csv = harbour_csv(tmp_path / "harbour.csv")
+    model = tmp_path / "harbour.npz"
+    code, _, err = run(capsys, "fit-expert", "--demos", str(csv), "--lonlat", "--id-column",
+                         "mmsi", "--time-column", "time", "--position-columns", "lon,lat",
+                         "--ignore-columns", "sog,cog", "--resample", "60", "--min-speed", "1",
+                         "--out", str(model))  # fmt: skip
+    assert code == 0, err
+    assert "dropped 2 track(s) with fewer than 3 distinct rows: '366000001', '366000002'" in err
+    assert "dropped 30 of 42 track(s) whose median speed is below min_speed" in err
+    expert = dbnoil.ExpertDBN.load(model)
+    assert expert.metadata["projection"]["kind"] == "azimuthal_equidistant"
+    world = expert.world
+    center, half = np.asarray(world.arena_center), world.arena_half_size
+    fig = plot_fig2(expert)
+    for ax in fig.axes[:3]:  # the three spatial panels
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        assert center[0] - half <= x0 < x1 <= center[0] + half, (x0, x1)
+        assert center[1] - half <= y0 < y1 <= center[1] + half, (y0, y1)
+        assert ax.get_xlabel() == "x (m)"

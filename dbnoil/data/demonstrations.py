@@ -106,12 +106,13 @@ import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from dbnoil._core.atomic import atomic_write
 from dbnoil._core.seeding import SeedLike, as_generator
+from dbnoil.data.cleaning import JUMP_FACTOR, Coordinates, JumpAction, TrackCleaning
 from dbnoil.data.trajectory import (
     _INT_RE,
     _NATIVE_ID,
@@ -604,6 +605,11 @@ class Demonstrations:
         *,
         true_position_columns: Sequence[str] | str | None = None,
         ignore_columns: Sequence[str] | str = (),
+        coordinates: Coordinates = "xy",
+        jumps: JumpAction = "warn",
+        jump_factor: float = JUMP_FACTOR,
+        min_speed: float | None = None,
+        ids: Literal["as_spelled", "numeric"] = "as_spelled",
     ) -> Demonstrations:
         """Build demonstrations from a :class:`pandas.DataFrame` with one row per sample.
 
@@ -624,6 +630,25 @@ class Demonstrations:
             ``true_<name>`` for each position column when all exist.
         ignore_columns:
             Columns left unused without a warning.
+        coordinates:
+            ``"xy"`` (default): positions in a metric frame; a warning when they look
+            like degrees. ``"lonlat"``: the first two position columns are longitude
+            and latitude in degrees, projected to metres about the data's centre
+            (:class:`~dbnoil.data.cleaning.LocalProjection`, recorded in
+            ``report.projection`` and, by fitting, in the expert).
+        jumps:
+            What to do with a track that jumps (a step faster than ``jump_factor`` times
+            both its own and the data's median speed, :func:`~dbnoil.data.cleaning.find_jumps`):
+            ``"warn"`` (default), ``"split"`` it there, or ``"drop"`` it; always reported.
+        jump_factor:
+            See ``jumps`` (default :data:`~dbnoil.data.cleaning.JUMP_FACTOR`).
+        min_speed:
+            Drop tracks whose median step speed is below this (units/s, metres/s with
+            ``"lonlat"``), with a warning naming them; without it, a warning when most
+            tracks barely move.
+        ids:
+            ``"as_spelled"`` (default): ``007`` and ``7`` are two tracks;
+            ``"numeric"``: integer spellings are numbers (they merge).
 
         Raises
         ------
@@ -655,9 +680,11 @@ class Demonstrations:
         position = {c: i for i, c in enumerate(columns)}
         cells = {name: df.iloc[:, position[name]].tolist() for name in spec.used}
         rows = np.arange(n_rows, dtype=np.int64)
+        cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids)
         return _assemble(
-            None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3, make=cls
-        )
+            None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3, make=cls,
+            cleaning=cleaning,
+        )  # fmt: skip
 
     def to_dataframe(self, *, datetimes: bool = False) -> Any:
         """The samples as a :class:`pandas.DataFrame`, one row per sample.
@@ -822,6 +849,11 @@ class Demonstrations:
         *,
         true_position_columns: Sequence[str] | str | None = None,
         ignore_columns: Sequence[str] | str = (),
+        coordinates: Coordinates = "xy",
+        jumps: JumpAction = "warn",
+        jump_factor: float = JUMP_FACTOR,
+        min_speed: float | None = None,
+        ids: Literal["as_spelled", "numeric"] = "as_spelled",
     ) -> Demonstrations:
         """Read demonstrations from a ``.csv`` or ``.npz`` file (see the module documentation).
 
@@ -836,6 +868,28 @@ class Demonstrations:
             Interpolate every trajectory onto a uniform grid of this step (s).
         max_gap:
             Split trajectories at gaps longer than this (s).
+        coordinates, jumps, jump_factor, min_speed, ids:
+            CSV files without dbnoil's first line (recorded data) only; an ``.npz`` file in
+            dbnoil's layout and a file dbnoil wrote are read as they are.
+        coordinates:
+            ``"xy"`` (default): positions in a metric frame; a warning when they look
+            like degrees. ``"lonlat"``: the first two position columns are longitude
+            and latitude in degrees, projected to metres about the data's centre
+            (:class:`~dbnoil.data.cleaning.LocalProjection`, recorded in
+            ``report.projection`` and, by fitting, in the expert).
+        jumps:
+            What to do with a track that jumps (a step faster than ``jump_factor`` times
+            both its own and the data's median speed, :func:`~dbnoil.data.cleaning.find_jumps`):
+            ``"warn"`` (default), ``"split"`` it there, or ``"drop"`` it; always reported.
+        jump_factor:
+            See ``jumps`` (default :data:`~dbnoil.data.cleaning.JUMP_FACTOR`).
+        min_speed:
+            Drop tracks whose median step speed is below this (units/s, metres/s with
+            ``"lonlat"``), with a warning naming them; without it, a warning when most
+            tracks barely move.
+        ids:
+            ``"as_spelled"`` (default): ``007`` and ``7`` are two tracks;
+            ``"numeric"``: integer spellings are numbers (they merge).
 
         Raises
         ------
@@ -853,6 +907,7 @@ class Demonstrations:
 
         path = Path(path)
         kind = _kind(path)
+        cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids)
         resample = _positive_seconds("resample", resample)
         max_gap = _positive_seconds("max_gap", max_gap)
         if kind == "npz":
@@ -865,6 +920,17 @@ class Demonstrations:
                     ("true_position_columns", true_position_columns),
                 )
                 if v is not None
+            ]
+            given += [
+                n
+                for n, v, default in (
+                    ("coordinates", coordinates, "xy"),
+                    ("jumps", jumps, "warn"),
+                    ("jump_factor", jump_factor, JUMP_FACTOR),
+                    ("min_speed", min_speed, None),
+                    ("ids", ids, "as_spelled"),
+                )
+                if v != default
             ]
             if given or ignore_columns:
                 raise ConfigError(
@@ -890,6 +956,7 @@ class Demonstrations:
             resample,
             max_gap,
             cls,
+            cleaning,
         )
 
 

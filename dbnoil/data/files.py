@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dbnoil.data.cleaning import TrackCleaning
 from dbnoil.data.tracks import (
     _assemble,
     _Columns,
@@ -103,6 +104,7 @@ def _load_csv(
     resample: float | None,
     max_gap: float | None,
     make: Callable[..., Demonstrations],
+    cleaning: TrackCleaning | None = None,
 ) -> Demonstrations:
     name = str(path)
     try:
@@ -193,6 +195,7 @@ def _load_csv(
         preamble=preamble,
         id_kind="auto" if preamble is None else preamble["ids"],
         make=make,
+        cleaning=cleaning if preamble is None else None,  # dbnoil's own files are clean
     )
 
 

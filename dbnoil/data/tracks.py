@@ -17,6 +17,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dbnoil.data.cleaning import (
+    LocalProjection,
+    TrackCleaning,
+    barely_moving,
+    data_median_speed,
+    degrees_hint,
+    find_jumps,
+)
 from dbnoil.data.trajectory import (
     _INT64_MAX,
     _INT64_MIN,
@@ -158,9 +166,18 @@ def _resolve_columns(
 
 
 def _parse_ids(
-    values: list[Any], rows: np.ndarray, path: str | None, col: str, kind: str
+    values: list[Any],
+    rows: np.ndarray,
+    path: str | None,
+    col: str,
+    kind: str,
+    as_spelled: bool = False,
 ) -> list[TrajectoryId]:
-    """Ids from cells: ``kind`` ``"auto"`` (ints if every cell is one), ``int``, ``str``, ``mixed``."""
+    """Ids from cells: ``kind`` ``"auto"`` (ints if every cell is one), ``int``, ``str``, ``mixed``.
+
+    With ``as_spelled``, ``"auto"`` reads text ids as labels as soon as one integer is
+    spelled otherwise than its number (``007``, ``+7``), so that ``007`` and ``7`` differ.
+    """
 
     def as_text(i: int, v: Any) -> str:
         if isinstance(v, str):
@@ -202,6 +219,8 @@ def _parse_ids(
     text_kind = kind
     if kind == "auto":
         ints = all(_INT_RE.fullmatch(s) for s, tx in zip(texts, is_text, strict=True) if tx)
+        if ints and as_spelled:
+            ints = all(str(int(s)) == s for s, tx in zip(texts, is_text, strict=True) if tx)
         text_kind = "int" if ints else "str"
     out: list[TrajectoryId] = []
     for i, s in enumerate(texts):
@@ -387,11 +406,18 @@ def _assemble(
     id_kind: str = "auto",
     stacklevel: int = 4,
     make: Callable[..., Demonstrations],
+    cleaning: TrackCleaning | None = None,
 ) -> Demonstrations:
-    """Parse the columns, group, drop duplicates, split, resample; see the module docs."""
+    """Parse the columns, group, drop duplicates, clean, split, resample; see the module
+    docs. ``cleaning`` (the loaders' options) is None when demonstrations are re-assembled
+    (:meth:`~dbnoil.data.demonstrations.Demonstrations.resample`): nothing is cleaned."""
     resample = _positive_seconds("resample", resample)
     max_gap = _positive_seconds("max_gap", max_gap)
-    tids = _parse_ids(cells[spec.id], rows, path, spec.id, id_kind)
+    where = "" if path is None else f"{path}: "
+    tids = _parse_ids(
+        cells[spec.id], rows, path, spec.id, id_kind,
+        as_spelled=cleaning is not None and cleaning.ids == "as_spelled",
+    )  # fmt: skip
     t, origin = _parse_times(cells[spec.time], rows, tids, path, spec.time)
     z = np.stack([_parse_floats(cells[c], rows, tids, path, c) for c in spec.positions], axis=1)
     true_z = (
@@ -399,6 +425,9 @@ def _assemble(
         if spec.true
         else None
     )
+    projection = None
+    if cleaning is not None and cleaning.coordinates == "lonlat":
+        projection = _project_lonlat(z, true_z, spec, rows, tids, path)
     if preamble is not None:
         origin = preamble.get("time_origin", origin)
     groups: dict[TrajectoryId, list[int]] = {}
@@ -418,6 +447,8 @@ def _assemble(
     value_cols = (*spec.positions, *spec.true)
     n_dup = n_reordered = n_splits = n_made = 0
     dropped: list[str] = []
+    short: list[str] = []
+    tracks: list[tuple[TrajectoryId, Any]] = []
     out_z: list[np.ndarray] = []
     out_t: list[np.ndarray] = []
     out_true: list[np.ndarray] = []
@@ -454,20 +485,34 @@ def _assemble(
             n_dup += 1
         idx = idx[keep]
         if len(idx) < MIN_LENGTH:
-            raise DataFormatError(
-                f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(idx)} "
-                "(remove it from the file)",
-                path=path,
-                trajectory=tid,
-                row=int(rows[idx[0]]),
-                field=spec.time,
-            )
-        pieces = [idx]
+            if cleaning is None:
+                raise DataFormatError(
+                    f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(idx)} "
+                    "(remove it from the file)",
+                    path=path,
+                    trajectory=tid,
+                    row=int(rows[idx[0]]),
+                    field=spec.time,
+                )
+            short.append(str(tid))
+            continue
+        tracks.append((tid, idx))
+    jumped: list[str] = []
+    motionless: list[str] = []
+    if cleaning is not None and tracks:
+        tracks, jumped, motionless, n_jump_splits = _clean_tracks(
+            tracks, t, z, rows, spec, path, where, cleaning, stacklevel + 1
+        )
+        n_splits += n_jump_splits
+    for tid, idx in tracks:
+        pieces = [idx] if not isinstance(idx, list) else idx
         if max_gap is not None:
-            cuts = np.flatnonzero(np.diff(t[idx]) > max_gap) + 1
-            if cuts.size:
-                pieces = np.split(idx, cuts)
-                n_splits += len(pieces) - 1
+            gapped = []
+            for piece in pieces:
+                cuts = np.flatnonzero(np.diff(t[piece]) > max_gap) + 1
+                gapped.extend(np.split(piece, cuts) if cuts.size else [piece])
+            n_splits += len(gapped) - len(pieces)
+            pieces = gapped
         for k, piece in enumerate(pieces, start=1):
             label: TrajectoryId = tid if len(pieces) == 1 else f"{tid}#{k}"
             if len(pieces) > 1:
@@ -520,8 +565,18 @@ def _assemble(
         unused_columns=spec.unused,
         resample=resample,
         max_gap=max_gap,
+        short=tuple(short),
+        jumps=tuple(jumped),
+        motionless=tuple(motionless),
+        projection=None if projection is None else projection.to_dict(),
     )
-    where = "" if path is None else f"{path}: "
+    if short:
+        warnings.warn(
+            f"{where}dropped {len(short)} track(s) with fewer than {MIN_LENGTH} distinct rows: "
+            + _shown(short),
+            DemonstrationsWarning,
+            stacklevel=stacklevel,
+        )
     if spec.unused:
         warnings.warn(
             f"{where}column(s) {list(spec.unused)} not used (give them in position_columns to "
@@ -545,8 +600,9 @@ def _assemble(
         )
     if not out_ids:
         raise DataFormatError(
-            f"no trajectory of at least {MIN_LENGTH} samples is left after max_gap/resample "
-            f"({len(dropped)} piece(s) dropped)",
+            f"no trajectory of at least {MIN_LENGTH} samples is left after cleaning and "
+            f"max_gap/resample ({len(short)} short track(s), {len(motionless)} motionless, "
+            f"{len(dropped)} piece(s) dropped)",
             path=path,
         )
     source = DataSource(
@@ -568,3 +624,140 @@ def _assemble(
     )
 
 
+
+
+def _shown(labels: list[str], k: int = 5) -> str:
+    return ", ".join(repr(x) for x in labels[:k]) + (f" ... ({len(labels)})" if len(labels) > k else "")
+
+
+def _project_lonlat(
+    z: np.ndarray,
+    true_z: np.ndarray | None,
+    spec: _Columns,
+    rows: np.ndarray,
+    tids: list[TrajectoryId],
+    path: str | None,
+) -> LocalProjection:
+    """Longitude/latitude (the first two position columns, degrees) to metres, in place,
+    about the data's centre (:class:`~dbnoil.data.cleaning.LocalProjection`)."""
+    if z.shape[1] < 2:
+        raise ConfigError(
+            "coordinates='lonlat' needs two position columns, longitude then latitude; got "
+            f"{list(spec.positions)}"
+        )
+    for k, (limit, what) in enumerate(((360.0, "longitude"), (90.0, "latitude"))):
+        bad = np.flatnonzero(np.abs(z[:, k]) > limit)
+        if bad.size:
+            i = int(bad[0])
+            raise DataFormatError(
+                f"{float(z[i, k])!r} is not a {what} in degrees (coordinates='lonlat')",
+                path=path,
+                trajectory=tids[i],
+                row=int(rows[i]),
+                field=spec.positions[k],
+            )
+    proj = LocalProjection.about(z[:, 0], z[:, 1])
+    z[:, 0], z[:, 1] = proj.forward(z[:, 0], z[:, 1])
+    if true_z is not None:
+        true_z[:, 0], true_z[:, 1] = proj.forward(true_z[:, 0], true_z[:, 1])
+    return proj
+
+
+def _clean_tracks(
+    tracks: list[tuple[TrajectoryId, np.ndarray]],
+    t: np.ndarray,
+    z: np.ndarray,
+    rows: np.ndarray,
+    spec: _Columns,
+    path: str | None,
+    where: str,
+    cleaning: TrackCleaning,
+    stacklevel: int,
+) -> tuple[list[tuple[TrajectoryId, Any]], list[str], list[str], int]:
+    """The jump check and the motionless filter (:mod:`dbnoil.data.cleaning`) on the
+    tracks' sorted, de-duplicated rows; returns the tracks kept (a track split at its jumps
+    holds the list of its pieces), the ids with jumps, the ids dropped as motionless and
+    the number of extra pieces made."""
+    median = data_median_speed([(t[idx], z[idx]) for _, idx in tracks])
+    if cleaning.coordinates == "xy":
+        hint = degrees_hint(spec.positions, z, median)
+        if hint is not None:
+            warnings.warn(
+                f"{where}the positions look like degrees ({hint}); they are used as planar "
+                "units. Pass coordinates='lonlat' (--lonlat) to project longitude/latitude to "
+                "metres",
+                DemonstrationsWarning,
+                stacklevel=stacklevel,
+            )
+    jumped: list[str] = []
+    notes: list[str] = []
+    kept: list[tuple[TrajectoryId, Any]] = []
+    n_extra = 0
+    for tid, idx in tracks:
+        steps = find_jumps(t[idx], z[idx], median, cleaning.jump_factor)
+        if steps.size == 0:
+            kept.append((tid, idx))
+            continue
+        jumped.append(str(tid))
+        i = int(steps[0])
+        v = float(np.linalg.norm(z[idx[i + 1]] - z[idx[i]]) / (t[idx[i + 1]] - t[idx[i]]))
+        notes.append(
+            f"{tid!r} at row {int(rows[idx[i + 1]])} ({v:.4g} units/s"
+            + (f", {steps.size} jump(s)" if steps.size > 1 else "")
+            + ")"
+        )
+        if cleaning.jumps == "warn":
+            kept.append((tid, idx))
+        elif cleaning.jumps == "split":
+            pieces = np.split(idx, steps + 1)
+            n_extra += len(pieces) - 1
+            kept.append((tid, pieces))
+        # "drop": the track is left out
+    if jumped:
+        done = {
+            "warn": "kept as they are (jumps='split' or 'drop' to act on them)",
+            "split": "split there (pieces too short are dropped below)",
+            "drop": "dropped",
+        }[cleaning.jumps]
+        warnings.warn(
+            f"{where}{len(jumped)} track(s) jump faster than {cleaning.jump_factor:g} times "
+            f"both their own and the data's median speed ({median:.4g} units/s), {done}: "
+            + "; ".join(notes[:5])
+            + (" ..." if len(notes) > 5 else ""),
+            DemonstrationsWarning,
+            stacklevel=stacklevel,
+        )
+    motionless: list[str] = []
+    if kept:
+        rows_of = [np.concatenate(i) if isinstance(i, list) else i for _, i in kept]
+        speeds = []
+        for idx in rows_of:
+            v = np.linalg.norm(np.diff(z[idx], axis=0), axis=1) / np.diff(t[idx])
+            speeds.append(float(np.median(v)) if v.size else 0.0)
+        allz = z[np.concatenate(rows_of)]
+        data_extent = float(np.linalg.norm(np.ptp(allz, axis=0)))
+        extents = [float(np.linalg.norm(np.ptp(z[idx], axis=0))) for idx in rows_of]
+        still = barely_moving(extents, data_extent)
+        if cleaning.min_speed is not None:
+            slow = [k for k, v in enumerate(speeds) if v < cleaning.min_speed]
+            motionless = [str(kept[k][0]) for k in slow]
+            if slow:
+                warnings.warn(
+                    f"{where}dropped {len(slow)} of {len(kept)} track(s) whose median speed is "
+                    f"below min_speed = {cleaning.min_speed:g} units/s: " + _shown(motionless),
+                    DemonstrationsWarning,
+                    stacklevel=stacklevel,
+                )
+            kept = [kt for k, kt in enumerate(kept) if k not in set(slow)]
+        elif still.sum() * 2 > len(kept):
+            moving = sorted(v for v, s in zip(speeds, still, strict=True) if not s)
+            suggestion = f" (the others' median speeds start at {moving[0]:.3g})" if moving else ""
+            warnings.warn(
+                f"{where}{int(still.sum())} of {len(kept)} tracks barely move (their extent is "
+                f"under 1% of the data's): they set the time and length units of fitting and "
+                f"most starts of a world from the data. Give min_speed (units/s) to drop "
+                f"them{suggestion}",
+                DemonstrationsWarning,
+                stacklevel=stacklevel,
+            )
+    return kept, jumped, motionless, n_extra

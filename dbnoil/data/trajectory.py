@@ -100,6 +100,16 @@ class LoadReport:
         The ``resample`` step (s), or ``None``.
     max_gap:
         The ``max_gap`` (s), or ``None``.
+    short:
+        Ids of the input's tracks with fewer than 3 distinct rows (dropped, with a warning).
+    jumps:
+        Ids of the tracks with a jump (:func:`dbnoil.data.cleaning.find_jumps`), whatever
+        was done with them (``jumps="warn"``, ``"split"`` or ``"drop"``).
+    motionless:
+        Ids of the tracks dropped by ``min_speed``.
+    projection:
+        The projection of ``coordinates="lonlat"``
+        (:meth:`dbnoil.data.cleaning.LocalProjection.to_dict`), or ``None``.
     """
 
     n_rows: int
@@ -111,6 +121,10 @@ class LoadReport:
     unused_columns: tuple[str, ...] = ()
     resample: float | None = None
     max_gap: float | None = None
+    short: tuple[str, ...] = ()
+    jumps: tuple[str, ...] = ()
+    motionless: tuple[str, ...] = ()
+    projection: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)

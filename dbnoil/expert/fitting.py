@@ -88,6 +88,9 @@ def fit_expert(
     units (``vocabulary.scale``, :func:`dbnoil.expert.vocabulary.resolve_scale`), the DBN's
     ``R`` and noise floor included; the scale is kept in ``metadata["data_scale"]``.
 
+    Demonstrations loaded with ``coordinates="lonlat"`` give an expert in metres that
+    records their projection in ``metadata["projection"]``
+    (:meth:`dbnoil.data.cleaning.LocalProjection.from_dict` maps its positions back).
     The expert carries the world its demonstrations imply, in ``metadata["world"]``
     (:attr:`ExpertDBN.world <dbnoil.expert.dbn.ExpertDBN.world>`), which learners use by
     default: ``world="config"`` takes ``config.world`` (the demonstrations must fit in
@@ -163,6 +166,10 @@ def fit_expert(
         "data_scale": scale.to_dict(),
         "world": world_dict(implied),
     }
+    report = getattr(getattr(demos, "source", None), "report", None)
+    if report is not None and report.projection is not None:
+        # positions were longitude/latitude: results map back through this projection
+        metadata["projection"] = dict(report.projection)
     return ExpertDBN(
         InitialCPD(voc.initial_probabilities),
         TransitionCPD(voc.transition_matrix),

@@ -104,25 +104,34 @@ def _cluster_colors(n: int) -> np.ndarray:
 
 
 def _goal(expert: ExpertDBN) -> np.ndarray | None:
-    """The goal ``expert.metadata["config"]["world"]["goal"]`` as a 2-vector, if recorded."""
+    """The goals as ``(k, 2)``: the expert's own world's (:attr:`ExpertDBN.world`, a world
+    from data has up to 20), else the recorded ``metadata["config"]["world"]["goal"]``."""
+    world = expert.world
     try:
-        goal = expert.metadata["config"]["world"]["goal"]
+        goal = world.goals if world is not None else [expert.metadata["config"]["world"]["goal"]]
     except (KeyError, TypeError):
         return None
     try:
-        g = np.asarray(goal, dtype=float).ravel()
+        g = np.atleast_2d(np.asarray(goal, dtype=float))
     except (TypeError, ValueError):
         return None
-    if g.size == 1:
-        g = np.array([g[0], 0.0])
-    if g.size != 2 or not np.isfinite(g).all():
+    if g.shape[1] == 1:
+        g = np.column_stack([g[:, 0], np.zeros(len(g))])
+    if g.shape[1] < 2 or not np.isfinite(g).all():
         return None
-    return g
+    return g[:, :2]
 
 
-def _spatial_axes(ax: Axes) -> None:
-    ax.set_xlabel("x (units)")
-    ax.set_ylabel("y (units)")
+def _unit(expert: ExpertDBN) -> str:
+    """``"m"`` for an expert of projected longitude/latitude, else ``"units"``."""
+    meta = expert.metadata if isinstance(expert.metadata, dict) else {}
+    proj = meta.get("projection")
+    return str(proj.get("units", "m")) if isinstance(proj, dict) else "units"
+
+
+def _spatial_axes(ax: Axes, unit: str = "units") -> None:
+    ax.set_xlabel(f"x ({unit})")
+    ax.set_ylabel(f"y ({unit})")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, linewidth=0.4, alpha=0.4)
 
@@ -239,7 +248,7 @@ def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
                 zorder=4,
             )
     ax.set_title(title, fontsize=10.5)
-    _spatial_axes(ax)
+    _spatial_axes(ax, _unit(expert))
     ax.legend(loc="upper right", fontsize=8, markerscale=1.2, framealpha=0.85)
     return ax
 
@@ -299,13 +308,13 @@ def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     )
     tips = pos + length_per_speed * vel
     ax.update_datalim(np.vstack([pos, tips]))
-    ref = float(np.round(typical, 1)) or typical
+    ref = float(f"{typical:.1g}") or typical
     ax.quiverkey(
         q,
         0.88,
         0.035,
         ref,
-        f"{ref:g} units/s",
+        f"{ref:.3g} {_unit(expert)}/s",
         labelpos="N",
         coordinates="axes",
         fontproperties={"size": 8},
@@ -313,22 +322,22 @@ def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     goal = _goal(expert)
     if goal is not None:
         ax.plot(
-            goal[0],
-            goal[1],
+            goal[:, 0],
+            goal[:, 1],
             marker="*",
             markersize=15,
             color="gold",
             markeredgecolor="black",
             linestyle="none",
             zorder=4,
-            label="goal G",
+            label="goal G" if len(goal) == 1 else f"goal regions ({len(goal)})",
             gid="goal",
         )
-        ax.update_datalim([goal])
+        ax.update_datalim(goal)
         ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
     ax.autoscale_view()
     ax.set_title(_TITLES["b"], fontsize=10.5)
-    _spatial_axes(ax)
+    _spatial_axes(ax, _unit(expert))
     return ax
 
 
@@ -453,7 +462,7 @@ def plot_cluster_graph(expert: ExpertDBN, ax: Axes | None = None, threshold: flo
         framealpha=0.85,
     )
     ax.set_title(_TITLES["c"] + f": {len(edges)} transitions", fontsize=10.5)
-    _spatial_axes(ax)
+    _spatial_axes(ax, _unit(expert))
     return ax
 
 
@@ -493,9 +502,10 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     )
     cbar = ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
     cbar.set_ticks([0.0, 0.05, 0.1, 0.25, 0.5, 0.75, 1.0])
-    cbar.set_label("$P(s_{t+1} = j \\mid s_t = i)$ (square-root scale)")
-    ax.set_xlabel("$s_{t+1}$ = j (next cluster)")
-    ax.set_ylabel("$s_t$ = i (current cluster)")
+    # plain Unicode, no mathtext: mathtext looks up STIX fonts a machine may lack
+    cbar.set_label("P(s\u209c\u208a\u2081 = j | s\u209c = i) (square-root scale)")
+    ax.set_xlabel("s\u209c\u208a\u2081 = j (next cluster)")
+    ax.set_ylabel("s\u209c = i (current cluster)")
     for axis in (ax.xaxis, ax.yaxis):
         axis.set_major_locator(MaxNLocator(nbins=min(M, 10), integer=True))
     ax.set_title(_TITLES["d"], fontsize=10.5)
@@ -563,7 +573,7 @@ def plot_fig2(
         else "built by hand (no training record)"
     )
     fig.suptitle(
-        f"Fig. 2 — Learning $\\mathring{{E}}$: {expert.n_clusters} clusters, "
+        f"Fig. 2 — Learning E\u030a: {expert.n_clusters} clusters, "
         f"dt = {expert.dt:g} s, {source}",
         fontsize=13,
     )

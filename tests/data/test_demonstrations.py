@@ -405,8 +405,15 @@ def test_csv_rows_sorted_by_time_and_grouped_by_id(tmp_path: Path) -> None:
 
 
 def test_csv_too_few_points(tmp_path: Path) -> None:
-    rows = [*GOOD_ROWS, "9,0.0,1.0,1.0", "9,0.5,1.0,1.0"]
-    _expect(_csv(tmp_path, rows), trajectory=9, row=9, match="at least 3 points")
+    """A recorded track of 1 or 2 rows is dropped with a warning naming it (as pieces are);
+    with nothing left it is an error."""
+    rows = [*GOOD_ROWS, "9,0.0,1.0,1.0", "9,0.5,1.0,1.0", "8,0.0,2.0,2.0"]
+    with pytest.warns(DemonstrationsWarning, match=r"dropped 2 track\(s\) with fewer than 3 .*'9', '8'"):
+        d = Demonstrations.load(_csv(tmp_path, rows))
+    assert 9 not in d.ids and 8 not in d.ids and d.report.short == ("9", "8")
+    only_short = [GOOD_ROWS[0], "9,0.0,1.0,1.0", "9,0.5,1.0,1.0"]
+    with pytest.warns(DemonstrationsWarning), pytest.raises(DataFormatError, match="1 short track"):
+        Demonstrations.load(_csv(tmp_path, only_short))
 
 
 def test_csv_third_coordinate_and_too_many(tmp_path: Path) -> None:

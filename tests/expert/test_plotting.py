@@ -255,8 +255,8 @@ def test_plot_transition_matrix_shows_the_matrix(which: str, request) -> None:
     ax = plotting.plot_transition_matrix(model)
     assert len(ax.images) == 1
     np.testing.assert_array_equal(np.asarray(ax.images[0].get_array()), model.transition_matrix)
-    assert "s_t" in ax.get_ylabel()
-    assert "s_{t+1}" in ax.get_xlabel()
+    assert "s\u209c" in ax.get_ylabel()  # plain Unicode subscripts, no mathtext
+    assert "s\u209c\u208a\u2081" in ax.get_xlabel()
     # the colorbar is a second Axes of the same figure, labelled with its square-root scale
     assert len(ax.figure.axes) == 2
     assert "square-root" in ax.figure.axes[1].get_ylabel()
