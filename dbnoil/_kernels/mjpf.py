@@ -22,6 +22,38 @@ _LOG_2 = math.log(2.0)
 _TINY = 1e-300
 
 
+# The CLG's A and the observation H are sparse ([[I, 0], [0, 0]] and [I 0] by default): the
+# kernel takes them as their non-zero entries (rows, cols, vals) and applies them with these
+# three loops, each entry's products accumulated in the order of the entries.
+@numba.njit(**_JIT)
+def sparse_matvec(rows, cols, vals, x, out, sign):
+    """``out += sign * M x`` for the sparse ``M`` (``sign`` is 1.0 or -1.0)."""
+    for q in range(rows.shape[0]):
+        out[rows[q]] += sign * vals[q] * x[cols[q]]
+
+
+@numba.njit(**_JIT)
+def sparse_left(rows, cols, vals, X, out):
+    """``out += M X`` for the sparse ``M``: ``out[r, j] += M[r, c] X[c, j]``."""
+    n = X.shape[1]
+    for q in range(rows.shape[0]):
+        r = rows[q]
+        c = cols[q]
+        v = vals[q]
+        for j in range(n):
+            out[r, j] += v * X[c, j]
+
+
+@numba.njit(**_JIT)
+def sparse_right_t(rows, cols, vals, X, out):
+    """``out += X M^T`` for the sparse ``M``: ``out[j, r] += X[j, c] M[r, c]``."""
+    n = X.shape[0]
+    for q in range(rows.shape[0]):
+        r = rows[q]
+        c = cols[q]
+        v = vals[q]
+        for j in range(n):
+            out[j, r] += v * X[j, c]
 
 
 @numba.njit(**_JIT)
@@ -110,8 +142,6 @@ def mjpf_loops(data, model, out):
     M = means.shape[0]
     D = means.shape[1]
     d = R.shape[0]
-    n_a = a_r.shape[0]
-    n_h = h_r.shape[0]
     inv_n = 1.0 / N
     # particle state: cluster, Kalman mean and covariance (before / after step t)
     s_prev = np.zeros(N, dtype=np.int64)
@@ -181,25 +211,15 @@ def mjpf_loops(data, model, out):
                         mp[r] = means[si, r]
                         for j in range(D):
                             Pp[r, j] = covs[si, r, j]
-                else:
+                else:  # mp = A mu + B u, Pp = A P A^T + Q
                     for r in range(D):
                         mp[r] = offsets[si, r]
                         for j in range(D):
                             AP[r, j] = 0.0
                             Pp[r, j] = noise[si, r, j]
-                    for q in range(n_a):
-                        r = a_r[q]
-                        c = a_c[q]
-                        v = a_v[q]
-                        mp[r] += v * mu[i, c]
-                        for j in range(D):
-                            AP[r, j] += v * P[i, c, j]
-                    for q in range(n_a):
-                        r = a_r[q]
-                        c = a_c[q]
-                        v = a_v[q]
-                        for j in range(D):
-                            Pp[j, r] += v * AP[j, c]
+                    sparse_matvec(a_r, a_c, a_v, mu[i], mp, 1.0)
+                    sparse_left(a_r, a_c, a_v, P[i], AP)
+                    sparse_right_t(a_r, a_c, a_v, AP, Pp)
                     symmetrize(Pp, D)
                 # innovation y = z - H mp, PHt = Pp H^T, S = H Pp H^T + R
                 for r in range(d):
@@ -208,19 +228,9 @@ def mjpf_loops(data, model, out):
                         PHt[j, r] = 0.0
                     for j in range(d):
                         S[r, j] = R[r, j]
-                for q in range(n_h):
-                    r = h_r[q]
-                    c = h_c[q]
-                    v = h_v[q]
-                    y[r] -= v * mp[c]
-                    for j in range(D):
-                        PHt[j, r] += v * Pp[j, c]
-                for q in range(n_h):
-                    r = h_r[q]
-                    c = h_c[q]
-                    v = h_v[q]
-                    for j in range(d):
-                        S[r, j] += v * PHt[c, j]
+                sparse_matvec(h_r, h_c, h_v, mp, y, -1.0)
+                sparse_right_t(h_r, h_c, h_v, Pp, PHt)
+                sparse_left(h_r, h_c, h_v, PHt, S)
                 symmetrize(S, d)
                 logdet_S = cholesky(S, Ls)
                 solve_lower(Ls, y, tmpd)
