@@ -105,10 +105,10 @@ def machine_limits() -> tuple[float, float]:
 def gaussian_hmm_section(args: argparse.Namespace) -> None:
     from hmmlearn.hmm import GaussianHMM
 
-    from dbnoil.expert import em, sequence
+    from dbnoil.expert import em
     from dbnoil.expert.dbn import ExpertDBN
     from dbnoil.expert.gaussian import gaussian_logpdf
-    from dbnoil.expert.inference import log_emissions
+    from dbnoil.expert.inference import cluster_logpdf
 
     rng = np.random.default_rng(args.seed)
     M, T, D = args.gauss_M, args.gauss_T, 4
@@ -134,12 +134,12 @@ def gaussian_hmm_section(args: argparse.Namespace) -> None:
     logp, path = h.decode(X)
     vit = model.most_likely_clusters(X)
     assert np.isclose(vit.log_probability, logp, rtol=1e-9) and (vit.path == path).all()
-    params = sequence.params_from_model(model)
+    params = model.params
     center = means.mean(axis=0)
 
     def em_iteration() -> None:
         stats = em.expected_statistics(params, [X], "hmm", center)
-        em.maximization(stats, params, "hmm", center, model.dynamics.B, _ML, "none")
+        em.maximization(stats, params, "hmm", center, _ML, "none")
 
     def hmm_fit() -> None:
         hmm().fit(X)
@@ -147,7 +147,7 @@ def gaussian_hmm_section(args: argparse.Namespace) -> None:
     r = args.repeats
     old = median_time(lambda: gaussian_logpdf(X[:, None], means[None], covs[None]), 3)
     rows = [
-        ("emissions (T, M)", log_emissions, h._compute_log_likelihood, 1),
+        ("emissions (T, M)", cluster_logpdf, h._compute_log_likelihood, 1),
         ("filtering (incl. emissions)", model.filter_clusters, h.score, 1),
         ("smoothing, P(S_t | X~_1:T)", model.smooth_clusters, h.predict_proba, 2),
         ("Viterbi", model.most_likely_clusters, h.decode, 1),
@@ -226,7 +226,7 @@ def torch_section(args: argparse.Namespace) -> None:
     L = np.linalg.cholesky(covs)
     X = means[S] + np.einsum("ntde,nte->ntd", L[S], rng.normal(size=(N, T, D)))
     seqs = list(X)
-    params = sequence.params_from_model(model)
+    params = model.params
     center = means.mean(axis=0)
     rows = []
     for label, kw in (("numpy", {}), ("torch (CPU)", {"backend": "torch", "device": "cpu"})):

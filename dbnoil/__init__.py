@@ -48,15 +48,16 @@ _LAZY: dict[str, str] = {
     "Vocabulary": "dbnoil.expert.vocabulary",
     "fit_vocabulary": "dbnoil.expert.vocabulary",
     "ExpertDBN": "dbnoil.expert.dbn",
-    "TrainingRecord": "dbnoil.expert.dbn",
+    "ExpertParams": "dbnoil.expert.params",
+    "TrainingRecord": "dbnoil.expert.params",
     "fit_expert": "dbnoil.expert.fitting",
     "TeacherTrajectory": "dbnoil.world.teacher",
     "Trajectory": "dbnoil.data.demonstrations",
     "classify": "dbnoil.world.arena",
     "MJPFResult": "dbnoil.expert.mjpf",
-    "SmoothedClusters": "dbnoil.expert.sequence",
-    "ViterbiPath": "dbnoil.expert.sequence",
-    "Refinement": "dbnoil.expert.em",
+    "SmoothedClusters": "dbnoil.expert.hmm",
+    "ViterbiPath": "dbnoil.expert.hmm",
+    "Refinement": "dbnoil.expert.fitting",
     "markov_jump_particle_filter": "dbnoil.expert.mjpf",
     "OILLearner": "dbnoil.learner.oil",
     "RewardSpec": "dbnoil.learner.rewards",
@@ -80,6 +81,7 @@ __all__ = [
     "Demonstrations",
     "DemonstrationsWarning",
     "ExpertDBN",
+    "ExpertParams",
     "FilterConfig",
     "FilterResult",
     "GNGResult",
@@ -164,12 +166,13 @@ if TYPE_CHECKING:  # pragma: no cover
     )
     from dbnoil.evaluation.metrics import cdist, sspd, sted
     from dbnoil.experiments.reproduction import reproduce
-    from dbnoil.expert.em import Refinement
+    from dbnoil.expert.dbn import ExpertDBN
     from dbnoil.expert.filtering import FilterResult, NullForceFilter
-    from dbnoil.expert.fitting import fit_expert
+    from dbnoil.expert.fitting import Refinement, fit_expert
     from dbnoil.expert.gng import GNGU, GNGResult
+    from dbnoil.expert.hmm import SmoothedClusters, ViterbiPath
     from dbnoil.expert.mjpf import MJPFResult, markov_jump_particle_filter
-    from dbnoil.expert.sequence import SmoothedClusters, ViterbiPath
+    from dbnoil.expert.params import ExpertParams, TrainingRecord
     from dbnoil.expert.vocabulary import Vocabulary, fit_vocabulary
     from dbnoil.learner.imitation_cost import imitation_costs
     from dbnoil.learner.oil import OILLearner, train_learner

@@ -7,19 +7,23 @@ One function per kind of value, each raising the caller's project error (a
 from __future__ import annotations
 
 import math
+import numbers
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from dbnoil.errors import ConfigError, DbnoilError
+from dbnoil.errors import ConfigError, DataFormatError, DbnoilError
 
 __all__ = [
     "as_int64",
     "dtype_problem",
     "finite_number",
     "finite_numbers",
+    "int_at_least",
     "is_finite_number",
     "readonly",
+    "real_array",
 ]
 
 
@@ -74,6 +78,22 @@ def finite_numbers(
     )
 
 
+def int_at_least(
+    name: str, value: Any, minimum: int, *, error: type[DbnoilError] = ConfigError
+) -> int:
+    """``value`` as a Python ``int >= minimum`` (numpy integers accepted; booleans and
+    floats refused), else ``error`` (a :class:`ConfigError` by default) naming ``name``.
+
+    >>> int_at_least("k", 3, 1)
+    3
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise error(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise error(f"{name} must be an integer >= {minimum}, got {value}")
+    return int(value)
+
+
 def dtype_problem(name: str, arr: Any, integer: bool) -> str | None:
     """Why ``arr`` cannot be the (integer or float) array ``name`` of a file, or None."""
     if not isinstance(arr, np.ndarray):
@@ -100,3 +120,62 @@ def readonly(a: np.ndarray) -> np.ndarray:
     """``a`` made read-only in place (results handed to users are not to be edited)."""
     a.setflags(write=False)
     return a
+
+
+_KIND_NAMES = {
+    "b": "booleans",
+    "c": "complex numbers",
+    "O": "Python objects (ragged or mixed input?)",
+    "U": "strings",
+    "S": "bytes",
+    "M": "datetimes",
+    "m": "timedeltas",
+    "V": "structured or void data",
+}
+
+
+def real_array(
+    x: Any, name: str, error: Callable[[str], Exception] = DataFormatError
+) -> np.ndarray:
+    """``x`` as a float64 array of real numbers, or ``error`` (a
+    :class:`~dbnoil.errors.DataFormatError` by default) saying why it is not one.
+
+    Refuses strings, booleans, complex numbers, ragged sequences and other objects
+    (``np.asarray(x, dtype=float)`` would raise a raw ``ValueError``/``TypeError`` or,
+    for complex input, silently drop the imaginary part). The values are not checked
+    for finiteness here. An array that is already float64 is returned as it is (no copy).
+
+    Examples
+    --------
+    >>> real_array([1, 2], "x")
+    array([1., 2.])
+    >>> real_array([1 + 2j], "x")
+    Traceback (most recent call last):
+    ...
+    dbnoil.errors.DataFormatError: x must hold real numbers, got complex numbers (dtype complex128)
+    """
+    if isinstance(x, (str, bytes)):
+        raise error(f"{name} must be real numbers, got the string {x!r}")
+    try:
+        arr = np.asarray(x)
+    except (ValueError, TypeError, OverflowError) as exc:
+        raise error(f"{name} must be a rectangular array of real numbers ({exc})") from None
+    kind = arr.dtype.kind
+    if (
+        kind == "O"
+        and arr.size
+        and all(
+            isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in arr.flat
+        )
+    ):
+        try:  # an object array of plain real numbers (e.g. ints beyond int64)
+            return arr.astype(np.float64)
+        except (ValueError, TypeError, OverflowError) as exc:
+            raise error(f"{name} holds numbers that are not representable ({exc})") from None
+    if kind not in "iuf":
+        what = _KIND_NAMES.get(kind, f"dtype {arr.dtype}")
+        raise error(f"{name} must hold real numbers, got {what} (dtype {arr.dtype})")
+    if arr.dtype != np.float64:
+        with np.errstate(over="ignore"):
+            arr = arr.astype(np.float64)
+    return arr

@@ -2,12 +2,15 @@
 
 Null Force Filter (:mod:`~dbnoil.expert.filtering`, eqs. (1)-(3)) -> GNG-U
 (:mod:`~dbnoil.expert.gng`) -> vocabulary and transition matrix
-(:mod:`~dbnoil.expert.vocabulary`) -> the DBN's CPDs (:mod:`~dbnoil.expert.cpds`) and
-the model (:mod:`~dbnoil.expert.dbn`, fitted by :mod:`~dbnoil.expert.fitting`);
-its queries (:mod:`~dbnoil.expert.inference`, eq. (5); :mod:`~dbnoil.expert.sequence`;
+(:mod:`~dbnoil.expert.vocabulary`) -> the DBN's CPDs (:mod:`~dbnoil.expert.cpds`), their
+parameters as one bundle (:mod:`~dbnoil.expert.params`) and the model
+(:mod:`~dbnoil.expert.dbn`, fitted and refined by :mod:`~dbnoil.expert.fitting`); its
+queries, pure functions of the bundle (:mod:`~dbnoil.expert.inference`, eq. (5);
+:mod:`~dbnoil.expert.sequence` over the HMM algorithms of :mod:`~dbnoil.expert.hmm`;
 :mod:`~dbnoil.expert.sampling`; the MJPF of :mod:`~dbnoil.expert.mjpf`), EM
 (:mod:`~dbnoil.expert.em`), checks (:mod:`~dbnoil.expert.checks`), its file format
-(:mod:`~dbnoil.expert.file_format`) and Fig. 2 (:mod:`~dbnoil.expert.plotting`).
+(:mod:`~dbnoil.expert.file_format`), its summary (:mod:`~dbnoil.expert.inspection`), the
+pgmpy export (:mod:`~dbnoil.expert.interop`) and Fig. 2 (:mod:`~dbnoil.expert.plotting`).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ __all__ = [
     "ClusterGaussianCPD",
     "ConditionalLinearGaussianCPD",
     "ExpertDBN",
+    "ExpertParams",
     "FilterResult",
     "GNGResult",
     "InitialCPD",
@@ -39,6 +43,7 @@ __all__ = [
     "fit_vocabulary",
     "markov_jump_particle_filter",
     "refine",
+    "run_em",
     "sample_trajectories",
 ]
 
@@ -46,6 +51,7 @@ _EXPORTS = {
     "ClusterGaussianCPD": "dbnoil.expert.cpds",
     "ConditionalLinearGaussianCPD": "dbnoil.expert.cpds",
     "ExpertDBN": "dbnoil.expert.dbn",
+    "ExpertParams": "dbnoil.expert.params",
     "FilterResult": "dbnoil.expert.filtering",
     "GNGResult": "dbnoil.expert.gng",
     "GNGU": "dbnoil.expert.gng",
@@ -54,17 +60,18 @@ _EXPORTS = {
     "MJPFResult": "dbnoil.expert.mjpf",
     "NullForceFilter": "dbnoil.expert.filtering",
     "Prediction": "dbnoil.expert.inference",
-    "Refinement": "dbnoil.expert.em",
+    "Refinement": "dbnoil.expert.fitting",
     "SampledTrajectories": "dbnoil.expert.sampling",
-    "SmoothedClusters": "dbnoil.expert.sequence",
-    "TrainingRecord": "dbnoil.expert.dbn",
+    "SmoothedClusters": "dbnoil.expert.hmm",
+    "TrainingRecord": "dbnoil.expert.params",
     "TransitionCPD": "dbnoil.expert.cpds",
-    "ViterbiPath": "dbnoil.expert.sequence",
+    "ViterbiPath": "dbnoil.expert.hmm",
     "Vocabulary": "dbnoil.expert.vocabulary",
     "fit_expert": "dbnoil.expert.fitting",
     "fit_vocabulary": "dbnoil.expert.vocabulary",
     "markov_jump_particle_filter": "dbnoil.expert.mjpf",
-    "refine": "dbnoil.expert.em",
+    "refine": "dbnoil.expert.fitting",
+    "run_em": "dbnoil.expert.em",
     "sample_trajectories": "dbnoil.expert.sampling",
 }
 
@@ -78,13 +85,14 @@ if TYPE_CHECKING:  # pragma: no cover
         LinearGaussianCPD,
         TransitionCPD,
     )
-    from dbnoil.expert.dbn import ExpertDBN, TrainingRecord
-    from dbnoil.expert.em import Refinement, refine
+    from dbnoil.expert.dbn import ExpertDBN
+    from dbnoil.expert.em import run_em
     from dbnoil.expert.filtering import FilterResult, NullForceFilter
-    from dbnoil.expert.fitting import fit_expert
+    from dbnoil.expert.fitting import Refinement, fit_expert, refine
     from dbnoil.expert.gng import GNGU, GNGResult
+    from dbnoil.expert.hmm import SmoothedClusters, ViterbiPath
     from dbnoil.expert.inference import Prediction
     from dbnoil.expert.mjpf import MJPFResult, markov_jump_particle_filter
+    from dbnoil.expert.params import ExpertParams, TrainingRecord
     from dbnoil.expert.sampling import SampledTrajectories, sample_trajectories
-    from dbnoil.expert.sequence import SmoothedClusters, ViterbiPath
     from dbnoil.expert.vocabulary import Vocabulary, fit_vocabulary

@@ -1,6 +1,7 @@
-"""The types and helpers shared by :mod:`dbnoil.expert.sequence`, :mod:`dbnoil.expert.em` and
+"""The helpers shared by :mod:`dbnoil.expert.sequence`, :mod:`dbnoil.expert.em` and
 :mod:`dbnoil.expert._torch_backend` (kept apart so that none of them imports another in a
-cycle). The public names are re-exported by :mod:`dbnoil.expert.sequence`."""
+cycle): the choices of ``view=`` and ``backend=``, the checked parameters of a query, the
+sequences as arrays, their emissions and their padded batches."""
 
 from __future__ import annotations
 
@@ -8,39 +9,38 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-from dbnoil.errors import ConfigError, DataFormatError
+from dbnoil._core.validation import real_array
+from dbnoil.errors import ConfigError, DataFormatError, ModelError
+from dbnoil.expert._deprecation import UNSET, warn
 from dbnoil.expert.gaussian import cholesky_factors, factored_logpdf
-from dbnoil.expert.inference import _real_array
+from dbnoil.expert.hmm import check_initial, check_transition
+from dbnoil.expert.inference import Initial, initial_distribution
+from dbnoil.expert.params import ExpertParams, HasParams, as_params
 
-__all__ = ["BACKENDS", "MODELS", "SequenceParams", "SmoothedClusters", "ViterbiPath"]
+__all__ = ["BACKENDS", "VIEWS", "Backend", "View"]
 
-Model = Literal["hmm", "switching"]
+View = Literal["hmm", "switching"]
 Backend = Literal["numpy", "torch"]
-#: The sequence models (see the module docstring).
-MODELS = ("hmm", "switching")
+#: The two views of the DBN given the generalized states (see :mod:`dbnoil.expert.sequence`).
+VIEWS = ("hmm", "switching")
 #: The computation backends.
 BACKENDS = ("numpy", "torch")
 
+def view_of(view: Any, model: Any, where: str) -> View:
+    """``view``, or the deprecated ``model=`` keyword's value (with a DeprecationWarning)."""
+    if model is not UNSET:
+        warn(
+            f"{where}(model=...) is deprecated: the keyword is view= ('hmm' or 'switching')",
+        )
+        view = model
+    return _check_choice(view, "view", VIEWS)  # type: ignore[return-value]
 
-# ------------------------------------------------------------------ parameters and results
+
 class SequenceParams(NamedTuple):
-    """The parameters the sequence queries read, ``M`` clusters, ``D = 2d``.
-
-    Attributes
-    ----------
-    initial:
-        ``(M,)`` the first step's cluster distribution ``P(S_0)``.
-    transition:
-        ``(M, M)`` ``T[i, j] = P(S_{t+1} = j | S_t = i)``.
-    means, covariances:
-        ``(M, D)``, ``(M, D, D)`` the cluster Gaussians ``N(xi~_m, Sigma~_m)``.
-    A:
-        ``(D, D)`` the CLG dynamics.
-    offsets:
-        ``(M, D)`` ``B u_m``.
-    noise:
-        ``(M, D, D)`` ``Q_m``.
-    """
+    """Deprecated: the sequence queries take an :class:`~dbnoil.expert.params.ExpertParams`
+    (``expert.params``) and ``initial=``. A SequenceParams is still accepted for one
+    release (its ``initial`` is the first step's distribution, its ``offsets`` the CLG's
+    ``B u_m``)."""
 
     initial: np.ndarray
     transition: np.ndarray
@@ -51,47 +51,46 @@ class SequenceParams(NamedTuple):
     noise: np.ndarray
 
 
-class SmoothedClusters(NamedTuple):
-    """Forward-backward smoothing of one sequence of ``T`` steps.
-
-    Attributes
-    ----------
-    posteriors:
-        ``(T, M)`` ``P(S_t | X~_{1:T})``, the smoothed cluster distributions.
-    filtered:
-        ``(T, M)`` ``P(S_t | X~_{1:t})``.
-    log_likelihood:
-        ``log p(X~_{1:T})`` under the model the query used.
-    step_log_likelihood:
-        ``(T,)`` ``log p(X~_t | X~_{1:t-1})``.
-    """
-
-    posteriors: np.ndarray
-    filtered: np.ndarray
-    log_likelihood: float
-    step_log_likelihood: np.ndarray
-
-    @property
-    def map_clusters(self) -> np.ndarray:
-        """``(T,)`` the most probable cluster of each step (marginally; see
-        :class:`ViterbiPath` for the most probable *path*)."""
-        return np.argmax(self.posteriors, axis=1)
+def _from_sequence_params(p: SequenceParams) -> ExpertParams:
+    warn(
+        "SequenceParams is deprecated: pass an ExpertParams (expert.params) and initial=",
+    )
+    means = real_array(p.means, "the cluster means", ModelError)
+    M, D = means.shape
+    d = D // 2
+    return ExpertParams(
+        initial=p.initial,
+        transition=p.transition,
+        means=means,
+        covariances=p.covariances,
+        A=p.A,
+        B=np.eye(D),
+        inputs=np.asarray(p.offsets, dtype=float),
+        noise=p.noise,
+        H=np.hstack([np.eye(d), np.zeros((d, D - d))]),
+        R=np.eye(d),
+        cluster_prior=np.full(M, 1.0 / M),
+        dt=1.0,
+    )
 
 
-class ViterbiPath(NamedTuple):
-    """The most probable cluster path (Viterbi).
-
-    Attributes
-    ----------
-    path:
-        ``(T,)`` ``argmax_s P(S_{1:T} = s | X~_{1:T})``.
-    log_probability:
-        ``log max_s p(S_{1:T} = s, X~_{1:T})``, the joint log-probability of the path
-        and the evidence (subtract the log-likelihood for ``log P(path | X~)``).
-    """
-
-    path: np.ndarray
-    log_probability: float
+def query_params(
+    params: ExpertParams | HasParams | SequenceParams, initial: Initial
+) -> ExpertParams:
+    """The parameters of a query, checked, with ``initial`` resolved into ``initial``
+    (:func:`~dbnoil.expert.inference.initial_distribution`). A deprecated
+    :class:`SequenceParams` brings its own first-step distribution (``initial`` unused)."""
+    if isinstance(params, SequenceParams):
+        p = _from_sequence_params(params)
+        p0 = p.initial
+    else:
+        p = as_params(params)
+        p0 = None
+    T = check_transition(p.transition)
+    M = T.shape[0]
+    if p0 is None:
+        p0 = initial_distribution(initial, p)
+    return p._replace(initial=check_initial(p0, M), transition=T)
 
 
 def _check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
@@ -111,7 +110,7 @@ def _as_sequences(gs: Any, D: int) -> tuple[list[np.ndarray], bool]:
     out = []
     for i, x in enumerate(items):
         name = "generalized states" if single else f"generalized states [{i}]"
-        a = _real_array(x, name)
+        a = real_array(x, name)
         if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] != D:
             raise DataFormatError(f"{name} must be (T, {D}) with T >= 1, got shape {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -120,13 +119,13 @@ def _as_sequences(gs: Any, D: int) -> tuple[list[np.ndarray], bool]:
     return out, single
 
 
-def _emissions_of(params: SequenceParams, seqs: list[np.ndarray], model: str) -> list[np.ndarray]:
+def _emissions_of(params: ExpertParams, seqs: list[np.ndarray], view: str) -> list[np.ndarray]:
     """Per-sequence ``(T_i, M)`` log-likelihoods, with one factorisation for the list."""
     means = np.asarray(params.means, dtype=float)
     covs = np.asarray(params.covariances, dtype=float)
     lengths = [len(x) for x in seqs]
     cuts = np.cumsum(lengths)[:-1]
-    if model == "hmm":
+    if view == "hmm":
         le = factored_logpdf(cholesky_factors(means, covs), np.concatenate(seqs))
         return np.split(le, cuts)
     A = np.asarray(params.A, dtype=float)

@@ -19,14 +19,9 @@ from typing import Any
 import numpy as np
 
 from dbnoil.errors import ConfigError, DataFormatError
-from dbnoil.expert._sequence_base import (
-    SequenceParams,
-    SmoothedClusters,
-    ViterbiPath,
-    _chunks,
-    _emissions_of,
-)
-from dbnoil.expert.inference import ClusterFilterResult
+from dbnoil.expert._sequence_base import _chunks, _emissions_of
+from dbnoil.expert.hmm import ClusterFilterResult, SmoothedClusters, ViterbiPath
+from dbnoil.expert.params import ExpertParams
 
 __all__ = ["expected_statistics", "run"]
 
@@ -122,16 +117,16 @@ def _padded(torch: Any, seqs: list[np.ndarray], dev: Any, dt: Any) -> tuple[Any,
 
 def _emissions(
     torch: Any,
-    params: SequenceParams,
+    params: ExpertParams,
     seqs: list[np.ndarray],
-    model: str,
+    view: str,
     facs: dict[str, tuple],
     dev: Any,
     dt: Any,
 ) -> tuple[Any, Any, Any]:
     """Padded ``(B, T, M)`` log-likelihoods (0 on padding), the mask and the states."""
     X, valid = _padded(torch, seqs, dev, dt)
-    if model == "hmm":
+    if view == "hmm":
         L = _logpdf(torch, facs["cluster"], X)
     else:
         A = torch.as_tensor(np.array(params.A), dtype=dt, device=dev)
@@ -140,7 +135,7 @@ def _emissions(
         L = torch.cat([first, rest], dim=1)
     L = torch.where(valid[:, :, None], L, torch.zeros((), dtype=dt, device=dev))
     if not bool(torch.isfinite(L).all()):  # far from every Gaussian: numpy's exact path
-        exact = _emissions_of(params, seqs, model)
+        exact = _emissions_of(params, seqs, view)
         Ln = np.zeros(tuple(L.shape))
         for i, x in enumerate(exact):
             Ln[i, : len(x)] = x
@@ -226,12 +221,12 @@ def _viterbi(
     return paths.cpu().numpy(), logp.cpu().numpy()
 
 
-def _prepared(params: SequenceParams, model: str, device: Any, dtype: Any) -> tuple:
+def _prepared(params: ExpertParams, view: str, device: Any, dtype: Any) -> tuple:
     torch, dev, dt = _setup(device, dtype)
     facs = {
         "cluster": _factors(torch, np.array(params.means), np.array(params.covariances), dev, dt)
     }
-    if model == "switching":
+    if view == "switching":
         facs["noise"] = _factors(torch, np.array(params.offsets), np.array(params.noise), dev, dt)
     p0 = torch.as_tensor(np.array(params.initial), dtype=dt, device=dev)
     Tm = torch.as_tensor(np.array(params.transition), dtype=dt, device=dev)
@@ -239,9 +234,9 @@ def _prepared(params: SequenceParams, model: str, device: Any, dtype: Any) -> tu
 
 
 def run(
-    params: SequenceParams,
+    params: ExpertParams,
     seqs: list[np.ndarray],
-    model: str,
+    view: str,
     what: str,
     *,
     device: Any = None,
@@ -249,14 +244,14 @@ def run(
 ) -> list[Any]:
     """Per-sequence results of ``what`` (``"filter"``, ``"smooth"``, ``"viterbi"``,
     ``"loglik"``), as the numpy backend returns them."""
-    torch, dev, dt, facs, p0, Tm = _prepared(params, model, device, dtype)
+    torch, dev, dt, facs, p0, Tm = _prepared(params, view, device, dtype)
     M = p0.shape[0]
     lengths = np.array([len(x) for x in seqs])
     results: list[Any] = [None] * len(seqs)
     per_step = M * (M if what == "viterbi" else 3)
     with torch.no_grad():
         for idx in _chunks(lengths, per_step, _budget(dev)):
-            L, valid, _ = _emissions(torch, params, [seqs[i] for i in idx], model, facs, dev, dt)
+            L, valid, _ = _emissions(torch, params, [seqs[i] for i in idx], view, facs, dev, dt)
             if what == "viterbi":
                 paths, logp = _viterbi(torch, p0, Tm, L, valid, idx)
                 for j, i in enumerate(idx):
@@ -282,9 +277,9 @@ def run(
 
 
 def expected_statistics(
-    params: SequenceParams,
+    params: ExpertParams,
     seqs: list[np.ndarray],
-    model: str,
+    view: str,
     center: np.ndarray,
     *,
     device: Any = None,
@@ -293,7 +288,7 @@ def expected_statistics(
     """One E-step of :func:`dbnoil.expert.em.refine` in torch: the fields of
     :class:`dbnoil.expert.em.SufficientStatistics`, in order (see
     :func:`dbnoil.expert.em.expected_statistics`)."""
-    torch, dev, dt, facs, p0, Tm = _prepared(params, model, device, dtype)
+    torch, dev, dt, facs, p0, Tm = _prepared(params, view, device, dtype)
     M, D = np.shape(params.means)
     lengths = np.array([len(x) for x in seqs])
     A = torch.as_tensor(np.array(params.A), dtype=dt, device=dev)
@@ -309,14 +304,14 @@ def expected_statistics(
     }
     with torch.no_grad():
         for idx in _chunks(lengths, 3 * M + D * D, _budget(dev)):
-            L, valid, X = _emissions(torch, params, [seqs[i] for i in idx], model, facs, dev, dt)
+            L, valid, X = _emissions(torch, params, [seqs[i] for i in idx], view, facs, dev, dt)
             fb = _forward_backward(torch, p0, Tm, L, valid, idx, backward=True)
             gamma = fb["gamma"] * valid[:, :, None]
             acc["ll"] += fb["log_c"].sum()
             acc["first"] += gamma[:, 0].sum(0)
             acc["trans"] += fb["xi"]
             acc["occ"] += gamma.sum((0, 1))
-            if model == "hmm":
+            if view == "hmm":
                 g, y = gamma.reshape(-1, M), (X - ctr).reshape(-1, D)
             else:
                 g, y = gamma[:, 1:].reshape(-1, M), (X[:, 1:] - X[:, :-1] @ A.T).reshape(-1, D)

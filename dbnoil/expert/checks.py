@@ -38,7 +38,10 @@ from typing import Any
 
 import numpy as np
 
-from dbnoil.errors import DbnoilError, ModelFormatError
+from dbnoil.config import MAX_DT, MIN_DT
+from dbnoil.errors import DataFormatError, DbnoilError, ModelFormatError
+from dbnoil.expert.inference import cluster_posterior, nearest_cluster
+from dbnoil.expert.params import ExpertParams, HasParams, as_params
 
 __all__ = [
     "FAR_MAHALANOBIS",
@@ -64,16 +67,27 @@ MAX_SPECTRAL_RADIUS = 1.02
 FAR_MAHALANOBIS = math.sqrt(-2.0 * math.log(2.2250738585072014e-308))
 
 _COVARIANCES = ("emission/covariances", "dynamics/noise", "observation/R")
-_CPDS = ("initial", "transition", "emission", "dynamics", "observation")
+#: Each parameter's name in an expert file.
+_FILE_NAMES = {
+    "initial": "initial/probabilities",
+    "transition": "transition/matrix",
+    "means": "emission/means",
+    "covariances": "emission/covariances",
+    "A": "dynamics/A",
+    "B": "dynamics/B",
+    "inputs": "dynamics/inputs",
+    "noise": "dynamics/noise",
+    "H": "observation/H",
+    "R": "observation/R",
+    "cluster_prior": "cluster_prior",
+}
 
 
-def expert_arrays(expert: Any) -> dict[str, np.ndarray]:
-    """The expert's arrays under their file names (``"dynamics/A"``, ``"training/labels"``, ...)."""
-    arrays: dict[str, np.ndarray] = {}
-    for cpd in _CPDS:
-        for field, value in getattr(expert, cpd).arrays().items():
-            arrays[f"{cpd}/{field}"] = np.asarray(value)
-    arrays["cluster_prior"] = np.asarray(expert.cluster_prior)
+def expert_arrays(expert: ExpertParams | HasParams) -> dict[str, np.ndarray]:
+    """The expert's arrays under their file names (``"dynamics/A"``, ``"training/labels"``,
+    ...): its parameters, and its training record when it has one."""
+    p = as_params(expert)
+    arrays = {name: np.asarray(getattr(p, field)) for field, name in _FILE_NAMES.items()}
     training = getattr(expert, "training", None)
     if training is not None:
         for field, value in training.arrays().items():
@@ -130,8 +144,6 @@ def magnitude_problems(arrays: Mapping[str, Any], dt: float | None = None) -> li
                     "(k-step predictions grow like radius^k and overflow)"
                 )
     if dt is not None:
-        from dbnoil.config import MAX_DT, MIN_DT
-
         try:
             v = float(dt)
         except (TypeError, ValueError, OverflowError):
@@ -152,8 +164,9 @@ def check_magnitudes(
     Parameters
     ----------
     model:
-        An :class:`~dbnoil.expert.dbn.ExpertDBN`, or a mapping of the expert file's array
-        names to arrays (what a loader holds before building the model).
+        An expert (its :class:`~dbnoil.expert.params.ExpertParams`, or the model), or a
+        mapping of the expert file's array names to arrays (what a loader holds before
+        building the model).
     path:
         The file, named in the message.
     error_cls:
@@ -176,7 +189,7 @@ def check_magnitudes(
     if isinstance(model, Mapping):
         arrays, dt = model, None
     else:
-        arrays, dt = expert_arrays(model), getattr(model, "dt", None)
+        arrays, dt = expert_arrays(model), as_params(model).dt
     problems = magnitude_problems(arrays, dt)
     if problems:
         prefix = f"{os.fspath(path)}: " if path is not None else ""
@@ -185,15 +198,16 @@ def check_magnitudes(
         raise exc
 
 
-def nearest_mahalanobis(expert: Any, x: Any) -> np.ndarray | float:
+def nearest_mahalanobis(expert: ExpertParams | HasParams, x: Any) -> np.ndarray | float:
     """The Mahalanobis distance from generalized state(s) ``x`` to the nearest cluster.
 
     ``x``: ``(D,)`` or ``(B, D)``. Computed on exactly rescaled residuals, so it is
     finite for every finite ``x`` whose whitened residuals fit a float (``inf``
     beyond). Returns a float for one state, ``(B,)`` otherwise.
     """
-    means = np.asarray(expert.means, dtype=float)
-    covs = np.asarray(expert.covariances, dtype=float)
+    p = as_params(expert)
+    means = np.asarray(p.means, dtype=float)
+    covs = np.asarray(p.covariances, dtype=float)
     xb = np.asarray(x, dtype=float)
     single = xb.ndim == 1
     xb = np.atleast_2d(xb)
@@ -208,7 +222,7 @@ def nearest_mahalanobis(expert: Any, x: Any) -> np.ndarray | float:
     return float(d[0]) if single else d
 
 
-def far_state_note(expert: Any, x: Any) -> str | None:
+def far_state_note(expert: ExpertParams | HasParams, x: Any) -> str | None:
     """A sentence when ``x`` is beyond :data:`FAR_MAHALANOBIS` from every cluster, else None.
 
     It gives the distance, the activated cluster (eq. (5)) and the posterior's mode,
@@ -217,9 +231,10 @@ def far_state_note(expert: Any, x: Any) -> str | None:
     d = nearest_mahalanobis(expert, x)
     if d <= FAR_MAHALANOBIS:
         return None
-    act = int(expert.activated_cluster(x))
+    p = as_params(expert)
+    act = int(nearest_cluster(p.means, x))
     try:
-        mode: str = str(int(np.argmax(expert.cluster_posterior(x))))
+        mode: str = str(int(np.argmax(cluster_posterior(p.means, p.covariances, p.cluster_prior, x))))
     except DbnoilError:
         mode = "undefined (the distances overflow)"
     dist = "beyond the float range" if not math.isfinite(d) else f"{d:.3g}"
@@ -230,7 +245,9 @@ def far_state_note(expert: Any, x: Any) -> str | None:
     )
 
 
-def check_near_clusters(expert: Any, x: Any, max_distance: float = FAR_MAHALANOBIS) -> None:
+def check_near_clusters(
+    expert: ExpertParams | HasParams, x: Any, max_distance: float = FAR_MAHALANOBIS
+) -> None:
     """Raise :class:`~dbnoil.errors.DataFormatError` for a state the model says nothing about.
 
     For callers that want an error rather than a note (:func:`far_state_note`)
@@ -238,8 +255,6 @@ def check_near_clusters(expert: Any, x: Any, max_distance: float = FAR_MAHALANOB
     from every cluster; the message names the first such state and gives its
     distance, activated cluster and posterior mode.
     """
-    from dbnoil.errors import DataFormatError
-
     xb = np.atleast_2d(np.asarray(x, dtype=float))
     d = np.atleast_1d(nearest_mahalanobis(expert, xb))
     far = np.flatnonzero(~(d <= max_distance))

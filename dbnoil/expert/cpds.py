@@ -17,18 +17,26 @@ parameters as read-only arrays, with
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
+import networkx as nx
 import numpy as np
+
+from dbnoil.errors import ModelError
 
 __all__ = [
     "CPD",
+    "LEVELS",
     "ClusterGaussianCPD",
     "ConditionalLinearGaussianCPD",
     "InitialCPD",
     "LinearGaussianCPD",
     "TransitionCPD",
+    "cpd_table",
+    "model_problems",
+    "template_graph",
 ]
 
 Node = tuple[str, int]
@@ -37,8 +45,6 @@ _ATOL = 1e-8
 
 def _frozen(a: np.ndarray, name: str) -> np.ndarray:
     """A read-only float copy; ragged, boolean, complex, string or object input is a ModelError."""
-    from dbnoil.errors import ModelError
-
     try:
         raw = np.asarray(a)
     except (TypeError, ValueError):
@@ -287,3 +293,84 @@ class LinearGaussianCPD(CPD):
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {"H": self.H, "R": self.R}
+
+
+# ------------------------------------------------------------------ the model from its CPDs
+#: The level of each variable of the 2-slice template.
+LEVELS = {"S": "discrete", "X": "generalized state", "Z": "observation"}
+
+
+def cpd_table(cpds: Sequence[CPD]) -> dict[Node, CPD]:
+    """Each node of the 2-slice template and its CPD, found from what the CPDs declare
+    (pgmpy's way, ``cpd.variable == node``). The observation CPD of ``("Z", 0)`` is shared
+    by ``("Z", 1)``, the node of every slice after the first."""
+    table: dict[Node, CPD] = {cpd.variable: cpd for cpd in cpds}
+    for (var, t), cpd in list(table.items()):
+        if t == 0 and (var, 1) not in table:  # a 2-TBN repeats it in the next slice
+            table[(var, 1)] = cpd
+    return table
+
+
+def template_graph(cpds: Sequence[CPD]) -> nx.DiGraph:
+    """The 2-slice template as a networkx ``DiGraph`` drawn from the CPDs' ``variable``
+    and ``parents``: each node carries its ``level`` and ``cpd``, each edge its ``link``
+    (``"inter-slice"`` within a slice, ``"temporal"`` across, as in Fig. 1)."""
+    table = cpd_table(cpds)
+    g = nx.DiGraph()
+    for node in sorted(table, key=lambda n: (n[1], "SXZ".index(n[0]))):
+        g.add_node(node, level=LEVELS[node[0]], cpd=table[node])
+    for node, cpd in table.items():
+        shift = node[1] - cpd.variable[1]  # 1 for a CPD shared one slice later
+        for var, t in cpd.parents:
+            parent = (var, t + shift)
+            g.add_edge(parent, node, link="temporal" if parent[1] != node[1] else "inter-slice")
+    return g
+
+
+def model_problems(
+    initial: InitialCPD,
+    transition: TransitionCPD,
+    emission: ClusterGaussianCPD,
+    dynamics: ConditionalLinearGaussianCPD,
+    observation: LinearGaussianCPD,
+    cluster_prior: np.ndarray,
+) -> list[str]:
+    """Everything wrong with the five CPDs of the expert and its cluster prior: each CPD's
+    own problems, then (when there are none) their mutual consistency (empty: valid)."""
+    problems: list[str] = []
+    for cpd in (initial, transition, emission, dynamics, observation):
+        problems += [f"{type(cpd).__name__}: {p}" for p in cpd.check()]
+    if problems:
+        return problems
+    M = emission.n_states
+    D = emission.means.shape[1]
+    if initial.n_states != M:
+        problems.append(f"P(S_0) has {initial.n_states} states, the vocabulary {M}")
+    if transition.n_states != M:
+        problems.append(f"the transition matrix has {transition.n_states} states, the vocabulary {M}")
+    if dynamics.A.shape[0] != D:
+        problems.append(f"the dynamics act on dimension {dynamics.A.shape[0]}, X~ has {D}")
+    if dynamics.inputs.shape[0] != M:
+        problems.append(
+            f"the dynamics have {dynamics.inputs.shape[0]} cluster inputs, the vocabulary {M}"
+        )
+    if observation.H.shape[1] != D:
+        problems.append(f"H reads dimension {observation.H.shape[1]}, X~ has {D}")
+    if D != 2 * observation.H.shape[0]:
+        problems.append(f"X~ (dimension {D}) must be twice Z's ({observation.H.shape[0]})")
+    prior = cluster_prior
+    if (
+        prior.shape != (M,)
+        or not np.all(np.isfinite(prior))
+        or (prior < 0).any()
+        or abs(prior.sum() - 1) > 1e-6
+    ):
+        problems.append("the cluster prior must be a distribution over the M clusters")
+    return problems
+
+
+def check_model_cpds(*cpds: CPD, cluster_prior: np.ndarray) -> None:
+    """:func:`model_problems` as a :class:`~dbnoil.errors.ModelError` naming every problem."""
+    problems = model_problems(*cpds, cluster_prior)  # type: ignore[arg-type]
+    if problems:
+        raise ModelError("invalid expert model:\n  - " + "\n  - ".join(problems))

@@ -1,7 +1,9 @@
 r"""EM refinement of the expert DBN (Baum-Welch), from the GNG-U vocabulary.
 
 The vocabulary of Section II-A is fitted by clustering (GNG-U) and counting; EM then
-climbs the likelihood of the demonstrations from that start. :func:`refine` alternates
+climbs the likelihood of the demonstrations from that start. :func:`run_em`, a pure
+function of an :class:`~dbnoil.expert.params.ExpertParams` and the generalized-state
+sequences (:func:`dbnoil.expert.fitting.refine` is its front on a model), alternates
 
 * **E-step**: forward-backward (:mod:`dbnoil.expert.sequence`) on every training sequence,
   giving ``gamma_t(m) = P(S_t = m | X~)`` and the expected transition counts
@@ -11,10 +13,10 @@ climbs the likelihood of the demonstrations from that start. :func:`refine` alte
   - ``P(S_0 = m) = (sum_seq gamma_0(m) + alpha) / (n_seq + M alpha)``;
   - ``T_ij = (xi(i, j) + alpha) / (sum_j xi(i, j) + M alpha)`` (a row with no expected
     transition keeps its old value);
-  - ``model="hmm"`` (the HMM view): the cluster Gaussians, ``xi~_m = sum_t gamma_t(m)
+  - ``view="hmm"`` (the HMM view): the cluster Gaussians, ``xi~_m = sum_t gamma_t(m)
     X~_t / N_m`` and ``Sigma~_m = (S_m + kappa C_pool) / (N_m + kappa) + floor I`` with
     ``S_m`` the weighted scatter and ``C_pool = sum_m S_m / N``;
-  - ``model="switching"`` (the DBN of Fig. 1 given ``X~``): the CLG layer by weighted
+  - ``view="switching"`` (the DBN of Fig. 1 given ``X~``): the CLG layer by weighted
     regressions of the residuals ``r_t = X~_t - A X~_{t-1}`` on ``B``:
     ``u_m = (B^T Q_m^{-1} B)^{-1} B^T Q_m^{-1} r̄_m`` (generalised least squares with the
     current ``Q_m``; ``r̄_m`` the ``gamma``-weighted mean residual), then ``Q_m`` the
@@ -29,7 +31,7 @@ climbs the likelihood of the demonstrations from that start. :func:`refine` alte
 ``regularization="map"`` (the default) mirrors the vocabulary's own regularisation
 (:mod:`dbnoil.expert.vocabulary`): the Dirichlet smoothing ``alpha`` of the transition
 counts and the covariance shrinkage ``kappa`` and floor, read from the model's
-configuration (``metadata["config"]["vocabulary"]``), with ``kappa`` at least
+configuration (``metadata["config"]["vocabulary"]``, :func:`map_priors`), with ``kappa`` at least
 :data:`MAP_MIN_SHRINKAGE` (10 pseudo-steps of the pooled covariance), so that EM
 maximises the posterior under those priors; and it holds out part of the demonstrations
 (``validation``) and returns the iterate with the best held-out log-likelihood,
@@ -41,28 +43,42 @@ model. ``regularization="none"`` is plain maximum-likelihood Baum-Welch (``alpha
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, Literal, NamedTuple
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-from dbnoil.errors import ConfigError, DataFormatError, ModelError
+from dbnoil._core.seeding import as_generator
+from dbnoil._core.validation import int_at_least
+from dbnoil.config import VocabularyConfig
+from dbnoil.errors import ConfigError, ModelError
+from dbnoil.expert._deprecation import warn
 from dbnoil.expert._sequence_base import (
     BACKENDS,
-    MODELS,
-    SequenceParams,
+    VIEWS,
     _as_sequences,
     _check_choice,
     _chunks,
     _emissions_of,
     _pad,
 )
+from dbnoil.expert.hmm import forward_backward
+from dbnoil.expert.params import ExpertParams
+from dbnoil.expert.sequence import BATCH_ELEMENTS, log_likelihood
 
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.expert.dbn import ExpertDBN
+__all__ = [
+    "MAP_MIN_SHRINKAGE",
+    "REGULARIZATIONS",
+    "EMResult",
+    "SufficientStatistics",
+    "expected_statistics",
+    "map_priors",
+    "maximization",
+    "run_em",
+    "split_sequences",
+]
 
-__all__ = ["REGULARIZATIONS", "Refinement", "SufficientStatistics", "refine"]
-
+Regularization = Literal["map", "none"]
 #: The choices of ``regularization=``.
 REGULARIZATIONS = ("map", "none")
 #: The least covariance shrinkage ``kappa`` (pseudo-steps) of ``regularization="map"``.
@@ -70,6 +86,21 @@ REGULARIZATIONS = ("map", "none")
 #: ``notebooks/02`` lost 80 nats); 10 gained on every one (+148 to +175 nats for 20
 #: held-out demonstrations under the HMM view, +66 to +116 under the switching model).
 MAP_MIN_SHRINKAGE = 10.0
+
+#: The names that moved to :mod:`dbnoil.expert.fitting` (EM on a model, not on its parameters).
+_MOVED = ("refine", "Refinement", "fit_and_refine")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _MOVED:
+        import importlib
+
+        warn(
+            f"dbnoil.expert.em.{name} is deprecated: it lives in dbnoil.expert.fitting "
+            "(run_em is EM on an ExpertParams)",
+        )
+        return getattr(importlib.import_module("dbnoil.expert.fitting"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class SufficientStatistics(NamedTuple):
@@ -108,21 +139,24 @@ class SufficientStatistics(NamedTuple):
     n_steps: int
 
 
-class Refinement(NamedTuple):
-    """The result of :func:`refine`.
+class EMResult(NamedTuple):
+    """The result of :func:`run_em`.
 
     Attributes
     ----------
-    expert:
-        The refined :class:`~dbnoil.expert.dbn.ExpertDBN` (the best iterate; see ``best_iteration``).
+    params:
+        The best iterate's parameters (see ``best_iteration``), its cluster prior the
+        clusters' expected occupancy.
     log_likelihood:
         ``(n + 1,)`` the training log-likelihood after ``0 .. n`` iterations (``0`` is the
-        start), under the refined ``model``.
+        start), under the refined ``view``.
     validation_log_likelihood:
         ``(n + 1,)`` the same on the held-out sequences (empty without validation).
     best_iteration:
         The iteration returned: the best held-out log-likelihood with validation, else
         the last.
+    iterations:
+        How many M-steps ran.
     stopped:
         Why it stopped: ``"iterations"``, ``"tol"`` or ``"validation"`` (no held-out
         improvement for ``patience`` iterations).
@@ -130,62 +164,20 @@ class Refinement(NamedTuple):
         How many sequences were used for fitting and held out.
     """
 
-    expert: ExpertDBN
+    params: ExpertParams
     log_likelihood: np.ndarray
     validation_log_likelihood: np.ndarray
     best_iteration: int
+    iterations: int
     stopped: str
     n_train: int
     n_validation: int
 
 
 # ------------------------------------------------------------------ inputs
-def _is_expert(obj: Any) -> bool:
-    """Whether ``obj`` is an :class:`~dbnoil.expert.dbn.ExpertDBN` (by its CPDs: this module does
-    not import :mod:`dbnoil.expert.dbn`, which imports it)."""
-    return all(
-        hasattr(obj, name)
-        for name in ("initial", "transition", "emission", "dynamics", "observation", "metadata")
-    ) and callable(getattr(obj, "initial_distribution", None))
-
-
-def _sequences_of(expert: ExpertDBN, demos: Any) -> list[np.ndarray]:
-    """The generalized-state sequences to fit: the model's training sequences (``None``),
-    a Demonstrations object (through the Null Force Filter of the model's configuration),
-    or ``(T, D)`` arrays."""
-    D = expert.means.shape[1]
-    if demos is None:
-        tr = expert.training
-        if tr is None:
-            raise ConfigError(
-                "this model has no training record: pass the demonstrations (or their "
-                "generalized states) to refine"
-            )
-        cuts = np.cumsum(np.asarray(tr.lengths))[:-1]
-        return [np.asarray(x) for x in np.split(np.asarray(tr.generalized_states), cuts)]
-    from dbnoil.data.demonstrations import Demonstrations
-
-    if isinstance(demos, Demonstrations):
-        from dbnoil.config import Config
-        from dbnoil.expert.filtering import NullForceFilter
-
-        cfg_dict = expert.metadata.get("config")
-        cfg = Config.from_dict(cfg_dict) if isinstance(cfg_dict, dict) else Config()
-        nff = NullForceFilter.from_config(cfg, dim=demos.dim, dt=demos.dt)
-        return list(nff.filter(demos).split("generalized_states"))
-    if isinstance(demos, np.ndarray) and demos.ndim == 2:
-        demos = [demos]
-    if not isinstance(demos, Sequence) or isinstance(demos, (str, bytes)):
-        raise DataFormatError(
-            "demos must be Demonstrations, a list of (T, D) generalized-state arrays or None, "
-            f"got {type(demos).__name__}"
-        )
-    return _as_sequences(list(demos), D)[0]
-
-
-def _split(
-    seqs: list[np.ndarray], validation: Any, seed: Any
-) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def split_sequences(
+    seqs: list[Any], validation: Any, seed: Any
+) -> tuple[list[Any], list[Any]]:
     """Training and held-out sequences. ``validation`` is ``None``/``0`` (no split), a
     fraction in ``(0, 1)`` of the sequences (held out evenly spaced, or at random when a
     ``seed`` is given), or an explicit list of held-out sequences."""
@@ -211,8 +203,6 @@ def _split(
     if seed is None:
         held = np.unique(np.floor((np.arange(k) + 0.5) * n / k).astype(int))
     else:
-        from dbnoil._core.seeding import as_generator
-
         held = np.sort(as_generator(seed).permutation(n)[:k])
     mask = np.zeros(n, dtype=bool)
     mask[held] = True
@@ -221,15 +211,28 @@ def _split(
     ]
 
 
-def _priors(expert: ExpertDBN, regularization: str, overrides: dict[str, Any]) -> dict[str, float]:
+def map_priors(
+    vocabulary: Mapping[str, Any] | None,
+    regularization: Regularization,
+    overrides: Mapping[str, float | None] | None = None,
+) -> dict[str, float]:
+    """The priors of the M-step: ``transition_prior`` (``alpha``), ``covariance_shrinkage``
+    (``kappa``) and ``covariance_floor``.
+
+    ``"map"``: those of the vocabulary's configuration ``vocabulary`` (a model's
+    ``metadata["config"]["vocabulary"]``; the defaults of
+    :class:`~dbnoil.config.VocabularyConfig` for what it lacks), with ``kappa`` at least
+    :data:`MAP_MIN_SHRINKAGE`; ``"none"``: all 0 (maximum likelihood). ``overrides``
+    replace any of them (non-negative numbers; ``None`` keeps it).
+
+    >>> map_priors(None, "map")["covariance_shrinkage"]
+    10.0
+    """
     if regularization == "none":
         base = {"transition_prior": 0.0, "covariance_shrinkage": 0.0, "covariance_floor": 0.0}
     else:
-        from dbnoil.config import VocabularyConfig
-
         voc = VocabularyConfig()
-        cfg = expert.metadata.get("config", {})
-        stored = cfg.get("vocabulary", {}) if isinstance(cfg, dict) else {}
+        stored = vocabulary if isinstance(vocabulary, Mapping) else {}
         base = {
             "transition_prior": float(stored.get("transition_smoothing", voc.transition_smoothing)),
             "covariance_shrinkage": max(
@@ -238,7 +241,7 @@ def _priors(expert: ExpertDBN, regularization: str, overrides: dict[str, Any]) -
             ),
             "covariance_floor": float(stored.get("covariance_floor", voc.covariance_floor)),
         }
-    for key, value in overrides.items():
+    for key, value in (overrides or {}).items():
         if value is None:
             continue
         if (
@@ -254,13 +257,12 @@ def _priors(expert: ExpertDBN, regularization: str, overrides: dict[str, Any]) -
 
 # ------------------------------------------------------------------ E-step
 def expected_statistics(
-    params: SequenceParams, seqs: list[np.ndarray], model: str, center: np.ndarray
+    params: ExpertParams, seqs: list[np.ndarray], view: str, center: np.ndarray
 ) -> SufficientStatistics:
-    """One E-step (numpy): forward-backward on every sequence, in padded batches."""
-    from dbnoil.expert import sequence
-
+    """One E-step (numpy): forward-backward on every sequence, in padded batches, from
+    the first step's distribution ``params.initial``."""
     M, D = np.shape(params.means)
-    L_all = _emissions_of(params, seqs, model)
+    L_all = _emissions_of(params, seqs, view)
     lengths = np.array([len(x) for x in seqs])
     A = np.asarray(params.A, dtype=float)
     ll = 0.0
@@ -270,18 +272,16 @@ def expected_statistics(
     sums = np.zeros((M, D))
     squares = np.zeros((M, D * D))
     occ = np.zeros(M)
-    for idx in _chunks(lengths, 3 * M + D * D, sequence._BATCH_ELEMENTS):
+    for idx in _chunks(lengths, 3 * M + D * D, BATCH_ELEMENTS):
         L, valid = _pad([L_all[i] for i in idx])
-        fb = sequence._forward_backward(
-            params.initial, params.transition, L, valid, idx, transitions=True
-        )
+        fb = forward_backward(params.initial, params.transition, L, valid, idx, transitions=True)
         ll += float(fb["log_c"].sum())
         gamma = fb["gamma"] * valid[:, :, None]
         first += gamma[:, 0].sum(axis=0)
         trans += fb["xi"]
         occ += gamma.sum(axis=(0, 1))
         Y, _ = _pad([seqs[i] for i in idx])  # (B, T, D)
-        if model == "hmm":
+        if view == "hmm":
             g, y = gamma.reshape(-1, M), (Y - center).reshape(-1, D)
         else:
             R = Y[:, 1:] - Y[:, :-1] @ A.T
@@ -320,15 +320,17 @@ def _check_pd(covs: np.ndarray, what: str, regularization: str) -> None:
 
 def maximization(
     stats: SufficientStatistics,
-    params: SequenceParams,
-    model: str,
+    params: ExpertParams,
+    view: str,
     center: np.ndarray,
-    B_input: np.ndarray,
-    priors: dict[str, float],
+    priors: Mapping[str, float],
     regularization: str,
-) -> tuple[SequenceParams, np.ndarray | None]:
-    """One closed-form M-step (see the module docstring); returns the new parameters and,
-    for ``"switching"``, the new CLG inputs ``u_m (M, k)``."""
+) -> ExpertParams:
+    """One closed-form M-step (see the module docstring): the new parameters.
+
+    ``"hmm"`` changes ``initial``, ``transition``, ``means`` and ``covariances``;
+    ``"switching"`` changes ``initial``, ``transition``, the CLG ``inputs`` and ``noise``
+    (a cluster without expected steps keeps its values)."""
     M = np.shape(params.means)[0]
     alpha = priors["transition_prior"]
     kappa, floor = priors["covariance_shrinkage"], priors["covariance_floor"]
@@ -341,16 +343,16 @@ def maximization(
     used = stats.weights > 1e-12 * max(float(stats.weights.max()), 1e-300)
     n = np.where(used, stats.weights, 1.0)
     mean_y = stats.sums / n[:, None]
-    if model == "hmm":
+    if view == "hmm":
         scatter = stats.squares - n[:, None, None] * mean_y[:, :, None] * mean_y[:, None, :]
         scatter[~used] = 0.0
         covs = _shrunk(scatter, np.where(used, stats.weights, 0.0), kappa, floor)
         means = np.where(used[:, None], mean_y + center, params.means)
         covs = np.where(used[:, None, None], covs, params.covariances)
         _check_pd(covs, "covariance", regularization)
-        return params._replace(initial=p0, transition=T, means=means, covariances=covs), None
+        return params._replace(initial=p0, transition=T, means=means, covariances=covs)
     # switching: GLS of the mean residual on B with the current Q_m, then Q_m about B u_m
-    Bm = B_input
+    Bm = np.asarray(params.B, dtype=float)
     Qinv = np.linalg.inv(params.noise)
     lhs = np.einsum("dk,mde,el->mkl", Bm, Qinv, Bm)
     rhs = np.einsum("dk,mde,me->mk", Bm, Qinv, mean_y)
@@ -366,140 +368,125 @@ def maximization(
     scatter[~used] = 0.0
     Q = _shrunk(scatter, np.where(used, stats.weights, 0.0), kappa, floor)
     Q = np.where(used[:, None, None], Q, params.noise)
-    c = np.where(used[:, None], c, params.offsets)
+    u = np.where(used[:, None], u, params.inputs)
     _check_pd(Q, "process noise", regularization)
-    return params._replace(initial=p0, transition=T, offsets=c, noise=Q), u
+    return params._replace(initial=p0, transition=T, inputs=u, noise=Q)
 
 
 # ------------------------------------------------------------------ the loop
-def refine(
-    expert: ExpertDBN,
-    demos: Any = None,
+def run_em(
+    params: ExpertParams,
+    train: Sequence[np.ndarray],
+    held: Sequence[np.ndarray] = (),
     *,
+    view: Literal["hmm", "switching"] = "hmm",
+    regularization: Regularization = "map",
+    priors: Mapping[str, float] | None = None,
     iterations: int = 20,
-    model: Literal["hmm", "switching"] = "hmm",
-    regularization: Literal["map", "none"] = "map",
-    validation: float | Sequence[np.ndarray] | None = 0.25,
     tol: float | None = 1e-4,
     patience: int = 2,
-    seed: Any = None,
-    transition_prior: float | None = None,
-    covariance_shrinkage: float | None = None,
-    covariance_floor: float | None = None,
     backend: Literal["numpy", "torch"] = "numpy",
     device: Any = None,
-) -> Refinement:
-    """Refine an expert by EM (Baum-Welch) from its current parameters.
+) -> EMResult:
+    """EM (Baum-Welch) from ``params`` on the generalized-state sequences ``train``.
 
     Parameters
     ----------
-    expert:
-        The start, e.g. the GNG-U model of :func:`dbnoil.fit_expert`.
-    demos:
-        :class:`~dbnoil.data.demonstrations.Demonstrations` (filtered by the model's Null Force
-        Filter configuration), a list of ``(T, D)`` generalized-state sequences, or
-        ``None`` for the model's own training sequences.
-    iterations:
-        At most this many EM iterations.
-    model:
+    params:
+        The start (``expert.params``); its ``initial`` is the first step's distribution.
+    train:
+        ``(T, D)`` generalized-state sequences to fit.
+    held:
+        Held-out sequences: with any, the iterate with the best held-out
+        log-likelihood is returned (the start included), and EM stops after
+        ``patience`` iterations without a held-out improvement.
+    view:
         ``"hmm"`` refines ``P(S_0)``, the transition matrix and the cluster Gaussians
         under the HMM view; ``"switching"`` refines ``P(S_0)``, the transition matrix
-        and the CLG inputs and noise under the DBN given ``X~`` (see the module
-        docstring).
+        and the CLG inputs and noise under the DBN given ``X~`` (the module docstring).
     regularization:
-        ``"map"``: the vocabulary's priors (``alpha``, ``kappa``, floor; override them
-        with ``transition_prior``, ``covariance_shrinkage``, ``covariance_floor``).
-        ``"none"``: maximum likelihood (plain Baum-Welch; pass ``validation=None`` too
-        for the textbook algorithm on every sequence).
-    validation:
-        The held-out sequences: a fraction of ``demos`` (evenly spaced, or drawn with
-        ``seed``), an explicit list, or ``None`` (fit on every sequence; stop on
-        ``tol`` or ``iterations`` only). With validation, the iterate with the best
-        held-out log-likelihood is returned (the start included), and EM stops after
-        ``patience`` iterations without a held-out improvement.
+        ``"map"`` or ``"none"``: checked against ``priors`` only in the hint of a
+        singular covariance.
+    priors:
+        The M-step's ``transition_prior``, ``covariance_shrinkage`` and
+        ``covariance_floor`` (:func:`map_priors`; by default those of ``"map"`` with the
+        default vocabulary).
+    iterations:
+        At most this many EM iterations.
     tol:
         Stop when the training log-likelihood rises by less than ``tol`` nats per step
         in an iteration (``None``: never).
-    seed:
-        Seed or Generator of a random validation split (``None``: evenly spaced).
     backend, device:
         ``"torch"`` runs the E-steps with PyTorch on ``device``
         (:mod:`dbnoil.expert._torch_backend`).
 
     Returns
     -------
-    Refinement
-        The refined expert (``metadata["refinement"]`` repeats the report) and the
-        per-iteration log-likelihoods.
-    """
-    from dbnoil.expert.cpds import (
-        ClusterGaussianCPD,
-        ConditionalLinearGaussianCPD,
-        InitialCPD,
-        TransitionCPD,
-    )
-    from dbnoil.expert.inference import _check_int
-    from dbnoil.expert.sequence import log_likelihood, params_from_model
+    EMResult
+        The best parameters and the per-iteration log-likelihoods.
 
-    if not _is_expert(expert):
-        raise ModelError(f"refine needs an ExpertDBN, got {type(expert).__name__}")
-    _check_choice(model, "model", MODELS)
+    Raises
+    ------
+    ConfigError
+        An unknown ``view``, ``regularization`` or ``backend``, or a bad number.
+    ModelError
+        An M-step made a covariance singular.
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(12, seed=3), seed=3)
+    >>> seqs = expert.training.split()
+    >>> res = run_em(expert.params, seqs[:9], seqs[9:], iterations=3)
+    >>> bool(res.validation_log_likelihood[res.best_iteration] >= res.validation_log_likelihood[0])
+    True
+    """
+    _check_choice(view, "view", VIEWS)
     _check_choice(regularization, "regularization", REGULARIZATIONS)
     _check_choice(backend, "backend", BACKENDS)
-    iterations = _check_int(iterations, "iterations", 0)
-    patience = _check_int(patience, "patience", 1)
+    iterations = int_at_least("iterations", iterations, 0)
+    patience = int_at_least("patience", patience, 1)
     if tol is not None and (
         isinstance(tol, bool) or not isinstance(tol, (int, float)) or not math.isfinite(tol)
     ):
         raise ConfigError(f"tol must be a finite number or None, got {tol!r}")
-    priors = _priors(
-        expert,
-        regularization,
-        {
-            "transition_prior": transition_prior,
-            "covariance_shrinkage": covariance_shrinkage,
-            "covariance_floor": covariance_floor,
-        },
-    )
-    seqs = _sequences_of(expert, demos)
-    train, held = _split(seqs, validation, seed)
-    held = _as_sequences(held, expert.means.shape[1])[0] if held else []
-    params = params_from_model(expert, "model")
+    priors = dict(map_priors(None, regularization) if priors is None else priors)
+    D = np.shape(params.means)[1]
+    train = _as_sequences(list(train), D)[0]
+    held = _as_sequences(list(held), D)[0] if len(held) else []
     center = np.asarray(params.means).mean(axis=0)
-    B_input = np.asarray(expert.dynamics.B)
-    inputs = np.asarray(expert.dynamics.inputs)
     n_steps = sum(len(x) for x in train)
 
     if backend == "torch":
         from dbnoil.expert import _torch_backend
 
-        def estep(p: SequenceParams) -> SufficientStatistics:
+        def estep(p: ExpertParams) -> SufficientStatistics:
             return SufficientStatistics(
-                *_torch_backend.expected_statistics(p, train, model, center, device=device)
+                *_torch_backend.expected_statistics(p, train, view, center, device=device)
             )
 
-        def held_ll(p: SequenceParams) -> float:
-            return float(sum(_torch_backend.run(p, held, model, "loglik", device=device)))
+        def held_ll(p: ExpertParams) -> float:
+            return float(sum(_torch_backend.run(p, held, view, "loglik", device=device)))
     else:
         if device is not None:
             raise ConfigError("device= is an option of backend='torch'")
 
-        def estep(p: SequenceParams) -> SufficientStatistics:
-            return expected_statistics(p, train, model, center)
+        def estep(p: ExpertParams) -> SufficientStatistics:
+            return expected_statistics(p, train, view, center)
 
-        def held_ll(p: SequenceParams) -> float:
-            return float(sum(log_likelihood(p, held, model=model)))  # type: ignore[arg-type]
+        def held_ll(p: ExpertParams) -> float:
+            return float(sum(log_likelihood(p, held, view=view)))  # type: ignore[arg-type]
 
     history: list[float] = []
     val_history: list[float] = []
-    iterates: list[tuple[SequenceParams, np.ndarray, np.ndarray]] = []
+    iterates: list[tuple[ExpertParams, np.ndarray]] = []
     best = 0
     stopped = "iterations"
     it = 0
     while True:
         stats = estep(params)
         history.append(stats.log_likelihood)
-        iterates.append((params, inputs, stats.occupancy))
+        iterates.append((params, stats.occupancy))
         if held:
             val_history.append(held_ll(params))
             if val_history[-1] > val_history[best]:
@@ -514,87 +501,18 @@ def refine(
         if tol is not None and it > 0 and (history[-1] - history[-2]) < tol * n_steps:
             stopped = "tol"
             break
-        params, new_inputs = maximization(
-            stats, params, model, center, B_input, priors, regularization
-        )
-        if new_inputs is not None:
-            inputs = new_inputs
+        params = maximization(stats, params, view, center, priors, regularization)
         it += 1
-    p_best, u_best, occ_best = iterates[best]  # every iterate is small: all are kept
-    dyn = expert.dynamics
-    dynamics = (
-        ConditionalLinearGaussianCPD(dyn.A, dyn.B, u_best, p_best.noise)
-        if model == "switching"
-        else dyn
-    )
-    occ = occ_best / occ_best.sum() if occ_best.sum() > 0 else None
-    report = {
-        "model": model,
-        "regularization": regularization,
-        "priors": priors,
-        "iterations": it,
-        "best_iteration": best,
-        "stopped": stopped,
-        "log_likelihood": [float(v) for v in history],
-        "validation_log_likelihood": [float(v) for v in val_history],
-        "n_train": len(train),
-        "n_validation": len(held),
-    }
-    metadata = dict(expert.metadata)
-    metadata["refinement"] = report
-    refined = type(expert)(
-        InitialCPD(p_best.initial),
-        TransitionCPD(p_best.transition),
-        ClusterGaussianCPD(p_best.means, p_best.covariances),
-        dynamics,
-        expert.observation,
-        dt=expert.dt,
-        cluster_prior=occ,
-        training=expert.training,
-        metadata=metadata,
-    )
-    return Refinement(
-        refined,
+    p_best, occ_best = iterates[best]  # every iterate is small: all are kept
+    if occ_best.sum() > 0:
+        p_best = p_best._replace(cluster_prior=occ_best / occ_best.sum())
+    return EMResult(
+        p_best,
         np.array(history),
         np.array(val_history),
         best,
+        it,
         stopped,
         len(train),
         len(held),
     )
-
-
-def fit_and_refine(fit: Any, demos: Any, config: Any, seed: Any, options: Any) -> ExpertDBN:
-    """:func:`dbnoil.fit_expert` with ``refine=options``: GNG-U on the demonstrations not
-    held out, then :func:`refine` from that vocabulary, with the held-out ones as the
-    validation set (so that they are unseen by the start as well as by EM).
-
-    ``fit`` is :func:`dbnoil.expert.fitting.fit_expert` without ``refine`` (passed in, so that
-    this module does not import :mod:`dbnoil.expert.fitting`, which imports it). ``options`` is
-    ``True`` (the defaults of :func:`refine`) or a dict of its keyword
-    arguments; ``validation`` there is the fraction of the demonstrations held out
-    (default 0.25; ``None`` fits GNG-U and EM on all of them, without validation).
-    """
-    from dbnoil.data.demonstrations import Demonstrations
-
-    if options is True:
-        opts: dict[str, Any] = {}
-    elif isinstance(options, dict):
-        opts = dict(options)
-    else:
-        raise ConfigError(f"refine must be True or a dict of refine() options, got {options!r}")
-    if not isinstance(demos, Demonstrations):
-        raise DataFormatError(f"demos must be Demonstrations, got {type(demos).__name__}")
-    validation = opts.pop("validation", 0.25)
-    if validation is None:
-        expert = fit(demos, config, seed=seed)
-        return refine(expert, demos, validation=None, **opts).expert
-    if isinstance(validation, (list, tuple)):
-        raise ConfigError("fit_expert(refine=...) takes validation as a fraction or None")
-    idx = np.arange(len(demos))
-    split_seed = opts.get("seed")
-    train_idx, held_idx = _split(list(idx), validation, split_seed)
-    train = demos.subset(np.asarray(train_idx))
-    held = demos.subset(np.asarray(held_idx))
-    expert = fit(train, config, seed=seed)
-    return refine(expert, train, validation=_sequences_of(expert, held), **opts).expert

@@ -1,5 +1,5 @@
-"""The expert's file format (:class:`~dbnoil.expert.dbn.ExpertDBN`), in the container of
-:mod:`dbnoil._core.persistence`.
+"""The expert's file format (an :class:`~dbnoil.expert.dbn.ExpertDBN`'s parameters, training
+record and metadata), in the container of :mod:`dbnoil._core.persistence`.
 
 Expert file, ``format = "dbnoil-expert"``, ``format_version = 1``
 ------------------------------------------------------------------
@@ -88,7 +88,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -101,14 +101,14 @@ from dbnoil.expert.cpds import (
     InitialCPD,
     LinearGaussianCPD,
     TransitionCPD,
+    check_model_cpds,
 )
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.params import ExpertLike, ExpertParams, TrainingRecord, as_params
 
 __all__ = [
     "EXPERT_FORMAT",
     "EXPERT_FORMAT_VERSION",
+    "ExpertParts",
     "expert_layout",
     "expert_parts",
     "expert_payload",
@@ -328,35 +328,71 @@ def _metadata_json(metadata: Any) -> str:
     return text
 
 
-def expert_payload(
-    model: ExpertDBN, path: PathLike = "<memory>"
-) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """The expert's header keys and arrays, as :func:`save_expert` stores them.
+class ExpertParts(NamedTuple):
+    """What an expert file holds: the parameters, the training record (or None) and the
+    metadata (:func:`expert_parts`)."""
 
-    Other file kinds (a learner's checkpoint) embed an expert with these, under
-    their own prefix; :func:`expert_from_payload` is the inverse. ``path`` only
-    names the destination in error messages.
+    params: ExpertParams
+    training: TrainingRecord | None
+    metadata: dict[str, Any]
+
+
+def _cpds_of(params: ExpertParams) -> list[Any]:
+    return [
+        InitialCPD(params.initial),
+        TransitionCPD(params.transition),
+        ClusterGaussianCPD(params.means, params.covariances),
+        ConditionalLinearGaussianCPD(params.A, params.B, params.inputs, params.noise),
+        LinearGaussianCPD(params.H, params.R),
+    ]
+
+
+#: Each CPD's parameter (the file's ``<cpd>/<field>``) in the parameters bundle.
+_PARAMS_FIELD = {
+    "initial/probabilities": "initial",
+    "transition/matrix": "transition",
+    "emission/means": "means",
+    "emission/covariances": "covariances",
+    "dynamics/A": "A",
+    "dynamics/B": "B",
+    "dynamics/inputs": "inputs",
+    "dynamics/noise": "noise",
+    "observation/H": "H",
+    "observation/R": "R",
+    "cluster_prior": "cluster_prior",
+}
+
+
+def expert_payload(
+    expert: ExpertLike, path: PathLike = "<memory>"
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The expert's header keys and arrays, as ``ExpertDBN.save`` stores them.
+
+    ``expert`` is a model (its ``params``, ``training`` and ``metadata``). Other file
+    kinds (a learner's checkpoint) embed an expert with these, under their own prefix;
+    :func:`expert_parts` reads them back. ``path`` only names the destination in error
+    messages. Raises :class:`~dbnoil.errors.ModelError` for a model that cannot be stored
+    faithfully.
     """
-    if not callable(getattr(model, "check_model", None)) or not hasattr(model, "cluster_prior"):
-        raise ModelError(f"an expert file needs an ExpertDBN, got {type(model).__name__}")
     where = f"cannot save {os.fspath(path)}"
     try:
-        model.check_model()
-        metadata_text = _metadata_json(model.metadata)
+        params = as_params(expert)
+        if not is_finite_number(params.dt) or not params.dt > 0:
+            raise ModelError(f"dt must be a positive number, got {params.dt!r}")
+        check_model_cpds(*_cpds_of(params), cluster_prior=np.asarray(params.cluster_prior))
+        metadata_text = _metadata_json(getattr(expert, "metadata", None))
     except ModelError as exc:
         raise ModelError(f"{where}: {exc}") from exc
-    arrays: dict[str, np.ndarray] = {}
-    for name, _, _ in _CPDS:
-        params = getattr(model, name).arrays()
-        for field in _CPD_FIELDS[name]:
-            arrays[f"{name}/{field}"] = np.asarray(params[field])
-    arrays["cluster_prior"] = np.asarray(model.cluster_prior)
+    arrays: dict[str, np.ndarray] = {
+        name: np.asarray(getattr(params, field)) for name, field in _PARAMS_FIELD.items()
+    }
+    record_obj = getattr(expert, "training", None)
     training = None
-    if model.training is not None:
-        if not callable(getattr(model.training, "arrays", None)):
+    if record_obj is not None:
+        if not isinstance(record_obj, TrainingRecord):
             raise ModelError(f"{where}: training must be a TrainingRecord")
         training = _training_names()
-        record = model.training.arrays()
+        record = record_obj.arrays()
         for field, name in training.items():
             arrays[name] = np.asarray(record[field])
     problems = _dtype_problems(arrays)
@@ -367,9 +403,9 @@ def expert_payload(
     if problems:
         raise ModelError(f"{where}:\n  - " + "\n  - ".join(problems))
     header = {
-        "dt": model.dt,
-        "n_clusters": int(model.n_clusters),
-        "dim": int(model.dim),
+        "dt": float(params.dt),
+        "n_clusters": int(params.n_clusters),
+        "dim": int(params.dim),
         "cpds": expert_layout(),
         "cluster_prior": "cluster_prior",
         "training": training,
@@ -380,14 +416,13 @@ def expert_payload(
 
 def expert_parts(
     path: PathLike, header: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
-) -> dict[str, Any]:
+) -> ExpertParts:
     """Validate an expert's header keys and arrays; return what builds the model.
 
-    The inverse of :func:`expert_payload`: a dict with ``cpds`` (the five CPD
-    objects in the template's order), ``dt``, ``cluster_prior``, ``training`` (the
-    record's fields as a dict, or None) and ``metadata``;
-    :meth:`dbnoil.expert.dbn.ExpertDBN.from_payload` builds the model from it. Every problem
-    raises :class:`~dbnoil.errors.ModelFormatError` naming ``path``.
+    The inverse of :func:`expert_payload`: the :class:`ExpertParts` (parameters,
+    training record or None, metadata);
+    :func:`dbnoil.expert.dbn.expert_from_payload` builds the model from them. Every
+    problem raises :class:`~dbnoil.errors.ModelFormatError` naming ``path``.
     """
     missing = [key for key in _EXPERT_KEYS if key not in header]
     if missing:
@@ -448,22 +483,11 @@ def expert_parts(
         )
     training = None
     if has_training:
-        training = {field: arrays[f"training/{field}"] for field in _TRAINING_FIELDS}
-    try:
-        cpds = [
-            cls(**{field: arrays[f"{name}/{field}"] for field in _CPD_FIELDS[name]})
-            for name, cls, _ in _CPDS
-        ]
-    # ModelError is a ValueError; the others guard against numpy surprises in the checks.
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        raise format_error(path, f"the stored model is invalid: {exc}") from exc
-    return {
-        "cpds": cpds,
-        "dt": dt,
-        "cluster_prior": arrays["cluster_prior"],
-        "training": training,
-        "metadata": header["metadata"],
-    }
+        training = TrainingRecord(
+            **{field: arrays[f"training/{field}"] for field in _TRAINING_FIELDS}
+        )
+    params = ExpertParams(**{f: arrays[n] for n, f in _PARAMS_FIELD.items()}, dt=float(dt))
+    return ExpertParts(params, training, header["metadata"])
 
 
 register_format("expert", EXPERT_FORMAT_VERSION, {})

@@ -43,16 +43,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from dbnoil._core.reprs import dataclass_repr
+from dbnoil.config import Config, FilterConfig
+from dbnoil.data.demonstrations import Demonstrations
 from dbnoil.errors import ConfigError, DataFormatError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.config import Config, FilterConfig
-    from dbnoil.data.demonstrations import Demonstrations
 
 __all__ = ["FilterResult", "NullForceFilter", "generalized_velocity"]
 
@@ -255,8 +252,6 @@ class NullForceFilter:
 
         ``dt`` defaults to ``config.world.dt`` (0.5 s when only a ``FilterConfig`` is given).
         """
-        from dbnoil.config import Config, FilterConfig
-
         if config is None:
             config = Config()
         if isinstance(config, Config):

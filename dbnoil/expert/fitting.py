@@ -1,17 +1,28 @@
-"""Fitting the expert DBN from demonstrations (Section II-A, III-B).
+"""Fitting the expert DBN from demonstrations (Section II-A, III-B), and refining it by EM.
 
 Null Force Filter -> generalized errors -> GNG-U -> vocabulary and transition matrix
 (:mod:`dbnoil.expert.vocabulary`), then the conditional linear Gaussian dynamics of Fig. 1
-with each cluster's process noise estimated from one-step residuals.
+with each cluster's process noise estimated from one-step residuals
+(:func:`fit_expert`). :func:`refine` runs EM (:func:`dbnoil.expert.em.run_em`) from a
+fitted model on its demonstrations.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Literal
+import dataclasses
+import json
+from collections.abc import Sequence
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-from dbnoil.errors import ConfigError, DataFormatError
+from dbnoil._core.seeding import SeedLike
+from dbnoil._version import __version__
+from dbnoil.config import Config, WorldConfig
+from dbnoil.data.demonstrations import Demonstrations, check_moves
+from dbnoil.errors import ConfigError, DataFormatError, ModelError
+from dbnoil.expert._deprecation import UNSET
+from dbnoil.expert._sequence_base import _as_sequences, view_of
 from dbnoil.expert.cpds import (
     ClusterGaussianCPD,
     ConditionalLinearGaussianCPD,
@@ -19,14 +30,14 @@ from dbnoil.expert.cpds import (
     LinearGaussianCPD,
     TransitionCPD,
 )
-from dbnoil.expert.dbn import ExpertDBN, TrainingRecord
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.em import map_priors, run_em, split_sequences
+from dbnoil.expert.filtering import NullForceFilter
+from dbnoil.expert.params import TrainingRecord
+from dbnoil.expert.vocabulary import fit_vocabulary, resolve_scale
+from dbnoil.world.from_data import world_fits, world_from_demonstrations
 
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil._core.seeding import SeedLike
-    from dbnoil.config import Config, WorldConfig
-    from dbnoil.data.demonstrations import Demonstrations
-
-__all__ = ["EXPERT_SECTIONS", "fit_expert", "world_dict"]
+__all__ = ["EXPERT_SECTIONS", "Refinement", "fit_expert", "refine", "world_dict"]
 
 #: The configuration sections that shape an expert model (kept in its metadata).
 EXPERT_SECTIONS = ("world", "teacher", "filter", "gng", "vocabulary")
@@ -80,9 +91,9 @@ def fit_expert(
     one-step residuals of the training generalized states, and ``R = r I`` from the
     filter configuration.
 
-    ``refine=True`` (or a dict of :func:`dbnoil.expert.em.refine` options) then refines the
+    ``refine=True`` (or a dict of :func:`refine` options) then refines the
     model by regularised EM, holding out part of the demonstrations (from GNG-U too)
-    to stop on (see :func:`dbnoil.expert.em.fit_and_refine`).
+    to stop on (see :func:`fit_and_refine`).
 
     Units: the filter's and vocabulary's unit-bearing settings are read in the data's
     units (``vocabulary.scale``, :func:`dbnoil.expert.vocabulary.resolve_scale`), the DBN's
@@ -111,18 +122,13 @@ def fit_expert(
     >>> expert.check_model()
     True
     """
-    from dbnoil.config import Config
-    from dbnoil.expert.vocabulary import fit_vocabulary, resolve_scale
-
     cfg = Config() if config is None else config
     if not isinstance(cfg, Config):
         raise ConfigError(f"config must be a dbnoil.Config, got {type(cfg).__name__}")
     _check_demonstrations(demos)
     implied = _implied_world(demos, cfg, world)
     if refine:
-        from dbnoil.expert.em import fit_and_refine
-
-        return fit_and_refine(fit_expert, demos, config, seed, refine)
+        return fit_and_refine(demos, config, seed, refine)
     absolute, scale = resolve_scale(cfg, demos)
     voc = fit_vocabulary(demos, absolute, seed=seed)
     D = voc.means.shape[1]
@@ -155,10 +161,8 @@ def fit_expert(
         dwell_time=voc.dwell_time,
         edges=edges,
     )
-    import dbnoil
-
     metadata = {
-        "created_by": f"dbnoil {dbnoil.__version__}",
+        "created_by": f"dbnoil {__version__}",
         "config": {k: v for k, v in cfg.to_dict().items() if k in EXPERT_SECTIONS},
         "seed": seed if isinstance(seed, (int, type(None))) else repr(seed),
         "n_trajectories": int(lengths.size),
@@ -186,15 +190,10 @@ def fit_expert(
 
 def world_dict(world: WorldConfig) -> dict[str, Any]:
     """A world as JSON-ready metadata (as the ``world`` section of :meth:`Config.to_dict`)."""
-    import dataclasses
-    import json
-
     return json.loads(json.dumps(dataclasses.asdict(world)))
 
 
 def _check_demonstrations(demos: Any) -> None:
-    from dbnoil.data.demonstrations import Demonstrations, check_moves
-
     if not isinstance(demos, Demonstrations):
         raise DataFormatError(
             f"fit_expert needs Demonstrations, got {type(demos).__name__} "
@@ -207,9 +206,6 @@ def _check_demonstrations(demos: Any) -> None:
 
 def _implied_world(demos: Any, cfg: Config, world: Any) -> WorldConfig:
     """The world the expert carries (see :func:`fit_expert`)."""
-    from dbnoil.config import WorldConfig
-    from dbnoil.world.from_data import world_fits, world_from_demonstrations
-
     if isinstance(world, WorldConfig):
         return world
     if world == "data":
@@ -229,3 +225,240 @@ def _implied_world(demos: Any, cfg: Config, world: Any) -> WorldConfig:
             f"half side {cfg.world.arena_half_size:g} around {list(cfg.world.arena_center)})"
         )
     return world_from_demonstrations(demos)
+
+
+# ------------------------------------------------------------------ EM on a model
+class Refinement(NamedTuple):
+    """The result of :func:`refine`.
+
+    Attributes
+    ----------
+    expert:
+        The refined :class:`~dbnoil.expert.dbn.ExpertDBN` (the best iterate; see ``best_iteration``).
+    log_likelihood:
+        ``(n + 1,)`` the training log-likelihood after ``0 .. n`` iterations (``0`` is the
+        start), under the refined ``view``.
+    validation_log_likelihood:
+        ``(n + 1,)`` the same on the held-out sequences (empty without validation).
+    best_iteration:
+        The iteration returned: the best held-out log-likelihood with validation, else
+        the last.
+    stopped:
+        Why it stopped: ``"iterations"``, ``"tol"`` or ``"validation"`` (no held-out
+        improvement for ``patience`` iterations).
+    n_train, n_validation:
+        How many sequences were used for fitting and held out.
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(12, seed=3), seed=3)
+    >>> res = refine(expert, iterations=2)
+    >>> res.n_train, res.n_validation, res.expert.n_clusters == expert.n_clusters
+    (9, 3, True)
+    """
+
+    expert: ExpertDBN
+    log_likelihood: np.ndarray
+    validation_log_likelihood: np.ndarray
+    best_iteration: int
+    stopped: str
+    n_train: int
+    n_validation: int
+
+
+def _sequences_of(expert: ExpertDBN, demos: Any) -> list[np.ndarray]:
+    """The generalized-state sequences to fit: the model's training sequences (``None``),
+    a Demonstrations object (through the Null Force Filter of the model's configuration),
+    or ``(T, D)`` arrays."""
+    D = expert.means.shape[1]
+    if demos is None:
+        tr = expert.training
+        if tr is None:
+            raise ConfigError(
+                "this model has no training record: pass the demonstrations (or their "
+                "generalized states) to refine"
+            )
+        cuts = np.cumsum(np.asarray(tr.lengths))[:-1]
+        return [np.asarray(x) for x in np.split(np.asarray(tr.generalized_states), cuts)]
+    if isinstance(demos, Demonstrations):
+        cfg_dict = expert.metadata.get("config")
+        cfg = Config.from_dict(cfg_dict) if isinstance(cfg_dict, dict) else Config()
+        nff = NullForceFilter.from_config(cfg, dim=demos.dim, dt=demos.dt)
+        return list(nff.filter(demos).split("generalized_states"))
+    if isinstance(demos, np.ndarray) and demos.ndim == 2:
+        demos = [demos]
+    if not isinstance(demos, Sequence) or isinstance(demos, (str, bytes)):
+        raise DataFormatError(
+            "demos must be Demonstrations, a list of (T, D) generalized-state arrays or None, "
+            f"got {type(demos).__name__}"
+        )
+    return _as_sequences(list(demos), D)[0]
+
+
+def refine(
+    expert: ExpertDBN,
+    demos: Any = None,
+    *,
+    iterations: int = 20,
+    view: Literal["hmm", "switching"] = "hmm",
+    regularization: Literal["map", "none"] = "map",
+    validation: float | Sequence[np.ndarray] | None = 0.25,
+    tol: float | None = 1e-4,
+    patience: int = 2,
+    seed: Any = None,
+    transition_prior: float | None = None,
+    covariance_shrinkage: float | None = None,
+    covariance_floor: float | None = None,
+    backend: Literal["numpy", "torch"] = "numpy",
+    device: Any = None,
+    model: Any = UNSET,
+) -> Refinement:
+    """Refine an expert by EM (Baum-Welch) from its current parameters.
+
+    Parameters
+    ----------
+    expert:
+        The start, e.g. the GNG-U model of :func:`fit_expert`.
+    demos:
+        :class:`~dbnoil.data.demonstrations.Demonstrations` (filtered by the model's Null Force
+        Filter configuration), a list of ``(T, D)`` generalized-state sequences, or
+        ``None`` for the model's own training sequences.
+    iterations:
+        At most this many EM iterations.
+    view:
+        ``"hmm"`` refines ``P(S_0)``, the transition matrix and the cluster Gaussians
+        under the HMM view; ``"switching"`` refines ``P(S_0)``, the transition matrix
+        and the CLG inputs and noise under the DBN given ``X~`` (see
+        :mod:`dbnoil.expert.em`). ``model=``, its former name, works for one release.
+    regularization:
+        ``"map"``: the vocabulary's priors (``alpha``, ``kappa``, floor; override them
+        with ``transition_prior``, ``covariance_shrinkage``, ``covariance_floor``).
+        ``"none"``: maximum likelihood (plain Baum-Welch; pass ``validation=None`` too
+        for the textbook algorithm on every sequence).
+    validation:
+        The held-out sequences: a fraction of ``demos`` (evenly spaced, or drawn with
+        ``seed``), an explicit list, or ``None`` (fit on every sequence; stop on
+        ``tol`` or ``iterations`` only). With validation, the iterate with the best
+        held-out log-likelihood is returned (the start included), and EM stops after
+        ``patience`` iterations without a held-out improvement.
+    tol:
+        Stop when the training log-likelihood rises by less than ``tol`` nats per step
+        in an iteration (``None``: never).
+    seed:
+        Seed or Generator of a random validation split (``None``: evenly spaced).
+    backend, device:
+        ``"torch"`` runs the E-steps with PyTorch on ``device``
+        (:mod:`dbnoil.expert._torch_backend`).
+
+    Returns
+    -------
+    Refinement
+        The refined expert (``metadata["refinement"]`` repeats the report) and the
+        per-iteration log-likelihoods.
+
+    Raises
+    ------
+    ModelError
+        ``expert`` is not an :class:`~dbnoil.expert.dbn.ExpertDBN`, or EM made a
+        covariance singular.
+    ConfigError
+        A bad option.
+    DataFormatError
+        Bad demonstrations.
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(12, seed=3), seed=3)
+    >>> refined = refine(expert, iterations=2).expert
+    >>> refined.metadata["refinement"]["view"], refined.check_model()
+    ('hmm', True)
+    """
+    if not isinstance(expert, ExpertDBN):
+        raise ModelError(f"refine needs an ExpertDBN, got {type(expert).__name__}")
+    view = view_of(view, model, "refine")
+    cfg = expert.metadata.get("config", {})
+    stored = cfg.get("vocabulary") if isinstance(cfg, dict) else None
+    priors = map_priors(
+        stored,
+        regularization,
+        {
+            "transition_prior": transition_prior,
+            "covariance_shrinkage": covariance_shrinkage,
+            "covariance_floor": covariance_floor,
+        },
+    )
+    seqs = _sequences_of(expert, demos)
+    train, held = split_sequences(seqs, validation, seed)
+    res = run_em(
+        expert.params,
+        train,
+        held,
+        view=view,
+        regularization=regularization,
+        priors=priors,
+        iterations=iterations,
+        tol=tol,
+        patience=patience,
+        backend=backend,
+        device=device,
+    )
+    report = {
+        "view": view,
+        "regularization": regularization,
+        "priors": priors,
+        "iterations": res.iterations,
+        "best_iteration": res.best_iteration,
+        "stopped": res.stopped,
+        "log_likelihood": [float(v) for v in res.log_likelihood],
+        "validation_log_likelihood": [float(v) for v in res.validation_log_likelihood],
+        "n_train": res.n_train,
+        "n_validation": res.n_validation,
+    }
+    metadata = dict(expert.metadata)
+    metadata["refinement"] = report
+    refined = ExpertDBN(res.params, training=expert.training, metadata=metadata)
+    return Refinement(
+        refined,
+        res.log_likelihood,
+        res.validation_log_likelihood,
+        res.best_iteration,
+        res.stopped,
+        res.n_train,
+        res.n_validation,
+    )
+
+
+def fit_and_refine(
+    demos: Demonstrations, config: Config | None, seed: SeedLike, options: Any
+) -> ExpertDBN:
+    """:func:`fit_expert` with ``refine=options``: GNG-U on the demonstrations not held
+    out, then :func:`refine` from that vocabulary, with the held-out ones as the
+    validation set (so that they are unseen by the start as well as by EM).
+
+    ``options`` is ``True`` (the defaults of :func:`refine`) or a dict of its keyword
+    arguments; ``validation`` there is the fraction of the demonstrations held out
+    (default 0.25; ``None`` fits GNG-U and EM on all of them, without validation).
+    """
+    if options is True:
+        opts: dict[str, Any] = {}
+    elif isinstance(options, dict):
+        opts = dict(options)
+    else:
+        raise ConfigError(f"refine must be True or a dict of refine() options, got {options!r}")
+    if not isinstance(demos, Demonstrations):
+        raise DataFormatError(f"demos must be Demonstrations, got {type(demos).__name__}")
+    validation = opts.pop("validation", 0.25)
+    if validation is None:
+        expert = fit_expert(demos, config, seed=seed)
+        return refine(expert, demos, validation=None, **opts).expert
+    if isinstance(validation, (list, tuple)):
+        raise ConfigError("fit_expert(refine=...) takes validation as a fraction or None")
+    idx = np.arange(len(demos))
+    split_seed = opts.get("seed")
+    train_idx, held_idx = split_sequences(list(idx), validation, split_seed)
+    train = demos.subset(np.asarray(train_idx))
+    held = demos.subset(np.asarray(held_idx))
+    expert = fit_expert(train, config, seed=seed)
+    return refine(expert, train, validation=_sequences_of(expert, held), **opts).expert

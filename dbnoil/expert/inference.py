@@ -13,23 +13,27 @@ activated cluster, eq. (5)             :func:`nearest_cluster`
 posterior ``P(S | X~)``                :func:`cluster_posterior`
 ``P(S_{t+k} | S_t)``                   :func:`next_cluster_distribution`
 ``P(X~_{t+k} | X~_t, S_t)``            :func:`predict_generalized_state`
-``P(S_t | X~_{1:t})`` (HMM view)       :func:`filter_clusters`, :func:`hmm_forward`
-sampling                               :func:`sample_trajectories`
+``log N(x; xi~_m, Sigma~_m)``          :func:`cluster_logpdf`
+the first step's cluster               :func:`initial_distribution`
 =====================================  ===========================================
+
+The sequence queries (filtering, smoothing, Viterbi, likelihood) are in
+:mod:`dbnoil.expert.sequence`, the HMM algorithms under them in :mod:`dbnoil.expert.hmm`,
+sampling in :mod:`dbnoil.expert.sampling`.
 """
 
 from __future__ import annotations
 
 import math
-import numbers
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from dbnoil._core.reprs import dataclass_repr
+from dbnoil._core.validation import int_at_least, real_array
 from dbnoil.errors import ConfigError, DataFormatError, ModelError
+from dbnoil.expert._deprecation import UNSET, initial_name, warn
 from dbnoil.expert.gaussian import (
     Gaussian,
     GaussianMixture,
@@ -37,17 +41,19 @@ from dbnoil.expert.gaussian import (
     cholesky_factors,
     factored_logpdf,
 )
+from dbnoil.expert.hmm import ClusterFilterResult, check_transition, hmm_forward
+from dbnoil.expert.params import ExpertParams
 
 __all__ = [
     "INITIAL_CHOICES",
     "ClusterFilterResult",
+    "Initial",
     "Prediction",
+    "cluster_logpdf",
     "cluster_posterior",
-    "filter_clusters",
     "hmm_forward",
     "initial_distribution",
     "k_step_transition",
-    "log_emissions",
     "most_likely_next_cluster",
     "nearest_cluster",
     "next_cluster_distribution",
@@ -56,85 +62,26 @@ __all__ = [
 ]
 
 #: The named choices of ``initial=`` (see :func:`initial_distribution`).
-INITIAL_CHOICES = ("model", "prior", "stationary", "uniform")
-
-_KIND_NAMES = {
-    "b": "booleans",
-    "c": "complex numbers",
-    "O": "Python objects (ragged or mixed input?)",
-    "U": "strings",
-    "S": "bytes",
-    "M": "datetimes",
-    "m": "timedeltas",
-    "V": "structured or void data",
-}
+INITIAL_CHOICES = ("start", "prior", "stationary", "uniform")
+#: ``initial=``: one of :data:`INITIAL_CHOICES` or an explicit ``(M,)`` distribution.
+Initial = Literal["start", "prior", "stationary", "uniform"] | np.ndarray
 
 
 # ------------------------------------------------------------- validation helpers
-def _real_array(
-    x: Any, name: str, error: Callable[[str], Exception] = DataFormatError
-) -> np.ndarray:
-    """``x`` as a float64 array of real numbers, or ``error`` saying why it is not one.
-
-    Refuses strings, booleans, complex numbers, ragged sequences and other objects
-    (``np.asarray(x, dtype=float)`` would raise a raw ``ValueError``/``TypeError`` or,
-    for complex input, silently drop the imaginary part). The values are not checked
-    for finiteness here.
-    """
-    if isinstance(x, (str, bytes)):
-        raise error(f"{name} must be real numbers, got the string {x!r}")
-    try:
-        arr = np.asarray(x)
-    except (ValueError, TypeError, OverflowError) as exc:
-        raise error(f"{name} must be a rectangular array of real numbers ({exc})") from None
-    kind = arr.dtype.kind
-    if (
-        kind == "O"
-        and arr.size
-        and all(
-            isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for v in arr.flat
-        )
-    ):
-        try:  # an object array of plain real numbers (e.g. ints beyond int64)
-            return arr.astype(np.float64)
-        except (ValueError, TypeError, OverflowError) as exc:
-            raise error(f"{name} holds numbers that are not representable ({exc})") from None
-    if kind not in "iuf":
-        what = _KIND_NAMES.get(kind, f"dtype {arr.dtype}")
-        raise error(f"{name} must hold real numbers, got {what} (dtype {arr.dtype})")
-    if arr.dtype != np.float64:
-        with np.errstate(over="ignore"):
-            arr = arr.astype(np.float64)
-    return arr
-
-
 def _check_int(value: Any, name: str, minimum: int) -> int:
     """A Python ``int >= minimum`` (numpy integers accepted; bools and floats refused)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if value < minimum:
-        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value}")
-    return int(value)
-
-
-def _check_transition(transition: Any) -> np.ndarray:
-    T = _real_array(transition, "the transition matrix", ModelError)
-    if T.ndim != 2 or T.shape[0] != T.shape[1] or T.shape[0] < 1:
-        raise ModelError(f"the transition matrix must be square (M, M), got shape {T.shape}")
-    if not np.all(np.isfinite(T)):
-        raise ModelError("the transition matrix has NaN or infinite entries")
-    return T
+    return int_at_least(name, value, minimum)
 
 
 def _check_means(means: Any) -> np.ndarray:
-    m = _real_array(means, "the cluster means", ModelError)
+    m = real_array(means, "the cluster means", ModelError)
     if m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < 1:
         raise ModelError(f"the cluster means must be (M, D), got shape {m.shape}")
     return m
 
 
 def _batch_points(x: Any, D: int, name: str = "x") -> tuple[np.ndarray, bool]:
-    x = _real_array(x, name)
+    x = real_array(x, name)
     single = x.ndim == 1
     x2 = x[None] if single else x
     if x2.ndim != 2 or x2.shape[1] != D:
@@ -166,7 +113,7 @@ def nearest_cluster(means: np.ndarray, x: np.ndarray) -> np.ndarray:
     """
     means = _check_means(means)
     D = means.shape[1]
-    x = _real_array(x, "x")
+    x = real_array(x, "x")
     width = x.shape[-1] if x.ndim else -1
     if width == D // 2 and D % 2 == 0:
         ref = means[:, : D // 2]
@@ -184,15 +131,21 @@ def nearest_cluster(means: np.ndarray, x: np.ndarray) -> np.ndarray:
     return int(idx[0]) if single else idx
 
 
-def log_emissions(means: np.ndarray, covariances: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``(B, M)`` ``log N(x; xi~_m, Sigma~_m)`` for every point and cluster.
+def cluster_logpdf(means: np.ndarray, covariances: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``(B, M)`` ``log N(x; xi~_m, Sigma~_m)`` for every point ``(B, D)`` and cluster.
 
     Far from every cluster the densities underflow: an entry is ``-inf`` when the
     log-density is below the floating-point range (never NaN for finite ``x``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> cluster_logpdf(np.zeros((1, 2)), np.eye(2)[None], np.zeros((1, 2))).round(4)
+    array([[-1.8379]])
     """
     means = _check_means(means)
     xb, _ = _batch_points(x, means.shape[1])
-    covs = _real_array(covariances, "the cluster covariances", ModelError)
+    covs = real_array(covariances, "the cluster covariances", ModelError)
     if covs.shape != (*means.shape, means.shape[1]):
         raise ModelError(
             f"the cluster covariances must be {(*means.shape, means.shape[1])}, got {covs.shape}"
@@ -204,7 +157,7 @@ def log_emissions(means: np.ndarray, covariances: np.ndarray, x: np.ndarray) -> 
 def _whitened(means: np.ndarray, covariances: Any, xb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``y[b, m] = L_m^{-1} (x_b - xi~_m)`` (``Sigma~_m = L_m L_m^T``) and ``log det Sigma~_m``."""
     M, D = means.shape
-    covs = _real_array(covariances, "the cluster covariances", ModelError)
+    covs = real_array(covariances, "the cluster covariances", ModelError)
     if covs.shape != (M, D, D):
         raise ModelError(f"the cluster covariances must be {(M, D, D)}, got shape {covs.shape}")
     L = _chol(covs)
@@ -240,7 +193,7 @@ def cluster_posterior(
     means = _check_means(means)
     M = means.shape[0]
     xb, single = _batch_points(x, means.shape[1])
-    p_prior = _real_array(prior, "the cluster prior", ModelError)
+    p_prior = real_array(prior, "the cluster prior", ModelError)
     if p_prior.shape != (M,) or not np.all(np.isfinite(p_prior)) or (p_prior < 0).any():
         raise ModelError(f"the cluster prior must be a distribution over {M} clusters")
     if not p_prior.sum() > 0:
@@ -317,7 +270,7 @@ def k_step_transition(transition: np.ndarray, k: int) -> np.ndarray:
     ``k`` is an integer ``>= 0`` (:class:`~dbnoil.errors.ConfigError` otherwise).
     """
     k = _check_int(k, "k", 0)
-    return _power(_check_transition(transition), k)
+    return _power(check_transition(transition), k)
 
 
 def _as_cluster_distribution(s: np.ndarray | int, M: int) -> tuple[np.ndarray, bool]:
@@ -345,7 +298,7 @@ def _as_cluster_distribution(s: np.ndarray | int, M: int) -> tuple[np.ndarray, b
         if sb.min(initial=0) < 0 or sb.max(initial=0) >= M:
             raise DataFormatError(f"cluster indices must lie in 0..{M - 1}, got {s!r}")
         return np.eye(M)[sb], single
-    p = _real_array(raw, "a cluster distribution")
+    p = real_array(raw, "a cluster distribution")
     single = p.ndim == 1
     pb = p[None] if single else p
     if pb.ndim != 2 or pb.shape[1] != M:
@@ -373,7 +326,7 @@ def next_cluster_distribution(
     Raises :class:`~dbnoil.errors.ConfigError` for a bad ``k`` and
     :class:`~dbnoil.errors.DataFormatError` for a bad ``s``.
     """
-    T = _check_transition(transition)
+    T = check_transition(transition)
     k = _check_int(k, "k", 0)
     p, single = _as_cluster_distribution(s, T.shape[0])
     if k:
@@ -427,7 +380,7 @@ class Prediction:
 
 def _check_x_cov(x_cov: Any, B: int, D: int) -> np.ndarray:
     """``x_cov`` as ``(B, D, D)``: finite, symmetric and positive semi-definite."""
-    c = _real_array(x_cov, "x_cov")
+    c = real_array(x_cov, "x_cov")
     if c.shape == (D, D):
         c = c[None]
     if c.ndim != 3 or c.shape[1:] != (D, D) or c.shape[0] not in (1, B):
@@ -598,18 +551,18 @@ def predict_generalized_state(
         The CLG's or the transition matrix's shapes disagree.
     """
     k = _check_int(k, "k", 1)
-    A = _real_array(A, "A", ModelError)
+    A = real_array(A, "A", ModelError)
     if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1:
         raise ModelError(f"A must be a square (D, D) matrix, got shape {A.shape}")
     D = A.shape[0]
-    offsets = _real_array(offsets, "the CLG offsets B u_m", ModelError)
+    offsets = real_array(offsets, "the CLG offsets B u_m", ModelError)
     if offsets.ndim != 2 or offsets.shape[1] != D:
         raise ModelError(f"the CLG offsets must be (M, {D}), got shape {offsets.shape}")
     M = offsets.shape[0]
-    noise = _real_array(noise, "the process noise", ModelError)
+    noise = real_array(noise, "the process noise", ModelError)
     if noise.shape != (M, D, D):
         raise ModelError(f"the process noise must be {(M, D, D)}, got shape {noise.shape}")
-    T = _check_transition(transition)
+    T = check_transition(transition)
     if T.shape != (M, M):
         raise ModelError(f"the transition matrix is {T.shape}, the CLG has {M} clusters")
     xb, single = _batch_points(x, D)
@@ -650,92 +603,7 @@ def predict_generalized_state(
     return pred[0] if (single and single_s) else pred
 
 
-# ------------------------------------------------------------- (d) HMM filtering
-@dataclass(frozen=True, repr=False)
-class ClusterFilterResult:
-    """Exact discrete filtering ``P(S_t | X~_{1:t})``.
-
-    Attributes
-    ----------
-    posteriors:
-        ``(T, M)`` filtered cluster distributions.
-    log_likelihood:
-        ``log p(X~_{1:T})`` under the HMM view of the DBN (the cluster Gaussians as
-        every step's emission, see :func:`filter_clusters`), not the full DBN's.
-    step_log_likelihood:
-        ``(T,)`` ``log p(X~_t | X~_{1:t-1})`` (they sum to ``log_likelihood``).
-    """
-
-    __repr__ = dataclass_repr
-
-    posteriors: np.ndarray
-    log_likelihood: float
-    step_log_likelihood: np.ndarray
-
-    @property
-    def map_clusters(self) -> np.ndarray:
-        """``(T,)`` the most probable cluster at each step."""
-        return np.argmax(self.posteriors, axis=1)
-
-
-def hmm_forward(
-    initial: np.ndarray, transition: np.ndarray, log_likelihoods: np.ndarray
-) -> ClusterFilterResult:
-    """The scaled forward algorithm of a discrete HMM.
-
-    ``alpha_t ∝ (alpha_{t-1} T) ⊙ b_t``, normalised every step; emissions enter as
-    ``b_t = exp(log_lik_t - max_m log_lik_t)`` and the removed maxima and scaling
-    constants are added back in log space, so the recursion is stable at any
-    length (tested at ``T = 10,000``) and for emissions far in the tails.
-
-    Parameters
-    ----------
-    initial:
-        ``(M,)`` ``P(S_0)``.
-    transition:
-        ``(M, M)`` ``T[i, j] = P(S_{t+1} = j | S_t = i)``.
-    log_likelihoods:
-        ``(T, M)`` ``log p(evidence_t | S_t = m)``.
-    """
-    L = _real_array(log_likelihoods, "log-likelihoods")
-    if L.ndim != 2:
-        raise DataFormatError(f"log-likelihoods must be (T, M), got shape {L.shape}")
-    T_len, M = L.shape
-    Tm = np.ascontiguousarray(_check_transition(transition))
-    p0 = _real_array(initial, "P(S_0)", ModelError)
-    if Tm.shape != (M, M) or p0.shape != (M,):
-        raise ModelError(
-            f"initial {p0.shape} / transition {Tm.shape} shapes do not match the "
-            f"emissions' {M} clusters"
-        )
-    if not np.all(np.isfinite(p0)) or (p0 < 0).any() or not p0.sum() > 0:
-        raise ModelError("the initial distribution must be finite, non-negative and not all 0")
-    if np.isnan(L).any():
-        raise DataFormatError("log-likelihoods contain NaN")
-    if np.isposinf(L).any():
-        raise DataFormatError("log-likelihoods contain +inf")
-    mx = L.max(axis=1)
-    if not np.all(np.isfinite(mx)):
-        bad = int(np.argmax(~np.isfinite(mx)))
-        raise DataFormatError(f"evidence at step {bad} is impossible under every cluster")
-    from dbnoil._kernels import sequence as _sequence_kernel
-    from dbnoil._kernels.params import kernel_input
-
-    b = np.exp(L - mx[:, None])
-    # the recursion above, compiled (dbnoil._kernels.sequence.forward, one sequence)
-    post3, c3, bad_t, _ = _sequence_kernel.forward(
-        kernel_input(p0), kernel_input(Tm), b[:, None, :].copy(), np.ones((T_len, 1), dtype=bool)
-    )
-    if bad_t == 0:
-        raise DataFormatError("evidence at step 0 is impossible under P(S_0)")
-    if bad_t > 0:
-        raise DataFormatError(f"evidence at step {bad_t} is impossible given the past")
-    post = post3[:, 0]
-    steps = np.log(c3[:, 0])
-    steps += mx
-    return ClusterFilterResult(post, float(steps.sum()), steps)
-
-
+# ------------------------------------------------------------- (d) the first cluster
 def stationary_distribution(transition: np.ndarray) -> np.ndarray:
     r"""A stationary distribution ``pi`` of the Markov chain ``T`` (``pi T = pi``).
 
@@ -761,7 +629,7 @@ def stationary_distribution(transition: np.ndarray) -> np.ndarray:
 
     Raises :class:`~dbnoil.errors.ModelError` when ``T`` is not a square stochastic matrix.
     """
-    T = _check_transition(transition)
+    T = check_transition(transition)
     M = T.shape[0]
     if (T < 0).any() or not np.allclose(T.sum(axis=1), 1.0, atol=1e-6):
         raise ModelError("the transition matrix must be stochastic (rows of non-negative sums 1)")
@@ -807,7 +675,7 @@ def stationary_distribution(transition: np.ndarray) -> np.ndarray:
 
 
 def _check_distribution(p: Any, M: int | None, name: str) -> np.ndarray:
-    arr = _real_array(p, name, ConfigError)
+    arr = real_array(p, name, ConfigError)
     if arr.ndim != 1 or (M is not None and arr.shape != (M,)):
         want = f"({M},)" if M is not None else "(M,)"
         raise ConfigError(f"{name} must be a distribution of shape {want}, got shape {arr.shape}")
@@ -822,43 +690,81 @@ def _check_distribution(p: Any, M: int | None, name: str) -> np.ndarray:
 
 
 def initial_distribution(
-    initial: str | np.ndarray,
+    initial: Initial,
+    params: ExpertParams | None = None,
     *,
-    model: np.ndarray | None = None,
+    start: np.ndarray | None = None,
     prior: np.ndarray | None = None,
     transition: np.ndarray | None = None,
     n_clusters: int | None = None,
+    model: Any = UNSET,
 ) -> np.ndarray:
     """The ``(M,)`` distribution of the first step's cluster that a filter starts from.
 
-    ``initial`` is one of
+    Parameters
+    ----------
+    initial:
+        One of
 
-    ``"model"``
-        ``P(S_0)`` of the DBN (``model``): the clusters in which the demonstrations
-        *started*. Right for sequences that start where a demonstration starts;
-        wrong for a window cut from the middle of a trajectory (most clusters have
-        ``P(S_0) = 0`` and the filter cannot start in them).
-    ``"prior"``
-        The cluster prior (``prior``): the clusters' training frequencies, i.e. the
-        cluster of a random step of a random demonstration. Use it for sequences
-        that start at an unknown point of a trajectory (windows, streams joined
-        late).
-    ``"stationary"``
-        The Markov chain's stationary distribution
-        (:func:`stationary_distribution` of ``transition``): the long-run
-        distribution of a chain that has been running for a long time. It differs
-        from the training frequencies because demonstrations are finite; for a
-        reducible chain see :func:`stationary_distribution` for which one is
-        returned.
-    ``"uniform"``
-        ``1 / M`` for every cluster: no information.
-    an ``(M,)`` array
-        An explicit distribution: finite, non-negative, summing to 1 (within
-        ``1e-6``).
+        ``"start"``
+            ``P(S_0)`` of the DBN (``start``): the clusters in which the demonstrations
+            *started*. Right for sequences that start where a demonstration starts;
+            wrong for a window cut from the middle of a trajectory (most clusters have
+            ``P(S_0) = 0`` and the filter cannot start in them). (``"model"``, its
+            former name, still works for one release, with a DeprecationWarning.)
+        ``"prior"``
+            The cluster prior (``prior``): the clusters' training frequencies, i.e. the
+            cluster of a random step of a random demonstration. Use it for sequences
+            that start at an unknown point of a trajectory (windows, streams joined
+            late).
+        ``"stationary"``
+            The Markov chain's stationary distribution
+            (:func:`stationary_distribution` of ``transition``): the long-run
+            distribution of a chain that has been running for a long time. It differs
+            from the training frequencies because demonstrations are finite; for a
+            reducible chain see :func:`stationary_distribution` for which one is
+            returned.
+        ``"uniform"``
+            ``1 / M`` for every cluster: no information.
+        an ``(M,)`` array
+            An explicit distribution: finite, non-negative, summing to 1 (within
+            ``1e-6``).
+    params:
+        An expert's :class:`~dbnoil.expert.params.ExpertParams`: the sources of the named
+        choices (its ``initial``, ``cluster_prior``, ``transition`` and ``M``).
+    start, prior, transition, n_clusters:
+        The sources one by one, without ``params``: ``P(S_0)``, the cluster prior, the
+        transition matrix, ``M``.
 
-    Raises :class:`~dbnoil.errors.ConfigError` for an unknown name, a named choice
-    whose source was not given, or an invalid explicit distribution.
+    Returns
+    -------
+    numpy.ndarray
+        ``(M,)``, finite, non-negative, summing to 1.
+
+    Raises
+    ------
+    ConfigError
+        An unknown name, a named choice whose source was not given, or an invalid
+        explicit distribution.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> T = np.array([[0.5, 0.5], [0.0, 1.0]])
+    >>> initial_distribution("start", start=np.array([1.0, 0.0]))
+    array([1., 0.])
+    >>> initial_distribution("stationary", transition=T)
+    array([0., 1.])
     """
+    if model is not UNSET:
+        warn("initial_distribution(model=...) is deprecated: the keyword is start=")
+        start = model
+    if params is not None:
+        start = params.initial if start is None else start
+        prior = params.cluster_prior if prior is None else prior
+        transition = params.transition if transition is None else transition
+        n_clusters = params.n_clusters if n_clusters is None else n_clusters
+    initial = initial_name(initial)
     M = n_clusters
     if isinstance(initial, str):
         if initial not in INITIAL_CHOICES:
@@ -868,7 +774,7 @@ def initial_distribution(
             )
         if initial == "uniform":
             if M is None and transition is not None:
-                M = _check_transition(transition).shape[0]
+                M = check_transition(transition).shape[0]
             if M is None:
                 raise ConfigError("initial='uniform' needs the number of clusters")
             return np.full(M, 1.0 / M)
@@ -876,8 +782,8 @@ def initial_distribution(
             if transition is None:
                 raise ConfigError("initial='stationary' needs the transition matrix")
             return stationary_distribution(transition)
-        source = model if initial == "model" else prior
-        what = "the model's P(S_0)" if initial == "model" else "the cluster prior"
+        source = start if initial == "start" else prior
+        what = "the model's P(S_0)" if initial == "start" else "the cluster prior"
         if source is None:
             raise ConfigError(f"initial={initial!r} needs {what}; pass it as an (M,) array")
         return _check_distribution(source, M, what)
@@ -890,7 +796,7 @@ def initial_distribution(
 
 
 def filter_clusters(
-    initial: str | np.ndarray,
+    initial: Initial,
     transition: np.ndarray,
     means: np.ndarray,
     covariances: np.ndarray,
@@ -898,39 +804,31 @@ def filter_clusters(
     *,
     cluster_prior: np.ndarray | None = None,
 ) -> ClusterFilterResult:
-    """``P(S_t | X~_{1:t})`` with the cluster Gaussians as emissions (the HMM view).
+    """Deprecated: :func:`dbnoil.expert.sequence.filter_clusters` (``params``, ``gs``) is
+    the one public filter (``expert.filter_clusters(gs)`` on a model).
 
-    The *HMM view* of the DBN: the discrete chain ``S_t`` with the cluster Gaussian
-    ``P(X~_t | S_t = m) = N(xi~_m, Sigma~_m)`` as the emission of *every* step, each
-    ``X~_t`` independent of the others given the clusters. The CLG dynamics
-    ``P(X~_{t+1} | X~_t, S_{t+1})`` are not used, so the posteriors are exact for
-    that HMM, and :attr:`ClusterFilterResult.log_likelihood` is that HMM's
-    ``log p(X~_{1:T})``, not the full DBN's (for the DBN on observations use the
-    Markov Jump Particle Filter, :mod:`dbnoil.expert.mjpf`).
-
-    Parameters
-    ----------
-    initial:
-        The distribution of the first step's cluster: an ``(M,)`` array (e.g. the
-        model's ``P(S_0)`` for sequences that start where demonstrations start),
-        or ``"prior"`` (``cluster_prior``, the training frequencies: for sequences
-        cut from the middle of a trajectory), ``"stationary"`` (the chain's
-        stationary distribution) or ``"uniform"``; see :func:`initial_distribution`.
-        (``"model"`` needs the model: use :meth:`dbnoil.expert.dbn.ExpertDBN.filter_clusters`.)
-    transition:
-        ``(M, M)`` transition matrix.
-    means, covariances:
-        The cluster Gaussians ``(M, D)``, ``(M, D, D)``.
-    gs:
-        ``(T, D)`` generalized states, ``T >= 1``.
-    cluster_prior:
-        ``(M,)``, needed by ``initial="prior"``.
+    ``P(S_t | X~_{1:t})`` with the cluster Gaussians as emissions (the HMM view), from
+    the arrays: the same numbers as ``sequence.filter_clusters(params, gs)``.
     """
+    warn(
+        "dbnoil.expert.inference.filter_clusters is deprecated: use "
+        "dbnoil.expert.sequence.filter_clusters(params, gs) or expert.filter_clusters(gs)"
+    )
     means = _check_means(means)
     p0 = initial_distribution(
         initial, prior=cluster_prior, transition=transition, n_clusters=means.shape[0]
     )
-    gs = _real_array(gs, "generalized states")
+    gs = real_array(gs, "generalized states")
     if gs.ndim != 2 or gs.shape[0] < 1:
         raise DataFormatError(f"generalized states must be (T, D), got shape {gs.shape}")
-    return hmm_forward(p0, transition, log_emissions(means, covariances, gs))
+    return hmm_forward(p0, transition, cluster_logpdf(means, covariances, gs))
+
+
+def log_emissions(means: np.ndarray, covariances: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Deprecated name of :func:`cluster_logpdf` (``log_emissions`` is
+    :func:`dbnoil.expert.sequence.log_emissions`, of a sequence under a view)."""
+    warn(
+        "dbnoil.expert.inference.log_emissions is deprecated: it is called cluster_logpdf "
+        "(dbnoil.expert.sequence.log_emissions is the emissions of a sequence)"
+    )
+    return cluster_logpdf(means, covariances, x)

@@ -90,19 +90,19 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from dbnoil._core.seeding import SeedLike, spawn
-from dbnoil._core.validation import readonly
+from dbnoil._core.validation import readonly, real_array
+from dbnoil._kernels.params import MJPFBuffers, MJPFData, MJPFModel
 from dbnoil.errors import ConfigError, DataFormatError, ModelError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.gaussian import Gaussian, bhattacharyya, gaussian_logpdf
+from dbnoil.expert.inference import Initial, initial_distribution
+from dbnoil.expert.params import ExpertParams, HasParams, as_params
 
 __all__ = ["MJPFResult", "markov_jump_particle_filter"]
-
 
 
 # ---------------------------------------------------------------------------
@@ -211,13 +211,13 @@ class MJPFResult:
 
 
 def markov_jump_particle_filter(
-    expert: ExpertDBN,
+    params: ExpertParams | HasParams,
     z: np.ndarray | Sequence[np.ndarray],
     *,
     n_particles: int = 100,
     seed: SeedLike = None,
     resample_threshold: float = 0.5,
-    initial: str | np.ndarray = "model",
+    initial: Initial = "start",
     method: Literal["fast", "reference"] = "fast",
 ) -> MJPFResult | list[MJPFResult]:
     """Filter observations with the Markov Jump Particle Filter (see the module docstring).
@@ -228,8 +228,10 @@ def markov_jump_particle_filter(
 
     Parameters
     ----------
-    expert:
-        The expert DBN whose switching linear Gaussian model is filtered.
+    params:
+        The expert's :class:`~dbnoil.expert.params.ExpertParams` (``expert.params``; an
+        :class:`~dbnoil.expert.dbn.ExpertDBN` is taken for its ``params``): the switching
+        linear Gaussian model filtered.
     z:
         One trajectory, a ``(T, d)`` array (``T >= 1``), or a batch: a list (or
         tuple) of ``(T_k, d)`` arrays of any lengths, or a ``(n, T, d)`` array. A
@@ -248,7 +250,7 @@ def markov_jump_particle_filter(
     initial:
         The distribution ``pi_0`` the particles' first cluster ``S_0`` is drawn from
         (and the discrete prediction of step 0), resolved by
-        :meth:`~dbnoil.expert.dbn.ExpertDBN.initial_distribution`: ``"model"`` (the default,
+        :func:`~dbnoil.expert.inference.initial_distribution`: ``"start"`` (the default,
         the DBN's ``P(S_0)``: for observations that start where demonstrations
         start), ``"prior"`` (the clusters' training frequencies: for observations
         that start mid-trajectory, where ``P(S_0)`` is zero for most clusters),
@@ -270,7 +272,7 @@ def markov_jump_particle_filter(
         ``n_particles`` or ``resample_threshold`` is out of range, or ``initial`` is
         not a known name or a valid distribution over the clusters.
     ModelError
-        ``expert`` is not an :class:`~dbnoil.expert.dbn.ExpertDBN`.
+        ``params`` is not an expert's parameters.
 
     Examples
     --------
@@ -279,28 +281,28 @@ def markov_jump_particle_filter(
     >>> means = np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1]])
     >>> model = ExpertDBN.from_parameters(means, np.stack([np.eye(4)] * 2), [[0.9, 0.1], [0.0, 1.0]])
     >>> z = model.sample(20, seed=0).observations[0]
-    >>> res = markov_jump_particle_filter(model, z, n_particles=50, seed=1)
+    >>> res = markov_jump_particle_filter(model.params, z, n_particles=50, seed=1)
     >>> res.cluster_posteriors.shape, bool(np.allclose(res.cluster_posteriors.sum(1), 1))
     ((20, 2), True)
+    >>> float(res.innovation_mahalanobis.max()) < 10  # a normal trajectory: no abnormality
+    True
     """
-    # duck-typed, so that this module needs no import of dbnoil.expert.dbn (which calls it)
-    if not all(hasattr(expert, a) for a in ("dynamics", "observation", "initial_distribution")):
-        raise ModelError(f"expert must be an ExpertDBN, got {type(expert).__name__}")
+    p = as_params(params)
+    if method not in ("fast", "reference"):
+        raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
     n = _check_particles(n_particles)
     threshold = _check_threshold(resample_threshold)
-    model = _model_arrays(expert, initial)
+    model = _model_arrays(p, initial)
     trajs, single = _as_batch(z, model["d"])
     lengths = np.array([len(zk) for zk in trajs], dtype=np.int64)
     u_trans, u_res = _draw_uniforms(seed, lengths, n)
     if method == "fast":
         out = _run_kernel(model, trajs, lengths, u_trans, u_res, threshold, _compiled_kernel())
-    elif method == "reference":
+    else:
         out = [
-            _reference_filter(expert, zk, ut, ur, threshold, initial)
+            _reference_filter(p, zk, ut, ur, threshold, initial)
             for zk, ut, ur in zip(trajs, u_trans, u_res, strict=True)
         ]
-    else:
-        raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
     return out[0] if single else out
 
 
@@ -329,14 +331,12 @@ def _check_threshold(threshold: Any) -> float:
 
 
 def _as_trajectory(zk: Any, d: int, k: int | None) -> np.ndarray:
-    from dbnoil.expert.inference import _real_array
-
     def refuse(message: str) -> DataFormatError:
         return DataFormatError(
             f"observations must be numeric (T, {d}) arrays ({message})", trajectory=k, field="z"
         )
 
-    arr = np.array(_real_array(zk, "z", refuse), dtype=np.float64)
+    arr = np.array(real_array(zk, "z", refuse), dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != d:
         hint = (
             " (a list is a batch: pass one trajectory as a (T, d) numpy array)"
@@ -400,14 +400,15 @@ def _c(a: np.ndarray) -> np.ndarray:
     return np.array(a, dtype=np.float64, order="C", copy=True)
 
 
-def _model_arrays(expert: ExpertDBN, initial: str | np.ndarray = "model") -> dict[str, Any]:
+def _model_arrays(params: ExpertParams | HasParams, initial: Initial = "start") -> dict[str, Any]:
     """The model's parameters as the kernel wants them, with ``initial`` resolved to ``pi_0``."""
-    init_prob = expert.initial_distribution(initial)
-    means = _c(expert.means)
-    covs = _c(expert.covariances)
-    A = _c(expert.dynamics.A)
-    H = _c(expert.observation.H)
-    R = _c(expert.observation.R)
+    p = as_params(params)
+    init_prob = initial_distribution(initial, p)
+    means = _c(p.means)
+    covs = _c(p.covariances)
+    A = _c(p.A)
+    H = _c(p.H)
+    R = _c(p.R)
     try:
         cov_chol = _c(np.linalg.cholesky(covs))
         logdet_R = float(2.0 * np.log(np.diag(np.linalg.cholesky(R))).sum())
@@ -419,8 +420,8 @@ def _model_arrays(expert: ExpertDBN, initial: str | np.ndarray = "model") -> dic
         "d": int(H.shape[0]),
         "init_prob": _c(init_prob),
         "init_cdf": _c(_cdf(init_prob)[0]),
-        "trans": _c(expert.transition_matrix),
-        "trans_cdf": _c(_cdf(expert.transition_matrix)),
+        "trans": _c(p.transition),
+        "trans_cdf": _c(_cdf(p.transition)),
         "means": means,
         "covs": covs,
         "cov_chol": cov_chol,
@@ -429,8 +430,8 @@ def _model_arrays(expert: ExpertDBN, initial: str | np.ndarray = "model") -> dic
         "a_r": a_r,
         "a_c": a_c,
         "a_v": a_v,
-        "offsets": _c(expert.dynamics.offsets),
-        "noise": _c(expert.dynamics.noise),
+        "offsets": _c(p.offsets),
+        "noise": _c(p.noise),
         "H": H,
         "h_r": h_r,
         "h_c": h_c,
@@ -486,8 +487,6 @@ def _run_kernel(
         "bhat": np.zeros(total),
         "ddiv": np.zeros(total),
     }
-    from dbnoil._kernels.params import MJPFBuffers, MJPFData, MJPFModel
-
     data = MJPFData(z_all, starts, ut, ur, float(threshold))
     params = MJPFModel(**{f: model[f] for f in MJPFModel._fields})
     kernel(data, params, MJPFBuffers(**out))
@@ -532,12 +531,12 @@ def _compiled_kernel() -> Callable[..., None]:
 
 
 def _reference_filter(
-    expert: ExpertDBN,
+    params: ExpertParams,
     z: np.ndarray,
     u_trans: np.ndarray,
     u_res: np.ndarray,
     resample_threshold: float = 0.5,
-    initial: str | np.ndarray = "model",
+    initial: Initial = "start",
 ) -> MJPFResult:
     """The MJPF for one ``(T, d)`` trajectory as readable numpy, one step at a time.
 
@@ -547,9 +546,7 @@ def _reference_filter(
     full ``D``-dimensional Gaussians (:func:`dbnoil.expert.gaussian.bhattacharyya`), an
     independent check of the kernel's closed form.
     """
-    from dbnoil.expert.gaussian import Gaussian, bhattacharyya, gaussian_logpdf
-
-    mdl = _model_arrays(expert, initial)
+    mdl = _model_arrays(params, initial)
     z = _as_trajectory(z, mdl["d"], None)
     T_len, N = u_trans.shape
     M, D = mdl["means"].shape

@@ -27,11 +27,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dbnoil._core.atomic import atomic_path
+from dbnoil.config import WorldConfig
+from dbnoil.expert.inspection import transition_matrix_no_self
+from dbnoil.expert.params import ExpertLike, as_params
+
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
-
-    from dbnoil.expert.dbn import ExpertDBN
 
 __all__ = [
     "FIG2_PANEL_FILES",
@@ -80,9 +83,10 @@ def _xy(a: np.ndarray) -> np.ndarray:
     return a[:, :2]
 
 
-def _centroid_xy(expert: ExpertDBN) -> np.ndarray:
+def _centroid_xy(expert: ExpertLike) -> np.ndarray:
     """``(M, 2)`` position block of the centroids."""
-    return _xy(expert.means[:, : expert.dim])
+    p = as_params(expert)
+    return _xy(np.asarray(p.means)[:, : p.dim])
 
 
 def _cluster_colors(n: int) -> np.ndarray:
@@ -103,12 +107,29 @@ def _cluster_colors(n: int) -> np.ndarray:
     return np.asarray(colormaps["hsv"](np.linspace(0.0, 1.0, n, endpoint=False)))
 
 
-def _goal(expert: ExpertDBN) -> np.ndarray | None:
-    """The goals as ``(k, 2)``: the expert's own world's (:attr:`ExpertDBN.world`, a world
-    from data has up to 20), else the recorded ``metadata["config"]["world"]["goal"]``."""
-    world = expert.world
+def _metadata(expert: ExpertLike) -> dict[str, Any]:
+    meta = getattr(expert, "metadata", None)
+    return meta if isinstance(meta, dict) else {}
+
+
+def _world(expert: ExpertLike) -> WorldConfig | None:
+    """The world of ``metadata["world"]`` (None without one, or for one that is not a world)."""
+    data = _metadata(expert).get("world")
+    if not isinstance(data, dict):
+        return None
     try:
-        goal = world.goals if world is not None else [expert.metadata["config"]["world"]["goal"]]
+        return WorldConfig(**data)
+    except (TypeError, ValueError):
+        return None
+
+
+def _goal(expert: ExpertLike) -> np.ndarray | None:
+    """The goals as ``(k, 2)``: the expert's own world's (``metadata["world"]``, as
+    :attr:`ExpertDBN.world <dbnoil.expert.dbn.ExpertDBN.world>` reads it; a world from data
+    has up to 20), else the recorded ``metadata["config"]["world"]["goal"]``."""
+    world = _world(expert)
+    try:
+        goal = world.goals if world is not None else [_metadata(expert)["config"]["world"]["goal"]]
     except (KeyError, TypeError):
         return None
     try:
@@ -122,9 +143,9 @@ def _goal(expert: ExpertDBN) -> np.ndarray | None:
     return g[:, :2]
 
 
-def _unit(expert: ExpertDBN) -> str:
+def _unit(expert: ExpertLike) -> str:
     """``"m"`` for an expert of projected longitude/latitude, else ``"units"``."""
-    meta = expert.metadata if isinstance(expert.metadata, dict) else {}
+    meta = _metadata(expert)
     proj = meta.get("projection")
     return str(proj.get("units", "m")) if isinstance(proj, dict) else "units"
 
@@ -148,7 +169,7 @@ def _nn_spacing(pts: np.ndarray) -> float:
 
 
 # --------------------------------------------------------------------- (a)
-def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
+def plot_clusters(expert: ExpertLike, ax: Axes | None = None) -> Axes:
     """Fig. 2-(a): the clustered generalized errors, seen in position space.
 
     With a training record, every training generalized state's position
@@ -160,7 +181,9 @@ def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     ax:
         Axes to draw on; a new figure's when None.
 
@@ -174,10 +197,10 @@ def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     from matplotlib.patches import Ellipse
 
     ax = _new_axes(ax)
-    M = expert.n_clusters
+    M = as_params(expert).n_clusters
     colors = _cluster_colors(M)
     centroids = _centroid_xy(expert)
-    training = expert.training
+    training = getattr(expert, "training", None)
     if training is not None:
         pos = _xy(training.generalized_states)
         labels = np.asarray(training.labels, dtype=np.int64)
@@ -193,8 +216,8 @@ def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
         )
         title = _TITLES["a"] + f": {M} clusters"
     else:
-        cov = np.asarray(expert.covariances, dtype=float)
-        d = expert.dim
+        cov = np.asarray(as_params(expert).covariances, dtype=float)
+        d = as_params(expert).dim
         for m in range(M):
             if d >= 2:
                 c2 = cov[m, :2, :2]
@@ -254,7 +277,7 @@ def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
 
 
 # --------------------------------------------------------------------- (b)
-def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
+def plot_mean_velocities(expert: ExpertLike, ax: Axes | None = None) -> Axes:
     """Fig. 2-(b): each cluster's mean velocity ``xidot_m``, an arrow at its centroid.
 
     Arrows share the clusters' colours of panel (a); their length is proportional
@@ -264,7 +287,9 @@ def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     ax:
         Axes to draw on; a new figure's when None.
 
@@ -275,10 +300,10 @@ def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
         (one arrow per cluster), the goal the line with gid ``"goal"``.
     """
     ax = _new_axes(ax)
-    M = expert.n_clusters
+    M = as_params(expert).n_clusters
     colors = _cluster_colors(M)
     pos = _centroid_xy(expert)
-    vel = _xy(expert.mean_velocities)
+    vel = _xy(as_params(expert).mean_velocities)
     speed = np.linalg.norm(vel, axis=1)
     typical = float(np.median(speed[speed > 0])) if (speed > 0).any() else 1.0
     # the median arrow spans about 70 % of the median gap between centroids, and at
@@ -342,8 +367,8 @@ def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
 
 
 # --------------------------------------------------------------------- (c)
-def _graph_edges(expert: ExpertDBN, threshold: float) -> list[tuple[int, int, float]]:
-    P = np.asarray(expert.transition_matrix_no_self, dtype=float)
+def _graph_edges(expert: ExpertLike, threshold: float) -> list[tuple[int, int, float]]:
+    P = np.asarray(transition_matrix_no_self(expert), dtype=float)
     out = []
     for i, j in zip(*np.nonzero(P > threshold), strict=True):
         if i != j:
@@ -351,20 +376,22 @@ def _graph_edges(expert: ExpertDBN, threshold: float) -> list[tuple[int, int, fl
     return out
 
 
-def plot_cluster_graph(expert: ExpertDBN, ax: Axes | None = None, threshold: float = 0.05) -> Axes:
+def plot_cluster_graph(expert: ExpertLike, ax: Axes | None = None, threshold: float = 0.05) -> Axes:
     """Fig. 2-(c): the clusters' relationship, a directed graph over the centroids.
 
     Nodes sit at the centroid positions (numbered, coloured as in panel (a)); an
     arrow ``i -> j`` is drawn for every transition to a *different* cluster whose
     probability ``P(s_{t+1} = j | s_t = i, s_{t+1} != s_t)``
-    (:attr:`~dbnoil.expert.dbn.ExpertDBN.transition_matrix_no_self`) exceeds
+    (:func:`~dbnoil.expert.inspection.transition_matrix_no_self`) exceeds
     ``threshold``, its width proportional to the probability. Clusters that were
     never left (no transition out) get a red outline.
 
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     ax:
         Axes to draw on; a new figure's when None.
     threshold:
@@ -380,10 +407,10 @@ def plot_cluster_graph(expert: ExpertDBN, ax: Axes | None = None, threshold: flo
     from matplotlib.patches import FancyArrowPatch
 
     ax = _new_axes(ax)
-    M = expert.n_clusters
+    M = as_params(expert).n_clusters
     colors = _cluster_colors(M)
     pos = _centroid_xy(expert)
-    P = np.asarray(expert.transition_matrix_no_self, dtype=float)
+    P = np.asarray(transition_matrix_no_self(expert), dtype=float)
     off = P.copy()
     np.fill_diagonal(off, 0.0)
     never_left = off.sum(axis=1) == 0
@@ -467,7 +494,7 @@ def plot_cluster_graph(expert: ExpertDBN, ax: Axes | None = None, threshold: flo
 
 
 # --------------------------------------------------------------------- (d)
-def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
+def plot_transition_matrix(expert: ExpertLike, ax: Axes | None = None) -> Axes:
     """Fig. 2-(d): the transition matrix ``T_ij = P(s_{t+1} = j | s_t = i)`` as an image.
 
     Rows are the current cluster ``s_t``, columns the next ``s_{t+1}``; the colour
@@ -477,7 +504,9 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     ax:
         Axes to draw on; a new figure's when None.
 
@@ -490,7 +519,7 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     from matplotlib.ticker import MaxNLocator
 
     ax = _new_axes(ax, figsize=(6.0, 5.0))
-    T = np.asarray(expert.transition_matrix, dtype=float)
+    T = np.asarray(as_params(expert).transition, dtype=float)
     M = T.shape[0]
     # a square-root colour scale keeps the small off-diagonal probabilities visible
     im = ax.imshow(
@@ -515,7 +544,6 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
 # --------------------------------------------------------------------- figure
 def _save_atomic(fig: Figure, path: str | os.PathLike[str], dpi: float) -> Path:
     """Save ``fig`` to ``path`` (format from its suffix, PNG when none) via a temp file."""
-    from dbnoil._core.atomic import atomic_path
 
     target = Path(path)
     fmt = target.suffix.lstrip(".").lower() or "png"
@@ -525,7 +553,7 @@ def _save_atomic(fig: Figure, path: str | os.PathLike[str], dpi: float) -> Path:
 
 
 def plot_fig2(
-    expert: ExpertDBN, path: str | os.PathLike[str] | None = None, *, dpi: float = 150
+    expert: ExpertLike, path: str | os.PathLike[str] | None = None, *, dpi: float = 150
 ) -> Figure:
     """The paper's Fig. 2, "Learning E̊": the four panels on a 2x2 figure.
 
@@ -535,7 +563,9 @@ def plot_fig2(
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     path:
         Where to save the figure (format from the suffix, PNG when there is
         none; parent folders created). Written through a temporary file renamed
@@ -567,14 +597,15 @@ def plot_fig2(
         a.set_aspect("equal", adjustable="box")
         a.set_xlim(cx - half, cx + half)
         a.set_ylim(cy - half, cy + half)
+    training = getattr(expert, "training", None)
     source = (
-        f"fitted on {expert.training.lengths.size} demonstrations"
-        if expert.training is not None
+        f"fitted on {training.lengths.size} demonstrations"
+        if training is not None
         else "built by hand (no training record)"
     )
     fig.suptitle(
-        f"Fig. 2 — Learning E\u030a: {expert.n_clusters} clusters, "
-        f"dt = {expert.dt:g} s, {source}",
+        f"Fig. 2 — Learning E\u030a: {as_params(expert).n_clusters} clusters, "
+        f"dt = {as_params(expert).dt:g} s, {source}",
         fontsize=13,
     )
     if path is not None:
@@ -583,14 +614,16 @@ def plot_fig2(
 
 
 def save_fig2_panels(
-    expert: ExpertDBN, out_dir: str | os.PathLike[str], *, dpi: float = 150
+    expert: ExpertLike, out_dir: str | os.PathLike[str], *, dpi: float = 150
 ) -> list[Path]:
     """Write the four panels of Fig. 2 as separate PNGs in ``out_dir`` (created if needed).
 
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     out_dir:
         Destination folder.
     dpi:

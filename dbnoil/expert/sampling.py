@@ -1,21 +1,27 @@
 """Ancestral sampling of the unrolled expert DBN (query f of Fig. 1's model).
 
 ``S_0 ~ P(S_0)``, ``X~_0 ~ N(xi~_{S_0}, Sigma~_{S_0})``, then ``S_{t+1} ~ T[S_t]``,
-``X~_{t+1} ~ N(A X~_t + B u_{S_{t+1}}, Q_{S_{t+1}})`` and ``Z_t ~ N(H X~_t, R)``:
+``X~_{t+1} ~ N(A X~_t + B u_{S_{t+1}}, Q_{S_{t+1}})`` and ``Z_t ~ N(H X~_t, R)``, from an
+expert's :class:`~dbnoil.expert.params.ExpertParams`:
 :meth:`dbnoil.expert.dbn.ExpertDBN.sample` calls :func:`sample_trajectories`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from dbnoil._core.reprs import dataclass_repr
 from dbnoil._core.seeding import SeedLike, as_generator
+from dbnoil._core.validation import int_at_least, real_array
 from dbnoil.errors import DataFormatError, ModelError
+from dbnoil.expert._deprecation import warn
 from dbnoil.expert.gaussian import _chol
-from dbnoil.expert.inference import _check_int, _check_means, _check_transition, _real_array
+from dbnoil.expert.hmm import check_transition
+from dbnoil.expert.inference import _check_means
+from dbnoil.expert.params import ExpertParams, HasParams, as_params
 
 __all__ = ["SampledTrajectories", "sample_trajectories"]
 
@@ -41,18 +47,42 @@ class SampledTrajectories:
     __repr__ = dataclass_repr
 
 
+def _legacy_params(args: tuple[Any, ...]) -> tuple[ExpertParams, Any]:
+    """The 0.1 signature ``(initial, transition, means, covariances, A, offsets, noise, H,
+    R, n_steps)`` as a parameters bundle and ``n_steps``."""
+    warn(
+        "sample_trajectories(initial, transition, means, ...) is deprecated: pass the "
+        "expert's ExpertParams, sample_trajectories(expert.params, n_steps)",
+    )
+    if len(args) != 10:
+        raise TypeError(
+            "sample_trajectories takes (params, n_steps) or, deprecated, the nine arrays "
+            f"and n_steps; got {len(args)} positional arguments"
+        )
+    initial, transition, means, covariances, A, offsets, noise, H, R, n_steps = args
+    D = np.shape(A)[0]
+    M = np.shape(means)[0]
+    params = ExpertParams(
+        initial=initial,
+        transition=transition,
+        means=means,
+        covariances=covariances,
+        A=A,
+        B=np.eye(D),
+        inputs=offsets,
+        noise=noise,
+        H=H,
+        R=R,
+        cluster_prior=np.full(M, 1.0 / M),
+        dt=1.0,
+    )
+    return params, n_steps
+
+
 def sample_trajectories(
-    initial: np.ndarray,
-    transition: np.ndarray,
-    means: np.ndarray,
-    covariances: np.ndarray,
-    A: np.ndarray,
-    offsets: np.ndarray,
-    noise: np.ndarray,
-    H: np.ndarray,
-    R: np.ndarray,
+    params: ExpertParams | HasParams,
     n_steps: int,
-    *,
+    *legacy: Any,
     n: int = 1,
     start_cluster: int | np.ndarray | None = None,
     start_state: np.ndarray | None = None,
@@ -64,19 +94,63 @@ def sample_trajectories(
     ``start_state``), then ``S_{t+1} ~ T[S_t]``, ``X~_{t+1} ~ N(A X~_t + B u_{S_{t+1}},
     Q_{S_{t+1}})`` and ``Z_t ~ N(H X~_t, R)``.
 
-    ``n_steps >= 1`` and ``n >= 1`` are integers (:class:`~dbnoil.errors.ConfigError`
-    otherwise); ``start_cluster`` is an index or ``(n,)`` indices in ``0..M-1`` and
-    ``start_state`` a finite ``(D,)`` or ``(n, D)`` array
-    (:class:`~dbnoil.errors.DataFormatError` otherwise).
+    Parameters
+    ----------
+    params:
+        The expert's :class:`~dbnoil.expert.params.ExpertParams` (``expert.params``, or
+        the expert). (The nine arrays of dbnoil 0.1's signature, ``initial, transition,
+        means, covariances, A, offsets, noise, H, R, n_steps``, still work for one
+        release, with a DeprecationWarning.)
+    n_steps:
+        Slices per trajectory, an integer ``>= 1``.
+    n:
+        Trajectories, an integer ``>= 1``.
+    start_cluster:
+        ``S_0`` instead of a draw: an index or ``(n,)`` indices in ``0..M-1``.
+    start_state:
+        ``X~_0`` instead of a draw: a finite ``(D,)`` or ``(n, D)`` array.
+    seed:
+        Seed or Generator (:func:`dbnoil._core.seeding.as_generator`): the same seed,
+        the same trajectories.
+
+    Returns
+    -------
+    SampledTrajectories
+        ``clusters (n, T)``, ``states (n, T, D)``, ``observations (n, T, d)``.
+
+    Raises
+    ------
+    ConfigError
+        ``n_steps`` or ``n`` is not an integer ``>= 1``.
+    DataFormatError
+        A bad ``start_cluster`` or ``start_state``.
+    ModelError
+        Inconsistent parameters.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dbnoil.expert.dbn import ExpertDBN
+    >>> model = ExpertDBN.from_parameters(
+    ...     np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1]]), np.stack([np.eye(4)] * 2),
+    ...     [[0.9, 0.1], [0.0, 1.0]])
+    >>> out = sample_trajectories(model.params, 20, n=3, seed=0)
+    >>> out.clusters.shape, out.states.shape, out.observations.shape
+    ((3, 20), (3, 20, 4), (3, 20, 2))
     """
-    n_steps = _check_int(n_steps, "n_steps", 1)
-    n = _check_int(n, "n", 1)
+    if legacy:
+        params, n_steps = _legacy_params((params, n_steps, *legacy))
+    p = as_params(params)
+    initial, transition, means, covariances = p.initial, p.transition, p.means, p.covariances
+    A, offsets, noise, H, R = p.A, p.offsets, p.noise, p.H, p.R
+    n_steps = int_at_least("n_steps", n_steps, 1)
+    n = int_at_least("n", n, 1)
     means = _check_means(means)
     M, D = means.shape
-    T = _check_transition(transition)
+    T = check_transition(transition)
     if T.shape != (M, M):
         raise ModelError(f"the transition matrix is {T.shape}, the model has {M} clusters")
-    H = _real_array(H, "H", ModelError)
+    H = real_array(H, "H", ModelError)
     if H.ndim != 2 or H.shape[1] != D:
         raise ModelError(f"H must be (d, {D}), got shape {H.shape}")
     d = H.shape[0]
@@ -101,7 +175,7 @@ def sample_trajectories(
         s0 = np.broadcast_to(sc.astype(np.int64), (n,))
     x0 = None
     if start_state is not None:
-        x0 = _real_array(start_state, "start_state")
+        x0 = real_array(start_state, "start_state")
         if x0.shape not in ((D,), (n, D)):
             want = f"({D},)" + (f" or ({n}, {D})" if n > 1 else "")
             raise DataFormatError(f"start_state must be {want}, got shape {x0.shape}")

@@ -72,15 +72,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dbnoil._core.seeding import SeedLike
+from dbnoil.config import Config
+from dbnoil.data.demonstrations import Demonstrations
 from dbnoil.errors import ConfigError, DataFormatError
+from dbnoil.expert.filtering import FilterResult, NullForceFilter
+from dbnoil.expert.gng import GNGU, used_node_labels
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
-
-    from dbnoil._core.seeding import SeedLike
-    from dbnoil.config import Config
-    from dbnoil.data.demonstrations import Demonstrations
-    from dbnoil.expert.filtering import FilterResult
 
 __all__ = [
     "REFERENCE_CROSSING_TIME",
@@ -489,10 +489,6 @@ def fit_vocabulary(
     >>> bool(np.allclose(voc.transition_matrix.sum(axis=1), 1.0))
     True
     """
-    from dbnoil.config import Config
-    from dbnoil.expert.filtering import FilterResult, NullForceFilter
-    from dbnoil.expert.gng import GNGU, used_node_labels
-
     cfg = Config() if config is None else config
     if isinstance(demos, FilterResult):
         result = demos

@@ -105,7 +105,7 @@ from dbnoil._core.persistence import (
 from dbnoil._core.validation import as_int64, dtype_problem
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError, DbnoilError, ModelFormatError
-from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.dbn import ExpertDBN, expert_from_payload
 from dbnoil.expert.file_format import expert_payload
 from dbnoil.expert.inference import nearest_cluster
 from dbnoil.learner.qstar import QStar
@@ -483,7 +483,7 @@ def load_learner(path: str | os.PathLike[str]) -> LearnerState:
     except ModelFormatError as exc:
         raise format_error(path, str(exc)) from None
     ea = {k[len("expert/") :]: v for k, v in arrays.items() if k.startswith("expert/")}
-    expert = ExpertDBN.from_payload(path, header["expert"], ea)
+    expert = expert_from_payload(path, header["expert"], ea)
     config: Config = parts["config"]
     reward: RewardSpec = parts["reward"]
     try:

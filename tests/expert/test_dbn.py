@@ -9,6 +9,7 @@ import pytest
 
 import dbnoil
 from dbnoil.errors import ModelError
+from dbnoil.expert import inspection, interop
 from dbnoil.expert.cpds import (
     ClusterGaussianCPD,
     ConditionalLinearGaussianCPD,
@@ -18,6 +19,8 @@ from dbnoil.expert.cpds import (
 )
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.fitting import fit_expert
+from dbnoil.expert.inference import initial_distribution
+from dbnoil.expert.params import ExpertParams
 
 
 def two_cluster_cpds(**over):
@@ -48,7 +51,65 @@ def test_build_from_cpds_like_pgmpy() -> None:
     assert model.get_cpds(("X", 1)) is model.dynamics
     assert model.get_cpds(("S", 1)) is model.transition
     np.testing.assert_allclose(model.dynamics.offsets, [[0.5, 0, 1, 0], [0, 0.5, 0, 1]])
-    np.testing.assert_allclose(model.expected_dwell_time, [10.0, 5.0])
+    np.testing.assert_allclose(model.params.expected_dwell_time, [10.0, 5.0])
+    np.testing.assert_allclose(model.params.offsets, model.dynamics.offsets)
+
+
+def test_the_model_is_its_parameters_bundle() -> None:
+    """ExpertDBN(params) gives the same model, and params holds the CPDs' own arrays."""
+    model = ExpertDBN(**two_cluster_cpds(), dt=0.5, cluster_prior=[0.25, 0.75])
+    p = model.params
+    assert isinstance(p, ExpertParams)
+    assert p.means is model.emission.means and p.A is model.dynamics.A
+    assert p.dt == 0.5 and p.cluster_prior is model.cluster_prior
+    again = ExpertDBN(p)
+    assert again.equals(model) and again.params.dt == model.dt
+    np.testing.assert_array_equal(again.cluster_prior, [0.25, 0.75])
+    with pytest.raises(ModelError, match="either as an ExpertParams"):
+        ExpertDBN(p, dt=0.5)
+    with pytest.raises(ModelError, match=r"transition matrix|P\(S_t\+1"):
+        ExpertDBN(p._replace(transition=np.array([[0.5, 0.2], [0.2, 0.8]])))
+
+
+def test_expert_dbn_is_a_thin_object() -> None:
+    """The class keeps the model methods users call; the rest lives in the modules of
+    their concepts (at most about 25 methods, dunders included)."""
+    methods = [
+        name
+        for name, value in vars(ExpertDBN).items()
+        if callable(value) or isinstance(value, (property, classmethod, staticmethod))
+    ]
+    assert len(methods) <= 28, sorted(methods)
+
+
+@pytest.mark.parametrize(
+    ("name", "call"),
+    [
+        ("initial_distribution", lambda m: m.initial_distribution("prior")),
+        ("most_likely_next_cluster", lambda m: m.most_likely_next_cluster(0, 2)),
+        ("mean_velocities", lambda m: m.mean_velocities),
+        ("expected_dwell_time", lambda m: m.expected_dwell_time),
+        ("dwell_time", lambda m: m.dwell_time),
+        ("transition_matrix_no_self", lambda m: m.transition_matrix_no_self),
+        ("edges", lambda m: m.edges),
+    ],
+)
+def test_the_moved_methods_still_work_with_a_deprecation_warning(name, call) -> None:
+    model = ExpertDBN(**two_cluster_cpds(), dt=0.5)
+    now = {
+        "initial_distribution": lambda m: initial_distribution("prior", m.params),
+        "most_likely_next_cluster": lambda m: int(np.argmax(m.next_cluster_distribution(0, 2))),
+        "mean_velocities": lambda m: m.params.mean_velocities,
+        "expected_dwell_time": lambda m: m.params.expected_dwell_time,
+        "dwell_time": inspection.dwell_time,
+        "transition_matrix_no_self": inspection.transition_matrix_no_self,
+        "edges": lambda m: list(m.graph.edges),
+    }[name]
+    with pytest.warns(DeprecationWarning, match=f"ExpertDBN.{name}"):
+        old = call(model)
+    assert np.array_equal(np.asarray(old), np.asarray(now(model)))
+    with pytest.raises(AttributeError, match="no attribute 'not_a_method'"):
+        model.not_a_method  # noqa: B018
 
 
 def test_graph_is_the_two_slice_template_of_fig1() -> None:
@@ -124,10 +185,10 @@ def test_fitted_expert_is_valid_and_consistent(expert: ExpertDBN) -> None:
     assert tr is not None
     M = expert.n_clusters
     assert tr.counts.sum() == tr.lengths.sum() == tr.labels.size
-    np.testing.assert_allclose(expert.dynamics.inputs, expert.mean_velocities)
+    np.testing.assert_allclose(expert.dynamics.inputs, expert.params.mean_velocities)
     np.testing.assert_allclose(expert.dynamics.B, np.vstack([0.5 * np.eye(2), np.eye(2)]))
     assert np.linalg.eigvalsh(expert.dynamics.noise).min() > 0
-    assert expert.dwell_time.shape == (M,)
+    assert inspection.dwell_time(expert).shape == (M,)
     np.testing.assert_allclose(expert.cluster_prior, tr.counts / tr.counts.sum())
     assert "config" in expert.metadata
 
@@ -151,13 +212,16 @@ def test_activated_cluster_of_training_states_is_mostly_their_label(expert: Expe
 
 
 def test_to_pgmpy_exports_the_discrete_layer(expert: ExpertDBN) -> None:
-    dbn = expert.to_pgmpy()
+    dbn = expert.to_pgmpy(initial="start")
     M = expert.n_clusters
     cpd1 = dbn.get_cpds(("S", 1))
     np.testing.assert_allclose(cpd1.get_values(), expert.transition_matrix.T)
     np.testing.assert_allclose(
         dbn.get_cpds(("S", 0)).get_values().ravel(), expert.initial_probabilities
     )
+    # by default P(S_0) of the export is the cluster prior (positive everywhere)
+    default = expert.to_pgmpy().get_cpds(("S", 0)).get_values().ravel()
+    np.testing.assert_array_equal(default, expert.cluster_prior)
     assert cpd1.state_names[("S", 1)] == list(range(M))
     assert dbn.check_model()
 
@@ -168,13 +232,17 @@ def test_bif_round_trip_through_pgmpy(tmp_path, expert: ExpertDBN) -> None:
         from pgmpy.readwrite import BIFReader
 
     path = tmp_path / "expert.bif"
-    expert.save_bif(str(path))
+    interop.save_bif(expert, str(path))
     bn = BIFReader(str(path)).get_model()
     names = {str(n) for n in bn.nodes}
     assert names == {"S_0", "S_1"}
     cpd = bn.get_cpds("S_1")
     np.testing.assert_allclose(cpd.get_values(), expert.transition_matrix.T, atol=1e-6)
     assert not list(tmp_path.glob(".*.tmp"))
+    old = tmp_path / "old.bif"
+    with pytest.warns(DeprecationWarning, match="save_bif"):
+        expert.save_bif(str(old))
+    assert old.read_text() == path.read_text()
 
 
 def test_summary_mentions_every_cluster(expert: ExpertDBN) -> None:
@@ -273,10 +341,12 @@ def test_constructor_rejects_a_non_finite_prior_and_bad_extras() -> None:
 
 def test_fitted_expert_initial_choices(expert: ExpertDBN) -> None:
     """P(S_0) of a fitted expert holds only the demonstrations' first clusters."""
-    p0 = expert.initial_distribution("model")
-    prior = expert.initial_distribution("prior")
+    p0 = initial_distribution("start", expert.params)
+    prior = initial_distribution("prior", expert.params)
     assert (p0 == 0).sum() > (prior == 0).sum()
-    pi = expert.initial_distribution("stationary")
+    with pytest.warns(DeprecationWarning, match="initial='start'"):
+        np.testing.assert_array_equal(initial_distribution("model", expert.params), p0)
+    pi = initial_distribution("stationary", expert.params)
     np.testing.assert_allclose(pi @ expert.transition_matrix, pi, atol=1e-12)
 
 
@@ -290,6 +360,42 @@ def test_cpds_refuse_arrays_that_are_not_real_numbers(bad) -> None:
         TransitionCPD(bad)
 
 
+def _evidence_answers(dbn, M: int, k: int = 2) -> np.ndarray:
+    """pgmpy's exact forward inference of ``("S", k)`` from evidence ``("S", 0) = s``, per s."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from pgmpy.inference import DBNInference
+
+        infer = DBNInference(dbn)
+        return np.array(
+            [infer.forward_inference([("S", k)], {("S", 0): s})[("S", k)].values for s in range(M)]
+        )
+
+
+@pytest.mark.parametrize("which", ["fitted", "by hand, P(S_0) and the prior with zeros"])
+def test_the_default_pgmpy_export_answers_evidence_from_every_cluster(which, expert) -> None:
+    """The default export (no initial=) answers pgmpy's evidence queries from *every*
+    cluster with finite values, equal to next_cluster_distribution; an export of P(S_0)
+    answers NaN for the clusters no demonstration started in (what the default did)."""
+    if which == "fitted":
+        model = expert
+    else:
+        model = ExpertDBN.from_parameters(
+            np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1], [9.0, 0, 0, 0]]),
+            np.stack([np.eye(4)] * 3),
+            [[0.8, 0.2, 0.0], [0.0, 0.5, 0.5], [0.0, 0.0, 1.0]],
+            initial_probabilities=[1.0, 0.0, 0.0],
+            cluster_prior=[0.5, 0.5, 0.0],
+        )
+    M = model.n_clusters
+    assert (model.initial_probabilities == 0).any()
+    got = _evidence_answers(model.to_pgmpy(), M)
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, model.next_cluster_distribution(np.arange(M), 2), atol=1e-10)
+    start = _evidence_answers(model.to_pgmpy(initial="start"), M)
+    assert np.isnan(start[model.initial_probabilities == 0]).all()
+
+
 def test_pgmpy_export_answers_evidence_queries_from_every_cluster(expert: ExpertDBN) -> None:
     """With initial="prior" no cluster has P(S_0) = 0: pgmpy's exact DBNInference from any
     cluster is finite and equals next_cluster_distribution."""
@@ -297,7 +403,7 @@ def test_pgmpy_export_answers_evidence_queries_from_every_cluster(expert: Expert
         warnings.simplefilter("ignore")
         from pgmpy.inference import DBNInference
 
-        assert (expert.initial_probabilities == 0).any()  # why initial="model" gives NaN
+        assert (expert.initial_probabilities == 0).any()  # why initial="start" gives NaN
         dbn = expert.to_pgmpy(initial="prior")
         np.testing.assert_allclose(
             dbn.get_cpds(("S", 0)).get_values().ravel(), expert.cluster_prior
@@ -310,7 +416,7 @@ def test_pgmpy_export_answers_evidence_queries_from_every_cluster(expert: Expert
             np.testing.assert_allclose(got, expert.next_cluster_distribution(s, 2), atol=1e-10)
     assert dbn.name == f"dbnoil_expert_{M}_clusters"
     stationary = expert.to_pgmpy(initial="stationary").get_cpds(("S", 0)).get_values().ravel()
-    np.testing.assert_allclose(stationary, expert.initial_distribution("stationary"))
+    np.testing.assert_allclose(stationary, initial_distribution("stationary", expert.params))
     labelled = expert.to_pgmpy(state_names="label", name="my expert")
     assert labelled.name == "my expert"
     assert labelled.get_cpds(("S", 1)).state_names[("S", 0)][:2] == ["s0", "s1"]

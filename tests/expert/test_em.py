@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 import dbnoil
 from dbnoil.errors import ConfigError, ModelError
-from dbnoil.expert.em import refine
+from dbnoil.expert.fitting import refine
 
 
 def random_model(M: int = 3, seed: int = 0, generic_a: bool = False) -> dbnoil.ExpertDBN:
@@ -97,7 +97,7 @@ def test_plain_em_never_decreases_the_likelihood(kind, seed) -> None:
     start = perturbed(truth, seed=seed + 1)
     try:
         res = refine(
-            start, seqs, iterations=8, model=kind, regularization="none", validation=None, tol=None
+            start, seqs, iterations=8, view=kind, regularization="none", validation=None, tol=None
         )
     except ModelError as exc:
         # plain EM may collapse a cluster onto too few steps (seed 434 of the switching
@@ -109,14 +109,14 @@ def test_plain_em_never_decreases_the_likelihood(kind, seed) -> None:
     assert np.all(np.diff(ll) >= -1e-8 * np.abs(ll[:-1])), ll
     assert ll[-1] > ll[0]
     # the reported likelihood is the refined model's
-    assert sum(res.expert.log_likelihood(seqs, model=kind)) == pytest.approx(ll[-1], rel=1e-10)
+    assert sum(res.expert.log_likelihood(seqs, view=kind)) == pytest.approx(ll[-1], rel=1e-10)
 
 
 def test_switching_em_moves_only_the_discrete_layer_and_the_clg() -> None:
     truth = random_model(3, seed=4, generic_a=True)
     seqs = [truth.sample(n, seed=n).states[0] for n in (40, 30)]
     start = perturbed(truth, seed=5)
-    new = refine(start, seqs, iterations=3, model="switching", validation=None).expert
+    new = refine(start, seqs, iterations=3, view="switching", validation=None).expert
     np.testing.assert_array_equal(new.means, start.means)
     np.testing.assert_array_equal(new.covariances, start.covariances)
     np.testing.assert_array_equal(new.dynamics.A, start.dynamics.A)
@@ -162,13 +162,16 @@ def test_refine_on_demonstrations_and_the_fitted_training_record() -> None:
 
     path = Path(__file__).resolve().parents[2] / "models" / "expert_default.npz"
     expert = dbnoil.ExpertDBN.load(path)
-    refined = expert.refine(iterations=1)  # the model's own training sequences
+    refined = refine(expert, iterations=1).expert  # the model's own training sequences
+    with pytest.warns(DeprecationWarning, match="ExpertDBN.refine"):
+        old = expert.refine(iterations=1)  # dbnoil 0.1's method, for one release
+    assert old.equals(refined)
     report = refined.metadata["refinement"]
     assert refined.check_model() and refined.n_clusters == expert.n_clusters
     assert report["n_train"] + report["n_validation"] == expert.training.lengths.size
     # Demonstrations go through the model's Null Force Filter
     demos = dbnoil.simulate_demonstrations(8, seed=5)
-    new = expert.refine(demos, iterations=1, validation=None)
+    new = refine(expert, demos, iterations=1, validation=None).expert
     assert new.metadata["refinement"]["n_train"] == 8
     assert sum(new.log_likelihood(_filtered(expert, demos))) >= sum(
         expert.log_likelihood(_filtered(expert, demos))
@@ -176,7 +179,7 @@ def test_refine_on_demonstrations_and_the_fitted_training_record() -> None:
 
 
 def _filtered(expert, demos):
-    from dbnoil.expert.em import _sequences_of
+    from dbnoil.expert.fitting import _sequences_of
 
     return _sequences_of(expert, demos)
 
@@ -186,7 +189,7 @@ def test_refine_rejects_bad_options() -> None:
     seqs = hmm_sequences(model, [10, 10], seed=0)
     for kwargs in (
         {"regularization": "ridge"},
-        {"model": "dbn"},
+        {"view": "dbn"},
         {"validation": 1.5},
         {"validation": "half"},
         {"iterations": -1},
@@ -267,7 +270,7 @@ def test_one_switching_em_step_matches_enumeration_and_weighted_least_squares() 
         start,
         seqs,
         iterations=1,
-        model="switching",
+        view="switching",
         regularization="none",
         validation=None,
         tol=None,
@@ -276,3 +279,33 @@ def test_one_switching_em_step_matches_enumeration_and_weighted_least_squares() 
     np.testing.assert_allclose(new.transition_matrix, xi / xi.sum(1, keepdims=True), atol=1e-10)
     np.testing.assert_allclose(new.dynamics.inputs, u, atol=1e-8)
     np.testing.assert_allclose(new.dynamics.noise, Qn, atol=1e-8)
+
+
+def test_the_old_names_of_em_still_work_with_a_deprecation_warning() -> None:
+    """em.refine (EM on a model) moved to fitting, model= became view=."""
+    from dbnoil.expert import em, fitting
+
+    with pytest.warns(DeprecationWarning, match="dbnoil.expert.fitting"):
+        old_refine = em.refine
+    assert old_refine is fitting.refine
+    model = random_model(3)
+    seqs = [model.sample(30, seed=s).states[0] for s in range(4)]
+    new = refine(model, seqs, iterations=2, view="switching", validation=None)
+    with pytest.warns(DeprecationWarning, match="view="):
+        old = refine(model, seqs, iterations=2, model="switching", validation=None)
+    assert old.expert.equals(new.expert)
+    assert new.expert.metadata["refinement"]["view"] == "switching"
+
+
+def test_run_em_is_refine_on_the_parameters() -> None:
+    """fitting.refine is run_em on expert.params plus the model's priors and report."""
+    from dbnoil.expert.em import map_priors, run_em
+
+    model = random_model(3)
+    seqs = [model.sample(30, seed=s).states[0] for s in range(5)]
+    res = run_em(
+        model.params, seqs[:4], seqs[4:], iterations=3, priors=map_priors(None, "map")
+    )
+    ref = refine(model, seqs[:4], iterations=3, validation=seqs[4:])
+    assert dbnoil.ExpertDBN(res.params).equals(ref.expert)
+    np.testing.assert_array_equal(res.log_likelihood, ref.log_likelihood)

@@ -16,6 +16,8 @@ from dbnoil.errors import ConfigError, DataFormatError, ModelError
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.inference import (
     hmm_forward,
+    initial_distribution,
+    most_likely_next_cluster,
     nearest_cluster,
     next_cluster_distribution,
 )
@@ -87,13 +89,15 @@ def test_next_cluster_agrees_with_pgmpy_single_slice_queries() -> None:
         from pgmpy.inference import DBNInference
 
     model = random_model(4, seed=3)
-    infer = DBNInference(model.to_pgmpy())
+    infer = DBNInference(model.to_pgmpy(initial="start"))
     for s in range(4):
         for k in (1, 2, 4):
             ours = model.next_cluster_distribution(s, k)
             theirs = infer.forward_inference([("S", k)], {("S", 0): s})[("S", k)].values
             np.testing.assert_allclose(ours, theirs, atol=1e-10)
-            assert model.most_likely_next_cluster(s, k) == int(np.argmax(theirs))
+            assert most_likely_next_cluster(model.transition_matrix, s, k) == int(
+                np.argmax(theirs)
+            )
     # the unconditional marginal P(S_k) from P(S_0)
     for k in (1, 3):
         ours = model.next_cluster_distribution(model.initial_probabilities, k)
@@ -240,7 +244,7 @@ def test_filter_clusters_matches_pgmpy_on_discrete_evidence() -> None:
     rng = np.random.default_rng(7)
     model = random_model(3, seed=7)
     E = rng.dirichlet(np.ones(4), size=3)  # P(O = k | S = m)
-    infer = DBNInference(model.to_pgmpy(emission=E))
+    infer = DBNInference(model.to_pgmpy(initial="start", emission=E))
     obs = [2, 0, 3, 3, 1]
     res = hmm_forward(model.initial_probabilities, model.transition_matrix, np.log(E[:, obs].T))
     for t in range(len(obs)):
@@ -269,9 +273,9 @@ def test_filter_clusters_is_stable_at_ten_thousand_steps() -> None:
     assert np.all(np.isfinite(res.posteriors)) and np.isfinite(res.log_likelihood)
     np.testing.assert_allclose(res.posteriors.sum(1), 1.0)
     # reference: the same recursion done entirely in log space
-    from dbnoil.expert.inference import log_emissions
+    from dbnoil.expert.inference import cluster_logpdf
 
-    le = log_emissions(model.means, model.covariances, gs)
+    le = cluster_logpdf(model.means, model.covariances, gs)
     logT = np.log(model.transition_matrix)
     la = np.log(model.initial_probabilities) + le[0]
     for t in range(1, len(gs)):
@@ -364,9 +368,14 @@ def test_point_queries_reject_bad_points(query, x) -> None:
 @pytest.mark.parametrize("k", [1.5, -3, -1, True, "2", None, np.float64(2.0)], ids=repr)
 @pytest.mark.parametrize("query", ["next_cluster_distribution", "most_likely_next_cluster"])
 def test_next_cluster_rejects_bad_k(query, k) -> None:
+    from dbnoil.expert import inference
+
     model = random_model(3)
     with pytest.raises(ConfigError, match="k must be an integer"):
-        getattr(model, query)(0, k)
+        getattr(inference, query)(model.transition_matrix, 0, k)
+    if query == "next_cluster_distribution":
+        with pytest.raises(ConfigError, match="k must be an integer"):
+            model.next_cluster_distribution(0, k)
 
 
 @pytest.mark.parametrize(
@@ -398,13 +407,13 @@ def test_huge_k_is_fast_and_equals_the_matrix_power() -> None:
     T = model.transition_matrix
     t0 = time.perf_counter()
     p = model.next_cluster_distribution(np.arange(6), 10**8)
-    best = model.most_likely_next_cluster(2, 10**8)
+    best = most_likely_next_cluster(T, 2, 10**8)
     far = model.next_cluster_distribution(model.initial_probabilities, 10**30)
     assert time.perf_counter() - t0 < 1.0
     np.testing.assert_allclose(p, np.linalg.matrix_power(T, 10**8), rtol=1e-6, atol=1e-12)
     assert best == int(np.argmax(np.linalg.matrix_power(T, 10**8)[2]))
     np.testing.assert_allclose(p.sum(axis=1), 1.0, rtol=0, atol=1e-12)  # no drift
-    np.testing.assert_allclose(far, model.initial_distribution("stationary"), atol=1e-10)
+    np.testing.assert_allclose(far, initial_distribution("stationary", model.params), atol=1e-10)
     for k in (0, 1, 2, 7, 64, 1000):
         np.testing.assert_allclose(
             model.next_cluster_distribution(1, k), np.linalg.matrix_power(T, k)[1], atol=1e-12
@@ -582,7 +591,7 @@ def test_initial_prior_gets_mid_trajectory_windows_right() -> None:
     tr = expert.training
     off = np.concatenate([[0], np.cumsum(tr.lengths)])
     rng = np.random.default_rng(0)
-    hits = dict.fromkeys(("model", "prior", "stationary", "uniform"), 0)
+    hits = dict.fromkeys(("start", "prior", "stationary", "uniform"), 0)
     n = 50
     for i in rng.choice(len(tr.lengths), n, replace=False):
         start = int(off[i] + rng.integers(3, tr.lengths[i] - 8))
@@ -591,41 +600,53 @@ def test_initial_prior_gets_mid_trajectory_windows_right() -> None:
             res = expert.filter_clusters(window, initial=initial)
             hits[initial] += int(res.map_clusters[0] == tr.labels[start])
     assert hits["prior"] >= 0.9 * n, hits
-    assert hits["prior"] >= hits["model"] + 20, hits
-    assert hits["model"] <= 0.5 * n, hits  # the bug: P(S_0) rules the true cluster out
+    assert hits["prior"] >= hits["start"] + 20, hits
+    assert hits["start"] <= 0.5 * n, hits  # the bug: P(S_0) rules the true cluster out
 
 
 def test_initial_choices_resolve_to_the_documented_distributions() -> None:
     model = random_model(4, seed=6)
     gs = model.sample(6, seed=1).states[0]
     M = model.n_clusters
-    np.testing.assert_array_equal(model.initial_distribution(), model.initial_probabilities)
-    np.testing.assert_array_equal(model.initial_distribution("prior"), model.cluster_prior)
-    np.testing.assert_array_equal(model.initial_distribution("uniform"), np.full(M, 1 / M))
-    pi = model.initial_distribution("stationary")
+    p = model.params
+    np.testing.assert_array_equal(initial_distribution("start", p), model.initial_probabilities)
+    np.testing.assert_array_equal(initial_distribution("prior", p), model.cluster_prior)
+    np.testing.assert_array_equal(initial_distribution("uniform", p), np.full(M, 1 / M))
+    pi = initial_distribution("stationary", model.params)
     np.testing.assert_allclose(pi @ model.transition_matrix, pi, atol=1e-14)
     default = model.filter_clusters(gs)
-    same = model.filter_clusters(gs, initial="model")
+    same = model.filter_clusters(gs, initial="start")
+    with pytest.warns(DeprecationWarning, match="initial='start'"):
+        old = model.filter_clusters(gs, initial="model")  # the former name, for one release
     explicit = model.filter_clusters(gs, initial=model.initial_probabilities.copy())
     np.testing.assert_array_equal(default.posteriors, same.posteriors)
+    np.testing.assert_array_equal(default.posteriors, old.posteriors)
     np.testing.assert_allclose(default.posteriors, explicit.posteriors, rtol=1e-12)
+    from dbnoil.expert import sequence
     from dbnoil.expert.inference import filter_clusters
 
-    pure = filter_clusters(
-        "prior",
-        model.transition_matrix,
-        model.means,
-        model.covariances,
-        gs,
-        cluster_prior=model.cluster_prior,
-    )
-    np.testing.assert_allclose(
+    with pytest.warns(DeprecationWarning, match="sequence.filter_clusters"):
+        pure = filter_clusters(
+            "prior",
+            model.transition_matrix,
+            model.means,
+            model.covariances,
+            gs,
+            cluster_prior=model.cluster_prior,
+        )
+    one = sequence.filter_clusters(model.params, gs, initial="prior")
+    np.testing.assert_array_equal(pure.posteriors, one.posteriors)
+    np.testing.assert_array_equal(
         pure.posteriors, model.filter_clusters(gs, initial="prior").posteriors
     )
-    with pytest.raises(ConfigError, match="model"):
-        filter_clusters("model", model.transition_matrix, model.means, model.covariances, gs)
-    with pytest.raises(ConfigError, match="cluster prior"):
+    with pytest.warns(DeprecationWarning), pytest.raises(ConfigError, match="P\\(S_0\\)"):
+        filter_clusters("start", model.transition_matrix, model.means, model.covariances, gs)
+    with pytest.warns(DeprecationWarning), pytest.raises(ConfigError, match="cluster prior"):
         filter_clusters("prior", model.transition_matrix, model.means, model.covariances, gs)
+    with pytest.warns(DeprecationWarning, match="start="):
+        np.testing.assert_array_equal(
+            initial_distribution("start", model=p.initial), initial_distribution("start", p)
+        )
 
 
 @pytest.mark.parametrize(
@@ -700,7 +721,7 @@ def test_stationary_distribution_is_stationary(seed, M, sparsity) -> None:
 
 def test_stationary_distribution_of_the_default_expert() -> None:
     expert = _default_expert()
-    pi = expert.initial_distribution("stationary")
+    pi = initial_distribution("stationary", expert.params)
     np.testing.assert_allclose(pi @ expert.transition_matrix, pi, atol=1e-14)
     np.testing.assert_allclose(pi, expert.next_cluster_distribution(0, 10**9), atol=1e-10)
 
@@ -714,7 +735,21 @@ def test_stationary_distribution_rejects_non_stochastic_matrices() -> None:
 
 
 def test_filter_clusters_docstring_describes_the_hmm_view() -> None:
-    from dbnoil.expert.inference import filter_clusters
+    doc = " ".join(ExpertDBN.filter_clusters.__doc__.split())
+    assert "not of the full DBN" in doc and "every" in doc
 
-    doc = " ".join(filter_clusters.__doc__.split())
-    assert "not the full DBN" in doc and "every" in doc
+
+def test_each_public_name_has_one_meaning() -> None:
+    """filter_clusters and log_emissions are public in sequence only (params, gs); the
+    inference names of the arrays' versions are deprecated (cluster_logpdf is the
+    per-point density)."""
+    from dbnoil.expert import inference, sequence
+
+    for name in ("filter_clusters", "log_emissions"):
+        assert name in sequence.__all__ and name not in inference.__all__
+    model = random_model(3, seed=2)
+    x = model.sample(5, seed=0).states[0]
+    with pytest.warns(DeprecationWarning, match="cluster_logpdf"):
+        old = inference.log_emissions(model.means, model.covariances, x)
+    np.testing.assert_array_equal(old, inference.cluster_logpdf(model.means, model.covariances, x))
+    np.testing.assert_array_equal(old, sequence.log_emissions(model.params, x))

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelError
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.gaussian import Gaussian, bhattacharyya, gaussian_logpdf
-from dbnoil.expert.inference import hmm_forward
+from dbnoil.expert.inference import hmm_forward, initial_distribution
 from dbnoil.expert.mjpf import (
     MJPFResult,
     _draw_uniforms,
@@ -526,13 +526,13 @@ def test_initial_prior_fixes_mid_trajectory_windows():
     zs = [np.ascontiguousarray(gs[:, : expert.dim]) for _, gs in windows]
     truth = np.array([expert.training.labels[start] for start, _ in windows])
     hits = {}
-    for initial in ("model", "prior"):
+    for initial in ("start", "prior"):
         res = expert.filter_observations(zs, n_particles=200, seed=1, initial=initial)
         hits[initial] = int((np.array([r.map_clusters[0] for r in res]) == truth).sum())
         np.testing.assert_allclose(
-            res[0].cluster_predictions[0], expert.initial_distribution(initial)
+            res[0].cluster_predictions[0], initial_distribution(initial, expert.params)
         )
-    assert hits["prior"] >= hits["model"] + 10, hits
+    assert hits["prior"] >= hits["start"] + 10, hits
 
 
 @pytest.mark.parametrize("initial", ["prior", "stationary", "uniform", "explicit"])
@@ -548,7 +548,7 @@ def test_kernel_matches_numpy_reference_for_every_initial(initial):
         ref = _reference_filter(expert, zk, u_trans[k], u_res[k], 0.5, initial=initial)
         assert_close(results[k], ref)
         np.testing.assert_allclose(
-            results[k].cluster_predictions[0], expert.initial_distribution(initial)
+            results[k].cluster_predictions[0], initial_distribution(initial, expert.params)
         )
     if isinstance(initial, np.ndarray):  # no particle starts where pi_0 is 0
         assert results[1].cluster_posteriors[0][[0, 2]].sum() == 0.0
@@ -557,11 +557,14 @@ def test_kernel_matches_numpy_reference_for_every_initial(initial):
 def test_default_initial_is_the_model():
     expert = three_cluster_model()
     z = expert.sample(10, seed=2).observations[0]
-    a = markov_jump_particle_filter(expert, z, seed=0)
+    a = markov_jump_particle_filter(expert.params, z, seed=0)
     b = markov_jump_particle_filter(expert, z, seed=0, initial=expert.initial_probabilities)
-    c = expert.filter_observations(z, seed=0, initial="model")
+    c = expert.filter_observations(z, seed=0, initial="start")
+    with pytest.warns(DeprecationWarning, match="initial='start'"):
+        d = expert.filter_observations(z, seed=0, initial="model")
     assert_identical(a, b)
     assert_identical(a, c)
+    assert_identical(a, d)
 
 
 @pytest.mark.parametrize(

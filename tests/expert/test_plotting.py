@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from dbnoil.expert import plotting
-from dbnoil.expert.dbn import ExpertDBN, TrainingRecord
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.inspection import transition_matrix_no_self
+from dbnoil.expert.params import TrainingRecord
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -198,7 +200,7 @@ def test_plot_mean_velocities_one_arrow_per_cluster(which: str, request) -> None
     q = quivers[0]
     assert q.N == model.n_clusters
     np.testing.assert_allclose(np.asarray(q.get_offsets()), model.means[:, :2])
-    np.testing.assert_allclose(np.column_stack([q.U, q.V]), model.mean_velocities[:, :2])
+    np.testing.assert_allclose(np.column_stack([q.U, q.V]), model.params.mean_velocities[:, :2])
     has_goal = "world" in model.metadata.get("config", {})
     assert bool([ln for ln in ax.lines if ln.get_gid() == "goal"]) == has_goal
 
@@ -229,7 +231,7 @@ def test_plot_cluster_graph_edges_above_threshold(which: str, threshold: float, 
 
     assert {ends(a) for a in arrows} == expected
     # width proportional to the probability
-    P = model.transition_matrix_no_self
+    P = transition_matrix_no_self(model)
     ratios = [a.get_linewidth() / P[ends(a)] for a in arrows]
     if ratios:
         np.testing.assert_allclose(ratios, ratios[0])

@@ -141,15 +141,15 @@ def test_every_query_matches_enumeration_of_the_unrolled_model(kind, seed, M, n)
     model = random_model(M, seed=seed)
     gs = sample_for(model, kind, n, seed + 1)
     ref = brute_force(model, gs, kind)
-    sm = model.smooth_clusters(gs, model=kind)
+    sm = model.smooth_clusters(gs, view=kind)
     np.testing.assert_allclose(sm.log_likelihood, ref["loglik"], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(sm.posteriors, ref["smoothed"], atol=1e-9)
     np.testing.assert_allclose(sm.filtered, ref["filtered"], atol=1e-9)
     np.testing.assert_allclose(sm.step_log_likelihood.sum(), sm.log_likelihood)
-    f = model.filter_clusters(gs, model=kind)
+    f = model.filter_clusters(gs, view=kind)
     np.testing.assert_allclose(f.posteriors, ref["filtered"], atol=1e-9)
-    np.testing.assert_allclose(model.log_likelihood(gs, model=kind), ref["loglik"], rtol=1e-9)
-    vit = model.most_likely_clusters(gs, model=kind)
+    np.testing.assert_allclose(model.log_likelihood(gs, view=kind), ref["loglik"], rtol=1e-9)
+    vit = model.most_likely_clusters(gs, view=kind)
     np.testing.assert_allclose(vit.log_probability, ref["logp"], rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(vit.path, ref["path"])
 
@@ -172,15 +172,15 @@ def test_switching_likelihood_is_the_dbn_density_of_a_sampled_path() -> None:
     for t in range(1, 7):
         mean = det.dynamics.A @ gs[t - 1] + det.dynamics.offsets[S[t]]
         ref += multivariate_normal(mean, det.dynamics.noise[S[t]]).logpdf(gs[t])
-    np.testing.assert_allclose(det.log_likelihood(gs, model="switching"), ref, rtol=1e-12)
+    np.testing.assert_allclose(det.log_likelihood(gs, view="switching"), ref, rtol=1e-12)
     # the sampler follows the DBN, so the switching view explains its samples far better
-    assert det.log_likelihood(gs, model="switching") > det.log_likelihood(gs, model="hmm")
+    assert det.log_likelihood(gs, view="switching") > det.log_likelihood(gs, view="hmm")
 
 
 def test_one_step_sequences_are_the_same_under_both_models() -> None:
     model = random_model(4, seed=6)
     x = model.sample(1, seed=0).states[0]
-    assert model.log_likelihood(x, model="switching") == pytest.approx(model.log_likelihood(x))
+    assert model.log_likelihood(x, view="switching") == pytest.approx(model.log_likelihood(x))
 
 
 # ------------------------------------------------------------------ batches
@@ -189,10 +189,10 @@ def test_a_list_returns_the_results_of_separate_calls(kind) -> None:
     model = random_model(4, seed=7)
     seqs = [sample_for(model, kind, n, n) for n in (1, 9, 3, 25, 9)]
     for query in ("smooth_clusters", "most_likely_clusters", "filter_clusters", "log_likelihood"):
-        batch = getattr(model, query)(seqs, model=kind, initial="prior")
+        batch = getattr(model, query)(seqs, view=kind, initial="prior")
         assert isinstance(batch, list) and len(batch) == len(seqs)
         for got, x in zip(batch, seqs, strict=True):
-            one = getattr(model, query)(x, model=kind, initial="prior")
+            one = getattr(model, query)(x, view=kind, initial="prior")
             if query == "log_likelihood":
                 np.testing.assert_allclose(got, one, rtol=1e-12)
             elif query == "most_likely_clusters":
@@ -247,8 +247,8 @@ def test_sequence_queries_reject_bad_input() -> None:
         model.most_likely_clusters(np.full((3, 4), np.nan))
     with pytest.raises(DataFormatError):
         model.log_likelihood(np.zeros((0, 4)))
-    with pytest.raises(ConfigError, match="model"):
-        model.log_likelihood(np.zeros((3, 4)), model="dbn")
+    with pytest.raises(ConfigError, match="view"):
+        model.log_likelihood(np.zeros((3, 4)), view="dbn")
     with pytest.raises(ConfigError, match="backend"):
         model.smooth_clusters(np.zeros((3, 4)), backend="jax")
     with pytest.raises(DataFormatError, match="impossible"):

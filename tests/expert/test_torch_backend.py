@@ -10,7 +10,7 @@ import pytest
 
 import dbnoil
 from dbnoil.errors import ConfigError
-from dbnoil.expert.em import refine
+from dbnoil.expert.fitting import refine
 
 
 def model_and_sequences(seed: int = 0):
@@ -52,8 +52,8 @@ needs_torch = pytest.mark.skipif(
 def test_every_batched_query_matches_numpy(kind) -> None:
     model, seqs = model_and_sequences(1)
     for query in ("smooth_clusters", "filter_clusters", "most_likely_clusters", "log_likelihood"):
-        ours = getattr(model, query)(seqs, model=kind, initial="prior")
-        theirs = getattr(model, query)(seqs, model=kind, initial="prior", backend="torch")
+        ours = getattr(model, query)(seqs, view=kind, initial="prior")
+        theirs = getattr(model, query)(seqs, view=kind, initial="prior", backend="torch")
         for a, b in zip(ours, theirs, strict=True):
             if query == "log_likelihood":
                 np.testing.assert_allclose(b, a, rtol=1e-9)
@@ -70,8 +70,8 @@ def test_every_batched_query_matches_numpy(kind) -> None:
 @pytest.mark.parametrize("kind", ["hmm", "switching"])
 def test_em_with_torch_matches_numpy(kind) -> None:
     model, seqs = model_and_sequences(2)
-    a = refine(model, seqs, iterations=3, model=kind, validation=seqs[:2])
-    b = refine(model, seqs, iterations=3, model=kind, validation=seqs[:2], backend="torch")
+    a = refine(model, seqs, iterations=3, view=kind, validation=seqs[:2])
+    b = refine(model, seqs, iterations=3, view=kind, validation=seqs[:2], backend="torch")
     np.testing.assert_allclose(b.log_likelihood, a.log_likelihood, rtol=1e-9)
     np.testing.assert_allclose(b.validation_log_likelihood, a.validation_log_likelihood, rtol=1e-9)
     np.testing.assert_allclose(b.expert.transition_matrix, a.expert.transition_matrix, atol=1e-9)
@@ -86,7 +86,7 @@ def test_torch_options() -> None:
     from dbnoil.expert import sequence
 
     model, seqs = model_and_sequences(3)
-    params = sequence.params_from_model(model)
+    params = model.params
     f32 = sequence.log_likelihood(params, seqs, backend="torch", dtype=torch.float32)
     f64 = sequence.log_likelihood(params, seqs, backend="torch", device="cpu")
     np.testing.assert_allclose(f32, f64, rtol=1e-4)
