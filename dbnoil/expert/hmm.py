@@ -97,10 +97,10 @@ class SmoothedClusters(NamedTuple):
     --------
     >>> import numpy as np
     >>> T = np.array([[0.9, 0.1], [0.0, 1.0]])
-    >>> sm = hmm_smoother(np.array([1.0, 0.0]), T, np.log([[0.5, 0.5], [0.1, 0.9]]))
+    >>> sm = hmm_smoother(np.array([1.0, 0.0]), T, np.log([[0.5, 0.5], [0.05, 0.95]]))
     >>> sm.posteriors.round(3)
     array([[1.   , 0.   ],
-           [0.5  , 0.5  ]])
+           [0.321, 0.679]])
     """
 
     posteriors: np.ndarray
@@ -130,7 +130,7 @@ class ViterbiPath(NamedTuple):
     --------
     >>> import numpy as np
     >>> T = np.array([[0.9, 0.1], [0.0, 1.0]])
-    >>> hmm_viterbi(np.array([1.0, 0.0]), T, np.log([[0.5, 0.5], [0.1, 0.9]])).path
+    >>> hmm_viterbi(np.array([1.0, 0.0]), T, np.log([[0.5, 0.5], [0.05, 0.95]])).path
     array([0, 1])
     """
 

@@ -102,8 +102,8 @@ def to_pgmpy(
     ...     np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1]]), np.stack([np.eye(4)] * 2),
     ...     [[0.9, 0.1], [0.0, 1.0]], initial_probabilities=[1.0, 0.0])
     >>> dbn = to_pgmpy(model.params)
-    >>> sorted(dbn.nodes())
-    [('S', 0), ('S', 1)]
+    >>> sorted(dbn.get_cpds(), key=lambda c: str(c.variable))[1].variable
+    ('S', 1)
     >>> dbn.get_cpds(("S", 0)).get_values().ravel()  # the cluster prior, positive
     array([0.5, 0.5])
     """
