@@ -105,7 +105,7 @@ from dbnoil._core.persistence import (
 from dbnoil._core.validation import as_int64, dtype_problem
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError, DbnoilError, ModelFormatError
-from dbnoil.expert.dbn import ExpertDBN, expert_from_payload
+from dbnoil.expert.dbn import expert_from_payload
 from dbnoil.expert.file_format import expert_payload
 from dbnoil.expert.inference import nearest_cluster
 from dbnoil.learner.qstar import QStar
