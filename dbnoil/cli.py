@@ -143,12 +143,12 @@ def _silence_stdout() -> None:
         sys.stdout = open(os.devnull, "w")  # lives as long as the process
 
 
-def _print(*parts: object, sep: str = " ", end: str = "\n") -> None:
+def _print(*parts: object, sep: str = " ", end: str = "\n", flush: bool = False) -> None:
     """``print`` to standard output that survives a closed pipe (the command goes on)."""
     if _stdout_closed:
         return
     try:
-        print(*parts, sep=sep, end=end)
+        print(*parts, sep=sep, end=end, flush=flush)
     except BrokenPipeError:
         _silence_stdout()
 
@@ -398,7 +398,9 @@ def cmd_query(args: argparse.Namespace) -> int:
     else:
         for e in results:
             _print(f"state {e['state']}")
-            _print(f"  activated cluster (eq. (5)): {e['activated_cluster']}")
+            mode = e["posterior_top"][0][0] if "posterior_top" in e else e["activated_cluster"]
+            why = f"; the posterior's mode is {mode}: eq. (5) takes the nearest centroid, the posterior weighs each cluster's covariance and prior" if mode != e["activated_cluster"] else ""  # noqa: E501
+            _print(f"  activated cluster (eq. (5), nearest centroid): {e['activated_cluster']}{why}")
             if "posterior_top" in e:
                 top = ", ".join(f"{j} ({p:.3f})" for j, p in e["posterior_top"])
                 _print(f"  P(S | X~) top: {top}")
@@ -408,7 +410,7 @@ def cmd_query(args: argparse.Namespace) -> int:
             _print(f"  P(S_t+{e['k']} | S_t = {e['activated_cluster']}) top: {top}")
             _print(f"  most likely next cluster: {e['next_cluster']}")
             if "predicted_state_mean" in e:
-                mean = ", ".join(f"{v:.3f}" for v in e["predicted_state_mean"])
+                mean = ", ".join(f"{v:.4g}" for v in e["predicted_state_mean"])
                 _print(f"  predicted X~_t+{e['k']} mean: [{mean}]")
     return 0
 
@@ -569,9 +571,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     learner = OILLearner.load(args.learner)
     held_out = _held_out(args, learner)
     n_starts = len(held_out) if held_out is not None else args.starts
-    check_learner_memory(
-        learner.config, learner.episode, n_starts=n_starts, expert=learner.expert
-    )
+    check_learner_memory(learner.config, learner.episode, n_starts=n_starts, expert=learner.expert)
     # the learner's runs are learner.evaluate(n_starts, seed=args.seed)'s, bit for bit
     comparison = compare_with_baselines(
         learner, held_out, n_starts=args.starts, seed=args.seed, table=args.table, warn=False
@@ -648,6 +648,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             backend=backend,
             progress=_progress(args),
             deep=args.deep,
+            # off a terminal (no bars): one line per stage, unless --quiet
+            status=None if _progress(args) or args.quiet else lambda t: _print(t, flush=True),
         )
     finally:
         if client is not None:
@@ -927,7 +929,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="joblib backend: local processes, a Dask cluster or Ray",
     )
     r.add_argument("--scheduler", help="address of a running Dask scheduler (with --backend dask)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, no status lines")
     r.add_argument(
         "--deep",
         action="store_true",

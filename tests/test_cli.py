@@ -677,3 +677,36 @@ def test_train_and_evaluate_refuse_what_memory_cannot_hold(tmp_path, capsys, mon
     code, _, err = run(capsys, "evaluate", str(run30 / "learner.npz"), "--starts", "100000")
     assert code == 1
     assert_one_line_error(err, "needs an estimated")
+
+
+def test_reproduce_off_a_terminal_prints_one_status_line_per_stage(
+    capsys, tiny_reproduction, tmp_path
+) -> None:
+    import shutil
+
+    out = tmp_path / "tiny"
+    shutil.copytree(tiny_reproduction, out)  # every run reused: the stages are quick
+    code, text, _ = run(capsys, "reproduce", "--profile", "tiny", "--out", str(out))
+    assert code == 0
+    stages = [line.split(":")[0] for line in text.splitlines() if ": " in line]
+    assert stages[:4] == ["worlds", "tuning", "runs", "report"], text
+    assert "reused" in text and text.strip().endswith("report.md")
+    code, text, _ = run(capsys, "reproduce", "--profile", "tiny", "--out", str(out), "--quiet")
+    assert code == 0 and "worlds:" not in text
+
+
+def test_query_explains_an_activation_that_differs_from_the_posterior_mode(
+    capsys, model_path
+) -> None:
+    from dbnoil.expert.dbn import ExpertDBN
+
+    expert = ExpertDBN.load(model_path)
+    rng = np.random.default_rng(0)
+    for x in rng.uniform(-20, 20, (400, 4)) * np.array([1, 1, 0.2, 0.2]):
+        if int(expert.activated_cluster(x)) != int(np.argmax(expert.cluster_posterior(x))):
+            break
+    else:
+        pytest.skip("no state where eq. (5) and the posterior mode differ")
+    state = ",".join(f"{v:.6f}" for v in x)
+    code, text, _ = run(capsys, "query", str(model_path), f"--state={state}")
+    assert code == 0 and "the posterior's mode is" in text and "nearest centroid" in text

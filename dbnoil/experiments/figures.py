@@ -302,6 +302,12 @@ def table1_figure(out: Path) -> None:
     a.set_title("Table I - success against rho")
     b.set_title("Table I - training time against rho")
     b.set_yscale("log")
+    # plain tick labels: a log axis's default ones are mathtext ($10^{2}$), which looks
+    # STIX fonts up that a machine may lack
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    b.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    b.yaxis.set_minor_formatter(NullFormatter())
     _save(fig, out / "figures" / FIGURES["table1"])
 
 

@@ -14,7 +14,7 @@ import dataclasses
 import json
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -224,6 +224,7 @@ def reproduce(
     backend: Backend | None = None,
     progress: bool = False,
     deep: bool = False,
+    status: Callable[[str], None] | None = None,
 ) -> Path:
     """Run (or resume) a whole reproduction and write ``out/report.md``.
 
@@ -245,6 +246,10 @@ def reproduce(
         ``"loky"`` (local processes, the default), ``"dask"`` or ``"ray"``.
     progress:
         Show progress bars.
+    status:
+        Called with one line of text as each stage ends (worlds, tuning, runs, report):
+        what it did, how much it reused and its wall time (``dbnoil reproduce`` prints
+        them when standard error is not a terminal, where no bar is drawn).
     deep:
         Also train PPO (:mod:`dbnoil.experiments.deep`, the optional ``deep`` extra)
         with its own budget after the runs, outside the profile's timing; without
@@ -297,10 +302,17 @@ def reproduce(
         fits = plan_fits(prof, int(n_seeds))
         check_world_files(outp, fits)
         _prepare(outp, prof, cfg)
-        run_all(fits, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="worlds")
-        chosen, _ = _tuning_stage(outp, prof, cfg, int(n_seeds), n_jobs, backend, progress)
+        say = status if status is not None else (lambda _text: None)
+        t = time.perf_counter()
+        _, n_fit = run_all(fits, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="worlds")
+        say(_stage_line("worlds", n_fit, len(fits), time.perf_counter() - t, "world fits"))
+        t = time.perf_counter()
+        chosen, n_tuned = _tuning_stage(outp, prof, cfg, int(n_seeds), n_jobs, backend, progress)
+        say(_stage_line("tuning", n_tuned, None, time.perf_counter() - t, "tuning runs"))
         specs = plan_runs(prof, int(n_seeds), chosen)
+        t = time.perf_counter()
         got, n_run = run_all(specs, outp, n_jobs=n_jobs, backend=backend, progress=progress)
+        say(_stage_line("runs", n_run, len(specs), time.perf_counter() - t, "runs"))
         elapsed = time.perf_counter() - t0
         append_timing(
             outp / "timing.json",
@@ -313,5 +325,21 @@ def reproduce(
             },
         )
         if deep:
+            t = time.perf_counter()
             reproduce_deep(outp, prof.name if prof.name in DEEP_BUDGETS else "tiny")
-        return aggregate(outp, [r for r in got if isinstance(r, RunResult)])
+            say(f"deep: PPO done in {time.perf_counter() - t:.1f} s")
+        t = time.perf_counter()
+        report = aggregate(outp, [r for r in got if isinstance(r, RunResult)])
+        say(f"report: tables, figures and {report.name} written in {time.perf_counter() - t:.1f} s")
+        return report
+
+
+def _stage_line(stage: str, done: int, total: int | None, seconds: float, what: str) -> str:
+    """``"runs: 97 runs (0 reused) in 38.2 s"``: one stage's status line.
+
+    >>> _stage_line("runs", 90, 97, 38.24, "runs")
+    'runs: 97 runs (7 reused) in 38.2 s'
+    """
+    if total is None:
+        return f"{stage}: {done} {what} executed in {seconds:.1f} s"
+    return f"{stage}: {total} {what} ({total - done} reused) in {seconds:.1f} s"

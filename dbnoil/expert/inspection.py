@@ -68,20 +68,24 @@ def summary(expert: ExpertLike, *, top: int = 3) -> str:
             f"  fitted on {training.lengths.size} trajectories, "
             f"{int(training.lengths.sum())} steps"
         )
-    pos_hdr = " ".join(f"{'x' + str(i):>8}" for i in range(d))
-    vel_hdr = " ".join(f"{'v' + str(i):>7}" for i in range(d))
-    lines.append("")
-    lines.append(f"  {'cluster':>7} {pos_hdr} {vel_hdr} {'speed':>6} {'dwell':>6}  likely next (p)")
+    meta = getattr(expert, "metadata", None)
+    proj = meta.get("projection") if isinstance(meta, dict) else None
+    unit = str(proj.get("units", "m")) if isinstance(proj, dict) else "units"
+    pos_hdr = " ".join(f"{'x' + str(i):>9}" for i in range(d))
+    vel_hdr = " ".join(f"{'v' + str(i):>9}" for i in range(d))
+    lines.append(f"\n  positions in {unit}, velocities and speeds in {unit}/s, dwell in steps")
+    lines.append(f"  {'cluster':>7} {pos_hdr} {vel_hdr} {'speed':>9} {'dwell':>6}  likely next (p)")
     dwell = dwell_time(expert)
     for m in range(M):
-        pos = " ".join(f"{v:8.2f}" for v in means[m, :d])
-        vel = " ".join(f"{v:7.2f}" for v in means[m, d:])
+        # significant digits: km/s or degrees/s would read 0.00 with fixed decimals
+        pos = " ".join(f"{v:9.4g}" for v in means[m, :d])
+        vel = " ".join(f"{v:9.3g}" for v in means[m, d:])
         speed = float(np.linalg.norm(means[m, d:]))
         row = T[m].copy()
         order = [j for j in np.argsort(-row, kind="stable") if row[j] > 0][:top]
         nxt = ", ".join(f"{j} ({row[j]:.2f})" for j in order)
         dw = "inf" if not np.isfinite(dwell[m]) else f"{dwell[m]:.1f}"
-        lines.append(f"  {m:>7} {pos} {vel} {speed:6.2f} {dw:>6}  {nxt}")
+        lines.append(f"  {m:>7} {pos} {vel} {speed:9.3g} {dw:>6}  {nxt}")
     absorbing = np.nonzero(np.isclose(np.diag(T), 1.0))[0]
     if absorbing.size:
         lines.append(f"\n  absorbing clusters (never left): {', '.join(map(str, absorbing))}")

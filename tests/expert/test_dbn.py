@@ -251,6 +251,17 @@ def test_summary_mentions_every_cluster(expert: ExpertDBN) -> None:
     assert len([ln for ln in text.splitlines() if ln.strip()[:1].isdigit()]) >= expert.n_clusters
 
 
+def test_summary_prints_speeds_with_significant_digits_and_units() -> None:
+    """km/s (or degrees/s) speeds read 0.00 with fixed decimals; they must not."""
+    means = np.array([[0.0, 0.0, 0.003, 0.0], [1.0, 0.5, 0.0012, 0.0009]])
+    model = ExpertDBN.from_parameters(
+        means, np.stack([np.eye(4) * 1e-4] * 2), np.array([[0.9, 0.1], [0.2, 0.8]]), dt=60.0
+    )
+    text = model.summary()
+    assert "0.003" in text and "0.0015" in text  # the speeds, |(0.0012, 0.0009)| = 0.0015
+    assert "velocities and speeds in units/s" in text
+
+
 def test_fit_expert_same_seed_same_model() -> None:
     demos = dbnoil.simulate_demonstrations(25, seed=4)
     a, b = fit_expert(demos, seed=4), fit_expert(demos, seed=4)
