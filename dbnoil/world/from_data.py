@@ -3,17 +3,32 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+import warnings
+from typing import Any, Literal
 
 import numpy as np
 
 from dbnoil.config import WorldConfig
-from dbnoil.errors import DataFormatError
+from dbnoil.data.trajectory import DemonstrationsWarning
+from dbnoil.errors import ConfigError, DataFormatError
 
-__all__ = ["MAX_GOAL_REGIONS", "world_fits", "world_from_demonstrations"]
+__all__ = ["MAX_GOAL_REGIONS", "STOP_FRACTION", "STOP_STEPS", "world_fits", "world_from_demonstrations"]
 
 #: :func:`world_from_demonstrations`: at most this many goal regions.
 MAX_GOAL_REGIONS = 20
+
+#: ``goals="stops"``: a track ends by stopping when its last ``STOP_STEPS`` steps are all
+#: slower than ``STOP_FRACTION`` times its median step.
+STOP_STEPS = 3
+STOP_FRACTION = 0.25
+
+
+def _ends_by_stopping(z: np.ndarray) -> bool:
+    steps = np.linalg.norm(np.diff(z, axis=0), axis=1)
+    if steps.size <= STOP_STEPS:
+        return False
+    median = float(np.median(steps))
+    return median > 0 and bool(np.all(steps[-STOP_STEPS:] < STOP_FRACTION * median))
 
 
 def world_from_demonstrations(
@@ -23,6 +38,7 @@ def world_from_demonstrations(
     time_factor: float = 1.5,
     goal_join: float = 0.1,
     dt: float | None = None,
+    goals: Literal["ends", "stops"] = "ends",
 ) -> WorldConfig:
     """The world that recorded demonstrations imply (issue 9's "a world from the data").
 
@@ -36,7 +52,14 @@ def world_from_demonstrations(
       :data:`MAX_GOAL_REGIONS` regions (an end within ``goal_join`` of the arena's half
       side of a region's first end joins it); the goals are the regions' means and
       ``goal_radius`` the median distance of an end to its region's goal (at least one
-      typical step), so that half the demonstrations end inside a goal disk;
+      typical step), so that half the demonstrations end inside a goal disk. These
+      goals are where the tracks happened to end (a recording's last hour, a vessel
+      leaving the receiver's range), not necessarily where anyone was heading: a
+      success there does not by itself show imitation (read it beside the baselines of
+      :func:`dbnoil.experiments.comparison.compare_with_baselines`). ``goals="stops"``
+      takes only the ends of the tracks that end by stopping (their last
+      :data:`STOP_STEPS` steps slower than :data:`STOP_FRACTION` of their median speed:
+      a berth, a gate), when at least one does; the others still give starts;
     * the time limit: ``time_factor`` times the longest demonstration's duration;
     * ``max_speed`` (the continuous environment's bound): 1.5 times the fastest step.
 
@@ -45,7 +68,7 @@ def world_from_demonstrations(
     demos:
         :class:`~dbnoil.data.demonstrations.Demonstrations` (uniformly sampled: resample
         recorded tracks first).
-    margin, time_factor, goal_join:
+    margin, time_factor, goal_join, goals:
         The choices above.
     dt:
         The sampling time, when not ``demos.dt``.
@@ -64,7 +87,19 @@ def world_from_demonstrations(
     center = 0.5 * (lo + hi)
     half = float(np.max(0.5 * (hi - lo))) * (1.0 + margin) + typical
     half = max(half, 10 * typical, 1e-9)
+    if goals not in ("ends", "stops"):
+        raise ConfigError(f"goals must be 'ends' or 'stops', got {goals!r}")
     ends = np.array([z[-1] for z in positions])
+    if goals == "stops":
+        stopped = [i for i, z in enumerate(positions) if _ends_by_stopping(z)]
+        if stopped:
+            ends = ends[stopped]
+        else:
+            warnings.warn(
+                "goals='stops': no track ends by stopping; the goals are every track's end",
+                DemonstrationsWarning,
+                stacklevel=2,
+            )
     join = goal_join * half
     members: list[list[int]] = []
     heads: list[np.ndarray] = []
@@ -77,9 +112,9 @@ def world_from_demonstrations(
             members.append([i])
         else:
             members[int(np.argmin(dist))].append(i)
-    goals = [ends[m].mean(axis=0) for m in members]
+    centres = [ends[m].mean(axis=0) for m in members]
     to_goal = np.concatenate(
-        [np.linalg.norm(ends[m] - g, axis=1) for m, g in zip(members, goals, strict=True)]
+        [np.linalg.norm(ends[m] - g, axis=1) for m, g in zip(members, centres, strict=True)]
     )
     radius = max(float(np.median(to_goal)), typical, 1e-9)
     starts = np.array([z[0] for z in positions])
@@ -87,7 +122,7 @@ def world_from_demonstrations(
     max_steps = max(math.ceil(time_factor * float(durations.max())), 1)
     return WorldConfig(
         arena_half_size=half,
-        goal=tuple(float(v) for v in goals[0]),
+        goal=tuple(float(v) for v in centres[0]),
         goal_radius=radius,
         dt=step_dt,
         max_steps=max_steps,
@@ -95,7 +130,7 @@ def world_from_demonstrations(
         start_radius=(0.0, max(2 * radius, half)),
         dim=d,
         arena_center=tuple(float(v) for v in center),
-        extra_goals=tuple(tuple(float(v) for v in g) for g in goals[1:]),
+        extra_goals=tuple(tuple(float(v) for v in g) for g in centres[1:]),
         start_points=tuple(tuple(float(v) for v in s) for s in starts),
         start_spread=typical,
     )

@@ -83,3 +83,34 @@ def test_fit_expert_refuses_empty_motionless_and_misfit_data(metres) -> None:
         dbnoil.fit_expert(metres, world="config")
     with pytest.raises(ConfigError, match="world must be"):
         dbnoil.fit_expert(metres, world="elsewhere")
+
+
+def test_goals_only_where_tracks_end_by_stopping() -> None:
+    import warnings
+
+    from dbnoil.data.demonstrations import Demonstrations, DemonstrationsWarning
+    from dbnoil.world.from_data import world_from_demonstrations
+
+    rng = np.random.default_rng(3)
+    berth = np.array([100.0, 50.0])
+    tracks = []
+    for _ in range(4):  # sail to the berth and stop there
+        start = berth + rng.uniform(-60, 60, 2) + np.array([80.0, 0.0])
+        frac = np.concatenate([np.linspace(0, 0.97, 20), 0.97 + 0.03 * np.linspace(0, 1, 6)])
+        tracks.append(start + frac[:, None] * (berth - start))
+    for _ in range(4):  # cut off mid-passage, far from the berth
+        start = rng.uniform(-100, 0, 2)
+        tracks.append(start + np.arange(26)[:, None] * np.array([3.0, 1.0]))
+    demos = Demonstrations.from_arrays(tracks, dt=10.0)
+    ends = world_from_demonstrations(demos)
+    stops = world_from_demonstrations(demos, goals="stops")
+    assert len(ends.goals) > 1
+    assert all(np.linalg.norm(np.array(g) - berth) < 5.0 for g in stops.goals)
+    assert stops.start_points == ends.start_points  # every track still gives a start
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DemonstrationsWarning)
+        none = world_from_demonstrations(demos[4:], goals="stops")
+    assert "no track ends by stopping" in str(caught[0].message)
+    assert none.goals == world_from_demonstrations(demos[4:]).goals
+    with pytest.raises(ConfigError, match="goals"):
+        world_from_demonstrations(demos, goals="last")
