@@ -26,6 +26,7 @@ __all__ = [
     "MJPFBuffers",
     "MJPFData",
     "MJPFModel",
+    "PolicyParams",
     "RewardParams",
     "TableArrays",
     "WorldParams",
@@ -246,3 +247,27 @@ class GNGParams(NamedTuple):
     age_max: int
     use_utility: bool
     k: float
+
+
+class PolicyParams(NamedTuple):
+    """A cloned policy as its compiled episode loop takes it (:mod:`dbnoil.baselines.cloning`).
+
+    kind: 0 k-nearest neighbours, 1 a ReLU network. kNN: points ``(N, d)`` the
+    demonstrated positions, labels ``(N,)`` their actions, k. Network: scale (positions
+    are divided by it), w1 ``(d, h)``, b1 ``(h,)``, w2 ``(h, h)``, b2 ``(h,)``, w3
+    ``(h, A)``, b3 ``(A,)``. n_actions ``A``. The fields of the other kind hold
+    ``(1, 1)``-shaped placeholders.
+    """
+
+    kind: int
+    points: np.ndarray
+    labels: np.ndarray
+    k: int
+    n_actions: int
+    scale: float
+    w1: np.ndarray
+    b1: np.ndarray
+    w2: np.ndarray
+    b2: np.ndarray
+    w3: np.ndarray
+    b3: np.ndarray

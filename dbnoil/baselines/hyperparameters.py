@@ -18,7 +18,14 @@ from typing import Any
 
 from dbnoil.errors import ConfigError
 
-__all__ = ["HYPERPARAMETERS", "Hyperparameters"]
+__all__ = [
+    "CLONING_HYPERPARAMETERS",
+    "HYPERPARAMETERS",
+    "LEARNER_HYPERPARAMETERS",
+    "Hyperparameters",
+]
+
+_INTEGERS = ("neighbours", "width", "epochs")
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,14 @@ class Hyperparameters:
     cost_scale:
         The scale of the imitation costs (``learner.cost_scale``, positive): OIL's
         and OIL-Q's only method-specific knob.
+    neighbours:
+        Behaviour cloning by k-nearest neighbours: ``k`` (:mod:`dbnoil.baselines.cloning`).
+    width, epochs:
+        Behaviour cloning by a network: its hidden width and training epochs.
+
+    The first three are :class:`~dbnoil.config.LearnerConfig` fields
+    (:data:`LEARNER_HYPERPARAMETERS`, :meth:`updates`); the last three are the
+    cloning policy's (:data:`CLONING_HYPERPARAMETERS`).
 
     Raises
     ------
@@ -50,18 +65,32 @@ class Hyperparameters:
     >>> h = Hyperparameters(gamma=0.3, eta=0.1)
     >>> h.updates()
     {'gamma': 0.3, 'eta': 0.1}
-    >>> Hyperparameters.from_mapping({"gamma": 0.95, "cost_scale": 2}).to_dict()
-    {'gamma': 0.95, 'eta': None, 'cost_scale': 2.0}
+    >>> Hyperparameters.from_mapping({"gamma": 0.95, "cost_scale": 2}).updates()
+    {'gamma': 0.95, 'cost_scale': 2.0}
+    >>> Hyperparameters(neighbours=5).cloning()
+    {'neighbours': 5}
     """
 
     gamma: float | None = None
     eta: float | None = None
     cost_scale: float | None = None
+    neighbours: int | None = None
+    width: int | None = None
+    epochs: int | None = None
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if v is None:
+                continue
+            if f.name in _INTEGERS:
+                if isinstance(v, float) and v.is_integer():
+                    v = int(v)
+                if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 100_000:
+                    raise ConfigError(
+                        f"hyperparameter {f.name} must be an integer in [1, 100000], got {v!r}"
+                    )
+                object.__setattr__(self, f.name, v)
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(f"hyperparameter {f.name} must be a finite number, got {v!r}")
@@ -84,8 +113,21 @@ class Hyperparameters:
         return cls(**dict(data))
 
     def updates(self) -> dict[str, float]:
-        """The :class:`~dbnoil.config.LearnerConfig` updates these values make (``None`` left out)."""
-        return {k: v for k, v in self.to_dict().items() if v is not None}
+        """The :class:`~dbnoil.config.LearnerConfig` updates these values make (``None`` and
+        the cloning hyperparameters left out)."""
+        return {
+            k: v
+            for k, v in self.to_dict().items()
+            if v is not None and k in LEARNER_HYPERPARAMETERS
+        }
+
+    def cloning(self) -> dict[str, int]:
+        """The cloning policy's hyperparameters that are set."""
+        return {
+            k: int(v)
+            for k, v in self.to_dict().items()
+            if v is not None and k in CLONING_HYPERPARAMETERS
+        }
 
     def to_dict(self) -> dict[str, float | None]:
         """Every field by name, ``None`` included."""
@@ -96,5 +138,9 @@ class Hyperparameters:
         return dataclasses.replace(self, **changes)
 
 
-#: The hyperparameters a method may be tuned on, as ``config.learner`` fields.
+#: The hyperparameters a method may be tuned on.
 HYPERPARAMETERS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Hyperparameters))
+#: Those that are ``config.learner`` fields.
+LEARNER_HYPERPARAMETERS: tuple[str, ...] = HYPERPARAMETERS[:3]
+#: Those of the cloning policies (:mod:`dbnoil.baselines.cloning`).
+CLONING_HYPERPARAMETERS: tuple[str, ...] = HYPERPARAMETERS[3:]

@@ -15,6 +15,11 @@ IRL            the reward MaxEnt IRL learns from the teacher (grid cells)   Q-le
 SL             the decrease of the distance to the goal per unit step       Q-learning
 =============  ===========================================================  =========
 
+Behaviour cloning (``BC-kNN``, ``BC-MLP``) is no learner: it copies the demonstrated
+actions with a classifier from positions to the learner's 8 directions
+(:mod:`dbnoil.baselines.cloning`), with no environment interaction and no reward, and
+acts at the same speed ``Psi`` through the same step rule.
+
 ``OIL-Q`` is a documented variant, not one of the paper's methods: OIL's reward
 (``1 - cost``, in ``[0, 1]``) with the standard Q-learning update instead of the
 renormalised eq. (11). eq. (11) renormalises a column after every update, so the
@@ -57,6 +62,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.expert.dbn import ExpertDBN
 
 __all__ = [
+    "CLONING_METHODS",
     "HYPERPARAMETERS",
     "IMITATION_METHODS",
     "METHODS",
@@ -74,13 +80,18 @@ __all__ = [
 ]
 
 #: A method of the comparison or a documented variant.
-Method = Literal["OIL", "Q-learning", "IRL", "SL", "OIL-Q"]
-#: The methods of the comparison, in report order.
-METHODS: tuple[Method, ...] = ("OIL", "Q-learning", "IRL", "SL")
+Method = Literal["OIL", "Q-learning", "IRL", "SL", "BC-kNN", "BC-MLP", "OIL-Q"]
+#: The methods of the comparison, in report order: the paper's four, then behaviour
+#: cloning (:mod:`dbnoil.baselines.cloning`), which learns from the demonstrations alone.
+METHODS: tuple[Method, ...] = ("OIL", "Q-learning", "IRL", "SL", "BC-kNN", "BC-MLP")
 #: Documented variants beside them (not the paper's methods).
 VARIANTS: tuple[Method, ...] = ("OIL-Q",)
 #: The methods rewarded by the imitation cost (the only ones whose cost scale is tuned).
 IMITATION_METHODS: tuple[Method, ...] = ("OIL", "OIL-Q")
+#: Behaviour cloning, by its classifier (no environment interaction, no Q-table).
+CLONING_METHODS: dict[str, str] = {"BC-kNN": "knn", "BC-MLP": "mlp"}
+#: Behaviour cloning's untuned defaults: ``k``; the network's width and epochs.
+DEFAULT_NEIGHBOURS, DEFAULT_WIDTH, DEFAULT_EPOCHS = 5, 32, 200
 
 
 def oil_reward() -> RewardSpec:
@@ -122,12 +133,19 @@ def as_hyperparameters(hyper: Hyperparameters | Mapping[str, float] | None) -> H
 def default_hyperparameters(method: Method, config: Config) -> Hyperparameters:
     """What ``method`` trains with before any tuning: OIL and OIL-Q keep ``config.learner``'s
     discount and rate, the baselines take ``experiment.baseline_gamma`` and
-    ``baseline_eta``; every method keeps ``learner.cost_scale``."""
+    ``baseline_eta``; every method keeps ``learner.cost_scale`` (behaviour cloning's
+    imitation costs, measured only, use it too); behaviour cloning adds its
+    classifier's defaults."""
     _check_method(method)
     lc, ex = config.learner, config.experiment
     if method in IMITATION_METHODS:
         return Hyperparameters(lc.gamma, lc.eta, lc.cost_scale)
-    return Hyperparameters(ex.baseline_gamma, ex.baseline_eta, lc.cost_scale)
+    h = Hyperparameters(ex.baseline_gamma, ex.baseline_eta, lc.cost_scale)
+    if method == "BC-kNN":
+        return h.replace(neighbours=DEFAULT_NEIGHBOURS)
+    if method == "BC-MLP":
+        return h.replace(width=DEFAULT_WIDTH, epochs=DEFAULT_EPOCHS)
+    return h
 
 
 def _check_method(method: str) -> None:
@@ -209,6 +227,11 @@ def make_learner(
     >>> sl.learn(5).episode
     5
     """
+    if method in CLONING_METHODS:
+        raise ConfigError(
+            f"{method} is behaviour cloning, not a learner: use "
+            "dbnoil.baselines.cloning.fit_cloned_policy"
+        )
     cfg = method_config(method, Config() if config is None else config, hyper)
     if method == "OIL":
         reward = oil_reward()

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from dbnoil._core.tables import read_csv
-from dbnoil.baselines.methods import IMITATION_METHODS, METHODS, VARIANTS
+from dbnoil.baselines.methods import CLONING_METHODS, IMITATION_METHODS, METHODS, VARIANTS
 from dbnoil.evaluation.stats import collapsed_seeds
 from dbnoil.experiments import figures as report_figures
 from dbnoil.experiments.claims import CLAIMS_HEADER, claims
@@ -119,13 +119,14 @@ def _method_rows(
                 for o in OUTCOMES:
                     row += list(mean_ci([getattr(s, o) for s in src], bounds=RATE))
                 row += list(mean_ci([s.mean_actions for s in src]))
-                row.append(collapsed_seeds([s.success for s in src]))
+                cloned = stage == "train" and method in CLONING_METHODS  # no training episodes
+                row.append("" if cloned else collapsed_seeds([s.success for s in src]))
             for stage in ("q", "qstar"):
                 for metric in ("sted", "sspd", "r_hat"):
                     row += list(mean_ci([getattr(r.test(stage, sfx), metric) for r in rs]))
             row += list(mean_ci([r.train.time_s for r in rs]))
             rows.append(row)
-            if trains:
+            if trains and method not in CLONING_METHODS:
                 a = _binned_curves(out, rs, "n_actions", n_bins, logs)
                 s = _binned_curves(out, rs, "success", n_bins, logs)
                 for b in range(n_bins):

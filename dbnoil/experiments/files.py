@@ -14,7 +14,8 @@ checks them all *before* any run starts:
 ``profile.json``
     The :class:`~dbnoil.experiments.runs.Profile`: exactly its fields (``name`` str,
     ``episodes``, ``test_starts``, ``seeds`` positive ints, ``rhos`` a non-empty
-    list of positive numbers, ``main_rho`` a positive number).
+    list of positive numbers, ``main_rho`` a positive number; the behaviour-cloning
+    grids, added later, may be absent).
 ``timing.json``
     A list of objects with exactly ``runs_total``, ``runs_executed`` (ints,
     ``0 <= runs_executed <= runs_total``), ``wall_time_s`` (a number >= 0),
@@ -106,6 +107,8 @@ _PROFILE_FIELDS = (
     "grid_eta",
     "grid_cost_scale",
 )
+#: Profile fields added later: a profile.json without them is read with their defaults.
+_PROFILE_OPTIONAL = ("grid_neighbours", "grid_width", "grid_epochs")
 _TIMING_FIELDS = ("runs_total", "runs_executed", "wall_time_s", "n_jobs", "cores")
 _META_FIELDS = ("grid_origin", "grid_cell", "grid_shape")
 
@@ -147,7 +150,14 @@ def _exact_keys(path: PathLike, obj: Mapping[str, Any], keys: tuple[str, ...], w
 def read_profile(path: PathLike) -> dict[str, Any]:
     """The validated fields of ``profile.json`` (``rhos`` as a tuple), for ``Profile(**fields)``."""
     data = _json(path, dict)
-    _exact_keys(path, data, _PROFILE_FIELDS, "profile.json")
+    present = tuple(k for k in _PROFILE_OPTIONAL if k in data)
+    _exact_keys(path, data, _PROFILE_FIELDS + present, "profile.json")
+    for key in present:
+        g = data[key]
+        if not (isinstance(g, list) and 1 <= len(g) <= 100):
+            raise _err(path, f"profile {key} must be a list of 1 to 100 integers")
+        if not all(_is_int(v) and 1 <= v <= 100_000 for v in g):
+            raise _err(path, f"profile {key} values must be integers in [1, 100000]")
     if not isinstance(data["name"], str) or not data["name"]:
         raise _err(path, "profile name must be a non-empty string")
     for key in (
@@ -182,7 +192,7 @@ def read_profile(path: PathLike) -> dict[str, Any]:
             raise _err(
                 path, f"profile rhos and main_rho must be numbers in (0, 1e6], got {v!r:.40}"
             )
-    lists = ("scenarios", "grid_gamma", "grid_eta", "grid_cost_scale")
+    lists = ("scenarios", "grid_gamma", "grid_eta", "grid_cost_scale", *present)
     return {
         **data,
         **{k: tuple(data[k]) for k in lists},

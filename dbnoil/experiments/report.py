@@ -19,6 +19,7 @@ from pathlib import Path
 
 from dbnoil._core.atomic import atomic_write
 from dbnoil._version import __version__
+from dbnoil.experiments.claims import EQUIVALENCE_MARGINS, FAMILIES, ZERO_METHOD
 from dbnoil.experiments.figures import FIGURES
 from dbnoil.experiments.results import RunResult
 from dbnoil.experiments.runs import PAPER, Profile, markdown_table, read_csv, write_table
@@ -43,15 +44,16 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
             ("training success (%)", "train_success", 1, True),
             ("collapsed (training)", "train_collapsed", None, False),
             ("training actions / episode", "train_actions", 1, False),
+            ("test success, own policy (%)", "test_q_success", 1, True),
+            ("collapsed (own policy)", "test_q_collapsed", None, False),
+            ("outside, own policy (%)", "test_q_outside", 1, True),
+            ("test actions, own policy", "test_q_actions", 1, False),
+            ("STED, own policy", "test_q_sted", 3, False),
+            ("SSPD, own policy", "test_q_sspd", 3, False),
+            ("test R_hat, own policy", "test_q_r_hat", 3, False),
             ("test success, Q* (%)", "test_qstar_success", 1, True),
             ("collapsed (Q*)", "test_qstar_collapsed", None, False),
-            ("test success, Q (%)", "test_q_success", 1, True),
-            ("collapsed (Q)", "test_q_collapsed", None, False),
-            ("outside, Q* (%)", "test_qstar_outside", 1, True),
-            ("test actions, Q*", "test_qstar_actions", 1, False),
             ("STED, Q*", "test_qstar_sted", 3, False),
-            ("SSPD, Q*", "test_qstar_sspd", 3, False),
-            ("test R_hat, Q*", "test_qstar_r_hat", 3, False),
             ("training time (s)", "train_time_s", 2, False),
         ],
     ),
@@ -63,7 +65,7 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
             ("seeds", "n_seeds", None, False),
             ("training success (%)", "train_success", 2, False),
             ("paper success (%)", "paper_success", None, False),
-            ("test success, Q* (%)", "test_success", 1, False),
+            ("test success, own policy (%)", "test_success", 1, False),
             ("training time (s)", "time_s", 2, False),
             ("paper time (s)", "paper_time_s", None, False),
             ("Q-table states", "n_states", 0, False),
@@ -125,6 +127,9 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
             ("gamma", "gamma", None, False),
             ("eta", "eta", None, False),
             ("cost scale", "cost_scale", None, False),
+            ("k", "neighbours", None, False),
+            ("width", "width", None, False),
+            ("epochs", "epochs", None, False),
             ("tuning seeds", "n_seeds", None, False),
             ("validation success (%)", "validation_success", 1, True),
             ("validation STED", "validation_sted", 3, False),
@@ -137,6 +142,7 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
         "claims.csv",
         [
             ("scenario", "scenario", None, False),
+            ("family", "family", None, False),
             ("claim", "figure", None, False),
             ("statement", "statement", None, False),
             ("seeds", "n_pairs", None, False),
@@ -204,6 +210,14 @@ _WHY = {
     ),
     "Q-learning": "Q-learning's sparse reward suffices once the goal has been found often enough",
     "IRL": "the IRL reward, a cost per step toward the goal, acts like a shortest-path reward",
+    "BC-kNN": (
+        "behaviour cloning copies the teacher's demonstrated actions, which is exactly right "
+        "where the learner's world and actuators are the teacher's"
+    ),
+    "BC-MLP": (
+        "behaviour cloning copies the teacher's demonstrated actions, which is exactly right "
+        "where the learner's world and actuators are the teacher's"
+    ),
 }
 
 
@@ -213,7 +227,15 @@ def _summary(claims: list[dict[str, str]]) -> str:
         v = c["verdict"].split(" (")[0]
         groups.setdefault(v, []).append(c["statement"])
     parts = []
-    for v in ("holds", "reversed", "not significant", "no difference"):
+    for v in (
+        "holds",
+        "reversed",
+        "equivalent",
+        "not significant",
+        "not shown equivalent",
+        "descriptive",
+        "no difference",
+    ):
         if v in groups:
             parts.append(f"**{v}** ({len(groups[v])}): " + "; ".join(groups[v]))
     return " ".join(f"{p}." for p in parts)
@@ -230,19 +252,24 @@ def _tuning_lines(t: Path) -> list[str]:
     chosen = [r for r in rows if r["chosen"] == "yes"]
     lines = [
         "Every method gets its discount gamma and learning rate eta from the same grid "
-        "(OIL also its cost scale; OIL-Q is tuned afterwards at OIL's chosen scale), each "
+        "(OIL also its cost scale; OIL-Q is tuned afterwards at OIL's chosen scale; behaviour "
+        "cloning its classifier's k, or its network's width and epochs), each "
         "configuration trained with the "
-        "reported runs' budget on tuning seeds and tested greedily (Q*) from validation starts, neither "
+        "reported runs' budget on tuning seeds and tested greedily on its own policy (the "
+        "Q-table) from validation starts, neither "
         "of which overlaps the reported seeds or their test starts "
         "(`dbnoil/experiments/tuning.py`). The highest validation success wins; ties go to the lower "
         "STED to the teacher. Chosen:",
         "",
-        "| method | gamma | eta | cost scale | validation success (%) | validation STED |",
-        "|---|---|---|---|---|---|",
+        "| method | gamma | eta | cost scale | BC: k / width / epochs | validation success (%) "
+        "| validation STED |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in chosen:
+        bc = " / ".join(r[k] for k in ("neighbours", "width", "epochs") if r.get(k))
         lines.append(
-            f"| {r['method']} | {r['gamma']} | {r['eta']} | {r['cost_scale'] or '-'} | "
+            f"| {r['method']} | {r['gamma'] or '-'} | {r['eta'] or '-'} | "
+            f"{r['cost_scale'] or '-'} | {bc or '-'} | "
             f"{100 * _num(r, 'validation_success'):.1f} | {_num(r, 'validation_sted'):.3f} |"
         )
     sl = [r for r in rows if r["method"] == "SL"]
@@ -290,6 +317,7 @@ def write_report(
         return f"![{caption}](figures/{FIGURES[key]})\n" if path.exists() else ""
 
     claims = read_csv(t / "claims.csv")
+    family_counts = ", ".join(f"{f}: {sum(c['family'] == f for c in claims)}" for f in FAMILIES)
     n = len(seeds)
     floor = 2.0 / 2**n if n else math.nan
     lines = [
@@ -306,21 +334,33 @@ def write_report(
         "Numbers are the mean over seeds with a 95% Student-t interval in brackets; the paper "
         "reports single runs. Every method of one seed is tested from the same starts, so "
         "each verdict rests on a paired Wilcoxon signed-rank test of the per-seed values "
-        f"(two-sided), Holm-corrected over all {len(claims)} claims of this profile, with the "
-        "rank-biserial correlation as effect size (+1: a beats b on every seed that differs). "
-        f"A claim *holds* when its Holm p-value is below 0.05 in the claimed direction. With "
-        f"{n} seeds the smallest two-sided p-value possible is {floor:.2g}"
+        "(two-sided; seeds where both methods tie ranked by Pratt's method, `zero_method="
+        f"'{ZERO_METHOD}'`), with the rank-biserial correlation as effect size (+1: a beats b "
+        "on every seed that differs), Holm-corrected within each family of claims "
+        f"({family_counts} "
+        "claims). Every label follows the ranks: a claim *holds* (or is *reversed*) when its "
+        "Holm p-value is below 0.05 and its rank-biserial correlation is on the claimed (or "
+        "the other) side; a claim that is not significant says which side its ranks favour. "
+        '"OIL matches b" claims are equivalence tests (TOST: two one-sided signed-rank '
+        "tests) with margins of "
+        + ", ".join(f"{v:g} in {k}" for k, v in EQUIVALENCE_MARGINS.items())
+        + "; *not shown equivalent* is not a difference either. "
+        f"With {n} seeds the smallest two-sided p-value possible is {floor:.2g}"
         + (
             ", so no claim can be significant before Holm's correction even raises it"
             if floor >= 0.05
             else ""
         )
-        + ". *Collapsed* counts the seeds whose success rate is below 50% (per-seed success "
-        "is bimodal: a seed reaches the goal from nearly every start or collapses). Testing is "
-        "greedy (epsilon = 0) from new starts, with Q* (eq. (10)) as in the paper and with the "
-        "Q-table itself (eq. (9)). STED and SSPD compare each test trajectory with the teacher's "
-        "(noise-free) trajectory from the same start. Every number is in `tables/*.csv` "
-        "(each with a `scenario` column), every figure in `figures/`.",
+        + "; Table I's rho sweep, on fewer seeds, is its own family and *descriptive* where "
+        "its seeds cannot reach p < 0.05. *Collapsed* counts the seeds whose success rate is "
+        "below 50% (per-seed success is bimodal: a seed reaches the goal from nearly every "
+        "start or collapses). Testing is greedy (epsilon = 0) from new starts, on each "
+        "method's own policy (the Q-table of eq. (9)): every claim uses it. Q* (eq. (10)), "
+        "the paper's testing table, is a secondary column; it is built from the learner's "
+        "own state-action pairs and costs the baselines more than OIL. STED and SSPD compare "
+        "each test trajectory with the teacher's (noise-free) trajectory from the same start. "
+        "Every number is in `tables/*.csv` (each with a `scenario` column), every figure in "
+        "`figures/`.",
         "",
         "## Tuning",
         "",
@@ -494,7 +534,9 @@ def _deviations(t: Path, profile: Profile) -> list[str]:
         items.append(
             f"- *Table I: rho = {profile.main_rho:g} trains fastest, and training success falls "
             f"for larger rho*: {len(held)} of {len(rho)} paired tests hold, on {n} seeds (the "
-            f"smallest two-sided p-value {n} seeds allow is {2.0 / 2**n:.2g}). A run trains in "
+            f"smallest two-sided p-value {n} seeds allow is {2.0 / 2**n:.2g}, so the sweep is "
+            "descriptive where that is above 0.05; its tests are a Holm family of their own). "
+            "A run trains in "
             "about a second here (a compiled loop) against the paper's 90 to 114 s, so timing "
             "differences are within the noise of a shared machine."
         )
@@ -503,7 +545,7 @@ def _deviations(t: Path, profile: Profile) -> list[str]:
             continue
         text = f"- *{c['statement']}* ({c['figure']}): {c['verdict']}."
         b = c["b"]
-        if c["claim"].startswith("test_success") and b in _WHY and c["verdict"] != "holds":
+        if c["claim"].startswith("test_success") and b in _WHY:
             text += f" {_WHY[b]}."
         items.append(text)
     f5 = read_csv(t / "fig5_costs.csv")

@@ -23,7 +23,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from dbnoil.baselines.hyperparameters import Hyperparameters
+from dbnoil.baselines.hyperparameters import (
+    CLONING_HYPERPARAMETERS,
+    LEARNER_HYPERPARAMETERS,
+    Hyperparameters,
+)
 from dbnoil.errors import ConfigError, DataFormatError
 
 __all__ = [
@@ -118,9 +122,32 @@ def _floats_from(
 
 def _hyper(values: dict[str, float | None], path: str | None) -> Hyperparameters:
     try:
-        return Hyperparameters(**values)
+        return Hyperparameters(**values)  # type: ignore[arg-type]
     except ConfigError as exc:  # out of range
         raise _bad(path, f"spec: {exc}") from None
+
+
+def _hyper_layout(h: Hyperparameters) -> dict[str, Any]:
+    """The hyperparameters' keys of a spec's JSON: the learner's always, the cloning
+    policy's only where one is set (a reinforcement learner's layout is the one the
+    reproduction has always written)."""
+    d = h.to_dict()
+    keep = LEARNER_HYPERPARAMETERS
+    if any(d[k] is not None for k in CLONING_HYPERPARAMETERS):
+        keep = keep + CLONING_HYPERPARAMETERS
+    return {k: d[k] for k in keep}
+
+
+def _hyper_keys(data: Any) -> tuple[str, ...]:
+    """The hyperparameters' keys a spec's JSON has (the cloning ones all or none)."""
+    if isinstance(data, Mapping) and any(k in data for k in CLONING_HYPERPARAMETERS):
+        return LEARNER_HYPERPARAMETERS + CLONING_HYPERPARAMETERS
+    return LEARNER_HYPERPARAMETERS
+
+
+def _hyper_values(obj: Mapping[str, Any], keys: tuple[str, ...], path: str | None) -> dict:
+    """The hyperparameters' values of a spec's JSON (``null``: not set)."""
+    return {k: None if obj[k] is None else _float(obj[k], f"spec.{k}", path) for k in keys}
 
 
 # ===================================================================== specs
@@ -165,8 +192,9 @@ class RunSpec:
     hyper: Hyperparameters = field(default=_DEFAULT_HYPER)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.hyper, Hyperparameters) or None in self.hyper.to_dict().values():
-            raise DataFormatError(f"a run's hyperparameters are all set, got {self.hyper!r}")
+        h = self.hyper
+        if not isinstance(h, Hyperparameters) or None in (h.gamma, h.eta, h.cost_scale):
+            raise DataFormatError(f"a run's learner hyperparameters are all set, got {h!r}")
 
     @property
     def key(self) -> str:
@@ -181,7 +209,7 @@ class RunSpec:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             if f.name == "hyper":
-                out.update(self.hyper.to_dict())
+                out.update(_hyper_layout(self.hyper))
             else:
                 out[f.name] = getattr(self, f.name)
         return out
@@ -190,7 +218,7 @@ class RunSpec:
     def from_dict(cls, data: Any, path: str | None = None) -> RunSpec:
         """The inverse of :meth:`to_dict`, every key and type checked."""
         names = tuple(n for n in _fields(cls) if n != "hyper")
-        hyper_names = tuple(Hyperparameters().to_dict())
+        hyper_names = _hyper_keys(data)
         obj = _obj(data, "spec", names + hyper_names, path)
         for k in ("method", "policy", "scenario", "state_cost"):
             _str(obj[k], f"spec.{k}", path)
@@ -198,7 +226,9 @@ class RunSpec:
             raise _bad(path, f"spec.policy must be one of {list(POLICIES)}")
         if obj["state_cost"] not in STATE_COSTS:
             raise _bad(path, f"spec.state_cost must be one of {list(STATE_COSTS)}")
-        hyper = _hyper({k: _float(obj[k], f"spec.{k}", path) for k in hyper_names}, path)
+        hyper = _hyper(_hyper_values(obj, hyper_names, path), path)
+        if None in (hyper.gamma, hyper.eta, hyper.cost_scale):
+            raise _bad(path, "spec.gamma, spec.eta and spec.cost_scale must be numbers")
         return cls(
             method=obj["method"],
             policy=obj["policy"],
@@ -217,7 +247,10 @@ class TuningSpec:
     """One tuning run: a method with one configuration of the grid, on one tuning seed.
 
     ``hyper.cost_scale`` is ``None`` for the methods whose cost scale is not tuned
-    (they keep the configuration's). Its JSON layout is flat, as :class:`RunSpec`'s.
+    (they keep the configuration's). ``table`` is the policy its validation tests:
+    ``"q"``, the method's own greedy policy (files written before it existed tested
+    ``"qstar"``; they read back as such, and a reproduction runs them again). Its JSON
+    layout is flat, as :class:`RunSpec`'s.
     """
 
     method: str
@@ -225,41 +258,50 @@ class TuningSpec:
     seed: int
     episodes: int
     validation_starts: int
+    table: Literal["q", "qstar"] = "q"
 
     @property
     def key(self) -> str:
         """The run's file name (without ``.json``)."""
         h = self.hyper
+        cloning = h.cloning()
+        if cloning:
+            knobs = "_".join(f"{k[0]}{v}" for k, v in cloning.items())
+            return f"{self.method}_{knobs}_seed{self.seed}"
         s = "" if h.cost_scale is None else f"_s{h.cost_scale:g}"
         return f"{self.method}_g{h.gamma:g}_e{h.eta:g}{s}_seed{self.seed}".replace(".", "p")
 
     def to_dict(self) -> dict[str, Any]:
-        """The flat JSON layout: method, the hyperparameters, seed, episodes, validation_starts."""
+        """The flat JSON layout: method, the hyperparameters, seed, episodes, validation_starts,
+        table."""
         return {
             "method": self.method,
-            **self.hyper.to_dict(),
+            **_hyper_layout(self.hyper),
             "seed": self.seed,
             "episodes": self.episodes,
             "validation_starts": self.validation_starts,
+            "table": self.table,
         }
 
     @classmethod
     def from_dict(cls, data: Any, path: str | None = None) -> TuningSpec:
         """The inverse of :meth:`to_dict`, every key and type checked."""
-        hyper_names = tuple(Hyperparameters().to_dict())
+        hyper_names = _hyper_keys(data)
         keys = ("method", *hyper_names, "seed", "episodes", "validation_starts")
+        if isinstance(data, Mapping) and "table" in data:
+            keys = (*keys, "table")
         obj = _obj(data, "a tuning result's spec", keys, path)
-        values = {
-            k: None if k == "cost_scale" and obj[k] is None else _float(obj[k], f"spec.{k}", path)
-            for k in hyper_names
-        }
-        hyper = _hyper(values, path)
+        table = obj.get("table", "qstar")
+        if table not in ("q", "qstar"):
+            raise _bad(path, "spec.table must be 'q' or 'qstar'")
+        hyper = _hyper(_hyper_values(obj, hyper_names, path), path)
         return cls(
             method=_str(obj["method"], "spec.method", path),
             hyper=hyper,
             seed=_int(obj["seed"], "spec.seed", path),
             episodes=_int(obj["episodes"], "spec.episodes", path),
             validation_starts=_int(obj["validation_starts"], "spec.validation_starts", path),
+            table=table,
         )
 
 
@@ -302,6 +344,10 @@ class TestSummary:
     @classmethod
     def from_dict(cls, data: Any, where: str = "test", path: str | None = None) -> TestSummary:
         return cls(**_floats_from(cls, data, where, path))
+
+
+#: The summary of a test a run does not have.
+NOT_MEASURED = TestSummary(*([math.nan] * 9))
 
 
 @dataclass(frozen=True)
@@ -395,9 +441,10 @@ class RunResult:
     train:
         The training summary.
     tests:
-        One :class:`TestSummary` per test set: ``"q"`` (greedy on the Q-table,
-        eq. (9)), ``"qstar"`` (on Q*, eq. (10)), and ``"q_new"``, ``"qstar_new"``
-        from the new-start region where a scenario reuses the run.
+        One :class:`TestSummary` per test set: ``"q"`` (greedy on the method's own
+        policy: the Q-table of eq. (9), or the cloned policy of behaviour cloning),
+        ``"qstar"`` (on Q*, eq. (10), tabular methods only), and ``"q_new"``,
+        ``"qstar_new"`` from the new-start region where a scenario reuses the run.
     teacher:
         The teacher's own costs from the same starts (the R_hat gap; OIL's main runs
         in the paper's world), else ``None``.
@@ -413,8 +460,9 @@ class RunResult:
     qstar_clusters: int = 0
 
     def test(self, table: str, suffix: str = "") -> TestSummary:
-        """The test summary of ``table`` (``"q"`` or ``"qstar"``) with ``suffix`` (``"_new"``)."""
-        return self.tests[table + suffix]
+        """The test summary of ``table`` (``"q"`` or ``"qstar"``) with ``suffix`` (``"_new"``);
+        every value nan where the run has no such test (Q* of behaviour cloning)."""
+        return self.tests.get(table + suffix, NOT_MEASURED)
 
     def to_dict(self) -> dict[str, Any]:
         """The layout of ``runs/<key>.json`` (non-finite numbers still to be nulled,
@@ -437,9 +485,8 @@ class RunResult:
         test = obj["test"]
         if not isinstance(test, Mapping):
             raise _bad(path, "run result 'test' must be a JSON object")
-        for table in ("q", "qstar"):
-            if not isinstance(test.get(table), Mapping):
-                raise _bad(path, f"run result test.{table} must be an object")
+        if not isinstance(test.get("q"), Mapping):
+            raise _bad(path, "run result test.q must be an object")
         extra = sorted(set(test) - {*TEST_TABLES, "teacher"})
         if extra:
             raise _bad(path, f"run result test has unknown sets {extra}")
@@ -459,7 +506,7 @@ class RunResult:
 
 @dataclass(frozen=True)
 class TuningResult:
-    """A finished tuning run: its spec, training success and validation test (on Q*)."""
+    """A finished tuning run: its spec, training success and validation test (on ``spec.table``)."""
 
     key: str
     spec: TuningSpec
@@ -486,7 +533,7 @@ class TuningResult:
         return cls(
             key=_str(obj["key"], "key", path),
             spec=TuningSpec.from_dict(obj["spec"], path),
-            train_success=_float(obj["train_success"], "train_success", path),
+            train_success=_float(obj["train_success"], "train_success", path, optional=True),
             validation=validation,
         )
 
@@ -501,12 +548,12 @@ class TuningChoice:
 
     def to_dict(self) -> dict[str, Any]:
         """The layout of one entry of ``tuning/chosen.json``."""
-        return {**self.hyper.to_dict(), "success": self.success, "sted": self.sted}
+        return {**_hyper_layout(self.hyper), "success": self.success, "sted": self.sted}
 
     @classmethod
     def from_dict(cls, data: Any, path: str | None = None) -> TuningChoice:
         """The inverse of :meth:`to_dict`, every key and type checked."""
-        names = tuple(Hyperparameters().to_dict())
+        names = _hyper_keys(data)
         obj = _obj(data, "a tuning choice", (*names, "success", "sted"), path)
         values = {k: None if obj[k] is None else _float(obj[k], k, path) for k in names}
         return cls(

@@ -43,16 +43,20 @@ import numpy as np
 
 from dbnoil._core.atomic import atomic_write
 from dbnoil._core.tables import read_csv, write_csv
+from dbnoil.baselines.cloning import fit_cloned_policy
 from dbnoil.baselines.hyperparameters import Hyperparameters
 from dbnoil.baselines.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
 from dbnoil.baselines.methods import (
+    CLONING_METHODS,
     IMITATION_METHODS,
     METHODS,
     VARIANTS,
     default_hyperparameters,
     make_learner,
+    method_config,
 )
 from dbnoil.config import Config, load_config
+from dbnoil.data.demonstrations import Demonstrations
 from dbnoil.errors import ConfigError
 from dbnoil.evaluation.metrics import paired
 from dbnoil.experiments.files import read_irl_reward, read_profile
@@ -172,6 +176,8 @@ class Profile:
         Validation starts per tuning run.
     grid_gamma, grid_eta, grid_cost_scale:
         The tuning grid (the cost scale for OIL and OIL-Q only).
+    grid_neighbours, grid_width, grid_epochs:
+        Behaviour cloning's grid: ``k`` of BC-kNN; the width and epochs of BC-MLP.
     """
 
     name: str
@@ -188,9 +194,20 @@ class Profile:
     grid_gamma: tuple[float, ...] = (0.3,)
     grid_eta: tuple[float, ...] = (0.3,)
     grid_cost_scale: tuple[float, ...] = (2.0,)
+    grid_neighbours: tuple[int, ...] = (5,)
+    grid_width: tuple[int, ...] = (32,)
+    grid_epochs: tuple[int, ...] = (200,)
 
     def grid(self) -> dict[str, tuple[float, ...]]:
-        return {"gamma": self.grid_gamma, "eta": self.grid_eta, "cost_scale": self.grid_cost_scale}
+        """The tuning grid by hyperparameter."""
+        return {
+            "gamma": self.grid_gamma,
+            "eta": self.grid_eta,
+            "cost_scale": self.grid_cost_scale,
+            "neighbours": self.grid_neighbours,
+            "width": self.grid_width,
+            "epochs": self.grid_epochs,
+        }
 
 
 _ALL_SCENARIOS = ("paper", "swirl", "new_starts", "own_demos")
@@ -198,6 +215,10 @@ _ALL_SCENARIOS = ("paper", "swirl", "new_starts", "own_demos")
 _GRID_GAMMA = (0.3, 0.6, 0.95)
 _GRID_ETA = (0.1, 0.3)
 _GRID_COST_SCALE = (1.0, 2.0, 4.0)
+#: Behaviour cloning's grid: k of BC-kNN; the width and epochs of BC-MLP.
+_GRID_NEIGHBOURS = (1, 3, 5, 9, 15)
+_GRID_WIDTH = (16, 32)
+_GRID_EPOCHS = (100, 300)
 
 PROFILES: dict[str, Profile] = {
     "tiny": Profile(
@@ -213,6 +234,9 @@ PROFILES: dict[str, Profile] = {
         grid_gamma=(0.3, 0.95),
         grid_eta=(0.3,),
         grid_cost_scale=(2.0,),
+        grid_neighbours=(1, 5),
+        grid_width=(16,),
+        grid_epochs=(60,),
     ),
     "quick": Profile(
         "quick",
@@ -227,6 +251,9 @@ PROFILES: dict[str, Profile] = {
         grid_gamma=_GRID_GAMMA,
         grid_eta=_GRID_ETA,
         grid_cost_scale=_GRID_COST_SCALE,
+        grid_neighbours=_GRID_NEIGHBOURS,
+        grid_width=_GRID_WIDTH,
+        grid_epochs=_GRID_EPOCHS,
     ),
     "paper": Profile(
         "paper",
@@ -242,6 +269,9 @@ PROFILES: dict[str, Profile] = {
         grid_gamma=_GRID_GAMMA,
         grid_eta=_GRID_ETA,
         grid_cost_scale=_GRID_COST_SCALE,
+        grid_neighbours=_GRID_NEIGHBOURS,
+        grid_width=_GRID_WIDTH,
+        grid_epochs=_GRID_EPOCHS,
     ),
 }
 
@@ -472,6 +502,28 @@ def load_run_context(
     return _CACHE[key]
 
 
+_DEMOS: dict[tuple[Any, ...], Demonstrations] = {}
+
+
+def load_run_demonstrations(
+    out: str | os.PathLike[str], scenario: str = "paper", seed: int = 0
+) -> Demonstrations:
+    """The demonstrations behind a scenario's (and seed's) expert in ``out``: simulated anew
+    with the seed :func:`fit_world` used, so the same bits (cached per process)."""
+    out = os.fspath(out)
+    fit = _fit_for(scenario, seed)
+    key = _context_key(out, fit)
+    if key not in _DEMOS:
+        cfg = load_run_context(out, scenario, seed).config
+        demo_seed = demonstration_seed(scenario, cfg, 0 if fit.seed is None else fit.seed)
+        while len(_DEMOS) >= _CACHE_SIZE:
+            _DEMOS.pop(next(iter(_DEMOS)))
+        _DEMOS[key] = simulate_demonstrations(
+            cfg.experiment.n_demonstrations, seed=demo_seed, config=cfg
+        )
+    return _DEMOS[key]
+
+
 def _outcome_fractions(outcomes: np.ndarray) -> dict[str, float]:
     return {o: float(np.mean(outcomes == o)) for o in OUTCOMES}
 
@@ -553,14 +605,54 @@ def _teacher_paths(starts: np.ndarray, cfg: Config) -> list[np.ndarray]:
 class TrainedRun(NamedTuple):
     """A trained and tested learner (:func:`train_and_test`).
 
-    ``tests[set][table]``: the :class:`TestSummary` of each set of starts and each table.
+    ``tests[set][table]``: the :class:`TestSummary` of each set of starts and each table
+    (behaviour cloning: ``"q"``, its own policy, only). ``learner``: None for behaviour
+    cloning, whose ``policy`` it is.
     """
 
     train: TrainSummary
     tests: dict[str, dict[str, TestSummary]]
-    learner: OILLearner
+    learner: OILLearner | None
     expert: ExpertDBN
     config: Config
+    policy: Any = None
+
+
+def _clone_and_test(
+    out: str | os.PathLike[str],
+    scenario: str,
+    method: str,
+    seed: int,
+    hyper: Hyperparameters,
+    cfg: Config,
+    expert: ExpertDBN,
+    world_seed: int,
+    test_sets: Mapping[str, np.ndarray],
+) -> TrainedRun:
+    """Behaviour cloning: fit the classifier on the world's demonstrations, test its policy."""
+    demos = load_run_demonstrations(out, scenario, world_seed)
+    cfg = method_config(method, cfg, hyper)  # type: ignore[arg-type]
+    c = hyper.cloning()
+    t0 = time.perf_counter()
+    policy = fit_cloned_policy(
+        demos,
+        cfg,
+        kind=CLONING_METHODS[method],  # type: ignore[arg-type]
+        k=c.get("neighbours", 5),
+        width=c.get("width", 32),
+        epochs=c.get("epochs", 200),
+        seed=seed,
+    )
+    fit_time = time.perf_counter() - t0
+    tests: dict[str, dict[str, TestSummary]] = {}
+    with _single_thread():
+        for name, starts in test_sets.items():
+            res = policy.evaluate(expert, cfg, starts)
+            teacher = _teacher_paths(starts, cfg)
+            tests[name] = {"q": summarize_test(res, teacher, cfg.world.dt, shapes=True)}
+    nan = math.nan
+    train = TrainSummary(nan, nan, nan, nan, fit_time, int(policy.points.shape[0]), nan, ())
+    return TrainedRun(train, tests, None, expert, cfg, policy)
 
 
 def _train_summary(learner: OILLearner, train_time: float) -> TrainSummary:
@@ -604,6 +696,7 @@ def train_and_test(
     tables: Sequence[Literal["q", "qstar"]] = ("q", "qstar"),
     diagnostics: bool = False,
     world_seed: int | None = None,
+    shapes: Sequence[str] = ("qstar",),
 ) -> TrainedRun:
     """Train one learner and test it greedily from each set of starts.
 
@@ -611,10 +704,14 @@ def train_and_test(
     ``scenario``'s world of ``out`` (:func:`load_run_context`, with the world of seed
     ``world_seed``, by default ``seed``), trained for ``episodes`` episodes with
     ``hyper`` and the imitation ``policy`` (``rho`` and ``state_cost`` when given),
-    its Q* built, then tested from every set of ``test_sets`` on every table of
-    ``tables`` with the tie-breaking seed ``eval_seed``.
+    its Q* built when a test acts on it, then tested from every set of ``test_sets`` on
+    every table of ``tables`` with the tie-breaking seed ``eval_seed`` (SSPD computed on
+    the tables of ``shapes``).
     """
-    expert, irl, cfg = load_run_context(out, scenario, seed if world_seed is None else world_seed)
+    wseed = seed if world_seed is None else world_seed
+    expert, irl, cfg = load_run_context(out, scenario, wseed)
+    if method in CLONING_METHODS:
+        return _clone_and_test(out, scenario, method, seed, hyper, cfg, expert, wseed, test_sets)
     learner_updates: dict[str, Any] = {
         "policy": policy,
         # the epsilon schedule and Q*'s window scale with the budget (the defaults at 4,000)
@@ -631,7 +728,8 @@ def train_and_test(
         t0 = time.perf_counter()
         learner.learn(episodes)
         train_time = time.perf_counter() - t0
-        learner.build_qstar(seed=seed)
+        if "qstar" in tables:
+            learner.build_qstar(seed=seed)
         tests: dict[str, dict[str, TestSummary]] = {}
         for name, starts in test_sets.items():
             teacher = _teacher_paths(starts, cfg)
@@ -641,7 +739,7 @@ def train_and_test(
                     starts=starts, seed=eval_seed, table=table, diagnostics=diagnostics
                 )
                 tests[name][table] = summarize_test(
-                    res, teacher, cfg.world.dt, shapes=table == "qstar"
+                    res, teacher, cfg.world.dt, shapes=table in shapes
                 )
     return TrainedRun(_train_summary(learner, train_time), tests, learner, expert, cfg)
 
@@ -690,12 +788,12 @@ def execute_run(spec: RunSpec, out: str | os.PathLike[str]) -> RunResult:
         eval_seed=cfg.experiment.test_seed + spec.seed,
         # every action's cost at every test step: the R_hat gap (OIL and OIL-Q only)
         diagnostics=spec.method in IMITATION_METHODS,
+        shapes=("q", "qstar"),
     )
     learner = r.learner
-    tests = {"q": r.tests["main"]["q"], "qstar": r.tests["main"]["qstar"]}
+    tests = {f"{t}": v for t, v in r.tests["main"].items()}
     if "new" in r.tests:
-        tests["q_new"] = r.tests["new"]["q"]
-        tests["qstar_new"] = r.tests["new"]["qstar"]
+        tests.update({f"{t}_new": v for t, v in r.tests["new"].items()})
     teacher = None
     if spec.scenario == "paper" and spec.method == "OIL" and _is_main(spec, profile):
         # the R_hat gap: the teacher's own cost along its paths from the same starts
@@ -709,13 +807,16 @@ def execute_run(spec: RunSpec, out: str | os.PathLike[str]) -> RunResult:
         train=r.train,
         tests=tests,
         teacher=teacher,
-        qstar_clusters=learner.qstar.n_clusters if learner.qstar is not None else 0,
+        qstar_clusters=learner.qstar.n_clusters
+        if learner is not None and learner.qstar is not None
+        else 0,
     )
     runs = Path(out) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
-    learner.log.to_csv(runs / f"{spec.key}.log.csv")
-    if spec.seed == 0 and spec.method == "OIL" and _is_main(spec, profile):
-        learner.save(runs / f"{spec.key}.learner.npz")
+    if learner is not None:
+        learner.log.to_csv(runs / f"{spec.key}.log.csv")
+        if spec.seed == 0 and spec.method == "OIL" and _is_main(spec, profile):
+            learner.save(runs / f"{spec.key}.learner.npz")
     with atomic_write(runs / f"{spec.key}.json", "w") as fh:
         fh.write(json.dumps(json_safe(result.to_dict()), indent=1) + "\n")
     return result

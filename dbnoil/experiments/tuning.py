@@ -7,8 +7,8 @@ imitation reward. OIL-Q, the same reward with another update, is tuned afterward
 at OIL's chosen scale, so that the two updates are compared on one cost. Every
 configuration of the grid is trained with
 the same budget as the reported runs (the profile's episodes) on the *tuning
-seeds* ``experiment.tuning_seed + i`` and tested greedily, with Q* as the
-reported tests are, from *validation starts* drawn with
+seeds* ``experiment.tuning_seed + i`` and tested greedily on its own policy (the
+Q-table of eq. (9)), as the reported claims test it, from *validation starts* drawn with
 ``experiment.validation_seed + i``. Neither overlaps the reported seeds
 ``0 .. n-1`` nor their test starts (``experiment.test_seed + s``):
 :func:`check_disjoint` refuses a reproduction where they would.
@@ -34,6 +34,7 @@ import numpy as np
 
 from dbnoil._core.atomic import atomic_write
 from dbnoil.baselines.hyperparameters import Hyperparameters
+from dbnoil.baselines.methods import CLONING_METHODS
 from dbnoil.config import Config, load_config
 from dbnoil.errors import ConfigError
 from dbnoil.experiments.files import read_tuning_result
@@ -58,7 +59,7 @@ __all__ = [
 ]
 
 #: The methods tuned, in report order (the comparison's methods and the OIL-Q variant).
-TUNED_METHODS = ("OIL", "Q-learning", "IRL", "SL", "OIL-Q")
+TUNED_METHODS = ("OIL", "Q-learning", "IRL", "SL", "BC-kNN", "BC-MLP", "OIL-Q")
 
 
 def tuning_seeds(n: int, config: Config) -> list[int]:
@@ -111,9 +112,25 @@ def plan_tuning(
 
     The methods in ``cost_scaled`` also span ``grid["cost_scale"]``; the others keep
     the default scale. A reproduction tunes OIL-Q after OIL, at OIL's chosen scale.
+    Behaviour cloning spans its classifier's grid instead (``neighbours`` for BC-kNN,
+    ``width`` x ``epochs`` for BC-MLP).
     """
     specs = []
     for method in methods:
+        if method in CLONING_METHODS:
+            if CLONING_METHODS[method] == "knn":
+                settings = [Hyperparameters(neighbours=int(k)) for k in grid["neighbours"]]
+            else:
+                settings = [
+                    Hyperparameters(width=int(w), epochs=int(e))
+                    for w, e in itertools.product(grid["width"], grid["epochs"])
+                ]
+            for hyper in settings:
+                for seed in tuning_seeds(n_tuning_seeds, config):
+                    specs.append(
+                        TuningSpec(method, hyper, seed, int(episodes), int(validation_starts))
+                    )
+            continue
         scales: Sequence[float | None] = (
             tuple(grid["cost_scale"]) if method in cost_scaled else (None,)
         )
@@ -148,13 +165,14 @@ def execute_tuning_run(spec: TuningSpec, out: str | os.PathLike[str]) -> TuningR
         state_cost=None,
         test_sets={"validation": starts},
         eval_seed=validation_start_seeds(i + 1, starts_cfg)[i],
-        tables=("qstar",),
+        tables=("q",),  # each method's own greedy policy, as the reported claims test it
+        shapes=(),
     )
     result = TuningResult(
         key=spec.key,
         spec=spec,
         train_success=run.train.success,
-        validation=run.tests["validation"]["qstar"],
+        validation=run.tests["validation"]["q"],
     )
     d = Path(out) / "tuning"
     d.mkdir(parents=True, exist_ok=True)
@@ -171,8 +189,9 @@ def select(
     Returns ``(chosen, rows)``: ``chosen[method]`` holds the hyperparameters
     (``cost_scale`` None where not tuned) and their mean validation ``success`` and
     ``sted`` over the tuning seeds; each row is ``[scenario, method, gamma, eta,
-    cost_scale, n_seeds, validation success, validation STED, validation actions,
-    training success, chosen]``.
+    cost_scale, neighbours, width, epochs, n_seeds, validation success, validation STED,
+    validation actions, training success, chosen]`` (a hyperparameter a method does not
+    have is empty).
     """
     groups: dict[tuple[str, Hyperparameters], list[TuningResult]] = {}
     for r in results:
@@ -201,9 +220,7 @@ def select(
             [
                 "paper",
                 k[0],
-                h.gamma,
-                h.eta,
-                "" if h.cost_scale is None else h.cost_scale,
+                *("" if v is None else v for v in h.to_dict().values()),
                 n,
                 succ,
                 sted,
@@ -221,6 +238,9 @@ TUNING_HEADER = [
     "gamma",
     "eta",
     "cost_scale",
+    "neighbours",
+    "width",
+    "epochs",
     "n_seeds",
     "validation_success",
     "validation_sted",

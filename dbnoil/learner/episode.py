@@ -55,8 +55,10 @@ __all__ = [
     "TableArrays",
     "WorldParams",
     "draw",
+    "feature_order_sums",
     "new_buffers",
     "reference_episode",
+    "reference_step_costs",
     "run_episode",
 ]
 
@@ -307,3 +309,17 @@ def _feature_order_sums(gs: np.ndarray, centers: np.ndarray) -> np.ndarray:
         t = gs[f] - centers[:, f]
         s = s + t * t
     return s
+
+
+def feature_order_sums(gs: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """``sum_f (gs_f - c_mf)^2`` per cluster (eq. (5)'s distances), added in feature order as
+    the compiled loops add them (for references of other compiled episodes)."""
+    return _feature_order_sums(gs, centers)
+
+
+def reference_step_costs(
+    costs: CostTables, gs: np.ndarray, m: int, v: np.ndarray, new: np.ndarray
+) -> np.ndarray:
+    """``(P_dot, P_ddot, R_hat)`` (eqs. (4), (6), (7)) of the motion ``v`` from ``gs`` in
+    cluster ``m`` reaching ``new``, with the compiled loops' order of operations."""
+    return _step_costs(costs, gs, m, v, new)

@@ -122,3 +122,101 @@ def test_rank_biserial_and_collapsed_seeds() -> None:
     t = paired_comparison([0.0, 3.0], [1.0, 1.0])  # ranks: |-1| -> 1, |2| -> 2
     np.testing.assert_allclose(t.rank_biserial, (2 - 1) / 3)
     assert collapsed_seeds([1.0, 0.49, 0.5, 0.0, float("nan")]) == 2
+
+
+# ----------------------------------------------------------------- Pratt's zeros and TOST
+def _pratt_reference(d, alternative="two-sided"):
+    """W+ with Pratt's ranks and its exact p by scipy's sign-flip permutation test (an
+    independent computation: scipy ranks, scipy enumerates the 2^n sign patterns)."""
+    from scipy.stats import permutation_test, rankdata
+
+    d = np.asarray(d, dtype=float)
+    ranks = rankdata(np.abs(d))
+
+    def w_plus(x):
+        x = np.asarray(x)
+        return np.sum(np.where(x > 0, ranks, 0.0), axis=-1)
+
+    nz = d != 0
+    if not nz.any():
+        return 0.0, 1.0
+    ranks = ranks[nz]
+    res = permutation_test(
+        (d[nz],), w_plus, permutation_type="samples", n_resamples=np.inf, alternative=alternative
+    )
+    return float(w_plus(d[nz])), float(res.pvalue)
+
+
+@pytest.mark.parametrize(
+    "d",
+    [
+        [0.0, 0.0, 0.1, -0.05, 0.2, 0.3, 0.15, 0.0, 0.4],
+        [0.0, 0.0, 0.0, 0.0, 0.02, 0.02, -0.01, 0.3, 0.31, 0.02],
+        [0.0, -0.2, -0.2, 0.1, -0.4, 0.0, -0.05],
+        [0.5, 0.5, 0.5, -0.5, 0.0],
+    ],
+)
+@pytest.mark.parametrize("alternative", ["two-sided", "greater", "less"])
+def test_pratt_matches_a_permutation_test(d, alternative) -> None:
+    w, p, n, method = wilcoxon_signed_rank(d, alternative=alternative, zero_method="pratt")
+    w_ref, p_ref = _pratt_reference(d, alternative)
+    assert method == "exact" and n == int(np.count_nonzero(d))
+    assert w == w_ref
+    np.testing.assert_allclose(p, p_ref, rtol=1e-12)
+
+
+def test_pratt_counts_the_zeros_that_wilcoxon_drops() -> None:
+    """Hand-computed: four zeros take Pratt's ranks 1-4 (mean 2.5), so the eight non-zero
+    differences rank 5..12 instead of Wilcoxon's 1..8; the one positive difference (0.02)
+    shares a tie with a -0.02."""
+    d = [0.0] * 4 + [-0.02, -0.05, -0.1, -0.3, -0.01, 0.02, -0.4, -0.03]
+    w_w, _, n_w, _ = wilcoxon_signed_rank(d)
+    w_p, _, n_p, _ = wilcoxon_signed_rank(d, zero_method="pratt")
+    assert n_w == n_p == 8
+    assert (w_w, w_p) == (2.5, 6.5)
+    t = paired_comparison(np.array(d), np.zeros(len(d)), zero_method="pratt")
+    total = sum(range(5, 13))
+    assert t.zero_method == "pratt" and t.rank_biserial == pytest.approx((2 * 6.5 - total) / total)
+    assert paired_comparison(np.array(d), np.zeros(len(d))).rank_biserial == pytest.approx(
+        (2 * 2.5 - 36) / 36
+    )
+    with pytest.raises(ConfigError):
+        wilcoxon_signed_rank(d, zero_method="zsplit")
+
+
+def _tost_reference(a, b, margin):
+    """TOST by scipy: the two one-sided signed-rank tests of the shifted differences (Pratt)."""
+    d = np.asarray(a) - np.asarray(b)
+    _, p_lo = _pratt_reference(d + margin, "greater")
+    _, p_hi = _pratt_reference(d - margin, "less")
+    return p_lo, p_hi
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "margin"),
+    [
+        ([1.0, 1.0, 0.98, 1.0, 0.97, 1.0], [1.0, 0.99, 1.0, 1.0, 1.0, 0.96], 0.05),
+        ([0.9, 0.7, 0.95, 1.0, 0.6], [1.0, 1.0, 1.0, 1.0, 1.0], 0.05),
+        ([1.2, 1.1, 1.4, 0.9, 1.3, 1.0, 1.25], [1.0, 1.05, 1.1, 1.0, 1.2, 0.95, 1.3], 0.1),
+    ],
+)
+def test_tost_matches_a_reference_computation(a, b, margin) -> None:
+    from dbnoil.evaluation.stats import tost_paired
+
+    t = tost_paired(a, b, margin)
+    p_lo, p_hi = _tost_reference(a, b, margin)
+    np.testing.assert_allclose([t.p_lower, t.p_upper], [p_lo, p_hi], rtol=1e-12)
+    assert t.p_value == max(t.p_lower, t.p_upper) and t.n_pairs == len(a)
+    np.testing.assert_allclose(t.mean_diff, np.mean(np.subtract(a, b)))
+
+
+def test_tost_on_identical_seeds_and_far_apart_ones() -> None:
+    from dbnoil.evaluation.stats import smallest_p, tost_paired
+
+    same = tost_paired([1.0] * 6, [1.0] * 6, 0.05)
+    assert same.p_value == pytest.approx(1 / 64)  # every shifted difference on the safe side
+    far = tost_paired([1.0] * 6, [0.5] * 6, 0.05)
+    assert far.p_value == 1.0 and far.p_lower < 0.05  # clearly not below, clearly not within
+    assert smallest_p(3) == 0.25 and smallest_p(5) == 0.0625 and smallest_p(0) == 1.0
+    with pytest.raises(ConfigError):
+        tost_paired([1.0], [1.0], 0.0)

@@ -37,7 +37,9 @@ def test_baselines_differ_only_in_reward(expert) -> None:
     demos = simulate_demonstrations(20, seed=0)
     mdp = GridMDP.from_world(cfg.world, 2.0)
     irl = maxent_irl(mdp, demonstrations_to_cells(demos, mdp), iterations=20)
-    learners = {m: make_learner(m, expert, cfg, seed=0, irl=irl) for m in METHODS}
+    learners = {
+        m: make_learner(m, expert, cfg, seed=0, irl=irl) for m in METHODS if not m.startswith("BC")
+    }
     oil = learners["OIL"]
     for m, lrn in learners.items():
         assert lrn.config.world == oil.config.world
@@ -54,6 +56,8 @@ def test_baselines_differ_only_in_reward(expert) -> None:
         assert len(lrn.log) == 60
     with pytest.raises(ConfigError):
         make_learner("IRL", expert, cfg)  # needs its reward
+    with pytest.raises(ConfigError, match="behaviour cloning"):
+        make_learner("BC-kNN", expert, cfg)
     with pytest.raises(ConfigError):
         method_config("DQN", cfg)
 
@@ -103,10 +107,11 @@ def test_plan_covers_every_experiment() -> None:
     assert {s.seed for s in specs} == set(range(6))
     assert {s.scenario for s in specs} == {"paper", "swirl", "own_demos"}  # new_starts reuses
     assert all(s.episodes == 4000 and s.test_starts == 300 for s in specs)
-    # per seed: paper 4 methods + 2 policies, swirl and own_demos 4 methods each; OIL-Q and
-    # 2 runs under the other reading of eq. (6) on variant_seeds seeds, the 8 other rho values
-    # on rho_seeds seeds
-    assert len(specs) == 6 * (4 + 2 + 4 + 4) + prof.variant_seeds * 3 + prof.rho_seeds * 8
+    # per seed: paper 6 methods (the paper's 4 and 2 behaviour clonings) + 2 policies, swirl
+    # and own_demos 6 methods each; OIL-Q and 2 runs under the other reading of eq. (6) on
+    # variant_seeds seeds, the 8 other rho values on rho_seeds seeds
+    assert len(METHODS) == 6
+    assert len(specs) == 6 * (6 + 2 + 6 + 6) + prof.variant_seeds * 3 + prof.rho_seeds * 8
     # tuned values reach every run of their method
     chosen = {m: Hyperparameters(0.6, 0.1) for m in ("Q-learning", "SL")}
     chosen["OIL"] = Hyperparameters(0.3, 0.3, 4.0)
@@ -155,6 +160,16 @@ def test_tiny_profile_end_to_end(tiny: Path) -> None:
     assert {c["scenario"] for c in claims} == scenarios
     for c in claims:  # p-values and their Holm correction are printed in the report
         assert 0 < float(c["p"]) <= float(c["p_holm"]) <= 1
+        assert c["family"] in ("methods", "equivalence", "table1")
+        # every label agrees with the sign of its rank-biserial correlation
+        rb, higher = float(c["rank_biserial"]), c["better"] == "higher"
+        favours_a = rb > 0 if higher else rb < 0
+        if c["verdict"] == "holds" or "ranks in the claimed direction" in c["verdict"]:
+            assert favours_a, c
+        if c["verdict"] == "reversed" or "ranks against the claim" in c["verdict"]:
+            assert rb != 0 and not favours_a, c
+    assert {c["b"] for c in claims if c["family"] == "equivalence"} == {"SL", "BC-kNN", "BC-MLP"}
+    assert all(c["family"] == "table1" for c in claims if c["claim"].startswith("rho_"))
     # the R_hat gap: best of 8 and the teacher's own cost beside the learner's
     (row,) = [r for r in read_csv(tiny / "tables" / "table2.csv")
               if r["policy"] == "R_hat" and r["state_cost"] == "clg_prediction"]
@@ -167,11 +182,14 @@ def test_tiny_profile_end_to_end(tiny: Path) -> None:
     assert 0 <= float(gap["OIL-Q"]["picked_best"]) <= 1
     for p in runs:
         r = json.loads(p.read_text())
-        for stage in ("q", "qstar"):
+        cloned = r["spec"]["method"].startswith("BC")
+        for stage in ("q",) if cloned else ("q", "qstar"):
             t = r["test"][stage]
             assert abs(t["success"] + t["lost"] + t["outside"] - 1) < 1e-9
-            assert t["sted"] >= 0
-        assert r["test"]["qstar"]["sspd"] >= 0  # SSPD is reported for Q* only
+            assert t["sted"] >= 0 and t["sspd"] >= 0  # SSPD on each method's own policy
+        assert cloned == ("qstar" not in r["test"])  # behaviour cloning has no Q*
+    methods = {r["method"] for r in read_csv(tiny / "tables" / "methods.csv")}
+    assert {"BC-kNN", "BC-MLP"} <= methods
 
 
 def test_report_tables_match_their_csvs(tiny: Path) -> None:

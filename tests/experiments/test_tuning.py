@@ -39,6 +39,15 @@ def test_same_grid_and_budget_for_every_method() -> None:
     assert {(s.episodes, s.validation_starts) for s in specs} == {(prof.episodes, 100)}
     for m in TUNED_METHODS:
         mine = [s for s in specs if s.method == m]
+        if m.startswith("BC"):
+            knobs = {tuple(s.hyper.cloning().values()) for s in mine}
+            want = (
+                {(k,) for k in prof.grid_neighbours}
+                if m == "BC-kNN"
+                else {(w, e) for w in prof.grid_width for e in prof.grid_epochs}
+            )
+            assert knobs == want and {s.hyper.gamma for s in mine} == {None}
+            continue
         assert {(s.hyper.gamma, s.hyper.eta) for s in mine} == {
             (g, e) for g in prof.grid_gamma for e in prof.grid_eta
         }
@@ -102,7 +111,8 @@ def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -
     assert set(chosen) == set(TUNED_METHODS)
     rows = read_csv(out / "tables" / "tuning.csv")
     prof = PROFILES["tiny"]
-    assert len(rows) == len({(r["method"], r["gamma"], r["eta"], r["cost_scale"]) for r in rows})
+    knobs = ("method", "gamma", "eta", "cost_scale", "neighbours", "width", "epochs")
+    assert len(rows) == len({tuple(r[k] for k in knobs) for r in rows})
     assert {r["method"] for r in rows if r["chosen"] == "yes"} == set(TUNED_METHODS)
     choices = {m: TuningChoice.from_dict(c) for m, c in chosen.items()}
     for spec in plan_runs(prof, prof.seeds, choices):
@@ -116,4 +126,8 @@ def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -
     assert chosen["OIL-Q"]["cost_scale"] == chosen["OIL"]["cost_scale"]
     report = (out / "report.md").read_text()
     for m, c in chosen.items():
-        assert f"| {m} | {c['gamma']:g} | {c['eta']:g} |" in report
+        if m.startswith("BC"):
+            knobs = " / ".join(str(c[k]) for k in ("neighbours", "width", "epochs") if c.get(k))
+            assert f"| {m} | - | - | - | {knobs} |" in report
+        else:
+            assert f"| {m} | {c['gamma']:g} | {c['eta']:g} |" in report
