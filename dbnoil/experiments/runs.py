@@ -356,7 +356,7 @@ def plan_runs(
         c = chosen[method]
         h = c.hyper if isinstance(c, TuningChoice) else c
         # the tuned values; a value not tuned (the baselines' cost scale) keeps its default
-        return default.replace(**h.updates())
+        return default.replace(**h.updates(), **h.cloning())
 
     def add(scenario: str, method: str, policy: str, rho: float, seed: int, sc: str) -> None:
         spec = RunSpec(

@@ -118,6 +118,10 @@ def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -
     for spec in plan_runs(prof, prof.seeds, choices):
         run = read_run_result(out / "runs" / f"{spec.key}.json", spec)
         assert run.spec == spec
+        if spec.method.startswith("BC"):  # the classifier's tuned knobs
+            got = run.spec.hyper.cloning()
+            assert got and all(chosen[spec.method][k] == v for k, v in got.items())
+            continue
         assert run.spec.hyper.gamma == chosen[spec.method]["gamma"]
         assert run.spec.hyper.eta == chosen[spec.method]["eta"]
     # OIL-Q, the same reward with the standard update, is tuned at OIL's chosen cost scale
