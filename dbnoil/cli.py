@@ -898,8 +898,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="print JSON: success, lost, outside, mean actions, R_hat, and STED and SSPD against "
         "the held-out tracks, the teacher (simulated worlds) or the nearest-starting "
-        "demonstration (recorded ones); the same for the baselines (random, nearest goal), "
-        "and the warnings",
+        "demonstration (recorded ones); the same for the baselines (random, behaviour "
+        "cloning, nearest goal), and the warnings",
     )
     e.set_defaults(func=cmd_evaluate)
 

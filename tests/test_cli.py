@@ -205,11 +205,12 @@ def test_evaluate_prints_the_python_api_results(capsys, run30) -> None:
     assert summary["success"] == ref.rate("success")
     assert summary["mean_actions"] == float(np.mean(ref.n_actions))
     names = [b["name"] for b in summary["baselines"]]
-    assert names[:2] == ["random", "nearest goal"]
+    assert names == ["random", "behaviour cloning", "nearest goal"]
     assert all(b["sted"] is not None and b["sspd"] is not None for b in summary["baselines"])
     code, text, _ = run(capsys, "evaluate", str(learner), "--starts", "3", "--table", "qstar")
     assert code == 0 and "3 test starts" in text and "table qstar" in text
     assert "  random: success" in text and "  nearest goal: success" in text
+    assert "  behaviour cloning: success" in text
 
 
 def test_evaluate_on_held_out_tracks_compares_every_policy_with_them(
@@ -226,7 +227,7 @@ def test_evaluate_on_held_out_tracks_compares_every_policy_with_them(
     summary = json.loads(text)
     assert summary["reference"] == "held-out tracks" and summary["starts"] == 4
     assert summary["held_out"] == str(held) and summary["sted"] > 0
-    assert [b["name"] for b in summary["baselines"]][:2] == ["random", "nearest goal"]
+    assert [b["name"] for b in summary["baselines"]] == ["random", "behaviour cloning", "nearest goal"]
     code, _, err = run(capsys, "evaluate", str(run30 / "learner.npz"), "--id-column", "id")
     assert code == 2 and "--held-out" in err
 

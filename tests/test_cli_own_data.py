@@ -69,7 +69,7 @@ def test_fit_expert_reads_recorded_tracks_and_train_uses_their_world(
         assert np.isfinite(summary[key]), key
     # in a world from data: said, and read beside the baselines from the same starts
     assert "fitted on" in err and any("fitted on" in w for w in summary["warnings"])
-    assert [b["name"] for b in summary["baselines"]][:2] == ["random", "nearest goal"]
+    assert [b["name"] for b in summary["baselines"]] == ["random", "behaviour cloning", "nearest goal"]
     assert abs(summary["success"] + summary["lost"] + summary["outside"] - 1) < 1e-12
 
 

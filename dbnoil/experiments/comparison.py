@@ -11,9 +11,11 @@ succeed as often. :func:`compare_with_baselines` therefore runs, from the same s
   cluster's speed ``Psi`` (``evaluate(epsilon=1)``), the chance level;
 * ``"nearest goal"``: the direction of the learner's action set that points most nearly
   at the nearest goal, at the same speed ``Psi`` (:class:`NearestGoalPolicy`);
-* any further policy given (behaviour cloning, for instance): an object with
-  Stable-Baselines3's ``predict(observation)`` on
-  :class:`~dbnoil.learner.environment.LearnerActionsEnv`'s discrete actions;
+* ``"behaviour cloning"``: the ``k``-nearest-neighbour policy cloned from the expert's
+  training demonstrations (:func:`dbnoil.baselines.cloning.fit_cloned_policy`, ``k = 5``),
+  in the same action set at the same speed, when the expert has a training record;
+* any further policy given: an object with Stable-Baselines3's ``predict(observation)``
+  on :class:`~dbnoil.learner.environment.LearnerActionsEnv`'s discrete actions;
 
 and measures imitation by a distance that does not depend on the goals: STED and SSPD
 (:mod:`dbnoil.evaluation.metrics`) of each policy's path against the held-out recorded
@@ -32,6 +34,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from dbnoil._core.seeding import SeedLike, as_generator
+from dbnoil.baselines.cloning import fit_cloned_policy
 from dbnoil.data.demonstrations import Demonstrations
 from dbnoil.errors import ConfigError, DataFormatError
 from dbnoil.evaluation.metrics import paired
@@ -271,6 +274,7 @@ def compare_with_baselines(
     seed: SeedLike = None,
     table: Literal["q", "qstar"] = "q",
     policies: dict[str, DiscretePolicy] | None = None,
+    cloning: bool = True,
     warn: bool = True,
 ) -> Comparison:
     """The learner beside a random and a nearest-goal policy (and ``policies``), from the
@@ -298,7 +302,10 @@ def compare_with_baselines(
         <dbnoil.learner.oil.OILLearner.evaluate>` takes it.
     policies:
         Further policies by name (discrete actions of
-        :class:`~dbnoil.learner.environment.LearnerActionsEnv`), e.g. behaviour cloning.
+        :class:`~dbnoil.learner.environment.LearnerActionsEnv`).
+    cloning:
+        Add behaviour cloning from the expert's training demonstrations (skipped, with
+        a note in :attr:`Comparison.warnings`, for an expert without a training record).
     warn:
         Issue the :class:`ComparisonWarning` s (they are in the result either way).
 
@@ -322,7 +329,7 @@ def compare_with_baselines(
     >>> held_out = dbnoil.simulate_demonstrations(10, seed=7)
     >>> result = compare_with_baselines(learner, held_out, seed=0, warn=False)
     >>> [s.name for s in result.scores], result.reference
-    (['learner', 'random', 'nearest goal'], 'held-out tracks')
+    (['learner', 'random', 'behaviour cloning', 'nearest goal'], 'held-out tracks')
     >>> result.score("nearest goal").success
     1.0
     """
@@ -376,6 +383,15 @@ def compare_with_baselines(
             dt,
         ),
     ]
+    said: list[str] = []
+    training = learner.expert.training
+    if cloning and training is not None:
+        demos = [gs[:, : world.dim] for gs in training.split()]
+        bc = fit_cloned_policy(demos, learner.config, kind="knn", k=5)
+        res = bc.evaluate(learner.expert, learner.config, starts, directions=learner.directions)
+        scores.append(_from_evaluation("behaviour cloning", res, references, dt))
+    elif cloning:
+        said.append("no behaviour cloning: the expert has no training record to clone")
     env = LearnerActionsEnv(learner.expert, learner.config)
     extra: dict[str, DiscretePolicy] = {
         "nearest goal": NearestGoalPolicy(world, learner.directions)
@@ -384,7 +400,6 @@ def compare_with_baselines(
     for name, policy in extra.items():
         paths, outcomes, n_actions = _run_policy(env, policy, starts)
         scores.append(_score(name, paths, outcomes, n_actions, references, dt))
-    said: list[str] = []
     learner_s, random_s = scores[0].success, scores[1].success
     if learner_s - random_s < CHANCE_MARGIN:
         said.append(

@@ -35,7 +35,7 @@ def test_every_policy_starts_where_a_held_out_track_starts(trained, held_out) ->
     with warnings.catch_warnings():
         warnings.simplefilter("error", ComparisonWarning)  # the learner beats chance here
         comp = compare_with_baselines(trained, held_out, seed=3)
-    assert [s.name for s in comp.scores] == ["learner", "random", "nearest goal"]
+    assert [s.name for s in comp.scores] == ["learner", "random", "behaviour cloning", "nearest goal"]
     assert comp.reference == "held-out tracks" and comp.n_starts == len(held_out)
     # the learner's numbers are OILLearner.evaluate's from the tracks' first positions
     starts = np.array([z[0] for z in held_out.positions])
@@ -51,8 +51,16 @@ def test_every_policy_starts_where_a_held_out_track_starts(trained, held_out) ->
     assert comp.score("nearest goal").success == 1.0
     assert comp.score("random").success < learner.success
     assert comp.score("random").sted > learner.sted > 0
+    # behaviour cloning is bench's k-NN policy, run from the same starts
+    from dbnoil.baselines.cloning import fit_cloned_policy
+
+    demos = [gs[:, :2] for gs in trained.expert.training.split()]
+    bc = fit_cloned_policy(demos, trained.config, kind="knn", k=5).evaluate(
+        trained.expert, trained.config, starts
+    )
+    assert comp.score("behaviour cloning").success == bc.success_rate
     row = comp.to_dict()
-    assert row["reference"] == "held-out tracks" and len(row["policies"]) == 3
+    assert row["reference"] == "held-out tracks" and len(row["policies"]) == 4
 
 
 def test_a_learner_no_better_than_chance_is_reported(expert, held_out) -> None:
