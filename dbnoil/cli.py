@@ -541,22 +541,20 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def _held_out(args: argparse.Namespace, learner: OILLearner) -> Demonstrations | None:
-    """The ``--held-out`` tracks, read with the track options and resampled to the
-    learner's dt (warnings about them go to standard error)."""
-    options = {
-        "id_column": args.id_column,
-        "time_column": args.time_column,
-        "position_columns": args.position_columns,
-        "max_gap": args.max_gap,
-        "ignore_columns": args.ignore_columns,
-    }
-    given = [f"--{k.replace('_', '-')}" for k, v in options.items() if v]
+    """The ``--held-out`` tracks, read with the track options, resampled to the learner's dt."""
+    names = ("id_column", "time_column", "position_columns", "max_gap", "ignore_columns")
+    options = {k: getattr(args, k) for k in names if getattr(args, k)}
+    given = [f"--{k.replace('_', '-')}" for k in options] + (["--lonlat"] if args.lonlat else [])
     if not args.held_out:
         if given:
             raise UsageError(f"{', '.join(given)}: these options need a --held-out file")
         return None
+    if args.lonlat:  # lon/lat into the expert's own frame, the projection fitting recorded
+        projection = learner.expert.metadata.get("projection")
+        if projection is None:
+            raise UsageError("--lonlat: the learner's expert records no projection (fit it with --lonlat)")
+        options.update(coordinates="lonlat", projection=projection)
     _regular_file(args.held_out, "--held-out", DataFormatError)
-    options = {k: v for k, v in options.items() if v}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DemonstrationsWarning)
         demos = Demonstrations.load(args.held_out, **options).resample(learner.config.world.dt)
@@ -893,6 +891,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("--ignore-columns", _column_list, "columns meant to be unused"),
     ):
         e.add_argument(flag, type=kind, help=f"--held-out: {what}")
+    e.add_argument("--lonlat", action="store_true", help="--held-out: lon/lat, projected as the expert's")
     e.add_argument(
         "--json",
         action="store_true",

@@ -127,3 +127,27 @@ def test_the_harbour_export_fits_with_lonlat_and_fig2_lies_in_its_world(tmp_path
         assert center[0] - half <= x0 < x1 <= center[0] + half, (x0, x1)
         assert center[1] - half <= y0 < y1 <= center[1] + half, (y0, y1)
         assert ax.get_xlabel() == "x (m)"
+
+
+def test_held_out_lonlat_tracks_land_in_the_experts_frame(tmp_path, capsys) -> None:
+    from tests.data.synthetic_tracks import harbour_csv
+
+    fit = harbour_csv(tmp_path / "fit.csv", seed=0)
+    held = harbour_csv(tmp_path / "held.csv", n_moving=6, n_moored=0, seed=5)
+    cols = ["--id-column", "mmsi", "--time-column", "time", "--position-columns", "lon,lat",
+            "--ignore-columns", "sog,cog"]  # fmt: skip
+    model, run_dir = tmp_path / "h.npz", tmp_path / "run"
+    code, _, err = run(capsys, "fit-expert", "--demos", str(fit), "--lonlat", *cols,
+                       "--resample", "60", "--min-speed", "1", "--out", str(model))  # fmt: skip
+    assert code == 0, err
+    code, _, err = run(capsys, "train", "--model", str(model), "--episodes", "100",
+                       "--out", str(run_dir), "--quiet")  # fmt: skip
+    assert code == 0, err
+    code, out, err = run(capsys, "evaluate", str(run_dir / "learner.npz"), "--held-out",
+                         str(held), "--lonlat", *cols, "--json")  # fmt: skip
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["reference"] == "held-out tracks" and summary["starts"] == 6
+    assert summary["sted"] is not None and summary["sted"] < 1e5  # metres, the same frame
+    code, _, err = run(capsys, "evaluate", str(run_dir / "learner.npz"), "--lonlat")
+    assert code == 2 and "--held-out" in err

@@ -292,6 +292,9 @@ class TrackCleaning:
     ids : str
         ``"as_spelled"``: ids are compared as the file spells them (``007`` and ``7``
         differ); ``"numeric"``: integer spellings are read as numbers (they merge).
+    projection : LocalProjection or None
+        With ``"lonlat"``: the projection to use (an expert's recorded one, so that new
+        tracks land in its frame); None: one about the data's own centre.
     """
 
     coordinates: Coordinates = "xy"
@@ -299,9 +302,15 @@ class TrackCleaning:
     jump_factor: float = JUMP_FACTOR
     min_speed: float | None = None
     ids: Literal["as_spelled", "numeric"] = "as_spelled"
+    projection: LocalProjection | None = None
 
     def __post_init__(self) -> None:
         check_coordinates(self.coordinates)
+        if self.projection is not None:
+            if not isinstance(self.projection, LocalProjection):
+                object.__setattr__(self, "projection", LocalProjection.from_dict(self.projection))
+            if self.coordinates != "lonlat":
+                raise ConfigError("a projection goes with coordinates='lonlat'")
         check_jump_action(self.jumps)
         for name, value in (("jump_factor", self.jump_factor), ("min_speed", self.min_speed)):
             if value is None and name == "min_speed":

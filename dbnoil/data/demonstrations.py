@@ -610,6 +610,7 @@ class Demonstrations:
         jump_factor: float = JUMP_FACTOR,
         min_speed: float | None = None,
         ids: Literal["as_spelled", "numeric"] = "as_spelled",
+        projection: Any = None,
     ) -> Demonstrations:
         """Build demonstrations from a :class:`pandas.DataFrame` with one row per sample.
 
@@ -649,6 +650,10 @@ class Demonstrations:
         ids:
             ``"as_spelled"`` (default): ``007`` and ``7`` are two tracks;
             ``"numeric"``: integer spellings are numbers (they merge).
+        projection:
+            With ``"lonlat"``: a :class:`~dbnoil.data.cleaning.LocalProjection` (or its
+            ``to_dict()``, as an expert records it in ``metadata["projection"]``) to
+            project with, so that new tracks land in that expert's frame.
 
         Raises
         ------
@@ -680,7 +685,7 @@ class Demonstrations:
         position = {c: i for i, c in enumerate(columns)}
         cells = {name: df.iloc[:, position[name]].tolist() for name in spec.used}
         rows = np.arange(n_rows, dtype=np.int64)
-        cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids)
+        cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids, projection)
         return _assemble(
             None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3, make=cls,
             cleaning=cleaning,
@@ -854,6 +859,7 @@ class Demonstrations:
         jump_factor: float = JUMP_FACTOR,
         min_speed: float | None = None,
         ids: Literal["as_spelled", "numeric"] = "as_spelled",
+        projection: Any = None,
     ) -> Demonstrations:
         """Read demonstrations from a ``.csv`` or ``.npz`` file (see the module documentation).
 
@@ -890,6 +896,10 @@ class Demonstrations:
         ids:
             ``"as_spelled"`` (default): ``007`` and ``7`` are two tracks;
             ``"numeric"``: integer spellings are numbers (they merge).
+        projection:
+            With ``"lonlat"``: a :class:`~dbnoil.data.cleaning.LocalProjection` (or its
+            ``to_dict()``, as an expert records it in ``metadata["projection"]``) to
+            project with, so that new tracks land in that expert's frame.
 
         Raises
         ------
@@ -907,7 +917,7 @@ class Demonstrations:
 
         path = Path(path)
         kind = _kind(path)
-        cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids)
+        cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids, projection)
         resample = _positive_seconds("resample", resample)
         max_gap = _positive_seconds("max_gap", max_gap)
         if kind == "npz":
@@ -929,6 +939,7 @@ class Demonstrations:
                     ("jump_factor", jump_factor, JUMP_FACTOR),
                     ("min_speed", min_speed, None),
                     ("ids", ids, "as_spelled"),
+                    ("projection", projection, None),
                 )
                 if v != default
             ]

@@ -427,7 +427,7 @@ def _assemble(
     )
     projection = None
     if cleaning is not None and cleaning.coordinates == "lonlat":
-        projection = _project_lonlat(z, true_z, spec, rows, tids, path)
+        projection = _project_lonlat(z, true_z, spec, rows, tids, path, cleaning.projection)
     if preamble is not None:
         origin = preamble.get("time_origin", origin)
     groups: dict[TrajectoryId, list[int]] = {}
@@ -637,6 +637,7 @@ def _project_lonlat(
     rows: np.ndarray,
     tids: list[TrajectoryId],
     path: str | None,
+    given: LocalProjection | None = None,
 ) -> LocalProjection:
     """Longitude/latitude (the first two position columns, degrees) to metres, in place,
     about the data's centre (:class:`~dbnoil.data.cleaning.LocalProjection`)."""
@@ -656,7 +657,7 @@ def _project_lonlat(
                 row=int(rows[i]),
                 field=spec.positions[k],
             )
-    proj = LocalProjection.about(z[:, 0], z[:, 1])
+    proj = LocalProjection.about(z[:, 0], z[:, 1]) if given is None else given
     z[:, 0], z[:, 1] = proj.forward(z[:, 0], z[:, 1])
     if true_z is not None:
         true_z[:, 0], true_z[:, 1] = proj.forward(true_z[:, 0], true_z[:, 1])

@@ -138,3 +138,18 @@ def test_bad_cleaning_options_are_config_errors(tmp_path) -> None:
     with pytest.raises(DataFormatError, match="latitude") as info:
         Demonstrations.load(path, id_column="id", position_columns="lon,lat", coordinates="lonlat")
     assert info.value.row == 2 and info.value.field == "lat"
+
+
+def test_a_given_projection_puts_new_tracks_in_that_frame(tmp_path) -> None:
+    path = tmp_path / "two.csv"
+    path.write_text("id,t,lon,lat\na,0,-74.0,40.6\na,60,-73.99,40.61\na,120,-73.98,40.62\n")
+    frame = LocalProjection(-73.5, 41.0)
+    d = Demonstrations.load(path, id_column="id", position_columns="lon,lat",
+                            coordinates="lonlat", projection=frame.to_dict())  # fmt: skip
+    x, y = frame.forward([-74.0, -73.99, -73.98], [40.6, 40.61, 40.62])
+    np.testing.assert_allclose(d.positions[0], np.column_stack([x, y]), rtol=0, atol=1e-6)
+    assert d.report.projection == frame.to_dict()
+    own = Demonstrations.load(path, id_column="id", position_columns="lon,lat", coordinates="lonlat")
+    assert not np.allclose(own.positions[0], d.positions[0])  # another centre, another frame
+    with pytest.raises(ConfigError, match="lonlat"):
+        TrackCleaning(projection=frame)
