@@ -631,29 +631,8 @@ class Demonstrations:
             ``true_<name>`` for each position column when all exist.
         ignore_columns:
             Columns left unused without a warning.
-        coordinates:
-            ``"xy"`` (default): positions in a metric frame; a warning when they look
-            like degrees. ``"lonlat"``: the first two position columns are longitude
-            and latitude in degrees, projected to metres about the data's centre
-            (:class:`~dbnoil.data.cleaning.LocalProjection`, recorded in
-            ``report.projection`` and, by fitting, in the expert).
-        jumps:
-            What to do with a track that jumps (a step faster than ``jump_factor`` times
-            both its own and the data's median speed, :func:`~dbnoil.data.cleaning.find_jumps`):
-            ``"warn"`` (default), ``"split"`` it there, or ``"drop"`` it; always reported.
-        jump_factor:
-            See ``jumps`` (default :data:`~dbnoil.data.cleaning.JUMP_FACTOR`).
-        min_speed:
-            Drop tracks whose median step speed is below this (units/s, metres/s with
-            ``"lonlat"``), with a warning naming them; without it, a warning when most
-            tracks barely move.
-        ids:
-            ``"as_spelled"`` (default): ``007`` and ``7`` are two tracks;
-            ``"numeric"``: integer spellings are numbers (they merge).
-        projection:
-            With ``"lonlat"``: a :class:`~dbnoil.data.cleaning.LocalProjection` (or its
-            ``to_dict()``, as an expert records it in ``metadata["projection"]``) to
-            project with, so that new tracks land in that expert's frame.
+        coordinates, jumps, jump_factor, min_speed, ids, projection:
+            The cleaning of recorded tracks, as :meth:`load` takes them.
 
         Raises
         ------
