@@ -634,6 +634,16 @@ class LearnerConfig:
         exploring episodes lie where the trained policy never goes and pull
         clusters there: with all 4,000 episodes' pairs greedy tests on Q* reached
         the goal in 57 to 74% of 300 starts (3 seeds), with the last 1,000 in 100%.
+    current:
+        A constant flow (units/s, ``world.dim`` numbers; empty: none) added to every
+        step of the learner: its world has a current the teacher's did not (the
+        ``drift`` scenario). The learner's generalized state and its costs see the
+        motion it reached, ``Psi * direction + current``.
+    action_rotation:
+        The learner's actuators rotated by this angle (degrees, counter-clockwise, in
+        the plane): its action ``k`` moves along its direction ``k`` turned by it (the
+        ``embodiment`` scenario). The actions keep their names (what a demonstration
+        is labelled with); only where they move the learner changes.
     """
 
     policy: Literal["global", "action", "state"] = "global"
@@ -650,6 +660,8 @@ class LearnerConfig:
     state_cost: Literal["clg_prediction", "predicted_cluster"] = "clg_prediction"
     qstar_max_nodes: int = 40
     qstar_episodes: int | None = 1000
+    current: tuple[float, ...] = ()
+    action_rotation: float = 0.0
 
     def __post_init__(self) -> None:
         _choice("learner.policy", self.policy, ("global", "action", "state"))
@@ -687,6 +699,15 @@ class LearnerConfig:
                 none_means="all episodes",
             )
             _set(self, "qstar_episodes", v)
+        cur = self.current
+        if type(cur).__module__ == "numpy" and hasattr(cur, "tolist"):
+            cur = cur.tolist()
+        if not isinstance(cur, (list, tuple)) or len(cur) > 3:
+            raise ConfigError(f"learner.current must be 0 to 3 numbers, got {_describe(cur)}")
+        cur = tuple(_number(f"learner.current[{i}]", v, maximum=MAX_LENGTH) for i, v in enumerate(cur))
+        _set(self, "current", cur)
+        v = _number("learner.action_rotation", self.action_rotation, maximum=180.0)
+        _set(self, "action_rotation", v)
 
     def epsilon(self, episode: int) -> float:
         """The exploration rate of (0-based) ``episode``."""

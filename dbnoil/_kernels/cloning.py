@@ -121,7 +121,7 @@ def run_policy_episode(world, costs, policy, out) -> tuple[int, int]:
             a = mlp_action(policy, x, h1, h2, logits)
         psi = costs.speeds[m]
         for i in range(d):
-            v[i] = psi * world.directions[a, i]
+            v[i] = psi * world.directions[a, i] + world.current[i]
         outcome = advance(world, x, v, t + 1, x1)
         step_costs(costs, gs, m, v, x1, diff, pc)
         out.actions[t] = a

@@ -357,8 +357,9 @@ def run_episode(world, costs, table, learning, reward, draws, out) -> tuple[int,
     """One episode of the online phase; returns (outcome, number of actions).
 
     Each step ``t``: choose ``a_t`` epsilon-greedily from the Q column of the
-    current state (eq. (8)), move by ``dt * Psi * dir(a_t)`` with ``Psi`` the speed of
-    the activated cluster (II-B.2), compute ``P_dot`` of the action against ``g_a``
+    current state (eq. (8)), move by ``dt * (Psi * dir(a_t) + current)`` with ``Psi`` the
+    speed of the activated cluster (II-B.2) and ``current`` the world's flow (zero but in
+    a drifting world), compute ``P_dot`` of the reached motion against ``g_a``
     of the activated cluster (eq. (4)) and ``P_ddot`` of the reached position against
     ``g_s`` of the one-step prediction (eq. (6)), their mean ``R_hat`` (eq. (7)), the
     reward, and (when learning) update the Q column (eq. (11) or Q-learning).
@@ -393,15 +394,15 @@ def run_episode(world, costs, table, learning, reward, draws, out) -> tuple[int,
         else:
             a = greedy(table.values, k, draws.u_tie[t])
         psi = costs.speeds[m]
-        for i in range(d):
-            v[i] = psi * world.directions[a, i]
+        for i in range(d):  # the motion: the action's, and the world's current
+            v[i] = psi * world.directions[a, i] + world.current[i]
         outcome = advance(world, x, v, t + 1, x1)
         step_costs(costs, gs, m, v, x1, diff, pc)
         if learning.diagnostics:
             best = np.inf
             for b in range(world.directions.shape[0]):
                 for i in range(d):
-                    vb[i] = psi * world.directions[b, i]
+                    vb[i] = psi * world.directions[b, i] + world.current[i]
                     xb[i] = x[i] + world.dt * vb[i]
                 step_costs(costs, gs, m, vb, xb, diff, pb)
                 if pb[learning.cost_column] < best:

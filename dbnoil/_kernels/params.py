@@ -57,8 +57,10 @@ class WorldParams(NamedTuple):
 
     goals: ``(G, d)`` the goal points; center ``(d,)`` and half_size: the arena is the
     cube of that half side around the centre; goal_radius; max_steps; dt (s);
-    directions: ``(A, d)`` unit directions of the actions
-    (:func:`dbnoil.world.actions.unit_directions`).
+    directions: ``(A, d)`` where the actions move the learner (its actuators: the unit
+    directions of :func:`dbnoil.world.actions.unit_directions`, rotated where
+    ``learner.action_rotation`` says); current: ``(d,)`` a constant flow added to every
+    step of the learner (``learner.current``; zero for the teacher's world).
     """
 
     goals: np.ndarray
@@ -68,6 +70,7 @@ class WorldParams(NamedTuple):
     max_steps: int
     dt: float
     directions: np.ndarray
+    current: np.ndarray
 
 
 class CostTables(NamedTuple):

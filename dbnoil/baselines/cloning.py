@@ -54,7 +54,12 @@ from dbnoil.errors import ConfigError, DataFormatError
 from dbnoil.learner.episode import feature_order_sums, new_buffers, reference_step_costs
 from dbnoil.learner.imitation_cost import CostModel
 from dbnoil.learner.oil import EvaluationResult
-from dbnoil.world.actions import OUTCOME_NAMES, classify_code, unit_directions
+from dbnoil.world.actions import (
+    OUTCOME_NAMES,
+    actuator_directions,
+    classify_code,
+    unit_directions,
+)
 from dbnoil.world.arena import world_params
 
 __all__ = [
@@ -294,8 +299,9 @@ class ClonedPolicy:
         """Greedy runs of the policy from ``starts`` in ``config``'s world with ``expert``'s
         speeds and costs (an :class:`~dbnoil.learner.oil.EvaluationResult` with ``table="bc"``).
 
-        ``directions`` are where the learner's actions move it (its actuators; the
-        learner's unit directions by default).
+        ``directions`` are where the learner's actions move it (its actuators:
+        ``learner.action_rotation`` turns them, ``learner.current`` is added to every step);
+        the policy's labels keep the unrotated names, as the demonstrations were labelled.
         """
         starts = np.asarray(starts, dtype=float)
         d = self.points.shape[1]
@@ -309,8 +315,9 @@ class ClonedPolicy:
             scale=lc.cost_scale,
             reading=lc.state_cost,
         ).tables()
-        dirs = unit_directions(config.world.dim) if directions is None else directions
-        world = world_params(config.world, dirs)
+        if directions is None:  # the learner's actuators and its world's current
+            directions = actuator_directions(config.world.dim, lc.action_rotation)
+        world = world_params(config.world, directions, lc.current)
         params = self.params()
         trajs, acts, outs, nacts, mean_costs = [], [], [], [], []
         for s in starts:
@@ -392,7 +399,7 @@ def reference_policy_episode(
     while t < world.max_steps:
         m = int(np.argmin(feature_order_sums(gs, costs.centers)))
         a = _action(policy, x)
-        v = float(costs.speeds[m]) * world.directions[a]
+        v = float(costs.speeds[m]) * world.directions[a] + world.current
         new = x + world.dt * v
         outcome = classify_code(new, t + 1, world)
         out.actions[t] = a

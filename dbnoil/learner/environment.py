@@ -18,7 +18,7 @@ from dbnoil.errors import ConfigError
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.learner.imitation_cost import CostModel
 from dbnoil.learner.oil import default_config
-from dbnoil.world.actions import unit_directions
+from dbnoil.world.actions import actuator_directions, unit_directions
 from dbnoil.world.arena import check_expert_world
 from dbnoil.world.environment import GoalTrackingEnv
 
@@ -80,6 +80,9 @@ class LearnerActionsEnv(GoalTrackingEnv):
         )
         self.expert = expert
         self.directions = unit_directions(cfg.world.dim)
+        #: Where the actions move the learner (its actuators; the world's current is added
+        #: by the step rule of :class:`~dbnoil.world.environment.GoalTrackingEnv`).
+        self._actuators = actuator_directions(cfg.world.dim, cfg.learner.action_rotation)
         lc = cfg.learner
         self.costs = CostModel.from_expert(
             expert, activation=lc.activation, kind=lc.abnormality, scale=lc.cost_scale
@@ -106,4 +109,4 @@ class LearnerActionsEnv(GoalTrackingEnv):
                 f"action must be an integer in 0..{self.action_space.n - 1}, got {action!r}"
             )
         psi = self.costs.speeds[self.activated_cluster()]
-        return psi * self.directions[int(action)]
+        return psi * self._actuators[int(action)]

@@ -206,8 +206,9 @@ def reference_episode(
     Per step ``t`` with generalized state ``x~_t = [x_t, v_{t-1}]``:
 
     1. ``m = argmin_m ||x_t - xi_m||^2`` (eq. (5)) and ``Psi = ||xidot_m||``;
-    2. ``a_t`` epsilon-greedy on ``Q(s_t, .)`` (eq. (8)), ``v_t = Psi A[a_t]``,
-       ``x_{t+1} = x_t + dt v_t`` (II-B.2);
+    2. ``a_t`` epsilon-greedy on ``Q(s_t, .)`` (eq. (8)), ``v_t = Psi A[a_t] + c`` with
+       ``c`` the world's current (zero but in a drifting world), ``x_{t+1} = x_t + dt v_t``
+       (II-B.2);
     3. ``P_dot = f(d_M(g_a(m), v_t))`` (eq. (4)), ``P_ddot = f(d_M(g_s(m), x_{t+1}))``
        with ``g_s`` the position block of ``N(A x~_t + c_m, Sigma_m)`` (eq. (6)),
        ``R_hat = (P_dot + P_ddot) / 2`` (eq. (7));
@@ -234,12 +235,14 @@ def reference_episode(
         else:
             a = _greedy(table.values[k], float(draws.u_tie[t]))
         psi = float(costs.speeds[m])
-        v = psi * world.directions[a]
+        v = psi * world.directions[a] + world.current  # the action's motion and the current
         new = x + world.dt * v
         pc = _step_costs(costs, gs, m, v, new)
         if learning.diagnostics:
             every = [
-                _step_costs(costs, gs, m, psi * u, x + world.dt * (psi * u))
+                _step_costs(
+                    costs, gs, m, psi * u + world.current, x + world.dt * (psi * u + world.current)
+                )
                 for u in world.directions
             ]
             best = min(c[learning.cost_column] for c in every)

@@ -56,6 +56,7 @@ from dbnoil.world.actions import (
     ACTION_NAMES,
     DIRECTIONS,
     OUTCOME_NAMES,
+    actuator_directions,
     goal_distance,
     unit_directions,
 )
@@ -320,9 +321,15 @@ class OILLearner:
 
     # ------------------------------------------------------------ one episode
     def _world_params(self) -> WorldParams:
-        w = self.config.world
-        if self._world_bundle is None or self._world_bundle[0] is not w:
-            self._world_bundle = (w, world_params(w, self.directions))
+        """The world as the episode loop takes it: the learner's actuators (its directions,
+        turned by ``learner.action_rotation``) and the world's current (``learner.current``)."""
+        w, lc = self.config.world, self.config.learner
+        key = (w, lc.current, lc.action_rotation)
+        if self._world_bundle is None or self._world_bundle[0] != key:
+            dirs = self.directions
+            if lc.action_rotation != 0.0:
+                dirs = actuator_directions(w.dim, lc.action_rotation)
+            self._world_bundle = (key, world_params(w, dirs, lc.current))
         return self._world_bundle[1]
 
     def _learning_params(

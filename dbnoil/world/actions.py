@@ -29,6 +29,7 @@ __all__ = [
     "OUTSIDE",
     "RUNNING",
     "SUCCESS",
+    "actuator_directions",
     "classify_code",
     "goal_distance",
     "unit_directions",
@@ -75,6 +76,27 @@ def unit_directions(dim: int) -> np.ndarray:
         out = np.array(steps, dtype=float)
         return out / np.linalg.norm(out, axis=1, keepdims=True)
     raise ConfigError(f"positions must have 1, 2 or 3 dimensions, got {dim!r}")
+
+
+def actuator_directions(dim: int, rotation: float = 0.0) -> np.ndarray:
+    """Where the learner's actions move it: :func:`unit_directions` turned by ``rotation``
+    degrees counter-clockwise (``learner.action_rotation``; the plane only). No rotation
+    gives :func:`unit_directions` itself, the same bits.
+
+    >>> d = actuator_directions(2, 45.0)
+    >>> bool(np.allclose(d[0], DIRECTIONS[1]))    # east now moves north-east
+    True
+    """
+    dirs = unit_directions(dim)
+    if rotation == 0.0:
+        return dirs
+    if dim != 2:
+        raise ConfigError(
+            f"learner.action_rotation is defined in the plane only, world.dim = {dim}"
+        )
+    a = math.radians(float(rotation))
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    return np.ascontiguousarray(dirs @ rot.T)
 
 
 def goal_distance(world: WorldParams, x: np.ndarray) -> float:

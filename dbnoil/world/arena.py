@@ -80,11 +80,22 @@ def _as_world(config: Any) -> WorldConfig:
 _NO_WORLD = object()
 
 
-def world_params(world: WorldConfig, directions: np.ndarray | None = None) -> WorldParams:
+def world_params(
+    world: WorldConfig,
+    directions: np.ndarray | None = None,
+    current: Any = None,
+) -> WorldParams:
     """``world`` as the compiled episode loop takes it (:class:`~dbnoil._kernels.params.WorldParams`);
-    ``directions`` default to :func:`~dbnoil.world.actions.unit_directions` of ``world.dim``."""
-    if directions is None:
+    ``directions`` default to :func:`~dbnoil.world.actions.unit_directions` of ``world.dim``,
+    ``current`` (a constant flow added to every learner step, ``learner.current``) to none."""
+    if current is None or len(current) == 0:
+        flow = np.zeros(world.dim)
+    else:
+        flow = _as_point(current, "learner.current", world.dim)
+    if directions is None and not flow.any():
         return _cached_params(world)
+    if directions is None:
+        directions = unit_directions(world.dim)
     return WorldParams(
         goals=np.array(world.goals, dtype=np.float64).reshape(-1, world.dim),
         center=np.array(world.arena_center, dtype=np.float64),
@@ -93,6 +104,7 @@ def world_params(world: WorldConfig, directions: np.ndarray | None = None) -> Wo
         max_steps=int(world.max_steps),
         dt=float(world.dt),
         directions=np.ascontiguousarray(directions, dtype=np.float64),
+        current=np.ascontiguousarray(flow, dtype=np.float64),
     )
 
 

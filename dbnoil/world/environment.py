@@ -129,6 +129,10 @@ class GoalTrackingEnv(gymnasium.Env):
         goal.setflags(write=False)
         self.goal: np.ndarray = goal
         self._params = world_params(self.world)
+        #: The world's current (``learner.current`` of a Config; zero otherwise): it moves
+        #: the agent whatever it commands.
+        flow = config.learner.current if isinstance(config, Config) else ()
+        self._flow = np.asarray(flow, dtype=np.float64) if flow else np.zeros(self.world.dim)
         speed = float(self.world.max_speed)
         reach = self.world.arena_half_size + speed * self.world.dt
         self._view = float(reach)  # half-width of the rendered square
@@ -266,7 +270,7 @@ class GoalTrackingEnv(gymnasium.Env):
             raise gymnasium.error.ResetNeeded(
                 f"the episode ended ({self.outcome!r}); call reset() before step()"
             )
-        velocity = self._velocity_of(action)
+        velocity = self._velocity_of(action) + self._flow
         new = np.empty_like(position)
         code = K.advance(self._params, position, velocity, self.step_count + 1, new)
         self._position = new

@@ -24,6 +24,16 @@ one expert serves every seed. A reproduction therefore also runs:
     seed from that seed's own demonstrations (demonstration seed
     ``experiment.demo_seed + 1 + seed``), so the seed-to-seed spread includes the
     variability of the demonstrations.
+``drift``
+    The paper's teacher and demonstrations, but the learner's world has a current
+    the teacher's did not: a constant flow of ``DRIFT_CURRENT`` (a third of the
+    teacher's cruise speed, eastward) added to every learner step
+    (``learner.current``). Copied actions now produce the wrong motion; costs on the
+    reached motion can still be imitated.
+``embodiment``
+    The paper's teacher and demonstrations, but the learner's actuators are rotated
+    by ``EMBODIMENT_DEGREES`` (45 degrees: its action "east" moves it north-east,
+    ``learner.action_rotation``).
 """
 
 from __future__ import annotations
@@ -39,6 +49,8 @@ from dbnoil.config import Config, WorldConfig
 from dbnoil.errors import ConfigError
 
 __all__ = [
+    "DRIFT_CURRENT",
+    "EMBODIMENT_DEGREES",
     "SCENARIOS",
     "SWIRL_DEGREES",
     "Scenario",
@@ -51,6 +63,11 @@ __all__ = [
 
 #: The swirl scenario's rotation of the teacher's field (degrees).
 SWIRL_DEGREES = 60.0
+#: The drift scenario's current (units/s): a third of the default teacher's cruise speed
+#: (``teacher.beta = 2``), eastward.
+DRIFT_CURRENT = (2.0 / 3.0, 0.0)
+#: The embodiment scenario's rotation of the learner's actuators (degrees).
+EMBODIMENT_DEGREES = 45.0
 
 #: Starts are kept this fraction of ``arena_half_size`` away from the arena's edge
 #: (as :func:`dbnoil.world.arena.sample_starts` does).
@@ -77,6 +94,10 @@ class Scenario:
         ``"outside_annulus"``: from beyond it (:func:`sample_region_starts`).
     trains_like:
         The scenario whose training runs this one reuses (its own name when it trains).
+    current:
+        ``learner.current`` in this world (a flow the teacher's world did not have).
+    action_rotation:
+        ``learner.action_rotation`` in this world (degrees).
     """
 
     name: str
@@ -85,6 +106,8 @@ class Scenario:
     own_demonstrations: bool = False
     test_region: Literal["annulus", "outside_annulus"] = "annulus"
     trains_like: str = ""
+    current: tuple[float, ...] = ()
+    action_rotation: float = 0.0
 
     @property
     def trains(self) -> bool:
@@ -110,6 +133,17 @@ SCENARIOS: dict[str, Scenario] = {
         "expert and IRL reward refitted per seed from the seed's own demonstrations",
         own_demonstrations=True,
     ),
+    "drift": Scenario(
+        "drift",
+        f"the learner's world has a current the teacher's did not ({DRIFT_CURRENT[0]:.2f} "
+        "units/s eastward, a third of the teacher's speed)",
+        current=DRIFT_CURRENT,
+    ),
+    "embodiment": Scenario(
+        "embodiment",
+        f"the learner's actuators are rotated by {EMBODIMENT_DEGREES:g} degrees",
+        action_rotation=EMBODIMENT_DEGREES,
+    ),
 }
 
 
@@ -121,11 +155,16 @@ def get_scenario(name: str) -> Scenario:
 
 
 def scenario_config(scenario: Scenario | str, config: Config) -> Config:
-    """The configuration of ``scenario``: ``config`` with the scenario's teacher."""
+    """The configuration of ``scenario``: ``config`` with the scenario's teacher and the
+    learner's dynamics (its world's current, its actuators)."""
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
-    if sc.swirl == config.teacher.swirl:
-        return config
-    return config.with_updates(teacher={"swirl": sc.swirl})
+    updates: dict[str, dict[str, object]] = {}
+    if sc.swirl != config.teacher.swirl:
+        updates["teacher"] = {"swirl": sc.swirl}
+    lc = config.learner
+    if sc.current != lc.current or sc.action_rotation != lc.action_rotation:
+        updates["learner"] = {"current": sc.current, "action_rotation": sc.action_rotation}
+    return config.with_updates(**updates) if updates else config
 
 
 def demonstration_seed(scenario: Scenario | str, config: Config, seed: int) -> int:
