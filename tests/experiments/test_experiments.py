@@ -105,13 +105,15 @@ def test_plan_covers_every_experiment() -> None:
     assert {s.state_cost for s in specs} == {"clg_prediction", "predicted_cluster"}
     assert {s.rho for s in specs} == set(prof.rhos)
     assert {s.seed for s in specs} == set(range(6))
-    assert {s.scenario for s in specs} == {"paper", "swirl", "own_demos"}  # new_starts reuses
+    assert {s.scenario for s in specs} == {"paper", "swirl", "own_demos", "drift", "embodiment"}
     assert all(s.episodes == 4000 and s.test_starts == 300 for s in specs)
-    # per seed: paper 6 methods (the paper's 4 and 2 behaviour clonings) + 2 policies, swirl
-    # and own_demos 6 methods each; OIL-Q and 2 runs under the other reading of eq. (6) on
-    # variant_seeds seeds, the 8 other rho values on rho_seeds seeds
+    # per seed: paper 6 methods (the paper's 4 and 2 behaviour clonings) + 2 policies; swirl,
+    # own_demos, drift and embodiment 6 methods each (new_starts reuses the paper's runs);
+    # OIL-Q and 2 runs under the other reading of eq. (6) on variant_seeds seeds, the 8 other
+    # rho values on rho_seeds seeds
     assert len(METHODS) == 6
-    assert len(specs) == 6 * (6 + 2 + 6 + 6) + prof.variant_seeds * 3 + prof.rho_seeds * 8
+    n = 6 * (6 + 2 + 4 * 6) + prof.variant_seeds * 3 + prof.rho_seeds * 8
+    assert len(specs) == n
     # tuned values reach every run of their method
     chosen = {m: Hyperparameters(0.6, 0.1) for m in ("Q-learning", "SL")}
     chosen["OIL"] = Hyperparameters(0.3, 0.3, 4.0)
@@ -142,7 +144,8 @@ def test_tiny_profile_end_to_end(tiny: Path) -> None:
     report = (tiny / "report.md").read_text()
     for section in ("Table I", "Table II", "Fig. 3", "Fig. 4", "Fig. 5", "Fig. 6", "Fig. 7",
                     "Deviations", "## Tuning", "Scenario `paper`", "Scenario `swirl`",
-                    "Scenario `new_starts`", "Scenario `own_demos`", "Holm", "Deep-RL"):
+                    "Scenario `new_starts`", "Scenario `own_demos`", "Scenario `drift`",
+                    "Scenario `embodiment`", "Holm", "Deep-RL"):
         assert section in report, section
     for png in ("fig3_methods.png", "fig4_quarters.png", "fig5_costs.png", "fig6_outcomes.png",
                 "fig7_qstar_global.png", "fig8_qstar_policies.png", "table1_rho.png"):
@@ -155,7 +158,7 @@ def test_tiny_profile_end_to_end(tiny: Path) -> None:
     for csv_path in sorted((tiny / "tables").glob("*.csv")):
         assert read_csv(csv_path) and "scenario" in read_csv(csv_path)[0], csv_path.name
     scenarios = {r["scenario"] for r in read_csv(tiny / "tables" / "methods.csv")}
-    assert scenarios == {"paper", "swirl", "new_starts", "own_demos"}
+    assert scenarios == {"paper", "swirl", "new_starts", "own_demos", "drift", "embodiment"}
     claims = read_csv(tiny / "tables" / "claims.csv")
     assert {c["scenario"] for c in claims} == scenarios
     for c in claims:  # p-values and their Holm correction are printed in the report
