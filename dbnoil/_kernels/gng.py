@@ -53,39 +53,33 @@ def drop_edge(ages, active, E, U, a, n):
 
 
 @numba.njit(**_JIT)
-def gngu_loops(X, w, order, i0, i1, passes, params):
-    """GNG-U training as explicit loops over preallocated arrays (see :class:`GNGU`).
+def gngu_train(X, w, order, passes, params, nt, active, ages, E, U, birth, t0):
+    """GNG-U's signals (steps 1-9 of :class:`dbnoil.expert.gng.GNGU`) from a given network.
 
-    ``order`` is ``(R, L)`` indices into ``X`` (no bounds check: the caller's
-    duty): pass ``p`` presents ``X[order[p % R]]``, ``L`` signals. Node slots
-    ``0 .. max_nodes-1`` with a live mask; ``ages[i, j] = -1`` means no edge.
-    Returns ``(nodes, active, ages, E, U, n_inserted, n_removed_utility,
-    n_removed_isolated)``.
+    The network is updated in place: ``nt`` ``(D, max_nodes)`` the nodes stored transposed
+    (step 1 runs over all slots per coordinate), ``active`` the live slots, ``ages`` the
+    edges (``-1``: none), ``E`` and ``U`` the errors and utilities; ``birth[r]`` is set to
+    the signal count at which a node is inserted into slot ``r``. ``order`` is ``(R, L)``
+    indices into ``X`` (no bounds check: the caller's duty): pass ``p`` presents
+    ``X[order[p % R]]``, ``L`` signals, counted on from ``t0`` (the insertion interval's
+    phase). Returns ``(t, n_inserted, n_removed_utility, n_removed_isolated)``.
     """
     max_nodes, eps_b, eps_n, lam = params.max_nodes, params.eps_b, params.eps_n, params.lam
     alpha, decay, age_max = params.alpha, params.decay, params.age_max
     use_utility, k = params.use_utility, params.k
     D = X.shape[1]
     M = max_nodes
-    # the nodes stored transposed, (D, M): step 1 runs over all slots per coordinate
-    nt = np.zeros((D, M))
     dist = np.empty(M)
-    active = np.zeros(M, dtype=np.bool_)
-    ages = np.full((M, M), -1, dtype=np.int64)
-    E = np.zeros(M)
-    U = np.zeros(M)
-    for j in range(D):
-        nt[j, 0] = X[i0, j]
-        nt[j, 1] = X[i1, j]
-    active[0] = True
-    active[1] = True
-    K = 2
+    K = 0
+    for i in range(M):
+        if active[i]:
+            K += 1
     n_inserted = 0
     n_removed_utility = 0
     n_removed_isolated = 0
     keep = 1.0 - decay
     R = order.shape[0]
-    t = 0
+    t = t0
     for p in range(passes):
         row = p % R
         for step in range(order.shape[1]):
@@ -174,6 +168,7 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
                     E[r] = E[q]
                     U[r] = 0.5 * (U[q] + U[f])
                     active[r] = True
+                    birth[r] = t
                     K += 1
                     n_inserted += 1
             # 8. utility criterion
@@ -214,5 +209,55 @@ def gngu_loops(X, w, order, i0, i1, passes, params):
             for i in range(M):
                 E[i] *= keep
                 U[i] *= keep
+    return t, n_inserted, n_removed_utility, n_removed_isolated
+
+
+@numba.njit(**_JIT)
+def gngu_loops(X, w, order, i0, i1, passes, params):
+    """GNG-U training as explicit loops over preallocated arrays (see :class:`GNGU`): two
+    nodes at ``X[i0]`` and ``X[i1]``, then :func:`gngu_train`.
+
+    Node slots ``0 .. max_nodes-1`` with a live mask; ``ages[i, j] = -1`` means no edge.
+    Returns ``(nodes, active, ages, E, U, n_inserted, n_removed_utility,
+    n_removed_isolated)``.
+    """
+    D = X.shape[1]
+    M = params.max_nodes
+    nt = np.zeros((D, M))
+    active = np.zeros(M, dtype=np.bool_)
+    ages = np.full((M, M), -1, dtype=np.int64)
+    E = np.zeros(M)
+    U = np.zeros(M)
+    birth = np.zeros(M, dtype=np.int64)
+    for j in range(D):
+        nt[j, 0] = X[i0, j]
+        nt[j, 1] = X[i1, j]
+    active[0] = True
+    active[1] = True
+    _, n_inserted, n_removed_utility, n_removed_isolated = gngu_train(
+        X, w, order, passes, params, nt, active, ages, E, U, birth, 0
+    )
     nodes = np.ascontiguousarray(nt.T)
     return nodes, active, ages, E, U, n_inserted, n_removed_utility, n_removed_isolated
+
+
+@numba.njit(**_JIT)
+def gngu_resume(X, w, order, passes, params, nodes, active, ages, E, U, t0):
+    """GNG-U going on from a trained network (``nodes`` ``(max_nodes, D)`` and the other
+    slot arrays as :func:`gngu_loops` returns them, copied, not changed), ``t0`` signals
+    already seen. Returns ``(nodes, active, ages, E, U, birth, t, n_inserted,
+    n_removed_utility, n_removed_isolated)``: ``birth[r] > 0`` for a slot whose node was
+    inserted by this run (0 for the nodes it started from)."""
+    nt = np.ascontiguousarray(nodes.T).copy()
+    act = active.copy()
+    ag = ages.copy()
+    E2 = E.copy()
+    U2 = U.copy()
+    birth = np.zeros(act.shape[0], dtype=np.int64)
+    t, n_inserted, n_removed_utility, n_removed_isolated = gngu_train(
+        X, w, order, passes, params, nt, act, ag, E2, U2, birth, t0
+    )
+    out = np.ascontiguousarray(nt.T)
+    return (
+        out, act, ag, E2, U2, birth, t, n_inserted, n_removed_utility, n_removed_isolated
+    )

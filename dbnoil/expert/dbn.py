@@ -43,6 +43,13 @@ from dbnoil.expert.gaussian import Gaussian
 from dbnoil.expert.hmm import ClusterFilterResult, SmoothedClusters, ViterbiPath
 from dbnoil.expert.inference import Initial
 from dbnoil.expert.mjpf import MJPFResult, markov_jump_particle_filter
+from dbnoil.expert.online import (
+    OnlineState,
+    state_from_training,
+    state_problems,
+    update_parts,
+    updated_metadata,
+)
 from dbnoil.expert.params import ExpertParams, TrainingRecord
 from dbnoil.expert.plotting import plot_fig2
 from dbnoil.expert.sampling import SampledTrajectories, sample_trajectories
@@ -108,10 +115,13 @@ class ExpertDBN:
         ``(M,)`` prior of the posterior query ``P(S | X~)``; by default the clusters'
         training frequencies when ``training`` is given, else uniform.
     training:
-        Optional :class:`~dbnoil.expert.params.TrainingRecord` (kept for inspection, the
-        plots and updates).
+        Optional :class:`~dbnoil.expert.params.TrainingRecord` (kept for inspection and
+        the plots).
     metadata:
         JSON-ready facts about the model (configuration, seed, provenance).
+    online:
+        Optional :class:`~dbnoil.expert.online.OnlineState` (:func:`fit_expert
+        <dbnoil.expert.fitting.fit_expert>` and :meth:`update` set it).
 
     Attributes
     ----------
@@ -125,6 +135,9 @@ class ExpertDBN:
         The parameters most queries read, as ``params`` holds them.
     training, metadata:
         As given.
+    online:
+        What the model needs to go on learning (:class:`~dbnoil.expert.online.OnlineState`:
+        its GNG-U network and sufficient statistics; :meth:`update`), or None.
 
     Raises
     ------
@@ -159,6 +172,7 @@ class ExpertDBN:
         cluster_prior: np.ndarray | None = None,
         training: TrainingRecord | None = None,
         metadata: dict[str, Any] | None = None,
+        online: OnlineState | None = None,
     ) -> None:
         if isinstance(initial, ExpertParams):
             given = [transition, emission, dynamics, observation, dt, cluster_prior]
@@ -189,6 +203,8 @@ class ExpertDBN:
             raise ModelError(f"metadata must be a dict, got {type(metadata).__name__}")
         if training is not None and not isinstance(training, TrainingRecord):
             raise ModelError(f"training must be a TrainingRecord, got {type(training).__name__}")
+        if online is not None and not isinstance(online, OnlineState):
+            raise ModelError(f"online must be an OnlineState, got {type(online).__name__}")
         self.initial = initial
         self.transition = transition
         self.emission = emission
@@ -197,6 +213,7 @@ class ExpertDBN:
         self.dt = float(dt)
         self.training = training
         self.metadata: dict[str, Any] = dict(metadata or {})
+        self.online = online
         M = emission.n_states
         if cluster_prior is None:
             counts = None
@@ -210,6 +227,10 @@ class ExpertDBN:
         prior.setflags(write=False)
         self.cluster_prior = prior
         check_model_cpds(*self.get_cpds(), cluster_prior=prior)
+        if online is not None:
+            problems = state_problems(online, M, emission.means.shape[1])
+            if problems:
+                raise ModelError("invalid online state:\n  - " + "\n  - ".join(problems))
         self.n_clusters = M
         self.dim = int(observation.H.shape[0])
         self.means = emission.means
@@ -590,6 +611,80 @@ class ExpertDBN:
             seed=seed,
         )
 
+    def update(
+        self,
+        demos: Any,
+        *,
+        forgetting: float | None = None,
+        passes: int | None = None,
+        seed: SeedLike = None,
+    ) -> ExpertDBN:
+        """The model updated online by new demonstrations (a batch, or one trajectory):
+        GNG-U goes on from its nodes and the CPDs follow from sufficient statistics,
+        without a refit (:func:`dbnoil.expert.online.update_parts`, whose module
+        docstring gives the rules).
+
+        Parameters
+        ----------
+        demos:
+            New :class:`~dbnoil.data.demonstrations.Demonstrations` of the expert's ``dt``
+            and dimension (or their :class:`~dbnoil.expert.filtering.FilterResult`); none
+            (an empty batch) returns this model itself.
+        forgetting:
+            ``f`` in ``[0, 1)``: every new trajectory multiplies what came before it by
+            ``1 - f`` (half-life ``log 2 / -log(1 - f)`` trajectories); ``None`` (the
+            default) forgets nothing.
+        passes:
+            GNG-U's passes over the new data (the fit's ``gng.passes`` by default).
+        seed:
+            Seed of the order GNG-U sees the new steps in: the same seed, the same model.
+
+        Returns
+        -------
+        ExpertDBN
+            A new model; its ``online`` state goes on, its training record is dropped
+            (it no longer describes the model's data), ``metadata["updates"]`` counts
+            the updates and keeps the last one's
+            :class:`~dbnoil.expert.online.UpdateReport`.
+
+        Raises
+        ------
+        ModelError
+            A model with neither an online state nor a training record, or without the
+            fitted CLG structure.
+        DataFormatError
+            Demonstrations of another ``dt`` or dimension.
+        ConfigError
+            A bad ``forgetting`` or ``passes``.
+
+        Examples
+        --------
+        >>> import dbnoil
+        >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(20, seed=0), seed=0)
+        >>> new = expert.update(dbnoil.simulate_demonstrations(1, seed=9), seed=0)
+        >>> new.metadata["updates"]["last"]["n_trajectories"], new.check_model()
+        (1, True)
+        >>> expert.update(dbnoil.simulate_demonstrations(1, seed=9), seed=0).equals(new)
+        True
+        """
+        if isinstance(demos, (list, tuple)) and len(demos) == 0:
+            return self  # no new data: nothing changes
+        state = self.online
+        if state is None:
+            if self.training is None:
+                raise ModelError(
+                    "this model has neither an online state nor a training record: it cannot "
+                    "be updated (fit it with fit_expert)"
+                )
+            state = state_from_training(self.params, self.training, self.metadata)
+        params, new_state, report = update_parts(
+            self.params, state, self.metadata, demos,
+            forgetting=forgetting, passes=passes, seed=seed,
+        )
+        return ExpertDBN(
+            params, metadata=updated_metadata(self.metadata, report), online=new_state
+        )
+
     # ----------------------------------------------------------------- interop, inspection
     def to_pgmpy(
         self,
@@ -691,6 +786,7 @@ def expert_from_payload(
             parts.params,
             training=parts.training,
             metadata=parts.metadata,
+            online=parts.online,
         )
     # ModelError is a ValueError; the others guard against numpy surprises in the checks.
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:

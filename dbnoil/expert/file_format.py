@@ -1,8 +1,12 @@
 """The expert's file format (an :class:`~dbnoil.expert.dbn.ExpertDBN`'s parameters, training
-record and metadata), in the container of :mod:`dbnoil._core.persistence`.
+record, online state and metadata), in the container of :mod:`dbnoil._core.persistence`.
 
-Expert file, ``format = "dbnoil-expert"``, ``format_version = 1``
+Expert file, ``format = "dbnoil-expert"``, ``format_version = 2``
 ------------------------------------------------------------------
+Version 2 is version 1 with an optional online state (``online`` below). A version 1 file
+reads as a version 2 file without one (the container's migration adds ``"online":
+null``).
+
 Header keys besides the container's:
 
 ``dt`` (number > 0)
@@ -30,6 +34,11 @@ Header keys besides the container's:
     from each record field to its array name ``"training/<field>"``.
 ``metadata`` (object)
     The model's metadata, which must survive a JSON round trip unchanged.
+``online`` (absent, null or object; version 2)
+    ``null`` (or absent) when the model keeps no online state, else
+    ``{"n_signals": int >= 0, "arrays": {name: "online/<name>"}}``: the
+    :class:`~dbnoil.expert.online.OnlineState` (:data:`dbnoil.expert.online.STATE_ARRAYS`),
+    GNG-U's signal count in the header and its arrays below.
 
 Arrays (``M`` clusters, ``D = 2d``, ``k`` inputs per cluster, ``N`` training
 steps, ``n`` trajectories, ``E`` topology edges):
@@ -58,6 +67,24 @@ name                               dtype         shape
                                                  counts within trajectories
 ``training/dwell_time``            int or float  ``(M,)``, mean run length (steps)
 ``training/edges``                 int           ``(E, 2)``, values in ``[0, M)``
+=================================  ============  ===========================
+
+and, with an online state (``F`` GNG-U features):
+
+=================================  ============  ===========================
+``online/gng/nodes``               float64       ``(M, F)``
+``online/gng/ages``                int64         ``(M, M)`` symmetric, ``-1`` or ``>= 0``
+``online/gng/errors``              float64       ``(M,)``
+``online/gng/utilities``           float64       ``(M,)``
+``online/weights``                 float64       ``(F,)``
+``online/stats/counts``            float64       ``(M,)``, positive
+``online/stats/means``             float64       ``(M, D)``
+``online/stats/scatter``           float64       ``(M, D, D)``
+``online/stats/first``             float64       ``(M,)``
+``online/stats/transitions``       float64       ``(M, M)``
+``online/stats/step_counts``       float64       ``(M,)``
+``online/stats/step_sums``         float64       ``(M, D)``
+``online/stats/step_squares``      float64       ``(M, D, D)``
 =================================  ============  ===========================
 
 The ``training/*`` arrays are present exactly when ``training`` is not null; the
@@ -103,6 +130,13 @@ from dbnoil.expert.cpds import (
     TransitionCPD,
     check_model_cpds,
 )
+from dbnoil.expert.online import (
+    STATE_ARRAYS,
+    OnlineState,
+    state_arrays,
+    state_from_arrays,
+    state_problems,
+)
 from dbnoil.expert.params import ExpertLike, ExpertParams, TrainingRecord, as_params
 
 __all__ = [
@@ -117,7 +151,7 @@ __all__ = [
 PathLike = str | os.PathLike[str]
 
 EXPERT_FORMAT = "dbnoil-expert"
-EXPERT_FORMAT_VERSION = 1
+EXPERT_FORMAT_VERSION = 2
 
 _CPDS: tuple[tuple[str, type, tuple[tuple[str, int], ...]], ...] = (
     ("initial", InitialCPD, (("S", 0),)),
@@ -145,6 +179,8 @@ _TRAINING_FIELDS = (
 )
 _TRAINING_INT_FIELDS = frozenset({"labels", "lengths", "edges"})
 _EXPERT_KEYS = ("dt", "n_clusters", "dim", "cpds", "cluster_prior", "training", "metadata")
+#: Keys a header may hold beside :data:`_EXPERT_KEYS` (version 2).
+_OPTIONAL_KEYS = ("online",)
 
 
 def expert_layout() -> list[dict[str, Any]]:
@@ -180,6 +216,9 @@ def _dtype_problems(arrays: Mapping[str, np.ndarray]) -> list[str]:
                 problems.append(
                     f"array {name!r} has dtype {dtype}, expected an integer or float dtype"
                 )
+        elif name == "online/gng/ages":
+            if dtype != np.int64:
+                problems.append(f"array {name!r} has dtype {dtype}, expected int64")
         elif dtype != np.float64:
             problems.append(f"array {name!r} has dtype {dtype}, expected float64")
     return problems
@@ -329,12 +368,17 @@ def _metadata_json(metadata: Any) -> str:
 
 
 class ExpertParts(NamedTuple):
-    """What an expert file holds: the parameters, the training record (or None) and the
-    metadata (:func:`expert_parts`)."""
+    """What an expert file holds: the parameters, the training record (or None), the
+    metadata and the online state (or None) (:func:`expert_parts`)."""
 
     params: ExpertParams
     training: TrainingRecord | None
     metadata: dict[str, Any]
+    online: OnlineState | None = None
+
+
+def _online_names() -> dict[str, str]:
+    return {name: f"online/{name}" for name in STATE_ARRAYS}
 
 
 def _cpds_of(params: ExpertParams) -> list[Any]:
@@ -402,6 +446,17 @@ def expert_payload(
         problems = _training_problems(arrays)
     if problems:
         raise ModelError(f"{where}:\n  - " + "\n  - ".join(problems))
+    online = getattr(expert, "online", None)
+    online_header = None
+    if online is not None:
+        if not isinstance(online, OnlineState):
+            raise ModelError(f"{where}: online must be an OnlineState")
+        problems = state_problems(online, params.n_clusters, np.shape(params.means)[1])
+        if problems:
+            raise ModelError(f"{where}:\n  - " + "\n  - ".join(problems))
+        for name, arr in state_arrays(online).items():
+            arrays[f"online/{name}"] = arr
+        online_header = {"n_signals": int(online.gng.n_signals), "arrays": _online_names()}
     header = {
         "dt": float(params.dt),
         "n_clusters": int(params.n_clusters),
@@ -411,6 +466,8 @@ def expert_payload(
         "training": training,
         "metadata": json.loads(metadata_text),
     }
+    if online_header is not None:  # a model without one keeps version 1's header keys
+        header["online"] = online_header
     return header, arrays
 
 
@@ -427,7 +484,7 @@ def expert_parts(
     missing = [key for key in _EXPERT_KEYS if key not in header]
     if missing:
         raise format_error(path, f"header.json lacks {', '.join(repr(k) for k in missing)}")
-    unknown = sorted(set(header) - set(_EXPERT_KEYS) - set(RESERVED_KEYS))
+    unknown = sorted(set(header) - set(_EXPERT_KEYS) - set(_OPTIONAL_KEYS) - set(RESERVED_KEYS))
     if unknown:
         raise format_error(path, f"header.json has unknown key(s) {unknown}")
     dt = header["dt"]
@@ -449,10 +506,28 @@ def expert_parts(
             path,
             "header.json: training must be null or map each record field to 'training/<field>'",
         )
+    online_header = header.get("online")
+    has_online = online_header is not None
+    if has_online:
+        n_signals = online_header.get("n_signals") if isinstance(online_header, dict) else None
+        if (
+            not isinstance(online_header, dict)
+            or set(online_header) != {"n_signals", "arrays"}
+            or online_header["arrays"] != _online_names()
+            or type(n_signals) is not int
+            or n_signals < 0
+        ):
+            raise format_error(
+                path,
+                "header.json: online must be null or {n_signals: int >= 0, arrays: "
+                "{name: 'online/<name>'}}",
+            )
     needed = [f"{name}/{field}" for name, _, _ in _CPDS for field in _CPD_FIELDS[name]]
     needed.append("cluster_prior")
     if has_training:
         needed += list(_training_names().values())
+    if has_online:
+        needed += list(_online_names().values())
     absent = [name for name in needed if name not in arrays]
     if absent:
         raise format_error(path, f"missing array(s) {absent}")
@@ -487,7 +562,21 @@ def expert_parts(
             **{field: arrays[f"training/{field}"] for field in _TRAINING_FIELDS}
         )
     params = ExpertParams(**{f: arrays[n] for n, f in _PARAMS_FIELD.items()}, dt=float(dt))
-    return ExpertParts(params, training, header["metadata"])
+    online = None
+    if has_online:
+        online_arrays = {name: arrays[f"online/{name}"] for name in STATE_ARRAYS}
+        online = state_from_arrays(online_arrays, online_header["n_signals"])
+        problems = state_problems(online, M, arrays["emission/means"].shape[1])
+        if problems:
+            raise format_error(path, "invalid online state: " + "; ".join(problems))
+    return ExpertParts(params, training, header["metadata"], online)
 
 
-register_format("expert", EXPERT_FORMAT_VERSION, {})
+def _v1_to_v2(
+    header: dict[str, Any], arrays: dict[str, np.ndarray]
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """A version 1 file is a version 2 file without an online state."""
+    return {**header, "online": None}, arrays
+
+
+register_format("expert", EXPERT_FORMAT_VERSION, {1: _v1_to_v2})

@@ -243,6 +243,8 @@ class NullForceFilter:
         self.P0 = _as_matrix("P0", P0, n)
         for name in ("Q", "R", "P0"):
             _check_covariance(name, getattr(self, name))
+        # the data-independent covariance recursion, kept for the longest length asked
+        self._covariances: tuple[np.ndarray, ...] | None = None
 
     @classmethod
     def from_config(
@@ -276,9 +278,22 @@ class NullForceFilter:
         """The data-independent covariance recursion over ``length`` steps.
 
         Returns ``(P_filtered, P_predicted, S, S_inv, K)`` with shapes
-        ``(T, 2d, 2d)``, ``(T, 2d, 2d)``, ``(T, d, d)``, ``(T, d, d)``, ``(T, 2d, d)``.
+        ``(T, 2d, 2d)``, ``(T, 2d, 2d)``, ``(T, d, d)``, ``(T, d, d)``, ``(T, 2d, d)``
+        (read-only: the filter keeps the recursion of the longest length asked, whose
+        first ``T`` steps are those of any shorter one).
         The update uses Joseph's form, which keeps every ``P`` symmetric positive definite.
         """
+        cached = self._covariances
+        if cached is None or cached[0].shape[0] < length:
+            cached = self._covariance_recursion(length)
+            for arr in cached:
+                arr.setflags(write=False)
+            self._covariances = cached
+        return tuple(arr[:length] for arr in cached)  # type: ignore[return-value]
+
+    def _covariance_recursion(
+        self, length: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         n, d = 2 * self.dim, self.dim
         A, H, Q, R = self.A, self.H, self.Q, self.R
         eye = np.eye(n)

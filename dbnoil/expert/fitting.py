@@ -33,6 +33,8 @@ from dbnoil.expert.cpds import (
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.em import map_priors, run_em, split_sequences
 from dbnoil.expert.filtering import NullForceFilter
+from dbnoil.expert.gng import GNGState
+from dbnoil.expert.online import OnlineState, statistics
 from dbnoil.expert.params import TrainingRecord
 from dbnoil.expert.vocabulary import fit_vocabulary, resolve_scale
 from dbnoil.world.from_data import world_fits, world_from_demonstrations
@@ -161,6 +163,21 @@ def fit_expert(
         dwell_time=voc.dwell_time,
         edges=edges,
     )
+    M = voc.n_clusters
+    ages = np.full((M, M), -1, dtype=np.int64)
+    for a, b, data in voc.graph.edges(data=True):
+        ages[a, b] = ages[b, a] = int(data.get("age", 0))
+    online = OnlineState(
+        GNGState(
+            np.array(voc.nodes, dtype=float),
+            ages,
+            np.asarray(voc.node_errors, dtype=float),
+            np.asarray(voc.node_utilities, dtype=float),
+            int(voc.n_signals),
+        ),
+        np.asarray(voc.feature_weights, dtype=float),
+        statistics(voc.generalized_states, labels, lengths, A, M),
+    )
     metadata = {
         "created_by": f"dbnoil {__version__}",
         "config": {k: v for k, v in cfg.to_dict().items() if k in EXPERT_SECTIONS},
@@ -185,6 +202,7 @@ def fit_expert(
         dt=dt,
         training=training,
         metadata=metadata,
+        online=online,
     )
 
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -41,12 +41,34 @@ from dbnoil.errors import ConfigError, DataFormatError
 if TYPE_CHECKING:  # pragma: no cover
     import networkx
 
-__all__ = ["GNGU", "GNGResult", "used_node_labels"]
+__all__ = ["GNGU", "GNGResult", "GNGState", "used_node_labels"]
 
 
 # ---------------------------------------------------------------------------
 # The result
 # ---------------------------------------------------------------------------
+
+
+class GNGState(NamedTuple):
+    """A GNG-U network as arrays, from which training can go on (:meth:`GNGU.resume`).
+
+    Attributes
+    ----------
+    nodes:
+        ``(K, D)`` the reference vectors, in the original feature space.
+    ages:
+        ``(K, K)`` int64, symmetric: the age of the edge ``i``-``j``, ``-1`` for none.
+    errors, utilities:
+        ``(K,)`` the accumulated errors ``E_i`` and utilities ``U_i``.
+    n_signals:
+        Signals presented so far (the phase of the insertion interval).
+    """
+
+    nodes: np.ndarray
+    ages: np.ndarray
+    errors: np.ndarray
+    utilities: np.ndarray
+    n_signals: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,7 +107,11 @@ class GNGResult:
     n_removed_isolated:
         Number of nodes removed because they had lost their last edge (by edge
         ageing or by a utility removal). Always
-        ``K == 2 + n_inserted - n_removed_utility - n_removed_isolated``.
+        ``K == 2 + n_inserted - n_removed_utility - n_removed_isolated`` after
+        :meth:`GNGU.fit` (``K_start`` instead of 2 after :meth:`GNGU.resume`).
+    origin:
+        ``(K,)`` int64 after :meth:`GNGU.resume`: each node's index in the network it
+        went on from, ``-1`` for a node inserted by this run; ``None`` after a fit.
     """
 
     nodes: np.ndarray
@@ -98,11 +124,25 @@ class GNGResult:
     n_inserted: int
     n_removed_utility: int
     n_removed_isolated: int = 0
+    origin: np.ndarray | None = None
+    total_signals: int | None = None
 
     @property
     def n_nodes(self) -> int:
         """``K``, the number of nodes."""
         return int(self.nodes.shape[0])
+
+    def state(self) -> GNGState:
+        """The network as a :class:`GNGState` (to go on training with :meth:`GNGU.resume`);
+        ``n_signals`` counts every signal since the first fit."""
+        K = self.n_nodes
+        ages = np.full((K, K), -1, dtype=np.int64)
+        for a, b, data in self.edges.edges(data=True):
+            ages[a, b] = ages[b, a] = int(data["age"])
+        total = self.n_signals if self.total_signals is None else self.total_signals
+        return GNGState(
+            np.array(self.nodes), ages, np.array(self.errors), np.array(self.utilities), total
+        )
 
     def predict(self, X: Any) -> np.ndarray:
         """Nearest node of each row of ``X`` under the weighted distance.
@@ -313,15 +353,143 @@ class GNGU:
             return self._fit_with(X, _gngu_reference)
         raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
 
-    def _fit_with(self, X: Any, kernel: Callable[..., tuple]) -> GNGResult:
-        """:meth:`fit` with a given training loop (the tests pass :func:`_gngu_reference`)."""
-        X = _as_data(X, min_rows=2)
-        N, D = X.shape
+    def resume(
+        self, state: GNGState, X: Any, *, method: Literal["fast", "reference"] = "fast"
+    ) -> GNGResult:
+        """Go on training the network ``state`` on new inputs ``X`` (online GNG-U).
+
+        The same signals as :meth:`fit` (steps 1-9 of the class docstring), ``passes``
+        times over ``X`` (shuffled per pass with ``shuffle``), from ``state``'s nodes,
+        edges, errors and utilities, the signal count going on from
+        ``state.n_signals``: nodes follow the new inputs, new nodes are inserted every
+        ``insertion_interval`` signals while there are fewer than ``max_nodes``, and
+        the utility criterion removes the nodes the new inputs no longer use.
+
+        Parameters
+        ----------
+        state:
+            The network to go on from (:meth:`GNGResult.state`), at most ``max_nodes``
+            nodes, in ``X``'s feature space.
+        X:
+            ``(N, D)`` finite new inputs, ``N >= 1``.
+        method:
+            ``"fast"`` (compiled) or ``"reference"`` (numpy), the same bits.
+
+        Returns
+        -------
+        GNGResult
+            The network, ``labels`` those of ``X``, ``origin`` each node's index in
+            ``state`` (``-1``: inserted).
+
+        Raises
+        ------
+        DataFormatError
+            Bad ``X``.
+        ConfigError
+            A ``state`` of another dimension or with more than ``max_nodes`` nodes.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> rng = np.random.default_rng(0)
+        >>> X = np.concatenate([rng.normal(c, 0.3, size=(200, 2)) for c in (0.0, 5.0)])
+        >>> net = GNGU(max_nodes=6, insertion_interval=50, passes=3, seed=1)
+        >>> first = net.fit(X)
+        >>> later = net.resume(first.state(), rng.normal(10.0, 0.3, size=(400, 2)))
+        >>> bool((later.nodes[:, 0] > 8).any()), int((later.origin >= 0).sum()) <= first.n_nodes
+        (True, True)
+        """
+        X = _as_data(X, min_rows=1)
+        state2, labels, origin, counts = self._resume(state, X, method)
+        graph = _graph(state2.ages)
+        return GNGResult(
+            nodes=readonly(state2.nodes),
+            edges=graph,
+            labels=readonly(labels),
+            errors=readonly(state2.errors),
+            utilities=readonly(state2.utilities),
+            weights=readonly(np.array(self._weights_for(X.shape[1]))),
+            n_signals=int(X.shape[0] * self.config.passes),
+            n_inserted=int(counts[0]),
+            n_removed_utility=int(counts[1]),
+            n_removed_isolated=int(counts[2]),
+            origin=readonly(origin),
+            total_signals=int(state2.n_signals),
+        )
+
+    def _weights_for(self, D: int) -> np.ndarray:
         w = np.ones(D) if self.weights is None else self.weights
         if w.shape[0] != D:
             raise ConfigError(
                 f"gng weights have {w.shape[0]} entries but the data have {D} features"
             )
+        return w
+
+    def _resume(
+        self, state: GNGState, X: np.ndarray, method: str = "fast"
+    ) -> tuple[GNGState, np.ndarray, np.ndarray, tuple[int, int, int]]:
+        """:meth:`resume` as arrays: the network after training, the labels of ``X``, each
+        node's origin and the counts inserted / removed by utility / removed isolated."""
+        if method == "fast":
+            from dbnoil._kernels import gng as _gng_kernel
+
+            kernel: Callable[..., tuple] = _gng_kernel.gngu_resume
+        elif method == "reference":
+            kernel = _gngu_reference_resume
+        else:
+            raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
+        N, D = X.shape
+        nodes = np.asarray(state.nodes, dtype=np.float64)
+        c = self.config
+        if nodes.ndim != 2 or nodes.shape[1] != D or nodes.shape[0] < 2:
+            raise ConfigError(
+                f"the network's nodes are {nodes.shape}, the data have {D} features (need "
+                ">= 2 nodes)"
+            )
+        K = nodes.shape[0]
+        if K > c.max_nodes:
+            raise ConfigError(f"the network has {K} nodes, more than max_nodes = {c.max_nodes}")
+        w = self._weights_for(D)
+        M = c.max_nodes
+        slots = np.zeros((M, D))
+        slots[:K] = nodes
+        active = np.zeros(M, dtype=np.bool_)
+        active[:K] = True
+        ages = np.full((M, M), -1, dtype=np.int64)
+        ages[:K, :K] = np.asarray(state.ages, dtype=np.int64)
+        E = np.zeros(M)
+        E[:K] = state.errors
+        U = np.zeros(M)
+        U[:K] = state.utilities
+        rng = as_generator(self.seed)
+        if self.shuffle:
+            order = np.empty((c.passes, N), dtype=np.int64)
+            for p in range(c.passes):
+                order[p] = rng.permutation(N)
+        else:
+            order = np.arange(N, dtype=np.int64)[None, :]
+        X_, w_, order_, _, _, passes, params = _kernel_args(X, w, order, 0, 0, c.passes, c)
+        out, act, ag, E2, U2, birth, t, n_ins, n_util, n_iso = kernel(
+            X_, w_, order_, passes, params, slots, active, ages, E, U, int(state.n_signals)
+        )
+        live = np.flatnonzero(act)
+        origin = np.where((birth[live] == 0) & (live < K), live, -1).astype(np.int64)
+        new_nodes = np.ascontiguousarray(out[live], dtype=np.float64)
+        net = GNGState(
+            new_nodes,
+            np.ascontiguousarray(ag[np.ix_(live, live)]),
+            np.array(E2[live], dtype=np.float64),
+            np.array(U2[live], dtype=np.float64),
+            int(t),
+        )
+        labels = _nearest(X, new_nodes, np.array(w, dtype=np.float64))
+        return net, labels, origin, (int(n_ins), int(n_util), int(n_iso))
+
+    def _fit_with(self, X: Any, kernel: Callable[..., tuple]) -> GNGResult:
+        """:meth:`fit` with a given training loop (the tests pass :func:`_gngu_reference`)."""
+        X = _as_data(X, min_rows=2)
+        N, D = X.shape
+        w = self._weights_for(D)
         big = 2.0 * float(np.max(np.abs(X * w)))  # bounds every weighted difference
         if not big <= math.sqrt(np.finfo(np.float64).max / D):
             raise DataFormatError(
@@ -464,18 +632,24 @@ def _nearest_reference(X: np.ndarray, nodes: np.ndarray, w: np.ndarray) -> np.nd
 
 
 
-def _make_result(X: np.ndarray, w: np.ndarray, raw: tuple, *, n_signals: int) -> GNGResult:
+def _graph(ages: np.ndarray) -> networkx.Graph:
+    """The network's topology: nodes ``0 .. K-1``, an edge (with its ``age``) where
+    ``ages >= 0``."""
     import networkx as nx
 
-    nodes, active, ages, E, U, n_ins, n_util, n_iso = raw
-    slots = np.flatnonzero(active)
-    K = slots.size
-    out_nodes = np.ascontiguousarray(nodes[slots], dtype=np.float64)
+    K = ages.shape[0]
     graph = nx.Graph()
     graph.add_nodes_from(range(K))
-    sub = ages[np.ix_(slots, slots)]
-    for a, b in zip(*np.nonzero(np.triu(sub >= 0, k=1)), strict=True):
-        graph.add_edge(int(a), int(b), age=int(sub[a, b]))
+    for a, b in zip(*np.nonzero(np.triu(ages >= 0, k=1)), strict=True):
+        graph.add_edge(int(a), int(b), age=int(ages[a, b]))
+    return graph
+
+
+def _make_result(X: np.ndarray, w: np.ndarray, raw: tuple, *, n_signals: int) -> GNGResult:
+    nodes, active, ages, E, U, n_ins, n_util, n_iso = raw
+    slots = np.flatnonzero(active)
+    out_nodes = np.ascontiguousarray(nodes[slots], dtype=np.float64)
+    graph = _graph(ages[np.ix_(slots, slots)])
     w = np.array(w, dtype=np.float64)
     return GNGResult(
         nodes=readonly(out_nodes),
@@ -524,11 +698,8 @@ def _gngu_reference(
     Each floating-point operation is the kernel's, in the kernel's order, so the two
     agree bit for bit; the tests check it, and the benchmark times this loop.
     """
-    max_nodes, eps_b, eps_n, lam = params.max_nodes, params.eps_b, params.eps_n, params.lam
-    alpha, decay, age_max = params.alpha, params.decay, params.age_max
-    use_utility, k = params.use_utility, params.k
+    M = params.max_nodes
     D = X.shape[1]
-    M = max_nodes
     nodes = np.zeros((M, D))
     active = np.zeros(M, dtype=bool)
     ages = np.full((M, M), -1, dtype=np.int64)  # -1: no edge
@@ -536,6 +707,55 @@ def _gngu_reference(
     U = np.zeros(M)
     nodes[0], nodes[1] = X[i0], X[i1]
     active[:2] = True
+    birth = np.zeros(M, dtype=np.int64)
+    _, n_ins, n_util, n_iso = _gngu_reference_train(
+        X, w, order, passes, params, nodes, active, ages, E, U, birth, 0
+    )
+    return nodes, active, ages, E, U, n_ins, n_util, n_iso
+
+
+def _gngu_reference_resume(
+    X: np.ndarray,
+    w: np.ndarray,
+    order: np.ndarray,
+    passes: int,
+    params: GNGParams,
+    nodes: np.ndarray,
+    active: np.ndarray,
+    ages: np.ndarray,
+    E: np.ndarray,
+    U: np.ndarray,
+    t0: int,
+) -> tuple:
+    """:func:`dbnoil._kernels.gng.gngu_resume` in numpy (the same bits)."""
+    nodes, active, ages, E, U = (np.array(a) for a in (nodes, active, ages, E, U))
+    birth = np.zeros(active.shape[0], dtype=np.int64)
+    t, n_ins, n_util, n_iso = _gngu_reference_train(
+        X, w, order, passes, params, nodes, active, ages, E, U, birth, t0
+    )
+    return nodes, active, ages, E, U, birth, t, n_ins, n_util, n_iso
+
+
+def _gngu_reference_train(
+    X: np.ndarray,
+    w: np.ndarray,
+    order: np.ndarray,
+    passes: int,
+    params: GNGParams,
+    nodes: np.ndarray,
+    active: np.ndarray,
+    ages: np.ndarray,
+    E: np.ndarray,
+    U: np.ndarray,
+    birth: np.ndarray,
+    t0: int,
+) -> tuple[int, int, int, int]:
+    """The signals of :func:`dbnoil._kernels.gng.gngu_train` on a network updated in place."""
+    max_nodes, eps_b, eps_n, lam = params.max_nodes, params.eps_b, params.eps_n, params.lam
+    alpha, decay, age_max = params.alpha, params.decay, params.age_max
+    use_utility, k = params.use_utility, params.k
+    D = X.shape[1]
+    M = max_nodes
     n_inserted = n_removed_utility = n_removed_isolated = 0
 
     def drop_edges_of(i: int) -> list[int]:
@@ -549,7 +769,7 @@ def _gngu_reference(
         active[i] = False
         E[i] = U[i] = 0.0
 
-    t = 0
+    t = t0
     for p in range(passes):
         for xi in order[p % order.shape[0]]:
             x = X[xi]
@@ -599,6 +819,7 @@ def _gngu_reference(
                     E[r] = E[q]
                     U[r] = 0.5 * (U[q] + U[f])
                     active[r] = True
+                    birth[r] = t
                     n_inserted += 1
             # 8. utility criterion: remove the least useful node if E_max / U_i > k
             if use_utility and active.sum() > 2:
@@ -615,7 +836,7 @@ def _gngu_reference(
             # 9. decay every error and utility
             E *= 1.0 - decay
             U *= 1.0 - decay
-    return nodes, active, ages, E, U, n_inserted, n_removed_utility, n_removed_isolated
+    return t, n_inserted, n_removed_utility, n_removed_isolated
 
 
 def used_node_labels(labels: np.ndarray, n_nodes: int) -> tuple[np.ndarray, np.ndarray]:

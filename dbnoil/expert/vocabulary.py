@@ -87,9 +87,11 @@ __all__ = [
     "REFERENCE_SPREAD",
     "DataScale",
     "Vocabulary",
+    "canonical_order",
     "cluster_gaussians",
     "dwell_times",
     "feature_matrix",
+    "features_of",
     "fit_vocabulary",
     "measure_scale",
     "remove_self_transitions",
@@ -184,6 +186,11 @@ class Vocabulary:
     scale:
         The data's scales and the units the defaults were read in (``None`` when
         built by hand).
+    node_errors, node_utilities:
+        ``(M,)`` GNG-U's accumulated errors and utilities of the nodes (``None`` when
+        built by hand).
+    n_signals:
+        The signals GNG-U was trained on (``0`` when built by hand).
     """
 
     means: np.ndarray
@@ -204,6 +211,9 @@ class Vocabulary:
     feature_weights: np.ndarray
     dt: float
     scale: DataScale | None = None
+    node_errors: np.ndarray | None = None
+    node_utilities: np.ndarray | None = None
+    n_signals: int = 0
 
     @property
     def n_clusters(self) -> int:
@@ -228,19 +238,33 @@ class Vocabulary:
 def feature_matrix(
     result: FilterResult, features: str, velocity_weight: float, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
+    """The matrix GNG-U clusters and its per-feature weights, from a filter's result
+    (:func:`features_of` its generalized states and errors)."""
+    return features_of(
+        result.generalized_states, result.generalized_errors, features, velocity_weight, dt
+    )
+
+
+def features_of(
+    generalized_states: np.ndarray,
+    generalized_errors: np.ndarray,
+    features: str,
+    velocity_weight: float,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """The matrix GNG-U clusters and its per-feature weights.
 
     ``"generalized_state"``: ``[X, Xdot]`` with weights ``(1, .., w, ..)``.
     ``"generalized_error"``: ``[X, Xdot, upsilon]`` where the innovation ``upsilon``
     (a displacement) is weighted ``w / dt`` so that it counts like a velocity.
     """
-    gs = result.generalized_states
+    gs = generalized_states
     d = gs.shape[1] // 2
     if features == "generalized_state":
         X = gs
         w = np.r_[np.ones(d), np.full(d, velocity_weight)]
     elif features == "generalized_error":
-        X = result.generalized_errors
+        X = generalized_errors
         w = np.r_[np.ones(d), np.full(d, velocity_weight), np.full(d, velocity_weight / dt)]
     else:
         raise ConfigError(f"unknown features {features!r}")
@@ -450,7 +474,7 @@ def resolve_scale(
 
 
 # ---------------------------------------------------------------- the fit
-def _canonical_order(ids: Sequence[int | str]) -> np.ndarray:
+def canonical_order(ids: Sequence[int | str]) -> np.ndarray:
     """Trajectory indices sorted by id: integer ids by value, then labels by text.
 
     For integer ids this is ``numpy.argsort(ids, kind="stable")``.
@@ -508,7 +532,7 @@ def fit_vocabulary(
     # does not depend on the order in which the demonstrations are listed
     off = result.offsets
     order = (
-        _canonical_order(demos.ids)
+        canonical_order(demos.ids)
         if not isinstance(demos, FilterResult)
         else np.arange(len(result))
     )
@@ -560,4 +584,7 @@ def fit_vocabulary(
         feature_weights=w,
         dt=float(dt),
         scale=scale,
+        node_errors=np.array(gng.errors[used]),
+        node_utilities=np.array(gng.utilities[used]),
+        n_signals=int(gng.n_signals),
     )

@@ -224,9 +224,10 @@ def test_saving_is_deterministic_and_overwrites(tmp_path: Path) -> None:
 def test_file_is_a_plain_npz_with_documented_header(saved: Path) -> None:
     header, members = read_zip(saved)
     assert header["format"] == "dbnoil-expert"
-    assert header["format_version"] == 1
+    assert header["format_version"] == expert_format.EXPERT_FORMAT_VERSION == 2
     assert isinstance(header["dbnoil_version"], str)
     assert header["cpds"] == expert_format.expert_layout()
+    assert "online" not in header  # a model without an online state: version 1's keys
     assert header["training"] is None
     names = [e["name"] for e in header["arrays"]]
     assert names == [
@@ -490,8 +491,16 @@ def test_format_name_missing(saved: Path) -> None:
 
 
 def test_newer_format_version(saved: Path) -> None:
-    edit_header(saved, lambda h: h.update(format_version=2, dbnoil_version="9.0.0"))
-    expect_error(saved, "saved by a newer dbnoil; format version 2, this dbnoil reads 1", "9.0.0")
+    edit_header(saved, lambda h: h.update(format_version=3, dbnoil_version="9.0.0"))
+    expect_error(saved, "saved by a newer dbnoil; format version 3, this dbnoil reads 2", "9.0.0")
+
+
+def test_a_version_1_expert_file_loads_through_its_migration(saved: Path) -> None:
+    """Version 1 had no online state (header key "online"): the migration adds none."""
+    before = ExpertDBN.load(saved)
+    edit_header(saved, lambda h: (h.update(format_version=1), h.pop("online", None)))
+    after = ExpertDBN.load(saved)
+    assert after.equals(before) and after.online is None
 
 
 @pytest.mark.parametrize("version", [0, -1, "1", 1.0, True, None])
@@ -501,7 +510,7 @@ def test_unknown_format_version(saved: Path, version: Any) -> None:
 
 
 def test_older_versions_go_through_migrations(saved: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Pretend this dbnoil reads version 2 and version 1 needs a migration."""
+    """Pretend this dbnoil reads version 3 and version 2 needs a migration."""
     calls = []
 
     def migrate(header: dict, arrays: dict) -> tuple[dict, dict]:
@@ -509,11 +518,11 @@ def test_older_versions_go_through_migrations(saved: Path, monkeypatch: pytest.M
         header["metadata"] = {**header["metadata"], "migrated": True}
         return header, arrays
 
-    monkeypatch.setitem(persistence._FORMAT_VERSIONS, "expert", 2)
-    monkeypatch.setitem(persistence._MIGRATIONS, ("expert", 1), migrate)
+    monkeypatch.setitem(persistence._FORMAT_VERSIONS, "expert", 3)
+    monkeypatch.setitem(persistence._MIGRATIONS, ("expert", 2), migrate)
     model = ExpertDBN.load(saved)
-    assert calls == [1] and model.metadata["migrated"] is True
-    monkeypatch.delitem(persistence._MIGRATIONS, ("expert", 1))
+    assert calls == [2] and model.metadata["migrated"] is True
+    monkeypatch.delitem(persistence._MIGRATIONS, ("expert", 2))
     expect_error(saved, "no migration")
 
 

@@ -393,3 +393,65 @@ def test_identical_inputs_are_allowed():
     r = GNGU(max_nodes=5, insertion_interval=3, passes=2, seed=0).fit(np.ones((10, 2)))
     assert np.allclose(r.nodes, 1.0)
     assert r.n_nodes >= 2
+
+
+# (7) going on from a trained network (online GNG-U) --------------------------
+
+
+@HYP
+@given(problems(), st.integers(0, 2**32 - 1))
+def test_resume_kernel_matches_reference(problem, seed):
+    X, gng = problem
+    first = gng.fit(X)
+    if first.n_nodes < 2:
+        return
+    Y = np.random.default_rng(seed).normal(size=(15, X.shape[1])) * 3.0
+    fast = gng.resume(first.state(), Y)
+    slow = gng.resume(first.state(), Y, method="reference")
+    assert_same(fast, slow, atol=0.0)
+    np.testing.assert_array_equal(fast.origin, slow.origin)
+    assert fast.total_signals == first.n_signals + fast.n_signals
+
+
+def test_resume_is_one_long_run_split_in_two():
+    """The kernel run over A then B is the run over A, then resumed over B, from the same
+    two initial nodes (every slot of the network kept as it is)."""
+    from dbnoil._kernels import gng as kernel
+    from dbnoil.expert.gng import _gngu_reference_resume, _kernel_args
+
+    rng = np.random.default_rng(4)
+    a, b = rng.normal(size=(300, 2)), rng.normal(size=(200, 2)) + 4.0
+    ab = np.vstack([a, b])
+    cfg = GNGUConfig(max_nodes=9, insertion_interval=17, passes=1, age_max=8, decay=0.01)
+    w = np.ones(2)
+    X, w_, order, i0, i1, passes, params = _kernel_args(ab, w, np.arange(500)[None], 3, 7, 1, cfg)
+    whole = kernel.gngu_loops(X, w_, order, i0, i1, passes, params)
+    Xa, _, order_a, *_ = _kernel_args(a, w, np.arange(300)[None], 3, 7, 1, cfg)
+    part = kernel.gngu_loops(Xa, w_, order_a, i0, i1, passes, params)
+    Xb, _, order_b, *_ = _kernel_args(b, w, np.arange(200)[None], 0, 0, 1, cfg)
+    nodes, active, ages, E, U = part[:5]
+    for resume in (kernel.gngu_resume, _gngu_reference_resume):
+        out = resume(Xb, w_, order_b, passes, params, nodes, active, ages, E, U, 300)
+        for got, want in zip(out[:5], whole[:5], strict=True):
+            np.testing.assert_array_equal(got, want)
+        assert out[6] == 500 and tuple(out[7:]) == tuple(
+            np.subtract(whole[5:], part[5:])
+        )
+    assert whole[6] + whole[7] > 0  # removals happened on the way
+
+
+def test_resume_follows_the_new_distribution_and_names_the_origin():
+    rng = np.random.default_rng(0)
+    kw = dict(max_nodes=10, insertion_interval=100, passes=1, shuffle=False, seed=0)
+    first = GNGU(utility_k=20.0, **kw).fit(rng.normal(size=(5000, 2)))
+    later = GNGU(utility_k=20.0, **kw).resume(first.state(), rng.normal(size=(30000, 2)) + 30.0)
+    assert later.n_removed_utility > 0 and later.n_inserted > 0
+    assert np.linalg.norm(later.nodes - 30.0, axis=1).max() < 5.0
+    inserted = later.origin < 0
+    assert inserted.any()
+    kept = later.origin[~inserted]
+    assert len(set(kept)) == len(kept) and (kept < first.n_nodes).all()
+    with pytest.raises(ConfigError, match="features"):
+        GNGU(**kw).resume(first.state(), np.zeros((3, 3)))
+    with pytest.raises(ConfigError, match="max_nodes"):
+        GNGU(**{**kw, "max_nodes": 3}).resume(first.state(), np.zeros((3, 2)))
