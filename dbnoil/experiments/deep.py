@@ -37,7 +37,14 @@ from dbnoil.learner.environment import LearnerActionsEnv
 from dbnoil.learner.wrappers import ImitationReward
 from dbnoil.world.teacher import teacher_trajectory
 
-__all__ = ["DEEP_BUDGETS", "DeepBudget", "deep_available", "reproduce_deep", "run_ppo"]
+__all__ = [
+    "DEEP_BUDGETS",
+    "DeepBudget",
+    "deep_available",
+    "reproduce_deep",
+    "reward_form_returns",
+    "run_ppo",
+]
 
 REWARDS = ("task", "imitation")
 
@@ -58,6 +65,72 @@ DEEP_BUDGETS = {
     "quick": DeepBudget(timesteps=20_000, seeds=2),
     "paper": DeepBudget(timesteps=20_000, seeds=5),
 }
+
+
+def _walk(env: Any, start: np.ndarray, mode: str, gamma: float) -> tuple[float, str, int]:
+    """The discounted return of a scripted walk in ``env`` from ``start``.
+
+    ``"goal"`` takes the action pointing most nearly at the goal; ``"cheapest"`` the
+    action of least imitation cost (the wrapper's policy column: eqs. (4), (6), (7)) among
+    those that stay in the arena and out of the goal disk, so it never arrives.
+    """
+    from dbnoil._kernels import episode as K
+
+    base = env.unwrapped
+    tables = base.costs.tables()
+    actuators, flow = base.actuators, base.current
+    dt, d = base.world.dt, base.world.dim
+    obs, info = env.reset(seed=0, options={"start": start})
+    goal = np.asarray(base.goal, dtype=float)
+    total, k, done = 0.0, 0, False
+    while not done:
+        x = np.asarray(info["position"], dtype=float)
+        if mode == "goal":
+            aim = (goal - x) / np.linalg.norm(goal - x)
+            action = int(np.argmax(actuators @ aim))
+        else:
+            gs = np.ascontiguousarray(obs, dtype=np.float64)
+            m = int(K.nearest_center(tables.centers, gs))
+            best, action = np.inf, 0
+            for a, u in enumerate(actuators):
+                v = np.ascontiguousarray(tables.speeds[m] * u + flow)
+                x1 = np.ascontiguousarray(x + dt * v)
+                inside = np.all(np.abs(x1 - base.world.arena_center) <= base.world.arena_half_size)
+                if not inside or np.linalg.norm(x1 - goal) <= base.world.goal_radius:
+                    continue
+                pc = np.zeros(3)
+                K.step_costs(tables, gs, m, v, x1, np.zeros(d), pc)
+                if pc[env.cost_column] < best:
+                    best, action = pc[env.cost_column], a
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += gamma**k * float(reward)
+        k += 1
+        done = terminated or truncated
+    return total, info["outcome"], k
+
+
+def reward_form_returns(
+    expert: Any, config: Any, *, gamma: float = 0.99, start: Any = (15.0, 0.0)
+) -> dict[str, dict[str, float | str | int]]:
+    """What each reward form of :class:`~dbnoil.learner.wrappers.ImitationReward` pays a
+    goal-reaching walk and a cheapest-but-never-arriving one (the learner's 8 actions,
+    :class:`~dbnoil.learner.environment.LearnerActionsEnv`, R_hat at ``config``'s cost scale).
+
+    Returns ``{f"{form}/{walk}": {"return", "outcome", "steps"}}`` for ``form`` in
+    ``"paper"`` (``1 - cost`` per step) and ``"cost"`` (``-cost``, and leaving costs the
+    steps left) and ``walk`` in ``"goal"`` (head for the goal) and ``"cheapest"`` (the
+    cheapest action that neither arrives nor leaves, until the time limit), discounted by
+    ``gamma`` (PPO's default 0.99).
+    """
+    out: dict[str, dict[str, float | str | int]] = {}
+    for form in ("paper", "cost"):
+        for walk in ("goal", "cheapest"):
+            env = ImitationReward(
+                LearnerActionsEnv(expert, config), expert, config=config, form=form
+            )
+            ret, outcome, steps = _walk(env, np.asarray(start, dtype=float), walk, gamma)
+            out[f"{form}/{walk}"] = {"return": ret, "outcome": outcome, "steps": steps}
+    return out
 
 
 def deep_available() -> tuple[bool, str]:

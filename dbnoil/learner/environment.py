@@ -89,6 +89,12 @@ class LearnerActionsEnv(GoalTrackingEnv):
         )
         super().__init__(cfg, render_mode)
 
+    @property
+    def actuators(self) -> np.ndarray:
+        """``(A, d)`` where each action moves the learner (its directions, turned by
+        ``learner.action_rotation``)."""
+        return self._actuators.copy()
+
     def _make_action_space(self) -> spaces.Space:
         return spaces.Discrete(self.directions.shape[0])
 

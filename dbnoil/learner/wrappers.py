@@ -140,6 +140,11 @@ class ImitationReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         self._last = np.array(obs, dtype=np.float64)
         return obs, info
 
+    @property
+    def cost_column(self) -> int:
+        """The column of ``(P_dot, P_ddot, R_hat)`` the reward charges (the policy's cost)."""
+        return self._column
+
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         from dbnoil._kernels import episode as K
 

@@ -243,6 +243,11 @@ class GoalTrackingEnv(gymnasium.Env):
         self.outcome = None
         return self._observation(), self._info()
 
+    @property
+    def current(self) -> np.ndarray:
+        """The world's current (``learner.current``; zero without one), added to every move."""
+        return self._flow.copy()
+
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Move by ``dt`` times the commanded velocity and apply the Stop condition.
 

@@ -52,3 +52,18 @@ def test_the_report_says_why_ppo_was_skipped(tiny_reproduction, tmp_path, monkey
     deep.reproduce_deep(out, "tiny")
     report = aggregate(out).read_text()
     assert "Asked for with `--deep` but skipped: torch is not installed." in report
+
+
+def test_reward_forms_pay_the_goal_and_the_wandering_walks_as_stated(expert) -> None:
+    """The paper's form, 1 - cost, pays the cheapest walk that never arrives more than one that
+    reaches the goal; the cost form pays arriving more (measured, discounted at 0.99)."""
+    from dbnoil.config import Config
+    from dbnoil.experiments.deep import reward_form_returns
+
+    r = reward_form_returns(expert, Config())
+    assert r["paper/goal"]["outcome"] == r["cost/goal"]["outcome"] == "success"
+    assert r["paper/cheapest"]["outcome"] == r["cost/cheapest"]["outcome"] == "lost"
+    assert r["paper/cheapest"]["steps"] == Config().world.max_steps
+    assert r["paper/cheapest"]["return"] > r["paper/goal"]["return"] > 0
+    assert r["cost/goal"]["return"] > r["cost/cheapest"]["return"]
+    assert r["cost/goal"]["return"] < 0
