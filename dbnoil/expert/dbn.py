@@ -20,7 +20,7 @@ import numpy as np
 from dbnoil._core.persistence import format_error, read_container, write_container
 from dbnoil._core.seeding import SeedLike
 from dbnoil._core.validation import finite_number, real_array
-from dbnoil.config import WorldConfig
+from dbnoil.config import Config, WorldConfig
 from dbnoil.errors import ModelError
 from dbnoil.expert import inference as inf
 from dbnoil.expert import inspection, interop, sequence
@@ -38,6 +38,7 @@ from dbnoil.expert.cpds import (
     cpd_table,
     template_graph,
 )
+from dbnoil.expert.explain import Calibration, Explanation, Signal, explain
 from dbnoil.expert.file_format import expert_parts, expert_payload
 from dbnoil.expert.gaussian import Gaussian
 from dbnoil.expert.hmm import ClusterFilterResult, SmoothedClusters, ViterbiPath
@@ -683,6 +684,49 @@ class ExpertDBN:
         )
         return ExpertDBN(
             params, metadata=updated_metadata(self.metadata, report), online=new_state
+        )
+
+    def explain(
+        self,
+        data: Any,
+        *,
+        calibration: Calibration | None = None,
+        held_out: Any = None,
+        threshold: float | None = None,
+        false_alarm: float = 0.01,
+        signal: Signal = "log_density",
+        config: Config | None = None,
+        seed: int | None = 0,
+    ) -> Explanation | list[Explanation]:
+        """The abnormal situations of a trajectory explained: each event's step and
+        position, the expected and the observed cluster transition, the block that
+        surprised and by how much, and the action of the learner's set that would have
+        avoided it, with its imitation cost beside the taken one's
+        (:func:`dbnoil.expert.explain.explain`, whose arguments these are).
+
+        The threshold is calibrated on ``held_out`` normal demonstrations (or given as
+        ``calibration=`` or ``threshold=``) at ``false_alarm`` (1% of normal steps).
+
+        Examples
+        --------
+        >>> import dbnoil
+        >>> from dbnoil.world.anomalies import anomalous_trajectory
+        >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(40, seed=0), seed=0)
+        >>> run = anomalous_trajectory([12.0, 3.0], "reversal", onset=5, rng=3)
+        >>> found = expert.explain(run.positions, held_out=dbnoil.simulate_demonstrations(20, seed=1))
+        >>> any(abs(e.step - 5) <= 2 for e in found.events)
+        True
+        """
+        return explain(
+            self,
+            data,
+            calibration=calibration,
+            held_out=held_out,
+            threshold=threshold,
+            false_alarm=false_alarm,
+            signal=signal,
+            config=config,
+            seed=seed,
         )
 
     # ----------------------------------------------------------------- interop, inspection
