@@ -49,7 +49,6 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any, NoReturn
 
-import numpy as np
 from tqdm.auto import tqdm
 
 from dbnoil._core.atomic import atomic_write
@@ -60,9 +59,10 @@ from dbnoil.data.demonstrations import Demonstrations, DemonstrationsWarning
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelFormatError
 from dbnoil.experiments.comparison import compare_with_baselines
 from dbnoil.experiments.reproduction import reproduce
-from dbnoil.expert.checks import far_state_note
 from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.explain import SIGNALS, Calibration, calibrate, explain, plot_explanation
 from dbnoil.expert.fitting import fit_expert
+from dbnoil.expert.inspection import query, query_lines
 from dbnoil.expert.plotting import save_fig2_panels
 from dbnoil.learner.memory import check_learner_memory
 from dbnoil.learner.oil import OILLearner, default_config
@@ -367,51 +367,36 @@ def cmd_query(args: argparse.Namespace) -> int:
                 f"--state needs {D} numbers (position and velocity) or {expert.dim} (position), "
                 f"got {len(s)}: {s}"
             )
-    results = []
-    for s in states:
-        x = np.asarray(s)
-        m = int(expert.activated_cluster(x))
-        entry: dict[str, Any] = {"state": s, "activated_cluster": m}
-        if len(s) == D:
-            # far from every cluster, eq. (5) and the posterior may disagree: say so
-            note = far_state_note(expert, x)
-            entry["far_from_every_cluster"] = note is not None
-            if note is not None:
-                entry["note"] = note
-            post = expert.cluster_posterior(x)
-            entry["posterior_top"] = [
-                [int(j), float(post[j])] for j in np.argsort(-post, kind="stable")[: args.top]
-            ]
-        nxt = expert.next_cluster_distribution(m, args.k)
-        entry["k"] = args.k
-        entry["next_cluster"] = int(np.argmax(nxt))
-        entry["next_cluster_top"] = [
-            [int(j), float(nxt[j])] for j in np.argsort(-nxt, kind="stable")[: args.top]
-        ]
-        if len(s) == D:
-            pred = expert.predict(x, m, args.k)
-            entry["predicted_state_mean"] = [float(v) for v in pred.gaussian.mean]
-            entry["predicted_state_std"] = [float(v) for v in np.sqrt(np.diag(pred.gaussian.cov))]
-        results.append(entry)
+    results = [query(expert, s, k=args.k, top=args.top) for s in states]
     if args.json:
         _print(json.dumps(results, indent=2))
     else:
         for e in results:
-            _print(f"state {e['state']}")
-            mode = e["posterior_top"][0][0] if "posterior_top" in e else e["activated_cluster"]
-            why = f"; the posterior's mode is {mode}: eq. (5) takes the nearest centroid, the posterior weighs each cluster's covariance and prior" if mode != e["activated_cluster"] else ""  # noqa: E501
-            _print(f"  activated cluster (eq. (5), nearest centroid): {e['activated_cluster']}{why}")
-            if "posterior_top" in e:
-                top = ", ".join(f"{j} ({p:.3f})" for j, p in e["posterior_top"])
-                _print(f"  P(S | X~) top: {top}")
-            if "note" in e:
-                _print(f"  note: {e['note']}")
-            top = ", ".join(f"{j} ({p:.3f})" for j, p in e["next_cluster_top"])
-            _print(f"  P(S_t+{e['k']} | S_t = {e['activated_cluster']}) top: {top}")
-            _print(f"  most likely next cluster: {e['next_cluster']}")
-            if "predicted_state_mean" in e:
-                mean = ", ".join(f"{v:.4g}" for v in e["predicted_state_mean"])
-                _print(f"  predicted X~_t+{e['k']} mean: [{mean}]")
+            for line in query_lines(e):
+                _print(line)
+    return 0
+
+
+def cmd_explain(args: argparse.Namespace) -> int:
+    """Events of each trajectory of --demos, explained (dbnoil.expert.explain)."""
+    if (args.held_out is None) == (args.threshold is None):
+        raise UsageError("give exactly one of --held-out (to calibrate on) and --threshold")
+    expert = _load_expert(args.model)
+    demos = Demonstrations.load(args.demos)
+    if args.held_out is not None:
+        cal = calibrate(expert, Demonstrations.load(args.held_out), false_alarm=args.false_alarm,
+                        signal=args.signal, seed=args.seed)
+    else:
+        cal = Calibration(args.signal, args.threshold, float("nan"), 0, 0, args.seed)
+    found = explain(expert, demos, calibration=cal)
+    if args.json:
+        out = [{"id": i, **e.to_dict()} for i, e in zip(demos.ids, found, strict=True)]
+        _print(json.dumps(out, allow_nan=False))
+    else:
+        for i, e in zip(demos.ids, found, strict=True):
+            _print(f"trajectory {i}: {e.table()}\n")
+    if args.figure:
+        plot_explanation(found[0], expert=expert, path=args.figure)
     return 0
 
 
@@ -901,6 +886,18 @@ def build_parser() -> argparse.ArgumentParser:
         "cloning, nearest goal), and the warnings",
     )
     e.set_defaults(func=cmd_evaluate)
+
+    x = sub.add_parser("explain", help="find and explain abnormal steps of trajectories", parents=[common])
+    x.add_argument("model", help="an expert model (.npz)")
+    x.add_argument("--demos", type=_demos_file, required=True, help="trajectories to explain (.csv, .npz)")
+    x.add_argument("--held-out", type=_demos_file, help="normal demonstrations to calibrate the threshold on")
+    x.add_argument("--threshold", type=float, help="the threshold itself, instead of --held-out")
+    x.add_argument("--false-alarm", type=float, default=0.01, help="false alarms per step (default 0.01)")
+    x.add_argument("--signal", choices=list(SIGNALS), default="log_density", help="the abnormality score")
+    x.add_argument("--seed", type=_seed, default=0, help="the MJPF's seed (--signal mjpf)")
+    x.add_argument("--figure", help="draw the first trajectory's explanation here (.png)")
+    x.add_argument("--json", action="store_true", help="print the events as JSON")
+    x.set_defaults(func=cmd_explain)
 
     r = sub.add_parser(
         "reproduce", help="rerun the paper's experiments and write report.md", parents=[common]

@@ -231,8 +231,12 @@ class Explanation(NamedTuple):
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the calibration, the events and the scores (NaN as null)."""
+        cal = {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in self.calibration._asdict().items()
+        }
         return {
-            "calibration": self.calibration._asdict(),
+            "calibration": cal,
             "events": [e.to_dict() for e in self.events],
             "scores": [None if not math.isfinite(s) else float(s) for s in self.scores],
         }

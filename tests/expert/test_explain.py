@@ -159,3 +159,22 @@ def test_anomalous_trajectories() -> None:
         anomalous_trajectory([12.0, 3.0], "wobble", onset=4)
     with pytest.raises(ConfigError, match="before the abnormality"):
         anomalous_trajectory([2.0, 2.0], "stop", onset=40)
+
+
+def test_the_explain_command(tmp_path, repo, capsys) -> None:
+    from dbnoil.cli import main
+
+    runs = [anomalous_trajectory([12.0, 3.0], "push", onset=6, rng=2)]
+    dbnoil.Demonstrations.from_arrays([r.positions for r in runs], dt=0.5).save(tmp_path / "a.csv")
+    dbnoil.simulate_demonstrations(20, seed=1).save(tmp_path / "held.csv")
+    model = str(repo / "models" / "expert_default.npz")
+    args = ["explain", model, "--demos", str(tmp_path / "a.csv")]
+    assert main([*args, "--held-out", str(tmp_path / "held.csv"), "--figure",
+                 str(tmp_path / "f.png")]) == 0
+    text = capsys.readouterr().out
+    assert "trajectory 0:" in text and "avoid by" in text and (tmp_path / "f.png").exists()
+    assert main([*args, "--threshold", "5", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data[0]["id"] == 0 and [e["step"] for e in data[0]["events"]][:1] == [6]
+    assert data[0]["calibration"]["false_alarm"] is None
+    assert main(args) == 2  # neither --held-out nor --threshold
