@@ -34,12 +34,19 @@ from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.em import map_priors, run_em, split_sequences
 from dbnoil.expert.filtering import NullForceFilter
 from dbnoil.expert.gng import GNGState
-from dbnoil.expert.online import OnlineState, statistics
+from dbnoil.expert.online import OnlineState, fitted_config, statistics
 from dbnoil.expert.params import TrainingRecord
 from dbnoil.expert.vocabulary import fit_vocabulary, resolve_scale
 from dbnoil.world.from_data import world_fits, world_from_demonstrations
 
-__all__ = ["EXPERT_SECTIONS", "Refinement", "fit_expert", "refine", "world_dict"]
+__all__ = [
+    "EXPERT_SECTIONS",
+    "Refinement",
+    "fit_expert",
+    "generalized_states_of",
+    "refine",
+    "world_dict",
+]
 
 #: The configuration sections that shape an expert model (kept in its metadata).
 EXPERT_SECTIONS = ("world", "teacher", "filter", "gng", "vocabulary")
@@ -285,6 +292,25 @@ class Refinement(NamedTuple):
     n_validation: int
 
 
+def generalized_states_of(expert: ExpertDBN, demos: Demonstrations) -> list[np.ndarray]:
+    """``demos`` as the expert sees them: one ``(T_i, 2d)`` array of generalized states per
+    demonstration, through the Null Force Filter of the expert's own configuration (in the
+    data's units, :func:`dbnoil.expert.online.fitted_config`).
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(10, seed=1), seed=1)
+    >>> demos = dbnoil.simulate_demonstrations(2, seed=2)
+    >>> [g.shape for g in generalized_states_of(expert, demos)] == [(len(z), 4) for z in demos.positions]
+    True
+    """
+    if not isinstance(demos, Demonstrations):
+        raise DataFormatError(f"demos must be Demonstrations, got {type(demos).__name__}")
+    nff = NullForceFilter.from_config(fitted_config(expert.metadata), dim=demos.dim, dt=demos.dt)
+    return list(nff.filter(demos).split("generalized_states"))
+
+
 def _sequences_of(expert: ExpertDBN, demos: Any) -> list[np.ndarray]:
     """The generalized-state sequences to fit: the model's training sequences (``None``),
     a Demonstrations object (through the Null Force Filter of the model's configuration),
@@ -300,10 +326,7 @@ def _sequences_of(expert: ExpertDBN, demos: Any) -> list[np.ndarray]:
         cuts = np.cumsum(np.asarray(tr.lengths))[:-1]
         return [np.asarray(x) for x in np.split(np.asarray(tr.generalized_states), cuts)]
     if isinstance(demos, Demonstrations):
-        cfg_dict = expert.metadata.get("config")
-        cfg = Config.from_dict(cfg_dict) if isinstance(cfg_dict, dict) else Config()
-        nff = NullForceFilter.from_config(cfg, dim=demos.dim, dt=demos.dt)
-        return list(nff.filter(demos).split("generalized_states"))
+        return generalized_states_of(expert, demos)
     if isinstance(demos, np.ndarray) and demos.ndim == 2:
         demos = [demos]
     if not isinstance(demos, Sequence) or isinstance(demos, (str, bytes)):

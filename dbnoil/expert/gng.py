@@ -426,10 +426,11 @@ class GNGU:
         return w
 
     def _resume(
-        self, state: GNGState, X: np.ndarray, method: str = "fast"
+        self, state: GNGState, X: np.ndarray, method: str = "fast", seed: SeedLike = None
     ) -> tuple[GNGState, np.ndarray, np.ndarray, tuple[int, int, int]]:
         """:meth:`resume` as arrays: the network after training, the labels of ``X``, each
-        node's origin and the counts inserted / removed by utility / removed isolated."""
+        node's origin and the counts inserted / removed by utility / removed isolated
+        (``seed``, when given, instead of the network's own)."""
         if method == "fast":
             from dbnoil._kernels import gng as _gng_kernel
 
@@ -461,7 +462,7 @@ class GNGU:
         E[:K] = state.errors
         U = np.zeros(M)
         U[:K] = state.utilities
-        rng = as_generator(self.seed)
+        rng = as_generator(self.seed if seed is None else seed)
         if self.shuffle:
             order = np.empty((c.passes, N), dtype=np.int64)
             for p in range(c.passes):

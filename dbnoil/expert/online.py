@@ -318,6 +318,13 @@ def _fitted_config(key: str) -> Config:
 
 
 @functools.lru_cache(maxsize=32)
+def _network(config: Any, passes: int, max_nodes: int, weights: tuple[float, ...]) -> GNGU:
+    """One GNG-U front per configuration (updates pass their own seed to it)."""
+    cfg = dataclasses.replace(config, passes=passes, max_nodes=max_nodes)
+    return GNGU.from_config(cfg, weights=np.array(weights))
+
+
+@functools.lru_cache(maxsize=32)
 def _null_force_filter(config: Any, dim: int, dt: float) -> NullForceFilter:
     """One filter per configuration, so that its covariance recursion is computed once."""
     return NullForceFilter.from_config(config, dim=dim, dt=dt)
@@ -638,13 +645,10 @@ def update_parts(
             "vocabulary.features or velocity_weight)"
         )
     M0 = params.n_clusters
-    gng_cfg = dataclasses.replace(
-        cfg.gng,
-        passes=n_passes,
-        max_nodes=max(cfg.gng.max_nodes, state.gng.nodes.shape[0]),
-    )
-    net, labels, origin, _ = GNGU.from_config(gng_cfg, weights=w, seed=seed)._resume(
-        state.gng, np.ascontiguousarray(X, dtype=np.float64)
+    network = _network(cfg.gng, n_passes, max(cfg.gng.max_nodes, state.gng.nodes.shape[0]),
+                       tuple(float(v) for v in w))
+    net, labels, origin, _ = network._resume(
+        state.gng, np.ascontiguousarray(X, dtype=np.float64), seed=seed
     )
     # the clusters: GNG-U's live nodes that hold members (old statistics or new steps)
     lengths = np.diff(result.offsets)
