@@ -87,6 +87,13 @@ class FilterResult:
         at ``t = 0`` the velocity of ``t = 1`` is repeated.
     generalized_errors:
         ``(N, 3d)`` the couples ``(X~_t, upsilon_t)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> res = NullForceFilter(dim=2, dt=0.5).filter([np.zeros((4, 2)), np.ones((3, 2))])
+    >>> len(res), res.lengths.tolist(), [g.shape for g in res.split("generalized_states")]
+    (2, [4, 3], [(4, 4), (3, 4)])
     """
 
     __repr__ = dataclass_repr

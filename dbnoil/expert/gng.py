@@ -112,6 +112,14 @@ class GNGResult:
     origin:
         ``(K,)`` int64 after :meth:`GNGU.resume`: each node's index in the network it
         went on from, ``-1`` for a node inserted by this run; ``None`` after a fit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> X = np.r_[np.zeros((50, 2)), np.ones((50, 2)) * 4]
+    >>> res = GNGU(max_nodes=4, insertion_interval=20, passes=3, seed=0).fit(X)
+    >>> res.n_nodes <= 4, res.labels.shape, sorted(res.edges.nodes) == list(range(res.n_nodes))
+    (True, (100,), True)
     """
 
     nodes: np.ndarray

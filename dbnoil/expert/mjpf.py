@@ -162,6 +162,16 @@ class MJPFResult:
         over ``m``.
     n_particles:
         ``N``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dbnoil.expert.dbn import ExpertDBN
+    >>> model = ExpertDBN.from_parameters(np.array([[0.0, 0, 1, 0], [5.0, 0, 0, 1]]),
+    ...                                   np.stack([np.eye(4)] * 2), [[0.9, 0.1], [0.0, 1.0]])
+    >>> res = model.filter_observations(model.sample(12, seed=0).observations[0], seed=1)
+    >>> res.n_steps, sorted(res.signals()), bool(np.isfinite(res.log_likelihood))
+    (12, ['bhattacharyya', 'discrete_divergence', 'innovation', 'innovation_mahalanobis'], True)
     """
 
     cluster_posteriors: np.ndarray

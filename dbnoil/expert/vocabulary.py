@@ -191,6 +191,13 @@ class Vocabulary:
         built by hand).
     n_signals:
         The signals GNG-U was trained on (``0`` when built by hand).
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> voc = dbnoil.fit_vocabulary(dbnoil.simulate_demonstrations(10, seed=0), seed=0)
+    >>> voc.means.shape == (voc.n_clusters, 4), int(voc.counts.sum()) == len(voc.generalized_states)
+    (True, True)
     """
 
     means: np.ndarray
