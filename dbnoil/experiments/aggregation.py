@@ -39,7 +39,7 @@ from dbnoil.experiments.runs import (
 from dbnoil.experiments.selection import rho_sweep, scenario_runs, select_runs
 from dbnoil.world.scenarios import get_scenario
 
-__all__ = ["GAP_HEADER", "METHODS_HEADER", "TABLE1_HEADER", "aggregate"]
+__all__ = ["GAP_HEADER", "METHODS_HEADER", "SAMPLE_HEADER", "TABLE1_HEADER", "aggregate"]
 
 METHODS_HEADER = ["scenario", "method", "n_seeds", "gamma", "eta", "cost_scale"]
 for _stage in ("train", "test_q", "test_qstar"):
@@ -275,6 +275,77 @@ def _table2_rows(
     return rows, fig5
 
 
+SAMPLE_HEADER = [
+    "scenario",
+    "method",
+    "episodes",
+    "n_seeds",
+    "test_success",
+    "test_success_lo",
+    "test_success_hi",
+    "test_sted",
+    "test_sted_lo",
+    "test_sted_hi",
+    "episodes_to_90",
+    "episodes_to_90_lo",
+    "episodes_to_90_hi",
+    "seeds_reaching_90",
+]
+
+
+def _episodes_to(log: list[dict[str, str]], level: float = 0.9, window: int = 50) -> float:
+    """The first episode at which the success rate of the last ``window`` training episodes
+    reaches ``level`` (nan if it never does)."""
+    ok = np.array([row["outcome"] == "success" for row in log], dtype=float)
+    if ok.size < window:
+        return math.nan
+    rolling = np.convolve(ok, np.ones(window) / window, mode="valid")
+    hit = np.flatnonzero(rolling >= level - 1e-12)
+    return float(hit[0] + window) if hit.size else math.nan
+
+
+def _sample_efficiency_rows(
+    out: Path,
+    profile: Profile,
+    results: Sequence[RunResult],
+    logs: dict[str, list[dict[str, str]]],
+) -> list[list[Any]]:
+    """Per scenario and method: the own policy's test success and STED after each checkpoint
+    of training, and the episodes to 90% training success (behaviour cloning: one row, at 0
+    episodes: it does not train in the world)."""
+    rows = []
+    for scenario in profile.scenarios:
+        if not get_scenario(scenario).trains:
+            continue
+        for method in METHODS:
+            rs, _ = scenario_runs(results, scenario, profile.main_rho, method=method)
+            if not rs:
+                continue
+            if method in CLONING_METHODS:
+                t = [r.test("q") for r in rs]
+                rows.append(
+                    [scenario, method, 0, len(rs),
+                     *mean_ci([x.success for x in t], bounds=RATE),
+                     *mean_ci([x.sted for x in t]), *[math.nan] * 3, ""]
+                )  # fmt: skip
+                continue
+            to90 = []
+            for r in rs:
+                if r.key not in logs:
+                    logs[r.key] = read_csv(out / "runs" / f"{r.key}.log.csv")
+                to90.append(_episodes_to(logs[r.key]))
+            reached = sum(math.isfinite(v) for v in to90)
+            points = sorted({c.episodes for r in rs for c in r.curve})
+            for ep in points:
+                at = [c for r in rs for c in r.curve if c.episodes == ep]
+                rows.append(
+                    [scenario, method, ep, len(at),
+                     *mean_ci([c.success for c in at], bounds=RATE),
+                     *mean_ci([c.sted for c in at]), *mean_ci(to90), reached]
+                )  # fmt: skip
+    return rows
+
+
 def aggregate(out: str | os.PathLike[str], results: Sequence[RunResult] | None = None) -> Path:
     """Tables (CSV), figures (PNG) and ``report.md`` from the finished runs in ``out``.
 
@@ -375,6 +446,13 @@ def aggregate(out: str | os.PathLike[str], results: Sequence[RunResult] | None =
             "imitation_cost_hi",
         ],
         f4_rows,
+    )
+
+    # -- sample efficiency: the own policy after 100, 300, 1,000 (and 4,000) episodes
+    write_table(
+        tables / "sample_efficiency.csv",
+        SAMPLE_HEADER,
+        _sample_efficiency_rows(outp, profile, results, logs),
     )
 
     # -- the paired tests of the paper's claims

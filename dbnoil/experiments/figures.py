@@ -28,8 +28,16 @@ FIGURES = {
     "fig7": "fig7_qstar_global.png",
     "fig8": "fig8_qstar_policies.png",
     "table1": "table1_rho.png",
+    "sample": "sample_efficiency.png",
 }
-_COLORS = {"OIL": "#1f77b4", "Q-learning": "#d62728", "IRL": "#2ca02c", "SL": "#ff7f0e"}
+_COLORS = {
+    "OIL": "#1f77b4",
+    "Q-learning": "#d62728",
+    "IRL": "#2ca02c",
+    "SL": "#ff7f0e",
+    "BC-kNN": "#9467bd",
+    "BC-MLP": "#8c564b",
+}
 _OUTCOME_COLORS = {"success": "#2ca02c", "lost": "#7f7f7f", "outside": "#d62728"}
 
 
@@ -311,6 +319,38 @@ def table1_figure(out: Path) -> None:
     _save(fig, out / "figures" / FIGURES["table1"])
 
 
+def sample_efficiency(out: Path) -> None:
+    """Test success and STED of each method's own policy against training episodes, one
+    column per scenario (behaviour cloning, which does not train in the world, as a line)."""
+    path = out / "tables" / "sample_efficiency.csv"
+    if not path.exists():
+        return
+    rows = read_csv(path)
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    if not scenarios:
+        return
+    fig = _figure(3.2 * len(scenarios), 5.5)
+    axes = fig.subplots(2, len(scenarios), squeeze=False)
+    for j, sc in enumerate(scenarios):
+        mine = [r for r in rows if r["scenario"] == sc]
+        for method in dict.fromkeys(r["method"] for r in mine):
+            rs = [r for r in mine if r["method"] == method]
+            c = _COLORS.get(method, "k")
+            for i, name in enumerate(("test_success", "test_sted")):
+                ax = axes[i, j]
+                if len(rs) == 1 and rs[0]["episodes"] == "0":  # behaviour cloning
+                    ax.axhline(_col(rs, name)[0], color=c, ls="--", lw=1.2, label=method)
+                else:
+                    _band(ax, _col(rs, "episodes"), rs, name, method, c)
+                ax.set_xscale("log")
+                ax.grid(alpha=0.3)
+        axes[0, j].set(title=sc, ylim=(-0.02, 1.02), ylabel="test success (own policy)")
+        axes[1, j].set(xlabel="training episodes", ylabel="STED to the teacher")
+    axes[0, 0].legend(fontsize=6)
+    fig.suptitle("Sample efficiency - each method's own greedy policy after n training episodes")
+    _save(fig, out / "figures" / FIGURES["sample"])
+
+
 def draw_all(out: Path, profile: Profile) -> list[Path]:
     """Draw every figure into ``out/figures``; returns the paths written."""
     (out / "figures").mkdir(parents=True, exist_ok=True)
@@ -321,4 +361,5 @@ def draw_all(out: Path, profile: Profile) -> list[Path]:
     fig7(out, profile)
     fig8(out, profile)
     table1_figure(out)
+    sample_efficiency(out)
     return sorted((out / "figures").glob("*.png"))

@@ -150,7 +150,8 @@ def _exact_keys(path: PathLike, obj: Mapping[str, Any], keys: tuple[str, ...], w
 def read_profile(path: PathLike) -> dict[str, Any]:
     """The validated fields of ``profile.json`` (``rhos`` as a tuple), for ``Profile(**fields)``."""
     data = _json(path, dict)
-    present = tuple(k for k in _PROFILE_OPTIONAL if k in data)
+    # the behaviour-cloning grids, added later, are all there or none (an old profile.json)
+    present = _PROFILE_OPTIONAL if any(k in data for k in _PROFILE_OPTIONAL) else ()
     _exact_keys(path, data, _PROFILE_FIELDS + present, "profile.json")
     for key in present:
         g = data[key]

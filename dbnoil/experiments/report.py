@@ -119,6 +119,19 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
             ("imitation cost R_hat", "imitation_cost", 3, False),
         ],
     ),
+    "sample_efficiency_display.csv": (
+        "sample_efficiency.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("method", "method", None, False),
+            ("training episodes", "episodes", None, False),
+            ("seeds", "n_seeds", None, False),
+            ("test success, own policy (%)", "test_success", 1, True),
+            ("STED, own policy", "test_sted", 3, False),
+            ("episodes to 90% training success", "episodes_to_90", 0, False),
+            ("seeds reaching it", "seeds_reaching_90", None, False),
+        ],
+    ),
     "tuning_display.csv": (
         "tuning.csv",
         [
@@ -391,6 +404,17 @@ def write_report(
             lines += [image("fig3", "Fig. 3"), image("fig6", "Fig. 6")]
         lines.append("")
     lines += [
+        "## Sample efficiency",
+        "",
+        "Each method's own greedy policy tested from the same starts after 100, 300 and 1,000 "
+        "training episodes (those below the profile's budget) and after the budget; episodes to "
+        "90% training success are the first episode at which the last 50 training episodes "
+        "succeeded 90% of the time (a mean over the seeds that reach it). Behaviour cloning "
+        "does not train in the world: one row, at 0 episodes.",
+        "",
+        table("sample_efficiency_display.csv") if (t / "sample_efficiency.csv").exists() else "",
+        "",
+        image("sample", "Sample efficiency"),
         "## Table I: the Q-table threshold rho",
         "",
         table("table1_display.csv"),

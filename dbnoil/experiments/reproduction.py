@@ -304,7 +304,9 @@ def reproduce(
         _prepare(outp, prof, cfg)
         say = status if status is not None else (lambda _text: None)
         t = time.perf_counter()
-        _, n_fit = run_all(fits, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="worlds")
+        _, n_fit = run_all(
+            fits, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="worlds"
+        )
         say(_stage_line("worlds", n_fit, len(fits), time.perf_counter() - t, "world fits"))
         t = time.perf_counter()
         chosen, n_tuned = _tuning_stage(outp, prof, cfg, int(n_seeds), n_jobs, backend, progress)

@@ -33,6 +33,7 @@ from dbnoil.errors import ConfigError, DataFormatError
 __all__ = [
     "POLICIES",
     "STATE_COSTS",
+    "CurvePoint",
     "Policy",
     "RunResult",
     "RunSpec",
@@ -424,6 +425,27 @@ class TeacherCosts:
         return cls(**_floats_from(cls, data, "test.teacher", path))
 
 
+@dataclass(frozen=True)
+class CurvePoint:
+    """Sample efficiency: the greedy test of the own policy after ``episodes`` training episodes."""
+
+    episodes: int
+    success: float
+    sted: float
+
+    def to_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str, path: str | None = None) -> CurvePoint:
+        obj = _obj(data, where, _fields(cls), path)
+        return cls(
+            episodes=_int(obj["episodes"], f"{where}.episodes", path),
+            success=_float(obj["success"], f"{where}.success", path, optional=True),
+            sted=_float(obj["sted"], f"{where}.sted", path, optional=True),
+        )
+
+
 #: The test sets a run may hold: the table it acted on, ``_new`` for the new-start region.
 TEST_TABLES = ("q", "qstar", "q_new", "qstar_new")
 
@@ -450,6 +472,9 @@ class RunResult:
         in the paper's world), else ``None``.
     qstar_clusters:
         The number of Q*'s clusters.
+    curve:
+        Sample efficiency: the own policy's test success and STED after each of the
+        profile's checkpoints of training (empty for files written before it existed).
     """
 
     key: str
@@ -458,6 +483,7 @@ class RunResult:
     tests: Mapping[str, TestSummary]
     teacher: TeacherCosts | None = None
     qstar_clusters: int = 0
+    curve: tuple[CurvePoint, ...] = ()
 
     def test(self, table: str, suffix: str = "") -> TestSummary:
         """The test summary of ``table`` (``"q"`` or ``"qstar"``) with ``suffix`` (``"_new"``);
@@ -470,18 +496,27 @@ class RunResult:
         test: dict[str, Any] = {k: v.to_dict() for k, v in self.tests.items()}
         if self.teacher is not None:
             test["teacher"] = self.teacher.to_dict()
-        return {
+        out = {
             "key": self.key,
             "spec": self.spec.to_dict(),
             "train": self.train.to_dict(),
             "test": test,
             "qstar_clusters": self.qstar_clusters,
         }
+        if self.curve:
+            out["curve"] = [c.to_dict() for c in self.curve]
+        return out
 
     @classmethod
     def from_dict(cls, data: Any, path: str | None = None) -> RunResult:
         """The inverse of :meth:`to_dict`, every key and type checked."""
-        obj = _obj(data, "a run result", ("key", "spec", "train", "test", "qstar_clusters"), path)
+        keys = ("key", "spec", "train", "test", "qstar_clusters")
+        if isinstance(data, Mapping) and "curve" in data:
+            keys = (*keys, "curve")
+        obj = _obj(data, "a run result", keys, path)
+        raw_curve = obj.get("curve", [])
+        if not isinstance(raw_curve, list) or len(raw_curve) > 100:
+            raise _bad(path, "run result curve must be a list (at most 100 points)")
         test = obj["test"]
         if not isinstance(test, Mapping):
             raise _bad(path, "run result 'test' must be a JSON object")
@@ -501,6 +536,9 @@ class RunResult:
             tests=tests,
             teacher=teacher,
             qstar_clusters=_int(obj["qstar_clusters"], "qstar_clusters", path),
+            curve=tuple(
+                CurvePoint.from_dict(c, f"curve[{i}]", path) for i, c in enumerate(raw_curve)
+            ),
         )
 
 

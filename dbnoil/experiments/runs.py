@@ -63,6 +63,7 @@ from dbnoil.experiments.files import read_irl_reward, read_profile
 from dbnoil.experiments.results import (
     POLICIES,
     STATE_COSTS,
+    CurvePoint,
     RunResult,
     RunSpec,
     TeacherCosts,
@@ -93,6 +94,7 @@ __all__ = [
     "POLICY_LABEL",
     "PROFILES",
     "RATE",
+    "SAMPLE_EFFICIENCY_EPISODES",
     "STATE_COSTS",
     "FitSpec",
     "Profile",
@@ -616,6 +618,7 @@ class TrainedRun(NamedTuple):
     expert: ExpertDBN
     config: Config
     policy: Any = None
+    curve: tuple[CurvePoint, ...] = ()
 
 
 def _clone_and_test(
@@ -697,6 +700,7 @@ def train_and_test(
     diagnostics: bool = False,
     world_seed: int | None = None,
     shapes: Sequence[str] = ("qstar",),
+    checkpoints: Sequence[int] = (),
 ) -> TrainedRun:
     """Train one learner and test it greedily from each set of starts.
 
@@ -706,7 +710,9 @@ def train_and_test(
     ``hyper`` and the imitation ``policy`` (``rho`` and ``state_cost`` when given),
     its Q* built when a test acts on it, then tested from every set of ``test_sets`` on
     every table of ``tables`` with the tie-breaking seed ``eval_seed`` (SSPD computed on
-    the tables of ``shapes``).
+    the tables of ``shapes``). ``checkpoints``: episode counts below ``episodes`` after which
+    the own policy is also tested from the first set of starts (sample efficiency; the
+    training is the same, its pieces run one after the other).
     """
     wseed = seed if world_seed is None else world_seed
     expert, irl, cfg = load_run_context(out, scenario, wseed)
@@ -725,9 +731,17 @@ def train_and_test(
     cfg = cfg.with_updates(learner=learner_updates)
     with _single_thread():
         learner = make_learner(method, expert, cfg, seed=seed, irl=irl, hyper=hyper)  # type: ignore[arg-type]
-        t0 = time.perf_counter()
-        learner.learn(episodes)
-        train_time = time.perf_counter() - t0
+        first = next(iter(test_sets.values()), None)
+        curve: list[CurvePoint] = []
+        train_time = 0.0
+        for stop in [*sorted(c for c in set(checkpoints) if 0 < c < episodes), episodes]:
+            t0 = time.perf_counter()
+            learner.learn(stop - learner.episode)
+            train_time += time.perf_counter() - t0
+            if stop < episodes and first is not None:
+                res = learner.evaluate(starts=first, seed=eval_seed, table="q")
+                got = summarize_test(res, _teacher_paths(first, cfg), cfg.world.dt, shapes=False)
+                curve.append(CurvePoint(stop, got.success, got.sted))
         if "qstar" in tables:
             learner.build_qstar(seed=seed)
         tests: dict[str, dict[str, TestSummary]] = {}
@@ -741,7 +755,13 @@ def train_and_test(
                 tests[name][table] = summarize_test(
                     res, teacher, cfg.world.dt, shapes=table in shapes
                 )
-    return TrainedRun(_train_summary(learner, train_time), tests, learner, expert, cfg)
+    if first is not None and checkpoints:
+        main = tests[next(iter(test_sets))]["q"] if "q" in tables else None
+        if main is not None:
+            curve.append(CurvePoint(episodes, main.success, main.sted))
+    return TrainedRun(
+        _train_summary(learner, train_time), tests, learner, expert, cfg, None, tuple(curve)
+    )
 
 
 def starts_for(
@@ -789,6 +809,7 @@ def execute_run(spec: RunSpec, out: str | os.PathLike[str]) -> RunResult:
         # every action's cost at every test step: the R_hat gap (OIL and OIL-Q only)
         diagnostics=spec.method in IMITATION_METHODS,
         shapes=("q", "qstar"),
+        checkpoints=SAMPLE_EFFICIENCY_EPISODES if _is_main(spec, profile) else (),
     )
     learner = r.learner
     tests = {f"{t}": v for t, v in r.tests["main"].items()}
@@ -810,6 +831,7 @@ def execute_run(spec: RunSpec, out: str | os.PathLike[str]) -> RunResult:
         qstar_clusters=learner.qstar.n_clusters
         if learner is not None and learner.qstar is not None
         else 0,
+        curve=r.curve,
     )
     runs = Path(out) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
@@ -831,6 +853,10 @@ def read_run_profile(out: str | os.PathLike[str]) -> Profile:
     """The :class:`Profile` of the reproduction in ``out`` (its validated ``profile.json``)."""
     return Profile(**read_profile(Path(out) / "profile.json"))
 
+
+#: Sample efficiency: the own policy is tested after these many training episodes too
+#: (those below the profile's budget; the budget itself is the run's main test).
+SAMPLE_EFFICIENCY_EPISODES = (100, 300, 1000, 4000)
 
 #: Seconds an idle local worker waits for a task before it ends (loky's default is 300).
 IDLE_WORKER_TIMEOUT_S = 5

@@ -1,4 +1,4 @@
-"""Worlds beside the paper's, where the methods of the comparison can differ (issue 8).
+"""Worlds beside the paper's, where the methods of the comparison can differ.
 
 The paper's radial world cannot tell the methods apart: any policy with a net
 inward drift reaches the goal, test starts come from the training annulus, and
