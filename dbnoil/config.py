@@ -635,7 +635,7 @@ class LearnerConfig:
         clusters there: with all 4,000 episodes' pairs greedy tests on Q* reached
         the goal in 57 to 74% of 300 starts (3 seeds), with the last 1,000 in 100%.
     current:
-        A constant flow (units/s, ``world.dim`` numbers; empty: none) added to every
+        A constant flow (units/s, 2 numbers in the plane; empty: none) added to every
         step of the learner: its world has a current the teacher's did not (the
         ``drift`` scenario). The learner's generalized state and its costs see the
         motion it reached, ``Psi * direction + current``.
@@ -702,8 +702,10 @@ class LearnerConfig:
         cur = self.current
         if type(cur).__module__ == "numpy" and hasattr(cur, "tolist"):
             cur = cur.tolist()
-        if not isinstance(cur, (list, tuple)) or len(cur) > 3:
-            raise ConfigError(f"learner.current must be 0 to 3 numbers, got {_describe(cur)}")
+        if not isinstance(cur, (list, tuple)) or len(cur) not in (0, 2):
+            raise ConfigError(
+                f"learner.current must be empty or 2 numbers (the plane), got {_describe(cur)}"
+            )
         cur = tuple(_number(f"learner.current[{i}]", v, maximum=MAX_LENGTH) for i, v in enumerate(cur))
         _set(self, "current", cur)
         v = _number("learner.action_rotation", self.action_rotation, maximum=180.0)

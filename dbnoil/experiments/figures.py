@@ -322,6 +322,8 @@ def table1_figure(out: Path) -> None:
 def sample_efficiency(out: Path) -> None:
     """Test success and STED of each method's own policy against training episodes, one
     column per scenario (behaviour cloning, which does not train in the world, as a line)."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
     path = out / "tables" / "sample_efficiency.csv"
     if not path.exists():
         return
@@ -343,6 +345,10 @@ def sample_efficiency(out: Path) -> None:
                 else:
                     _band(ax, _col(rs, "episodes"), rs, name, method, c)
                 ax.set_xscale("log")
+                # plain tick labels: the log axis's default 10^k labels are mathtext, which
+                # looks up STIX fonts a machine may not have
+                ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+                ax.xaxis.set_minor_formatter(NullFormatter())
                 ax.grid(alpha=0.3)
         axes[0, j].set(title=sc, ylim=(-0.02, 1.02), ylabel="test success (own policy)")
         axes[1, j].set(xlabel="training episodes", ylabel="STED to the teacher")
