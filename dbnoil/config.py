@@ -59,6 +59,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from dbnoil._core.safe_reading import parse_json, read_json_file
 from dbnoil.errors import ConfigError
 
 __all__ = [
@@ -882,8 +883,6 @@ def parse_config(text: str | bytes, *, source: str = "config") -> Config:
     ...
     dbnoil.errors.ConfigError: config is not valid JSON (duplicate key 'dt')
     """
-    from dbnoil._core.safe_reading import parse_json
-
     data = parse_json(text, ConfigError, what=source)
     return _config_from(data, source)
 
@@ -898,8 +897,6 @@ def load_config(path: str | os.PathLike[str]) -> Config:
         too large, not strict JSON (duplicate keys included), or holds a value out
         of bounds; the message names the file.
     """
-    from dbnoil._core.safe_reading import read_json_file
-
     data = read_json_file(path, ConfigError, max_bytes=MAX_CONFIG_BYTES)
     return _config_from(data, os.fspath(path))
 

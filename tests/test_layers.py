@@ -183,11 +183,6 @@ def violations() -> dict[str, list]:
 #: removed from the list. The goal is an empty dict.
 REMAINING: dict[str, list] = {
     "cycles": [
-        ["dbnoil.data.demonstrations", "dbnoil.data.files"],
-        ["dbnoil.data.demonstrations", "dbnoil.data.tracks"],
-        ["dbnoil.data.files", "dbnoil.data.demonstrations"],
-        ["dbnoil.data.files", "dbnoil.data.tracks"],
-        ["dbnoil.data.tracks", "dbnoil.data.demonstrations"],
         ["dbnoil.expert.dbn", "dbnoil.expert.em"],
         ["dbnoil.expert.dbn", "dbnoil.expert.file_format"],
         ["dbnoil.expert.dbn", "dbnoil.expert.mjpf"],
@@ -205,13 +200,6 @@ REMAINING: dict[str, list] = {
         ["dbnoil.learner.oil", "dbnoil.learner.file_format"],
     ],
     "late": [
-        ["dbnoil._core.persistence", 3],
-        ["dbnoil._core.seeding", 2],
-        ["dbnoil._core.tables", 1],
-        ["dbnoil._core.validation", 1],
-        ["dbnoil.config", 2],
-        ["dbnoil.data.demonstrations", 7],
-        ["dbnoil.data.files", 1],
         ["dbnoil.experiments.files", 1],
         ["dbnoil.expert.checks", 3],
         ["dbnoil.expert.cpds", 1],

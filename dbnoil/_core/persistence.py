@@ -77,6 +77,8 @@ from typing import Any
 import numpy as np
 
 from dbnoil._core.atomic import atomic_write
+from dbnoil._core.safe_reading import SafeZip, parse_json
+from dbnoil._version import __version__
 from dbnoil.errors import ModelError, ModelFormatError
 
 __all__ = [
@@ -187,8 +189,6 @@ def write_container(
                 "sha256": hashlib.sha256(data).hexdigest(),
             }
         )
-    from dbnoil._version import __version__
-
     full = {
         "format": f"dbnoil-{kind}",
         "format_version": version,
@@ -257,8 +257,6 @@ def read_container(path: PathLike, kind: str) -> tuple[dict[str, Any], dict[str,
     an older version up to date. Every failure is a :class:`ModelFormatError`
     naming ``path``.
     """
-    from dbnoil._core.safe_reading import SafeZip, parse_json
-
     current = _FORMAT_VERSIONS[kind]
     expected_format = f"dbnoil-{kind}"
     # SafeZip: regular files only, bounded sizes, no duplicate or traversal member names,

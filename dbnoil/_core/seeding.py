@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dbnoil.errors import ConfigError
+
 __all__ = ["SeedLike", "as_generator", "spawn"]
 
 SeedLike = int | np.random.Generator | np.random.SeedSequence | None
@@ -28,12 +30,8 @@ def as_generator(seed: SeedLike) -> np.random.Generator:
         return seed
     if seed is None or isinstance(seed, (int, np.integer, np.random.SeedSequence)):
         if isinstance(seed, (int, np.integer)) and seed < 0:
-            from dbnoil.errors import ConfigError
-
             raise ConfigError(f"seed must be a non-negative integer, got {seed}")
         return np.random.default_rng(seed)
-    from dbnoil.errors import ConfigError
-
     raise ConfigError(
         f"seed must be an int, a numpy Generator, a SeedSequence or None, got {seed!r}"
     )

@@ -13,6 +13,8 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
+from dbnoil._core.atomic import atomic_write
+
 __all__ = ["format_cell", "read_csv", "write_csv"]
 
 
@@ -38,8 +40,6 @@ def write_csv(
     ...     read_csv(pathlib.Path(tmp) / "t.csv")
     [{'a': '0.1', 'b': '2'}]
     """
-    from dbnoil._core.atomic import atomic_write
-
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)

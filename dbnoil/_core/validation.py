@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from dbnoil.errors import ConfigError, DbnoilError
+from dbnoil.errors import ConfigError, DbnoilError, ModelFormatError
 
 __all__ = [
     "as_int64",
@@ -89,8 +89,6 @@ def dtype_problem(name: str, arr: Any, integer: bool) -> str | None:
 def as_int64(name: str, arr: np.ndarray) -> np.ndarray:
     """An integer array as int64; unsigned values beyond its range raise
     :class:`~dbnoil.errors.ModelFormatError` instead of wrapping."""
-    from dbnoil.errors import ModelFormatError
-
     if arr.dtype.kind == "u" and arr.size and int(arr.max()) > np.iinfo(np.int64).max:
         raise ModelFormatError(f"array {name!r} holds integers beyond the int64 range")
     return arr.astype(np.int64)

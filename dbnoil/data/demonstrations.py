@@ -112,6 +112,8 @@ import numpy as np
 
 from dbnoil._core.atomic import atomic_write
 from dbnoil._core.seeding import SeedLike, as_generator
+from dbnoil.data.files import read_csv_tracks, read_npz_tracks
+from dbnoil.data.tracks import _assemble, _Columns, _resolve_columns
 from dbnoil.data.trajectory import (
     _INT_RE,
     _NATIVE_ID,
@@ -121,12 +123,12 @@ from dbnoil.data.trajectory import (
     DIM,
     DT_TOLERANCE,
     FORMAT_VERSION,
-    MAX_CSV_BYTES,
     MAX_DIM,
     MAX_ROWS,
     MIN_LENGTH,
     DataSource,
     DemonstrationsWarning,
+    LoadedTracks,
     LoadReport,
     Trajectory,
     TrajectoryId,
@@ -443,7 +445,6 @@ class Demonstrations:
         d = self.dim
         pos = tuple(f"positions[{k}]" for k in range(d))
         true = tuple(f"true_positions[{k}]" for k in range(d)) if self.true_positions else ()
-        from dbnoil.data.tracks import _assemble, _Columns
         spec = _Columns(_NATIVE_ID, _NATIVE_TIME, pos, true, ())
         z = np.concatenate(self.positions)
         cells: dict[str, Any] = {
@@ -475,7 +476,6 @@ class Demonstrations:
             preamble=None,
             id_kind="given",
             stacklevel=3,
-            make=type(self),
         )
         names = _NATIVE_POSITIONS[:d] if src is None else src.position_columns
         new_src = replace(
@@ -490,7 +490,7 @@ class Demonstrations:
             ),
             time_origin=None if src is None else src.time_origin,
         )
-        return replace(out, source=new_src if src is not None else None)
+        return type(self)._from_tracks(out._replace(source=new_src if src is not None else None))
 
     def check_moves(self) -> None:
         """Refuse demonstrations in which nothing moves.
@@ -637,7 +637,6 @@ class Demonstrations:
             n_rows = len(df)
         except (AttributeError, TypeError) as exc:
             raise DataFormatError(f"expected a pandas DataFrame, got {type(df).__name__}") from exc
-        from dbnoil.data.tracks import _assemble, _resolve_columns
         spec = _resolve_columns(
             columns,
             None,
@@ -655,8 +654,8 @@ class Demonstrations:
         position = {c: i for i, c in enumerate(columns)}
         cells = {name: df.iloc[:, position[name]].tolist() for name in spec.used}
         rows = np.arange(n_rows, dtype=np.int64)
-        return _assemble(
-            None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3, make=cls
+        return cls._from_tracks(
+            _assemble(None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3)
         )
 
     def to_dataframe(self, *, datetimes: bool = False) -> Any:
@@ -849,8 +848,6 @@ class Demonstrations:
             ``resample`` or ``max_gap`` not a number > 0, or column options given for
             an ``.npz`` file.
         """
-        from dbnoil._core.safe_reading import read_regular_file
-
         path = Path(path)
         kind = _kind(path)
         resample = _positive_seconds("resample", resample)
@@ -871,26 +868,24 @@ class Demonstrations:
                     f"{', '.join(given) or 'ignore_columns'}: column options apply to CSV "
                     f"files; {path} is an .npz file in dbnoil's layout"
                 )
-            from dbnoil.data.files import _load_npz
-
-            return _load_npz(path, resample, max_gap, cls)
-        data = read_regular_file(path, MAX_CSV_BYTES, error_cls=DataFormatError)
-        if not data.strip():
-            raise DataFormatError("the file is empty", path=str(path))
-        from dbnoil.data.files import _load_csv
-
-        return _load_csv(
-            path,
-            data,
-            id_column,
-            time_column,
-            position_columns,
-            true_position_columns,
-            ignore_columns,
-            resample,
-            max_gap,
-            cls,
+            return cls._from_tracks(read_npz_tracks(path, resample, max_gap))
+        return cls._from_tracks(
+            read_csv_tracks(
+                path,
+                id_column,
+                time_column,
+                position_columns,
+                true_position_columns,
+                ignore_columns,
+                resample,
+                max_gap,
+            )
         )
+
+    @classmethod
+    def _from_tracks(cls, tracks: LoadedTracks) -> Demonstrations:
+        """The demonstrations a loader read (:class:`~dbnoil.data.trajectory.LoadedTracks`)."""
+        return cls(**tracks._asdict())
 
 
 def check_moves(demos: Demonstrations) -> None:
@@ -928,5 +923,3 @@ def _encode_strings(values: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     offsets = np.concatenate([[0], np.cumsum([len(b) for b in encoded])]).astype(np.int64)
     data = np.frombuffer(b"".join(encoded), dtype=np.uint8).copy()
     return data, offsets
-
-

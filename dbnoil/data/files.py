@@ -1,7 +1,8 @@
 """The files of demonstrations: dbnoil's CSV (with its first line) and NPZ layouts.
 
-Read through :mod:`dbnoil._core.safe_reading` (NPZ) and a bounded read (CSV); the container is
-built by the constructor passed in (``make``). The layouts are documented in
+Read through :mod:`dbnoil._core.safe_reading` (NPZ) and a bounded read (CSV); each reader returns
+a :class:`~dbnoil.data.trajectory.LoadedTracks`, from which
+:class:`~dbnoil.data.demonstrations.Demonstrations` builds itself. The layouts are documented in
 :mod:`dbnoil.data.demonstrations`.
 """
 
@@ -11,13 +12,14 @@ import csv
 import io
 import re
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from dbnoil._core.safe_reading import SafeZip, read_regular_file
 from dbnoil.data.tracks import (
     _assemble,
     _Columns,
@@ -32,16 +34,18 @@ from dbnoil.data.trajectory import (
     _NPZ_MEMBERS,
     _PREAMBLE,
     FORMAT_VERSION,
+    MAX_CSV_BYTES,
     MAX_DIM,
     MAX_ROWS,
+    LoadedTracks,
+    RowLocator,
     TrajectoryId,
     _first_true,
     _label_problem,
 )
 from dbnoil.errors import DataFormatError
 
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.data.demonstrations import Demonstrations
+__all__ = ["read_csv_tracks", "read_npz_tracks"]
 
 
 # ---------------------------------------------------------------------------
@@ -92,9 +96,8 @@ def _cell_id(cells: list[str], index: int) -> TrajectoryId | None:
     return int(text) if _INT_RE.fullmatch(text) else text
 
 
-def _load_csv(
+def read_csv_tracks(
     path: Path,
-    data: bytes,
     id_column: str | None,
     time_column: str | None,
     position_columns: Sequence[str] | str | None,
@@ -102,9 +105,12 @@ def _load_csv(
     ignore_columns: Sequence[str] | str,
     resample: float | None,
     max_gap: float | None,
-    make: Callable[..., Demonstrations],
-) -> Demonstrations:
+) -> LoadedTracks:
+    """The tracks of a CSV file (a regular file of at most :data:`MAX_CSV_BYTES`)."""
     name = str(path)
+    data = read_regular_file(path, MAX_CSV_BYTES, error_cls=DataFormatError)
+    if not data.strip():
+        raise DataFormatError("the file is empty", path=name)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -192,7 +198,6 @@ def _load_csv(
         max_gap,
         preamble=preamble,
         id_kind="auto" if preamble is None else preamble["ids"],
-        make=make,
     )
 
 
@@ -208,11 +213,8 @@ def _reraise(exc: DataFormatError, name: str, key: str) -> DataFormatError:
     return DataFormatError(message, path=name, field=key)
 
 
-def _load_npz(
-    path: Path, resample: float | None, max_gap: float | None, make: Callable[..., Demonstrations]
-) -> Demonstrations:
-    from dbnoil._core.safe_reading import SafeZip
-
+def read_npz_tracks(path: Path, resample: float | None, max_gap: float | None) -> LoadedTracks:
+    """The tracks of an NPZ file in dbnoil's layout (read with :class:`SafeZip`'s bounds)."""
     name = str(path)
     arrays: dict[str, np.ndarray] = {}
     with SafeZip(path, DataFormatError) as zf:
@@ -350,12 +352,8 @@ def _load_npz(
         bad = (~np.isfinite(arr)).reshape(len(arr), -1).any(axis=1)
         if bad.any():
             row = _first_true(bad)
-            raise DataFormatError(
-                f"value {arr[row].tolist()!r} is not finite (NaN or infinity)",
-                path=name,
-                trajectory=id_values[row],
-                row=row,
-                field=key,
+            raise RowLocator(name, ids=id_values).error(
+                f"value {arr[row].tolist()!r} is not finite (NaN or infinity)", row, key
             )
     d = floats["positions"].shape[1]
     pos_names = tuple(f"positions[{k}]" for k in range(d))
@@ -368,7 +366,7 @@ def _load_npz(
         cells[c] = floats["positions"][:, k]
     for k, c in enumerate(true_names):
         cells[c] = floats["true_positions"][:, k]
-    demos = _assemble(
+    tracks = _assemble(
         name,
         spec,
         cells,
@@ -377,18 +375,17 @@ def _load_npz(
         max_gap,
         preamble=None,
         id_kind="given",
-        make=make,
     )
     # messages after loading name the arrays of the file ("positions", "t")
     src = replace(
-        demos.source,  # type: ignore[arg-type]
+        tracks.source,
         position_columns=_NATIVE_POSITIONS[:d],
         true_position_columns=tuple(f"true_{c}" for c in _NATIVE_POSITIONS[:d])
         if true_names
         else (),
         time_origin=origin,
     )
-    return replace(demos, source=src)
+    return tracks._replace(source=src)
 
 
 def _npz_labels(arrays: dict[str, np.ndarray], tids: np.ndarray, name: str) -> list[Any]:
@@ -451,4 +448,3 @@ def _npz_labels(arrays: dict[str, np.ndarray], tids: np.ndarray, name: str) -> l
     if len(set(labels)) != k:
         raise DataFormatError("the label table repeats a label", path=name, field="labels_utf8")
     return [labels[int(i)] for i in tids]
-

@@ -3,7 +3,8 @@
 The steps of :meth:`dbnoil.data.demonstrations.Demonstrations.load` and
 :meth:`~dbnoil.data.demonstrations.Demonstrations.from_dataframe` documented in
 :mod:`dbnoil.data.demonstrations`; the container is built by the constructor passed in
-(``make``), so that this module never imports it.
+(:class:`~dbnoil.data.trajectory.LoadedTracks` is what :func:`_assemble` returns, and
+:class:`~dbnoil.data.demonstrations.Demonstrations` builds itself from it).
 """
 
 from __future__ import annotations
@@ -11,9 +12,10 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +30,9 @@ from dbnoil.data.trajectory import (
     MIN_LENGTH,
     DataSource,
     DemonstrationsWarning,
+    LoadedTracks,
     LoadReport,
+    RowLocator,
     TrajectoryId,
     _as_id,
     _first_true,
@@ -36,10 +40,6 @@ from dbnoil.data.trajectory import (
     _positive_seconds,
 )
 from dbnoil.errors import ConfigError, DataFormatError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.data.demonstrations import Demonstrations
-
 
 # ---------------------------------------------------------------------------
 # columns
@@ -93,8 +93,9 @@ def _resolve_columns(
             field=col,
         )
 
+    counts = Counter(header)
     for col in header:
-        if col and header.count(col) > 1:
+        if col and counts[col] > 1:
             raise DataFormatError(
                 f"column {col!r} appears more than once in the header",
                 path=path,
@@ -133,6 +134,7 @@ def _resolve_columns(
             f"({len(pos)}), got {list(true)}"
         )
     ignore = _names(ignore_columns, "ignore_columns") if ignore_columns else ()
+    in_header = set(counts)
     used = (id_col, t_col, *pos, *true)
     for col in used:
         if used.count(col) > 1:
@@ -142,14 +144,15 @@ def _resolve_columns(
         + [(c, "a position column") for c in pos]
         + [(c, "a true-position column") for c in true]
     ):
-        if col not in header:
+        if col not in in_header:
             raise missing(col, role)
     for col in ignore or ():
-        if col not in header:
+        if col not in in_header:
             raise missing(col, "named in ignore_columns")
         if col in used:
             raise ConfigError(f"column {col!r} is both used and in ignore_columns")
-    unused = tuple(c for c in header if c not in used and c not in (ignore or ()))
+    skip = {*used, *(ignore or ())}
+    unused = tuple(c for c in header if c not in skip)
     return _Columns(id_col, t_col, tuple(pos), tuple(true), unused)
 
 
@@ -157,31 +160,21 @@ def _resolve_columns(
 # cells -> arrays
 
 
-def _parse_ids(
-    values: list[Any], rows: np.ndarray, path: str | None, col: str, kind: str
-) -> list[TrajectoryId]:
+def _parse_ids(values: list[Any], where: RowLocator, col: str, kind: str) -> list[TrajectoryId]:
     """Ids from cells: ``kind`` ``"auto"`` (ints if every cell is one), ``int``, ``str``, ``mixed``."""
 
     def as_text(i: int, v: Any) -> str:
         if isinstance(v, str):
             return v.strip()
         if isinstance(v, (bool, np.bool_)) or v is None:
-            raise DataFormatError(
-                f"trajectory id {v!r} is neither an integer nor a label",
-                path=path,
-                row=int(rows[i]),
-                field=col,
-            )
+            raise where.error(f"trajectory id {v!r} is neither an integer nor a label", i, col)
         if isinstance(v, (int, np.integer)):
             return str(int(v))
         if isinstance(v, (float, np.floating)):
             if math.isfinite(v) and float(v).is_integer():
                 return str(int(v))
-            raise DataFormatError(
-                f"trajectory id {v!r} is neither an integer nor a label (a missing value?)",
-                path=path,
-                row=int(rows[i]),
-                field=col,
+            raise where.error(
+                f"trajectory id {v!r} is neither an integer nor a label (a missing value?)", i, col
             )
         return str(v).strip()
 
@@ -191,9 +184,7 @@ def _parse_ids(
             try:
                 out_given.append(_as_id(v, i))
             except DataFormatError as exc:
-                raise DataFormatError(
-                    str(exc).split(": ", 1)[-1], path=path, row=int(rows[i]), field=col
-                ) from None
+                raise where.error(str(exc).split(": ", 1)[-1], i, col) from None
         return out_given
     texts = [as_text(i, v) for i, v in enumerate(values)]
     # "auto": numbers (a DataFrame's integer cells) are integer ids; text cells are all
@@ -209,53 +200,30 @@ def _parse_ids(
         if cell_kind == "str" or (cell_kind == "mixed" and not _INT_RE.fullmatch(s)):
             why = _label_problem(s)
             if why is not None:
-                raise DataFormatError(
-                    f"trajectory label {s!r} is refused ({why})",
-                    path=path,
-                    row=int(rows[i]),
-                    field=col,
-                )
+                raise where.error(f"trajectory label {s!r} is refused ({why})", i, col)
             out.append(s)
             continue
         if not _INT_RE.fullmatch(s):
-            raise DataFormatError(
-                f"cannot parse {s!r} as an integer trajectory id",
-                path=path,
-                row=int(rows[i]),
-                field=col,
-            )
+            raise where.error(f"cannot parse {s!r} as an integer trajectory id", i, col)
         value = int(s)
         if not _INT64_MIN <= value <= _INT64_MAX:
-            raise DataFormatError(
+            raise where.error(
                 f"trajectory id {value} does not fit in a 64-bit integer (ids outside int64 are "
                 "refused rather than wrapped)",
-                path=path,
-                row=int(rows[i]),
-                field=col,
+                i,
+                col,
             )
         out.append(value)
     return out
 
 
-def _parse_floats(
-    values: list[Any],
-    rows: np.ndarray,
-    tids: list[TrajectoryId],
-    path: str | None,
-    col: str,
-) -> np.ndarray:
+def _parse_floats(values: list[Any], where: RowLocator, col: str) -> np.ndarray:
     if isinstance(values, np.ndarray) and values.dtype.kind in "iuf":
         out = values.astype(np.float64)
         bad = ~np.isfinite(out)
         if bad.any():
             i = _first_true(bad)
-            raise DataFormatError(
-                f"{float(out[i])!r} is not finite (NaN or infinity)",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
-            )
+            raise where.error(f"{float(out[i])!r} is not finite (NaN or infinity)", i, col)
         return out
     out = np.empty(len(values), dtype=np.float64)
     for i, v in enumerate(values):
@@ -264,22 +232,10 @@ def _parse_floats(
                 raise TypeError
             x = float(v)
         except (TypeError, ValueError, OverflowError):
-            raise DataFormatError(
-                f"cannot parse {v!r} as a number",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
-            ) from None
+            raise where.error(f"cannot parse {v!r} as a number", i, col) from None
         if not math.isfinite(x):
             text = v.strip() if isinstance(v, str) else v
-            raise DataFormatError(
-                f"{text!r} is not finite (NaN, infinity or a missing value)",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
-            )
+            raise where.error(f"{text!r} is not finite (NaN, infinity or a missing value)", i, col)
         out[i] = x
     return out
 
@@ -305,13 +261,7 @@ def _to_datetime(v: Any) -> _dt.datetime | None:
     return None
 
 
-def _parse_times(
-    values: list[Any],
-    rows: np.ndarray,
-    tids: list[TrajectoryId],
-    path: str | None,
-    col: str,
-) -> tuple[np.ndarray, str | None]:
+def _parse_times(values: list[Any], where: RowLocator, col: str) -> tuple[np.ndarray, str | None]:
     """Seconds from numbers, or from ISO 8601 date-times (since the earliest one)."""
 
     def numeric(v: Any) -> bool:
@@ -328,35 +278,31 @@ def _parse_times(
         return False
 
     if isinstance(values, np.ndarray) and values.dtype.kind in "iuf":
-        return _parse_floats(values, rows, tids, path, col), None
+        return _parse_floats(values, where, col), None
     # the first value decides: numbers (seconds) or date-times; a later cell of the
     # other kind is then an error naming that cell
     if numeric(values[0]):
-        return _parse_floats(values, rows, tids, path, col), None
+        return _parse_floats(values, where, col), None
     stamps: list[_dt.datetime] = []
     aware: bool | None = None
     for i, v in enumerate(values):
         stamp = _to_datetime(v)
         if stamp is None:
-            raise DataFormatError(
+            raise where.error(
                 f"cannot parse {v!r} as a time: give seconds or ISO 8601 date-times "
                 "(e.g. 2020-06-30T00:01:07Z) in one column, not both",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
+                i,
+                col,
             )
         is_aware = stamp.tzinfo is not None and stamp.utcoffset() is not None
         if aware is None:
             aware = is_aware
         elif aware != is_aware:
-            raise DataFormatError(
+            raise where.error(
                 f"date-time {v!r} {'has' if is_aware else 'lacks'} a UTC offset, unlike the "
                 "column's first one; give every time with an offset or none",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
+                i,
+                col,
             )
         if is_aware:
             stamp = stamp.astimezone(_dt.timezone.utc).replace(tzinfo=None)
@@ -386,16 +332,16 @@ def _assemble(
     preamble: dict[str, str] | None,
     id_kind: str = "auto",
     stacklevel: int = 4,
-    make: Callable[..., Demonstrations],
-) -> Demonstrations:
+) -> LoadedTracks:
     """Parse the columns, group, drop duplicates, split, resample; see the module docs."""
     resample = _positive_seconds("resample", resample)
     max_gap = _positive_seconds("max_gap", max_gap)
-    tids = _parse_ids(cells[spec.id], rows, path, spec.id, id_kind)
-    t, origin = _parse_times(cells[spec.time], rows, tids, path, spec.time)
-    z = np.stack([_parse_floats(cells[c], rows, tids, path, c) for c in spec.positions], axis=1)
+    tids = _parse_ids(cells[spec.id], RowLocator(path, rows), spec.id, id_kind)
+    where = RowLocator(path, rows, tids)
+    t, origin = _parse_times(cells[spec.time], where, spec.time)
+    z = np.stack([_parse_floats(cells[c], where, c) for c in spec.positions], axis=1)
     true_z = (
-        np.stack([_parse_floats(cells[c], rows, tids, path, c) for c in spec.true], axis=1)
+        np.stack([_parse_floats(cells[c], where, c) for c in spec.true], axis=1)
         if spec.true
         else None
     )
@@ -441,26 +387,22 @@ def _assemble(
                 k = int(differ[0])
                 when = cells[spec.time][b]
                 when = when.strip() if isinstance(when, str) else when
-                raise DataFormatError(
+                raise where.error(
                     f"conflicting duplicate: rows {int(rows[a])} and {int(rows[b])} have the same "
                     f"{spec.time} ({when!s}) but {value_cols[k]} {float(values[a, k])!r} and "
                     f"{float(values[b, k])!r}",
-                    path=path,
-                    trajectory=tid,
-                    row=int(rows[b]),
-                    field=value_cols[k],
+                    b,
+                    value_cols[k],
                 )
             keep[j] = False
             n_dup += 1
         idx = idx[keep]
         if len(idx) < MIN_LENGTH:
-            raise DataFormatError(
+            raise where.error(
                 f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(idx)} "
                 "(remove it from the file)",
-                path=path,
-                trajectory=tid,
-                row=int(rows[idx[0]]),
-                field=spec.time,
+                idx[0],
+                spec.time,
             )
         pieces = [idx]
         if max_gap is not None:
@@ -472,13 +414,11 @@ def _assemble(
             label: TrajectoryId = tid if len(pieces) == 1 else f"{tid}#{k}"
             if len(pieces) > 1:
                 if label in taken:
-                    raise DataFormatError(
+                    raise where.error(
                         f"splitting at gaps longer than max_gap = {max_gap:g} s would label a "
                         f"piece {label!r}, which is already an id of the input",
-                        path=path,
-                        trajectory=tid,
-                        row=int(rows[piece[0]]),
-                        field=spec.id,
+                        piece[0],
+                        spec.id,
                     )
                 taken.add(label)
             pt, pz = t[piece], z[piece]
@@ -488,14 +428,13 @@ def _assemble(
                 n = math.floor((pt[-1] - pt[0]) / resample * (1 + 1e-12) + 1e-9) + 1
                 n_made += n
                 if n_made > MAX_ROWS:
-                    raise DataFormatError(
+                    raise where.error(
                         f"resample={resample:g} s would make more than {MAX_ROWS} samples "
                         f"(this trajectory alone spans {pt[-1] - pt[0]:g} s); give a longer step "
                         "or a max_gap",
-                        path=path,
+                        piece[0],
+                        spec.time,
                         trajectory=label,
-                        row=int(rows[piece[0]]),
-                        field=spec.time,
                     )
                 grid = pt[0] + resample * np.arange(n, dtype=np.float64)
                 pz = _interpolate(pt, pz, grid)
@@ -559,12 +498,10 @@ def _assemble(
         time_origin=origin,
         report=report,
     )
-    return make(
+    return LoadedTracks(
         positions=tuple(out_z),
         times=tuple(out_t),
         ids=tuple(out_ids),
         true_positions=tuple(out_true) if true_z is not None else None,
         source=source,
     )
-
-

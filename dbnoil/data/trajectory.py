@@ -1,20 +1,19 @@
 """The building blocks of :class:`dbnoil.data.demonstrations.Demonstrations`: constants,
 the load report, the data source, one trajectory, and the checks of ids and samples.
 
-Kept apart so that the loaders (:mod:`dbnoil.data.tracks`, :mod:`dbnoil.data.files`)
-and the container (:mod:`dbnoil.data.demonstrations`) import one way.
+Kept apart so that the modules import one way: the loaders (:mod:`dbnoil.data.tracks`,
+:mod:`dbnoil.data.files`) return a :class:`LoadedTracks`, and the container
+(:mod:`dbnoil.data.demonstrations`), on top of them, builds itself from it. Every error
+that points into an input is built by one :class:`RowLocator`.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import (
-    Callable,  # noqa: F401
-    Sequence,
-)
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Union
+from typing import Any, NamedTuple, Union
 
 import numpy as np
 
@@ -31,6 +30,8 @@ __all__ = [
     "DataSource",
     "DemonstrationsWarning",
     "LoadReport",
+    "LoadedTracks",
+    "RowLocator",
     "Trajectory",
 ]
 
@@ -71,6 +72,7 @@ _NPZ_MEMBERS = {
 MAX_ROWS = 10_000_000
 #: Largest CSV file read (bytes).
 MAX_CSV_BYTES = 2**30
+
 
 class DemonstrationsWarning(UserWarning):
     """Something in recorded tracks was dropped or left unused (never silently)."""
@@ -183,12 +185,83 @@ class Trajectory:
         return f"Trajectory(id={self.id!r}, T={len(self.t)})"
 
 
+class LoadedTracks(NamedTuple):
+    """What a loader read, ready to become a :class:`~dbnoil.data.demonstrations.Demonstrations`
+    (``Demonstrations(**tracks._asdict())``).
+
+    Attributes
+    ----------
+    positions:
+        One ``(T_i, d)`` float64 array of observed positions per trajectory.
+    times:
+        One ``(T_i,)`` float64 array of times (s) per trajectory.
+    ids:
+        The trajectory ids.
+    true_positions:
+        One ``(T_i, d)`` array per trajectory, or ``None``.
+    source:
+        Where they came from.
+    """
+
+    positions: tuple[np.ndarray, ...]
+    times: tuple[np.ndarray, ...]
+    ids: tuple[TrajectoryId, ...]
+    true_positions: tuple[np.ndarray, ...] | None
+    source: DataSource
+
+
+@dataclass(frozen=True)
+class RowLocator:
+    """Where the samples of an input came from: builds the errors that name the file, the
+    trajectory, the row and the field of a sample.
+
+    Attributes
+    ----------
+    path:
+        The file, or ``None``.
+    rows:
+        The row reported for sample ``i`` is ``rows[i]`` (``None``: ``i`` itself).
+    ids:
+        The trajectory of sample ``i`` is ``ids[i]`` (``None``: not known per sample).
+
+    Examples
+    --------
+    >>> where = RowLocator("demos.csv", rows=np.array([2, 3, 4]), ids=[7, 7, 7])
+    >>> str(where.error("cannot parse 'a' as a number", 1, "x"))
+    "file demos.csv, trajectory 7, row 3, field 'x': cannot parse 'a' as a number"
+    """
+
+    path: str | None
+    rows: np.ndarray | None = None
+    ids: Sequence[TrajectoryId] | None = None
+
+    def row(self, index: int) -> int:
+        """The row reported for sample ``index``."""
+        return int(index) if self.rows is None else int(self.rows[index])
+
+    def error(
+        self,
+        message: str,
+        index: int | None = None,
+        field: str | None = None,
+        *,
+        trajectory: TrajectoryId | None = None,
+    ) -> DataFormatError:
+        """A :class:`DataFormatError` about sample ``index`` (``None``: no sample) of ``field``;
+        ``trajectory`` overrides the sample's own id."""
+        if trajectory is None and self.ids is not None and index is not None:
+            trajectory = self.ids[index]
+        return DataFormatError(
+            message,
+            path=self.path,
+            trajectory=trajectory,
+            row=None if index is None else self.row(index),
+            field=field,
+        )
+
+
 # ---------------------------------------------------------------------------
 # validation shared by the class and the loaders
-
-
-def _row_of(rows: np.ndarray | None, index: int) -> int:
-    return int(index) if rows is None else int(rows[index])
 
 
 def _first_true(mask: np.ndarray) -> int:
@@ -213,87 +286,69 @@ def _check_trajectory(
     dimension the other trajectories have.
     """
     z_name, t_name, true_name = fields
+    where = RowLocator(path, rows)
+
+    def error(message: str, index: int | None, field: str) -> DataFormatError:
+        return where.error(message, index, field, trajectory=tid)
+
     if z.ndim != 2 or not 1 <= z.shape[1] <= MAX_DIM:
-        raise DataFormatError(
+        raise error(
             f"positions must be coordinates of dimension 1 to {MAX_DIM}, an array of shape "
             f"(T, d); got shape {z.shape}",
-            path=path,
-            trajectory=tid,
-            field=z_name,
+            None,
+            z_name,
         )
     if dim is not None and z.shape[1] != dim:
-        raise DataFormatError(
+        raise error(
             f"positions of dimension {z.shape[1]}, but the first trajectory's have {dim}",
-            path=path,
-            trajectory=tid,
-            field=z_name,
+            None,
+            z_name,
         )
     if t.ndim != 1 or len(t) != len(z):
-        raise DataFormatError(
+        raise error(
             f"times must have shape ({len(z)},) to match the positions, got {t.shape}",
-            path=path,
-            trajectory=tid,
-            field=t_name,
+            None,
+            t_name,
         )
     if len(t) < MIN_LENGTH:
-        raise DataFormatError(
+        raise error(
             f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(t)}",
-            path=path,
-            trajectory=tid,
-            row=_row_of(rows, 0) if len(t) else None,
-            field=t_name,
+            0 if len(t) else None,
+            t_name,
         )
-    _check_finite_points(z, "position", path, tid, rows, z_name)
+    _check_finite_points(z, "position", where, tid, z_name)
     bad_t = ~np.isfinite(t)
     if bad_t.any():
         i = _first_true(bad_t)
-        raise DataFormatError(
-            f"time {t[i]!r} is not finite",
-            path=path,
-            trajectory=tid,
-            row=_row_of(rows, i),
-            field=t_name,
-        )
+        raise error(f"time {t[i]!r} is not finite", i, t_name)
     steps = np.diff(t)
     if np.any(steps <= 0):
         i = _first_true(steps <= 0) + 1
-        raise DataFormatError(
+        raise error(
             f"{t_name} must be strictly increasing within a trajectory: {t_name} = "
             f"{float(t[i])!r} follows {t_name} = {float(t[i - 1])!r}",
-            path=path,
-            trajectory=tid,
-            row=_row_of(rows, i),
-            field=t_name,
+            i,
+            t_name,
         )
     if true_z is not None:
         if true_z.shape != z.shape:
-            raise DataFormatError(
+            raise error(
                 f"true positions must have the positions' shape {z.shape}, got {true_z.shape}",
-                path=path,
-                trajectory=tid,
-                field=true_name,
+                None,
+                true_name,
             )
-        _check_finite_points(true_z, "true position", path, tid, rows, true_name)
+        _check_finite_points(true_z, "true position", where, tid, true_name)
 
 
 def _check_finite_points(
-    points: np.ndarray,
-    what: str,
-    path: str | None,
-    tid: TrajectoryId,
-    rows: np.ndarray | None,
-    field: str,
+    points: np.ndarray, what: str, where: RowLocator, tid: TrajectoryId, field: str
 ) -> None:
     """A DataFormatError naming the first row of ``points`` with a NaN or an infinity."""
     bad = ~np.isfinite(points)
     if bad.any():
         i = _first_true(bad.any(axis=1))
-        raise DataFormatError(
-            f"{what} {points[i].tolist()} is not finite (NaN or infinity)",
-            path=path,
-            trajectory=tid,
-            row=_row_of(rows, i),
-            field=field,
+        raise where.error(
+            f"{what} {points[i].tolist()} is not finite (NaN or infinity)", i, field, trajectory=tid
         )
 
 
@@ -349,5 +404,3 @@ def _positive_seconds(name: str, value: Any) -> float | None:
     if not (math.isfinite(v) and v > 0):
         raise ConfigError(f"{name} must be a finite number of seconds > 0, got {value!r}")
     return v
-
-
