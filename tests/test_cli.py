@@ -10,9 +10,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -133,6 +136,7 @@ def test_train_resumes_to_exactly_the_uninterrupted_run(
     from dbnoil.learner.oil import OILLearner
 
     assert sorted(p.name for p in run30.iterdir()) == [
+        ".lock",  # the lock of the directory (dbnoil._core.locking), kept for the next run
         "checkpoint.npz",
         "config.json",
         "learner.npz",
@@ -170,11 +174,14 @@ def test_train_resumes_to_exactly_the_uninterrupted_run(
 def test_train_refuses_to_overwrite_a_run_and_to_resume_without_a_checkpoint(
     tmp_path, capsys, model_path, run30
 ) -> None:
-    before = {p.name: p.stat().st_mtime_ns for p in run30.iterdir()}
+    def files() -> dict[str, int]:  # every file but the lock, which the refusal takes
+        return {p.name: p.stat().st_mtime_ns for p in run30.iterdir() if p.name != ".lock"}
+
+    before = files()
     code, _, err = run(capsys, *train_argv(model_path, run30, 40))
     assert code == 2
     assert_one_line_error(err, "already holds a run", "--resume")
-    assert {p.name: p.stat().st_mtime_ns for p in run30.iterdir()} == before
+    assert files() == before
     code, _, err = run(capsys, *train_argv(model_path, run30, 20, "--resume"))
     assert code == 2  # the checkpoint is at 30 episodes, past --episodes 20
     assert_one_line_error(err, "--resume", "30")
@@ -250,6 +257,11 @@ def test_reproduce_tiny_end_to_end(tmp_path, capsys, tiny_reproduction) -> None:
         ["reproduce", "--profile", "tiny", "--scheduler", "tcp://nowhere:1", "--out", "OUT"],
         ["reproduce", "--seeds", "1000000"],
         ["reproduce", "--n-jobs", "0"],
+        ["train", "--model", "MODEL", "--out", "OUT", "--episodes", "2", "--rho", "1e7"],
+        ["fit-expert", "--demos", "demos.npz", "--id-column", "vessel", "--out", "OUT"],
+        ["fit-expert", "--demos", "demos.csv", "--position-columns", "a,b,c,d"],
+        ["simulate", "--seed", "99999999999999999999", "--out", "OUT"],
+        ["train", "--out", "OUT", "--seed", str(2**63)],
         ["simulate", "--out", "x.txt"],
         ["fit-expert", "--demos", "demos.txt"],
         ["inspect", "MODEL", "--out", "FILE"],
@@ -653,3 +665,94 @@ def test_train_and_evaluate_refuse_what_memory_cannot_hold(tmp_path, capsys, mon
     code, _, err = run(capsys, "evaluate", str(run30 / "learner.npz"), "--starts", "100000")
     assert code == 1
     assert_one_line_error(err, "needs an estimated")
+
+
+# ------------------------------------------------------------------ locks, signals, streams
+HOLD_LOCK = """
+import sys, time
+from dbnoil._core.locking import output_lock
+with output_lock(sys.argv[1]):
+    print("locked", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_train_takes_the_lock_of_its_out_directory(tmp_path, capsys, model_path) -> None:
+    """A second train (or a reproduction) into the --out of a running one refuses at once,
+    naming the first; nothing is written."""
+    out = tmp_path / "run"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(out)], stdout=subprocess.PIPE,
+                              text=True)  # fmt: skip
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "locked"
+        code, _, err = run(capsys, *train_argv(model_path, out, 5))
+        assert code == 1
+        assert_one_line_error(err, f"pid {holder.pid}", "in use")
+        assert sorted(p.name for p in out.iterdir()) == [".lock"]
+    finally:
+        holder.kill()
+        holder.wait(20)
+
+
+def test_a_symlinked_lock_is_never_followed(tmp_path, capsys, model_path) -> None:
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    out = tmp_path / "out"
+    out.mkdir()
+    os.symlink(victim, out / ".lock")
+    for argv in (
+        ["reproduce", "--profile", "tiny", "--out", str(out), "--quiet"],
+        train_argv(model_path, out, 5),
+    ):
+        code, _, err = run(capsys, *argv)
+        assert code == 1
+        assert_one_line_error(err, "symbolic link")
+        assert victim.read_text() == "precious"
+    assert sorted(p.name for p in out.iterdir()) == [".lock"]
+
+
+def test_a_closed_stdout_is_no_failure(tmp_path) -> None:
+    """``dbnoil simulate ... >&-``: the file is written, exit 0, nothing on stderr."""
+    out = tmp_path / "x.csv"
+    proc = subprocess.run(
+        [sys.executable, "-m", "dbnoil", "simulate", "--n", "3", "--out", str(out)],
+        preexec_fn=lambda: os.close(1),
+        capture_output=False,
+        stderr=subprocess.PIPE,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert out.exists()
+
+
+def test_sigterm_gets_one_line_and_exit_143(tmp_path, model_path) -> None:
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dbnoil", *train_argv(model_path, out, 100_000)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not (out / "config.json").exists():  # under the lock, training started
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143
+    lines = err.strip().splitlines()
+    assert lines == ["dbnoil train: terminated (SIGTERM)"], err
+    assert not [p for p in out.iterdir() if p.name.endswith(".dbnoil-tmp")]
+
+
+def test_n_jobs_is_capped_at_the_cores_unless_forced(capsys, monkeypatch) -> None:
+    from dbnoil.cli import _arguments
+
+    monkeypatch.setattr(_arguments, "available_cores", lambda: 2)
+    assert _arguments._capped_n_jobs(12, force=False) == 2
+    assert "using 2" in capsys.readouterr().err
+    assert _arguments._capped_n_jobs(12, force=True) == 12
+    assert _arguments._capped_n_jobs(2, force=False) == 2
+    assert _arguments._capped_n_jobs(-1, force=False) == -1  # joblib's "all cores"
+    assert capsys.readouterr().err == ""
+    assert 1 <= _arguments.available_cores() <= (os.cpu_count() or 1)

@@ -200,7 +200,6 @@ REMAINING: dict[str, list] = {
         ["dbnoil.learner.oil", "dbnoil.learner.file_format"],
     ],
     "late": [
-        ["dbnoil.experiments.files", 1],
         ["dbnoil.expert.checks", 3],
         ["dbnoil.expert.cpds", 1],
         ["dbnoil.expert.dbn", 20],
@@ -222,7 +221,7 @@ REMAINING: dict[str, list] = {
         ["dbnoil.world.environment", 1],
         ["dbnoil.world.from_data", 1],
     ],
-    "private": [["dbnoil.experiments.files", "dbnoil._core.atomic._cleanup_in_flight"]],
+    "private": [],
     "up": [
         ["dbnoil.expert.fitting", "dbnoil"],
     ],

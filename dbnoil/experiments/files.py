@@ -33,9 +33,11 @@ checks them all *before* any run starts:
     the layouts of :mod:`dbnoil.experiments.results`); a damaged one is run again.
 
 The lock. A reproduction holds an exclusive :func:`fcntl.flock` on ``OUT/.lock``
-for as long as it runs, with its PID written in the file; a second reproduction
-on the same directory refuses at once with :class:`ReproductionBusyError` naming
-that PID. The kernel releases the lock when the process ends, however it ends.
+(:func:`dbnoil._core.locking.output_lock`: never through a symlink, never on a file
+dbnoil did not write) for as long as it runs, with its PID written in the file; a
+second reproduction, or a ``dbnoil train``, on the same directory refuses at once with
+:class:`ReproductionBusyError` naming that PID. The kernel releases the lock when the
+process ends, however it ends.
 
 Workers. A worker process of the local (loky) backend runs :func:`watch_parent`:
 a daemon thread that ends the worker within about half a second once the
@@ -46,22 +48,22 @@ exists), so a ``kill -9`` of the reproduction leaves no worker behind.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import math
 import os
 import threading
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dbnoil._core.atomic import atomic_write
+from dbnoil._core.atomic import atomic_write, remove_in_flight_temp_files
+from dbnoil._core.locking import LOCK_NAME, OutputBusyError, output_lock
 from dbnoil._core.safe_reading import load_npz, parse_json, read_json_file
 from dbnoil.config import load_config
-from dbnoil.errors import ConfigError, DataFormatError, DbnoilError
+from dbnoil.errors import DataFormatError
 from dbnoil.experiments.results import RunResult, RunSpec, TuningResult, TuningSpec
 from dbnoil.expert.dbn import ExpertDBN
 
@@ -81,8 +83,6 @@ __all__ = [
 
 PathLike = str | os.PathLike[str]
 
-#: The lock file inside the output directory.
-LOCK_NAME = ".lock"
 #: Largest JSON file of a reproduction (bytes).
 MAX_JSON_BYTES = 16 * 2**20
 #: Largest IRL reward file (bytes).
@@ -110,8 +110,8 @@ _TIMING_FIELDS = ("runs_total", "runs_executed", "wall_time_s", "n_jobs", "cores
 _META_FIELDS = ("grid_origin", "grid_cell", "grid_shape")
 
 
-class ReproductionBusyError(DbnoilError, RuntimeError):
-    """Another reproduction is running in the same output directory."""
+class ReproductionBusyError(OutputBusyError):
+    """Another dbnoil run (a reproduction or a train) holds the same output directory."""
 
 
 def _err(path: PathLike, message: str) -> DataFormatError:
@@ -318,44 +318,16 @@ def check_reproduction_files(out: PathLike) -> None:
 
 
 # ===================================================================== the lock
-def _lock_holder(fd: int) -> str:
-    try:
-        os.lseek(fd, 0, os.SEEK_SET)
-        text = os.read(fd, 64).decode("ascii", "replace").strip()
-    except OSError:
-        return "unknown"
-    return text if text.isdigit() else "unknown"
-
-
-@contextlib.contextmanager
-def out_lock(out: PathLike) -> Iterator[Path]:
-    """Hold the exclusive lock of the output directory ``out`` (created if needed).
+def out_lock(out: PathLike) -> contextlib.AbstractContextManager[Path]:
+    """Hold the exclusive lock of the output directory ``out`` (created if needed):
+    :func:`dbnoil._core.locking.output_lock`, which ``dbnoil train --out`` takes too.
 
     Raises
     ------
     ReproductionBusyError
         Another process holds it; the message names its PID.
     """
-    outp = Path(out)
-    outp.mkdir(parents=True, exist_ok=True)
-    path = outp / LOCK_NAME
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
-    except OSError as exc:
-        raise ConfigError(f"{outp}: cannot create the lock file ({exc.strerror or exc})") from exc
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise ReproductionBusyError(
-                f"{outp} is in use by another reproduction (pid {_lock_holder(fd)}); "
-                "wait for it to finish or use another --out"
-            ) from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        yield path
-    finally:
-        os.close(fd)  # releases the lock
+    return output_lock(out, error_cls=ReproductionBusyError)
 
 
 # ===================================================================== workers
@@ -377,9 +349,7 @@ def _parent_gone(parent: int, first_ppid: int) -> bool:
 
 def _end_worker() -> None:
     try:
-        from dbnoil._core.atomic import _cleanup_in_flight
-
-        _cleanup_in_flight()
+        remove_in_flight_temp_files()
     finally:
         os._exit(1)
 

@@ -22,6 +22,8 @@ exit status that says whose fault it was:
     unexpected error (reported as ``internal error: TYPE: message``).
 ``130``
     Interrupted (Ctrl-C).
+``143``
+    Terminated (``SIGTERM``), after one line saying so; temporary files are removed.
 
 Only regular files are read: a FIFO, a device, a directory (or a symlink to one)
 named where a file is expected is refused in one line with exit 1, before anything
@@ -39,21 +41,57 @@ Counts that size memory are capped: ``--starts`` at 100,000, ``--episodes`` at
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import signal
 import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from dbnoil._core.atomic import atomic_write
+from dbnoil._core.locking import LOCK_NAME, output_lock
 from dbnoil._core.safe_reading import MAX_FILE_BYTES, check_regular_file, read_json_file
 from dbnoil._version import __version__
+from dbnoil.cli._arguments import (
+    EXIT_DATA,
+    EXIT_INTERRUPTED,
+    EXIT_TERMINATED,
+    EXIT_USAGE,
+    MAX_DEMOS,
+    MAX_EPISODES,
+    MAX_K,
+    MAX_SEEDS,
+    MAX_STARTS,
+    CLIError,
+    UsageError,
+    _bounded_int,
+    _capped_n_jobs,
+    _column_list,
+    _demos_file,
+    _n_jobs,
+    _Parser,
+    _position_columns,
+    _positive_float,
+    _positive_int,
+    _seed,
+)
+from dbnoil.cli._output import (
+    _error_line,
+    _flush_stdout,
+    _one_line,
+    _print,
+    _progress,
+    _reset_output,
+    _tolerant_streams,
+    _warn,
+)
 from dbnoil.config import Config, load_config
 from dbnoil.data.demonstrations import Demonstrations, DemonstrationsWarning
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelFormatError
@@ -72,125 +110,6 @@ __all__ = ["main"]
 DEFAULT_MODEL = "models/expert_default.npz"
 DEFAULT_N_DEMOS = 100
 DEFAULT_SEED = 0
-
-
-#: Caps on the counts that size memory or time (the Python API has none).
-MAX_STARTS = 100_000
-MAX_EPISODES = 10_000_000
-MAX_DEMOS = 100_000
-MAX_K = 10_000
-MAX_SEEDS = 1_000
-
-EXIT_DATA = 1
-EXIT_USAGE = 2
-
-
-class CLIError(Exception):
-    """An error about a file, model, data or the environment, reported in one line (exit 1)."""
-
-    exit_status = EXIT_DATA
-
-
-class UsageError(CLIError):
-    """An error about the command's arguments, reported in one line (exit 2, as argparse's)."""
-
-    exit_status = EXIT_USAGE
-
-
-class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """Help that ends every option's text with its default (unless the text gives it)."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        text = action.help or ""
-        default = action.default
-        if (
-            "%(default)" in text
-            or "default" in text
-            or default is None
-            or default is False
-            or default is argparse.SUPPRESS
-            or action.option_strings == []
-        ):
-            return text
-        return f"{text} (default: %(default)s)"
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error in one line and shows defaults in its help."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("formatter_class", _HelpFormatter)
-        super().__init__(*args, **kwargs)
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-# ----------------------------------------------------------------- output
-_stdout_closed = False
-
-
-def _silence_stdout() -> None:
-    """Standard output's reader went away: send the rest of the output nowhere."""
-    global _stdout_closed
-    _stdout_closed = True
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (AttributeError, OSError, ValueError):  # io.UnsupportedOperation is both
-        sys.stdout = open(os.devnull, "w")  # lives as long as the process
-
-
-def _print(*parts: object, sep: str = " ", end: str = "\n") -> None:
-    """``print`` to standard output that survives a closed pipe (the command goes on)."""
-    if _stdout_closed:
-        return
-    try:
-        print(*parts, sep=sep, end=end)
-    except BrokenPipeError:
-        _silence_stdout()
-
-
-def _warn(text: str) -> None:
-    """One line on standard error (never fails the command)."""
-    try:
-        print(text, file=sys.stderr)
-    except (OSError, ValueError):
-        pass
-
-
-def _flush_stdout() -> None:
-    if _stdout_closed:
-        return
-    try:
-        sys.stdout.flush()
-    except BrokenPipeError:
-        _silence_stdout()
-    except (OSError, ValueError):
-        pass
-
-
-def _tolerant_streams() -> None:
-    """Characters the streams cannot encode become escapes instead of UnicodeEncodeError."""
-    for stream in (sys.stdout, sys.stderr):
-        reconfigure = getattr(stream, "reconfigure", None)
-        if reconfigure is None:
-            continue
-        try:
-            reconfigure(errors="backslashreplace")
-        except (ValueError, OSError, TypeError, AttributeError):
-            pass
-
-
-def _progress(args: argparse.Namespace) -> bool:
-    """Draw progress bars: not ``--quiet``, and standard error is a terminal."""
-    if getattr(args, "quiet", False):
-        return False
-    try:
-        return bool(sys.stderr.isatty())
-    except (AttributeError, ValueError, OSError):
-        return False
 
 
 def _regular_file(path: str, what: str, error_cls: type[Exception] | None = None) -> None:
@@ -218,7 +137,6 @@ def _config_sets(path: str | None, section: str, name: str) -> bool:
     """Whether the ``--config`` file sets ``section.name`` itself (it was read before)."""
     if path is None:
         return False
-
     try:
         data = read_json_file(path, ConfigError)
     except ConfigError:
@@ -240,22 +158,13 @@ def _expert_config(expert: Any, path: str | None) -> Any:
         raise CLIError(f"config file {_one_line(exc)}") from None
 
 
-def _column_list(text: str) -> list[str]:
-    names = [c.strip() for c in text.split(",")]
-    if not all(names):
-        raise argparse.ArgumentTypeError(f"expected comma-separated column names, got {text!r}")
-    return names
-
-
 def _load_expert(path: str) -> Any:
-
     _regular_file(path, "model", ModelFormatError)
 
     return ExpertDBN.load(path)
 
 
 def _parse_vector(text: str, what: str) -> list[float]:
-
     try:
         values = [float(v) for v in text.replace(";", ",").split(",") if v.strip()]
     except ValueError:
@@ -275,7 +184,6 @@ def _output_file(path: str, what: str) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-
     _output_file(args.out, "--out")
     cfg = _load_config(args.config)
     demos = simulate_demonstrations(args.n, seed=args.seed, config=cfg)
@@ -288,7 +196,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_fit_expert(args: argparse.Namespace) -> int:
-
     _output_file(args.out, "--out")
     cfg = _load_config(args.config)
     track_options = {
@@ -303,6 +210,12 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
         given.append("--ignore-columns")
     if given and not args.demos:
         raise UsageError(f"{', '.join(given)}: these options need a --demos file")
+    columns = [g for g in given if g not in ("--resample", "--max-gap")]
+    if columns and Path(args.demos).suffix.lower() == ".npz":
+        raise UsageError(
+            f"{', '.join(columns)}: column options apply to CSV files; {args.demos} is an .npz "
+            "file in dbnoil's layout"
+        )
     if args.demos:
         _regular_file(args.demos, "--demos", DataFormatError)
     with tqdm(total=2, desc="fit-expert", disable=not _progress(args), leave=False) as bar:
@@ -352,7 +265,6 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_query(args: argparse.Namespace) -> int:
-
     expert = _load_expert(args.model)
     D = 2 * expert.dim
     states = [_parse_vector(s, "--state") for s in args.state]
@@ -418,7 +330,6 @@ RUN_FILE = "run.json"
 
 
 def _write_run_file(out: Path, episodes: int) -> None:
-
     with atomic_write(out / RUN_FILE, "w") as fh:
         fh.write(json.dumps({"format": "dbnoil-train-run", "episodes": episodes}, indent=2) + "\n")
 
@@ -444,10 +355,7 @@ def _read_run_target(out: Path) -> int | None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-
     out = Path(args.out)
-    ckpt = out / "checkpoint.npz"
-    final = out / "learner.npz"
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is not a directory")
     if args.resume:
@@ -460,9 +368,34 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise UsageError(
                 f"--resume continues the checkpoint's own settings; drop {', '.join(given)}"
             )
+    created = not os.path.lexists(out)
+    try:
+        # the lock of reproduce's --out too: one run at a time writes into a directory
+        with output_lock(out):
+            return _train(args, out)
+    except BaseException:
+        if created:
+            _remove_if_only_the_lock(out)
+        raise
+
+
+def _remove_if_only_the_lock(out: Path) -> None:
+    """Remove the directory a failed command created, when it holds nothing but the lock."""
+    try:
+        if os.listdir(out) == [LOCK_NAME]:
+            os.unlink(out / LOCK_NAME)
+            os.rmdir(out)
+    except OSError:
+        pass
+
+
+def _train(args: argparse.Namespace, out: Path) -> int:
+    """``dbnoil train`` under the lock of ``out``."""
+    ckpt = out / "checkpoint.npz"
+    final = out / "learner.npz"
+    if args.resume:
         if not ckpt.exists() and not os.path.lexists(ckpt):
             raise UsageError(f"--resume: no checkpoint at {ckpt} (is --out the run's directory?)")
-
         _regular_file(str(ckpt), "checkpoint", ModelFormatError)
         target = args.episodes
         if target is None:
@@ -478,7 +411,6 @@ def cmd_train(args: argparse.Namespace) -> int:
                 f"{target}"
             )
         episodes = target
-
         check_learner_memory(learner.config, episodes, expert=learner.expert)
         if args.episodes is not None:
             _write_run_file(out, episodes)
@@ -505,12 +437,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         if not _config_sets(args.config, "learner", "epsilon_decay_episodes"):
             # epsilon decays over the same share of the run as the 2,000 of 4,000 default
             updates["epsilon_decay_episodes"] = max(1, round(EPSILON_DECAY_SHARE * episodes))
-        cfg = cfg.with_updates(learner=updates)
-
+        try:
+            cfg = cfg.with_updates(learner=updates)
+        except ConfigError as exc:  # --rho (the config file's own values were checked above)
+            raise UsageError(f"--rho: {_one_line(exc)}") from None
         check_learner_memory(cfg, episodes, expert=expert)
         learner = OILLearner(expert, cfg, seed=seed)
-        out.mkdir(parents=True, exist_ok=True)
-
         with atomic_write(out / "config.json", "w") as fh:
             fh.write(json.dumps(cfg.to_dict(), indent=2) + "\n")
         _write_run_file(out, episodes)
@@ -534,15 +466,12 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-
     _regular_file(args.learner, "learner", ModelFormatError)
     learner = OILLearner.load(args.learner)
-
     check_learner_memory(
         learner.config, learner.episode, n_starts=args.starts, expert=learner.expert
     )
     res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
-
     reference, paths = _reference_paths(learner, res.starts)
     dt = learner.config.world.dt
     summary = {
@@ -584,7 +513,6 @@ def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
     """What test runs are compared with: in a world from recorded demonstrations, the
     (filtered) demonstration that started nearest; in a teacher's world, the noise-free
     teacher from the same start. ``(None, [])`` when neither is known."""
-
     world = learner.config.world
     expert = learner.expert
     if world.start_points:
@@ -594,20 +522,19 @@ def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
         firsts = np.array([z[0] for z in demos])
         nearest = [int(np.argmin(np.linalg.norm(firsts - s, axis=1))) for s in starts]
         return "demonstrations", [demos[i] for i in nearest]
-
     return "teacher", [
         teacher_trajectory(s, learner.config, noise=False).true_positions for s in starts
     ]
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-
     backend = None if args.backend == "loky" else args.backend
     if args.scheduler and backend != "dask":
         raise UsageError("--scheduler only goes with --backend dask")
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise UsageError(f"--out {args.out} is not a directory")
     cfg = _load_config(args.config)
+    n_jobs = _capped_n_jobs(args.n_jobs, args.force_n_jobs)
     client = None
     if backend == "dask":
         try:
@@ -619,7 +546,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if args.scheduler:
             client = Client(args.scheduler)
         else:
-            workers = args.n_jobs if args.n_jobs > 0 else None
+            workers = n_jobs if n_jobs > 0 else None
             client = Client(LocalCluster(n_workers=workers, threads_per_worker=1))
     elif backend == "ray":
         try:
@@ -631,7 +558,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         path = reproduce(
             args.profile,
             seeds=args.seeds,
-            n_jobs=args.n_jobs,
+            n_jobs=n_jobs,
             out=args.out,
             config=cfg,
             backend=backend,
@@ -647,54 +574,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             _print(f"PPO skipped: {summary['skipped']}")
     _print(f"wrote {path}")
     return 0
-
-
-# ----------------------------------------------------------------- parser
-def _int_arg(
-    what: str, minimum: int, maximum: int | None = None, also: int | None = None
-) -> Callable[[str], int]:
-    """An argparse type: an integer in ``[minimum, maximum]`` (or equal to ``also``)."""
-
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if v != also and v < minimum:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {v}")
-        if maximum is not None and v > maximum:
-            raise argparse.ArgumentTypeError(f"expected at most {maximum:,}, got {v:,}")
-        return v
-
-    return parse
-
-
-_positive_int = _int_arg("a positive integer", 1)
-_n_jobs = _int_arg("a positive integer or -1", 1, also=-1)
-_seed = _int_arg("a non-negative integer seed", 0)
-
-
-def _bounded_int(maximum: int) -> Callable[[str], int]:
-    """A positive integer of at most ``maximum`` (argparse type)."""
-    return _int_arg("a positive integer", 1, maximum)
-
-
-def _demos_file(text: str) -> str:
-    """A demonstrations file name: ``.npz`` or ``.csv`` (argparse type)."""
-    if Path(text).suffix.lower() not in (".npz", ".csv"):
-        raise argparse.ArgumentTypeError(f"demonstrations are stored as .npz or .csv, got {text!r}")
-    return text
-
-
-def _positive_float(text: str) -> float:
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -747,7 +626,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--time-column", help="--demos: the column of times (seconds or ISO 8601)")
     f.add_argument(
         "--position-columns",
-        type=_column_list,
+        type=_position_columns,
         help="--demos: the position columns, comma-separated (1 to 3: x,y or x,y,altitude)",
     )
     f.add_argument(
@@ -882,7 +761,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="number of reported seeds (default: 5 for quick, 20 for paper)",
     )
-    r.add_argument("--n-jobs", type=_n_jobs, default=1, help="parallel runs (-1: all cores)")
+    r.add_argument(
+        "--n-jobs",
+        type=_n_jobs,
+        default=1,
+        help="parallel runs (-1: all cores; more than the machine's cores are capped to them "
+        "unless --force-n-jobs)",
+    )
+    r.add_argument(
+        "--force-n-jobs",
+        action="store_true",
+        help="start --n-jobs workers even beyond the machine's cores (e.g. for a remote cluster)",
+    )
     r.add_argument("--out", default="out/reproduce", help="output directory (resumed if it exists)")
     r.add_argument("--config", help="JSON file with configuration overrides")
     r.add_argument(
@@ -903,10 +793,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _one_line(exc: BaseException) -> str:
-    return " ".join(part.strip() for part in str(exc).splitlines() if part.strip())
-
-
 def _report(exc: Exception) -> tuple[int, str]:
     """The exit status and the one-line message for an error a command raised."""
 
@@ -919,6 +805,23 @@ def _report(exc: Exception) -> tuple[int, str]:
     return EXIT_DATA, f"internal error: {what} (rerun with --debug for the traceback)"
 
 
+class _Terminated(BaseException):
+    """``SIGTERM`` arrived: the command unwinds as on ``Ctrl-C`` (its temporary files are
+    removed on the way), then exits with 143 after one line."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
+def _catch_sigterm() -> Any:
+    """Turn ``SIGTERM`` into :class:`_Terminated`; return the previous handler (or None)."""
+    try:
+        return signal.signal(signal.SIGTERM, _on_sigterm)
+    except (ValueError, OSError, AttributeError):  # not the main thread; no SIGTERM
+        return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dbnoil`` console command (exit statuses: see the module docstring)."""
     parser = build_parser()
@@ -927,10 +830,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if func is None:
         parser.print_help()
         return EXIT_USAGE
-    global _stdout_closed
-    _stdout_closed = False
+    _reset_output()
     debug = bool(getattr(args, "debug", False))
     _tolerant_streams()
+    previous = _catch_sigterm()
     try:
         code = func(args)
         _flush_stdout()
@@ -939,7 +842,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug:
             raise
         _error_line(f"dbnoil {args.command}: interrupted")
-        return 130
+        return EXIT_INTERRUPTED
+    except _Terminated:
+        if debug:
+            raise
+        _error_line(f"dbnoil {args.command}: terminated (SIGTERM)")
+        return EXIT_TERMINATED
     except Exception as exc:  # the last resort: one line, never a traceback
         if debug:
             raise
@@ -947,15 +855,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         _flush_stdout()
         _error_line(f"dbnoil {args.command}: {message}")
         return code
-
-
-def _error_line(text: str) -> None:
-    """One line on standard error; a closed or unencodable stderr cannot raise."""
-    try:
-        print(text, file=sys.stderr)
-        sys.stderr.flush()
-    except (OSError, ValueError, UnicodeError):
-        pass
+    finally:
+        if previous is not None:
+            with contextlib.suppress(ValueError, OSError):
+                signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover
