@@ -14,7 +14,10 @@ states, ``rho = 5`` with about 100.
 
 All config classes are frozen dataclasses, validated on construction with a
 :class:`~dbnoil.errors.ConfigError`; change one with :func:`dataclasses.replace`
-or :meth:`Config.with_updates`.
+or :meth:`Config.with_updates`. Every field declares its bound once, beside its default
+(a :class:`Bound` in the field's metadata: ``dataclasses.fields(WorldConfig)[0].metadata
+["bound"]``), and one function, :func:`check_fields`, checks them all; checks that
+involve several fields follow.
 
 Bounds. Every field has an upper bound as well as a lower one, chosen by one rule
 from what a machine can hold, so that no single value can make dbnoil exhaust
@@ -34,8 +37,9 @@ memory, overflow a float or divide by zero:
   far from float overflow; a squared length or variance (``psi``, the filter's
   noise, covariance terms) by :data:`MAX_VARIANCE` = ``MAX_LENGTH**2``; every other
   real number by :data:`MAX_MAGNITUDE` (10^12);
-* ``world.dt`` lies in ``[MIN_DT, MAX_DT]`` = ``[1e-6, 1e6]`` s and
-  ``learner.cost_scale`` is at least :data:`MIN_COST_SCALE` (1e-6), since both
+* ``world.dt`` lies in ``[MIN_DT, MAX_DT]`` = ``[1e-6, 1e6]`` s,
+  ``learner.cost_scale`` is at least :data:`MIN_COST_SCALE` (1e-6), and ``learner.rho``
+  and ``experiment.irl_cell`` at least :data:`MIN_LENGTH` (1e-12 units), since they
   divide;
 * seeds are at most ``2**63 - 1``;
 * across sections, the IRL grid (``(2 arena_half_size / irl_cell)^2`` cells) has at
@@ -53,11 +57,13 @@ and compares it with the machine's memory. Config files are read with
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 import os
+import typing
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from dbnoil._core.safe_reading import parse_json, read_json_file
 from dbnoil.errors import ConfigError
@@ -78,6 +84,8 @@ __all__ = [
     "MAX_VARIANCE",
     "MIN_COST_SCALE",
     "MIN_DT",
+    "MIN_LENGTH",
+    "Bound",
     "Config",
     "ExperimentConfig",
     "FilterConfig",
@@ -86,6 +94,7 @@ __all__ = [
     "TeacherConfig",
     "VocabularyConfig",
     "WorldConfig",
+    "check_fields",
     "load_config",
     "parse_config",
 ]
@@ -107,6 +116,9 @@ MAX_DEMONSTRATIONS = 100_000
 MAX_COUNT = 10**9
 #: Lengths (units) and speeds (units/s).
 MAX_LENGTH = 1e6
+#: Lengths that divide (``learner.rho``, ``experiment.irl_cell``): at least this, so that the
+#: counts they size (``(2 arena_half_size / rho)^d`` Q-table cells) stay far from float overflow.
+MIN_LENGTH = 1e-12
 #: Squared lengths and variances (units^2).
 MAX_VARIANCE = MAX_LENGTH**2
 #: Every other real number.
@@ -292,8 +304,151 @@ def _set(obj: Any, name: str, value: Any) -> None:
     object.__setattr__(obj, name, value)
 
 
+# ---------------------------------------------------------------- the declared bounds
 @dataclass(frozen=True)
-class WorldConfig:
+class Bound:
+    """What one config field may hold; :meth:`check` returns the value it stands for.
+
+    Each field of a section declares its bound once, next to its default
+    (``dt: float = _field(0.5, Positive(MAX_DT, minimum=MIN_DT))``), and one function,
+    :func:`check_fields`, checks them all when the section is built. ``none_means``: the
+    field may be ``None``, which means this (``None`` is then returned as it is).
+    """
+
+    none_means: str | None = field(default=None, kw_only=True)
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        """``value`` as the field ``name`` of ``section`` holds it, or a :class:`ConfigError`."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Number(Bound):
+    """A finite real number of magnitude at most ``maximum``."""
+
+    maximum: float = MAX_MAGNITUDE
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        return _number(name, value, maximum=self.maximum)
+
+
+@dataclass(frozen=True)
+class Positive(Bound):
+    """A finite number ``> 0`` (``>= 0`` with ``allow_zero``; ``>= minimum`` when given), at most
+    ``maximum``."""
+
+    maximum: float = MAX_MAGNITUDE
+    minimum: float | None = None
+    allow_zero: bool = False
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        return _positive(
+            name, value, allow_zero=self.allow_zero, maximum=self.maximum, minimum=self.minimum
+        )
+
+
+@dataclass(frozen=True)
+class Unit(Bound):
+    """A number in ``[0, 1]``."""
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        return _unit(name, value)
+
+
+@dataclass(frozen=True)
+class Integer(Bound):
+    """An integer in ``[minimum, maximum]`` (booleans and floats are refused)."""
+
+    minimum: int = 0
+    maximum: int = MAX_COUNT
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        return _integer(
+            name, value, minimum=self.minimum, maximum=self.maximum, none_means=self.none_means
+        )
+
+
+@dataclass(frozen=True)
+class Choice(Bound):
+    """One of the strings of the field's ``Literal[...]`` type."""
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        return _choice(name, value, _literal_choices(type(section), name.rpartition(".")[2]))
+
+
+@dataclass(frozen=True)
+class Pair(Bound):
+    """Two finite numbers of magnitude at most ``maximum``."""
+
+    maximum: float = MAX_LENGTH
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        return _pair(name, value, maximum=self.maximum)
+
+
+@dataclass(frozen=True)
+class Point(Bound):
+    """``section.dim`` lengths; ``None`` (or, with ``origin``, a zero point of another length)
+    is the origin."""
+
+    origin: bool = False
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        return _point(name, value, section.dim, origin=self.origin)
+
+
+@dataclass(frozen=True)
+class Points(Bound):
+    """At most :data:`MAX_POINTS` points of ``section.dim`` lengths."""
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        return _points(name, value, section.dim)
+
+
+def _field(default: Any, bound: Bound) -> Any:
+    """A dataclass field with its default and its declared :class:`Bound`."""
+    return field(default=default, metadata={"bound": bound})
+
+
+@functools.cache
+def _literal_choices(cls: type, name: str) -> tuple[str, ...]:
+    """The strings of the ``Literal[...]`` type of field ``name`` of ``cls``."""
+    return tuple(typing.get_args(typing.get_type_hints(cls)[name]))
+
+
+def check_fields(section: Any) -> None:
+    """Check (and normalize) every field of a config section against its declared bound.
+
+    Fields in declaration order, those whose bound depends on ``dim`` (points) last.
+    Raises :class:`ConfigError` naming ``<section>.<field>``.
+    """
+    prefix = section.SECTION
+    fields = sorted(
+        dataclasses.fields(section), key=lambda f: isinstance(f.metadata["bound"], (Point, Points))
+    )
+    for f in fields:
+        bound: Bound = f.metadata["bound"]
+        value = getattr(section, f.name)
+        if value is None and bound.none_means is not None:
+            continue
+        _set(section, f.name, bound.check(f"{prefix}.{f.name}", value, section))
+
+
+class _Section:
+    """A config section: its fields checked by :func:`check_fields`, then :meth:`_relations`."""
+
+    SECTION: ClassVar[str]
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        self._relations()
+
+    def _relations(self) -> None:
+        """Checks that involve several fields (none by default)."""
+
+
+@dataclass(frozen=True)
+class WorldConfig(_Section):
     """The goal-tracking arena (Section III-A and III-C of the paper).
 
     Attributes
@@ -332,36 +487,34 @@ class WorldConfig:
 
     ``goal`` defaults to the origin in ``dim`` dimensions (a zero ``goal`` of another
     length is read the same way).
+
+    Examples
+    --------
+    >>> world = WorldConfig(arena_half_size=30.0, goal=(5.0, 0.0))
+    >>> world.goal, world.goals, world.max_steps * world.dt
+    ((5.0, 0.0), ((5.0, 0.0),), 100.0)
+    >>> WorldConfig(dt=0.0)
+    Traceback (most recent call last):
+    ...
+    dbnoil.errors.ConfigError: world.dt must be a finite number in [1e-06, 1e+06], got 0.0
     """
 
-    arena_half_size: float = 25.0
-    goal: tuple[float, ...] | None = None
-    goal_radius: float = 1.5
-    dt: float = 0.5
-    max_steps: int = 200
-    max_speed: float = 4.0
-    start_radius: tuple[float, float] = (12.0, 22.0)
-    dim: int = 2
-    arena_center: tuple[float, ...] | None = None
-    extra_goals: tuple[tuple[float, ...], ...] = ()
-    start_points: tuple[tuple[float, ...], ...] = ()
-    start_spread: float = 0.0
+    SECTION: ClassVar[str] = "world"
 
-    def __post_init__(self) -> None:
-        for name in ("arena_half_size", "goal_radius", "max_speed"):
-            _set(self, name, _positive(f"world.{name}", getattr(self, name), maximum=MAX_LENGTH))
-        _set(self, "dt", _positive("world.dt", self.dt, minimum=MIN_DT, maximum=MAX_DT))
-        d = _integer("world.dim", self.dim, minimum=1, maximum=3)
-        _set(self, "dim", d)
-        _set(self, "arena_center", _point("world.arena_center", self.arena_center, d, origin=True))
-        _set(self, "goal", _point("world.goal", self.goal, d, origin=True))
-        _set(self, "start_radius", _pair("world.start_radius", self.start_radius))
-        v = _integer("world.max_steps", self.max_steps, minimum=1, maximum=MAX_STEPS)
-        _set(self, "max_steps", v)
-        _set(self, "extra_goals", _points("world.extra_goals", self.extra_goals, d))
-        _set(self, "start_points", _points("world.start_points", self.start_points, d))
-        v = _positive("world.start_spread", self.start_spread, maximum=MAX_LENGTH, allow_zero=True)
-        _set(self, "start_spread", v)
+    arena_half_size: float = _field(25.0, Positive(MAX_LENGTH))
+    goal: tuple[float, ...] | None = _field(None, Point(origin=True))
+    goal_radius: float = _field(1.5, Positive(MAX_LENGTH))
+    dt: float = _field(0.5, Positive(MAX_DT, minimum=MIN_DT))
+    max_steps: int = _field(200, Integer(1, MAX_STEPS))
+    max_speed: float = _field(4.0, Positive(MAX_LENGTH))
+    start_radius: tuple[float, float] = _field((12.0, 22.0), Pair(MAX_LENGTH))
+    dim: int = _field(2, Integer(1, 3))
+    arena_center: tuple[float, ...] | None = _field(None, Point(origin=True))
+    extra_goals: tuple[tuple[float, ...], ...] = _field((), Points())
+    start_points: tuple[tuple[float, ...], ...] = _field((), Points())
+    start_spread: float = _field(0.0, Positive(MAX_LENGTH, allow_zero=True))
+
+    def _relations(self) -> None:
         L = self.arena_half_size
         c = self.arena_center
         for name, pts in (("goal", (self.goal,)), ("extra_goals", self.extra_goals)):
@@ -373,9 +526,7 @@ class WorldConfig:
                     )
         for g in self.start_points:
             if any(abs(gi - ci) > L for gi, ci in zip(g, c, strict=True)):
-                raise ConfigError(
-                    f"world.start_points must lie inside the arena, got {list(g)!r}"
-                )
+                raise ConfigError(f"world.start_points must lie inside the arena, got {list(g)!r}")
         lo, hi = self.start_radius
         if not (0 <= lo <= hi) or hi <= self.goal_radius:
             raise ConfigError(
@@ -398,7 +549,7 @@ class WorldConfig:
 
 
 @dataclass(frozen=True)
-class TeacherConfig:
+class TeacherConfig(_Section):
     """The teacher's static force field and its odometry (Section III-A).
 
     The teacher's velocity is ``G(r) = (beta - lam * exp(-r^2 / psi)) * r_hat`` with
@@ -428,25 +579,28 @@ class TeacherConfig:
         Rotation of the field's direction (degrees, counter-clockwise, at most 89 in
         absolute value): 0 is the paper's radial field; otherwise the teacher
         spirals into the goal (a non-radial teacher, :mod:`dbnoil.world.scenarios`).
+
+    Examples
+    --------
+    >>> TeacherConfig().beta - TeacherConfig().lam  # the speed at the goal (units/s)
+    0.5
+    >>> TeacherConfig(lam=3.0)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    dbnoil.errors.ConfigError: teacher.lam must not exceed teacher.beta ... > beta=2.0
     """
 
-    beta: float = 2.0
-    lam: float = 1.5
-    psi: float = 30.0
-    motion_noise: float = 0.05
-    odometry_noise: float = 0.1
-    min_start_separation: float = 0.5
-    swirl: float = 0.0
+    SECTION: ClassVar[str] = "teacher"
 
-    def __post_init__(self) -> None:
-        _set(self, "beta", _positive("teacher.beta", self.beta, maximum=MAX_LENGTH))
-        _set(self, "swirl", _number("teacher.swirl", self.swirl, maximum=MAX_SWIRL))
-        _set(self, "psi", _positive("teacher.psi", self.psi, maximum=MAX_VARIANCE))
-        for name in ("lam", "motion_noise", "odometry_noise", "min_start_separation"):
-            v = _positive(
-                f"teacher.{name}", getattr(self, name), allow_zero=True, maximum=MAX_LENGTH
-            )
-            _set(self, name, v)
+    beta: float = _field(2.0, Positive(MAX_LENGTH))
+    lam: float = _field(1.5, Positive(MAX_LENGTH, allow_zero=True))
+    psi: float = _field(30.0, Positive(MAX_VARIANCE))
+    motion_noise: float = _field(0.05, Positive(MAX_LENGTH, allow_zero=True))
+    odometry_noise: float = _field(0.1, Positive(MAX_LENGTH, allow_zero=True))
+    min_start_separation: float = _field(0.5, Positive(MAX_LENGTH, allow_zero=True))
+    swirl: float = _field(0.0, Number(MAX_SWIRL))
+
+    def _relations(self) -> None:
         if self.lam > self.beta:
             raise ConfigError(
                 f"teacher.lam must not exceed teacher.beta (lambda <= beta in the paper's "
@@ -455,7 +609,7 @@ class TeacherConfig:
 
 
 @dataclass(frozen=True)
-class FilterConfig:
+class FilterConfig(_Section):
     """Noise of the Null Force Filter (eqs. (1)-(3)).
 
     ``Q = q_position I`` on the position block and ``q_velocity I`` on the velocity
@@ -465,21 +619,23 @@ class FilterConfig:
     1 unit/step teacher with a constant lag of 0.17 units, which cancels in the
     velocity ``(X_t - X_{t-1}) / dt``. 0.04 is the value in the authors' group's
     public code; ``r = 0.01`` matches the default odometry noise (std 0.1).
+
+    Examples
+    --------
+    >>> FilterConfig(r=0.04).r
+    0.04
     """
 
-    q_position: float = 0.04
-    q_velocity: float = 0.04
-    r: float = 0.01
-    p0: float = 1.0
+    SECTION: ClassVar[str] = "filter"
 
-    def __post_init__(self) -> None:
-        for name in ("q_position", "q_velocity", "r", "p0"):
-            v = _positive(f"filter.{name}", getattr(self, name), maximum=MAX_VARIANCE)
-            _set(self, name, v)
+    q_position: float = _field(0.04, Positive(MAX_VARIANCE))
+    q_velocity: float = _field(0.04, Positive(MAX_VARIANCE))
+    r: float = _field(0.01, Positive(MAX_VARIANCE))
+    p0: float = _field(1.0, Positive(MAX_VARIANCE))
 
 
 @dataclass(frozen=True)
-class GNGUConfig:
+class GNGUConfig(_Section):
     """Growing Neural Gas with utility (Fritzke 1997); see :class:`dbnoil.expert.gng.GNGU`.
 
     Attributes
@@ -503,33 +659,28 @@ class GNGUConfig:
         when ``E_max / U_i > utility_k``. ``None`` turns the criterion off (plain GNG).
     passes:
         Number of passes over the (shuffled) training data.
+
+    Examples
+    --------
+    >>> GNGUConfig(max_nodes=20, utility_k=None).utility_k is None  # plain GNG
+    True
     """
 
-    max_nodes: int = 40
-    eps_b: float = 0.05
-    eps_n: float = 0.006
-    insertion_interval: int = 200
-    alpha: float = 0.5
-    decay: float = 0.0005
-    age_max: int = 100
-    utility_k: float | None = 20.0
-    passes: int = 20
+    SECTION: ClassVar[str] = "gng"
 
-    def __post_init__(self) -> None:
-        v = _integer("gng.max_nodes", self.max_nodes, minimum=2, maximum=MAX_NODES)
-        _set(self, "max_nodes", v)
-        for name in ("eps_b", "eps_n", "alpha", "decay"):
-            _set(self, name, _unit(f"gng.{name}", getattr(self, name)))
-        for name in ("insertion_interval", "age_max"):
-            v = _integer(f"gng.{name}", getattr(self, name), minimum=1, maximum=MAX_COUNT)
-            _set(self, name, v)
-        _set(self, "passes", _integer("gng.passes", self.passes, minimum=1, maximum=MAX_PASSES))
-        if self.utility_k is not None:
-            _set(self, "utility_k", _positive("gng.utility_k", self.utility_k))
+    max_nodes: int = _field(40, Integer(2, MAX_NODES))
+    eps_b: float = _field(0.05, Unit())
+    eps_n: float = _field(0.006, Unit())
+    insertion_interval: int = _field(200, Integer(1, MAX_COUNT))
+    alpha: float = _field(0.5, Unit())
+    decay: float = _field(0.0005, Unit())
+    age_max: int = _field(100, Integer(1, MAX_COUNT))
+    utility_k: float | None = _field(20.0, Positive(none_means="plain GNG"))
+    passes: int = _field(20, Integer(1, MAX_PASSES))
 
 
 @dataclass(frozen=True)
-class VocabularyConfig:
+class VocabularyConfig(_Section):
     """How GNG-U's nodes become the DBN's vocabulary and transition matrix.
 
     Attributes
@@ -559,29 +710,27 @@ class VocabularyConfig:
         data, so the simulated results are unchanged); ``"data"`` uses the ratios
         unrounded (equivariant under any change of units); ``"fixed"`` takes the
         values as they are.
+
+    Examples
+    --------
+    >>> VocabularyConfig(features="generalized_state").features
+    'generalized_state'
     """
 
-    features: Literal["generalized_error", "generalized_state"] = "generalized_error"
-    velocity_weight: float = 4.0
-    covariance_shrinkage: float = 2.0
-    covariance_floor: float = 1e-6
-    transition_smoothing: float = 0.0
-    scale: Literal["auto", "data", "fixed"] = "auto"
+    SECTION: ClassVar[str] = "vocabulary"
 
-    def __post_init__(self) -> None:
-        _choice("vocabulary.features", self.features, ("generalized_error", "generalized_state"))
-        _choice("vocabulary.scale", self.scale, ("auto", "data", "fixed"))
-        v = _positive("vocabulary.velocity_weight", self.velocity_weight, minimum=1e-6, maximum=1e6)
-        _set(self, "velocity_weight", v)
-        v = _positive("vocabulary.covariance_floor", self.covariance_floor, maximum=MAX_VARIANCE)
-        _set(self, "covariance_floor", v)
-        for name in ("covariance_shrinkage", "transition_smoothing"):
-            v = _positive(f"vocabulary.{name}", getattr(self, name), allow_zero=True)
-            _set(self, name, v)
+    features: Literal["generalized_error", "generalized_state"] = _field(
+        "generalized_error", Choice()
+    )
+    velocity_weight: float = _field(4.0, Positive(1e6, minimum=1e-6))
+    covariance_shrinkage: float = _field(2.0, Positive(allow_zero=True))
+    covariance_floor: float = _field(1e-6, Positive(MAX_VARIANCE))
+    transition_smoothing: float = _field(0.0, Positive(allow_zero=True))
+    scale: Literal["auto", "data", "fixed"] = _field("auto", Choice())
 
 
 @dataclass(frozen=True)
-class LearnerConfig:
+class LearnerConfig(_Section):
     """The online phase: the OIL learner and its incremental Q-table (Section II-B).
 
     Attributes
@@ -635,59 +784,37 @@ class LearnerConfig:
         exploring episodes lie where the trained policy never goes and pull
         clusters there: with all 4,000 episodes' pairs greedy tests on Q* reached
         the goal in 57 to 74% of 300 starts (3 seeds), with the last 1,000 in 100%.
+
+    Examples
+    --------
+    >>> lc = LearnerConfig(rho=2.0, epsilon_decay_episodes=100)
+    >>> lc.epsilon(0), round(lc.epsilon(100), 4)
+    (1.0, 0.02)
     """
 
-    policy: Literal["global", "action", "state"] = "global"
-    rho: float = 3.0
-    eta: float = 0.3
-    gamma: float = 0.3
-    epsilon_start: float = 1.0
-    epsilon_end: float = 0.02
-    epsilon_decay_episodes: int = 2000
-    epsilon_schedule: Literal["exponential", "linear"] = "exponential"
-    abnormality: Literal["chi2", "exp"] = "chi2"
-    cost_scale: float = 2.0
-    activation: Literal["position", "generalized_state"] = "position"
-    state_cost: Literal["clg_prediction", "predicted_cluster"] = "clg_prediction"
-    qstar_max_nodes: int = 40
-    qstar_episodes: int | None = 1000
+    SECTION: ClassVar[str] = "learner"
 
-    def __post_init__(self) -> None:
-        _choice("learner.policy", self.policy, ("global", "action", "state"))
-        _set(self, "rho", _positive("learner.rho", self.rho, maximum=MAX_LENGTH))
-        for name in ("eta", "gamma", "epsilon_start", "epsilon_end"):
-            _set(self, name, _unit(f"learner.{name}", getattr(self, name)))
+    policy: Literal["global", "action", "state"] = _field("global", Choice())
+    rho: float = _field(3.0, Positive(MAX_LENGTH, minimum=MIN_LENGTH))
+    eta: float = _field(0.3, Unit())
+    gamma: float = _field(0.3, Unit())
+    epsilon_start: float = _field(1.0, Unit())
+    epsilon_end: float = _field(0.02, Unit())
+    epsilon_decay_episodes: int = _field(2000, Integer(1, MAX_COUNT))
+    epsilon_schedule: Literal["exponential", "linear"] = _field("exponential", Choice())
+    abnormality: Literal["chi2", "exp"] = _field("chi2", Choice())
+    cost_scale: float = _field(2.0, Positive(MAX_LENGTH, minimum=MIN_COST_SCALE))
+    activation: Literal["position", "generalized_state"] = _field("position", Choice())
+    state_cost: Literal["clg_prediction", "predicted_cluster"] = _field("clg_prediction", Choice())
+    qstar_max_nodes: int = _field(40, Integer(2, MAX_NODES))
+    qstar_episodes: int | None = _field(1000, Integer(1, MAX_COUNT, none_means="all episodes"))
+
+    def _relations(self) -> None:
         if self.epsilon_end > self.epsilon_start:
             raise ConfigError(
                 f"learner.epsilon_end must not exceed learner.epsilon_start, got "
                 f"epsilon_end={self.epsilon_end} > epsilon_start={self.epsilon_start}"
             )
-        v = _integer(
-            "learner.epsilon_decay_episodes",
-            self.epsilon_decay_episodes,
-            minimum=1,
-            maximum=MAX_COUNT,
-        )
-        _set(self, "epsilon_decay_episodes", v)
-        _choice("learner.epsilon_schedule", self.epsilon_schedule, ("exponential", "linear"))
-        _choice("learner.abnormality", self.abnormality, ("chi2", "exp"))
-        v = _positive(
-            "learner.cost_scale", self.cost_scale, minimum=MIN_COST_SCALE, maximum=MAX_LENGTH
-        )
-        _set(self, "cost_scale", v)
-        _choice("learner.activation", self.activation, ("position", "generalized_state"))
-        _choice("learner.state_cost", self.state_cost, ("clg_prediction", "predicted_cluster"))
-        v = _integer("learner.qstar_max_nodes", self.qstar_max_nodes, minimum=2, maximum=MAX_NODES)
-        _set(self, "qstar_max_nodes", v)
-        if self.qstar_episodes is not None:
-            v = _integer(
-                "learner.qstar_episodes",
-                self.qstar_episodes,
-                minimum=1,
-                maximum=MAX_COUNT,
-                none_means="all episodes",
-            )
-            _set(self, "qstar_episodes", v)
 
     def epsilon(self, episode: int) -> float:
         """The exploration rate of (0-based) ``episode``."""
@@ -699,7 +826,7 @@ class LearnerConfig:
 
 
 @dataclass(frozen=True)
-class ExperimentConfig:
+class ExperimentConfig(_Section):
     """The baselines and the reproduction of Section III (see :mod:`dbnoil.experiments.runs`).
 
     The baselines share the OIL learner's world, actions, state table (``rho``),
@@ -736,43 +863,27 @@ class ExperimentConfig:
         The "new starts" scenario tests from starts farther than
         ``world.start_radius[1] + new_start_gap`` from the goal (units), where no
         training episode or demonstration started.
+
+    Examples
+    --------
+    >>> ExperimentConfig(n_demonstrations=50).n_demonstrations
+    50
     """
 
-    baseline_gamma: float = 0.95
-    baseline_eta: float = 0.3
-    sparse_success: float = 1.0
-    sparse_outside: float = -1.0
-    irl_cell: float = 2.0
-    irl_iterations: int = 150
-    n_demonstrations: int = 100
-    demo_seed: int = 0
-    test_seed: int = 10_000
-    tuning_seed: int = 1_000_000
-    validation_seed: int = 2_000_000
-    new_start_gap: float = 1.0
+    SECTION: ClassVar[str] = "experiment"
 
-    def __post_init__(self) -> None:
-        for name in ("baseline_gamma", "baseline_eta"):
-            _set(self, name, _unit(f"experiment.{name}", getattr(self, name)))
-        for name in ("sparse_success", "sparse_outside"):
-            _set(self, name, _number(f"experiment.{name}", getattr(self, name)))
-        _set(self, "irl_cell", _positive("experiment.irl_cell", self.irl_cell, maximum=MAX_LENGTH))
-        v = _integer("experiment.irl_iterations", self.irl_iterations, minimum=1, maximum=MAX_COUNT)
-        _set(self, "irl_iterations", v)
-        v = _integer(
-            "experiment.n_demonstrations",
-            self.n_demonstrations,
-            minimum=1,
-            maximum=MAX_DEMONSTRATIONS,
-        )
-        _set(self, "n_demonstrations", v)
-        for name in ("demo_seed", "test_seed", "tuning_seed", "validation_seed"):
-            v = _integer(f"experiment.{name}", getattr(self, name), minimum=0, maximum=MAX_SEED)
-            _set(self, name, v)
-        v = _positive(
-            "experiment.new_start_gap", self.new_start_gap, allow_zero=True, maximum=MAX_LENGTH
-        )
-        _set(self, "new_start_gap", v)
+    baseline_gamma: float = _field(0.95, Unit())
+    baseline_eta: float = _field(0.3, Unit())
+    sparse_success: float = _field(1.0, Number())
+    sparse_outside: float = _field(-1.0, Number())
+    irl_cell: float = _field(2.0, Positive(MAX_LENGTH, minimum=MIN_LENGTH))
+    irl_iterations: int = _field(150, Integer(1, MAX_COUNT))
+    n_demonstrations: int = _field(100, Integer(1, MAX_DEMONSTRATIONS))
+    demo_seed: int = _field(0, Integer(0, MAX_SEED))
+    test_seed: int = _field(10_000, Integer(0, MAX_SEED))
+    tuning_seed: int = _field(1_000_000, Integer(0, MAX_SEED))
+    validation_seed: int = _field(2_000_000, Integer(0, MAX_SEED))
+    new_start_gap: float = _field(1.0, Positive(MAX_LENGTH, allow_zero=True))
 
 
 _SECTIONS: dict[str, type] = {
@@ -812,7 +923,8 @@ class Config:
                 raise ConfigError(
                     f"Config.{name} must be a {section_cls.__name__}, got {type(value).__name__}"
                 )
-        side = math.ceil(2 * self.world.arena_half_size / self.experiment.irl_cell)
+        ratio = 2 * self.world.arena_half_size / self.experiment.irl_cell
+        side = math.ceil(ratio) if ratio <= MAX_IRL_CELLS else MAX_IRL_CELLS + 1
         if side * side > MAX_IRL_CELLS:
             raise ConfigError(
                 f"experiment.irl_cell = {self.experiment.irl_cell:g} cuts the arena "

@@ -17,11 +17,32 @@ __all__ = [
 
 
 class DbnoilError(Exception):
-    """Base class of every error that dbnoil raises on purpose."""
+    """Base class of every error that dbnoil raises on purpose.
+
+    Examples
+    --------
+    >>> from dbnoil.config import Config
+    >>> try:
+    ...     Config().with_updates(world={"dt": -1})
+    ... except DbnoilError as exc:
+    ...     print(type(exc).__name__)
+    ConfigError
+    """
 
 
 class ConfigError(DbnoilError, ValueError):
-    """A configuration value is out of range or inconsistent with another."""
+    """A configuration value is out of range or inconsistent with another.
+
+    The message names the field as ``section.field`` (and the file, for a config file).
+
+    Examples
+    --------
+    >>> from dbnoil.config import LearnerConfig
+    >>> LearnerConfig(rho=-1.0)
+    Traceback (most recent call last):
+    ...
+    dbnoil.errors.ConfigError: learner.rho must be a finite number in [1e-12, 1e+06], got -1.0
+    """
 
 
 class DataFormatError(DbnoilError, ValueError):
@@ -44,6 +65,14 @@ class DataFormatError(DbnoilError, ValueError):
         trajectory for in-memory arrays.
     field:
         The column or array name concerned, if known.
+
+    Examples
+    --------
+    >>> exc = DataFormatError("cannot parse 'a' as a number", path="d.csv", row=3, field="x")
+    >>> str(exc)
+    "file d.csv, row 3, field 'x': cannot parse 'a' as a number"
+    >>> exc.path, exc.row, exc.field, exc.trajectory
+    ('d.csv', 3, 'x', None)
     """
 
     def __init__(
@@ -73,8 +102,37 @@ class DataFormatError(DbnoilError, ValueError):
 
 
 class ModelError(DbnoilError, ValueError):
-    """A model's parameters are inconsistent (shapes, positive definiteness, stochasticity)."""
+    """A model's parameters are inconsistent (shapes, positive definiteness, stochasticity).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dbnoil.expert.dbn import ExpertDBN
+    >>> means, covariances = np.zeros((2, 4)), np.stack([np.eye(4)] * 2)
+    >>> ExpertDBN.from_parameters(means, covariances, np.array([[0.5, 0.2], [0.0, 1.0]]))
+    Traceback (most recent call last):
+    ...
+    dbnoil.errors.ModelError: invalid expert model:
+      - TransitionCPD: P(S_t+1 | S_t): row(s) 0 do not sum to 1 (e.g. 0.7)
+    """
 
 
 class ModelFormatError(DbnoilError, ValueError):
-    """A saved model or learner file is truncated, corrupted, of another version or inconsistent."""
+    """A saved model or learner file is truncated, corrupted, of another version or inconsistent.
+
+    The message starts with the file's name; the ``path`` attribute holds it too.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from dbnoil.expert.dbn import ExpertDBN
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     bad = os.path.join(tmp, "bad.npz")
+    ...     with open(bad, "wb") as fh:
+    ...         _ = fh.write(b"not a model")
+    ...     try:
+    ...         ExpertDBN.load(bad)
+    ...     except ModelFormatError as exc:
+    ...         print(str(exc).replace(bad, "bad.npz"))
+    bad.npz: not a zip archive
+    """

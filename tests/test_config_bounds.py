@@ -93,6 +93,41 @@ def test_the_issue_values_are_config_errors(updates, words):
         Config().with_updates(**updates)
 
 
+FLOAT_FIELDS = [
+    (section, f.name)
+    for section, cls in C._SECTIONS.items()
+    for f in dataclasses.fields(cls)
+    if isinstance(getattr(cls(), f.name), float) or f.name == "utility_k"
+]
+
+
+@pytest.mark.parametrize(("section", "name"), FLOAT_FIELDS)
+@pytest.mark.parametrize("value", [5e-324, 1e-310, 1e-200, 1e-160, 1e-30])
+def test_tiny_positive_values_are_accepted_or_config_errors(section, name, value):
+    """Denormal and tiny values: a Config and its memory estimate, or a ConfigError naming
+    the field; never an OverflowError or a ZeroDivisionError."""
+    try:
+        cfg = update(section, name, value)
+    except ConfigError as exc:  # the field's bound, or a check between fields
+        assert f"{section}." in str(exc) or "IRL cells" in str(exc)
+        return
+    try:
+        check_learner_memory(cfg, 100)
+    except ConfigError as exc:  # the estimate refuses the run
+        assert "needs an estimated" in str(exc)
+
+
+def test_every_field_declares_its_bound_once():
+    """Every field of every section carries a Bound, and the one checker applies it."""
+    for cls in C._SECTIONS.values():
+        for f in dataclasses.fields(cls):
+            assert isinstance(f.metadata.get("bound"), C.Bound), (cls.__name__, f.name)
+    bound = {f.name: f.metadata["bound"] for f in dataclasses.fields(C.WorldConfig)}["dt"]
+    assert bound == C.Positive(C.MAX_DT, minimum=C.MIN_DT)
+    with pytest.raises(ConfigError, match=r"world\.dt must be a finite number in \[1e-06"):
+        C.WorldConfig(dt=0.0)
+
+
 def test_the_issue_values_as_a_config_file(tmp_path):
     path = tmp_path / "c.json"
     path.write_text('{"learner": {"cost_scale": 1e-300}}')

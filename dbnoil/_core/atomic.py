@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import errno
 import os
 import re
 import signal
@@ -42,7 +41,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Literal
 
 __all__ = [
     "DEAD_WRITER_GRACE_S",
@@ -206,10 +205,9 @@ def _target_mode(path: Path) -> int:
 
 def _named(exc: OSError, path: Path) -> OSError:
     """``exc`` with ``path`` as its file name when it names none (a full disk's ``ENOSPC``)."""
-    if exc.filename is not None:
+    if exc.filename is not None or exc.errno is None:
         return exc
-    code = exc.errno if exc.errno is not None else errno.EIO
-    return OSError(code, exc.strerror or os.strerror(code), os.fspath(path))
+    return OSError(exc.errno, exc.strerror or os.strerror(exc.errno), os.fspath(path))
 
 
 @contextlib.contextmanager
@@ -242,7 +240,7 @@ def _replacing(path: Path) -> Iterator[tuple[int, str]]:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO]:
+def atomic_write(path: str | os.PathLike[str], mode: Literal["wb", "w"] = "wb") -> Iterator[IO]:
     """Open a temporary file beside ``path``; on success fsync it and rename it over ``path``.
 
     If the body raises, the temporary file is removed and ``path`` is untouched.

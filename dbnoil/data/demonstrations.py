@@ -106,7 +106,7 @@ import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -908,14 +908,14 @@ def check_moves(demos: Demonstrations) -> None:
         )
 
 
-def _kind(path: Path) -> str:
+def _kind(path: Path) -> Literal["npz", "csv"]:
     suffix = path.suffix.lower()
     if suffix not in (".npz", ".csv"):
         raise DataFormatError(
             f"unknown file suffix {path.suffix!r}; demonstrations are stored as .npz or .csv",
             path=str(path),
         )
-    return suffix[1:]
+    return "npz" if suffix == ".npz" else "csv"
 
 
 def _encode_strings(values: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:

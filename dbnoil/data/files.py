@@ -197,7 +197,7 @@ def read_csv_tracks(
         resample,
         max_gap,
         preamble=preamble,
-        id_kind="auto" if preamble is None else preamble["ids"],
+        id_kind="auto" if preamble is None else preamble["ids"],  # type: ignore[arg-type]
     )
 
 

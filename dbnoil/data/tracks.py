@@ -30,6 +30,7 @@ from dbnoil.data.trajectory import (
     MIN_LENGTH,
     DataSource,
     DemonstrationsWarning,
+    IdKind,
     LoadedTracks,
     LoadReport,
     RowLocator,
@@ -160,7 +161,7 @@ def _resolve_columns(
 # cells -> arrays
 
 
-def _parse_ids(values: list[Any], where: RowLocator, col: str, kind: str) -> list[TrajectoryId]:
+def _parse_ids(values: list[Any], where: RowLocator, col: str, kind: IdKind) -> list[TrajectoryId]:
     """Ids from cells: ``kind`` ``"auto"`` (ints if every cell is one), ``int``, ``str``, ``mixed``."""
 
     def as_text(i: int, v: Any) -> str:
@@ -330,7 +331,7 @@ def _assemble(
     max_gap: float | None,
     *,
     preamble: dict[str, str] | None,
-    id_kind: str = "auto",
+    id_kind: IdKind = "auto",
     stacklevel: int = 4,
 ) -> LoadedTracks:
     """Parse the columns, group, drop duplicates, split, resample; see the module docs."""
@@ -460,24 +461,24 @@ def _assemble(
         resample=resample,
         max_gap=max_gap,
     )
-    where = "" if path is None else f"{path}: "
+    prefix = "" if path is None else f"{path}: "
     if spec.unused:
         warnings.warn(
-            f"{where}column(s) {list(spec.unused)} not used (give them in position_columns to "
+            f"{prefix}column(s) {list(spec.unused)} not used (give them in position_columns to "
             "use them as coordinates, or in ignore_columns to silence this warning)",
             DemonstrationsWarning,
             stacklevel=stacklevel,
         )
     if n_dup:
         warnings.warn(
-            f"{where}dropped {n_dup} exact duplicate row(s) (same id, time and values)",
+            f"{prefix}dropped {n_dup} exact duplicate row(s) (same id, time and values)",
             DemonstrationsWarning,
             stacklevel=stacklevel,
         )
     if dropped:
         shown = ", ".join(repr(d) for d in dropped[:5]) + (" ..." if len(dropped) > 5 else "")
         warnings.warn(
-            f"{where}dropped {len(dropped)} piece(s) with fewer than {MIN_LENGTH} samples after "
+            f"{prefix}dropped {len(dropped)} piece(s) with fewer than {MIN_LENGTH} samples after "
             f"max_gap/resample: {shown}",
             DemonstrationsWarning,
             stacklevel=stacklevel,

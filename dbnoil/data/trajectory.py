@@ -13,7 +13,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, NamedTuple, Union
+from typing import Any, Literal, NamedTuple, Union
 
 import numpy as np
 
@@ -49,6 +49,10 @@ FORMAT_VERSION = 2
 DT_TOLERANCE = 0.01
 
 TrajectoryId = Union[int, str]  # noqa: UP007 (used at run time in isinstance-free aliases)
+#: How a loader reads the ids of a column: ``"auto"`` (integers if every cell is one, else
+#: labels), ``"int"``, ``"str"`` or ``"mixed"`` (a CSV's first line says which), ``"given"``
+#: (already typed: an NPZ file, or demonstrations in memory).
+IdKind = Literal["auto", "int", "str", "mixed", "given"]
 
 _NATIVE_POSITIONS = ("x", "y", "z")
 _NATIVE_ID, _NATIVE_TIME = "trajectory_id", "t"
@@ -75,7 +79,20 @@ MAX_CSV_BYTES = 2**30
 
 
 class DemonstrationsWarning(UserWarning):
-    """Something in recorded tracks was dropped or left unused (never silently)."""
+    """Something in recorded tracks was dropped or left unused (never silently).
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from dbnoil.data.demonstrations import Demonstrations
+    >>> demos = Demonstrations.from_arrays([[[0.0], [1.0], [2.0], [9.0], [10.0]]],
+    ...                                    times=[[0, 1, 2, 9, 10]])
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     pieces = demos.resample(max_gap=2.0)
+    >>> pieces.ids, caught[0].category.__name__
+    (('0#1',), 'DemonstrationsWarning')
+    """
 
 
 @dataclass(frozen=True)
@@ -170,6 +187,13 @@ class Trajectory:
         Observed (odometry) positions, shape ``(T, d)``.
     true_z : numpy.ndarray or None
         True positions, shape ``(T, d)``, when known.
+
+    Examples
+    --------
+    >>> from dbnoil.data.demonstrations import Demonstrations
+    >>> traj = Demonstrations.from_arrays([np.zeros((4, 2))], dt=0.5, ids=["a"])[0]
+    >>> traj, len(traj), traj.t.tolist()
+    (Trajectory(id='a', T=4), 4, [0.0, 0.5, 1.0, 1.5])
     """
 
     id: int | str
