@@ -57,14 +57,28 @@ and compares it with the machine's memory. Config files are read with
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
-import numbers
 import os
-import typing
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
+from dbnoil._core.bounds import (
+    MAX_COUNT,
+    MAX_LENGTH,
+    MAX_MAGNITUDE,
+    Bound,
+    Choice,
+    Integer,
+    Number,
+    Pair,
+    Point,
+    Points,
+    Positive,
+    Section,
+    Unit,
+    bounded,
+    check_fields,
+)
 from dbnoil._core.safe_reading import parse_json, read_json_file
 from dbnoil.errors import ConfigError
 
@@ -112,17 +126,11 @@ MAX_NODES = 10_000
 MAX_PASSES = 10_000
 #: ``experiment.n_demonstrations``: the CLI's bound on demonstrations.
 MAX_DEMONSTRATIONS = 100_000
-#: Counts that size only loops.
-MAX_COUNT = 10**9
-#: Lengths (units) and speeds (units/s).
-MAX_LENGTH = 1e6
 #: Lengths that divide (``learner.rho``, ``experiment.irl_cell``): at least this, so that the
 #: counts they size (``(2 arena_half_size / rho)^d`` Q-table cells) stay far from float overflow.
 MIN_LENGTH = 1e-12
 #: Squared lengths and variances (units^2).
 MAX_VARIANCE = MAX_LENGTH**2
-#: Every other real number.
-MAX_MAGNITUDE = 1e12
 #: ``world.dt`` (s).
 MIN_DT, MAX_DT = 1e-6, 1e6
 #: ``learner.cost_scale``: distances are divided by it.
@@ -135,320 +143,8 @@ MAX_SWIRL = 89.0
 MAX_IRL_CELLS = 10**6
 
 
-def _is_number(value: Any) -> bool:
-    """A real number that is not a boolean (``True`` is not ``1`` here).
-
-    Python and numpy ints and floats qualify (numpy's booleans are not
-    :class:`numbers.Real`); strings, ``None`` and sequences do not.
-    """
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
-def _show(value: Any) -> str:
-    """``repr(value)``, safe and short: an integer too long to print is described instead."""
-    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
-        v = int(value)
-        if v.bit_length() > 128:
-            digits = int(v.bit_length() * math.log10(2)) + 1
-            return f"an integer of about {digits} digits"
-    try:
-        text = repr(value)
-    except Exception:  # a repr that fails (or an int beyond Python's print limit)
-        text = f"<{type(value).__name__}>"
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def _describe(value: Any) -> str:
-    return f"{_show(value)} ({type(value).__name__})"
-
-
-def _to_float(name: str, value: Any, what: str) -> float:
-    """``float(value)``, or a :class:`ConfigError` when it overflows or is not finite."""
-    try:
-        v = float(value)
-    except (OverflowError, ValueError, TypeError) as exc:
-        raise ConfigError(
-            f"{name} must be {what}, got {_show(value)} (out of float range)"
-        ) from exc
-    if not math.isfinite(v):
-        raise ConfigError(f"{name} must be {what}, got {_show(value)}")
-    return v
-
-
-def _g(x: float) -> str:
-    return f"{x:g}"
-
-
-def _number(name: str, value: Any, *, maximum: float = MAX_MAGNITUDE) -> float:
-    """``value`` as a finite float with ``|value| <= maximum``, or a :class:`ConfigError`."""
-    what = f"a finite number in [-{_g(maximum)}, {_g(maximum)}]"
-    if not _is_number(value):
-        raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
-    v = _to_float(name, value, what)
-    if abs(v) > maximum:
-        raise ConfigError(f"{name} must be {what}, got {_show(value)}")
-    return v
-
-
-def _positive(
-    name: str,
-    value: Any,
-    *,
-    allow_zero: bool = False,
-    maximum: float = MAX_MAGNITUDE,
-    minimum: float | None = None,
-) -> float:
-    """``value`` as a finite float ``> 0`` (``>= 0`` with ``allow_zero``), at most ``maximum``.
-
-    ``minimum``: a positive lower bound instead (for values that divide).
-    """
-    if minimum is not None:
-        bound = f"in [{_g(minimum)}, {_g(maximum)}]"
-    else:
-        bound = f"{'>= 0' if allow_zero else '> 0'} and <= {_g(maximum)}"
-    what = f"a finite number {bound}"
-    if not _is_number(value):
-        raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
-    v = _to_float(name, value, what)
-    if minimum is not None:
-        ok = minimum <= v <= maximum
-    else:
-        ok = (v >= 0 if allow_zero else v > 0) and v <= maximum
-    if not ok:
-        raise ConfigError(f"{name} must be {what}, got {_show(value)}")
-    return v
-
-
-def _unit(name: str, value: Any) -> float:
-    """``value`` as a float in ``[0, 1]``."""
-    if not _is_number(value):
-        raise ConfigError(f"{name} must be a number in [0, 1], got {_describe(value)}")
-    v = _to_float(name, value, "a number in [0, 1]")
-    if not 0 <= v <= 1:
-        raise ConfigError(f"{name} must lie in [0, 1], got {_show(value)}")
-    return v
-
-
-def _integer(
-    name: str, value: Any, *, minimum: int, maximum: int, none_means: str | None = None
-) -> int:
-    """``value`` as an int in ``[minimum, maximum]`` (booleans and floats are refused)."""
-    what = f"an integer in [{minimum}, {maximum:,}]"
-    if none_means is not None:
-        what += f" or None ({none_means})"
-    if not isinstance(value, numbers.Integral) or isinstance(value, bool):
-        raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
-    v = int(value)
-    if not minimum <= v <= maximum:
-        raise ConfigError(f"{name} must be {what}, got {_show(v)}")
-    return v
-
-
-def _pair(name: str, value: Any, *, maximum: float = MAX_LENGTH) -> tuple[float, float]:
-    """``value`` as a pair of finite floats (a list or tuple of two numbers)."""
-    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
-        value = value.tolist()  # a numpy array of 2 numbers
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{name} must be a pair of numbers, got {_describe(value)}")
-    if len(value) != 2:
-        raise ConfigError(f"{name} must have 2 numbers, got {len(value)}: {_show(value)}")
-    return (
-        _number(f"{name}[0]", value[0], maximum=maximum),
-        _number(f"{name}[1]", value[1], maximum=maximum),
-    )
-
-
-def _point(name: str, value: Any, dim: int, *, origin: bool = False) -> tuple[float, ...]:
-    """``value`` as ``dim`` finite floats; ``None`` (or, with ``origin``, a zero point of
-    another length) is the origin."""
-    if value is None:
-        return (0.0,) * dim
-    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
-        value = value.tolist()
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{name} must be {dim} numbers, got {_describe(value)}")
-    nums = tuple(_number(f"{name}[{i}]", v, maximum=MAX_LENGTH) for i, v in enumerate(value))
-    if len(nums) != dim:
-        if origin and all(v == 0 for v in nums):
-            return (0.0,) * dim
-        raise ConfigError(
-            f"{name} must have {dim} numbers (world.dim = {dim}), got {len(nums)}: {_show(value)}"
-        )
-    return nums
-
-
-#: ``world.extra_goals``, ``world.start_points``: at most this many points.
-MAX_POINTS = 100_000
-
-
-def _points(name: str, value: Any, dim: int) -> tuple[tuple[float, ...], ...]:
-    """``value`` as a tuple of points of ``dim`` finite floats each."""
-    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
-        value = value.tolist()
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{name} must be a list of points, got {_describe(value)}")
-    if len(value) > MAX_POINTS:
-        raise ConfigError(f"{name} holds {len(value)} points; at most {MAX_POINTS}")
-    return tuple(_point(f"{name}[{i}]", p, dim) for i, p in enumerate(value))
-
-
-def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
-    """``value`` if it is one of the strings ``choices``."""
-    if not isinstance(value, str) or value not in choices:
-        known = ", ".join(repr(c) for c in choices[:-1]) + f" or {choices[-1]!r}"
-        raise ConfigError(f"{name} must be {known}, got {_describe(value)}")
-    return value
-
-
-def _set(obj: Any, name: str, value: Any) -> None:
-    object.__setattr__(obj, name, value)
-
-
-# ---------------------------------------------------------------- the declared bounds
 @dataclass(frozen=True)
-class Bound:
-    """What one config field may hold; :meth:`check` returns the value it stands for.
-
-    Each field of a section declares its bound once, next to its default
-    (``dt: float = _field(0.5, Positive(MAX_DT, minimum=MIN_DT))``), and one function,
-    :func:`check_fields`, checks them all when the section is built. ``none_means``: the
-    field may be ``None``, which means this (``None`` is then returned as it is).
-    """
-
-    none_means: str | None = field(default=None, kw_only=True)
-
-    def check(self, name: str, value: Any, section: Any) -> Any:
-        """``value`` as the field ``name`` of ``section`` holds it, or a :class:`ConfigError`."""
-        raise NotImplementedError
-
-
-@dataclass(frozen=True)
-class Number(Bound):
-    """A finite real number of magnitude at most ``maximum``."""
-
-    maximum: float = MAX_MAGNITUDE
-
-    def check(self, name: str, value: Any, section: Any) -> Any:
-        return _number(name, value, maximum=self.maximum)
-
-
-@dataclass(frozen=True)
-class Positive(Bound):
-    """A finite number ``> 0`` (``>= 0`` with ``allow_zero``; ``>= minimum`` when given), at most
-    ``maximum``."""
-
-    maximum: float = MAX_MAGNITUDE
-    minimum: float | None = None
-    allow_zero: bool = False
-
-    def check(self, name: str, value: Any, section: Any) -> Any:
-        return _positive(
-            name, value, allow_zero=self.allow_zero, maximum=self.maximum, minimum=self.minimum
-        )
-
-
-@dataclass(frozen=True)
-class Unit(Bound):
-    """A number in ``[0, 1]``."""
-
-    def check(self, name: str, value: Any, section: Any) -> Any:
-        return _unit(name, value)
-
-
-@dataclass(frozen=True)
-class Integer(Bound):
-    """An integer in ``[minimum, maximum]`` (booleans and floats are refused)."""
-
-    minimum: int = 0
-    maximum: int = MAX_COUNT
-
-    def check(self, name: str, value: Any, section: Any) -> Any:
-        return _integer(
-            name, value, minimum=self.minimum, maximum=self.maximum, none_means=self.none_means
-        )
-
-
-@dataclass(frozen=True)
-class Choice(Bound):
-    """One of the strings of the field's ``Literal[...]`` type."""
-
-    def check(self, name: str, value: Any, section: Any) -> Any:
-        return _choice(name, value, _literal_choices(type(section), name.rpartition(".")[2]))
-
-
-@dataclass(frozen=True)
-class Pair(Bound):
-    """Two finite numbers of magnitude at most ``maximum``."""
-
-    maximum: float = MAX_LENGTH
-
-    def check(self, name: str, value: Any, section: Any) -> Any:
-        return _pair(name, value, maximum=self.maximum)
-
-
-@dataclass(frozen=True)
-class Point(Bound):
-    """``section.dim`` lengths; ``None`` (or, with ``origin``, a zero point of another length)
-    is the origin."""
-
-    origin: bool = False
-
-    def check(self, name: str, value: Any, section: Any) -> Any:
-        return _point(name, value, section.dim, origin=self.origin)
-
-
-@dataclass(frozen=True)
-class Points(Bound):
-    """At most :data:`MAX_POINTS` points of ``section.dim`` lengths."""
-
-    def check(self, name: str, value: Any, section: Any) -> Any:
-        return _points(name, value, section.dim)
-
-
-def _field(default: Any, bound: Bound) -> Any:
-    """A dataclass field with its default and its declared :class:`Bound`."""
-    return field(default=default, metadata={"bound": bound})
-
-
-@functools.cache
-def _literal_choices(cls: type, name: str) -> tuple[str, ...]:
-    """The strings of the ``Literal[...]`` type of field ``name`` of ``cls``."""
-    return tuple(typing.get_args(typing.get_type_hints(cls)[name]))
-
-
-def check_fields(section: Any) -> None:
-    """Check (and normalize) every field of a config section against its declared bound.
-
-    Fields in declaration order, those whose bound depends on ``dim`` (points) last.
-    Raises :class:`ConfigError` naming ``<section>.<field>``.
-    """
-    prefix = section.SECTION
-    fields = sorted(
-        dataclasses.fields(section), key=lambda f: isinstance(f.metadata["bound"], (Point, Points))
-    )
-    for f in fields:
-        bound: Bound = f.metadata["bound"]
-        value = getattr(section, f.name)
-        if value is None and bound.none_means is not None:
-            continue
-        _set(section, f.name, bound.check(f"{prefix}.{f.name}", value, section))
-
-
-class _Section:
-    """A config section: its fields checked by :func:`check_fields`, then :meth:`_relations`."""
-
-    SECTION: ClassVar[str]
-
-    def __post_init__(self) -> None:
-        check_fields(self)
-        self._relations()
-
-    def _relations(self) -> None:
-        """Checks that involve several fields (none by default)."""
-
-
-@dataclass(frozen=True)
-class WorldConfig(_Section):
+class WorldConfig(Section):
     """The goal-tracking arena (Section III-A and III-C of the paper).
 
     Attributes
@@ -501,18 +197,18 @@ class WorldConfig(_Section):
 
     SECTION: ClassVar[str] = "world"
 
-    arena_half_size: float = _field(25.0, Positive(MAX_LENGTH))
-    goal: tuple[float, ...] | None = _field(None, Point(origin=True))
-    goal_radius: float = _field(1.5, Positive(MAX_LENGTH))
-    dt: float = _field(0.5, Positive(MAX_DT, minimum=MIN_DT))
-    max_steps: int = _field(200, Integer(1, MAX_STEPS))
-    max_speed: float = _field(4.0, Positive(MAX_LENGTH))
-    start_radius: tuple[float, float] = _field((12.0, 22.0), Pair(MAX_LENGTH))
-    dim: int = _field(2, Integer(1, 3))
-    arena_center: tuple[float, ...] | None = _field(None, Point(origin=True))
-    extra_goals: tuple[tuple[float, ...], ...] = _field((), Points())
-    start_points: tuple[tuple[float, ...], ...] = _field((), Points())
-    start_spread: float = _field(0.0, Positive(MAX_LENGTH, allow_zero=True))
+    arena_half_size: float = bounded(25.0, Positive(MAX_LENGTH))
+    goal: tuple[float, ...] | None = bounded(None, Point(origin=True))
+    goal_radius: float = bounded(1.5, Positive(MAX_LENGTH))
+    dt: float = bounded(0.5, Positive(MAX_DT, minimum=MIN_DT))
+    max_steps: int = bounded(200, Integer(1, MAX_STEPS))
+    max_speed: float = bounded(4.0, Positive(MAX_LENGTH))
+    start_radius: tuple[float, float] = bounded((12.0, 22.0), Pair(MAX_LENGTH))
+    dim: int = bounded(2, Integer(1, 3))
+    arena_center: tuple[float, ...] | None = bounded(None, Point(origin=True))
+    extra_goals: tuple[tuple[float, ...], ...] = bounded((), Points())
+    start_points: tuple[tuple[float, ...], ...] = bounded((), Points())
+    start_spread: float = bounded(0.0, Positive(MAX_LENGTH, allow_zero=True))
 
     def _relations(self) -> None:
         L = self.arena_half_size
@@ -549,7 +245,7 @@ class WorldConfig(_Section):
 
 
 @dataclass(frozen=True)
-class TeacherConfig(_Section):
+class TeacherConfig(Section):
     """The teacher's static force field and its odometry (Section III-A).
 
     The teacher's velocity is ``G(r) = (beta - lam * exp(-r^2 / psi)) * r_hat`` with
@@ -592,13 +288,13 @@ class TeacherConfig(_Section):
 
     SECTION: ClassVar[str] = "teacher"
 
-    beta: float = _field(2.0, Positive(MAX_LENGTH))
-    lam: float = _field(1.5, Positive(MAX_LENGTH, allow_zero=True))
-    psi: float = _field(30.0, Positive(MAX_VARIANCE))
-    motion_noise: float = _field(0.05, Positive(MAX_LENGTH, allow_zero=True))
-    odometry_noise: float = _field(0.1, Positive(MAX_LENGTH, allow_zero=True))
-    min_start_separation: float = _field(0.5, Positive(MAX_LENGTH, allow_zero=True))
-    swirl: float = _field(0.0, Number(MAX_SWIRL))
+    beta: float = bounded(2.0, Positive(MAX_LENGTH))
+    lam: float = bounded(1.5, Positive(MAX_LENGTH, allow_zero=True))
+    psi: float = bounded(30.0, Positive(MAX_VARIANCE))
+    motion_noise: float = bounded(0.05, Positive(MAX_LENGTH, allow_zero=True))
+    odometry_noise: float = bounded(0.1, Positive(MAX_LENGTH, allow_zero=True))
+    min_start_separation: float = bounded(0.5, Positive(MAX_LENGTH, allow_zero=True))
+    swirl: float = bounded(0.0, Number(MAX_SWIRL))
 
     def _relations(self) -> None:
         if self.lam > self.beta:
@@ -609,7 +305,7 @@ class TeacherConfig(_Section):
 
 
 @dataclass(frozen=True)
-class FilterConfig(_Section):
+class FilterConfig(Section):
     """Noise of the Null Force Filter (eqs. (1)-(3)).
 
     ``Q = q_position I`` on the position block and ``q_velocity I`` on the velocity
@@ -628,14 +324,14 @@ class FilterConfig(_Section):
 
     SECTION: ClassVar[str] = "filter"
 
-    q_position: float = _field(0.04, Positive(MAX_VARIANCE))
-    q_velocity: float = _field(0.04, Positive(MAX_VARIANCE))
-    r: float = _field(0.01, Positive(MAX_VARIANCE))
-    p0: float = _field(1.0, Positive(MAX_VARIANCE))
+    q_position: float = bounded(0.04, Positive(MAX_VARIANCE))
+    q_velocity: float = bounded(0.04, Positive(MAX_VARIANCE))
+    r: float = bounded(0.01, Positive(MAX_VARIANCE))
+    p0: float = bounded(1.0, Positive(MAX_VARIANCE))
 
 
 @dataclass(frozen=True)
-class GNGUConfig(_Section):
+class GNGUConfig(Section):
     """Growing Neural Gas with utility (Fritzke 1997); see :class:`dbnoil.expert.gng.GNGU`.
 
     Attributes
@@ -668,19 +364,19 @@ class GNGUConfig(_Section):
 
     SECTION: ClassVar[str] = "gng"
 
-    max_nodes: int = _field(40, Integer(2, MAX_NODES))
-    eps_b: float = _field(0.05, Unit())
-    eps_n: float = _field(0.006, Unit())
-    insertion_interval: int = _field(200, Integer(1, MAX_COUNT))
-    alpha: float = _field(0.5, Unit())
-    decay: float = _field(0.0005, Unit())
-    age_max: int = _field(100, Integer(1, MAX_COUNT))
-    utility_k: float | None = _field(20.0, Positive(none_means="plain GNG"))
-    passes: int = _field(20, Integer(1, MAX_PASSES))
+    max_nodes: int = bounded(40, Integer(2, MAX_NODES))
+    eps_b: float = bounded(0.05, Unit())
+    eps_n: float = bounded(0.006, Unit())
+    insertion_interval: int = bounded(200, Integer(1, MAX_COUNT))
+    alpha: float = bounded(0.5, Unit())
+    decay: float = bounded(0.0005, Unit())
+    age_max: int = bounded(100, Integer(1, MAX_COUNT))
+    utility_k: float | None = bounded(20.0, Positive(none_means="plain GNG"))
+    passes: int = bounded(20, Integer(1, MAX_PASSES))
 
 
 @dataclass(frozen=True)
-class VocabularyConfig(_Section):
+class VocabularyConfig(Section):
     """How GNG-U's nodes become the DBN's vocabulary and transition matrix.
 
     Attributes
@@ -719,18 +415,18 @@ class VocabularyConfig(_Section):
 
     SECTION: ClassVar[str] = "vocabulary"
 
-    features: Literal["generalized_error", "generalized_state"] = _field(
+    features: Literal["generalized_error", "generalized_state"] = bounded(
         "generalized_error", Choice()
     )
-    velocity_weight: float = _field(4.0, Positive(1e6, minimum=1e-6))
-    covariance_shrinkage: float = _field(2.0, Positive(allow_zero=True))
-    covariance_floor: float = _field(1e-6, Positive(MAX_VARIANCE))
-    transition_smoothing: float = _field(0.0, Positive(allow_zero=True))
-    scale: Literal["auto", "data", "fixed"] = _field("auto", Choice())
+    velocity_weight: float = bounded(4.0, Positive(1e6, minimum=1e-6))
+    covariance_shrinkage: float = bounded(2.0, Positive(allow_zero=True))
+    covariance_floor: float = bounded(1e-6, Positive(MAX_VARIANCE))
+    transition_smoothing: float = bounded(0.0, Positive(allow_zero=True))
+    scale: Literal["auto", "data", "fixed"] = bounded("auto", Choice())
 
 
 @dataclass(frozen=True)
-class LearnerConfig(_Section):
+class LearnerConfig(Section):
     """The online phase: the OIL learner and its incremental Q-table (Section II-B).
 
     Attributes
@@ -794,20 +490,20 @@ class LearnerConfig(_Section):
 
     SECTION: ClassVar[str] = "learner"
 
-    policy: Literal["global", "action", "state"] = _field("global", Choice())
-    rho: float = _field(3.0, Positive(MAX_LENGTH, minimum=MIN_LENGTH))
-    eta: float = _field(0.3, Unit())
-    gamma: float = _field(0.3, Unit())
-    epsilon_start: float = _field(1.0, Unit())
-    epsilon_end: float = _field(0.02, Unit())
-    epsilon_decay_episodes: int = _field(2000, Integer(1, MAX_COUNT))
-    epsilon_schedule: Literal["exponential", "linear"] = _field("exponential", Choice())
-    abnormality: Literal["chi2", "exp"] = _field("chi2", Choice())
-    cost_scale: float = _field(2.0, Positive(MAX_LENGTH, minimum=MIN_COST_SCALE))
-    activation: Literal["position", "generalized_state"] = _field("position", Choice())
-    state_cost: Literal["clg_prediction", "predicted_cluster"] = _field("clg_prediction", Choice())
-    qstar_max_nodes: int = _field(40, Integer(2, MAX_NODES))
-    qstar_episodes: int | None = _field(1000, Integer(1, MAX_COUNT, none_means="all episodes"))
+    policy: Literal["global", "action", "state"] = bounded("global", Choice())
+    rho: float = bounded(3.0, Positive(MAX_LENGTH, minimum=MIN_LENGTH))
+    eta: float = bounded(0.3, Unit())
+    gamma: float = bounded(0.3, Unit())
+    epsilon_start: float = bounded(1.0, Unit())
+    epsilon_end: float = bounded(0.02, Unit())
+    epsilon_decay_episodes: int = bounded(2000, Integer(1, MAX_COUNT))
+    epsilon_schedule: Literal["exponential", "linear"] = bounded("exponential", Choice())
+    abnormality: Literal["chi2", "exp"] = bounded("chi2", Choice())
+    cost_scale: float = bounded(2.0, Positive(MAX_LENGTH, minimum=MIN_COST_SCALE))
+    activation: Literal["position", "generalized_state"] = bounded("position", Choice())
+    state_cost: Literal["clg_prediction", "predicted_cluster"] = bounded("clg_prediction", Choice())
+    qstar_max_nodes: int = bounded(40, Integer(2, MAX_NODES))
+    qstar_episodes: int | None = bounded(1000, Integer(1, MAX_COUNT, none_means="all episodes"))
 
     def _relations(self) -> None:
         if self.epsilon_end > self.epsilon_start:
@@ -826,7 +522,7 @@ class LearnerConfig(_Section):
 
 
 @dataclass(frozen=True)
-class ExperimentConfig(_Section):
+class ExperimentConfig(Section):
     """The baselines and the reproduction of Section III (see :mod:`dbnoil.experiments.runs`).
 
     The baselines share the OIL learner's world, actions, state table (``rho``),
@@ -872,18 +568,18 @@ class ExperimentConfig(_Section):
 
     SECTION: ClassVar[str] = "experiment"
 
-    baseline_gamma: float = _field(0.95, Unit())
-    baseline_eta: float = _field(0.3, Unit())
-    sparse_success: float = _field(1.0, Number())
-    sparse_outside: float = _field(-1.0, Number())
-    irl_cell: float = _field(2.0, Positive(MAX_LENGTH, minimum=MIN_LENGTH))
-    irl_iterations: int = _field(150, Integer(1, MAX_COUNT))
-    n_demonstrations: int = _field(100, Integer(1, MAX_DEMONSTRATIONS))
-    demo_seed: int = _field(0, Integer(0, MAX_SEED))
-    test_seed: int = _field(10_000, Integer(0, MAX_SEED))
-    tuning_seed: int = _field(1_000_000, Integer(0, MAX_SEED))
-    validation_seed: int = _field(2_000_000, Integer(0, MAX_SEED))
-    new_start_gap: float = _field(1.0, Positive(MAX_LENGTH, allow_zero=True))
+    baseline_gamma: float = bounded(0.95, Unit())
+    baseline_eta: float = bounded(0.3, Unit())
+    sparse_success: float = bounded(1.0, Number())
+    sparse_outside: float = bounded(-1.0, Number())
+    irl_cell: float = bounded(2.0, Positive(MAX_LENGTH, minimum=MIN_LENGTH))
+    irl_iterations: int = bounded(150, Integer(1, MAX_COUNT))
+    n_demonstrations: int = bounded(100, Integer(1, MAX_DEMONSTRATIONS))
+    demo_seed: int = bounded(0, Integer(0, MAX_SEED))
+    test_seed: int = bounded(10_000, Integer(0, MAX_SEED))
+    tuning_seed: int = bounded(1_000_000, Integer(0, MAX_SEED))
+    validation_seed: int = bounded(2_000_000, Integer(0, MAX_SEED))
+    new_start_gap: float = bounded(1.0, Positive(MAX_LENGTH, allow_zero=True))
 
 
 _SECTIONS: dict[str, type] = {

@@ -52,6 +52,7 @@ import numpy as np
 import pytest
 
 import dbnoil
+from dbnoil._core.persistence import header_digest
 from dbnoil.errors import DbnoilError
 
 SEED = 20261215
@@ -591,6 +592,8 @@ def _with_header(data: bytes, change: Callable[[dict], None]) -> bytes:
         if name == "header.json":
             header = json.loads(content)
             change(header)
+            if "header_sha256" in header:  # the digest kept consistent with the edit
+                header["header_sha256"] = header_digest(header)
             content = json.dumps(header).encode()
         out.append(member(name, content))
     return raw_zip(out)

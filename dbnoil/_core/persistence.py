@@ -27,6 +27,12 @@ No other member is allowed. Every container header has these keys:
     The version of that kind's layout (:data:`EXPERT_FORMAT_VERSION` for experts).
 ``dbnoil_version`` (str)
     The dbnoil release that wrote the file (informational).
+``header_sha256`` (str; from the version of each kind named in :func:`register_format`)
+    The lower-case hex SHA-256 of the header itself, without this key, written in the
+    canonical form of :func:`header_digest` (sorted keys, no white space, ASCII): every
+    key of the header, and so (through ``arrays``) every array, is covered, so that an
+    edited ``dt``, metadata or config is refused as corrupted. Files of the versions
+    before (dbnoil 0.1) have no digest and are read as before.
 ``arrays`` (list)
     One object per array member: ``name`` (str), ``member`` (``name + ".npy"``),
     ``dtype`` (numpy's ``dtype.str``, e.g. ``"<f8"``, ``"<i8"``, ``"|b1"``),
@@ -36,7 +42,8 @@ No other member is allowed. Every container header has these keys:
     are refused when writing and when reading.
 
 plus the kind's own keys. JSON numbers are finite (``NaN`` and ``Infinity`` are
-refused) and object keys are unique.
+refused) and object keys are unique; ``header.json`` holds at most
+:data:`MAX_HEADER_BYTES` (8 MiB) and :data:`MAX_HEADER_ELEMENTS` (a million) values.
 
 Versioning
 ----------
@@ -62,7 +69,6 @@ Each file kind documents its layout in its own module, next to this container:
 :func:`register_format`.
 """
 
-
 from __future__ import annotations
 
 import hashlib
@@ -82,10 +88,14 @@ from dbnoil._version import __version__
 from dbnoil.errors import ModelError, ModelFormatError
 
 __all__ = [
+    "MAX_HEADER_BYTES",
+    "MAX_HEADER_ELEMENTS",
     "RESERVED_KEYS",
     "format_error",
+    "header_digest",
     "read_container",
     "register_format",
+    "same_layout",
     "write_container",
 ]
 
@@ -103,21 +113,64 @@ _FORMAT_VERSIONS: dict[str, int] = {}
 #: ``version`` to ``version + 1``.
 _MIGRATIONS: dict[tuple[str, int], Migration] = {}
 
+#: The first version of each kind whose header carries ``header_sha256``.
+_DIGEST_SINCE: dict[str, int] = {}
 
-def register_format(kind: str, version: int, migrations: Mapping[int, Migration]) -> None:
+
+def register_format(
+    kind: str,
+    version: int,
+    migrations: Mapping[int, Migration],
+    *,
+    header_digest_since: int | None = None,
+) -> None:
     """Declare file kind ``"dbnoil-<kind>"`` at ``version``, with ``migrations[v]``
-    bringing a file of version ``v`` to ``v + 1``."""
+    bringing a file of version ``v`` to ``v + 1``; files of version
+    ``header_digest_since`` and later carry (and must carry) ``header_sha256``."""
     _FORMAT_VERSIONS[kind] = int(version)
     for v, migrate in migrations.items():
         _MIGRATIONS[(kind, int(v))] = migrate
+    if header_digest_since is not None:
+        _DIGEST_SINCE[kind] = int(header_digest_since)
+
+
+def same_layout(
+    header: dict[str, Any], arrays: dict[str, np.ndarray]
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The migration to a version that changed nothing but the container (the version that
+    added ``header_sha256``): ``header`` and ``arrays`` as they are."""
+    return header, arrays
+
+
+def header_digest(header: Mapping[str, Any]) -> str:
+    """The ``header_sha256`` of a container header: the SHA-256 of its canonical JSON
+    (sorted keys, no white space, ASCII), without the ``header_sha256`` key itself.
+
+    Examples
+    --------
+    >>> header_digest({"b": 1, "a": [0.5]}) == header_digest({"a": [0.5], "b": 1})
+    True
+    >>> len(header_digest({}))
+    64
+    """
+    body = {k: v for k, v in header.items() if k != _DIGEST_KEY}
+    text = json.dumps(
+        body, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False
+    )
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
+
 
 _HEADER_MEMBER = "header.json"
+_DIGEST_KEY = "header_sha256"
 _TABLE_KEYS = frozenset({"name", "member", "dtype", "shape", "sha256"})
-RESERVED_KEYS = ("format", "format_version", "dbnoil_version", "arrays")
+RESERVED_KEYS = ("format", "format_version", "dbnoil_version", "arrays", _DIGEST_KEY)
 _NAME_RE = re.compile(r"[A-Za-z0-9_]+(/[A-Za-z0-9_]+)*")
 _SHA_RE = re.compile(r"[0-9a-f]{64}")
 _ALLOWED_KINDS = frozenset("biuf")
-_MAX_HEADER_BYTES = 64 * 2**20
+#: The largest ``header.json`` read (bytes; dbnoil's own are about 10 KiB).
+MAX_HEADER_BYTES = 8 * 2**20
+#: The most values (objects, lists, numbers, strings) a ``header.json`` may hold.
+MAX_HEADER_ELEMENTS = 1_000_000
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
@@ -197,6 +250,8 @@ def write_container(
         "arrays": table,
     }
     try:
+        if version >= _DIGEST_SINCE.get(kind, version + 1):
+            full[_DIGEST_KEY] = header_digest(full)
         text = json.dumps(full, indent=2, allow_nan=False, ensure_ascii=True) + "\n"
     except (TypeError, ValueError, RecursionError) as exc:
         raise ModelError(
@@ -218,7 +273,9 @@ def _check_table(path: PathLike, table: Any) -> list[dict[str, Any]]:
     for i, entry in enumerate(table):
         where = f"header.json: arrays[{i}]"
         if not isinstance(entry, dict) or set(entry) != _TABLE_KEYS:
-            raise format_error(path, f"{where} must have exactly name, member, dtype, shape and sha256")
+            raise format_error(
+                path, f"{where} must have exactly name, member, dtype, shape and sha256"
+            )
         name = entry["name"]
         if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
             raise format_error(path, f"{where}: invalid array name {name!r}")
@@ -231,9 +288,13 @@ def _check_table(path: PathLike, table: Any) -> list[dict[str, Any]]:
         if not isinstance(shape, list) or not all(
             isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape
         ):
-            raise format_error(path, f"{where}: shape of {name!r} must be a list of non-negative ints")
+            raise format_error(
+                path, f"{where}: shape of {name!r} must be a list of non-negative ints"
+            )
         if not isinstance(entry["sha256"], str) or not _SHA_RE.fullmatch(entry["sha256"]):
-            raise format_error(path, f"{where}: sha256 of {name!r} must be 64 lower-case hex digits")
+            raise format_error(
+                path, f"{where}: sha256 of {name!r} must be 64 lower-case hex digits"
+            )
         if not isinstance(entry["dtype"], str):
             raise format_error(path, f"{where}: dtype of {name!r} must be a string")
         try:
@@ -247,6 +308,34 @@ def _check_table(path: PathLike, table: Any) -> list[dict[str, Any]]:
                 "(dbnoil files hold boolean, integer and floating arrays only)",
             )
     return table
+
+
+def _check_digest(path: PathLike, header: dict[str, Any], kind: str, version: int) -> None:
+    """``header_sha256`` present and right from the kind's digest version on, absent before."""
+    since = _DIGEST_SINCE.get(kind)
+    digest = header.get(_DIGEST_KEY)
+    if since is None or version < since:
+        if digest is not None:
+            raise format_error(
+                path, f"header.json: format version {version} has no {_DIGEST_KEY} key"
+            )
+        return
+    if not isinstance(digest, str) or not _SHA_RE.fullmatch(digest):
+        raise format_error(
+            path,
+            f"corrupted: header.json of format version {version} lacks its {_DIGEST_KEY} "
+            "(64 lower-case hex digits)",
+        )
+    try:
+        expected = header_digest(header)
+    except (TypeError, ValueError, RecursionError) as exc:  # pragma: no cover (parsed JSON)
+        raise format_error(path, f"corrupted: header.json cannot be digested ({exc})") from exc
+    if digest != expected:
+        raise format_error(
+            path,
+            "corrupted: header.json does not match its header_sha256 digest (edited or damaged "
+            "since dbnoil wrote it)",
+        )
 
 
 def read_container(path: PathLike, kind: str) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -265,15 +354,24 @@ def read_container(path: PathLike, kind: str) -> tuple[dict[str, Any], dict[str,
         names = zf.names
         if _HEADER_MEMBER not in names:
             raise format_error(path, f"not a dbnoil model file (no {_HEADER_MEMBER} member)")
-        raw = zf.read_bytes(_HEADER_MEMBER, max_bytes=_MAX_HEADER_BYTES)
-        # strict JSON (unique keys, finite numbers, bounded integers): dbnoil._core.safe_reading's reader
-        header = parse_json(raw, ModelFormatError, path=path, what="corrupted: header.json")
+        raw = zf.read_bytes(_HEADER_MEMBER, max_bytes=MAX_HEADER_BYTES)
+        # strict JSON (unique keys, finite numbers, bounded integers, at most
+        # MAX_HEADER_ELEMENTS values): dbnoil._core.safe_reading's reader
+        header = parse_json(
+            raw,
+            ModelFormatError,
+            path=path,
+            what="corrupted: header.json",
+            max_elements=MAX_HEADER_ELEMENTS,
+        )
         if not isinstance(header, dict):
             raise format_error(path, "corrupted: header.json is not a JSON object")
         fmt = header.get("format")
         if fmt != expected_format:
             if isinstance(fmt, str) and fmt.startswith("dbnoil-"):
-                raise format_error(path, f"wrong format: the file holds {fmt!r}, not {expected_format!r}")
+                raise format_error(
+                    path, f"wrong format: the file holds {fmt!r}, not {expected_format!r}"
+                )
             raise format_error(
                 path, f"wrong format: not a {expected_format!r} file (format name {fmt!r})"
             )
@@ -289,6 +387,7 @@ def read_container(path: PathLike, kind: str) -> tuple[dict[str, Any], dict[str,
                 path,
                 f"saved by a newer dbnoil; format version {version}, this dbnoil reads {current}{by}",
             )
+        _check_digest(path, header, kind, version)
         table = _check_table(path, header.get("arrays"))
         listed = {entry["member"] for entry in table}
         for entry in table:
@@ -308,7 +407,9 @@ def read_container(path: PathLike, kind: str) -> tuple[dict[str, Any], dict[str,
                 entry["member"], shape=entry["shape"], dtype=entry["dtype"], digest=True
             )
             if digest != entry["sha256"]:
-                raise format_error(path, f"corrupted: array {name!r} does not match its SHA-256 digest")
+                raise format_error(
+                    path, f"corrupted: array {name!r} does not match its SHA-256 digest"
+                )
             arrays[name] = arr
     while version < current:
         migrate = _MIGRATIONS.get((kind, version))

@@ -30,6 +30,12 @@ Limits (module constants; every function takes an override)
     Largest ``.npy`` header (numpy itself writes 128 bytes or a little more).
 :data:`MAX_JSON_BYTES` (64 MiB)
     Largest JSON document (a header, a config, a reproduction's bookkeeping file).
+:data:`MAX_JSON_ELEMENTS` (a million)
+    Most values a JSON document may hold, counted before it is parsed as its ``[``,
+    ``{`` and ``,`` (an upper bound: a list of ``n`` objects counts ``2n``); ten million
+    ``{}`` in 30 MB would otherwise take 800 MB. dbnoil's own headers hold a few hundred.
+:data:`MAX_JSON_DIGITS` (300)
+    Longest integer in a JSON document: every integer then converts to a finite float.
 
 How a zip is checked (:class:`SafeZip`)
 ---------------------------------------
@@ -55,10 +61,13 @@ import math
 import os
 import stat
 import struct
+import tokenize
 import zipfile
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from typing import IO, Any
+
+import numpy as np
 
 from dbnoil.errors import DataFormatError, DbnoilError
 
@@ -67,6 +76,8 @@ __all__ = [
     "MAX_FILE_BYTES",
     "MAX_INFLATE_RATIO",
     "MAX_JSON_BYTES",
+    "MAX_JSON_DIGITS",
+    "MAX_JSON_ELEMENTS",
     "MAX_MEMBERS",
     "MAX_MEMBER_BYTES",
     "MAX_NPY_HEADER_BYTES",
@@ -88,6 +99,8 @@ MAX_INFLATE_RATIO = 100
 MAX_MEMBERS = 4096
 MAX_NPY_HEADER_BYTES = 64 * 2**10
 MAX_JSON_BYTES = 64 * 2**20
+MAX_JSON_ELEMENTS = 1_000_000
+MAX_JSON_DIGITS = 300
 
 _CHUNK = 2**20
 _ALLOWED_KINDS = frozenset("biuf")
@@ -107,6 +120,7 @@ _READ_ERRORS = (
     zlib.error,
     NotImplementedError,
     RuntimeError,
+    tokenize.TokenError,  # numpy parses an .npy header's dict with the tokenizer
 )
 
 PathLike = str | os.PathLike[str]
@@ -270,8 +284,9 @@ def _json_float(text: str) -> float:
 
 
 def _json_int(text: str) -> int:
-    if len(text.lstrip("-")) > 400:  # beyond every float and every bound dbnoil has
-        raise ValueError(f"integer of {len(text.lstrip('-'))} digits is out of range")
+    digits = len(text.lstrip("-"))
+    if digits > MAX_JSON_DIGITS:  # beyond every bound dbnoil has; floats end at 309 digits
+        raise ValueError(f"integer of {digits} digits is out of range")
     return int(text)
 
 
@@ -290,14 +305,17 @@ def parse_json(
     *,
     path: PathLike | None = None,
     what: str = "JSON",
+    max_elements: int = MAX_JSON_ELEMENTS,
 ) -> Any:
-    """Parse strict JSON: unique object keys, finite numbers, integers of at most 400 digits.
+    """Parse strict JSON: unique object keys, finite numbers, integers of at most
+    :data:`MAX_JSON_DIGITS` digits, at most ``max_elements`` values.
 
     Raises
     ------
     error_cls
         Not UTF-8, not JSON, a duplicate key, ``NaN``/``Infinity``, an overflowing
-        number or too deep a nesting; the message names ``path`` and ``what``.
+        number, too many values or too deep a nesting; the message names ``path`` and
+        ``what``.
 
     Examples
     --------
@@ -311,6 +329,12 @@ def parse_json(
     try:
         if isinstance(text, (bytes, bytearray)):
             text = bytes(text).decode("utf-8")
+        # an upper bound of the values, before anything is built from them
+        values = text.count(",") + text.count("[") + text.count("{") + 1
+        if values > max_elements:
+            raise ValueError(
+                f"it holds more than {max_elements:,} values (counted as its '[', '{{' and ',')"
+            )
         return json.loads(
             text,
             parse_constant=_json_constant,
@@ -602,14 +626,12 @@ class SafeZip:
         numpy.ndarray, or (numpy.ndarray, str) with ``digest``
             A writeable array of exactly the header's dtype and shape.
         """
-        import numpy as np
-
         info = self.info(member)
         hasher = hashlib.sha256() if digest else None
         try:
             with self._zf.open(info) as fh:
                 arr = self._read_npy_stream(
-                    np, fh, info, member, shape, max_elements, dtype, ndim, hasher
+                    fh, info, member, shape, max_elements, dtype, ndim, hasher
                 )
         except DbnoilError:
             raise
@@ -631,7 +653,6 @@ class SafeZip:
 
     def _read_npy_stream(
         self,
-        np: Any,
         fh: IO[bytes],
         info: zipfile.ZipInfo,
         member: str,

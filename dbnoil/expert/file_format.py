@@ -1,9 +1,10 @@
 """The expert's file format (:class:`~dbnoil.expert.dbn.ExpertDBN`), in the container of
 :mod:`dbnoil._core.persistence`.
 
-Expert file, ``format = "dbnoil-expert"``, ``format_version = 1``
+Expert file, ``format = "dbnoil-expert"``, ``format_version = 2``
 ------------------------------------------------------------------
-Header keys besides the container's:
+Header keys besides the container's (version 2 adds the container's ``header_sha256``
+to the layout of version 1, dbnoil 0.1, which is still read):
 
 ``dt`` (number > 0)
     Sampling time in seconds.
@@ -92,7 +93,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dbnoil._core.persistence import RESERVED_KEYS, format_error, register_format
+from dbnoil._core.persistence import RESERVED_KEYS, format_error, register_format, same_layout
 from dbnoil._core.validation import is_finite_number
 from dbnoil.errors import ModelError
 from dbnoil.expert.cpds import (
@@ -117,7 +118,7 @@ __all__ = [
 PathLike = str | os.PathLike[str]
 
 EXPERT_FORMAT = "dbnoil-expert"
-EXPERT_FORMAT_VERSION = 1
+EXPERT_FORMAT_VERSION = 2
 
 _CPDS: tuple[tuple[str, type, tuple[tuple[str, int], ...]], ...] = (
     ("initial", InitialCPD, (("S", 0),)),
@@ -238,7 +239,8 @@ def _shape_problems(arrays: Mapping[str, np.ndarray], training: bool) -> list[st
         problems.append(f"'training/edges' is {edges.shape}, expected (E, 2)")
     if problems or _dtype_problems({f"training/{f}": t[f] for f in _TRAINING_INT_FIELDS}):
         return problems
-    if lengths.size < 1 or (lengths < 1).any() or int(lengths.sum(dtype=np.int64)) != N:
+    # an exact sum: an int64 sum wraps (four lengths of 2^62 + N/4 "sum" to N)
+    if lengths.size < 1 or (lengths < 1).any() or sum(lengths.tolist()) != N:
         problems.append(
             f"'training/lengths' must hold at least one trajectory, each of length >= 1, "
             f"summing to N = {N}"
@@ -466,4 +468,4 @@ def expert_parts(
     }
 
 
-register_format("expert", EXPERT_FORMAT_VERSION, {})
+register_format("expert", EXPERT_FORMAT_VERSION, {1: same_layout}, header_digest_since=2)

@@ -1,4 +1,4 @@
-"""The learner's file format: ``format = "dbnoil-learner"``, ``format_version = 2``.
+"""The learner's file format: ``format = "dbnoil-learner"``, ``format_version = 3``.
 
 :meth:`~dbnoil.learner.oil.OILLearner.save` writes the container of :mod:`dbnoil._core.persistence`
 (a zip of ``header.json`` and ``.npy`` members, each with its SHA-256 digest in the
@@ -85,7 +85,9 @@ Version 1 (dbnoil 0.1) also stored ``log/wall_time`` and no ``pairs/clusters``; 
 migration drops the times and finds each pair's cluster by position (eq. (5)), which
 is what the episode loop activated with ``learner.activation = "position"``. A
 version 1 file with ``activation = "generalized_state"`` cannot be migrated (the
-velocities of its pairs were not stored) and is refused with a clear error.
+velocities of its pairs were not stored) and is refused with a clear error. Version 3
+adds the container's ``header_sha256`` (the digest of ``header.json``: an edited config,
+reward or counter is refused) to the layout of version 2, which is still read.
 """
 
 from __future__ import annotations
@@ -95,6 +97,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dbnoil._core.persistence import same_layout
 from dbnoil._core.validation import as_int64, dtype_problem
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError, ModelFormatError
@@ -114,7 +117,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["LEARNER_FORMAT", "LEARNER_FORMAT_VERSION", "load_learner", "save_learner"]
 
 LEARNER_FORMAT = "dbnoil-learner"
-LEARNER_FORMAT_VERSION = 2
+LEARNER_FORMAT_VERSION = 3
 
 _LEARNER_HEADER_KEYS = ("expert", "config", "reward", "episode", "seed", "rng_state", "has_qstar")
 
@@ -548,7 +551,9 @@ def _migrate_v1(
 def _register() -> None:
     from dbnoil._core.persistence import register_format
 
-    register_format("learner", LEARNER_FORMAT_VERSION, {1: _migrate_v1})
+    register_format(
+        "learner", LEARNER_FORMAT_VERSION, {1: _migrate_v1, 2: same_layout}, header_digest_since=3
+    )
 
 
 _register()

@@ -122,6 +122,9 @@ def write_zip(
     raw_header: bytes | None = None,
     compression: int = zipfile.ZIP_DEFLATED,
 ) -> None:
+    if isinstance(header, dict) and "header_sha256" in header:
+        # keep the digest consistent, so that the loader's own checks are what is tested
+        header["header_sha256"] = persistence.header_digest(header)
     with zipfile.ZipFile(path, "w", compression=compression) as zf:
         zf.writestr("header.json", raw_header if raw_header is not None else json.dumps(header))
         for name, data in members.items():
@@ -224,8 +227,9 @@ def test_saving_is_deterministic_and_overwrites(tmp_path: Path) -> None:
 def test_file_is_a_plain_npz_with_documented_header(saved: Path) -> None:
     header, members = read_zip(saved)
     assert header["format"] == "dbnoil-expert"
-    assert header["format_version"] == 1
+    assert header["format_version"] == 2
     assert isinstance(header["dbnoil_version"], str)
+    assert header["header_sha256"] == persistence.header_digest(header)
     assert header["cpds"] == expert_format.expert_layout()
     assert header["training"] is None
     names = [e["name"] for e in header["arrays"]]
@@ -490,8 +494,8 @@ def test_format_name_missing(saved: Path) -> None:
 
 
 def test_newer_format_version(saved: Path) -> None:
-    edit_header(saved, lambda h: h.update(format_version=2, dbnoil_version="9.0.0"))
-    expect_error(saved, "saved by a newer dbnoil; format version 2, this dbnoil reads 1", "9.0.0")
+    edit_header(saved, lambda h: h.update(format_version=3, dbnoil_version="9.0.0"))
+    expect_error(saved, "saved by a newer dbnoil; format version 3, this dbnoil reads 2", "9.0.0")
 
 
 @pytest.mark.parametrize("version", [0, -1, "1", 1.0, True, None])
@@ -501,7 +505,7 @@ def test_unknown_format_version(saved: Path, version: Any) -> None:
 
 
 def test_older_versions_go_through_migrations(saved: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Pretend this dbnoil reads version 2 and version 1 needs a migration."""
+    """Pretend this dbnoil reads version 3 and version 2 needs a migration."""
     calls = []
 
     def migrate(header: dict, arrays: dict) -> tuple[dict, dict]:
@@ -509,12 +513,99 @@ def test_older_versions_go_through_migrations(saved: Path, monkeypatch: pytest.M
         header["metadata"] = {**header["metadata"], "migrated": True}
         return header, arrays
 
-    monkeypatch.setitem(persistence._FORMAT_VERSIONS, "expert", 2)
-    monkeypatch.setitem(persistence._MIGRATIONS, ("expert", 1), migrate)
+    monkeypatch.setitem(persistence._FORMAT_VERSIONS, "expert", 3)
+    monkeypatch.setitem(persistence._MIGRATIONS, ("expert", 2), migrate)
     model = ExpertDBN.load(saved)
-    assert calls == [1] and model.metadata["migrated"] is True
-    monkeypatch.delitem(persistence._MIGRATIONS, ("expert", 1))
+    assert calls == [2] and model.metadata["migrated"] is True
+    monkeypatch.delitem(persistence._MIGRATIONS, ("expert", 2))
     expect_error(saved, "no migration")
+
+
+# ----------------------------------------------------------------- the header's digest
+def raw_edit_header(path: Path, fn: Any) -> None:
+    """Edit ``header.json`` and leave its digest as it was."""
+    header, members = read_zip(path)
+    fn(header)
+    write_zip(path, None, members, raw_header=json.dumps(header).encode())
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda h: h.update(dt=h["dt"] * 2),
+        lambda h: h["metadata"].update(world={"dt": 0.1}),
+        lambda h: h.update(dbnoil_version="0.0.1"),
+        lambda h: h["arrays"].reverse(),
+    ],
+    ids=["dt", "metadata", "dbnoil_version", "arrays-order"],
+)
+def test_an_edited_header_is_refused_as_corrupted(saved: Path, edit: Any) -> None:
+    raw_edit_header(saved, edit)
+    expect_error(saved, "does not match its header_sha256 digest")
+
+
+def test_a_header_without_its_digest_is_refused(saved: Path) -> None:
+    raw_edit_header(saved, lambda h: h.pop("header_sha256"))
+    expect_error(saved, "lacks its header_sha256")
+    raw_edit_header(saved, lambda h: h.update(header_sha256="00" * 31))
+    expect_error(saved, "lacks its header_sha256")
+
+
+def test_files_of_format_version_1_still_load(saved: Path, tmp_path: Path) -> None:
+    """dbnoil 0.1's expert files (no digest) load as before; one with a digest is refused."""
+    committed = ExpertDBN.load(Path(__file__).resolve().parents[2] / "models/expert_default.npz")
+    assert committed.n_clusters > 1
+    model = ExpertDBN.load(saved)
+    raw_edit_header(saved, lambda h: (h.pop("header_sha256"), h.update(format_version=1)))
+    assert_same(ExpertDBN.load(saved), model)
+    raw_edit_header(saved, lambda h: h.update(header_sha256="0" * 64))
+    expect_error(saved, "format version 1 has no header_sha256")
+
+
+def test_a_header_of_many_values_is_refused_quickly(saved: Path) -> None:
+    """Ten million ``{}`` in the metadata (30 MB, a few KiB compressed): refused before
+    parsing, in well under a second."""
+    import time
+
+    header, members = read_zip(saved)
+    text = json.dumps(header)
+    at = text.index('"metadata": {') + len('"metadata": {')
+    raw = (text[:at] + '"x": [' + ",".join(["{}"] * 2_000_000) + "], " + text[at:]).encode()
+    write_zip(saved, None, members, raw_header=raw)
+    t0 = time.perf_counter()
+    expect_error(saved, "header.json", "more than 1,000,000 values")
+    assert time.perf_counter() - t0 < 5
+
+
+def test_lengths_whose_int64_sum_wraps_are_refused(saved_training: Path) -> None:
+    """Four lengths of about 2^62 "sum" to N in int64: refused (np.repeat crashed on them),
+    also as uint64; in a child process, so that a crash is a failure and not the end of
+    the test run."""
+    import subprocess
+    import sys
+
+    with np.load(saved_training, allow_pickle=False) as npz:
+        n = int(npz["training/lengths"].sum())
+    wrapped = np.array([2**62, 2**62, 2**62, 2**62 + n], dtype=np.int64)
+    for dtype in (np.int64, np.uint64):
+        replace_array(saved_training, "training/lengths", wrapped.astype(dtype))
+        code = (
+            "import sys\n"
+            "from dbnoil.expert.dbn import ExpertDBN\n"
+            "from dbnoil.errors import ModelFormatError\n"
+            "try:\n"
+            "    ExpertDBN.load(sys.argv[1])\n"
+            "except ModelFormatError as exc:\n"
+            "    print(exc)\n"
+        )
+        out = subprocess.run(
+            [sys.executable, "-c", code, str(saved_training)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert out.returncode == 0, (dtype, out.returncode, out.stderr[-500:])
+        assert "training/lengths" in out.stdout and "summing to N" in out.stdout
 
 
 def test_missing_array_member(saved: Path) -> None:

@@ -466,3 +466,33 @@ def test_a_directory_of_millions_of_entries_is_refused_before_it_is_parsed(tmp_p
         SafeZip(path, ModelFormatError)
     # an honest archive still opens
     assert SafeZip(write(tmp_path, entry, "ok.npz"), ModelFormatError).names == ["a.npy"]
+
+
+def test_an_npy_header_that_breaks_numpys_tokenizer_is_the_callers_error(tmp_path):
+    """One bit flip turns ``{'descr'`` into ``s'descr'``: numpy's header parser raises
+    tokenize.TokenError, which must reach the caller as its own error."""
+    buf = io.BytesIO()
+    np.save(buf, np.arange(3.0))
+    npy = buf.getvalue().replace(b"{'descr'", b"s'descr'")
+    path = tmp_path / "t.npz"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("a.npy", npy)
+    for error_cls in (DataFormatError, ModelFormatError):
+        with pytest.raises(error_cls, match=r"not a readable \.npy array"):
+            load_npz(path, error_cls)
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("[" + ",".join(["{}"] * 1_000_001) + "]", "more than 1,000,000 values"),
+        ('{"a": ' + "1" * 301 + "}", "integer of 301 digits"),
+    ],
+)
+def test_json_values_and_integers_are_capped(text, words):
+    """A million ``{}`` or an integer beyond every float (a 350-digit success rate
+    overflowed math.isfinite) are refused by the reader itself."""
+    with pytest.raises(DbnoilError, match=words):
+        parse_json(text)
+    assert parse_json("[" + ",".join(["{}"] * 400_000) + "]")[:1] == [{}]  # 800,001 tokens
+    assert parse_json('{"a": ' + "1" * 300 + "}")["a"] == int("1" * 300)
