@@ -461,6 +461,7 @@ class SafeZip:
         self._fh = open_regular_file(path, max_file_bytes, error_cls)
         try:
             archive_bytes = os.fstat(self._fh.fileno()).st_size
+            self.file_bytes = archive_bytes
             if archive_bytes == 0:
                 raise self._err("the file is empty (0 bytes); truncated?")
             declared = _declared_member_count(self._fh, archive_bytes)
@@ -600,6 +601,7 @@ class SafeZip:
         dtype: Any = None,
         ndim: int | None = None,
         digest: bool = False,
+        limit_note: str | None = None,
     ) -> Any:
         """Read the ``.npy`` array ``member`` after checking its header.
 
@@ -620,6 +622,8 @@ class SafeZip:
             The number of dimensions required (when ``shape`` is not given).
         digest:
             Also return the lower-case hex SHA-256 of the member's complete bytes.
+        limit_note:
+            Why ``max_elements`` is what it is, for the message that refuses more.
 
         Returns
         -------
@@ -631,7 +635,7 @@ class SafeZip:
         try:
             with self._zf.open(info) as fh:
                 arr = self._read_npy_stream(
-                    fh, info, member, shape, max_elements, dtype, ndim, hasher
+                    fh, info, member, shape, max_elements, dtype, ndim, hasher, limit_note
                 )
         except DbnoilError:
             raise
@@ -661,6 +665,7 @@ class SafeZip:
         dtype: Any,
         ndim: int | None,
         hasher: Any,
+        limit_note: str | None = None,
     ) -> Any:
         fmt = np.lib.format
         prefix = self._read_exact(fh, fmt.MAGIC_LEN, member, hasher)
@@ -724,9 +729,10 @@ class SafeZip:
         if limit is None:
             limit = self.max_member_bytes // max(got_dtype.itemsize, 1)
         if count > limit:
+            note = f": {limit_note}" if limit_note else ""
             raise self._err(
                 f"its .npy header announces shape {got_shape} ({count} elements); "
-                f"the limit is {limit}",
+                f"the limit is {limit}{note}",
                 member,
             )
         nbytes = count * got_dtype.itemsize

@@ -102,7 +102,7 @@ import csv
 import io
 import math
 import os
-import zlib
+import zipfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -112,14 +112,18 @@ import numpy as np
 
 from dbnoil._core.atomic import atomic_write
 from dbnoil._core.seeding import SeedLike, as_generator
-from dbnoil.data.files import read_csv_tracks, read_npz_tracks
+from dbnoil.data.files import (
+    csv_first_line,
+    npz_arrays_and_manifest,
+    read_csv_tracks,
+    read_npz_tracks,
+)
 from dbnoil.data.tracks import _assemble, _Columns, _resolve_columns
 from dbnoil.data.trajectory import (
     _INT_RE,
     _NATIVE_ID,
     _NATIVE_POSITIONS,
     _NATIVE_TIME,
-    _PREAMBLE,
     DIM,
     DT_TOLERANCE,
     FORMAT_VERSION,
@@ -736,9 +740,15 @@ class Demonstrations:
         path = Path(path)
         kind = _kind(path)
         if kind == "npz":
-            arrays = self._npz_arrays()
-            with atomic_write(path, "wb") as fh:
-                np.savez(fh, **arrays)  # type: ignore[arg-type]
+            members = npz_arrays_and_manifest(self._npz_arrays())
+            with (
+                atomic_write(path, "wb") as fh,
+                zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_STORED) as zf,
+            ):
+                for member, data in members:
+                    info = zipfile.ZipInfo(member, date_time=(1980, 1, 1, 0, 0, 0))
+                    info.external_attr = 0o644 << 16
+                    zf.writestr(info, data)
         else:
             text = self._csv_text(str(path))
             with atomic_write(path, "wb") as fh:
@@ -747,9 +757,8 @@ class Demonstrations:
 
     def _npz_arrays(self) -> dict[str, np.ndarray]:
         labels = any(isinstance(i, str) for i in self.ids)
-        arrays: dict[str, np.ndarray] = {}
+        arrays: dict[str, np.ndarray] = {"format_version": np.array(FORMAT_VERSION, dtype=np.int64)}
         if labels:
-            arrays["format_version"] = np.array(2, dtype=np.int64)
             arrays["trajectory_id"] = np.repeat(np.arange(len(self), dtype=np.int64), self.lengths)
             utf8, offsets = _encode_strings([str(i) for i in self.ids])
             arrays["labels_utf8"] = utf8
@@ -758,7 +767,6 @@ class Demonstrations:
                 [1 if isinstance(i, str) else 0 for i in self.ids], dtype=np.uint8
             )
         else:
-            arrays["format_version"] = np.array(1, dtype=np.int64)
             arrays["trajectory_id"] = np.repeat(np.array(self.ids, dtype=np.int64), self.lengths)
         arrays["t"] = np.concatenate(self.times)
         arrays["positions"] = np.concatenate(self.positions)
@@ -801,13 +809,9 @@ class Demonstrations:
                     cells += [repr(v) for v in tz[k]]
                 writer.writerow(cells)
         body = out.getvalue()
-        crc = zlib.crc32(body.encode("utf-8"))
-        first = (
-            f"{_PREAMBLE} rows={self.n_samples} trajectories={len(self)} ids={id_kind}"
-            + ("" if origin is None else f" time_origin={origin}")
-            + f" crc32={crc:08x}\n"
+        return (
+            csv_first_line(self.n_samples, len(self), id_kind, origin, body.encode("utf-8")) + body
         )
-        return first + body
 
     @classmethod
     def load(
@@ -891,18 +895,20 @@ class Demonstrations:
 def check_moves(demos: Demonstrations) -> None:
     """Raise :class:`DataFormatError` when no trajectory of ``demos`` ever moves.
 
-    Used by fitting (issue 11): a motionless teacher gives an expert with one zero-speed
-    cluster, whose learner never moves, at imitation cost 0.
+    Used by fitting: a motionless teacher gives an expert with one zero-speed cluster, whose
+    learner never moves, at imitation cost 0. Motion is measured against the resolution of
+    the positions themselves (a spread of at most 4 units in the last place of the largest
+    coordinate is none), so tracks in tiny units or far from the origin are judged alike.
     """
     scale = max(float(np.max(np.abs(z))) for z in demos.positions)
-    tol = 1e-12 * max(scale, 1.0)
+    tol = 4.0 * float(np.spacing(scale))
     span = max(float(np.max(np.ptp(z, axis=0))) for z in demos.positions)
     if span <= tol:
         src = demos.source
         raise DataFormatError(
             f"the demonstrations do not move: in all {len(demos)} trajectories every "
-            f"position equals the first (largest spread {span:.3g}); an expert needs motion "
-            "to imitate",
+            f"position equals the first to within float rounding (largest spread {span:.3g} "
+            f"at coordinates up to {scale:.3g}); an expert needs motion to imitate",
             path=None if src is None else src.path,
             field="positions" if src is None else ",".join(src.position_columns),
         )

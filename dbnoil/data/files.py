@@ -9,7 +9,9 @@ a :class:`~dbnoil.data.trajectory.LoadedTracks`, from which
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
+import json
 import re
 import zlib
 from collections.abc import Sequence
@@ -19,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from dbnoil._core.safe_reading import SafeZip, read_regular_file
+from dbnoil._core.safe_reading import SafeZip, parse_json, read_regular_file
 from dbnoil.data.tracks import (
     _assemble,
     _Columns,
@@ -45,7 +47,26 @@ from dbnoil.data.trajectory import (
 )
 from dbnoil.errors import DataFormatError
 
-__all__ = ["read_csv_tracks", "read_npz_tracks"]
+__all__ = [
+    "FREE_NPZ_ROWS",
+    "MAX_MANIFEST_BYTES",
+    "NPZ_BYTES_PER_ROW",
+    "csv_first_line",
+    "npz_arrays_and_manifest",
+    "npz_row_limit",
+    "read_csv_tracks",
+    "read_npz_tracks",
+]
+
+#: An NPZ file may hold this many rows whatever its size (:func:`npz_row_limit`).
+FREE_NPZ_ROWS = 100_000
+#: Beyond :data:`FREE_NPZ_ROWS`, one row per this many bytes of the file.
+NPZ_BYTES_PER_ROW = 2
+#: The largest manifest (bytes of JSON) of an NPZ file of format version 3.
+MAX_MANIFEST_BYTES = 2**20
+#: The manifest's own keys.
+_MANIFEST_KEYS = ("format", "format_version", "ids", "arrays")
+_MANIFEST_FORMAT = "dbnoil-demonstrations"
 
 
 # ---------------------------------------------------------------------------
@@ -63,7 +84,7 @@ def _parse_preamble(line: str, path: str) -> dict[str, str]:
                 row=1,
             )
         fields[key] = value
-    known = {"rows", "trajectories", "ids", "time_origin", "crc32"}
+    known = {"format_version", "rows", "trajectories", "ids", "time_origin", "crc32", "sha256"}
     unknown = sorted(set(fields) - known)
     if unknown:
         raise DataFormatError(
@@ -86,7 +107,48 @@ def _parse_preamble(line: str, path: str) -> dict[str, str]:
             path=path,
             row=1,
         )
+    version = fields.get("format_version", "1")
+    if version not in ("1", "2"):
+        raise DataFormatError(
+            f"format_version={version!r} in the first line; this dbnoil reads 1 and 2 (written "
+            "by a newer dbnoil?)",
+            path=path,
+            row=1,
+        )
+    if version == "2" and (
+        "crc32" in fields or not re.fullmatch(r"[0-9a-f]{64}", fields.get("sha256", ""))
+    ):
+        raise DataFormatError(
+            "the first line of format_version=2 ends with sha256=<64 hex digits> (and has no "
+            "crc32)",
+            path=path,
+            row=1,
+        )
+    if version == "1" and "sha256" in fields:
+        raise DataFormatError(
+            "sha256= in the first line belongs to format_version=2", path=path, row=1
+        )
+    origin = fields.get("time_origin")
+    if origin is not None and _to_datetime(origin) is None:
+        raise DataFormatError(
+            f"time_origin={origin!r} in the first line is not an ISO 8601 date-time",
+            path=path,
+            row=1,
+        )
     return fields
+
+
+def csv_first_line(
+    rows: int, trajectories: int, ids: str, time_origin: str | None, body: bytes
+) -> str:
+    """The first line of a CSV file of format version 2 (its newline included): the counts,
+    the kind of ids, the time origin, then the SHA-256 of everything else the file holds,
+    the line's own fields included, so that an edit of any of them is refused."""
+    head = f"{_PREAMBLE} format_version=2 rows={rows} trajectories={trajectories} ids={ids}" + (
+        "" if time_origin is None else f" time_origin={time_origin}"
+    )
+    digest = hashlib.sha256(head.encode("utf-8") + b"\n" + body).hexdigest()
+    return f"{head} sha256={digest}\n"
 
 
 def _cell_id(cells: list[str], index: int) -> TrajectoryId | None:
@@ -126,8 +188,18 @@ def read_csv_tracks(
                 path=name,
                 row=text.count("\n") + 1,
             )
+        body = data[data.index(b"\n") + 1 :]
+        if "sha256" in preamble:
+            head = first.rstrip("\r").rpartition(" sha256=")[0].encode("utf-8")
+            if hashlib.sha256(head + b"\n" + body).hexdigest() != preamble["sha256"]:
+                raise DataFormatError(
+                    "the file is truncated or altered since dbnoil wrote it: its first line and "
+                    "content do not match the SHA-256 in that line; a file edited on purpose is "
+                    "read as it is once that first line is deleted",
+                    path=name,
+                    row=1,
+                )
         if "crc32" in preamble:
-            body = data[data.index(b"\n") + 1 :]
             if f"{zlib.crc32(body):08x}" != preamble["crc32"]:
                 raise DataFormatError(
                     "the file is truncated or altered since dbnoil wrote it: its content does not "
@@ -213,10 +285,26 @@ def _reraise(exc: DataFormatError, name: str, key: str) -> DataFormatError:
     return DataFormatError(message, path=name, field=key)
 
 
+def npz_row_limit(file_bytes: int) -> int:
+    """The most rows an NPZ file of ``file_bytes`` bytes may hold: :data:`FREE_NPZ_ROWS`
+    plus one per :data:`NPZ_BYTES_PER_ROW` bytes of the file, and at most :data:`MAX_ROWS`.
+
+    dbnoil's own files take 24 to 56 bytes a row (they are not compressed); deflate makes
+    about 3 of a row of recorded data; a file of 16 KiB announcing 4 million identical rows
+    is refused from its ``.npy`` headers, before anything is allocated.
+
+    >>> npz_row_limit(16 * 2**10)
+    108192
+    """
+    return min(MAX_ROWS, FREE_NPZ_ROWS + file_bytes // NPZ_BYTES_PER_ROW)
+
+
 def read_npz_tracks(path: Path, resample: float | None, max_gap: float | None) -> LoadedTracks:
-    """The tracks of an NPZ file in dbnoil's layout (read with :class:`SafeZip`'s bounds)."""
+    """The tracks of an NPZ file in dbnoil's layout (read with :class:`SafeZip`'s bounds, at
+    most :func:`npz_row_limit` rows, every member checked against the manifest of format 3)."""
     name = str(path)
     arrays: dict[str, np.ndarray] = {}
+    digests: dict[str, str] = {}
     with SafeZip(path, DataFormatError) as zf:
         members = {m[:-4] if m.endswith(".npy") else m: m for m in zf.names}
         extra = sorted(
@@ -235,32 +323,57 @@ def read_npz_tracks(path: Path, resample: float | None, max_gap: float | None) -
                     path=name,
                     field=key,
                 )
+        rows_limit = npz_row_limit(zf.file_bytes)
+        why = (
+            f"a file of {zf.file_bytes:,} bytes holds at most {rows_limit:,} rows "
+            f"({FREE_NPZ_ROWS:,} + 1 per {NPZ_BYTES_PER_ROW} bytes)"
+        )
 
         def read(key: str, **kw: Any) -> np.ndarray:
             try:
-                return zf.read_npy(members[key], **kw)
+                arr, digests[key] = zf.read_npy(members[key], digest=True, limit_note=why, **kw)
             except DataFormatError as exc:
                 raise _reraise(exc, name, key) from exc
+            return arr
 
         arrays["format_version"] = read("format_version", shape=(), max_elements=1)
         version = arrays["format_version"]
-        if not np.issubdtype(version.dtype, np.integer) or int(version) not in (1, 2):
+        if not np.issubdtype(version.dtype, np.integer) or int(version) not in (1, 2, 3):
             raise DataFormatError(
                 f"unsupported format_version {version.tolist()!r}; this dbnoil reads versions "
-                f"1 and {FORMAT_VERSION}",
+                f"1 to {FORMAT_VERSION}",
                 path=name,
                 field="format_version",
             )
-        arrays["trajectory_id"] = read("trajectory_id", ndim=1)
+        if int(version) < 3 and "manifest_utf8" in members:
+            raise DataFormatError(
+                f"member 'manifest_utf8' belongs to format version 3, this file is version "
+                f"{int(version)}",
+                path=name,
+                field="manifest_utf8",
+            )
+        arrays["trajectory_id"] = read("trajectory_id", ndim=1, max_elements=rows_limit)
         n = len(arrays["trajectory_id"])
         for key in ("t", "positions", "true_positions"):
             if key not in members:
                 continue
-            arr = read(key, ndim=1 if key == "t" else None)
-            arrays[key] = arr
+            limit = rows_limit if key == "t" else rows_limit * MAX_DIM
+            arrays[key] = read(key, ndim=1 if key == "t" else None, max_elements=limit)
         for key in ("labels_utf8", "labels_offsets", "labels_kind", "time_origin_utf8"):
             if key in members:
                 arrays[key] = read(key, ndim=1)
+        manifest = None
+        if int(version) == 3:
+            if "manifest_utf8" not in members:
+                raise DataFormatError(
+                    "missing array 'manifest_utf8' (format version 3 lists and digests every "
+                    "array)",
+                    path=name,
+                    field="manifest_utf8",
+                )
+            manifest = read("manifest_utf8", ndim=1, dtype="|u1", max_elements=MAX_MANIFEST_BYTES)
+    if manifest is not None:
+        _check_manifest(manifest, arrays, digests, name)
     tids = arrays["trajectory_id"]
     if not np.issubdtype(tids.dtype, np.integer):
         raise DataFormatError(
@@ -321,18 +434,23 @@ def read_npz_tracks(path: Path, resample: float | None, max_gap: float | None) -
             )
     if n == 0:
         raise DataFormatError("the file holds no samples", path=name, field="trajectory_id")
-    id_values: list[Any]
-    if int(arrays["format_version"]) == 2:
-        id_values = _npz_labels(arrays, tids, name)
+    id_values: Any
+    version = int(arrays["format_version"])
+    if version == 2 or (version == 3 and "labels_utf8" in arrays):
+        labels = _npz_label_table(arrays, tids, name)
+        table = np.empty(len(labels), dtype=object)
+        table[:] = labels
+        id_values = table[tids]
     else:
         for key in ("labels_utf8", "labels_offsets", "labels_kind"):
             if key in arrays:
                 raise DataFormatError(
-                    f"member {key!r} belongs to format version 2, this file is version 1",
+                    f"member {key!r} belongs to a file of labels, this one has integer ids "
+                    f"(format version {version})",
                     path=name,
                     field=key,
                 )
-        id_values = tids.tolist()
+        id_values = tids.astype(np.int64)
     origin = None
     if "time_origin_utf8" in arrays:
         raw = arrays["time_origin_utf8"]
@@ -375,6 +493,7 @@ def read_npz_tracks(path: Path, resample: float | None, max_gap: float | None) -
         max_gap,
         preamble=None,
         id_kind="given",
+        codes=tids,
     )
     # messages after loading name the arrays of the file ("positions", "t")
     src = replace(
@@ -388,11 +507,14 @@ def read_npz_tracks(path: Path, resample: float | None, max_gap: float | None) -
     return tracks._replace(source=src)
 
 
-def _npz_labels(arrays: dict[str, np.ndarray], tids: np.ndarray, name: str) -> list[Any]:
+def _npz_label_table(arrays: dict[str, np.ndarray], tids: np.ndarray, name: str) -> list[Any]:
+    """The label table of a file of labels, every label and every row's index checked."""
     for key in ("labels_utf8", "labels_offsets", "labels_kind"):
         if key not in arrays:
             raise DataFormatError(
-                f"missing array {key!r} (format version 2 stores labels)", path=name, field=key
+                f"missing array {key!r} (a file of labels stores the label table)",
+                path=name,
+                field=key,
             )
     utf8, offsets, kinds = arrays["labels_utf8"], arrays["labels_offsets"], arrays["labels_kind"]
     k = len(kinds)
@@ -447,4 +569,83 @@ def _npz_labels(arrays: dict[str, np.ndarray], tids: np.ndarray, name: str) -> l
             )
     if len(set(labels)) != k:
         raise DataFormatError("the label table repeats a label", path=name, field="labels_utf8")
-    return [labels[int(i)] for i in tids]
+    return labels
+
+
+# ---------------------------------------------------------------------------
+# the manifest of format version 3
+
+
+def _array_entry(arr: np.ndarray, data: bytes) -> dict[str, Any]:
+    return {
+        "dtype": arr.dtype.str,
+        "shape": [int(k) for k in arr.shape],
+        "sha256": hashlib.sha256(data).hexdigest(),
+    }
+
+
+def npz_arrays_and_manifest(arrays: dict[str, np.ndarray]) -> list[tuple[str, bytes]]:
+    """The members of an NPZ file of format version 3: each array's ``.npy`` bytes, then
+    ``manifest_utf8``, the JSON that lists every array with its dtype, shape and SHA-256."""
+    members: list[tuple[str, bytes]] = []
+    listed: dict[str, Any] = {}
+    for key, arr in arrays.items():
+        data = _npy_bytes(arr)
+        members.append((f"{key}.npy", data))
+        listed[key] = _array_entry(arr, data)
+    manifest = {
+        "format": _MANIFEST_FORMAT,
+        "format_version": FORMAT_VERSION,
+        "ids": "labels" if "labels_utf8" in arrays else "int",
+        "arrays": listed,
+    }
+    text = json.dumps(manifest, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    blob = np.frombuffer(text.encode("ascii"), dtype=np.uint8)
+    members.append(("manifest_utf8.npy", _npy_bytes(blob)))
+    return members
+
+
+def _npy_bytes(arr: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, np.asarray(arr), allow_pickle=False)
+    return buf.getvalue()
+
+
+def _check_manifest(
+    blob: np.ndarray, arrays: dict[str, np.ndarray], digests: dict[str, str], name: str
+) -> None:
+    """Every array as the manifest lists it (dtype, shape, digest), and none else."""
+
+    def bad(message: str) -> DataFormatError:
+        return DataFormatError(message, path=name, field="manifest_utf8")
+
+    manifest = parse_json(bytes(blob), DataFormatError, path=name, what="its manifest_utf8")
+    if not isinstance(manifest, dict) or set(manifest) != set(_MANIFEST_KEYS):
+        raise bad(f"the manifest must be a JSON object of exactly {list(_MANIFEST_KEYS)}")
+    if manifest["format"] != _MANIFEST_FORMAT or manifest["format_version"] != 3:
+        raise bad(f"the manifest must say format {_MANIFEST_FORMAT!r}, format_version 3")
+    labels = "labels_utf8" in arrays
+    if manifest["ids"] != ("labels" if labels else "int"):
+        raise bad(
+            f"the manifest says ids {manifest['ids']!r}, but the file "
+            f"{'holds' if labels else 'lacks'} a label table"
+        )
+    listed = manifest["arrays"]
+    present = {k for k in arrays if k != "manifest_utf8"}
+    if not isinstance(listed, dict) or set(listed) != present:
+        shown = sorted(listed) if isinstance(listed, dict) else listed
+        raise bad(
+            f"the manifest lists {shown!s:.200}, the file holds {sorted(present)} (an array "
+            "added, removed or renamed)"
+        )
+    for key in sorted(present):
+        entry = listed[key]
+        arr = arrays[key]
+        want = {"dtype": arr.dtype.str, "shape": list(arr.shape), "sha256": digests[key]}
+        if entry != want:
+            raise DataFormatError(
+                f"does not match the manifest (dtype, shape and SHA-256 of {key!r}: the file was "
+                "altered since dbnoil wrote it)",
+                path=name,
+                field=key,
+            )

@@ -179,7 +179,9 @@ def _parse_ids(values: list[Any], where: RowLocator, col: str, kind: IdKind) -> 
             )
         return str(v).strip()
 
-    if kind == "given":  # already typed (an .npz file): only validated
+    if kind == "given" and isinstance(values, np.ndarray):
+        return values  # an .npz file's ids, checked by its reader (integers or labels)
+    if kind == "given":  # already typed (demonstrations in memory): only validated
         out_given: list[TrajectoryId] = []
         for i, v in enumerate(values):
             try:
@@ -228,6 +230,10 @@ def _parse_floats(values: list[Any], where: RowLocator, col: str) -> np.ndarray:
         return out
     out = np.empty(len(values), dtype=np.float64)
     for i, v in enumerate(values):
+        if isinstance(v, str) and not v.isascii():  # float() reads "١" and "１" as 1
+            raise where.error(
+                f"cannot parse {v!r} as a number (it holds characters beyond ASCII)", i, col
+            )
         try:
             if isinstance(v, (bool, np.bool_)):
                 raise TypeError
@@ -318,6 +324,69 @@ def _parse_times(values: list[Any], where: RowLocator, col: str) -> tuple[np.nda
 # the common assembly of loaded tracks
 
 
+#: ``resample`` makes at most this many samples, or :data:`MAX_RESAMPLE_FACTOR` times the
+#: input's rows when that is more (and never more than :data:`MAX_ROWS`).
+FREE_RESAMPLE_SAMPLES = 100_000
+#: See :data:`FREE_RESAMPLE_SAMPLES`.
+MAX_RESAMPLE_FACTOR = 100
+
+
+def _grouped(
+    tids: Sequence[TrajectoryId], codes: np.ndarray | None
+) -> dict[TrajectoryId, np.ndarray]:
+    """The rows of each id, ids in the order of their first row, rows in file order."""
+    if codes is None:
+        lists: dict[TrajectoryId, list[int]] = {}
+        for i, tid in enumerate(tids):
+            lists.setdefault(tid, []).append(i)
+        return {tid: np.array(m, dtype=np.int64) for tid, m in lists.items()}
+    if not len(codes):
+        return {}
+    uniq, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
+    by_first = np.argsort(first, kind="stable")
+    rank = np.empty(len(uniq), dtype=np.int64)
+    rank[by_first] = np.arange(len(uniq))
+    group = rank[inverse.reshape(-1)]
+    order = np.argsort(group, kind="stable").astype(np.int64)
+    bounds = np.cumsum(np.bincount(group, minlength=len(uniq)))[:-1]
+    out: dict[TrajectoryId, np.ndarray] = {}
+    for part in np.split(order, bounds):
+        tid = tids[int(part[0])]
+        out[int(tid) if isinstance(tid, np.integer) else tid] = part
+    return out
+
+
+def _resample_sizes(
+    pieces: list[tuple[TrajectoryId, np.ndarray]],
+    t: np.ndarray,
+    resample: float,
+    n_rows: int,
+    where: RowLocator,
+    time_field: str,
+) -> list[int]:
+    """The samples ``resample`` makes of each piece, counted (exactly) before any is made."""
+    limit = min(MAX_ROWS, max(FREE_RESAMPLE_SAMPLES, MAX_RESAMPLE_FACTOR * n_rows))
+    sizes: list[int] = []
+    total = 0
+    for label, piece in pieces:
+        span = float(t[piece[-1]] - t[piece[0]])
+        steps = span / resample * (1 + 1e-12) + 1e-9
+        n = math.floor(steps) + 1 if steps <= limit else limit + 1
+        total += n
+        if total > limit:
+            raise where.error(
+                f"resample={resample:g} s would make more than {limit:,} samples from "
+                f"{n_rows:,} rows (at most {MAX_RESAMPLE_FACTOR} times the rows or "
+                f"{FREE_RESAMPLE_SAMPLES:,}, and at most {MAX_ROWS:,}; this trajectory alone "
+                f"spans {span:g} s); give a longer step or a max_gap",
+                int(piece[0]),
+                time_field,
+                trajectory=label,
+            )
+        sizes.append(n)
+    return sizes
+
+
 def _interpolate(t: np.ndarray, z: np.ndarray, grid: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(grid, t, z[:, k]) for k in range(z.shape[1])], axis=1)
 
@@ -333,8 +402,13 @@ def _assemble(
     preamble: dict[str, str] | None,
     id_kind: IdKind = "auto",
     stacklevel: int = 4,
+    codes: np.ndarray | None = None,
 ) -> LoadedTracks:
-    """Parse the columns, group, drop duplicates, split, resample; see the module docs."""
+    """Parse the columns, group, drop duplicates, split, resample; see the module docs.
+
+    ``codes``: one integer per row that is equal exactly for the rows of one id (an NPZ
+    file's ids or label indices), so that the rows are grouped without a Python loop.
+    """
     resample = _positive_seconds("resample", resample)
     max_gap = _positive_seconds("max_gap", max_gap)
     tids = _parse_ids(cells[spec.id], RowLocator(path, rows), spec.id, id_kind)
@@ -348,56 +422,50 @@ def _assemble(
     )
     if preamble is not None:
         origin = preamble.get("time_origin", origin)
-    groups: dict[TrajectoryId, list[int]] = {}
-    for i, tid in enumerate(tids):
-        groups.setdefault(tid, []).append(i)
+    groups = _grouped(tids, codes)
+    n_rows = len(rows)
     if preamble is not None:
         want_rows, want_traj = int(preamble["rows"]), int(preamble["trajectories"])
-        if want_rows != len(tids) or want_traj != len(groups):
+        if want_rows != n_rows or want_traj != len(groups):
             raise DataFormatError(
                 f"the file is truncated or altered: its first line records {want_rows} rows and "
-                f"{want_traj} trajectories, but it holds {len(tids)} rows and {len(groups)} "
+                f"{want_traj} trajectories, but it holds {n_rows} rows and {len(groups)} "
                 "trajectories",
                 path=path,
                 row=int(rows[-1]) if len(rows) else None,
             )
     values = z if true_z is None else np.concatenate([z, true_z], axis=1)
     value_cols = (*spec.positions, *spec.true)
-    n_dup = n_reordered = n_splits = n_made = 0
-    dropped: list[str] = []
-    out_z: list[np.ndarray] = []
-    out_t: list[np.ndarray] = []
-    out_true: list[np.ndarray] = []
-    out_ids: list[TrajectoryId] = []
-    out_rows: list[np.ndarray | None] = []
+    n_dup = n_reordered = n_splits = 0
+    pieces: list[tuple[TrajectoryId, np.ndarray]] = []
     taken = set(groups)
-    for tid, members in groups.items():
-        idx = np.array(members, dtype=np.int64)
+    for tid, idx in groups.items():
         order = np.argsort(t[idx], kind="stable")
         if np.any(order != np.arange(len(idx))):
             n_reordered += 1
         idx = idx[order]
-        tt = t[idx]
-        same = np.flatnonzero(np.diff(tt) == 0) + 1
-        keep = np.ones(len(idx), dtype=bool)
-        for j in same:
-            a, b = idx[j - 1], idx[j]
-            # compare with the last kept sample at that time
-            differ = np.flatnonzero(values[a] != values[b])
-            if differ.size:
-                k = int(differ[0])
-                when = cells[spec.time][b]
+        same = np.flatnonzero(np.diff(t[idx]) == 0) + 1
+        if same.size:
+            # each sample against the one before it at that time: all equal, or a conflict
+            a, b = idx[same - 1], idx[same]
+            differ = values[a] != values[b]
+            if differ.any():
+                j = _first_true(differ.any(axis=1))
+                k = _first_true(differ[j])
+                a_j, b_j = int(a[j]), int(b[j])
+                when = cells[spec.time][b_j]
                 when = when.strip() if isinstance(when, str) else when
                 raise where.error(
-                    f"conflicting duplicate: rows {int(rows[a])} and {int(rows[b])} have the same "
-                    f"{spec.time} ({when!s}) but {value_cols[k]} {float(values[a, k])!r} and "
-                    f"{float(values[b, k])!r}",
-                    b,
+                    f"conflicting duplicate: rows {int(rows[a_j])} and {int(rows[b_j])} have the "
+                    f"same {spec.time} ({when!s}) but {value_cols[k]} {float(values[a_j, k])!r} "
+                    f"and {float(values[b_j, k])!r}",
+                    b_j,
                     value_cols[k],
                 )
-            keep[j] = False
-            n_dup += 1
-        idx = idx[keep]
+            keep = np.ones(len(idx), dtype=bool)
+            keep[same] = False
+            n_dup += int(same.size)
+            idx = idx[keep]
         if len(idx) < MIN_LENGTH:
             raise where.error(
                 f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(idx)} "
@@ -405,15 +473,15 @@ def _assemble(
                 idx[0],
                 spec.time,
             )
-        pieces = [idx]
+        split = [idx]
         if max_gap is not None:
             cuts = np.flatnonzero(np.diff(t[idx]) > max_gap) + 1
             if cuts.size:
-                pieces = np.split(idx, cuts)
-                n_splits += len(pieces) - 1
-        for k, piece in enumerate(pieces, start=1):
-            label: TrajectoryId = tid if len(pieces) == 1 else f"{tid}#{k}"
-            if len(pieces) > 1:
+                split = np.split(idx, cuts)
+                n_splits += len(split) - 1
+        for k, piece in enumerate(split, start=1):
+            label: TrajectoryId = tid if len(split) == 1 else f"{tid}#{k}"
+            if len(split) > 1:
                 if label in taken:
                     raise where.error(
                         f"splitting at gaps longer than max_gap = {max_gap:g} s would label a "
@@ -422,36 +490,36 @@ def _assemble(
                         spec.id,
                     )
                 taken.add(label)
-            pt, pz = t[piece], z[piece]
-            ptrue = None if true_z is None else true_z[piece]
-            prow: np.ndarray | None = rows[piece]
-            if resample is not None:
-                n = math.floor((pt[-1] - pt[0]) / resample * (1 + 1e-12) + 1e-9) + 1
-                n_made += n
-                if n_made > MAX_ROWS:
-                    raise where.error(
-                        f"resample={resample:g} s would make more than {MAX_ROWS} samples "
-                        f"(this trajectory alone spans {pt[-1] - pt[0]:g} s); give a longer step "
-                        "or a max_gap",
-                        piece[0],
-                        spec.time,
-                        trajectory=label,
-                    )
-                grid = pt[0] + resample * np.arange(n, dtype=np.float64)
-                pz = _interpolate(pt, pz, grid)
-                ptrue = None if ptrue is None else _interpolate(pt, ptrue, grid)
-                pt, prow = grid, None
-            if len(pt) < MIN_LENGTH:
-                dropped.append(str(label))
-                continue
-            out_ids.append(label)
-            out_t.append(pt)
-            out_z.append(pz)
-            out_rows.append(prow)
-            if ptrue is not None:
-                out_true.append(ptrue)
+            pieces.append((label, piece))
+    sizes = None
+    if resample is not None:
+        sizes = _resample_sizes(pieces, t, resample, n_rows, where, spec.time)
+    dropped: list[str] = []
+    out_z: list[np.ndarray] = []
+    out_t: list[np.ndarray] = []
+    out_true: list[np.ndarray] = []
+    out_ids: list[TrajectoryId] = []
+    out_rows: list[np.ndarray | None] = []
+    for p, (label, piece) in enumerate(pieces):
+        pt, pz = t[piece], z[piece]
+        ptrue = None if true_z is None else true_z[piece]
+        prow: np.ndarray | None = rows[piece]
+        if sizes is not None and resample is not None:
+            grid = pt[0] + resample * np.arange(sizes[p], dtype=np.float64)
+            pz = _interpolate(pt, pz, grid)
+            ptrue = None if ptrue is None else _interpolate(pt, ptrue, grid)
+            pt, prow = grid, None
+        if len(pt) < MIN_LENGTH:
+            dropped.append(str(label))
+            continue
+        out_ids.append(label)
+        out_t.append(pt)
+        out_z.append(pz)
+        out_rows.append(prow)
+        if ptrue is not None:
+            out_true.append(ptrue)
     report = LoadReport(
-        n_rows=len(tids),
+        n_rows=n_rows,
         n_trajectories=len(groups),
         n_duplicates=n_dup,
         n_reordered=n_reordered,

@@ -41,9 +41,9 @@ DIM = 2
 MAX_DIM = 3
 #: Fewest samples a trajectory may have (a velocity and a change of velocity).
 MIN_LENGTH = 3
-#: Newest version written to, and accepted from, ``.npz`` files (1 is written when
-#: every id is an integer, so that older readers still read such files).
-FORMAT_VERSION = 2
+#: Newest version written to, and accepted from, ``.npz`` files (3: a manifest lists and
+#: digests every array; 1 and 2, without it, are still read).
+FORMAT_VERSION = 3
 #: Largest relative deviation of a time step from the median that :attr:`Demonstrations.dt`
 #: accepts.
 DT_TOLERANCE = 0.01
@@ -61,6 +61,7 @@ _INT_RE = re.compile(r"[+-]?[0-9]+")
 _CONTROL_RE = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
 _PREAMBLE = "# dbnoil"
 _NPZ_MEMBERS = {
+    "manifest_utf8",
     "format_version",
     "trajectory_id",
     "t",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import tempfile
 import time
 import warnings
@@ -246,7 +248,9 @@ def test_csv_layout(tmp_path: Path) -> None:
     text = path.read_text()
     lines = text.splitlines()
     body = text.split("\n", 1)[1].encode()
-    assert lines[0] == f"# dbnoil rows=12 trajectories=3 ids=int crc32={zlib.crc32(body):08x}"
+    head = "# dbnoil format_version=2 rows=12 trajectories=3 ids=int"
+    digest = hashlib.sha256(head.encode() + b"\n" + body).hexdigest()
+    assert lines[0] == f"{head} sha256={digest}"
     assert lines[1] == "trajectory_id,t,x,y"
     assert lines[2].split(",")[:2] == ["7", "0.0"]
     assert len(lines) == 2 + 12 and text.endswith("\n")
@@ -276,8 +280,13 @@ def test_npz_layout(tmp_path: Path) -> None:
             "t",
             "positions",
             "true_positions",
+            "manifest_utf8",
         }
-        assert int(data["format_version"]) == 1
+        assert int(data["format_version"]) == 3
+        manifest = json.loads(data["manifest_utf8"].tobytes())
+        assert manifest["ids"] == "int" and sorted(manifest["arrays"]) == sorted(
+            set(data.files) - {"manifest_utf8"}
+        )
         assert data["trajectory_id"].tolist() == [7] * 4 + [42] * 3 + [3] * 5
         assert data["positions"].shape == (12, 2)
 
@@ -490,8 +499,10 @@ def test_npz_missing_array(tmp_path: Path, key: str) -> None:
 
 
 def test_npz_wrong_format_version(tmp_path: Path) -> None:
-    path = _npz(tmp_path, format_version=np.array(3))
+    path = _npz(tmp_path, format_version=np.array(4))
     _expect(path, trajectory=None, row=None, field="format_version", match="unsupported")
+    path = _npz(tmp_path, format_version=np.array(3))  # version 3 needs its manifest
+    _expect(path, trajectory=None, row=None, field="manifest_utf8", match="missing array")
     path = _npz(tmp_path, format_version=np.array(2))  # version 2 needs its label table
     _expect(path, trajectory=None, row=None, field="labels_utf8", match="missing array")
 
@@ -839,13 +850,14 @@ def test_csv_first_line_detects_truncation(tmp_path: Path) -> None:
     # the same rows without the first line: read as they are (a file from another tool)
     cut.write_text("".join(lines[1:-1]))
     assert len(Demonstrations.load(cut)) == 3
-    # one digit changed: the checksum
+    # one digit changed: the digest
     cut.write_text(text.replace("\n3,", "\n42,", 1))
-    with pytest.raises(DataFormatError, match="checksum") as info:
+    with pytest.raises(DataFormatError, match="SHA-256") as info:
         Demonstrations.load(cut)
     assert info.value.row == 1
-    # a first line without a checksum (written by hand): the counts still catch a lost trajectory
-    first = lines[0].rsplit(" crc32=", 1)[0] + "\n"
+    # a first line without a checksum (written by hand, format version 1): the counts still
+    # catch a lost trajectory
+    first = lines[0].rsplit(" sha256=", 1)[0].replace(" format_version=2", "") + "\n"
     cut.write_text(first + "".join(lines[1:]).replace("\n3,", "\n42,"))
     with pytest.raises(DataFormatError, match="2 trajectories"):
         Demonstrations.load(cut)
@@ -999,3 +1011,206 @@ def test_source_rows_must_match() -> None:
             Demonstrations(positions=z, times=t, ids=(0,), source=DataSource(path=None, rows=rows))
     with pytest.raises(DataFormatError, match="DataSource"):
         Demonstrations(positions=z, times=t, ids=(0,), source="f.csv")
+
+
+# --------------------------------------------------------------------------- digests and caps
+def _v1_csv(d: Demonstrations) -> str:
+    """The CSV dbnoil 0.1 wrote: a first line with a CRC-32 of the body only."""
+    body = d._csv_text().split("\n", 1)[1]
+    crc = zlib.crc32(body.encode())
+    return f"# dbnoil rows={d.n_samples} trajectories={len(d)} ids=int crc32={crc:08x}\n" + body
+
+
+def test_files_of_the_previous_layouts_still_load(tmp_path: Path) -> None:
+    """CSV with dbnoil 0.1's first line (CRC-32 of the body), NPZ of format 1 and 2 (numpy's
+    savez, no manifest)."""
+    d = _demos(true=True)
+    (tmp_path / "v1.csv").write_text(_v1_csv(d))
+    assert Demonstrations.load(tmp_path / "v1.csv") == d
+    arrays = d._npz_arrays()
+    arrays["format_version"] = np.array(1)
+    np.savez(tmp_path / "v1.npz", **arrays)
+    assert Demonstrations.load(tmp_path / "v1.npz") == d
+    labelled = Demonstrations.from_arrays([np.zeros((3, 2))] * 2, dt=1.0, ids=["a", 5])
+    arrays = labelled._npz_arrays()
+    arrays["format_version"] = np.array(2)
+    np.savez(tmp_path / "v2.npz", **arrays)
+    assert Demonstrations.load(tmp_path / "v2.npz") == labelled
+    np.savez(tmp_path / "v2m.npz", **arrays, manifest_utf8=np.zeros(2, dtype=np.uint8))
+    with pytest.raises(DataFormatError, match="belongs to format version 3"):
+        Demonstrations.load(tmp_path / "v2m.npz")
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("ids=int", "ids=str"),
+        ("rows=12", "rows=13"),
+        ("trajectories=3", "trajectories=4"),
+        (" ids=int", " ids=int time_origin=2020-01-01T00:00:00"),
+    ],
+)
+def test_the_csv_first_lines_own_fields_are_digested(tmp_path: Path, old: str, new: str) -> None:
+    path = _demos().save(tmp_path / "d.csv")
+    text = path.read_text()
+    first, rest = text.split("\n", 1)
+    path.write_text(first.replace(old, new, 1) + "\n" + rest)
+    with pytest.raises(DataFormatError, match=r"SHA-256|truncated or altered") as info:
+        Demonstrations.load(path)
+    assert info.value.row == 1 and info.value.path == str(path)
+
+
+@pytest.mark.parametrize("origin", ["not-a-date", "2020-13-45T00:00:00"])
+def test_a_time_origin_that_is_no_date_is_refused(tmp_path: Path, origin: str) -> None:
+    (tmp_path / "o.csv").write_text(
+        _v1_csv(_demos()).replace(" ids=int", f" ids=int time_origin={origin}", 1)
+    )
+    with pytest.raises(DataFormatError, match="time_origin") as info:
+        Demonstrations.load(tmp_path / "o.csv")
+    assert info.value.row == 1
+
+
+def _rewrite_npz(path: Path, change, *, manifest: bool) -> None:
+    """Change the arrays of an NPZ file; with ``manifest`` the manifest is recomputed."""
+    from dbnoil.data.files import npz_arrays_and_manifest
+
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    old_manifest = arrays.pop("manifest_utf8")
+    change(arrays)
+    path.unlink()
+    if manifest:
+        members = npz_arrays_and_manifest(arrays)
+    else:
+        np.savez(path, **arrays, manifest_utf8=old_manifest)
+        return
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in members:
+            zf.writestr(name, data)
+
+
+def _swap(a: dict) -> None:
+    a["positions"], a["true_positions"] = a["true_positions"], a["positions"]
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda a: a.pop("true_positions"),
+        _swap,
+        lambda a: a.update(t=a["t"] * 2),
+        lambda a: a.update(positions=a["positions"].astype(np.float32)),
+    ],
+    ids=["true_positions removed", "swapped", "times doubled", "float32"],
+)
+def test_the_npz_manifest_refuses_arrays_removed_swapped_or_changed(tmp_path: Path, change):
+    d = _demos(true=True)
+    path = d.save(tmp_path / "d.npz")
+    _rewrite_npz(path, change, manifest=False)
+    with pytest.raises(DataFormatError, match="manifest") as info:
+        Demonstrations.load(path)
+    assert info.value.path == str(path)
+    _rewrite_npz(d.save(tmp_path / "e.npz"), change, manifest=True)  # an edit on purpose
+    assert isinstance(Demonstrations.load(tmp_path / "e.npz"), Demonstrations)
+
+
+def test_a_small_npz_of_millions_of_rows_is_refused_at_once(tmp_path: Path) -> None:
+    """16 KiB of 4 million identical int8 rows took 49 s and 646 MiB: refused from the
+    .npy headers, before anything is allocated."""
+    import time
+    import tracemalloc
+
+    n = 4_000_000
+    path = tmp_path / "bomb.npz"
+    np.savez_compressed(
+        path,
+        format_version=np.array(1),
+        trajectory_id=np.zeros(n, dtype=np.int8),
+        t=np.zeros(n, dtype=np.int8),
+        positions=np.zeros((n, 2), dtype=np.int8),
+    )
+    assert path.stat().st_size < 64 * 2**10
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    try:
+        with pytest.raises(DataFormatError, match="holds at most") as info:
+            Demonstrations.load(path)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert time.perf_counter() - t0 < 5 and peak < 64 * 2**20
+    assert info.value.field == "trajectory_id"
+
+
+def test_npz_rows_are_grouped_without_a_python_loop(tmp_path: Path) -> None:
+    """100,000 rows of 2,000 trajectories, interleaved: the same demonstrations as the
+    trajectories given one by one."""
+    rng = np.random.default_rng(3)
+    n_traj, per = 2_000, 50
+    ids = np.repeat(rng.choice(10**9, size=n_traj, replace=False), per)
+    order = rng.permutation(len(ids))
+    t = np.tile(np.arange(per, dtype=np.float64), n_traj)
+    pos = rng.normal(size=(len(ids), 2))
+    np.savez(tmp_path / "big.npz", format_version=np.array(1), trajectory_id=ids[order],
+             t=t[order], positions=pos[order])  # fmt: skip
+    d = Demonstrations.load(tmp_path / "big.npz")
+    firsts = list(dict.fromkeys(ids[order].tolist()))
+    assert d.ids == tuple(firsts) and d.lengths.tolist() == [per] * n_traj
+    k = firsts.index(int(ids[0]))
+    np.testing.assert_array_equal(d.positions[k], pos[:per])
+
+
+def test_a_csv_header_of_many_columns_is_checked_in_linear_time(tmp_path: Path) -> None:
+    import time
+
+    cols = ["trajectory_id", "t", "x", "y"] + [f"c{i}" for i in range(60_000)]
+    row = ["1", "0.0", "1.0", "2.0"] + ["0"] * 60_000
+    lines = [",".join(cols)] + [",".join([*row[:1], str(k), *row[2:]]) for k in range(3)]
+    (tmp_path / "wide.csv").write_text("\n".join(lines) + "\n")
+    t0 = time.perf_counter()
+    d = Demonstrations.load(tmp_path / "wide.csv", ignore_columns=cols[4:])
+    assert time.perf_counter() - t0 < 10 and d.n_samples == 3
+
+
+@pytest.mark.parametrize("cell", ["\u0661", "\uff11", "1.5\u00a0", "\u0661.5"])
+def test_numbers_beyond_ascii_are_refused(tmp_path: Path, cell: str) -> None:
+    """float() reads Arabic-Indic and full-width digits and strips a no-break space."""
+    (tmp_path / "u.csv").write_text(
+        f"trajectory_id,t,x\n1,0,0\n1,1,{cell}\n1,2,3\n", encoding="utf-8"
+    )
+    with pytest.raises(DataFormatError, match="beyond ASCII") as info:
+        Demonstrations.load(tmp_path / "u.csv")
+    assert info.value.row == 3 and info.value.field == "x"
+
+
+def test_resampling_is_bounded_by_the_input_before_anything_is_made(tmp_path: Path) -> None:
+    """resample=2.25e-5 on 20 tracks of 30 rows: refused at once (it took 240 s and 5 GiB)."""
+    import time
+
+    rows = ["trajectory_id,t,x,y"]
+    for k in range(20):
+        rows += [f"{k},{j * 1.0},{j * 0.5},{k}" for j in range(30)]
+    (tmp_path / "r.csv").write_text("\n".join(rows) + "\n")
+    t0 = time.perf_counter()
+    with pytest.raises(DataFormatError, match="would make more than 100,000 samples from 600"):
+        Demonstrations.load(tmp_path / "r.csv", resample=2.25e-5)
+    assert time.perf_counter() - t0 < 5
+    assert Demonstrations.load(tmp_path / "r.csv", resample=0.5).n_samples == 20 * 59
+    with pytest.raises(DataFormatError, match="would make more than"):
+        Demonstrations.load(tmp_path / "r.csv", resample=5e-324)
+
+
+@pytest.mark.parametrize("scale", [1e-15, 1.0, 1e16])
+def test_the_does_not_move_check_is_relative_to_the_positions(scale: float) -> None:
+    from dbnoil.data.demonstrations import check_moves
+
+    base = np.full((5, 2), 3.0 * scale)
+    moving = base + np.arange(5.0)[:, None] * 10.0 * max(np.spacing(3.0 * scale), scale * 1e-3)
+    check_moves(Demonstrations.from_arrays([moving], dt=1.0))
+    with pytest.raises(DataFormatError, match="do not move"):
+        check_moves(Demonstrations.from_arrays([base], dt=1.0))
+    far = np.array([[1e16, 0.0], [1e16 + 20, 0.0], [1e16 + 10, 0.0]])  # a spread of 20 moves
+    check_moves(Demonstrations.from_arrays([far], dt=1.0))
+    jitter = base + np.array([[0.0, 0.0], [1, 0], [0, 1], [1, 1], [0, 0]]) * np.spacing(base)
+    with pytest.raises(DataFormatError, match="do not move"):
+        check_moves(Demonstrations.from_arrays([jitter], dt=1.0))
