@@ -100,6 +100,7 @@ from dbnoil.experiments.reproduction import reproduce
 from dbnoil.expert.checks import far_state_note
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.fitting import fit_expert
+from dbnoil.expert.memory import check_fit_memory
 from dbnoil.expert.plotting import save_fig2_panels
 from dbnoil.learner.memory import check_learner_memory
 from dbnoil.learner.oil import OILLearner, default_config
@@ -234,6 +235,7 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
             demos = simulate_demonstrations(args.n, seed=args.seed, config=cfg)
         bar.update()
         bar.set_postfix_str("NFF + GNG-U + CPDs")
+        check_fit_memory(demos.n_samples, demos.dim, cfg)  # before anything is allocated
         expert = fit_expert(demos, cfg, seed=args.seed, world=args.world)
         bar.update()
     expert.metadata["demonstrations"] = (

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
+from dbnoil._core.resources import available_cores
 from dbnoil.cli._output import _warn
 from dbnoil.config import MAX_SEED
 from dbnoil.data.demonstrations import MAX_DIM
@@ -132,14 +132,6 @@ def _position_columns(text: str) -> list[str]:
             f"expected 1 to {MAX_DIM} position columns, got {len(names)}: {text!r}"
         )
     return names
-
-
-def available_cores() -> int:
-    """The cores this process may run on (its CPU affinity, else the machine's count)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
 
 
 def _capped_n_jobs(n_jobs: int, force: bool) -> int:

@@ -58,10 +58,10 @@ the environment variable ``DBNOIL_MEMORY_LIMIT`` (bytes).
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+from dbnoil._core.resources import machine_memory_limit
 from dbnoil.errors import ConfigError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -220,60 +220,6 @@ def estimate_learner_memory(
     if expert is not None:
         parts["expert"] = 2 * _array_bytes(expert)
     return MemoryEstimate(total=int(sum(parts.values())), parts=parts)
-
-
-def _read_limit(path: str) -> int | None:
-    try:
-        with open(path, "rb") as fh:
-            text = fh.read(64).decode("ascii", "replace").strip()
-    except OSError:
-        return None
-    if not text.isdigit():
-        return None  # "max" (no limit)
-    value = int(text)
-    return value if 0 < value < 2**62 else None  # cgroup v1 writes ~2^63 for "no limit"
-
-
-def machine_memory_limit() -> tuple[int, str]:
-    """The memory this process may use: ``(bytes, where the limit comes from)``.
-
-    The smallest of ``DBNOIL_MEMORY_LIMIT`` (if set), ``RLIMIT_AS``, the control
-    group's memory limit and the physical memory.
-    """
-    limits: list[tuple[int, str]] = []
-    env = os.environ.get("DBNOIL_MEMORY_LIMIT")
-    if env:
-        try:
-            value = int(env)
-        except ValueError:
-            raise ConfigError(
-                f"DBNOIL_MEMORY_LIMIT must be a number of bytes, got {env[:40]!r}"
-            ) from None
-        if value <= 0:
-            raise ConfigError(f"DBNOIL_MEMORY_LIMIT must be positive, got {value}")
-        limits.append((value, "DBNOIL_MEMORY_LIMIT"))
-    try:
-        import resource
-
-        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
-        if soft not in (resource.RLIM_INFINITY, -1) and soft > 0:
-            limits.append((int(soft), "RLIMIT_AS"))
-    except (ImportError, OSError, ValueError):
-        pass
-    for path in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
-        value = _read_limit(path)
-        if value is not None:
-            limits.append((value, f"the control group ({path})"))
-            break
-    try:
-        physical = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        if physical > 0:
-            limits.append((int(physical), "physical memory"))
-    except (AttributeError, OSError, ValueError):
-        pass
-    if not limits:
-        return 2**63 - 1, "unknown (no limit found)"
-    return min(limits)
 
 
 def check_learner_memory(
