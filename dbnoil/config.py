@@ -70,6 +70,7 @@ from dbnoil._core.bounds import (
     Choice,
     Integer,
     Number,
+    Numbers,
     Pair,
     Point,
     Points,
@@ -480,6 +481,16 @@ class LearnerConfig(Section):
         exploring episodes lie where the trained policy never goes and pull
         clusters there: with all 4,000 episodes' pairs greedy tests on Q* reached
         the goal in 57 to 74% of 300 starts (3 seeds), with the last 1,000 in 100%.
+    current:
+        A constant flow (units/s, ``world.dim`` numbers; empty: none) added to every
+        step of the learner: its world has a current the teacher's did not (the
+        ``drift`` scenario). The learner's generalized state and its costs see the
+        motion it reached, ``Psi * direction + current``.
+    action_rotation:
+        The learner's actuators rotated by this angle (degrees, counter-clockwise, in
+        the plane): its action ``k`` moves along its direction ``k`` turned by it (the
+        ``embodiment`` scenario). The actions keep their names (what a demonstration
+        is labelled with); only where they move the learner changes.
 
     Examples
     --------
@@ -504,6 +515,8 @@ class LearnerConfig(Section):
     state_cost: Literal["clg_prediction", "predicted_cluster"] = bounded("clg_prediction", Choice())
     qstar_max_nodes: int = bounded(40, Integer(2, MAX_NODES))
     qstar_episodes: int | None = bounded(1000, Integer(1, MAX_COUNT, none_means="all episodes"))
+    current: tuple[float, ...] = bounded((), Numbers(3, MAX_LENGTH))
+    action_rotation: float = bounded(0.0, Number(180.0))
 
     def _relations(self) -> None:
         if self.epsilon_end > self.epsilon_start:

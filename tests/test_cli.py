@@ -200,18 +200,43 @@ def test_evaluate_prints_the_python_api_results(capsys, run30) -> None:
     summary = json.loads(text)
     assert set(summary) == {
         "learner", "table", "starts", "seed", "success", "lost", "outside", "mean_actions",
-        "mean_r_hat", "reference", "sted", "sspd",
+        "mean_r_hat", "reference", "held_out", "sted", "sspd", "baselines", "warnings",
     }  # fmt: skip
     assert summary["reference"] == "teacher" and summary["sted"] > 0
-    assert summary["learner"] == str(learner)
-    assert (summary["table"], summary["starts"], summary["seed"]) == ("qstar", 6, 4)
+    assert summary["learner"] == str(learner) and summary["held_out"] is None
+    # one default for Python and the command line: the Q-table
+    assert (summary["table"], summary["starts"], summary["seed"]) == ("q", 6, 4)
     assert math.isclose(summary["success"] + summary["lost"] + summary["outside"], 1.0)
     assert summary["mean_actions"] >= 1 and 0 <= summary["mean_r_hat"] <= 1
-    ref = OILLearner.load(learner).evaluate(6, seed=4, table="qstar")
+    ref = OILLearner.load(learner).evaluate(6, seed=4)
     assert summary["success"] == ref.rate("success")
     assert summary["mean_actions"] == float(np.mean(ref.n_actions))
-    code, text, _ = run(capsys, "evaluate", str(learner), "--starts", "3", "--table", "q")
-    assert code == 0 and "3 test starts" in text and "table q" in text
+    names = [b["name"] for b in summary["baselines"]]
+    assert names == ["random", "behaviour cloning", "nearest goal"]
+    assert all(b["sted"] is not None and b["sspd"] is not None for b in summary["baselines"])
+    code, text, _ = run(capsys, "evaluate", str(learner), "--starts", "3", "--table", "qstar")
+    assert code == 0 and "3 test starts" in text and "table qstar" in text
+    assert "  random: success" in text and "  nearest goal: success" in text
+    assert "  behaviour cloning: success" in text
+
+
+def test_evaluate_on_held_out_tracks_compares_every_policy_with_them(
+    capsys, run30, tmp_path
+) -> None:
+    from dbnoil.world.teacher import simulate_demonstrations
+
+    held = tmp_path / "held.csv"
+    simulate_demonstrations(4, seed=99).save(held)
+    code, text, err = run(
+        capsys, "evaluate", str(run30 / "learner.npz"), "--held-out", str(held), "--json"
+    )
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["reference"] == "held-out tracks" and summary["starts"] == 4
+    assert summary["held_out"] == str(held) and summary["sted"] > 0
+    assert [b["name"] for b in summary["baselines"]] == ["random", "behaviour cloning", "nearest goal"]
+    code, _, err = run(capsys, "evaluate", str(run30 / "learner.npz"), "--id-column", "id")
+    assert code == 2 and "--held-out" in err
 
 
 def test_evaluate_a_bad_learner_file_exits_1(tmp_path, capsys, model_path) -> None:
@@ -589,7 +614,7 @@ def test_help_shows_the_defaults(capsys):
     assert code == 0 and "(default: 500)" in text and "default: 4,000" in text
     code, text, _ = run(capsys, "evaluate", "--help")
     text = " ".join(text.split())
-    assert "(default: 300)" in text and "(default: 12345)" in text and "(default: qstar)" in text
+    assert "(default: 300)" in text and "(default: 12345)" in text and "(default: q)" in text
     code, text, _ = run(capsys, "reproduce", "--help")
     text = " ".join(text.split())
     assert "(default: quick)" in text and "(default: loky)" in text
@@ -756,3 +781,36 @@ def test_n_jobs_is_capped_at_the_cores_unless_forced(capsys, monkeypatch) -> Non
     assert _arguments._capped_n_jobs(-1, force=False) == -1  # joblib's "all cores"
     assert capsys.readouterr().err == ""
     assert 1 <= _arguments.available_cores() <= (os.cpu_count() or 1)
+
+
+def test_reproduce_off_a_terminal_prints_one_status_line_per_stage(
+    capsys, tiny_reproduction, tmp_path
+) -> None:
+    import shutil
+
+    out = tmp_path / "tiny"
+    shutil.copytree(tiny_reproduction, out)  # every run reused: the stages are quick
+    code, text, _ = run(capsys, "reproduce", "--profile", "tiny", "--out", str(out))
+    assert code == 0
+    stages = [line.split(":")[0] for line in text.splitlines() if ": " in line]
+    assert stages[:4] == ["worlds", "tuning", "runs", "report"], text
+    assert "reused" in text and text.strip().endswith("report.md")
+    code, text, _ = run(capsys, "reproduce", "--profile", "tiny", "--out", str(out), "--quiet")
+    assert code == 0 and "worlds:" not in text
+
+
+def test_query_explains_an_activation_that_differs_from_the_posterior_mode(
+    capsys, model_path
+) -> None:
+    from dbnoil.expert.dbn import ExpertDBN
+
+    expert = ExpertDBN.load(model_path)
+    rng = np.random.default_rng(0)
+    for x in rng.uniform(-20, 20, (400, 4)) * np.array([1, 1, 0.2, 0.2]):
+        if int(expert.activated_cluster(x)) != int(np.argmax(expert.cluster_posterior(x))):
+            break
+    else:
+        pytest.skip("no state where eq. (5) and the posterior mode differ")
+    state = ",".join(f"{v:.6f}" for v in x)
+    code, text, _ = run(capsys, "query", str(model_path), f"--state={state}")
+    assert code == 0 and "the posterior's mode is" in text and "nearest centroid" in text

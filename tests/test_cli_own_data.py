@@ -64,9 +64,12 @@ def test_fit_expert_reads_recorded_tracks_and_train_uses_their_world(
                          "--starts", "20", "--json")  # fmt: skip
     assert code == 0, err
     summary = json.loads(out)
-    assert summary["reference"] == "demonstrations"
+    assert summary["reference"] == "training demonstrations"
     for key in ("success", "lost", "outside", "mean_actions", "sted", "sspd"):
         assert np.isfinite(summary[key]), key
+    # in a world from data: said, and read beside the baselines from the same starts
+    assert "fitted on" in err and any("fitted on" in w for w in summary["warnings"])
+    assert [b["name"] for b in summary["baselines"]] == ["random", "behaviour cloning", "nearest goal"]
     assert abs(summary["success"] + summary["lost"] + summary["outside"] - 1) < 1e-12
 
 
@@ -97,3 +100,54 @@ def test_wrong_loading_arguments_exit_2_in_one_line(argv, tmp_path, capsys) -> N
                          "--out", str(tmp_path / "m.npz"))  # fmt: skip
     assert code == 2
     assert len(err.strip().splitlines()) == 1 or "usage" in err
+
+
+def test_the_harbour_export_fits_with_lonlat_and_fig2_lies_in_its_world(tmp_path, capsys) -> None:
+    """Issue 18's harbour: raw lon/lat, ISO times, string ids, 1- and 2-row tracks, moored
+    vessels (a documented synthetic export: no AIS file ships in a package here)."""
+    from dbnoil.expert.plotting import plot_fig2
+    from tests.data.synthetic_tracks import harbour_csv
+
+    csv = harbour_csv(tmp_path / "harbour.csv")
+    model = tmp_path / "harbour.npz"
+    code, _, err = run(capsys, "fit-expert", "--demos", str(csv), "--lonlat", "--id-column",
+                         "mmsi", "--time-column", "time", "--position-columns", "lon,lat",
+                         "--ignore-columns", "sog,cog", "--resample", "60", "--min-speed", "1",
+                         "--out", str(model))  # fmt: skip
+    assert code == 0, err
+    assert "dropped 2 track(s) with fewer than 3 distinct rows: '366000001', '366000002'" in err
+    assert "dropped 30 of 42 track(s) whose median speed is below min_speed" in err
+    expert = dbnoil.ExpertDBN.load(model)
+    assert expert.metadata["projection"]["kind"] == "azimuthal_equidistant"
+    world = expert.world
+    center, half = np.asarray(world.arena_center), world.arena_half_size
+    fig = plot_fig2(expert)
+    for ax in fig.axes[:3]:  # the three spatial panels
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        assert center[0] - half <= x0 < x1 <= center[0] + half, (x0, x1)
+        assert center[1] - half <= y0 < y1 <= center[1] + half, (y0, y1)
+        assert ax.get_xlabel() == "x (m)"
+
+
+def test_held_out_lonlat_tracks_land_in_the_experts_frame(tmp_path, capsys) -> None:
+    from tests.data.synthetic_tracks import harbour_csv
+
+    fit = harbour_csv(tmp_path / "fit.csv", seed=0)
+    held = harbour_csv(tmp_path / "held.csv", n_moving=6, n_moored=0, seed=5)
+    cols = ["--id-column", "mmsi", "--time-column", "time", "--position-columns", "lon,lat",
+            "--ignore-columns", "sog,cog"]  # fmt: skip
+    model, run_dir = tmp_path / "h.npz", tmp_path / "run"
+    code, _, err = run(capsys, "fit-expert", "--demos", str(fit), "--lonlat", *cols,
+                       "--resample", "60", "--min-speed", "1", "--out", str(model))  # fmt: skip
+    assert code == 0, err
+    code, _, err = run(capsys, "train", "--model", str(model), "--episodes", "100",
+                       "--out", str(run_dir), "--quiet")  # fmt: skip
+    assert code == 0, err
+    code, out, err = run(capsys, "evaluate", str(run_dir / "learner.npz"), "--held-out",
+                         str(held), "--lonlat", *cols, "--json")  # fmt: skip
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["reference"] == "held-out tracks" and summary["starts"] == 6
+    assert summary["sted"] is not None and summary["sted"] < 1e5  # metres, the same frame
+    code, _, err = run(capsys, "evaluate", str(run_dir / "learner.npz"), "--lonlat")
+    assert code == 2 and "--held-out" in err

@@ -181,51 +181,7 @@ def violations() -> dict[str, list]:
 #: What the contract still forbids but the code still does (a ratchet while the layout
 #: is finished): a violation not listed fails, and a listed one that is gone must be
 #: removed from the list. The goal is an empty dict.
-REMAINING: dict[str, list] = {
-    "cycles": [
-        ["dbnoil.expert.dbn", "dbnoil.expert.em"],
-        ["dbnoil.expert.dbn", "dbnoil.expert.file_format"],
-        ["dbnoil.expert.dbn", "dbnoil.expert.mjpf"],
-        ["dbnoil.expert.dbn", "dbnoil.expert.plotting"],
-        ["dbnoil.expert.dbn", "dbnoil.expert.sequence"],
-        ["dbnoil.expert.em", "dbnoil.expert.dbn"],
-        ["dbnoil.expert.em", "dbnoil.expert.sequence"],
-        ["dbnoil.expert.file_format", "dbnoil.expert.dbn"],
-        ["dbnoil.expert.mjpf", "dbnoil.expert.dbn"],
-        ["dbnoil.expert.plotting", "dbnoil.expert.dbn"],
-        ["dbnoil.expert.sequence", "dbnoil.expert.dbn"],
-        ["dbnoil.learner.callbacks", "dbnoil.learner.oil"],
-        ["dbnoil.learner.file_format", "dbnoil.learner.oil"],
-        ["dbnoil.learner.oil", "dbnoil.learner.callbacks"],
-        ["dbnoil.learner.oil", "dbnoil.learner.file_format"],
-    ],
-    "late": [
-        ["dbnoil.expert.checks", 3],
-        ["dbnoil.expert.cpds", 1],
-        ["dbnoil.expert.dbn", 20],
-        ["dbnoil.expert.em", 14],
-        ["dbnoil.expert.filtering", 2],
-        ["dbnoil.expert.fitting", 10],
-        ["dbnoil.expert.mjpf", 4],
-        ["dbnoil.expert.plotting", 1],
-        ["dbnoil.expert.vocabulary", 5],
-        ["dbnoil.learner.environment", 1],
-        ["dbnoil.learner.episode", 4],
-        ["dbnoil.learner.file_format", 9],
-        ["dbnoil.learner.imitation_cost", 2],
-        ["dbnoil.learner.memory", 1],
-        ["dbnoil.learner.oil", 11],
-        ["dbnoil.learner.qstar", 5],
-        ["dbnoil.learner.training_log", 1],
-        ["dbnoil.learner.wrappers", 2],
-        ["dbnoil.world.environment", 1],
-        ["dbnoil.world.from_data", 1],
-    ],
-    "private": [],
-    "up": [
-        ["dbnoil.expert.fitting", "dbnoil"],
-    ],
-}
+REMAINING: dict[str, list] = {"cycles": [], "late": [], "private": [], "up": []}
 
 
 def test_every_module_is_in_a_layer_and_the_top_is_small() -> None:

@@ -33,6 +33,7 @@ __all__ = [
     "Choice",
     "Integer",
     "Number",
+    "Numbers",
     "Pair",
     "Point",
     "Points",
@@ -298,6 +299,25 @@ class Pair(Bound):
 
     def check(self, name: str, value: Any, section: Any) -> Any:
         return _pair(name, value, maximum=self.maximum)
+
+
+@dataclass(frozen=True)
+class Numbers(Bound):
+    """At most ``max_count`` finite numbers of magnitude at most ``maximum`` (a list or tuple)."""
+
+    max_count: int = 3
+    maximum: float = MAX_LENGTH
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
+            value = value.tolist()
+        if not isinstance(value, (list, tuple)) or len(value) > self.max_count:
+            raise ConfigError(
+                f"{name} must be 0 to {self.max_count} numbers, got {_describe(value)}"
+            )
+        return tuple(
+            _number(f"{name}[{i}]", v, maximum=self.maximum) for i, v in enumerate(value)
+        )
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,7 @@ import signal
 import sys
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -95,7 +96,7 @@ from dbnoil.cli._output import (
 from dbnoil.config import Config, load_config
 from dbnoil.data.demonstrations import Demonstrations, DemonstrationsWarning
 from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelFormatError
-from dbnoil.evaluation.metrics import sspd, sted
+from dbnoil.experiments.comparison import compare_with_baselines
 from dbnoil.experiments.reproduction import reproduce
 from dbnoil.expert.checks import far_state_note
 from dbnoil.expert.dbn import ExpertDBN
@@ -104,7 +105,7 @@ from dbnoil.expert.memory import check_fit_memory
 from dbnoil.expert.plotting import save_fig2_panels
 from dbnoil.learner.memory import check_learner_memory
 from dbnoil.learner.oil import OILLearner, default_config
-from dbnoil.world.teacher import simulate_demonstrations, teacher_trajectory
+from dbnoil.world.teacher import simulate_demonstrations
 
 __all__ = ["main"]
 
@@ -205,8 +206,12 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
         "position_columns": args.position_columns,
         "resample": args.resample,
         "max_gap": args.max_gap,
+        "coordinates": "lonlat" if args.lonlat else None,
+        "jumps": args.jumps,
+        "min_speed": args.min_speed,
     }
-    given = [f"--{k.replace('_', '-')}" for k, v in track_options.items() if v is not None]
+    flag = {"coordinates": "lonlat"}
+    given = [f"--{flag.get(k, k).replace('_', '-')}" for k, v in track_options.items() if v]
     if args.ignore_columns:
         given.append("--ignore-columns")
     if given and not args.demos:
@@ -307,7 +312,9 @@ def cmd_query(args: argparse.Namespace) -> int:
     else:
         for e in results:
             _print(f"state {e['state']}")
-            _print(f"  activated cluster (eq. (5)): {e['activated_cluster']}")
+            mode = e["posterior_top"][0][0] if "posterior_top" in e else e["activated_cluster"]
+            why = f"; the posterior's mode is {mode}: eq. (5) takes the nearest centroid, the posterior weighs each cluster's covariance and prior" if mode != e["activated_cluster"] else ""  # noqa: E501
+            _print(f"  activated cluster (eq. (5), nearest centroid): {e['activated_cluster']}{why}")
             if "posterior_top" in e:
                 top = ", ".join(f"{j} ({p:.3f})" for j, p in e["posterior_top"])
                 _print(f"  P(S | X~) top: {top}")
@@ -317,7 +324,7 @@ def cmd_query(args: argparse.Namespace) -> int:
             _print(f"  P(S_t+{e['k']} | S_t = {e['activated_cluster']}) top: {top}")
             _print(f"  most likely next cluster: {e['next_cluster']}")
             if "predicted_state_mean" in e:
-                mean = ", ".join(f"{v:.3f}" for v in e["predicted_state_mean"])
+                mean = ", ".join(f"{v:.4g}" for v in e["predicted_state_mean"])
                 _print(f"  predicted X~_t+{e['k']} mean: [{mean}]")
     return 0
 
@@ -467,66 +474,72 @@ def _train(args: argparse.Namespace, out: Path) -> int:
     return 0
 
 
+def _held_out(args: argparse.Namespace, learner: OILLearner) -> Demonstrations | None:
+    """The ``--held-out`` tracks, read with the track options, resampled to the learner's dt."""
+    names = ("id_column", "time_column", "position_columns", "max_gap", "ignore_columns")
+    options = {k: getattr(args, k) for k in names if getattr(args, k)}
+    given = [f"--{k.replace('_', '-')}" for k in options] + (["--lonlat"] if args.lonlat else [])
+    if not args.held_out:
+        if given:
+            raise UsageError(f"{', '.join(given)}: these options need a --held-out file")
+        return None
+    if args.lonlat:  # lon/lat into the expert's own frame, the projection fitting recorded
+        projection = learner.expert.metadata.get("projection")
+        if projection is None:
+            raise UsageError("--lonlat: the learner's expert records no projection (fit it with --lonlat)")
+        options.update(coordinates="lonlat", projection=projection)
+    _regular_file(args.held_out, "--held-out", DataFormatError)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DemonstrationsWarning)
+        demos = Demonstrations.load(args.held_out, **options).resample(learner.config.world.dt)
+    for w in caught:
+        _warn(f"warning: {_one_line(w.message)}")
+    return demos
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     _regular_file(args.learner, "learner", ModelFormatError)
     learner = OILLearner.load(args.learner)
-    check_learner_memory(
-        learner.config, learner.episode, n_starts=args.starts, expert=learner.expert
+    held_out = _held_out(args, learner)
+    n_starts = len(held_out) if held_out is not None else args.starts
+    check_learner_memory(learner.config, learner.episode, n_starts=n_starts, expert=learner.expert)
+    # the learner's runs are learner.evaluate(n_starts, seed=args.seed)'s, bit for bit
+    comparison = compare_with_baselines(
+        learner, held_out, n_starts=args.starts, seed=args.seed, table=args.table, warn=False
     )
-    res = learner.evaluate(args.starts, seed=args.seed, table=args.table)
-    reference, paths = _reference_paths(learner, res.starts)
-    dt = learner.config.world.dt
-    summary = {
+    me = comparison.scores[0]
+    summary: dict[str, Any] = {
         "learner": str(args.learner),
         "table": args.table,
-        "starts": int(args.starts),
+        "starts": comparison.n_starts,
         "seed": args.seed,
-        "success": res.rate("success"),
-        "lost": res.rate("lost"),
-        "outside": res.rate("outside"),
-        "mean_actions": float(np.mean(res.n_actions)),
-        "mean_r_hat": float(np.nanmean(res.costs[:, 2])),
-        "reference": reference,
-        "sted": None,
-        "sspd": None,
+        **{k: getattr(me, k) for k in ("success", "lost", "outside", "mean_actions")},
+        "mean_r_hat": me.mean_r_hat,
+        "reference": comparison.reference,
+        "held_out": str(args.held_out) if args.held_out else None,
+        "sted": me.sted,
+        "sspd": me.sspd,
+        "baselines": [asdict(s) for s in comparison.scores[1:]],
+        "warnings": list(comparison.warnings),
     }
-    if paths:
-        pairs = list(zip(res.trajectories, paths, strict=True))
-        summary["sted"] = float(np.mean([sted(a, b, dt=dt) for a, b in pairs]))
-        summary["sspd"] = float(np.mean([sspd(a, b) for a, b in pairs]))
+    for text in comparison.warnings:
+        _warn(f"warning: {text}")
     if args.json:
         _print(json.dumps(summary, indent=2))
-    else:
-        shapes = (
-            f"; against the {reference}: STED {summary['sted']:.4g}, SSPD {summary['sspd']:.4g}"
-            if paths
-            else ""
-        )
-        _print(
-            f"{args.starts} test starts (epsilon = 0, table {args.table}): success "
-            f"{summary['success']:.3f}, lost {summary['lost']:.3f}, outside {summary['outside']:.3f}, "
-            f"{summary['mean_actions']:.1f} actions per episode, mean R_hat "
-            f"{summary['mean_r_hat']:.3f}{shapes}"
-        )
+        return 0
+    shapes = (
+        f"; against the {comparison.reference}: STED {me.sted:.4g}, SSPD {me.sspd:.4g}"
+        if me.sted is not None
+        else ""
+    )
+    _print(
+        f"{comparison.n_starts} test starts (epsilon = 0, table {args.table}): success "
+        f"{me.success:.3f}, lost {me.lost:.3f}, outside {me.outside:.3f}, "
+        f"{me.mean_actions:.1f} actions per episode, mean R_hat {me.mean_r_hat or math.nan:.3f}{shapes}"
+    )
+    for b in comparison.scores[1:]:
+        _print(f"  {b.line()}")
     return 0
-
-
-def _reference_paths(learner: Any, starts: Any) -> tuple[str | None, list[Any]]:
-    """What test runs are compared with: in a world from recorded demonstrations, the
-    (filtered) demonstration that started nearest; in a teacher's world, the noise-free
-    teacher from the same start. ``(None, [])`` when neither is known."""
-    world = learner.config.world
-    expert = learner.expert
-    if world.start_points:
-        if expert.training is None:
-            return None, []
-        demos = [gs[:, : expert.dim] for gs in expert.training.split()]
-        firsts = np.array([z[0] for z in demos])
-        nearest = [int(np.argmin(np.linalg.norm(firsts - s, axis=1))) for s in starts]
-        return "demonstrations", [demos[i] for i in nearest]
-    return "teacher", [
-        teacher_trajectory(s, learner.config, noise=False).true_positions for s in starts
-    ]
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -566,6 +579,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             backend=backend,
             progress=_progress(args),
             deep=args.deep,
+            # off a terminal (no bars): one line per stage, unless --quiet
+            status=None if _progress(args) or args.quiet else lambda t: _print(t, flush=True),
         )
     finally:
         if client is not None:
@@ -642,6 +657,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=_column_list,
         help="--demos: further columns that are meant to be unused (comma-separated)",
     )
+    f.add_argument("--lonlat", action="store_true", help="--demos: the first two position "
+                   "columns are longitude, latitude (degrees), projected to metres")  # fmt: skip
+    f.add_argument("--jumps", choices=["warn", "split", "drop"], help="--demos: tracks that "
+                   "jump (a step 20x their and the data's median speed): warn, split or drop")  # fmt: skip
+    f.add_argument("--min-speed", type=_positive_float, help="--demos: drop tracks whose "
+                   "median speed is below this (units/s; m/s with --lonlat)")  # fmt: skip
     f.add_argument(
         "--world",
         choices=["auto", "config", "data"],
@@ -736,14 +757,33 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--table",
         choices=["q", "qstar"],
-        default="qstar",
-        help="act on the Q-table (eq. (9)) or on Q* (eq. (10), the paper's testing stage)",
+        default="q",
+        help="act on the Q-table (eq. (9), as OILLearner.evaluate does) or on Q* "
+        "(eq. (10), the paper's testing stage)",
     )
+    e.add_argument(
+        "--held-out",
+        type=_demos_file,
+        help="recorded tracks the expert was not fitted on (.csv or .npz, in the learner's "
+        "units): every policy starts where each track starts and is compared with it "
+        "(STED, SSPD); resampled to the learner's dt",
+    )
+    for flag, kind, what in (
+        ("--id-column", str, "the column of trajectory ids"),
+        ("--time-column", str, "the column of times (s or ISO 8601)"),
+        ("--position-columns", _column_list, "the position columns"),
+        ("--max-gap", _positive_float, "split tracks at longer gaps (s)"),
+        ("--ignore-columns", _column_list, "columns meant to be unused"),
+    ):
+        e.add_argument(flag, type=kind, help=f"--held-out: {what}")
+    e.add_argument("--lonlat", action="store_true", help="--held-out: lon/lat, projected as the expert's")
     e.add_argument(
         "--json",
         action="store_true",
         help="print JSON: success, lost, outside, mean actions, R_hat, and STED and SSPD against "
-        "the teacher (simulated worlds) or the nearest-starting demonstration (recorded ones)",
+        "the held-out tracks, the teacher (simulated worlds) or the nearest-starting "
+        "demonstration (recorded ones); the same for the baselines (random, behaviour "
+        "cloning, nearest goal), and the warnings",
     )
     e.set_defaults(func=cmd_evaluate)
 
@@ -784,7 +824,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="joblib backend: local processes, a Dask cluster or Ray",
     )
     r.add_argument("--scheduler", help="address of a running Dask scheduler (with --backend dask)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, no status lines")
     r.add_argument(
         "--deep",
         action="store_true",

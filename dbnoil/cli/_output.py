@@ -22,12 +22,12 @@ def _silence_stdout() -> None:
         sys.stdout = open(os.devnull, "w")  # lives as long as the process
 
 
-def _print(*parts: object, sep: str = " ", end: str = "\n") -> None:
+def _print(*parts: object, sep: str = " ", end: str = "\n", flush: bool = False) -> None:
     """``print`` to standard output that survives a closed pipe (the command goes on)."""
     if _stdout_closed:
         return
     try:
-        print(*parts, sep=sep, end=end)
+        print(*parts, sep=sep, end=end, flush=flush)
     except BrokenPipeError:
         _silence_stdout()
 

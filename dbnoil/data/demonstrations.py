@@ -112,6 +112,7 @@ import numpy as np
 
 from dbnoil._core.atomic import atomic_write
 from dbnoil._core.seeding import SeedLike, as_generator
+from dbnoil.data.cleaning import JUMP_FACTOR, Coordinates, JumpAction, TrackCleaning
 from dbnoil.data.files import (
     csv_first_line,
     npz_arrays_and_manifest,
@@ -608,6 +609,12 @@ class Demonstrations:
         *,
         true_position_columns: Sequence[str] | str | None = None,
         ignore_columns: Sequence[str] | str = (),
+        coordinates: Coordinates = "xy",
+        jumps: JumpAction = "warn",
+        jump_factor: float = JUMP_FACTOR,
+        min_speed: float | None = None,
+        ids: Literal["as_spelled", "numeric"] = "as_spelled",
+        projection: Any = None,
     ) -> Demonstrations:
         """Build demonstrations from a :class:`pandas.DataFrame` with one row per sample.
 
@@ -628,6 +635,8 @@ class Demonstrations:
             ``true_<name>`` for each position column when all exist.
         ignore_columns:
             Columns left unused without a warning.
+        coordinates, jumps, jump_factor, min_speed, ids, projection:
+            The cleaning of recorded tracks, as :meth:`load` takes them.
 
         Raises
         ------
@@ -658,9 +667,12 @@ class Demonstrations:
         position = {c: i for i, c in enumerate(columns)}
         cells = {name: df.iloc[:, position[name]].tolist() for name in spec.used}
         rows = np.arange(n_rows, dtype=np.int64)
-        return cls._from_tracks(
-            _assemble(None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3)
-        )
+        cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids, projection)
+        loaded = _assemble(
+            None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3,
+            cleaning=cleaning,
+        )  # fmt: skip
+        return cls._from_tracks(loaded)
 
     def to_dataframe(self, *, datetimes: bool = False) -> Any:
         """The samples as a :class:`pandas.DataFrame`, one row per sample.
@@ -825,6 +837,12 @@ class Demonstrations:
         *,
         true_position_columns: Sequence[str] | str | None = None,
         ignore_columns: Sequence[str] | str = (),
+        coordinates: Coordinates = "xy",
+        jumps: JumpAction = "warn",
+        jump_factor: float = JUMP_FACTOR,
+        min_speed: float | None = None,
+        ids: Literal["as_spelled", "numeric"] = "as_spelled",
+        projection: Any = None,
     ) -> Demonstrations:
         """Read demonstrations from a ``.csv`` or ``.npz`` file (see the module documentation).
 
@@ -839,6 +857,32 @@ class Demonstrations:
             Interpolate every trajectory onto a uniform grid of this step (s).
         max_gap:
             Split trajectories at gaps longer than this (s).
+        coordinates, jumps, jump_factor, min_speed, ids:
+            CSV files without dbnoil's first line (recorded data) only; an ``.npz`` file in
+            dbnoil's layout and a file dbnoil wrote are read as they are.
+        coordinates:
+            ``"xy"`` (default): positions in a metric frame; a warning when they look
+            like degrees. ``"lonlat"``: the first two position columns are longitude
+            and latitude in degrees, projected to metres about the data's centre
+            (:class:`~dbnoil.data.cleaning.LocalProjection`, recorded in
+            ``report.projection`` and, by fitting, in the expert).
+        jumps:
+            What to do with a track that jumps (a step faster than ``jump_factor`` times
+            both its own and the data's median speed, :func:`~dbnoil.data.cleaning.find_jumps`):
+            ``"warn"`` (default), ``"split"`` it there, or ``"drop"`` it; always reported.
+        jump_factor:
+            See ``jumps`` (default :data:`~dbnoil.data.cleaning.JUMP_FACTOR`).
+        min_speed:
+            Drop tracks whose median step speed is below this (units/s, metres/s with
+            ``"lonlat"``), with a warning naming them; without it, a warning when most
+            tracks barely move.
+        ids:
+            ``"as_spelled"`` (default): ``007`` and ``7`` are two tracks;
+            ``"numeric"``: integer spellings are numbers (they merge).
+        projection:
+            With ``"lonlat"``: a :class:`~dbnoil.data.cleaning.LocalProjection` (or its
+            ``to_dict()``, as an expert records it in ``metadata["projection"]``) to
+            project with, so that new tracks land in that expert's frame.
 
         Raises
         ------
@@ -854,6 +898,7 @@ class Demonstrations:
         """
         path = Path(path)
         kind = _kind(path)
+        cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids, projection)
         resample = _positive_seconds("resample", resample)
         max_gap = _positive_seconds("max_gap", max_gap)
         if kind == "npz":
@@ -866,6 +911,18 @@ class Demonstrations:
                     ("true_position_columns", true_position_columns),
                 )
                 if v is not None
+            ]
+            given += [
+                n
+                for n, v, default in (
+                    ("coordinates", coordinates, "xy"),
+                    ("jumps", jumps, "warn"),
+                    ("jump_factor", jump_factor, JUMP_FACTOR),
+                    ("min_speed", min_speed, None),
+                    ("ids", ids, "as_spelled"),
+                    ("projection", projection, None),
+                )
+                if v != default
             ]
             if given or ignore_columns:
                 raise ConfigError(
@@ -883,6 +940,7 @@ class Demonstrations:
                 ignore_columns,
                 resample,
                 max_gap,
+                cleaning,
             )
         )
 

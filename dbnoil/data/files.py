@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from dbnoil._core.safe_reading import SafeZip, parse_json, read_regular_file
+from dbnoil.data.cleaning import TrackCleaning
 from dbnoil.data.tracks import (
     _assemble,
     _Columns,
@@ -167,8 +168,10 @@ def read_csv_tracks(
     ignore_columns: Sequence[str] | str,
     resample: float | None,
     max_gap: float | None,
+    cleaning: TrackCleaning | None = None,
 ) -> LoadedTracks:
-    """The tracks of a CSV file (a regular file of at most :data:`MAX_CSV_BYTES`)."""
+    """The tracks of a CSV file (a regular file of at most :data:`MAX_CSV_BYTES`); ``cleaning``
+    applies to recorded data (a file without dbnoil's first line)."""
     name = str(path)
     data = read_regular_file(path, MAX_CSV_BYTES, error_cls=DataFormatError)
     if not data.strip():
@@ -270,6 +273,7 @@ def read_csv_tracks(
         max_gap,
         preamble=preamble,
         id_kind="auto" if preamble is None else preamble["ids"],  # type: ignore[arg-type]
+        cleaning=cleaning if preamble is None else None,  # dbnoil's own files are clean
     )
 
 

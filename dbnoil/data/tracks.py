@@ -19,6 +19,14 @@ from typing import Any
 
 import numpy as np
 
+from dbnoil.data.cleaning import (
+    LocalProjection,
+    TrackCleaning,
+    barely_moving,
+    data_median_speed,
+    degrees_hint,
+    find_jumps,
+)
 from dbnoil.data.trajectory import (
     _INT64_MAX,
     _INT64_MIN,
@@ -161,8 +169,14 @@ def _resolve_columns(
 # cells -> arrays
 
 
-def _parse_ids(values: list[Any], where: RowLocator, col: str, kind: IdKind) -> list[TrajectoryId]:
-    """Ids from cells: ``kind`` ``"auto"`` (ints if every cell is one), ``int``, ``str``, ``mixed``."""
+def _parse_ids(
+    values: list[Any], where: RowLocator, col: str, kind: IdKind, as_spelled: bool = False
+) -> list[TrajectoryId]:
+    """Ids from cells: ``kind`` ``"auto"`` (ints if every cell is one), ``int``, ``str``, ``mixed``.
+
+    With ``as_spelled``, ``"auto"`` reads text ids as labels as soon as one integer is
+    spelled otherwise than its number (``007``, ``+7``), so that ``007`` and ``7`` differ.
+    """
 
     def as_text(i: int, v: Any) -> str:
         if isinstance(v, str):
@@ -196,6 +210,8 @@ def _parse_ids(values: list[Any], where: RowLocator, col: str, kind: IdKind) -> 
     text_kind = kind
     if kind == "auto":
         ints = all(_INT_RE.fullmatch(s) for s, tx in zip(texts, is_text, strict=True) if tx)
+        if ints and as_spelled:
+            ints = all(str(int(s)) == s for s, tx in zip(texts, is_text, strict=True) if tx)
         text_kind = "int" if ints else "str"
     out: list[TrajectoryId] = []
     for i, s in enumerate(texts):
@@ -403,15 +419,22 @@ def _assemble(
     id_kind: IdKind = "auto",
     stacklevel: int = 4,
     codes: np.ndarray | None = None,
+    cleaning: TrackCleaning | None = None,
 ) -> LoadedTracks:
-    """Parse the columns, group, drop duplicates, split, resample; see the module docs.
+    """Parse the columns, group, drop duplicates, clean, split, resample; see the module
+    docs. ``cleaning`` (the loaders' options) is None when demonstrations are re-assembled
+    (:meth:`~dbnoil.data.demonstrations.Demonstrations.resample`): nothing is cleaned.
 
     ``codes``: one integer per row that is equal exactly for the rows of one id (an NPZ
     file's ids or label indices), so that the rows are grouped without a Python loop.
     """
     resample = _positive_seconds("resample", resample)
     max_gap = _positive_seconds("max_gap", max_gap)
-    tids = _parse_ids(cells[spec.id], RowLocator(path, rows), spec.id, id_kind)
+    prefix = "" if path is None else f"{path}: "
+    tids = _parse_ids(
+        cells[spec.id], RowLocator(path, rows), spec.id, id_kind,
+        as_spelled=cleaning is not None and cleaning.ids == "as_spelled",
+    )  # fmt: skip
     where = RowLocator(path, rows, tids)
     t, origin = _parse_times(cells[spec.time], where, spec.time)
     z = np.stack([_parse_floats(cells[c], where, c) for c in spec.positions], axis=1)
@@ -420,6 +443,9 @@ def _assemble(
         if spec.true
         else None
     )
+    projection = None
+    if cleaning is not None and cleaning.coordinates == "lonlat":
+        projection = _project_lonlat(z, true_z, spec, rows, tids, path, cleaning.projection)
     if preamble is not None:
         origin = preamble.get("time_origin", origin)
     groups = _grouped(tids, codes)
@@ -437,8 +463,8 @@ def _assemble(
     values = z if true_z is None else np.concatenate([z, true_z], axis=1)
     value_cols = (*spec.positions, *spec.true)
     n_dup = n_reordered = n_splits = 0
-    pieces: list[tuple[TrajectoryId, np.ndarray]] = []
-    taken = set(groups)
+    short: list[str] = []
+    tracks: list[tuple[TrajectoryId, Any]] = []
     for tid, idx in groups.items():
         order = np.argsort(t[idx], kind="stable")
         if np.any(order != np.arange(len(idx))):
@@ -467,18 +493,34 @@ def _assemble(
             n_dup += int(same.size)
             idx = idx[keep]
         if len(idx) < MIN_LENGTH:
-            raise where.error(
-                f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(idx)} "
-                "(remove it from the file)",
-                idx[0],
-                spec.time,
-            )
-        split = [idx]
+            if cleaning is None:
+                raise where.error(
+                    f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(idx)} "
+                    "(remove it from the file)",
+                    idx[0],
+                    spec.time,
+                )
+            short.append(str(tid))
+            continue
+        tracks.append((tid, idx))
+    jumped: list[str] = []
+    motionless: list[str] = []
+    if cleaning is not None and tracks:
+        tracks, jumped, motionless, n_jump_splits = _clean_tracks(
+            tracks, t, z, rows, spec, path, prefix, cleaning, stacklevel + 1
+        )
+        n_splits += n_jump_splits
+    pieces: list[tuple[TrajectoryId, np.ndarray]] = []
+    taken = set(groups)
+    for tid, idx in tracks:
+        split = [idx] if not isinstance(idx, list) else idx
         if max_gap is not None:
-            cuts = np.flatnonzero(np.diff(t[idx]) > max_gap) + 1
-            if cuts.size:
-                split = np.split(idx, cuts)
-                n_splits += len(split) - 1
+            gapped = []
+            for piece in split:
+                cuts = np.flatnonzero(np.diff(t[piece]) > max_gap) + 1
+                gapped.extend(np.split(piece, cuts) if cuts.size else [piece])
+            n_splits += len(gapped) - len(split)
+            split = gapped
         for k, piece in enumerate(split, start=1):
             label: TrajectoryId = tid if len(split) == 1 else f"{tid}#{k}"
             if len(split) > 1:
@@ -528,8 +570,18 @@ def _assemble(
         unused_columns=spec.unused,
         resample=resample,
         max_gap=max_gap,
+        short=tuple(short),
+        jumps=tuple(jumped),
+        motionless=tuple(motionless),
+        projection=None if projection is None else projection.to_dict(),
     )
-    prefix = "" if path is None else f"{path}: "
+    if short:
+        warnings.warn(
+            f"{prefix}dropped {len(short)} track(s) with fewer than {MIN_LENGTH} distinct rows: "
+            + _shown(short),
+            DemonstrationsWarning,
+            stacklevel=stacklevel,
+        )
     if spec.unused:
         warnings.warn(
             f"{prefix}column(s) {list(spec.unused)} not used (give them in position_columns to "
@@ -553,8 +605,9 @@ def _assemble(
         )
     if not out_ids:
         raise DataFormatError(
-            f"no trajectory of at least {MIN_LENGTH} samples is left after max_gap/resample "
-            f"({len(dropped)} piece(s) dropped)",
+            f"no trajectory of at least {MIN_LENGTH} samples is left after cleaning and "
+            f"max_gap/resample ({len(short)} short track(s), {len(motionless)} motionless, "
+            f"{len(dropped)} piece(s) dropped)",
             path=path,
         )
     source = DataSource(
@@ -574,3 +627,141 @@ def _assemble(
         true_positions=tuple(out_true) if true_z is not None else None,
         source=source,
     )
+
+
+def _shown(labels: list[str], k: int = 5) -> str:
+    return ", ".join(repr(x) for x in labels[:k]) + (f" ... ({len(labels)})" if len(labels) > k else "")
+
+
+def _project_lonlat(
+    z: np.ndarray,
+    true_z: np.ndarray | None,
+    spec: _Columns,
+    rows: np.ndarray,
+    tids: list[TrajectoryId],
+    path: str | None,
+    given: LocalProjection | None = None,
+) -> LocalProjection:
+    """Longitude/latitude (the first two position columns, degrees) to metres, in place,
+    about the data's centre (:class:`~dbnoil.data.cleaning.LocalProjection`)."""
+    if z.shape[1] < 2:
+        raise ConfigError(
+            "coordinates='lonlat' needs two position columns, longitude then latitude; got "
+            f"{list(spec.positions)}"
+        )
+    for k, (limit, what) in enumerate(((360.0, "longitude"), (90.0, "latitude"))):
+        bad = np.flatnonzero(np.abs(z[:, k]) > limit)
+        if bad.size:
+            i = int(bad[0])
+            raise DataFormatError(
+                f"{float(z[i, k])!r} is not a {what} in degrees (coordinates='lonlat')",
+                path=path,
+                trajectory=tids[i],
+                row=int(rows[i]),
+                field=spec.positions[k],
+            )
+    proj = LocalProjection.about(z[:, 0], z[:, 1]) if given is None else given
+    z[:, 0], z[:, 1] = proj.forward(z[:, 0], z[:, 1])
+    if true_z is not None:
+        true_z[:, 0], true_z[:, 1] = proj.forward(true_z[:, 0], true_z[:, 1])
+    return proj
+
+
+def _clean_tracks(
+    tracks: list[tuple[TrajectoryId, np.ndarray]],
+    t: np.ndarray,
+    z: np.ndarray,
+    rows: np.ndarray,
+    spec: _Columns,
+    path: str | None,
+    where: str,
+    cleaning: TrackCleaning,
+    stacklevel: int,
+) -> tuple[list[tuple[TrajectoryId, Any]], list[str], list[str], int]:
+    """The jump check and the motionless filter (:mod:`dbnoil.data.cleaning`) on the
+    tracks' sorted, de-duplicated rows; returns the tracks kept (a track split at its jumps
+    holds the list of its pieces), the ids with jumps, the ids dropped as motionless and
+    the number of extra pieces made."""
+    median = data_median_speed([(t[idx], z[idx]) for _, idx in tracks])
+    if cleaning.coordinates == "xy":
+        hint = degrees_hint(spec.positions, z, median)
+        if hint is not None:
+            warnings.warn(
+                f"{where}the positions look like degrees ({hint}); they are used as planar "
+                "units. Pass coordinates='lonlat' (--lonlat) to project longitude/latitude to "
+                "metres",
+                DemonstrationsWarning,
+                stacklevel=stacklevel,
+            )
+    jumped: list[str] = []
+    notes: list[str] = []
+    kept: list[tuple[TrajectoryId, Any]] = []
+    n_extra = 0
+    for tid, idx in tracks:
+        steps = find_jumps(t[idx], z[idx], median, cleaning.jump_factor)
+        if steps.size == 0:
+            kept.append((tid, idx))
+            continue
+        jumped.append(str(tid))
+        i = int(steps[0])
+        v = float(np.linalg.norm(z[idx[i + 1]] - z[idx[i]]) / (t[idx[i + 1]] - t[idx[i]]))
+        notes.append(
+            f"{tid!r} at row {int(rows[idx[i + 1]])} ({v:.4g} units/s"
+            + (f", {steps.size} jump(s)" if steps.size > 1 else "")
+            + ")"
+        )
+        if cleaning.jumps == "warn":
+            kept.append((tid, idx))
+        elif cleaning.jumps == "split":
+            pieces = np.split(idx, steps + 1)
+            n_extra += len(pieces) - 1
+            kept.append((tid, pieces))
+        # "drop": the track is left out
+    if jumped:
+        done = {
+            "warn": "kept as they are (jumps='split' or 'drop' to act on them)",
+            "split": "split there (pieces too short are dropped below)",
+            "drop": "dropped",
+        }[cleaning.jumps]
+        warnings.warn(
+            f"{where}{len(jumped)} track(s) jump faster than {cleaning.jump_factor:g} times "
+            f"both their own and the data's median speed ({median:.4g} units/s), {done}: "
+            + "; ".join(notes[:5])
+            + (" ..." if len(notes) > 5 else ""),
+            DemonstrationsWarning,
+            stacklevel=stacklevel,
+        )
+    motionless: list[str] = []
+    if kept:
+        rows_of = [np.concatenate(i) if isinstance(i, list) else i for _, i in kept]
+        speeds = []
+        for idx in rows_of:
+            v = np.linalg.norm(np.diff(z[idx], axis=0), axis=1) / np.diff(t[idx])
+            speeds.append(float(np.median(v)) if v.size else 0.0)
+        allz = z[np.concatenate(rows_of)]
+        data_extent = float(np.linalg.norm(np.ptp(allz, axis=0)))
+        extents = [float(np.linalg.norm(np.ptp(z[idx], axis=0))) for idx in rows_of]
+        still = barely_moving(extents, data_extent)
+        if cleaning.min_speed is not None:
+            slow = [k for k, v in enumerate(speeds) if v < cleaning.min_speed]
+            motionless = [str(kept[k][0]) for k in slow]
+            if slow:
+                warnings.warn(
+                    f"{where}dropped {len(slow)} of {len(kept)} track(s) whose median speed is "
+                    f"below min_speed = {cleaning.min_speed:g} units/s: " + _shown(motionless),
+                    DemonstrationsWarning,
+                    stacklevel=stacklevel,
+                )
+            kept = [kt for k, kt in enumerate(kept) if k not in set(slow)]
+        elif still.sum() * 2 > len(kept):
+            moving = sorted(v for v, s in zip(speeds, still, strict=True) if not s)
+            suggestion = f" (the others' median speeds start at {moving[0]:.3g})" if moving else ""
+            warnings.warn(
+                f"{where}{int(still.sum())} of {len(kept)} tracks barely move (their extent is "
+                f"under 1% of the data's): they set the time and length units of fitting and "
+                f"most starts of a world from the data. Give min_speed (units/s) to drop "
+                f"them{suggestion}",
+                DemonstrationsWarning,
+                stacklevel=stacklevel,
+            )
+    return kept, jumped, motionless, n_extra

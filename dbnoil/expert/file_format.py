@@ -1,10 +1,15 @@
-"""The expert's file format (:class:`~dbnoil.expert.dbn.ExpertDBN`), in the container of
-:mod:`dbnoil._core.persistence`.
+"""The expert's file format (an :class:`~dbnoil.expert.dbn.ExpertDBN`'s parameters, training
+record, online state and metadata), in the container of :mod:`dbnoil._core.persistence`.
 
-Expert file, ``format = "dbnoil-expert"``, ``format_version = 2``
+Expert file, ``format = "dbnoil-expert"``, ``format_version = 3``
 ------------------------------------------------------------------
-Header keys besides the container's (version 2 adds the container's ``header_sha256``
-to the layout of version 1, dbnoil 0.1, which is still read):
+Version 2 is version 1 with an optional online state (``online`` below). A version 1 file
+reads as a version 2 file without one (the container's migration adds ``"online":
+null``). Version 3 is version 2 with the container's ``header_sha256`` (the digest of
+``header.json``: an edited ``dt``, metadata or online state is refused); version 2 files
+are read as they are.
+
+Header keys besides the container's:
 
 ``dt`` (number > 0)
     Sampling time in seconds.
@@ -31,6 +36,11 @@ to the layout of version 1, dbnoil 0.1, which is still read):
     from each record field to its array name ``"training/<field>"``.
 ``metadata`` (object)
     The model's metadata, which must survive a JSON round trip unchanged.
+``online`` (absent, null or object; version 2)
+    ``null`` (or absent) when the model keeps no online state, else
+    ``{"n_signals": int >= 0, "arrays": {name: "online/<name>"}}``: the
+    :class:`~dbnoil.expert.online.OnlineState` (:data:`dbnoil.expert.online.STATE_ARRAYS`),
+    GNG-U's signal count in the header and its arrays below.
 
 Arrays (``M`` clusters, ``D = 2d``, ``k`` inputs per cluster, ``N`` training
 steps, ``n`` trajectories, ``E`` topology edges):
@@ -61,6 +71,24 @@ name                               dtype         shape
 ``training/edges``                 int           ``(E, 2)``, values in ``[0, M)``
 =================================  ============  ===========================
 
+and, with an online state (``F`` GNG-U features):
+
+=================================  ============  ===========================
+``online/gng/nodes``               float64       ``(M, F)``
+``online/gng/ages``                int64         ``(M, M)`` symmetric, ``-1`` or ``>= 0``
+``online/gng/errors``              float64       ``(M,)``
+``online/gng/utilities``           float64       ``(M,)``
+``online/weights``                 float64       ``(F,)``
+``online/stats/counts``            float64       ``(M,)``, positive
+``online/stats/means``             float64       ``(M, D)``
+``online/stats/scatter``           float64       ``(M, D, D)``
+``online/stats/first``             float64       ``(M,)``
+``online/stats/transitions``       float64       ``(M, M)``
+``online/stats/step_counts``       float64       ``(M,)``
+``online/stats/step_sums``         float64       ``(M, D)``
+``online/stats/step_squares``      float64       ``(M, D, D)``
+=================================  ============  ===========================
+
 The ``training/*`` arrays are present exactly when ``training`` is not null; the
 training arrays keep the dtype they were saved with. The record must be the one
 its labels imply: ``counts`` the members per cluster, ``transition_counts`` the
@@ -89,7 +117,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -102,14 +130,21 @@ from dbnoil.expert.cpds import (
     InitialCPD,
     LinearGaussianCPD,
     TransitionCPD,
+    check_model_cpds,
 )
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.online import (
+    STATE_ARRAYS,
+    OnlineState,
+    state_arrays,
+    state_from_arrays,
+    state_problems,
+)
+from dbnoil.expert.params import ExpertLike, ExpertParams, TrainingRecord, as_params
 
 __all__ = [
     "EXPERT_FORMAT",
     "EXPERT_FORMAT_VERSION",
+    "ExpertParts",
     "expert_layout",
     "expert_parts",
     "expert_payload",
@@ -118,7 +153,7 @@ __all__ = [
 PathLike = str | os.PathLike[str]
 
 EXPERT_FORMAT = "dbnoil-expert"
-EXPERT_FORMAT_VERSION = 2
+EXPERT_FORMAT_VERSION = 3
 
 _CPDS: tuple[tuple[str, type, tuple[tuple[str, int], ...]], ...] = (
     ("initial", InitialCPD, (("S", 0),)),
@@ -146,6 +181,8 @@ _TRAINING_FIELDS = (
 )
 _TRAINING_INT_FIELDS = frozenset({"labels", "lengths", "edges"})
 _EXPERT_KEYS = ("dt", "n_clusters", "dim", "cpds", "cluster_prior", "training", "metadata")
+#: Keys a header may hold beside :data:`_EXPERT_KEYS` (version 2).
+_OPTIONAL_KEYS = ("online",)
 
 
 def expert_layout() -> list[dict[str, Any]]:
@@ -181,6 +218,9 @@ def _dtype_problems(arrays: Mapping[str, np.ndarray]) -> list[str]:
                 problems.append(
                     f"array {name!r} has dtype {dtype}, expected an integer or float dtype"
                 )
+        elif name == "online/gng/ages":
+            if dtype != np.int64:
+                problems.append(f"array {name!r} has dtype {dtype}, expected int64")
         elif dtype != np.float64:
             problems.append(f"array {name!r} has dtype {dtype}, expected float64")
     return problems
@@ -330,35 +370,76 @@ def _metadata_json(metadata: Any) -> str:
     return text
 
 
-def expert_payload(
-    model: ExpertDBN, path: PathLike = "<memory>"
-) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """The expert's header keys and arrays, as :func:`save_expert` stores them.
+class ExpertParts(NamedTuple):
+    """What an expert file holds: the parameters, the training record (or None), the
+    metadata and the online state (or None) (:func:`expert_parts`)."""
 
-    Other file kinds (a learner's checkpoint) embed an expert with these, under
-    their own prefix; :func:`expert_from_payload` is the inverse. ``path`` only
-    names the destination in error messages.
+    params: ExpertParams
+    training: TrainingRecord | None
+    metadata: dict[str, Any]
+    online: OnlineState | None = None
+
+
+def _online_names() -> dict[str, str]:
+    return {name: f"online/{name}" for name in STATE_ARRAYS}
+
+
+def _cpds_of(params: ExpertParams) -> list[Any]:
+    return [
+        InitialCPD(params.initial),
+        TransitionCPD(params.transition),
+        ClusterGaussianCPD(params.means, params.covariances),
+        ConditionalLinearGaussianCPD(params.A, params.B, params.inputs, params.noise),
+        LinearGaussianCPD(params.H, params.R),
+    ]
+
+
+#: Each CPD's parameter (the file's ``<cpd>/<field>``) in the parameters bundle.
+_PARAMS_FIELD = {
+    "initial/probabilities": "initial",
+    "transition/matrix": "transition",
+    "emission/means": "means",
+    "emission/covariances": "covariances",
+    "dynamics/A": "A",
+    "dynamics/B": "B",
+    "dynamics/inputs": "inputs",
+    "dynamics/noise": "noise",
+    "observation/H": "H",
+    "observation/R": "R",
+    "cluster_prior": "cluster_prior",
+}
+
+
+def expert_payload(
+    expert: ExpertLike, path: PathLike = "<memory>"
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The expert's header keys and arrays, as ``ExpertDBN.save`` stores them.
+
+    ``expert`` is a model (its ``params``, ``training`` and ``metadata``). Other file
+    kinds (a learner's checkpoint) embed an expert with these, under their own prefix;
+    :func:`expert_parts` reads them back. ``path`` only names the destination in error
+    messages. Raises :class:`~dbnoil.errors.ModelError` for a model that cannot be stored
+    faithfully.
     """
-    if not callable(getattr(model, "check_model", None)) or not hasattr(model, "cluster_prior"):
-        raise ModelError(f"an expert file needs an ExpertDBN, got {type(model).__name__}")
     where = f"cannot save {os.fspath(path)}"
     try:
-        model.check_model()
-        metadata_text = _metadata_json(model.metadata)
+        params = as_params(expert)
+        if not is_finite_number(params.dt) or not params.dt > 0:
+            raise ModelError(f"dt must be a positive number, got {params.dt!r}")
+        check_model_cpds(*_cpds_of(params), cluster_prior=np.asarray(params.cluster_prior))
+        metadata_text = _metadata_json(getattr(expert, "metadata", None))
     except ModelError as exc:
         raise ModelError(f"{where}: {exc}") from exc
-    arrays: dict[str, np.ndarray] = {}
-    for name, _, _ in _CPDS:
-        params = getattr(model, name).arrays()
-        for field in _CPD_FIELDS[name]:
-            arrays[f"{name}/{field}"] = np.asarray(params[field])
-    arrays["cluster_prior"] = np.asarray(model.cluster_prior)
+    arrays: dict[str, np.ndarray] = {
+        name: np.asarray(getattr(params, field)) for name, field in _PARAMS_FIELD.items()
+    }
+    record_obj = getattr(expert, "training", None)
     training = None
-    if model.training is not None:
-        if not callable(getattr(model.training, "arrays", None)):
+    if record_obj is not None:
+        if not isinstance(record_obj, TrainingRecord):
             raise ModelError(f"{where}: training must be a TrainingRecord")
         training = _training_names()
-        record = model.training.arrays()
+        record = record_obj.arrays()
         for field, name in training.items():
             arrays[name] = np.asarray(record[field])
     problems = _dtype_problems(arrays)
@@ -368,33 +449,45 @@ def expert_payload(
         problems = _training_problems(arrays)
     if problems:
         raise ModelError(f"{where}:\n  - " + "\n  - ".join(problems))
+    online = getattr(expert, "online", None)
+    online_header = None
+    if online is not None:
+        if not isinstance(online, OnlineState):
+            raise ModelError(f"{where}: online must be an OnlineState")
+        problems = state_problems(online, params.n_clusters, np.shape(params.means)[1])
+        if problems:
+            raise ModelError(f"{where}:\n  - " + "\n  - ".join(problems))
+        for name, arr in state_arrays(online).items():
+            arrays[f"online/{name}"] = arr
+        online_header = {"n_signals": int(online.gng.n_signals), "arrays": _online_names()}
     header = {
-        "dt": model.dt,
-        "n_clusters": int(model.n_clusters),
-        "dim": int(model.dim),
+        "dt": float(params.dt),
+        "n_clusters": int(params.n_clusters),
+        "dim": int(params.dim),
         "cpds": expert_layout(),
         "cluster_prior": "cluster_prior",
         "training": training,
         "metadata": json.loads(metadata_text),
     }
+    if online_header is not None:  # a model without one keeps version 1's header keys
+        header["online"] = online_header
     return header, arrays
 
 
 def expert_parts(
     path: PathLike, header: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
-) -> dict[str, Any]:
+) -> ExpertParts:
     """Validate an expert's header keys and arrays; return what builds the model.
 
-    The inverse of :func:`expert_payload`: a dict with ``cpds`` (the five CPD
-    objects in the template's order), ``dt``, ``cluster_prior``, ``training`` (the
-    record's fields as a dict, or None) and ``metadata``;
-    :meth:`dbnoil.expert.dbn.ExpertDBN.from_payload` builds the model from it. Every problem
-    raises :class:`~dbnoil.errors.ModelFormatError` naming ``path``.
+    The inverse of :func:`expert_payload`: the :class:`ExpertParts` (parameters,
+    training record or None, metadata);
+    :func:`dbnoil.expert.dbn.expert_from_payload` builds the model from them. Every
+    problem raises :class:`~dbnoil.errors.ModelFormatError` naming ``path``.
     """
     missing = [key for key in _EXPERT_KEYS if key not in header]
     if missing:
         raise format_error(path, f"header.json lacks {', '.join(repr(k) for k in missing)}")
-    unknown = sorted(set(header) - set(_EXPERT_KEYS) - set(RESERVED_KEYS))
+    unknown = sorted(set(header) - set(_EXPERT_KEYS) - set(_OPTIONAL_KEYS) - set(RESERVED_KEYS))
     if unknown:
         raise format_error(path, f"header.json has unknown key(s) {unknown}")
     dt = header["dt"]
@@ -416,10 +509,28 @@ def expert_parts(
             path,
             "header.json: training must be null or map each record field to 'training/<field>'",
         )
+    online_header = header.get("online")
+    has_online = online_header is not None
+    if has_online:
+        n_signals = online_header.get("n_signals") if isinstance(online_header, dict) else None
+        if (
+            not isinstance(online_header, dict)
+            or set(online_header) != {"n_signals", "arrays"}
+            or online_header["arrays"] != _online_names()
+            or type(n_signals) is not int
+            or n_signals < 0
+        ):
+            raise format_error(
+                path,
+                "header.json: online must be null or {n_signals: int >= 0, arrays: "
+                "{name: 'online/<name>'}}",
+            )
     needed = [f"{name}/{field}" for name, _, _ in _CPDS for field in _CPD_FIELDS[name]]
     needed.append("cluster_prior")
     if has_training:
         needed += list(_training_names().values())
+    if has_online:
+        needed += list(_online_names().values())
     absent = [name for name in needed if name not in arrays]
     if absent:
         raise format_error(path, f"missing array(s) {absent}")
@@ -450,22 +561,27 @@ def expert_parts(
         )
     training = None
     if has_training:
-        training = {field: arrays[f"training/{field}"] for field in _TRAINING_FIELDS}
-    try:
-        cpds = [
-            cls(**{field: arrays[f"{name}/{field}"] for field in _CPD_FIELDS[name]})
-            for name, cls, _ in _CPDS
-        ]
-    # ModelError is a ValueError; the others guard against numpy surprises in the checks.
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        raise format_error(path, f"the stored model is invalid: {exc}") from exc
-    return {
-        "cpds": cpds,
-        "dt": dt,
-        "cluster_prior": arrays["cluster_prior"],
-        "training": training,
-        "metadata": header["metadata"],
-    }
+        training = TrainingRecord(
+            **{field: arrays[f"training/{field}"] for field in _TRAINING_FIELDS}
+        )
+    params = ExpertParams(**{f: arrays[n] for n, f in _PARAMS_FIELD.items()}, dt=float(dt))
+    online = None
+    if has_online:
+        online_arrays = {name: arrays[f"online/{name}"] for name in STATE_ARRAYS}
+        online = state_from_arrays(online_arrays, online_header["n_signals"])
+        problems = state_problems(online, M, arrays["emission/means"].shape[1])
+        if problems:
+            raise format_error(path, "invalid online state: " + "; ".join(problems))
+    return ExpertParts(params, training, header["metadata"], online)
 
 
-register_format("expert", EXPERT_FORMAT_VERSION, {1: same_layout}, header_digest_since=2)
+def _v1_to_v2(
+    header: dict[str, Any], arrays: dict[str, np.ndarray]
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """A version 1 file is a version 2 file without an online state."""
+    return {**header, "online": None}, arrays
+
+
+register_format(
+    "expert", EXPERT_FORMAT_VERSION, {1: _v1_to_v2, 2: same_layout}, header_digest_since=3
+)

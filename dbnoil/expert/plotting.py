@@ -27,11 +27,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dbnoil._core.atomic import atomic_path
+from dbnoil.config import WorldConfig
+from dbnoil.expert.inspection import transition_matrix_no_self
+from dbnoil.expert.params import ExpertLike, as_params
+
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
-
-    from dbnoil.expert.dbn import ExpertDBN
 
 __all__ = [
     "FIG2_PANEL_FILES",
@@ -80,9 +83,10 @@ def _xy(a: np.ndarray) -> np.ndarray:
     return a[:, :2]
 
 
-def _centroid_xy(expert: ExpertDBN) -> np.ndarray:
+def _centroid_xy(expert: ExpertLike) -> np.ndarray:
     """``(M, 2)`` position block of the centroids."""
-    return _xy(expert.means[:, : expert.dim])
+    p = as_params(expert)
+    return _xy(np.asarray(p.means)[:, : p.dim])
 
 
 def _cluster_colors(n: int) -> np.ndarray:
@@ -103,26 +107,52 @@ def _cluster_colors(n: int) -> np.ndarray:
     return np.asarray(colormaps["hsv"](np.linspace(0.0, 1.0, n, endpoint=False)))
 
 
-def _goal(expert: ExpertDBN) -> np.ndarray | None:
-    """The goal ``expert.metadata["config"]["world"]["goal"]`` as a 2-vector, if recorded."""
+def _metadata(expert: ExpertLike) -> dict[str, Any]:
+    meta = getattr(expert, "metadata", None)
+    return meta if isinstance(meta, dict) else {}
+
+
+def _world(expert: ExpertLike) -> WorldConfig | None:
+    """The world of ``metadata["world"]`` (None without one, or for one that is not a world)."""
+    data = _metadata(expert).get("world")
+    if not isinstance(data, dict):
+        return None
     try:
-        goal = expert.metadata["config"]["world"]["goal"]
+        return WorldConfig(**data)
+    except (TypeError, ValueError):
+        return None
+
+
+def _goal(expert: ExpertLike) -> np.ndarray | None:
+    """The goals as ``(k, 2)``: the expert's own world's (``metadata["world"]``, as
+    :attr:`ExpertDBN.world <dbnoil.expert.dbn.ExpertDBN.world>` reads it; a world from data
+    has up to 20), else the recorded ``metadata["config"]["world"]["goal"]``."""
+    world = _world(expert)
+    try:
+        goal = world.goals if world is not None else [_metadata(expert)["config"]["world"]["goal"]]
     except (KeyError, TypeError):
         return None
     try:
-        g = np.asarray(goal, dtype=float).ravel()
+        g = np.atleast_2d(np.asarray(goal, dtype=float))
     except (TypeError, ValueError):
         return None
-    if g.size == 1:
-        g = np.array([g[0], 0.0])
-    if g.size != 2 or not np.isfinite(g).all():
+    if g.shape[1] == 1:
+        g = np.column_stack([g[:, 0], np.zeros(len(g))])
+    if g.shape[1] < 2 or not np.isfinite(g).all():
         return None
-    return g
+    return g[:, :2]
 
 
-def _spatial_axes(ax: Axes) -> None:
-    ax.set_xlabel("x (units)")
-    ax.set_ylabel("y (units)")
+def _unit(expert: ExpertLike) -> str:
+    """``"m"`` for an expert of projected longitude/latitude, else ``"units"``."""
+    meta = _metadata(expert)
+    proj = meta.get("projection")
+    return str(proj.get("units", "m")) if isinstance(proj, dict) else "units"
+
+
+def _spatial_axes(ax: Axes, unit: str = "units") -> None:
+    ax.set_xlabel(f"x ({unit})")
+    ax.set_ylabel(f"y ({unit})")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, linewidth=0.4, alpha=0.4)
 
@@ -139,7 +169,7 @@ def _nn_spacing(pts: np.ndarray) -> float:
 
 
 # --------------------------------------------------------------------- (a)
-def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
+def plot_clusters(expert: ExpertLike, ax: Axes | None = None) -> Axes:
     """Fig. 2-(a): the clustered generalized errors, seen in position space.
 
     With a training record, every training generalized state's position
@@ -151,7 +181,9 @@ def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     ax:
         Axes to draw on; a new figure's when None.
 
@@ -165,10 +197,10 @@ def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     from matplotlib.patches import Ellipse
 
     ax = _new_axes(ax)
-    M = expert.n_clusters
+    M = as_params(expert).n_clusters
     colors = _cluster_colors(M)
     centroids = _centroid_xy(expert)
-    training = expert.training
+    training = getattr(expert, "training", None)
     if training is not None:
         pos = _xy(training.generalized_states)
         labels = np.asarray(training.labels, dtype=np.int64)
@@ -184,8 +216,8 @@ def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
         )
         title = _TITLES["a"] + f": {M} clusters"
     else:
-        cov = np.asarray(expert.covariances, dtype=float)
-        d = expert.dim
+        cov = np.asarray(as_params(expert).covariances, dtype=float)
+        d = as_params(expert).dim
         for m in range(M):
             if d >= 2:
                 c2 = cov[m, :2, :2]
@@ -239,13 +271,13 @@ def plot_clusters(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
                 zorder=4,
             )
     ax.set_title(title, fontsize=10.5)
-    _spatial_axes(ax)
+    _spatial_axes(ax, _unit(expert))
     ax.legend(loc="upper right", fontsize=8, markerscale=1.2, framealpha=0.85)
     return ax
 
 
 # --------------------------------------------------------------------- (b)
-def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
+def plot_mean_velocities(expert: ExpertLike, ax: Axes | None = None) -> Axes:
     """Fig. 2-(b): each cluster's mean velocity ``xidot_m``, an arrow at its centroid.
 
     Arrows share the clusters' colours of panel (a); their length is proportional
@@ -255,7 +287,9 @@ def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     ax:
         Axes to draw on; a new figure's when None.
 
@@ -266,10 +300,10 @@ def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
         (one arrow per cluster), the goal the line with gid ``"goal"``.
     """
     ax = _new_axes(ax)
-    M = expert.n_clusters
+    M = as_params(expert).n_clusters
     colors = _cluster_colors(M)
     pos = _centroid_xy(expert)
-    vel = _xy(expert.mean_velocities)
+    vel = _xy(as_params(expert).mean_velocities)
     speed = np.linalg.norm(vel, axis=1)
     typical = float(np.median(speed[speed > 0])) if (speed > 0).any() else 1.0
     # the median arrow spans about 70 % of the median gap between centroids, and at
@@ -299,13 +333,13 @@ def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     )
     tips = pos + length_per_speed * vel
     ax.update_datalim(np.vstack([pos, tips]))
-    ref = float(np.round(typical, 1)) or typical
+    ref = float(f"{typical:.1g}") or typical
     ax.quiverkey(
         q,
         0.88,
         0.035,
         ref,
-        f"{ref:g} units/s",
+        f"{ref:.3g} {_unit(expert)}/s",
         labelpos="N",
         coordinates="axes",
         fontproperties={"size": 8},
@@ -313,28 +347,28 @@ def plot_mean_velocities(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     goal = _goal(expert)
     if goal is not None:
         ax.plot(
-            goal[0],
-            goal[1],
+            goal[:, 0],
+            goal[:, 1],
             marker="*",
             markersize=15,
             color="gold",
             markeredgecolor="black",
             linestyle="none",
             zorder=4,
-            label="goal G",
+            label="goal G" if len(goal) == 1 else f"goal regions ({len(goal)})",
             gid="goal",
         )
-        ax.update_datalim([goal])
+        ax.update_datalim(goal)
         ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
     ax.autoscale_view()
     ax.set_title(_TITLES["b"], fontsize=10.5)
-    _spatial_axes(ax)
+    _spatial_axes(ax, _unit(expert))
     return ax
 
 
 # --------------------------------------------------------------------- (c)
-def _graph_edges(expert: ExpertDBN, threshold: float) -> list[tuple[int, int, float]]:
-    P = np.asarray(expert.transition_matrix_no_self, dtype=float)
+def _graph_edges(expert: ExpertLike, threshold: float) -> list[tuple[int, int, float]]:
+    P = np.asarray(transition_matrix_no_self(expert), dtype=float)
     out = []
     for i, j in zip(*np.nonzero(P > threshold), strict=True):
         if i != j:
@@ -342,20 +376,22 @@ def _graph_edges(expert: ExpertDBN, threshold: float) -> list[tuple[int, int, fl
     return out
 
 
-def plot_cluster_graph(expert: ExpertDBN, ax: Axes | None = None, threshold: float = 0.05) -> Axes:
+def plot_cluster_graph(expert: ExpertLike, ax: Axes | None = None, threshold: float = 0.05) -> Axes:
     """Fig. 2-(c): the clusters' relationship, a directed graph over the centroids.
 
     Nodes sit at the centroid positions (numbered, coloured as in panel (a)); an
     arrow ``i -> j`` is drawn for every transition to a *different* cluster whose
     probability ``P(s_{t+1} = j | s_t = i, s_{t+1} != s_t)``
-    (:attr:`~dbnoil.expert.dbn.ExpertDBN.transition_matrix_no_self`) exceeds
+    (:func:`~dbnoil.expert.inspection.transition_matrix_no_self`) exceeds
     ``threshold``, its width proportional to the probability. Clusters that were
     never left (no transition out) get a red outline.
 
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     ax:
         Axes to draw on; a new figure's when None.
     threshold:
@@ -371,10 +407,10 @@ def plot_cluster_graph(expert: ExpertDBN, ax: Axes | None = None, threshold: flo
     from matplotlib.patches import FancyArrowPatch
 
     ax = _new_axes(ax)
-    M = expert.n_clusters
+    M = as_params(expert).n_clusters
     colors = _cluster_colors(M)
     pos = _centroid_xy(expert)
-    P = np.asarray(expert.transition_matrix_no_self, dtype=float)
+    P = np.asarray(transition_matrix_no_self(expert), dtype=float)
     off = P.copy()
     np.fill_diagonal(off, 0.0)
     never_left = off.sum(axis=1) == 0
@@ -453,12 +489,12 @@ def plot_cluster_graph(expert: ExpertDBN, ax: Axes | None = None, threshold: flo
         framealpha=0.85,
     )
     ax.set_title(_TITLES["c"] + f": {len(edges)} transitions", fontsize=10.5)
-    _spatial_axes(ax)
+    _spatial_axes(ax, _unit(expert))
     return ax
 
 
 # --------------------------------------------------------------------- (d)
-def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
+def plot_transition_matrix(expert: ExpertLike, ax: Axes | None = None) -> Axes:
     """Fig. 2-(d): the transition matrix ``T_ij = P(s_{t+1} = j | s_t = i)`` as an image.
 
     Rows are the current cluster ``s_t``, columns the next ``s_{t+1}``; the colour
@@ -468,7 +504,9 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     ax:
         Axes to draw on; a new figure's when None.
 
@@ -481,7 +519,7 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     from matplotlib.ticker import MaxNLocator
 
     ax = _new_axes(ax, figsize=(6.0, 5.0))
-    T = np.asarray(expert.transition_matrix, dtype=float)
+    T = np.asarray(as_params(expert).transition, dtype=float)
     M = T.shape[0]
     # a square-root colour scale keeps the small off-diagonal probabilities visible
     im = ax.imshow(
@@ -493,9 +531,10 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
     )
     cbar = ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
     cbar.set_ticks([0.0, 0.05, 0.1, 0.25, 0.5, 0.75, 1.0])
-    cbar.set_label("$P(s_{t+1} = j \\mid s_t = i)$ (square-root scale)")
-    ax.set_xlabel("$s_{t+1}$ = j (next cluster)")
-    ax.set_ylabel("$s_t$ = i (current cluster)")
+    # plain Unicode, no mathtext: mathtext looks up STIX fonts a machine may lack
+    cbar.set_label("P(s\u209c\u208a\u2081 = j | s\u209c = i) (square-root scale)")
+    ax.set_xlabel("s\u209c\u208a\u2081 = j (next cluster)")
+    ax.set_ylabel("s\u209c = i (current cluster)")
     for axis in (ax.xaxis, ax.yaxis):
         axis.set_major_locator(MaxNLocator(nbins=min(M, 10), integer=True))
     ax.set_title(_TITLES["d"], fontsize=10.5)
@@ -505,7 +544,6 @@ def plot_transition_matrix(expert: ExpertDBN, ax: Axes | None = None) -> Axes:
 # --------------------------------------------------------------------- figure
 def _save_atomic(fig: Figure, path: str | os.PathLike[str], dpi: float) -> Path:
     """Save ``fig`` to ``path`` (format from its suffix, PNG when none) via a temp file."""
-    from dbnoil._core.atomic import atomic_path
 
     target = Path(path)
     fmt = target.suffix.lstrip(".").lower() or "png"
@@ -515,7 +553,7 @@ def _save_atomic(fig: Figure, path: str | os.PathLike[str], dpi: float) -> Path:
 
 
 def plot_fig2(
-    expert: ExpertDBN, path: str | os.PathLike[str] | None = None, *, dpi: float = 150
+    expert: ExpertLike, path: str | os.PathLike[str] | None = None, *, dpi: float = 150
 ) -> Figure:
     """The paper's Fig. 2, "Learning E̊": the four panels on a 2x2 figure.
 
@@ -525,7 +563,9 @@ def plot_fig2(
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     path:
         Where to save the figure (format from the suffix, PNG when there is
         none; parent folders created). Written through a temporary file renamed
@@ -557,14 +597,15 @@ def plot_fig2(
         a.set_aspect("equal", adjustable="box")
         a.set_xlim(cx - half, cx + half)
         a.set_ylim(cy - half, cy + half)
+    training = getattr(expert, "training", None)
     source = (
-        f"fitted on {expert.training.lengths.size} demonstrations"
-        if expert.training is not None
+        f"fitted on {training.lengths.size} demonstrations"
+        if training is not None
         else "built by hand (no training record)"
     )
     fig.suptitle(
-        f"Fig. 2 — Learning $\\mathring{{E}}$: {expert.n_clusters} clusters, "
-        f"dt = {expert.dt:g} s, {source}",
+        f"Fig. 2 — Learning E\u030a: {as_params(expert).n_clusters} clusters, "
+        f"dt = {as_params(expert).dt:g} s, {source}",
         fontsize=13,
     )
     if path is not None:
@@ -573,14 +614,16 @@ def plot_fig2(
 
 
 def save_fig2_panels(
-    expert: ExpertDBN, out_dir: str | os.PathLike[str], *, dpi: float = 150
+    expert: ExpertLike, out_dir: str | os.PathLike[str], *, dpi: float = 150
 ) -> list[Path]:
     """Write the four panels of Fig. 2 as separate PNGs in ``out_dir`` (created if needed).
 
     Parameters
     ----------
     expert:
-        The expert model.
+        The expert model (an :class:`~dbnoil.expert.dbn.ExpertDBN`: its ``params``,
+        ``training`` and ``metadata``; a bare :class:`~dbnoil.expert.params.ExpertParams`
+        draws without the training record and the goal).
     out_dir:
         Destination folder.
     dpi:

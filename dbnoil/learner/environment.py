@@ -8,18 +8,19 @@ and a learner's episodes replay here step for step.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Literal
 
 import numpy as np
 from gymnasium import spaces
 
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
-from dbnoil.world.actions import unit_directions
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.learner.imitation_cost import CostModel
+from dbnoil.learner.oil import default_config
+from dbnoil.world.actions import actuator_directions, unit_directions
+from dbnoil.world.arena import check_expert_world
 from dbnoil.world.environment import GoalTrackingEnv
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.expert.dbn import ExpertDBN
 
 __all__ = ["LearnerActionsEnv"]
 
@@ -40,31 +41,59 @@ class LearnerActionsEnv(GoalTrackingEnv):
         The expert DBN (its cluster speeds and centroids; ``config.learner.activation``
         chooses how eq. (5) activates).
     config:
-        A :class:`~dbnoil.config.Config` (world and learner sections) or ``None``.
+        A :class:`~dbnoil.config.Config` (world and learner sections), or ``None``: the
+        configuration a learner of ``expert`` uses by default
+        (:func:`dbnoil.learner.oil.default_config`: the expert's own world, in 1, 2 or 3
+        dimensions, and the paper's arena for the simulated teacher).
     render_mode:
         As :class:`GoalTrackingEnv`.
+
+    Raises
+    ------
+    ConfigError
+        If the world's dimension or ``dt`` is not the expert's, or its arena does not
+        hold the expert's clusters (:func:`dbnoil.world.arena.check_expert_world`).
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+    >>> env = LearnerActionsEnv(expert)
+    >>> env.action_space
+    Discrete(8)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(0)
+    >>> obs.shape, info["step"]
+    ((4,), 1)
     """
 
     def __init__(
-        self, expert: ExpertDBN, config: Config | None = None, render_mode: str | None = None
+        self, expert: ExpertDBN, config: Config | None = None, render_mode: Literal["rgb_array"] | None = None
     ) -> None:
-        from dbnoil.learner.imitation_cost import CostModel
-
-        cfg = Config() if config is None else config
+        if not isinstance(expert, ExpertDBN):
+            raise ConfigError(f"expert must be an ExpertDBN, got {type(expert).__name__}")
+        cfg = default_config(expert) if config is None else config
         if not isinstance(cfg, Config):
             raise ConfigError(f"config must be a dbnoil.Config, got {type(cfg).__name__}")
-        if expert.dim != cfg.world.dim:
-            raise ConfigError(
-                f"the expert's positions have {expert.dim} dimension(s) but the world has "
-                f"world.dim = {cfg.world.dim}"
-            )
+        check_expert_world(
+            cfg.world, dim=expert.dim, dt=expert.dt, positions=expert.means[:, : expert.dim]
+        )
         self.expert = expert
         self.directions = unit_directions(cfg.world.dim)
+        #: Where the actions move the learner (its actuators; the world's current is added
+        #: by the step rule of :class:`~dbnoil.world.environment.GoalTrackingEnv`).
+        self._actuators = actuator_directions(cfg.world.dim, cfg.learner.action_rotation)
         lc = cfg.learner
         self.costs = CostModel.from_expert(
             expert, activation=lc.activation, kind=lc.abnormality, scale=lc.cost_scale
         )
         super().__init__(cfg, render_mode)
+
+    @property
+    def actuators(self) -> np.ndarray:
+        """``(A, d)`` where each action moves the learner (its directions, turned by
+        ``learner.action_rotation``)."""
+        return self._actuators.copy()
 
     def _make_action_space(self) -> spaces.Space:
         return spaces.Discrete(self.directions.shape[0])
@@ -86,4 +115,4 @@ class LearnerActionsEnv(GoalTrackingEnv):
                 f"action must be an integer in 0..{self.action_space.n - 1}, got {action!r}"
             )
         psi = self.costs.speeds[self.activated_cluster()]
-        return psi * self.directions[int(action)]
+        return psi * self._actuators[int(action)]

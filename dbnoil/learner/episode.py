@@ -41,6 +41,9 @@ from dbnoil._kernels.params import (
     WorldParams,
 )
 from dbnoil.errors import ConfigError
+from dbnoil.learner.imitation_cost import chi2_cdf
+from dbnoil.learner.qtable import probabilistic_update, q_learning_update
+from dbnoil.learner.rewards import step_reward
 from dbnoil.world.actions import LOST, OUTSIDE, RUNNING, SUCCESS, classify_code
 
 __all__ = [
@@ -52,8 +55,10 @@ __all__ = [
     "TableArrays",
     "WorldParams",
     "draw",
+    "feature_order_sums",
     "new_buffers",
     "reference_episode",
+    "reference_step_costs",
     "run_episode",
 ]
 
@@ -165,8 +170,6 @@ def _lookup_or_add(table: TableArrays, x: np.ndarray) -> int:
 
 def _abnormality(d2: float, scale: float, dof: int, kind: int) -> float:
     """:func:`dbnoil.learner.imitation_cost.abnormality` of a squared distance, one value."""
-    from dbnoil.learner.imitation_cost import chi2_cdf
-
     y = 0.5 * d2 / (scale * scale)
     if kind == 1 or dof == 2:
         return -math.expm1(-y)
@@ -203,8 +206,9 @@ def reference_episode(
     Per step ``t`` with generalized state ``x~_t = [x_t, v_{t-1}]``:
 
     1. ``m = argmin_m ||x_t - xi_m||^2`` (eq. (5)) and ``Psi = ||xidot_m||``;
-    2. ``a_t`` epsilon-greedy on ``Q(s_t, .)`` (eq. (8)), ``v_t = Psi A[a_t]``,
-       ``x_{t+1} = x_t + dt v_t`` (II-B.2);
+    2. ``a_t`` epsilon-greedy on ``Q(s_t, .)`` (eq. (8)), ``v_t = Psi A[a_t] + c`` with
+       ``c`` the world's current (zero but in a drifting world), ``x_{t+1} = x_t + dt v_t``
+       (II-B.2);
     3. ``P_dot = f(d_M(g_a(m), v_t))`` (eq. (4)), ``P_ddot = f(d_M(g_s(m), x_{t+1}))``
        with ``g_s`` the position block of ``N(A x~_t + c_m, Sigma_m)`` (eq. (6)),
        ``R_hat = (P_dot + P_ddot) / 2`` (eq. (7));
@@ -213,9 +217,6 @@ def reference_episode(
        or Q-learning, bootstrapping on ``max_a Q(s_{t+1}, a)`` unless the step ended
        the episode in success or outside.
     """
-    from dbnoil.learner.qtable import probabilistic_update, q_learning_update
-    from dbnoil.learner.rewards import step_reward
-
     d = out.positions.shape[1]
     D = costs.dynamics.shape[0]
     gs = np.zeros(D)
@@ -234,12 +235,14 @@ def reference_episode(
         else:
             a = _greedy(table.values[k], float(draws.u_tie[t]))
         psi = float(costs.speeds[m])
-        v = psi * world.directions[a]
+        v = psi * world.directions[a] + world.current  # the action's motion and the current
         new = x + world.dt * v
         pc = _step_costs(costs, gs, m, v, new)
         if learning.diagnostics:
             every = [
-                _step_costs(costs, gs, m, psi * u, x + world.dt * (psi * u))
+                _step_costs(
+                    costs, gs, m, psi * u + world.current, x + world.dt * (psi * u + world.current)
+                )
                 for u in world.directions
             ]
             best = min(c[learning.cost_column] for c in every)
@@ -309,3 +312,17 @@ def _feature_order_sums(gs: np.ndarray, centers: np.ndarray) -> np.ndarray:
         t = gs[f] - centers[:, f]
         s = s + t * t
     return s
+
+
+def feature_order_sums(gs: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """``sum_f (gs_f - c_mf)^2`` per cluster (eq. (5)'s distances), added in feature order as
+    the compiled loops add them (for references of other compiled episodes)."""
+    return _feature_order_sums(gs, centers)
+
+
+def reference_step_costs(
+    costs: CostTables, gs: np.ndarray, m: int, v: np.ndarray, new: np.ndarray
+) -> np.ndarray:
+    """``(P_dot, P_ddot, R_hat)`` (eqs. (4), (6), (7)) of the motion ``v`` from ``gs`` in
+    cluster ``m`` reaching ``new``, with the compiled loops' order of operations."""
+    return _step_costs(costs, gs, m, v, new)

@@ -26,35 +26,41 @@ Usage, in the manner of Stable-Baselines3::
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 
+from dbnoil._core.persistence import format_error
 from dbnoil._core.seeding import SeedLike, as_generator
+from dbnoil._kernels.params import EpisodeBuffers, LearningParams, WorldParams
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError, DataFormatError
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.vocabulary import DataScale, scaled_config
 from dbnoil.learner.callbacks import Callback, StopOnSuccessRate, as_callbacks
+from dbnoil.learner.episode import draw, new_buffers, run_episode
+from dbnoil.learner.file_format import load_learner, save_learner
 from dbnoil.learner.imitation_cost import CostModel
+from dbnoil.learner.memory import check_learner_memory
 from dbnoil.learner.qstar import QStar, build_qstar
 from dbnoil.learner.qtable import QTable
 from dbnoil.learner.rewards import POLICY_COST_COLUMN, UPDATE_CODE, RewardSpec
+from dbnoil.learner.state import LearnerState, Pairs, empty_pairs, initial_q_value
 from dbnoil.learner.training_log import TrainingLog
 from dbnoil.world.actions import (
     ACTION_NAMES,
     DIRECTIONS,
     OUTCOME_NAMES,
+    actuator_directions,
     goal_distance,
     unit_directions,
 )
-from dbnoil.world.arena import world_params
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil._kernels.params import EpisodeBuffers, LearningParams, WorldParams
-    from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.world.arena import StartSampler, check_expert_world, sample_starts, world_params
 
 __all__ = [
     "ACTION_NAMES",
@@ -62,6 +68,7 @@ __all__ = [
     "OUTCOME_NAMES",
     "Callback",
     "EvaluationResult",
+    "LearnerPolicy",
     "OILLearner",
     "QStar",
     "RewardSpec",
@@ -70,10 +77,6 @@ __all__ = [
     "default_config",
     "train_learner",
 ]
-
-#: How many seconds two dt values may differ in relative terms and still be "the same".
-_DT_TOLERANCE = 1e-9
-
 
 @dataclass(frozen=True, repr=False)
 class EvaluationResult:
@@ -129,6 +132,48 @@ class EvaluationResult:
         )
 
 
+@dataclass(frozen=True)
+class LearnerPolicy:
+    """A learner's greedy policy (eq. (8)) with Stable-Baselines3's ``predict`` signature.
+
+    Made by :meth:`OILLearner.as_policy`; ``predict(obs, state, episode_start,
+    deterministic)`` is :meth:`OILLearner.predict` with this object's ``actions`` and
+    ``table``, so that ``stable_baselines3.common.evaluation.evaluate_policy(policy, env)``
+    runs the learner on :class:`~dbnoil.world.environment.GoalTrackingEnv` (``actions =
+    "velocity"``) or :class:`~dbnoil.learner.environment.LearnerActionsEnv`
+    (``"discrete"``).
+
+    Attributes
+    ----------
+    learner : OILLearner
+        The learner (its tables at the time of each call).
+    actions : str
+        ``"discrete"`` or ``"velocity"``.
+    table : str
+        ``"q"`` or ``"qstar"``.
+    deterministic : bool
+        Used when a caller passes ``deterministic=None``.
+    """
+
+    learner: OILLearner
+    actions: Literal["discrete", "velocity"]
+    table: Literal["q", "qstar"]
+    deterministic: bool = True
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool | None = None,
+    ) -> tuple[np.ndarray, None]:
+        """The greedy action for ``observation`` (see :meth:`OILLearner.predict`)."""
+        det = self.deterministic if deterministic is None else bool(deterministic)
+        return self.learner.predict(
+            observation, state, episode_start, det, table=self.table, actions=self.actions
+        )
+
+
 class OILLearner:
     """The online imitation learner (OIL) of Section II-B.
 
@@ -150,6 +195,26 @@ class OILLearner:
     method:
         ``"fast"`` (the compiled episode loop) or ``"reference"`` (its numpy
         reference, :func:`dbnoil.learner.episode.reference_episode`: the same bits, slower).
+
+    Raises
+    ------
+    ConfigError
+        If ``expert`` is not an :class:`~dbnoil.expert.dbn.ExpertDBN`, the world does
+        not fit it (:func:`dbnoil.world.arena.check_expert_world`: dimension, ``dt``,
+        extent), or ``reward`` or ``method`` is invalid.
+
+    Examples
+    --------
+    >>> import dbnoil
+    >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+    >>> learner = OILLearner(expert, seed=0).learn(30)
+    >>> learner
+    OILLearner(policy='global', reward='OIL', episodes=30, states=122)
+    >>> result = learner.evaluate(5, seed=1)             # greedy, on the Q-table
+    >>> result.outcomes.shape, 0.0 <= result.success_rate <= 1.0
+    ((5,), True)
+    >>> OILLearner(expert, seed=0).learn(30).equals(learner)   # same seed, same bits
+    True
     """
 
     def __init__(
@@ -161,27 +226,18 @@ class OILLearner:
         reward: RewardSpec | None = None,
         method: Literal["fast", "reference"] = "fast",
     ) -> None:
-        from dbnoil.expert.dbn import ExpertDBN
-
         if not isinstance(expert, ExpertDBN):
             raise ConfigError(f"expert must be an ExpertDBN, got {type(expert).__name__}")
         self.expert = expert
         self.config = default_config(expert) if config is None else config
         if not isinstance(self.config, Config):
             raise ConfigError(f"config must be a dbnoil.Config, got {type(self.config).__name__}")
-        if expert.dim != self.config.world.dim:
-            raise ConfigError(
-                f"the expert's positions have {expert.dim} dimension(s) but the world has "
-                f"world.dim = {self.config.world.dim}"
-            )
-        dt_world = self.config.world.dt
-        if abs(expert.dt - dt_world) > _DT_TOLERANCE * max(expert.dt, dt_world):
-            raise ConfigError(
-                f"the expert's dt ({expert.dt:g} s) and the world's dt (world.dt = "
-                f"{dt_world:g} s) differ: the learner would step at another rate than the "
-                "expert's dynamics predict"
-            )
-        _check_extent(expert, self.config.world)
+        check_expert_world(
+            self.config.world,
+            dim=expert.dim,
+            dt=expert.dt,
+            positions=expert.means[:, : expert.dim],
+        )
         if method not in ("fast", "reference"):
             raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
         self.method = method
@@ -208,7 +264,7 @@ class OILLearner:
         )
         self.rng = as_generator(seed)
         n_actions = self.directions.shape[0]
-        init = 1.0 / n_actions if self.reward.update == "probabilistic" else 0.0
+        init = initial_q_value(self.reward, n_actions)
         self.table = QTable(
             rho=lc.rho,
             half_size=self.config.world.arena_half_size,
@@ -258,28 +314,27 @@ class OILLearner:
 
     def _all_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if not self._pairs:
-            return (
-                np.zeros((0, self.expert.dim)),
-                np.zeros(0, dtype=np.int8),
-                np.zeros(0, dtype=np.int64),
-                np.zeros(0, dtype=np.int64),
-            )
+            return empty_pairs(self.expert.dim).as_tuple()
         if len(self._pairs) > 1:
             self._pairs = [tuple(np.concatenate(c) for c in zip(*self._pairs, strict=True))]
         return self._pairs[0]
 
     # ------------------------------------------------------------ one episode
     def _world_params(self) -> WorldParams:
-        w = self.config.world
-        if self._world_bundle is None or self._world_bundle[0] is not w:
-            self._world_bundle = (w, world_params(w, self.directions))
+        """The world as the episode loop takes it: the learner's actuators (its directions,
+        turned by ``learner.action_rotation``) and the world's current (``learner.current``)."""
+        w, lc = self.config.world, self.config.learner
+        key = (w, lc.current, lc.action_rotation)
+        if self._world_bundle is None or self._world_bundle[0] != key:
+            dirs = self.directions
+            if lc.action_rotation != 0.0:
+                dirs = actuator_directions(w.dim, lc.action_rotation)
+            self._world_bundle = (key, world_params(w, dirs, lc.current))
         return self._world_bundle[1]
 
     def _learning_params(
         self, epsilon: float, learn: bool, diagnostics: bool = False
     ) -> LearningParams:
-        from dbnoil._kernels.params import LearningParams
-
         lc = self.config.learner
         return LearningParams(
             epsilon=float(epsilon),
@@ -301,8 +356,6 @@ class OILLearner:
         diagnostics: bool = False,
     ) -> tuple[int, int, EpisodeBuffers]:
         """One episode from ``start``: ``(outcome code, number of actions, buffers)``."""
-        from dbnoil.learner.episode import draw, new_buffers, run_episode
-
         T = self.config.world.max_steps
         draws = draw(rng, T, self.n_actions)
         if learn:
@@ -352,8 +405,6 @@ class OILLearner:
             training ends (also after an early stop), atomically; :meth:`load` and
             :meth:`learn` resume it exactly.
         """
-        from dbnoil.world.arena import StartSampler
-
         if (
             not isinstance(episodes, (int, np.integer))
             or isinstance(episodes, bool)
@@ -366,8 +417,6 @@ class OILLearner:
             not isinstance(checkpoint_every, (int, np.integer)) or checkpoint_every < 1
         ):
             raise ConfigError("checkpoint_every must be a positive integer")
-        from dbnoil.learner.memory import check_learner_memory
-
         # refuse a run the machine cannot hold, before anything is allocated
         check_learner_memory(self.config, self.episode + int(episodes), expert=self.expert)
         callbacks = as_callbacks(callback)
@@ -483,6 +532,7 @@ class OILLearner:
         table: Literal["q", "qstar"] = "q",
         min_separation: float = 0.0,
         diagnostics: bool = False,
+        epsilon: float = 0.0,
     ) -> EvaluationResult:
         """Greedy runs (epsilon = 0, no learning) from ``n_starts`` new start positions.
 
@@ -493,10 +543,17 @@ class OILLearner:
         generator seeded by ``seed``. ``diagnostics=True`` also evaluates, at every
         step, the policy's cost of each of the 8 actions (:attr:`EvaluationResult.best_costs`,
         :attr:`EvaluationResult.picked_best`): how much of the cost the action set
-        leaves and how often greedy picks the cheapest action.
+        leaves and how often greedy picks the cheapest action. ``epsilon`` > 0 acts
+        epsilon-greedily instead (no learning); ``epsilon=1`` is the random policy of the
+        learner's own actions (a uniform direction at the activated cluster's speed
+        ``Psi``), the chance level a learner should beat.
         """
-        from dbnoil.world.arena import sample_starts
-
+        if (
+            isinstance(epsilon, bool)
+            or not isinstance(epsilon, (int, float, np.floating))
+            or not 0.0 <= float(epsilon) <= 1.0
+        ):
+            raise ConfigError(f"epsilon must be a number in [0, 1], got {epsilon!r}")
         rng = as_generator(seed)
         if starts is None:
             starts = sample_starts(int(n_starts), rng, self.config.world, min_separation)
@@ -507,7 +564,7 @@ class OILLearner:
         best: list[np.ndarray] = []
         picked: list[float] = []
         for s in starts:
-            outcome, n, out = self._run(s, tab, 0.0, False, rng, diagnostics)
+            outcome, n, out = self._run(s, tab, float(epsilon), False, rng, diagnostics)
             if diagnostics:
                 best.append(out.best_costs[:n].copy())
                 picked.append(float(np.mean(out.chose_best[:n])) if n else float("nan"))
@@ -594,6 +651,51 @@ class OILLearner:
         command = (velocity / self.config.world.max_speed).astype(np.float32)
         return (command[0] if single else command), None
 
+    def as_policy(
+        self,
+        *,
+        actions: Literal["discrete", "velocity"] = "discrete",
+        table: Literal["q", "qstar"] = "q",
+        deterministic: bool = True,
+    ) -> LearnerPolicy:
+        """The greedy policy as an object with SB3's ``predict`` for either action space.
+
+        Stable-Baselines3's ``evaluate_policy(model, env)`` calls ``model.predict(obs,
+        state=..., episode_start=..., deterministic=...)`` with no way to pass
+        :meth:`predict`'s ``actions`` or ``table``: the returned
+        :class:`LearnerPolicy` fixes them.
+
+        Parameters
+        ----------
+        actions:
+            ``"discrete"`` for :class:`~dbnoil.learner.environment.LearnerActionsEnv`,
+            ``"velocity"`` for :class:`~dbnoil.world.environment.GoalTrackingEnv`.
+        table:
+            ``"q"`` (eq. (9)) or ``"qstar"`` (eq. (10); :meth:`build_qstar` first).
+        deterministic:
+            Used when the caller passes ``deterministic=None``; see :meth:`predict`.
+
+        Returns
+        -------
+        LearnerPolicy
+
+        Examples
+        --------
+        >>> import dbnoil
+        >>> from dbnoil.world.environment import GoalTrackingEnv
+        >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+        >>> policy = dbnoil.OILLearner(expert, seed=0).learn(20).as_policy(actions="velocity")
+        >>> env = GoalTrackingEnv(expert)
+        >>> obs, _ = env.reset(seed=0)
+        >>> action, _ = policy.predict(obs)
+        >>> env.action_space.contains(action)
+        True
+        """
+        if actions not in ("discrete", "velocity"):
+            raise ConfigError(f"actions must be 'discrete' or 'velocity', got {actions!r}")
+        self._acting_table(table)  # the same error now as at the first predict
+        return LearnerPolicy(self, actions, table, bool(deterministic))
+
     def _acting_table(self, table: str) -> QTable:
         if table == "q":
             if self.table.n_states == 0:
@@ -618,6 +720,57 @@ class OILLearner:
         raise ConfigError(f"table must be 'q' or 'qstar', got {table!r}")
 
     # ------------------------------------------------------------ persistence
+    def state(self) -> LearnerState:
+        """The learner's whole state as one typed value (what :meth:`save` writes).
+
+        The arrays are the learner's own (not copies): treat them as read-only.
+
+        Examples
+        --------
+        >>> import dbnoil
+        >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(5, seed=1), seed=1)
+        >>> learner = dbnoil.OILLearner(expert, seed=0).learn(3)
+        >>> state = learner.state()
+        >>> state.episode, len(state.log), len(state.pairs) == int(state.log["n_actions"].sum())
+        (3, 3, True)
+        >>> OILLearner.from_state(state).equals(learner)
+        True
+        """
+        return LearnerState(
+            expert=self.expert,
+            config=self.config,
+            reward=self.reward,
+            episode=self.episode,
+            seed=self.seed,
+            rng=self.rng,
+            table=self.table,
+            log=self.log,
+            pairs=Pairs(*self._all_pairs()),
+            qstar=self.qstar,
+        )
+
+    @classmethod
+    def from_state(
+        cls, state: LearnerState, *, method: Literal["fast", "reference"] = "fast"
+    ) -> OILLearner:
+        """A learner that continues from ``state`` exactly (its generator included).
+
+        The state's expert, config and reward are checked as the constructor checks
+        them (:class:`~dbnoil.errors.ConfigError`); the learner takes the state's
+        Q-table, log, pairs and generator as they are (not copies).
+        """
+        if not isinstance(state, LearnerState):
+            raise ConfigError(f"state must be a LearnerState, got {type(state).__name__}")
+        learner = cls(state.expert, state.config, None, reward=state.reward, method=method)
+        learner.seed = state.seed
+        learner.rng = state.rng
+        learner.table = state.table
+        learner.log = state.log
+        learner.episode = int(state.episode)
+        learner._pairs = [state.pairs.as_tuple()] if len(state.pairs) else []
+        learner.qstar = state.qstar
+        return learner
+
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Save the learner, its expert and its random state in the versioned
         ``dbnoil-learner`` format (:mod:`dbnoil.learner.file_format`; no pickle), atomically.
@@ -625,9 +778,7 @@ class OILLearner:
         The same seed and training give the same bytes (wall times are not stored).
         Returns the path written.
         """
-        from dbnoil.learner.file_format import save_learner
-
-        save_learner(self, path)
+        save_learner(self.state(), path)
         return Path(path)
 
     @classmethod
@@ -637,9 +788,11 @@ class OILLearner:
         Runs no code from the file. Every problem with the file raises
         :class:`~dbnoil.errors.ModelFormatError` naming ``path`` and what is wrong.
         """
-        from dbnoil.learner.file_format import load_learner
-
-        return load_learner(path, cls)
+        state = load_learner(path)
+        try:
+            return cls.from_state(state)
+        except (ConfigError, ValueError, TypeError, ArithmeticError) as exc:
+            raise format_error(path, f"the stored learner is invalid: {exc}") from None
 
     def equals(self, other: OILLearner) -> bool:
         """True when both learners hold the same state bit for bit: expert, config,
@@ -686,10 +839,6 @@ def default_config(expert: ExpertDBN) -> Config:
     :func:`dbnoil.expert.vocabulary.scaled_config`, and ``learner.rho`` times the length unit.
     For the paper's arena both units are 1: this is ``Config()``.
     """
-    import dataclasses
-
-    from dbnoil.expert.vocabulary import DataScale, scaled_config
-
     cfg = Config()
     world = expert.world
     if world is not None and world != cfg.world:
@@ -706,23 +855,6 @@ def default_config(expert: ExpertDBN) -> Config:
             cfg = scaled_config(cfg, scale)
             cfg = cfg.with_updates(learner={"rho": cfg.learner.rho * scale.length})
     return cfg
-
-
-def _check_extent(expert: ExpertDBN, world: Any) -> None:
-    """The world's arena must hold the expert's clusters (else a ConfigError naming both)."""
-    pos = np.asarray(expert.means[:, : expert.dim], dtype=float)
-    center = np.asarray(world.arena_center, dtype=float)
-    if pos.shape[1] != center.shape[0]:
-        return  # the dimension check names this mismatch
-    half = world.arena_half_size
-    if np.any(np.abs(pos - center) > half * (1 + 1e-9)):
-        lo, hi = pos.min(axis=0), pos.max(axis=0)
-        raise ConfigError(
-            f"the expert's clusters lie from {np.round(lo, 6).tolist()} to "
-            f"{np.round(hi, 6).tolist()}, outside the world's arena (the cube of half side "
-            f"world.arena_half_size = {half:g} around world.arena_center = {center.tolist()}); "
-            "use the expert's own world (OILLearner(expert) or dbnoil.learner.oil.default_config)"
-        )
 
 
 def _same_arrays(a: np.ndarray | None, b: np.ndarray | None) -> bool:
@@ -759,6 +891,22 @@ def train_learner(
 ) -> OILLearner:
     """Build an :class:`OILLearner` and train it for ``episodes`` episodes.
 
+    Parameters
+    ----------
+    expert, config, seed:
+        As :class:`OILLearner`.
+    episodes:
+        Training episodes (the paper's 4,000 by default).
+    progress_bar, callback:
+        As :meth:`OILLearner.learn`.
+
+    Returns
+    -------
+    OILLearner
+        The trained learner.
+
+    Examples
+    --------
     >>> import dbnoil
     >>> from dbnoil.learner.oil import train_learner
     >>> expert = dbnoil.fit_expert(dbnoil.simulate_demonstrations(20, seed=1), seed=1)

@@ -8,7 +8,7 @@ offers the learner's own discrete actions on top of it.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium
 import numpy as np
@@ -16,7 +16,7 @@ from gymnasium import spaces
 
 from dbnoil.config import Config, WorldConfig
 from dbnoil.errors import ConfigError
-from dbnoil.world.actions import OUTCOME_NAMES
+from dbnoil.world.actions import OUTCOME_NAMES, goal_distance
 from dbnoil.world.arena import StartSampler, _as_point, _as_world, validate_start, world_params
 
 __all__ = ["GoalTrackingEnv"]
@@ -52,7 +52,10 @@ class GoalTrackingEnv(gymnasium.Env):
     ----------
     config:
         A :class:`~dbnoil.config.Config` (its ``world`` section is used), a
-        :class:`~dbnoil.config.WorldConfig` or ``None`` (the defaults).
+        :class:`~dbnoil.config.WorldConfig`, an expert
+        (:class:`~dbnoil.expert.dbn.ExpertDBN`: its own world,
+        :attr:`~dbnoil.expert.dbn.ExpertDBN.world`, in 1, 2 or 3 dimensions, or the
+        paper's arena for a model without one) or ``None`` (the paper's arena).
     render_mode:
         ``None`` or ``"rgb_array"`` (in the plane only: a 200 x 200 x 3 ``uint8``
         picture of the arena, the goal disk, the path so far and the agent).
@@ -72,11 +75,31 @@ class GoalTrackingEnv(gymnasium.Env):
     outcome : str or None
         ``None`` while the episode runs, else how it ended.
 
+    Raises
+    ------
+    ConfigError
+        If ``config`` or ``render_mode`` is not one of the above.
+
     Notes
     -----
     ``info`` (from :meth:`reset` and :meth:`step`) always holds ``"distance"``
     (to the nearest goal), ``"position"`` (a copy), ``"velocity"``, ``"step"`` and
     ``"outcome"``.
+
+    Examples
+    --------
+    Full speed towards the goal from a fixed start, in the paper's arena:
+
+    >>> env = GoalTrackingEnv()
+    >>> obs, info = env.reset(seed=0, options={"start": [10.0, 0.0]})
+    >>> obs.tolist(), info["distance"]
+    ([10.0, 0.0, 0.0, 0.0], 10.0)
+    >>> obs, reward, terminated, truncated, info = env.step(np.array([-1.0, 0.0], np.float32))
+    >>> info["distance"] < 10.0, reward, terminated
+    (True, 0.0, False)
+
+    ``gymnasium.make`` builds it too (``"dbnoil:dbnoil/GoalTracking-v0"`` imports dbnoil
+    first), and an expert's own world is passed as ``config=expert``.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012
@@ -86,8 +109,8 @@ class GoalTrackingEnv(gymnasium.Env):
 
     def __init__(
         self,
-        config: Config | WorldConfig | None = None,
-        render_mode: str | None = None,
+        config: Config | WorldConfig | Any = None,
+        render_mode: Literal["rgb_array"] | None = None,
     ) -> None:
         super().__init__()
         self.world: WorldConfig = _as_world(config)
@@ -106,6 +129,10 @@ class GoalTrackingEnv(gymnasium.Env):
         goal.setflags(write=False)
         self.goal: np.ndarray = goal
         self._params = world_params(self.world)
+        #: The world's current (``learner.current`` of a Config; zero otherwise): it moves
+        #: the agent whatever it commands.
+        flow = config.learner.current if isinstance(config, Config) else ()
+        self._flow = np.asarray(flow, dtype=np.float64) if flow else np.zeros(self.world.dim)
         speed = float(self.world.max_speed)
         reach = self.world.arena_half_size + speed * self.world.dt
         self._view = float(reach)  # half-width of the rendered square
@@ -158,8 +185,6 @@ class GoalTrackingEnv(gymnasium.Env):
         return np.concatenate((self._require_position(), self._velocity))
 
     def _info(self) -> dict[str, Any]:
-        from dbnoil.world.actions import goal_distance
-
         position = self._require_position()
         return {
             "distance": goal_distance(self._params, position),
@@ -218,6 +243,11 @@ class GoalTrackingEnv(gymnasium.Env):
         self.outcome = None
         return self._observation(), self._info()
 
+    @property
+    def current(self) -> np.ndarray:
+        """The world's current (``learner.current``; zero without one), added to every move."""
+        return self._flow.copy()
+
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Move by ``dt`` times the commanded velocity and apply the Stop condition.
 
@@ -245,7 +275,7 @@ class GoalTrackingEnv(gymnasium.Env):
             raise gymnasium.error.ResetNeeded(
                 f"the episode ended ({self.outcome!r}); call reset() before step()"
             )
-        velocity = self._velocity_of(action)
+        velocity = self._velocity_of(action) + self._flow
         new = np.empty_like(position)
         code = K.advance(self._params, position, velocity, self.step_count + 1, new)
         self._position = new

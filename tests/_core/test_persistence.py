@@ -227,10 +227,11 @@ def test_saving_is_deterministic_and_overwrites(tmp_path: Path) -> None:
 def test_file_is_a_plain_npz_with_documented_header(saved: Path) -> None:
     header, members = read_zip(saved)
     assert header["format"] == "dbnoil-expert"
-    assert header["format_version"] == 2
+    assert header["format_version"] == expert_format.EXPERT_FORMAT_VERSION == 3
     assert isinstance(header["dbnoil_version"], str)
     assert header["header_sha256"] == persistence.header_digest(header)
     assert header["cpds"] == expert_format.expert_layout()
+    assert "online" not in header  # a model without an online state: version 1's keys
     assert header["training"] is None
     names = [e["name"] for e in header["arrays"]]
     assert names == [
@@ -494,8 +495,20 @@ def test_format_name_missing(saved: Path) -> None:
 
 
 def test_newer_format_version(saved: Path) -> None:
-    edit_header(saved, lambda h: h.update(format_version=3, dbnoil_version="9.0.0"))
-    expect_error(saved, "saved by a newer dbnoil; format version 3, this dbnoil reads 2", "9.0.0")
+    edit_header(saved, lambda h: h.update(format_version=4, dbnoil_version="9.0.0"))
+    expect_error(saved, "saved by a newer dbnoil; format version 4, this dbnoil reads 3", "9.0.0")
+
+
+def test_a_version_1_expert_file_loads_through_its_migration(saved: Path) -> None:
+    """Version 1 had no online state (header key "online") and no digest: the migrations
+    add none."""
+    before = ExpertDBN.load(saved)
+    edit_header(
+        saved,
+        lambda h: (h.update(format_version=1), h.pop("online", None), h.pop("header_sha256")),
+    )
+    after = ExpertDBN.load(saved)
+    assert after.equals(before) and after.online is None
 
 
 @pytest.mark.parametrize("version", [0, -1, "1", 1.0, True, None])
@@ -505,7 +518,7 @@ def test_unknown_format_version(saved: Path, version: Any) -> None:
 
 
 def test_older_versions_go_through_migrations(saved: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Pretend this dbnoil reads version 3 and version 2 needs a migration."""
+    """Pretend this dbnoil reads version 4 and version 3 needs a migration."""
     calls = []
 
     def migrate(header: dict, arrays: dict) -> tuple[dict, dict]:
@@ -513,11 +526,11 @@ def test_older_versions_go_through_migrations(saved: Path, monkeypatch: pytest.M
         header["metadata"] = {**header["metadata"], "migrated": True}
         return header, arrays
 
-    monkeypatch.setitem(persistence._FORMAT_VERSIONS, "expert", 3)
-    monkeypatch.setitem(persistence._MIGRATIONS, ("expert", 2), migrate)
+    monkeypatch.setitem(persistence._FORMAT_VERSIONS, "expert", 4)
+    monkeypatch.setitem(persistence._MIGRATIONS, ("expert", 3), migrate)
     model = ExpertDBN.load(saved)
-    assert calls == [2] and model.metadata["migrated"] is True
-    monkeypatch.delitem(persistence._MIGRATIONS, ("expert", 2))
+    assert calls == [3] and model.metadata["migrated"] is True
+    monkeypatch.delitem(persistence._MIGRATIONS, ("expert", 3))
     expect_error(saved, "no migration")
 
 
@@ -556,7 +569,9 @@ def test_files_of_format_version_1_still_load(saved: Path, tmp_path: Path) -> No
     committed = ExpertDBN.load(Path(__file__).resolve().parents[2] / "models/expert_default.npz")
     assert committed.n_clusters > 1
     model = ExpertDBN.load(saved)
-    raw_edit_header(saved, lambda h: (h.pop("header_sha256"), h.update(format_version=1)))
+    raw_edit_header(
+        saved, lambda h: (h.pop("header_sha256"), h.pop("online", None), h.update(format_version=1))
+    )
     assert_same(ExpertDBN.load(saved), model)
     raw_edit_header(saved, lambda h: h.update(header_sha256="0" * 64))
     expect_error(saved, "format version 1 has no header_sha256")

@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from dbnoil.expert import plotting
-from dbnoil.expert.dbn import ExpertDBN, TrainingRecord
+from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.expert.inspection import transition_matrix_no_self
+from dbnoil.expert.params import TrainingRecord
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -198,7 +200,7 @@ def test_plot_mean_velocities_one_arrow_per_cluster(which: str, request) -> None
     q = quivers[0]
     assert q.N == model.n_clusters
     np.testing.assert_allclose(np.asarray(q.get_offsets()), model.means[:, :2])
-    np.testing.assert_allclose(np.column_stack([q.U, q.V]), model.mean_velocities[:, :2])
+    np.testing.assert_allclose(np.column_stack([q.U, q.V]), model.params.mean_velocities[:, :2])
     has_goal = "world" in model.metadata.get("config", {})
     assert bool([ln for ln in ax.lines if ln.get_gid() == "goal"]) == has_goal
 
@@ -229,7 +231,7 @@ def test_plot_cluster_graph_edges_above_threshold(which: str, threshold: float, 
 
     assert {ends(a) for a in arrows} == expected
     # width proportional to the probability
-    P = model.transition_matrix_no_self
+    P = transition_matrix_no_self(model)
     ratios = [a.get_linewidth() / P[ends(a)] for a in arrows]
     if ratios:
         np.testing.assert_allclose(ratios, ratios[0])
@@ -255,8 +257,8 @@ def test_plot_transition_matrix_shows_the_matrix(which: str, request) -> None:
     ax = plotting.plot_transition_matrix(model)
     assert len(ax.images) == 1
     np.testing.assert_array_equal(np.asarray(ax.images[0].get_array()), model.transition_matrix)
-    assert "s_t" in ax.get_ylabel()
-    assert "s_{t+1}" in ax.get_xlabel()
+    assert "s\u209c" in ax.get_ylabel()  # plain Unicode subscripts, no mathtext
+    assert "s\u209c\u208a\u2081" in ax.get_xlabel()
     # the colorbar is a second Axes of the same figure, labelled with its square-root scale
     assert len(ax.figure.axes) == 2
     assert "square-root" in ax.figure.axes[1].get_ylabel()
