@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dbnoil
+from dbnoil._core.bounds import Numbers
 from dbnoil.config import (
     Config,
     ExperimentConfig,
@@ -147,6 +148,8 @@ def _bad_cases() -> list:
             kind = str(f.type).replace(" ", "")
             if kind.startswith("Literal"):
                 bad = BAD_CHOICES
+            elif isinstance(f.metadata.get("bound"), Numbers):  # 0 to n numbers
+                bad = ["x", 5, [1.0, "a"], [math.nan], [1.0] * (f.metadata["bound"].max_count + 1)]
             elif kind.startswith("tuple"):
                 bad = BAD_PAIRS
             elif kind.startswith("int"):

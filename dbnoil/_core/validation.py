@@ -49,7 +49,8 @@ def finite_number(
     error: type[DbnoilError] = ConfigError,
 ) -> float:
     """``value`` as a float if it is a real, finite number: ``>= 0`` by default,
-    ``> 0`` when ``positive``, of any sign when ``signed``. Booleans are refused.
+    ``> 0`` when ``positive``, of any sign when ``signed``. Booleans, and integers that no
+    float equals exactly (``10**29``), are refused.
     Otherwise ``error`` (a :class:`ConfigError` by default) naming ``name``.
 
     >>> finite_number("rho", 3)
@@ -58,7 +59,10 @@ def finite_number(
     ok = is_finite_number(value)
     if ok:
         v = float(value)
-        ok = signed or (v > 0 if positive else v >= 0)
+        # an integer that no float equals (10**29) would change on the way: refused
+        ok = (signed or (v > 0 if positive else v >= 0)) and (
+            not isinstance(value, (int, np.integer)) or v == value
+        )
     if not ok:
         bound = "" if signed else (" > 0" if positive else " >= 0")
         raise error(f"{name} must be a finite number{bound}, got {value!r}")

@@ -89,7 +89,7 @@ def _float(v: Any, where: str, path: str | None, *, optional: bool = False) -> f
         return math.nan
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise _bad(path, f"{where} must be a number" + (" or null" if optional else ""))
-    if isinstance(v, int) and abs(v) >= 2**1000:
+    if isinstance(v, int) and (abs(v) >= 2**1000 or float(v) != v):  # not exactly a float
         raise _bad(path, f"{where} is out of range")
     if not math.isfinite(v):
         raise _bad(path, f"{where} must be finite")

@@ -218,4 +218,4 @@ def test_a_corrupted_online_state_is_refused(tmp_path, fitted) -> None:
     with pytest.raises(ModelFormatError, match="online/weights"):
         ExpertDBN.load(tmp_path / "m.npz")
     header2, _ = read_container(fitted.save(tmp_path / "ok.npz"), "expert")
-    assert header2["format_version"] == 2 and header2["online"]["n_signals"] > 0
+    assert header2["format_version"] == 3 and header2["online"]["n_signals"] > 0
