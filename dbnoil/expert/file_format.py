@@ -123,7 +123,8 @@ import numpy as np
 
 from dbnoil._core.persistence import RESERVED_KEYS, format_error, register_format, same_layout
 from dbnoil._core.validation import is_finite_number
-from dbnoil.errors import ModelError
+from dbnoil.config import WorldConfig
+from dbnoil.errors import ConfigError, ModelError
 from dbnoil.expert.cpds import (
     ClusterGaussianCPD,
     ConditionalLinearGaussianCPD,
@@ -499,6 +500,14 @@ def expert_parts(
         raise format_error(path, f"header.json: dt must be a positive number, got {dt!r}")
     if not isinstance(header["metadata"], dict):
         raise format_error(path, "header.json: metadata must be a JSON object")
+    world = header["metadata"].get("world")
+    if world is not None:  # checked here, so that train never meets a bad one unnamed
+        try:
+            if not isinstance(world, dict):
+                raise ConfigError(f"must be a JSON object, got {type(world).__name__}")
+            WorldConfig(**world)
+        except (ConfigError, TypeError) as exc:
+            raise format_error(path, f"header.json: metadata['world'] is not a world ({exc})") from exc
     if header["cpds"] != expert_layout():
         raise format_error(path, "header.json: the node/CPD layout differs from format version 1's")
     if header["cluster_prior"] != "cluster_prior":

@@ -1033,3 +1033,11 @@ def test_crash_mid_write_leaves_no_file(tmp_path: Path, monkeypatch: pytest.Monk
         _save_expert(make_model(), path)
     assert not path.exists()
     assert os.listdir(tmp_path / "sub") == []
+
+
+@pytest.mark.parametrize("world", [{"dt": -1.0}, {"colour": 1}, [1, 2], "x"])
+def test_a_bad_world_in_the_metadata_is_refused_on_load_naming_the_file(saved, world) -> None:
+    """A digest-consistent metadata['world'] that is no world failed later, at train,
+    without naming the file."""
+    edit_header(saved, lambda h: h["metadata"].update(world=world))
+    expect_error(saved, "metadata['world'] is not a world")
