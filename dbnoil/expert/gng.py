@@ -112,6 +112,14 @@ class GNGResult:
     origin:
         ``(K,)`` int64 after :meth:`GNGU.resume`: each node's index in the network it
         went on from, ``-1`` for a node inserted by this run; ``None`` after a fit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> X = np.r_[np.zeros((50, 2)), np.ones((50, 2)) * 4]
+    >>> res = GNGU(max_nodes=4, insertion_interval=20, passes=3, seed=0).fit(X)
+    >>> res.n_nodes <= 4, res.labels.shape, sorted(res.edges.nodes) == list(range(res.n_nodes))
+    (True, (100,), True)
     """
 
     nodes: np.ndarray
@@ -426,10 +434,11 @@ class GNGU:
         return w
 
     def _resume(
-        self, state: GNGState, X: np.ndarray, method: str = "fast"
+        self, state: GNGState, X: np.ndarray, method: str = "fast", seed: SeedLike = None
     ) -> tuple[GNGState, np.ndarray, np.ndarray, tuple[int, int, int]]:
         """:meth:`resume` as arrays: the network after training, the labels of ``X``, each
-        node's origin and the counts inserted / removed by utility / removed isolated."""
+        node's origin and the counts inserted / removed by utility / removed isolated
+        (``seed``, when given, instead of the network's own)."""
         if method == "fast":
             from dbnoil._kernels import gng as _gng_kernel
 
@@ -461,7 +470,7 @@ class GNGU:
         E[:K] = state.errors
         U = np.zeros(M)
         U[:K] = state.utilities
-        rng = as_generator(self.seed)
+        rng = as_generator(self.seed if seed is None else seed)
         if self.shuffle:
             order = np.empty((c.passes, N), dtype=np.int64)
             for p in range(c.passes):
