@@ -14,7 +14,10 @@ states, ``rho = 5`` with about 100.
 
 All config classes are frozen dataclasses, validated on construction with a
 :class:`~dbnoil.errors.ConfigError`; change one with :func:`dataclasses.replace`
-or :meth:`Config.with_updates`.
+or :meth:`Config.with_updates`. Every field declares its bound once, beside its default
+(a :class:`Bound` in the field's metadata: ``dataclasses.fields(WorldConfig)[0].metadata
+["bound"]``), and one function, :func:`check_fields`, checks them all; checks that
+involve several fields follow.
 
 Bounds. Every field has an upper bound as well as a lower one, chosen by one rule
 from what a machine can hold, so that no single value can make dbnoil exhaust
@@ -34,8 +37,9 @@ memory, overflow a float or divide by zero:
   far from float overflow; a squared length or variance (``psi``, the filter's
   noise, covariance terms) by :data:`MAX_VARIANCE` = ``MAX_LENGTH**2``; every other
   real number by :data:`MAX_MAGNITUDE` (10^12);
-* ``world.dt`` lies in ``[MIN_DT, MAX_DT]`` = ``[1e-6, 1e6]`` s and
-  ``learner.cost_scale`` is at least :data:`MIN_COST_SCALE` (1e-6), since both
+* ``world.dt`` lies in ``[MIN_DT, MAX_DT]`` = ``[1e-6, 1e6]`` s,
+  ``learner.cost_scale`` is at least :data:`MIN_COST_SCALE` (1e-6), and ``learner.rho``
+  and ``experiment.irl_cell`` at least :data:`MIN_LENGTH` (1e-12 units), since they
   divide;
 * seeds are at most ``2**63 - 1``;
 * across sections, the IRL grid (``(2 arena_half_size / irl_cell)^2`` cells) has at
@@ -54,11 +58,29 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 import os
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
+from dbnoil._core.bounds import (
+    MAX_COUNT,
+    MAX_LENGTH,
+    MAX_MAGNITUDE,
+    Bound,
+    Choice,
+    Integer,
+    Number,
+    Numbers,
+    Pair,
+    Point,
+    Points,
+    Positive,
+    Section,
+    Unit,
+    bounded,
+    check_fields,
+)
+from dbnoil._core.safe_reading import parse_json, read_json_file
 from dbnoil.errors import ConfigError
 
 __all__ = [
@@ -77,6 +99,8 @@ __all__ = [
     "MAX_VARIANCE",
     "MIN_COST_SCALE",
     "MIN_DT",
+    "MIN_LENGTH",
+    "Bound",
     "Config",
     "ExperimentConfig",
     "FilterConfig",
@@ -85,6 +109,7 @@ __all__ = [
     "TeacherConfig",
     "VocabularyConfig",
     "WorldConfig",
+    "check_fields",
     "load_config",
     "parse_config",
 ]
@@ -102,14 +127,11 @@ MAX_NODES = 10_000
 MAX_PASSES = 10_000
 #: ``experiment.n_demonstrations``: the CLI's bound on demonstrations.
 MAX_DEMONSTRATIONS = 100_000
-#: Counts that size only loops.
-MAX_COUNT = 10**9
-#: Lengths (units) and speeds (units/s).
-MAX_LENGTH = 1e6
+#: Lengths that divide (``learner.rho``, ``experiment.irl_cell``): at least this, so that the
+#: counts they size (``(2 arena_half_size / rho)^d`` Q-table cells) stay far from float overflow.
+MIN_LENGTH = 1e-12
 #: Squared lengths and variances (units^2).
 MAX_VARIANCE = MAX_LENGTH**2
-#: Every other real number.
-MAX_MAGNITUDE = 1e12
 #: ``world.dt`` (s).
 MIN_DT, MAX_DT = 1e-6, 1e6
 #: ``learner.cost_scale``: distances are divided by it.
@@ -122,177 +144,8 @@ MAX_SWIRL = 89.0
 MAX_IRL_CELLS = 10**6
 
 
-def _is_number(value: Any) -> bool:
-    """A real number that is not a boolean (``True`` is not ``1`` here).
-
-    Python and numpy ints and floats qualify (numpy's booleans are not
-    :class:`numbers.Real`); strings, ``None`` and sequences do not.
-    """
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
-def _show(value: Any) -> str:
-    """``repr(value)``, safe and short: an integer too long to print is described instead."""
-    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
-        v = int(value)
-        if v.bit_length() > 128:
-            digits = int(v.bit_length() * math.log10(2)) + 1
-            return f"an integer of about {digits} digits"
-    try:
-        text = repr(value)
-    except Exception:  # a repr that fails (or an int beyond Python's print limit)
-        text = f"<{type(value).__name__}>"
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def _describe(value: Any) -> str:
-    return f"{_show(value)} ({type(value).__name__})"
-
-
-def _to_float(name: str, value: Any, what: str) -> float:
-    """``float(value)``, or a :class:`ConfigError` when it overflows or is not finite."""
-    try:
-        v = float(value)
-    except (OverflowError, ValueError, TypeError) as exc:
-        raise ConfigError(
-            f"{name} must be {what}, got {_show(value)} (out of float range)"
-        ) from exc
-    if not math.isfinite(v):
-        raise ConfigError(f"{name} must be {what}, got {_show(value)}")
-    return v
-
-
-def _g(x: float) -> str:
-    return f"{x:g}"
-
-
-def _number(name: str, value: Any, *, maximum: float = MAX_MAGNITUDE) -> float:
-    """``value`` as a finite float with ``|value| <= maximum``, or a :class:`ConfigError`."""
-    what = f"a finite number in [-{_g(maximum)}, {_g(maximum)}]"
-    if not _is_number(value):
-        raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
-    v = _to_float(name, value, what)
-    if abs(v) > maximum:
-        raise ConfigError(f"{name} must be {what}, got {_show(value)}")
-    return v
-
-
-def _positive(
-    name: str,
-    value: Any,
-    *,
-    allow_zero: bool = False,
-    maximum: float = MAX_MAGNITUDE,
-    minimum: float | None = None,
-) -> float:
-    """``value`` as a finite float ``> 0`` (``>= 0`` with ``allow_zero``), at most ``maximum``.
-
-    ``minimum``: a positive lower bound instead (for values that divide).
-    """
-    if minimum is not None:
-        bound = f"in [{_g(minimum)}, {_g(maximum)}]"
-    else:
-        bound = f"{'>= 0' if allow_zero else '> 0'} and <= {_g(maximum)}"
-    what = f"a finite number {bound}"
-    if not _is_number(value):
-        raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
-    v = _to_float(name, value, what)
-    if minimum is not None:
-        ok = minimum <= v <= maximum
-    else:
-        ok = (v >= 0 if allow_zero else v > 0) and v <= maximum
-    if not ok:
-        raise ConfigError(f"{name} must be {what}, got {_show(value)}")
-    return v
-
-
-def _unit(name: str, value: Any) -> float:
-    """``value`` as a float in ``[0, 1]``."""
-    if not _is_number(value):
-        raise ConfigError(f"{name} must be a number in [0, 1], got {_describe(value)}")
-    v = _to_float(name, value, "a number in [0, 1]")
-    if not 0 <= v <= 1:
-        raise ConfigError(f"{name} must lie in [0, 1], got {_show(value)}")
-    return v
-
-
-def _integer(
-    name: str, value: Any, *, minimum: int, maximum: int, none_means: str | None = None
-) -> int:
-    """``value`` as an int in ``[minimum, maximum]`` (booleans and floats are refused)."""
-    what = f"an integer in [{minimum}, {maximum:,}]"
-    if none_means is not None:
-        what += f" or None ({none_means})"
-    if not isinstance(value, numbers.Integral) or isinstance(value, bool):
-        raise ConfigError(f"{name} must be {what}, got {_describe(value)}")
-    v = int(value)
-    if not minimum <= v <= maximum:
-        raise ConfigError(f"{name} must be {what}, got {_show(v)}")
-    return v
-
-
-def _pair(name: str, value: Any, *, maximum: float = MAX_LENGTH) -> tuple[float, float]:
-    """``value`` as a pair of finite floats (a list or tuple of two numbers)."""
-    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
-        value = value.tolist()  # a numpy array of 2 numbers
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{name} must be a pair of numbers, got {_describe(value)}")
-    if len(value) != 2:
-        raise ConfigError(f"{name} must have 2 numbers, got {len(value)}: {_show(value)}")
-    return (
-        _number(f"{name}[0]", value[0], maximum=maximum),
-        _number(f"{name}[1]", value[1], maximum=maximum),
-    )
-
-
-def _point(name: str, value: Any, dim: int, *, origin: bool = False) -> tuple[float, ...]:
-    """``value`` as ``dim`` finite floats; ``None`` (or, with ``origin``, a zero point of
-    another length) is the origin."""
-    if value is None:
-        return (0.0,) * dim
-    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
-        value = value.tolist()
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{name} must be {dim} numbers, got {_describe(value)}")
-    nums = tuple(_number(f"{name}[{i}]", v, maximum=MAX_LENGTH) for i, v in enumerate(value))
-    if len(nums) != dim:
-        if origin and all(v == 0 for v in nums):
-            return (0.0,) * dim
-        raise ConfigError(
-            f"{name} must have {dim} numbers (world.dim = {dim}), got {len(nums)}: {_show(value)}"
-        )
-    return nums
-
-
-#: ``world.extra_goals``, ``world.start_points``: at most this many points.
-MAX_POINTS = 100_000
-
-
-def _points(name: str, value: Any, dim: int) -> tuple[tuple[float, ...], ...]:
-    """``value`` as a tuple of points of ``dim`` finite floats each."""
-    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
-        value = value.tolist()
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{name} must be a list of points, got {_describe(value)}")
-    if len(value) > MAX_POINTS:
-        raise ConfigError(f"{name} holds {len(value)} points; at most {MAX_POINTS}")
-    return tuple(_point(f"{name}[{i}]", p, dim) for i, p in enumerate(value))
-
-
-def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
-    """``value`` if it is one of the strings ``choices``."""
-    if not isinstance(value, str) or value not in choices:
-        known = ", ".join(repr(c) for c in choices[:-1]) + f" or {choices[-1]!r}"
-        raise ConfigError(f"{name} must be {known}, got {_describe(value)}")
-    return value
-
-
-def _set(obj: Any, name: str, value: Any) -> None:
-    object.__setattr__(obj, name, value)
-
-
 @dataclass(frozen=True)
-class WorldConfig:
+class WorldConfig(Section):
     """The goal-tracking arena (Section III-A and III-C of the paper).
 
     Attributes
@@ -331,36 +184,34 @@ class WorldConfig:
 
     ``goal`` defaults to the origin in ``dim`` dimensions (a zero ``goal`` of another
     length is read the same way).
+
+    Examples
+    --------
+    >>> world = WorldConfig(arena_half_size=30.0, goal=(5.0, 0.0))
+    >>> world.goal, world.goals, world.max_steps * world.dt
+    ((5.0, 0.0), ((5.0, 0.0),), 100.0)
+    >>> WorldConfig(dt=0.0)
+    Traceback (most recent call last):
+    ...
+    dbnoil.errors.ConfigError: world.dt must be a finite number in [1e-06, 1e+06], got 0.0
     """
 
-    arena_half_size: float = 25.0
-    goal: tuple[float, ...] | None = None
-    goal_radius: float = 1.5
-    dt: float = 0.5
-    max_steps: int = 200
-    max_speed: float = 4.0
-    start_radius: tuple[float, float] = (12.0, 22.0)
-    dim: int = 2
-    arena_center: tuple[float, ...] | None = None
-    extra_goals: tuple[tuple[float, ...], ...] = ()
-    start_points: tuple[tuple[float, ...], ...] = ()
-    start_spread: float = 0.0
+    SECTION: ClassVar[str] = "world"
 
-    def __post_init__(self) -> None:
-        for name in ("arena_half_size", "goal_radius", "max_speed"):
-            _set(self, name, _positive(f"world.{name}", getattr(self, name), maximum=MAX_LENGTH))
-        _set(self, "dt", _positive("world.dt", self.dt, minimum=MIN_DT, maximum=MAX_DT))
-        d = _integer("world.dim", self.dim, minimum=1, maximum=3)
-        _set(self, "dim", d)
-        _set(self, "arena_center", _point("world.arena_center", self.arena_center, d, origin=True))
-        _set(self, "goal", _point("world.goal", self.goal, d, origin=True))
-        _set(self, "start_radius", _pair("world.start_radius", self.start_radius))
-        v = _integer("world.max_steps", self.max_steps, minimum=1, maximum=MAX_STEPS)
-        _set(self, "max_steps", v)
-        _set(self, "extra_goals", _points("world.extra_goals", self.extra_goals, d))
-        _set(self, "start_points", _points("world.start_points", self.start_points, d))
-        v = _positive("world.start_spread", self.start_spread, maximum=MAX_LENGTH, allow_zero=True)
-        _set(self, "start_spread", v)
+    arena_half_size: float = bounded(25.0, Positive(MAX_LENGTH))
+    goal: tuple[float, ...] | None = bounded(None, Point(origin=True))
+    goal_radius: float = bounded(1.5, Positive(MAX_LENGTH))
+    dt: float = bounded(0.5, Positive(MAX_DT, minimum=MIN_DT))
+    max_steps: int = bounded(200, Integer(1, MAX_STEPS))
+    max_speed: float = bounded(4.0, Positive(MAX_LENGTH))
+    start_radius: tuple[float, float] = bounded((12.0, 22.0), Pair(MAX_LENGTH))
+    dim: int = bounded(2, Integer(1, 3))
+    arena_center: tuple[float, ...] | None = bounded(None, Point(origin=True))
+    extra_goals: tuple[tuple[float, ...], ...] = bounded((), Points())
+    start_points: tuple[tuple[float, ...], ...] = bounded((), Points())
+    start_spread: float = bounded(0.0, Positive(MAX_LENGTH, allow_zero=True))
+
+    def _relations(self) -> None:
         L = self.arena_half_size
         c = self.arena_center
         for name, pts in (("goal", (self.goal,)), ("extra_goals", self.extra_goals)):
@@ -372,9 +223,7 @@ class WorldConfig:
                     )
         for g in self.start_points:
             if any(abs(gi - ci) > L for gi, ci in zip(g, c, strict=True)):
-                raise ConfigError(
-                    f"world.start_points must lie inside the arena, got {list(g)!r}"
-                )
+                raise ConfigError(f"world.start_points must lie inside the arena, got {list(g)!r}")
         lo, hi = self.start_radius
         if not (0 <= lo <= hi) or hi <= self.goal_radius:
             raise ConfigError(
@@ -397,7 +246,7 @@ class WorldConfig:
 
 
 @dataclass(frozen=True)
-class TeacherConfig:
+class TeacherConfig(Section):
     """The teacher's static force field and its odometry (Section III-A).
 
     The teacher's velocity is ``G(r) = (beta - lam * exp(-r^2 / psi)) * r_hat`` with
@@ -427,25 +276,28 @@ class TeacherConfig:
         Rotation of the field's direction (degrees, counter-clockwise, at most 89 in
         absolute value): 0 is the paper's radial field; otherwise the teacher
         spirals into the goal (a non-radial teacher, :mod:`dbnoil.world.scenarios`).
+
+    Examples
+    --------
+    >>> TeacherConfig().beta - TeacherConfig().lam  # the speed at the goal (units/s)
+    0.5
+    >>> TeacherConfig(lam=3.0)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    dbnoil.errors.ConfigError: teacher.lam must not exceed teacher.beta ... > beta=2.0
     """
 
-    beta: float = 2.0
-    lam: float = 1.5
-    psi: float = 30.0
-    motion_noise: float = 0.05
-    odometry_noise: float = 0.1
-    min_start_separation: float = 0.5
-    swirl: float = 0.0
+    SECTION: ClassVar[str] = "teacher"
 
-    def __post_init__(self) -> None:
-        _set(self, "beta", _positive("teacher.beta", self.beta, maximum=MAX_LENGTH))
-        _set(self, "swirl", _number("teacher.swirl", self.swirl, maximum=MAX_SWIRL))
-        _set(self, "psi", _positive("teacher.psi", self.psi, maximum=MAX_VARIANCE))
-        for name in ("lam", "motion_noise", "odometry_noise", "min_start_separation"):
-            v = _positive(
-                f"teacher.{name}", getattr(self, name), allow_zero=True, maximum=MAX_LENGTH
-            )
-            _set(self, name, v)
+    beta: float = bounded(2.0, Positive(MAX_LENGTH))
+    lam: float = bounded(1.5, Positive(MAX_LENGTH, allow_zero=True))
+    psi: float = bounded(30.0, Positive(MAX_VARIANCE))
+    motion_noise: float = bounded(0.05, Positive(MAX_LENGTH, allow_zero=True))
+    odometry_noise: float = bounded(0.1, Positive(MAX_LENGTH, allow_zero=True))
+    min_start_separation: float = bounded(0.5, Positive(MAX_LENGTH, allow_zero=True))
+    swirl: float = bounded(0.0, Number(MAX_SWIRL))
+
+    def _relations(self) -> None:
         if self.lam > self.beta:
             raise ConfigError(
                 f"teacher.lam must not exceed teacher.beta (lambda <= beta in the paper's "
@@ -454,7 +306,7 @@ class TeacherConfig:
 
 
 @dataclass(frozen=True)
-class FilterConfig:
+class FilterConfig(Section):
     """Noise of the Null Force Filter (eqs. (1)-(3)).
 
     ``Q = q_position I`` on the position block and ``q_velocity I`` on the velocity
@@ -464,21 +316,23 @@ class FilterConfig:
     1 unit/step teacher with a constant lag of 0.17 units, which cancels in the
     velocity ``(X_t - X_{t-1}) / dt``. 0.04 is the value in the authors' group's
     public code; ``r = 0.01`` matches the default odometry noise (std 0.1).
+
+    Examples
+    --------
+    >>> FilterConfig(r=0.04).r
+    0.04
     """
 
-    q_position: float = 0.04
-    q_velocity: float = 0.04
-    r: float = 0.01
-    p0: float = 1.0
+    SECTION: ClassVar[str] = "filter"
 
-    def __post_init__(self) -> None:
-        for name in ("q_position", "q_velocity", "r", "p0"):
-            v = _positive(f"filter.{name}", getattr(self, name), maximum=MAX_VARIANCE)
-            _set(self, name, v)
+    q_position: float = bounded(0.04, Positive(MAX_VARIANCE))
+    q_velocity: float = bounded(0.04, Positive(MAX_VARIANCE))
+    r: float = bounded(0.01, Positive(MAX_VARIANCE))
+    p0: float = bounded(1.0, Positive(MAX_VARIANCE))
 
 
 @dataclass(frozen=True)
-class GNGUConfig:
+class GNGUConfig(Section):
     """Growing Neural Gas with utility (Fritzke 1997); see :class:`dbnoil.expert.gng.GNGU`.
 
     Attributes
@@ -502,33 +356,28 @@ class GNGUConfig:
         when ``E_max / U_i > utility_k``. ``None`` turns the criterion off (plain GNG).
     passes:
         Number of passes over the (shuffled) training data.
+
+    Examples
+    --------
+    >>> GNGUConfig(max_nodes=20, utility_k=None).utility_k is None  # plain GNG
+    True
     """
 
-    max_nodes: int = 40
-    eps_b: float = 0.05
-    eps_n: float = 0.006
-    insertion_interval: int = 200
-    alpha: float = 0.5
-    decay: float = 0.0005
-    age_max: int = 100
-    utility_k: float | None = 20.0
-    passes: int = 20
+    SECTION: ClassVar[str] = "gng"
 
-    def __post_init__(self) -> None:
-        v = _integer("gng.max_nodes", self.max_nodes, minimum=2, maximum=MAX_NODES)
-        _set(self, "max_nodes", v)
-        for name in ("eps_b", "eps_n", "alpha", "decay"):
-            _set(self, name, _unit(f"gng.{name}", getattr(self, name)))
-        for name in ("insertion_interval", "age_max"):
-            v = _integer(f"gng.{name}", getattr(self, name), minimum=1, maximum=MAX_COUNT)
-            _set(self, name, v)
-        _set(self, "passes", _integer("gng.passes", self.passes, minimum=1, maximum=MAX_PASSES))
-        if self.utility_k is not None:
-            _set(self, "utility_k", _positive("gng.utility_k", self.utility_k))
+    max_nodes: int = bounded(40, Integer(2, MAX_NODES))
+    eps_b: float = bounded(0.05, Unit())
+    eps_n: float = bounded(0.006, Unit())
+    insertion_interval: int = bounded(200, Integer(1, MAX_COUNT))
+    alpha: float = bounded(0.5, Unit())
+    decay: float = bounded(0.0005, Unit())
+    age_max: int = bounded(100, Integer(1, MAX_COUNT))
+    utility_k: float | None = bounded(20.0, Positive(none_means="plain GNG"))
+    passes: int = bounded(20, Integer(1, MAX_PASSES))
 
 
 @dataclass(frozen=True)
-class VocabularyConfig:
+class VocabularyConfig(Section):
     """How GNG-U's nodes become the DBN's vocabulary and transition matrix.
 
     Attributes
@@ -558,29 +407,27 @@ class VocabularyConfig:
         data, so the simulated results are unchanged); ``"data"`` uses the ratios
         unrounded (equivariant under any change of units); ``"fixed"`` takes the
         values as they are.
+
+    Examples
+    --------
+    >>> VocabularyConfig(features="generalized_state").features
+    'generalized_state'
     """
 
-    features: Literal["generalized_error", "generalized_state"] = "generalized_error"
-    velocity_weight: float = 4.0
-    covariance_shrinkage: float = 2.0
-    covariance_floor: float = 1e-6
-    transition_smoothing: float = 0.0
-    scale: Literal["auto", "data", "fixed"] = "auto"
+    SECTION: ClassVar[str] = "vocabulary"
 
-    def __post_init__(self) -> None:
-        _choice("vocabulary.features", self.features, ("generalized_error", "generalized_state"))
-        _choice("vocabulary.scale", self.scale, ("auto", "data", "fixed"))
-        v = _positive("vocabulary.velocity_weight", self.velocity_weight, minimum=1e-6, maximum=1e6)
-        _set(self, "velocity_weight", v)
-        v = _positive("vocabulary.covariance_floor", self.covariance_floor, maximum=MAX_VARIANCE)
-        _set(self, "covariance_floor", v)
-        for name in ("covariance_shrinkage", "transition_smoothing"):
-            v = _positive(f"vocabulary.{name}", getattr(self, name), allow_zero=True)
-            _set(self, name, v)
+    features: Literal["generalized_error", "generalized_state"] = bounded(
+        "generalized_error", Choice()
+    )
+    velocity_weight: float = bounded(4.0, Positive(1e6, minimum=1e-6))
+    covariance_shrinkage: float = bounded(2.0, Positive(allow_zero=True))
+    covariance_floor: float = bounded(1e-6, Positive(MAX_VARIANCE))
+    transition_smoothing: float = bounded(0.0, Positive(allow_zero=True))
+    scale: Literal["auto", "data", "fixed"] = bounded("auto", Choice())
 
 
 @dataclass(frozen=True)
-class LearnerConfig:
+class LearnerConfig(Section):
     """The online phase: the OIL learner and its incremental Q-table (Section II-B).
 
     Attributes
@@ -644,72 +491,39 @@ class LearnerConfig:
         the plane): its action ``k`` moves along its direction ``k`` turned by it (the
         ``embodiment`` scenario). The actions keep their names (what a demonstration
         is labelled with); only where they move the learner changes.
+
+    Examples
+    --------
+    >>> lc = LearnerConfig(rho=2.0, epsilon_decay_episodes=100)
+    >>> lc.epsilon(0), round(lc.epsilon(100), 4)
+    (1.0, 0.02)
     """
 
-    policy: Literal["global", "action", "state"] = "global"
-    rho: float = 3.0
-    eta: float = 0.3
-    gamma: float = 0.3
-    epsilon_start: float = 1.0
-    epsilon_end: float = 0.02
-    epsilon_decay_episodes: int = 2000
-    epsilon_schedule: Literal["exponential", "linear"] = "exponential"
-    abnormality: Literal["chi2", "exp"] = "chi2"
-    cost_scale: float = 2.0
-    activation: Literal["position", "generalized_state"] = "position"
-    state_cost: Literal["clg_prediction", "predicted_cluster"] = "clg_prediction"
-    qstar_max_nodes: int = 40
-    qstar_episodes: int | None = 1000
-    current: tuple[float, ...] = ()
-    action_rotation: float = 0.0
+    SECTION: ClassVar[str] = "learner"
 
-    def __post_init__(self) -> None:
-        _choice("learner.policy", self.policy, ("global", "action", "state"))
-        _set(self, "rho", _positive("learner.rho", self.rho, maximum=MAX_LENGTH))
-        for name in ("eta", "gamma", "epsilon_start", "epsilon_end"):
-            _set(self, name, _unit(f"learner.{name}", getattr(self, name)))
+    policy: Literal["global", "action", "state"] = bounded("global", Choice())
+    rho: float = bounded(3.0, Positive(MAX_LENGTH, minimum=MIN_LENGTH))
+    eta: float = bounded(0.3, Unit())
+    gamma: float = bounded(0.3, Unit())
+    epsilon_start: float = bounded(1.0, Unit())
+    epsilon_end: float = bounded(0.02, Unit())
+    epsilon_decay_episodes: int = bounded(2000, Integer(1, MAX_COUNT))
+    epsilon_schedule: Literal["exponential", "linear"] = bounded("exponential", Choice())
+    abnormality: Literal["chi2", "exp"] = bounded("chi2", Choice())
+    cost_scale: float = bounded(2.0, Positive(MAX_LENGTH, minimum=MIN_COST_SCALE))
+    activation: Literal["position", "generalized_state"] = bounded("position", Choice())
+    state_cost: Literal["clg_prediction", "predicted_cluster"] = bounded("clg_prediction", Choice())
+    qstar_max_nodes: int = bounded(40, Integer(2, MAX_NODES))
+    qstar_episodes: int | None = bounded(1000, Integer(1, MAX_COUNT, none_means="all episodes"))
+    current: tuple[float, ...] = bounded((), Numbers(2, MAX_LENGTH, lengths=(0, 2), meaning="the plane"))
+    action_rotation: float = bounded(0.0, Number(180.0))
+
+    def _relations(self) -> None:
         if self.epsilon_end > self.epsilon_start:
             raise ConfigError(
                 f"learner.epsilon_end must not exceed learner.epsilon_start, got "
                 f"epsilon_end={self.epsilon_end} > epsilon_start={self.epsilon_start}"
             )
-        v = _integer(
-            "learner.epsilon_decay_episodes",
-            self.epsilon_decay_episodes,
-            minimum=1,
-            maximum=MAX_COUNT,
-        )
-        _set(self, "epsilon_decay_episodes", v)
-        _choice("learner.epsilon_schedule", self.epsilon_schedule, ("exponential", "linear"))
-        _choice("learner.abnormality", self.abnormality, ("chi2", "exp"))
-        v = _positive(
-            "learner.cost_scale", self.cost_scale, minimum=MIN_COST_SCALE, maximum=MAX_LENGTH
-        )
-        _set(self, "cost_scale", v)
-        _choice("learner.activation", self.activation, ("position", "generalized_state"))
-        _choice("learner.state_cost", self.state_cost, ("clg_prediction", "predicted_cluster"))
-        v = _integer("learner.qstar_max_nodes", self.qstar_max_nodes, minimum=2, maximum=MAX_NODES)
-        _set(self, "qstar_max_nodes", v)
-        if self.qstar_episodes is not None:
-            v = _integer(
-                "learner.qstar_episodes",
-                self.qstar_episodes,
-                minimum=1,
-                maximum=MAX_COUNT,
-                none_means="all episodes",
-            )
-            _set(self, "qstar_episodes", v)
-        cur = self.current
-        if type(cur).__module__ == "numpy" and hasattr(cur, "tolist"):
-            cur = cur.tolist()
-        if not isinstance(cur, (list, tuple)) or len(cur) not in (0, 2):
-            raise ConfigError(
-                f"learner.current must be empty or 2 numbers (the plane), got {_describe(cur)}"
-            )
-        cur = tuple(_number(f"learner.current[{i}]", v, maximum=MAX_LENGTH) for i, v in enumerate(cur))
-        _set(self, "current", cur)
-        v = _number("learner.action_rotation", self.action_rotation, maximum=180.0)
-        _set(self, "action_rotation", v)
 
     def epsilon(self, episode: int) -> float:
         """The exploration rate of (0-based) ``episode``."""
@@ -721,7 +535,7 @@ class LearnerConfig:
 
 
 @dataclass(frozen=True)
-class ExperimentConfig:
+class ExperimentConfig(Section):
     """The baselines and the reproduction of Section III (see :mod:`dbnoil.experiments.runs`).
 
     The baselines share the OIL learner's world, actions, state table (``rho``),
@@ -758,43 +572,27 @@ class ExperimentConfig:
         The "new starts" scenario tests from starts farther than
         ``world.start_radius[1] + new_start_gap`` from the goal (units), where no
         training episode or demonstration started.
+
+    Examples
+    --------
+    >>> ExperimentConfig(n_demonstrations=50).n_demonstrations
+    50
     """
 
-    baseline_gamma: float = 0.95
-    baseline_eta: float = 0.3
-    sparse_success: float = 1.0
-    sparse_outside: float = -1.0
-    irl_cell: float = 2.0
-    irl_iterations: int = 150
-    n_demonstrations: int = 100
-    demo_seed: int = 0
-    test_seed: int = 10_000
-    tuning_seed: int = 1_000_000
-    validation_seed: int = 2_000_000
-    new_start_gap: float = 1.0
+    SECTION: ClassVar[str] = "experiment"
 
-    def __post_init__(self) -> None:
-        for name in ("baseline_gamma", "baseline_eta"):
-            _set(self, name, _unit(f"experiment.{name}", getattr(self, name)))
-        for name in ("sparse_success", "sparse_outside"):
-            _set(self, name, _number(f"experiment.{name}", getattr(self, name)))
-        _set(self, "irl_cell", _positive("experiment.irl_cell", self.irl_cell, maximum=MAX_LENGTH))
-        v = _integer("experiment.irl_iterations", self.irl_iterations, minimum=1, maximum=MAX_COUNT)
-        _set(self, "irl_iterations", v)
-        v = _integer(
-            "experiment.n_demonstrations",
-            self.n_demonstrations,
-            minimum=1,
-            maximum=MAX_DEMONSTRATIONS,
-        )
-        _set(self, "n_demonstrations", v)
-        for name in ("demo_seed", "test_seed", "tuning_seed", "validation_seed"):
-            v = _integer(f"experiment.{name}", getattr(self, name), minimum=0, maximum=MAX_SEED)
-            _set(self, name, v)
-        v = _positive(
-            "experiment.new_start_gap", self.new_start_gap, allow_zero=True, maximum=MAX_LENGTH
-        )
-        _set(self, "new_start_gap", v)
+    baseline_gamma: float = bounded(0.95, Unit())
+    baseline_eta: float = bounded(0.3, Unit())
+    sparse_success: float = bounded(1.0, Number())
+    sparse_outside: float = bounded(-1.0, Number())
+    irl_cell: float = bounded(2.0, Positive(MAX_LENGTH, minimum=MIN_LENGTH))
+    irl_iterations: int = bounded(150, Integer(1, MAX_COUNT))
+    n_demonstrations: int = bounded(100, Integer(1, MAX_DEMONSTRATIONS))
+    demo_seed: int = bounded(0, Integer(0, MAX_SEED))
+    test_seed: int = bounded(10_000, Integer(0, MAX_SEED))
+    tuning_seed: int = bounded(1_000_000, Integer(0, MAX_SEED))
+    validation_seed: int = bounded(2_000_000, Integer(0, MAX_SEED))
+    new_start_gap: float = bounded(1.0, Positive(MAX_LENGTH, allow_zero=True))
 
 
 _SECTIONS: dict[str, type] = {
@@ -834,7 +632,8 @@ class Config:
                 raise ConfigError(
                     f"Config.{name} must be a {section_cls.__name__}, got {type(value).__name__}"
                 )
-        side = math.ceil(2 * self.world.arena_half_size / self.experiment.irl_cell)
+        ratio = 2 * self.world.arena_half_size / self.experiment.irl_cell
+        side = math.ceil(ratio) if ratio <= MAX_IRL_CELLS else MAX_IRL_CELLS + 1
         if side * side > MAX_IRL_CELLS:
             raise ConfigError(
                 f"experiment.irl_cell = {self.experiment.irl_cell:g} cuts the arena "
@@ -905,8 +704,6 @@ def parse_config(text: str | bytes, *, source: str = "config") -> Config:
     ...
     dbnoil.errors.ConfigError: config is not valid JSON (duplicate key 'dt')
     """
-    from dbnoil._core.safe_reading import parse_json
-
     data = parse_json(text, ConfigError, what=source)
     return _config_from(data, source)
 
@@ -921,8 +718,6 @@ def load_config(path: str | os.PathLike[str]) -> Config:
         too large, not strict JSON (duplicate keys included), or holds a value out
         of bounds; the message names the file.
     """
-    from dbnoil._core.safe_reading import read_json_file
-
     data = read_json_file(path, ConfigError, max_bytes=MAX_CONFIG_BYTES)
     return _config_from(data, os.fspath(path))
 

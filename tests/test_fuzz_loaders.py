@@ -52,6 +52,7 @@ import numpy as np
 import pytest
 
 import dbnoil
+from dbnoil._core.persistence import header_digest
 from dbnoil.errors import DbnoilError
 
 SEED = 20261215
@@ -251,6 +252,8 @@ def zeros_stream(n_chunks: int, prefix: bytes = b"", chunk: int = 2**24) -> tupl
 # ===================================================================== mutations
 #: Members whose absence makes another valid file (demonstrations without true positions).
 OPTIONAL_MEMBERS = {"true_positions.npy", "time_origin_utf8.npy"}
+#: JSON keys whose absence makes another valid file (a profile's optional grids).
+OPTIONAL_KEYS = {"profile": {"grid_neighbours", "grid_width", "grid_epochs"}}
 BAD_NAMES = ["../{}", "/{}", "a\\{}", "C:{}", "dir//{}", "./{}", "{}/", "x/../../{}"]
 BAD_JSON_VALUES = ["1e999", "NaN", "Infinity", "-Infinity", "9" * 5000, "1" + "0" * 400]
 
@@ -504,6 +507,8 @@ def _json_insert(text: str, rng: np.random.Generator, kind: str) -> tuple[str, s
             1,
         )
         return f"duplicate {key}", body
+    if op == 1 and key in OPTIONAL_KEYS.get(kind, ()):  # dropping it makes another valid file
+        op = 2
     if op == 1:
         del target[key]
         return f"drop {key}", json.dumps(doc)
@@ -591,6 +596,8 @@ def _with_header(data: bytes, change: Callable[[dict], None]) -> bytes:
         if name == "header.json":
             header = json.loads(content)
             change(header)
+            if "header_sha256" in header:  # the digest kept consistent with the edit
+                header["header_sha256"] = header_digest(header)
             content = json.dumps(header).encode()
         out.append(member(name, content))
     return raw_zip(out)

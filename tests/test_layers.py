@@ -181,27 +181,7 @@ def violations() -> dict[str, list]:
 #: What the contract still forbids but the code still does (a ratchet while the layout
 #: is finished): a violation not listed fails, and a listed one that is gone must be
 #: removed from the list. The goal is an empty dict.
-REMAINING: dict[str, list] = {
-    "cycles": [
-        ["dbnoil.data.demonstrations", "dbnoil.data.files"],
-        ["dbnoil.data.demonstrations", "dbnoil.data.tracks"],
-        ["dbnoil.data.files", "dbnoil.data.demonstrations"],
-        ["dbnoil.data.files", "dbnoil.data.tracks"],
-        ["dbnoil.data.tracks", "dbnoil.data.demonstrations"],
-    ],
-    "late": [
-        ["dbnoil._core.persistence", 3],
-        ["dbnoil._core.seeding", 2],
-        ["dbnoil._core.tables", 1],
-        ["dbnoil._core.validation", 1],
-        ["dbnoil.config", 2],
-        ["dbnoil.data.demonstrations", 7],
-        ["dbnoil.data.files", 1],
-        ["dbnoil.experiments.files", 1],
-    ],
-    "private": [["dbnoil.experiments.files", "dbnoil._core.atomic._cleanup_in_flight"]],
-    "up": [],
-}
+REMAINING: dict[str, list] = {"cycles": [], "late": [], "private": [], "up": []}
 
 
 def test_every_module_is_in_a_layer_and_the_top_is_small() -> None:

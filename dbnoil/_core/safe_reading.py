@@ -30,6 +30,12 @@ Limits (module constants; every function takes an override)
     Largest ``.npy`` header (numpy itself writes 128 bytes or a little more).
 :data:`MAX_JSON_BYTES` (64 MiB)
     Largest JSON document (a header, a config, a reproduction's bookkeeping file).
+:data:`MAX_JSON_ELEMENTS` (a million)
+    Most values a JSON document may hold, counted before it is parsed as its ``[``,
+    ``{`` and ``,`` (an upper bound: a list of ``n`` objects counts ``2n``); ten million
+    ``{}`` in 30 MB would otherwise take 800 MB. dbnoil's own headers hold a few hundred.
+:data:`MAX_JSON_DIGITS` (300)
+    Longest integer in a JSON document: every integer then converts to a finite float.
 
 How a zip is checked (:class:`SafeZip`)
 ---------------------------------------
@@ -55,10 +61,13 @@ import math
 import os
 import stat
 import struct
+import tokenize
 import zipfile
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from typing import IO, Any
+
+import numpy as np
 
 from dbnoil.errors import DataFormatError, DbnoilError
 
@@ -67,6 +76,8 @@ __all__ = [
     "MAX_FILE_BYTES",
     "MAX_INFLATE_RATIO",
     "MAX_JSON_BYTES",
+    "MAX_JSON_DIGITS",
+    "MAX_JSON_ELEMENTS",
     "MAX_MEMBERS",
     "MAX_MEMBER_BYTES",
     "MAX_NPY_HEADER_BYTES",
@@ -88,6 +99,8 @@ MAX_INFLATE_RATIO = 100
 MAX_MEMBERS = 4096
 MAX_NPY_HEADER_BYTES = 64 * 2**10
 MAX_JSON_BYTES = 64 * 2**20
+MAX_JSON_ELEMENTS = 1_000_000
+MAX_JSON_DIGITS = 300
 
 _CHUNK = 2**20
 _ALLOWED_KINDS = frozenset("biuf")
@@ -107,6 +120,7 @@ _READ_ERRORS = (
     zlib.error,
     NotImplementedError,
     RuntimeError,
+    tokenize.TokenError,  # numpy parses an .npy header's dict with the tokenizer
 )
 
 PathLike = str | os.PathLike[str]
@@ -270,8 +284,9 @@ def _json_float(text: str) -> float:
 
 
 def _json_int(text: str) -> int:
-    if len(text.lstrip("-")) > 400:  # beyond every float and every bound dbnoil has
-        raise ValueError(f"integer of {len(text.lstrip('-'))} digits is out of range")
+    digits = len(text.lstrip("-"))
+    if digits > MAX_JSON_DIGITS:  # beyond every bound dbnoil has; floats end at 309 digits
+        raise ValueError(f"integer of {digits} digits is out of range")
     return int(text)
 
 
@@ -290,14 +305,17 @@ def parse_json(
     *,
     path: PathLike | None = None,
     what: str = "JSON",
+    max_elements: int = MAX_JSON_ELEMENTS,
 ) -> Any:
-    """Parse strict JSON: unique object keys, finite numbers, integers of at most 400 digits.
+    """Parse strict JSON: unique object keys, finite numbers, integers of at most
+    :data:`MAX_JSON_DIGITS` digits, at most ``max_elements`` values.
 
     Raises
     ------
     error_cls
         Not UTF-8, not JSON, a duplicate key, ``NaN``/``Infinity``, an overflowing
-        number or too deep a nesting; the message names ``path`` and ``what``.
+        number, too many values or too deep a nesting; the message names ``path`` and
+        ``what``.
 
     Examples
     --------
@@ -311,6 +329,12 @@ def parse_json(
     try:
         if isinstance(text, (bytes, bytearray)):
             text = bytes(text).decode("utf-8")
+        # an upper bound of the values, before anything is built from them
+        values = text.count(",") + text.count("[") + text.count("{") + 1
+        if values > max_elements:
+            raise ValueError(
+                f"it holds more than {max_elements:,} values (counted as its '[', '{{' and ',')"
+            )
         return json.loads(
             text,
             parse_constant=_json_constant,
@@ -437,6 +461,7 @@ class SafeZip:
         self._fh = open_regular_file(path, max_file_bytes, error_cls)
         try:
             archive_bytes = os.fstat(self._fh.fileno()).st_size
+            self.file_bytes = archive_bytes
             if archive_bytes == 0:
                 raise self._err("the file is empty (0 bytes); truncated?")
             declared = _declared_member_count(self._fh, archive_bytes)
@@ -576,6 +601,7 @@ class SafeZip:
         dtype: Any = None,
         ndim: int | None = None,
         digest: bool = False,
+        limit_note: str | None = None,
     ) -> Any:
         """Read the ``.npy`` array ``member`` after checking its header.
 
@@ -596,20 +622,20 @@ class SafeZip:
             The number of dimensions required (when ``shape`` is not given).
         digest:
             Also return the lower-case hex SHA-256 of the member's complete bytes.
+        limit_note:
+            Why ``max_elements`` is what it is, for the message that refuses more.
 
         Returns
         -------
         numpy.ndarray, or (numpy.ndarray, str) with ``digest``
             A writeable array of exactly the header's dtype and shape.
         """
-        import numpy as np
-
         info = self.info(member)
         hasher = hashlib.sha256() if digest else None
         try:
             with self._zf.open(info) as fh:
                 arr = self._read_npy_stream(
-                    np, fh, info, member, shape, max_elements, dtype, ndim, hasher
+                    fh, info, member, shape, max_elements, dtype, ndim, hasher, limit_note
                 )
         except DbnoilError:
             raise
@@ -631,7 +657,6 @@ class SafeZip:
 
     def _read_npy_stream(
         self,
-        np: Any,
         fh: IO[bytes],
         info: zipfile.ZipInfo,
         member: str,
@@ -640,6 +665,7 @@ class SafeZip:
         dtype: Any,
         ndim: int | None,
         hasher: Any,
+        limit_note: str | None = None,
     ) -> Any:
         fmt = np.lib.format
         prefix = self._read_exact(fh, fmt.MAGIC_LEN, member, hasher)
@@ -703,9 +729,10 @@ class SafeZip:
         if limit is None:
             limit = self.max_member_bytes // max(got_dtype.itemsize, 1)
         if count > limit:
+            note = f": {limit_note}" if limit_note else ""
             raise self._err(
                 f"its .npy header announces shape {got_shape} ({count} elements); "
-                f"the limit is {limit}",
+                f"the limit is {limit}{note}",
                 member,
             )
         nbytes = count * got_dtype.itemsize

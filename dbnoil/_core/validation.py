@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from dbnoil.errors import ConfigError, DataFormatError, DbnoilError
+from dbnoil.errors import ConfigError, DataFormatError, DbnoilError, ModelFormatError
 
 __all__ = [
     "as_int64",
@@ -49,7 +49,8 @@ def finite_number(
     error: type[DbnoilError] = ConfigError,
 ) -> float:
     """``value`` as a float if it is a real, finite number: ``>= 0`` by default,
-    ``> 0`` when ``positive``, of any sign when ``signed``. Booleans are refused.
+    ``> 0`` when ``positive``, of any sign when ``signed``. Booleans, and integers that no
+    float equals exactly (``10**29``), are refused.
     Otherwise ``error`` (a :class:`ConfigError` by default) naming ``name``.
 
     >>> finite_number("rho", 3)
@@ -58,7 +59,10 @@ def finite_number(
     ok = is_finite_number(value)
     if ok:
         v = float(value)
-        ok = signed or (v > 0 if positive else v >= 0)
+        # an integer that no float equals (10**29) would change on the way: refused
+        ok = (signed or (v > 0 if positive else v >= 0)) and (
+            not isinstance(value, (int, np.integer)) or v == value
+        )
     if not ok:
         bound = "" if signed else (" > 0" if positive else " >= 0")
         raise error(f"{name} must be a finite number{bound}, got {value!r}")
@@ -109,8 +113,6 @@ def dtype_problem(name: str, arr: Any, integer: bool) -> str | None:
 def as_int64(name: str, arr: np.ndarray) -> np.ndarray:
     """An integer array as int64; unsigned values beyond its range raise
     :class:`~dbnoil.errors.ModelFormatError` instead of wrapping."""
-    from dbnoil.errors import ModelFormatError
-
     if arr.dtype.kind == "u" and arr.size and int(arr.max()) > np.iinfo(np.int64).max:
         raise ModelFormatError(f"array {name!r} holds integers beyond the int64 range")
     return arr.astype(np.int64)

@@ -102,7 +102,7 @@ import csv
 import io
 import math
 import os
-import zlib
+import zipfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -113,21 +113,27 @@ import numpy as np
 from dbnoil._core.atomic import atomic_write
 from dbnoil._core.seeding import SeedLike, as_generator
 from dbnoil.data.cleaning import JUMP_FACTOR, Coordinates, JumpAction, TrackCleaning
+from dbnoil.data.files import (
+    csv_first_line,
+    npz_arrays_and_manifest,
+    read_csv_tracks,
+    read_npz_tracks,
+)
+from dbnoil.data.tracks import _assemble, _Columns, _resolve_columns
 from dbnoil.data.trajectory import (
     _INT_RE,
     _NATIVE_ID,
     _NATIVE_POSITIONS,
     _NATIVE_TIME,
-    _PREAMBLE,
     DIM,
     DT_TOLERANCE,
     FORMAT_VERSION,
-    MAX_CSV_BYTES,
     MAX_DIM,
     MAX_ROWS,
     MIN_LENGTH,
     DataSource,
     DemonstrationsWarning,
+    LoadedTracks,
     LoadReport,
     Trajectory,
     TrajectoryId,
@@ -444,7 +450,6 @@ class Demonstrations:
         d = self.dim
         pos = tuple(f"positions[{k}]" for k in range(d))
         true = tuple(f"true_positions[{k}]" for k in range(d)) if self.true_positions else ()
-        from dbnoil.data.tracks import _assemble, _Columns
         spec = _Columns(_NATIVE_ID, _NATIVE_TIME, pos, true, ())
         z = np.concatenate(self.positions)
         cells: dict[str, Any] = {
@@ -476,7 +481,6 @@ class Demonstrations:
             preamble=None,
             id_kind="given",
             stacklevel=3,
-            make=type(self),
         )
         names = _NATIVE_POSITIONS[:d] if src is None else src.position_columns
         new_src = replace(
@@ -491,7 +495,7 @@ class Demonstrations:
             ),
             time_origin=None if src is None else src.time_origin,
         )
-        return replace(out, source=new_src if src is not None else None)
+        return type(self)._from_tracks(out._replace(source=new_src if src is not None else None))
 
     def check_moves(self) -> None:
         """Refuse demonstrations in which nothing moves.
@@ -646,7 +650,6 @@ class Demonstrations:
             n_rows = len(df)
         except (AttributeError, TypeError) as exc:
             raise DataFormatError(f"expected a pandas DataFrame, got {type(df).__name__}") from exc
-        from dbnoil.data.tracks import _assemble, _resolve_columns
         spec = _resolve_columns(
             columns,
             None,
@@ -665,10 +668,11 @@ class Demonstrations:
         cells = {name: df.iloc[:, position[name]].tolist() for name in spec.used}
         rows = np.arange(n_rows, dtype=np.int64)
         cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids, projection)
-        return _assemble(
-            None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3, make=cls,
+        loaded = _assemble(
+            None, spec, cells, rows, resample, max_gap, preamble=None, stacklevel=3,
             cleaning=cleaning,
         )  # fmt: skip
+        return cls._from_tracks(loaded)
 
     def to_dataframe(self, *, datetimes: bool = False) -> Any:
         """The samples as a :class:`pandas.DataFrame`, one row per sample.
@@ -748,9 +752,15 @@ class Demonstrations:
         path = Path(path)
         kind = _kind(path)
         if kind == "npz":
-            arrays = self._npz_arrays()
-            with atomic_write(path, "wb") as fh:
-                np.savez(fh, **arrays)  # type: ignore[arg-type]
+            members = npz_arrays_and_manifest(self._npz_arrays())
+            with (
+                atomic_write(path, "wb") as fh,
+                zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_STORED) as zf,
+            ):
+                for member, data in members:
+                    info = zipfile.ZipInfo(member, date_time=(1980, 1, 1, 0, 0, 0))
+                    info.external_attr = 0o644 << 16
+                    zf.writestr(info, data)
         else:
             text = self._csv_text(str(path))
             with atomic_write(path, "wb") as fh:
@@ -759,9 +769,8 @@ class Demonstrations:
 
     def _npz_arrays(self) -> dict[str, np.ndarray]:
         labels = any(isinstance(i, str) for i in self.ids)
-        arrays: dict[str, np.ndarray] = {}
+        arrays: dict[str, np.ndarray] = {"format_version": np.array(FORMAT_VERSION, dtype=np.int64)}
         if labels:
-            arrays["format_version"] = np.array(2, dtype=np.int64)
             arrays["trajectory_id"] = np.repeat(np.arange(len(self), dtype=np.int64), self.lengths)
             utf8, offsets = _encode_strings([str(i) for i in self.ids])
             arrays["labels_utf8"] = utf8
@@ -770,7 +779,6 @@ class Demonstrations:
                 [1 if isinstance(i, str) else 0 for i in self.ids], dtype=np.uint8
             )
         else:
-            arrays["format_version"] = np.array(1, dtype=np.int64)
             arrays["trajectory_id"] = np.repeat(np.array(self.ids, dtype=np.int64), self.lengths)
         arrays["t"] = np.concatenate(self.times)
         arrays["positions"] = np.concatenate(self.positions)
@@ -813,13 +821,9 @@ class Demonstrations:
                     cells += [repr(v) for v in tz[k]]
                 writer.writerow(cells)
         body = out.getvalue()
-        crc = zlib.crc32(body.encode("utf-8"))
-        first = (
-            f"{_PREAMBLE} rows={self.n_samples} trajectories={len(self)} ids={id_kind}"
-            + ("" if origin is None else f" time_origin={origin}")
-            + f" crc32={crc:08x}\n"
+        return (
+            csv_first_line(self.n_samples, len(self), id_kind, origin, body.encode("utf-8")) + body
         )
-        return first + body
 
     @classmethod
     def load(
@@ -892,8 +896,6 @@ class Demonstrations:
             ``resample`` or ``max_gap`` not a number > 0, or column options given for
             an ``.npz`` file.
         """
-        from dbnoil._core.safe_reading import read_regular_file
-
         path = Path(path)
         kind = _kind(path)
         cleaning = TrackCleaning(coordinates, jumps, jump_factor, min_speed, ids, projection)
@@ -927,57 +929,57 @@ class Demonstrations:
                     f"{', '.join(given) or 'ignore_columns'}: column options apply to CSV "
                     f"files; {path} is an .npz file in dbnoil's layout"
                 )
-            from dbnoil.data.files import _load_npz
-
-            return _load_npz(path, resample, max_gap, cls)
-        data = read_regular_file(path, MAX_CSV_BYTES, error_cls=DataFormatError)
-        if not data.strip():
-            raise DataFormatError("the file is empty", path=str(path))
-        from dbnoil.data.files import _load_csv
-
-        return _load_csv(
-            path,
-            data,
-            id_column,
-            time_column,
-            position_columns,
-            true_position_columns,
-            ignore_columns,
-            resample,
-            max_gap,
-            cls,
-            cleaning,
+            return cls._from_tracks(read_npz_tracks(path, resample, max_gap))
+        return cls._from_tracks(
+            read_csv_tracks(
+                path,
+                id_column,
+                time_column,
+                position_columns,
+                true_position_columns,
+                ignore_columns,
+                resample,
+                max_gap,
+                cleaning,
+            )
         )
+
+    @classmethod
+    def _from_tracks(cls, tracks: LoadedTracks) -> Demonstrations:
+        """The demonstrations a loader read (:class:`~dbnoil.data.trajectory.LoadedTracks`)."""
+        return cls(**tracks._asdict())
 
 
 def check_moves(demos: Demonstrations) -> None:
     """Raise :class:`DataFormatError` when no trajectory of ``demos`` ever moves.
 
-    Used by fitting (issue 11): a motionless teacher gives an expert with one zero-speed
-    cluster, whose learner never moves, at imitation cost 0.
+    Used by fitting: a motionless teacher gives an expert with one zero-speed cluster, whose
+    learner never moves, at imitation cost 0. Motion is measured against the resolution of
+    the positions themselves (a spread of at most 4 units in the last place of the largest
+    coordinate is none), so tracks in tiny units or far from the origin are judged alike.
     """
     scale = max(float(np.max(np.abs(z))) for z in demos.positions)
-    tol = 1e-12 * max(scale, 1.0)
+    tol = 4.0 * float(np.spacing(scale))
     span = max(float(np.max(np.ptp(z, axis=0))) for z in demos.positions)
     if span <= tol:
         src = demos.source
         raise DataFormatError(
             f"the demonstrations do not move: in all {len(demos)} trajectories every "
-            f"position equals the first (largest spread {span:.3g}); an expert needs motion "
-            "to imitate",
+            f"position equals the first to within float rounding (largest spread {span:.3g} "
+            f"at coordinates up to {scale:.3g}); an expert needs motion to imitate",
             path=None if src is None else src.path,
             field="positions" if src is None else ",".join(src.position_columns),
         )
 
 
-def _kind(path: Path) -> str:
+def _kind(path: Path) -> Literal["npz", "csv"]:
     suffix = path.suffix.lower()
     if suffix not in (".npz", ".csv"):
         raise DataFormatError(
             f"unknown file suffix {path.suffix!r}; demonstrations are stored as .npz or .csv",
             path=str(path),
         )
-    return suffix[1:]
+    return "npz" if suffix == ".npz" else "csv"
 
 
 def _encode_strings(values: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -985,5 +987,3 @@ def _encode_strings(values: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     offsets = np.concatenate([[0], np.cumsum([len(b) for b in encoded])]).astype(np.int64)
     data = np.frombuffer(b"".join(encoded), dtype=np.uint8).copy()
     return data, offsets
-
-

@@ -3,7 +3,8 @@
 The steps of :meth:`dbnoil.data.demonstrations.Demonstrations.load` and
 :meth:`~dbnoil.data.demonstrations.Demonstrations.from_dataframe` documented in
 :mod:`dbnoil.data.demonstrations`; the container is built by the constructor passed in
-(``make``), so that this module never imports it.
+(:class:`~dbnoil.data.trajectory.LoadedTracks` is what :func:`_assemble` returns, and
+:class:`~dbnoil.data.demonstrations.Demonstrations` builds itself from it).
 """
 
 from __future__ import annotations
@@ -11,9 +12,10 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +38,10 @@ from dbnoil.data.trajectory import (
     MIN_LENGTH,
     DataSource,
     DemonstrationsWarning,
+    IdKind,
+    LoadedTracks,
     LoadReport,
+    RowLocator,
     TrajectoryId,
     _as_id,
     _first_true,
@@ -44,10 +49,6 @@ from dbnoil.data.trajectory import (
     _positive_seconds,
 )
 from dbnoil.errors import ConfigError, DataFormatError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from dbnoil.data.demonstrations import Demonstrations
-
 
 # ---------------------------------------------------------------------------
 # columns
@@ -101,8 +102,9 @@ def _resolve_columns(
             field=col,
         )
 
+    counts = Counter(header)
     for col in header:
-        if col and header.count(col) > 1:
+        if col and counts[col] > 1:
             raise DataFormatError(
                 f"column {col!r} appears more than once in the header",
                 path=path,
@@ -141,6 +143,7 @@ def _resolve_columns(
             f"({len(pos)}), got {list(true)}"
         )
     ignore = _names(ignore_columns, "ignore_columns") if ignore_columns else ()
+    in_header = set(counts)
     used = (id_col, t_col, *pos, *true)
     for col in used:
         if used.count(col) > 1:
@@ -150,14 +153,15 @@ def _resolve_columns(
         + [(c, "a position column") for c in pos]
         + [(c, "a true-position column") for c in true]
     ):
-        if col not in header:
+        if col not in in_header:
             raise missing(col, role)
     for col in ignore or ():
-        if col not in header:
+        if col not in in_header:
             raise missing(col, "named in ignore_columns")
         if col in used:
             raise ConfigError(f"column {col!r} is both used and in ignore_columns")
-    unused = tuple(c for c in header if c not in used and c not in (ignore or ()))
+    skip = {*used, *(ignore or ())}
+    unused = tuple(c for c in header if c not in skip)
     return _Columns(id_col, t_col, tuple(pos), tuple(true), unused)
 
 
@@ -166,12 +170,7 @@ def _resolve_columns(
 
 
 def _parse_ids(
-    values: list[Any],
-    rows: np.ndarray,
-    path: str | None,
-    col: str,
-    kind: str,
-    as_spelled: bool = False,
+    values: list[Any], where: RowLocator, col: str, kind: IdKind, as_spelled: bool = False
 ) -> list[TrajectoryId]:
     """Ids from cells: ``kind`` ``"auto"`` (ints if every cell is one), ``int``, ``str``, ``mixed``.
 
@@ -183,34 +182,26 @@ def _parse_ids(
         if isinstance(v, str):
             return v.strip()
         if isinstance(v, (bool, np.bool_)) or v is None:
-            raise DataFormatError(
-                f"trajectory id {v!r} is neither an integer nor a label",
-                path=path,
-                row=int(rows[i]),
-                field=col,
-            )
+            raise where.error(f"trajectory id {v!r} is neither an integer nor a label", i, col)
         if isinstance(v, (int, np.integer)):
             return str(int(v))
         if isinstance(v, (float, np.floating)):
             if math.isfinite(v) and float(v).is_integer():
                 return str(int(v))
-            raise DataFormatError(
-                f"trajectory id {v!r} is neither an integer nor a label (a missing value?)",
-                path=path,
-                row=int(rows[i]),
-                field=col,
+            raise where.error(
+                f"trajectory id {v!r} is neither an integer nor a label (a missing value?)", i, col
             )
         return str(v).strip()
 
-    if kind == "given":  # already typed (an .npz file): only validated
+    if kind == "given" and isinstance(values, np.ndarray):
+        return values  # an .npz file's ids, checked by its reader (integers or labels)
+    if kind == "given":  # already typed (demonstrations in memory): only validated
         out_given: list[TrajectoryId] = []
         for i, v in enumerate(values):
             try:
                 out_given.append(_as_id(v, i))
             except DataFormatError as exc:
-                raise DataFormatError(
-                    str(exc).split(": ", 1)[-1], path=path, row=int(rows[i]), field=col
-                ) from None
+                raise where.error(str(exc).split(": ", 1)[-1], i, col) from None
         return out_given
     texts = [as_text(i, v) for i, v in enumerate(values)]
     # "auto": numbers (a DataFrame's integer cells) are integer ids; text cells are all
@@ -228,77 +219,46 @@ def _parse_ids(
         if cell_kind == "str" or (cell_kind == "mixed" and not _INT_RE.fullmatch(s)):
             why = _label_problem(s)
             if why is not None:
-                raise DataFormatError(
-                    f"trajectory label {s!r} is refused ({why})",
-                    path=path,
-                    row=int(rows[i]),
-                    field=col,
-                )
+                raise where.error(f"trajectory label {s!r} is refused ({why})", i, col)
             out.append(s)
             continue
         if not _INT_RE.fullmatch(s):
-            raise DataFormatError(
-                f"cannot parse {s!r} as an integer trajectory id",
-                path=path,
-                row=int(rows[i]),
-                field=col,
-            )
+            raise where.error(f"cannot parse {s!r} as an integer trajectory id", i, col)
         value = int(s)
         if not _INT64_MIN <= value <= _INT64_MAX:
-            raise DataFormatError(
+            raise where.error(
                 f"trajectory id {value} does not fit in a 64-bit integer (ids outside int64 are "
                 "refused rather than wrapped)",
-                path=path,
-                row=int(rows[i]),
-                field=col,
+                i,
+                col,
             )
         out.append(value)
     return out
 
 
-def _parse_floats(
-    values: list[Any],
-    rows: np.ndarray,
-    tids: list[TrajectoryId],
-    path: str | None,
-    col: str,
-) -> np.ndarray:
+def _parse_floats(values: list[Any], where: RowLocator, col: str) -> np.ndarray:
     if isinstance(values, np.ndarray) and values.dtype.kind in "iuf":
         out = values.astype(np.float64)
         bad = ~np.isfinite(out)
         if bad.any():
             i = _first_true(bad)
-            raise DataFormatError(
-                f"{float(out[i])!r} is not finite (NaN or infinity)",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
-            )
+            raise where.error(f"{float(out[i])!r} is not finite (NaN or infinity)", i, col)
         return out
     out = np.empty(len(values), dtype=np.float64)
     for i, v in enumerate(values):
+        if isinstance(v, str) and not v.isascii():  # float() reads "١" and "１" as 1
+            raise where.error(
+                f"cannot parse {v!r} as a number (it holds characters beyond ASCII)", i, col
+            )
         try:
             if isinstance(v, (bool, np.bool_)):
                 raise TypeError
             x = float(v)
         except (TypeError, ValueError, OverflowError):
-            raise DataFormatError(
-                f"cannot parse {v!r} as a number",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
-            ) from None
+            raise where.error(f"cannot parse {v!r} as a number", i, col) from None
         if not math.isfinite(x):
             text = v.strip() if isinstance(v, str) else v
-            raise DataFormatError(
-                f"{text!r} is not finite (NaN, infinity or a missing value)",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
-            )
+            raise where.error(f"{text!r} is not finite (NaN, infinity or a missing value)", i, col)
         out[i] = x
     return out
 
@@ -324,13 +284,7 @@ def _to_datetime(v: Any) -> _dt.datetime | None:
     return None
 
 
-def _parse_times(
-    values: list[Any],
-    rows: np.ndarray,
-    tids: list[TrajectoryId],
-    path: str | None,
-    col: str,
-) -> tuple[np.ndarray, str | None]:
+def _parse_times(values: list[Any], where: RowLocator, col: str) -> tuple[np.ndarray, str | None]:
     """Seconds from numbers, or from ISO 8601 date-times (since the earliest one)."""
 
     def numeric(v: Any) -> bool:
@@ -347,35 +301,31 @@ def _parse_times(
         return False
 
     if isinstance(values, np.ndarray) and values.dtype.kind in "iuf":
-        return _parse_floats(values, rows, tids, path, col), None
+        return _parse_floats(values, where, col), None
     # the first value decides: numbers (seconds) or date-times; a later cell of the
     # other kind is then an error naming that cell
     if numeric(values[0]):
-        return _parse_floats(values, rows, tids, path, col), None
+        return _parse_floats(values, where, col), None
     stamps: list[_dt.datetime] = []
     aware: bool | None = None
     for i, v in enumerate(values):
         stamp = _to_datetime(v)
         if stamp is None:
-            raise DataFormatError(
+            raise where.error(
                 f"cannot parse {v!r} as a time: give seconds or ISO 8601 date-times "
                 "(e.g. 2020-06-30T00:01:07Z) in one column, not both",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
+                i,
+                col,
             )
         is_aware = stamp.tzinfo is not None and stamp.utcoffset() is not None
         if aware is None:
             aware = is_aware
         elif aware != is_aware:
-            raise DataFormatError(
+            raise where.error(
                 f"date-time {v!r} {'has' if is_aware else 'lacks'} a UTC offset, unlike the "
                 "column's first one; give every time with an offset or none",
-                path=path,
-                trajectory=tids[i],
-                row=int(rows[i]),
-                field=col,
+                i,
+                col,
             )
         if is_aware:
             stamp = stamp.astimezone(_dt.timezone.utc).replace(tzinfo=None)
@@ -388,6 +338,69 @@ def _parse_times(
 
 # ---------------------------------------------------------------------------
 # the common assembly of loaded tracks
+
+
+#: ``resample`` makes at most this many samples, or :data:`MAX_RESAMPLE_FACTOR` times the
+#: input's rows when that is more (and never more than :data:`MAX_ROWS`).
+FREE_RESAMPLE_SAMPLES = 100_000
+#: See :data:`FREE_RESAMPLE_SAMPLES`.
+MAX_RESAMPLE_FACTOR = 100
+
+
+def _grouped(
+    tids: Sequence[TrajectoryId], codes: np.ndarray | None
+) -> dict[TrajectoryId, np.ndarray]:
+    """The rows of each id, ids in the order of their first row, rows in file order."""
+    if codes is None:
+        lists: dict[TrajectoryId, list[int]] = {}
+        for i, tid in enumerate(tids):
+            lists.setdefault(tid, []).append(i)
+        return {tid: np.array(m, dtype=np.int64) for tid, m in lists.items()}
+    if not len(codes):
+        return {}
+    uniq, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
+    by_first = np.argsort(first, kind="stable")
+    rank = np.empty(len(uniq), dtype=np.int64)
+    rank[by_first] = np.arange(len(uniq))
+    group = rank[inverse.reshape(-1)]
+    order = np.argsort(group, kind="stable").astype(np.int64)
+    bounds = np.cumsum(np.bincount(group, minlength=len(uniq)))[:-1]
+    out: dict[TrajectoryId, np.ndarray] = {}
+    for part in np.split(order, bounds):
+        tid = tids[int(part[0])]
+        out[int(tid) if isinstance(tid, np.integer) else tid] = part
+    return out
+
+
+def _resample_sizes(
+    pieces: list[tuple[TrajectoryId, np.ndarray]],
+    t: np.ndarray,
+    resample: float,
+    n_rows: int,
+    where: RowLocator,
+    time_field: str,
+) -> list[int]:
+    """The samples ``resample`` makes of each piece, counted (exactly) before any is made."""
+    limit = min(MAX_ROWS, max(FREE_RESAMPLE_SAMPLES, MAX_RESAMPLE_FACTOR * n_rows))
+    sizes: list[int] = []
+    total = 0
+    for label, piece in pieces:
+        span = float(t[piece[-1]] - t[piece[0]])
+        steps = span / resample * (1 + 1e-12) + 1e-9
+        n = math.floor(steps) + 1 if steps <= limit else limit + 1
+        total += n
+        if total > limit:
+            raise where.error(
+                f"resample={resample:g} s would make more than {limit:,} samples from "
+                f"{n_rows:,} rows (at most {MAX_RESAMPLE_FACTOR} times the rows or "
+                f"{FREE_RESAMPLE_SAMPLES:,}, and at most {MAX_ROWS:,}; this trajectory alone "
+                f"spans {span:g} s); give a longer step or a max_gap",
+                int(piece[0]),
+                time_field,
+                trajectory=label,
+            )
+        sizes.append(n)
+    return sizes
 
 
 def _interpolate(t: np.ndarray, z: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -403,25 +416,30 @@ def _assemble(
     max_gap: float | None,
     *,
     preamble: dict[str, str] | None,
-    id_kind: str = "auto",
+    id_kind: IdKind = "auto",
     stacklevel: int = 4,
-    make: Callable[..., Demonstrations],
+    codes: np.ndarray | None = None,
     cleaning: TrackCleaning | None = None,
-) -> Demonstrations:
+) -> LoadedTracks:
     """Parse the columns, group, drop duplicates, clean, split, resample; see the module
     docs. ``cleaning`` (the loaders' options) is None when demonstrations are re-assembled
-    (:meth:`~dbnoil.data.demonstrations.Demonstrations.resample`): nothing is cleaned."""
+    (:meth:`~dbnoil.data.demonstrations.Demonstrations.resample`): nothing is cleaned.
+
+    ``codes``: one integer per row that is equal exactly for the rows of one id (an NPZ
+    file's ids or label indices), so that the rows are grouped without a Python loop.
+    """
     resample = _positive_seconds("resample", resample)
     max_gap = _positive_seconds("max_gap", max_gap)
-    where = "" if path is None else f"{path}: "
+    prefix = "" if path is None else f"{path}: "
     tids = _parse_ids(
-        cells[spec.id], rows, path, spec.id, id_kind,
+        cells[spec.id], RowLocator(path, rows), spec.id, id_kind,
         as_spelled=cleaning is not None and cleaning.ids == "as_spelled",
     )  # fmt: skip
-    t, origin = _parse_times(cells[spec.time], rows, tids, path, spec.time)
-    z = np.stack([_parse_floats(cells[c], rows, tids, path, c) for c in spec.positions], axis=1)
+    where = RowLocator(path, rows, tids)
+    t, origin = _parse_times(cells[spec.time], where, spec.time)
+    z = np.stack([_parse_floats(cells[c], where, c) for c in spec.positions], axis=1)
     true_z = (
-        np.stack([_parse_floats(cells[c], rows, tids, path, c) for c in spec.true], axis=1)
+        np.stack([_parse_floats(cells[c], where, c) for c in spec.true], axis=1)
         if spec.true
         else None
     )
@@ -430,69 +448,57 @@ def _assemble(
         projection = _project_lonlat(z, true_z, spec, rows, tids, path, cleaning.projection)
     if preamble is not None:
         origin = preamble.get("time_origin", origin)
-    groups: dict[TrajectoryId, list[int]] = {}
-    for i, tid in enumerate(tids):
-        groups.setdefault(tid, []).append(i)
+    groups = _grouped(tids, codes)
+    n_rows = len(rows)
     if preamble is not None:
         want_rows, want_traj = int(preamble["rows"]), int(preamble["trajectories"])
-        if want_rows != len(tids) or want_traj != len(groups):
+        if want_rows != n_rows or want_traj != len(groups):
             raise DataFormatError(
                 f"the file is truncated or altered: its first line records {want_rows} rows and "
-                f"{want_traj} trajectories, but it holds {len(tids)} rows and {len(groups)} "
+                f"{want_traj} trajectories, but it holds {n_rows} rows and {len(groups)} "
                 "trajectories",
                 path=path,
                 row=int(rows[-1]) if len(rows) else None,
             )
     values = z if true_z is None else np.concatenate([z, true_z], axis=1)
     value_cols = (*spec.positions, *spec.true)
-    n_dup = n_reordered = n_splits = n_made = 0
-    dropped: list[str] = []
+    n_dup = n_reordered = n_splits = 0
     short: list[str] = []
     tracks: list[tuple[TrajectoryId, Any]] = []
-    out_z: list[np.ndarray] = []
-    out_t: list[np.ndarray] = []
-    out_true: list[np.ndarray] = []
-    out_ids: list[TrajectoryId] = []
-    out_rows: list[np.ndarray | None] = []
-    taken = set(groups)
-    for tid, members in groups.items():
-        idx = np.array(members, dtype=np.int64)
+    for tid, idx in groups.items():
         order = np.argsort(t[idx], kind="stable")
         if np.any(order != np.arange(len(idx))):
             n_reordered += 1
         idx = idx[order]
-        tt = t[idx]
-        same = np.flatnonzero(np.diff(tt) == 0) + 1
-        keep = np.ones(len(idx), dtype=bool)
-        for j in same:
-            a, b = idx[j - 1], idx[j]
-            # compare with the last kept sample at that time
-            differ = np.flatnonzero(values[a] != values[b])
-            if differ.size:
-                k = int(differ[0])
-                when = cells[spec.time][b]
+        same = np.flatnonzero(np.diff(t[idx]) == 0) + 1
+        if same.size:
+            # each sample against the one before it at that time: all equal, or a conflict
+            a, b = idx[same - 1], idx[same]
+            differ = values[a] != values[b]
+            if differ.any():
+                j = _first_true(differ.any(axis=1))
+                k = _first_true(differ[j])
+                a_j, b_j = int(a[j]), int(b[j])
+                when = cells[spec.time][b_j]
                 when = when.strip() if isinstance(when, str) else when
-                raise DataFormatError(
-                    f"conflicting duplicate: rows {int(rows[a])} and {int(rows[b])} have the same "
-                    f"{spec.time} ({when!s}) but {value_cols[k]} {float(values[a, k])!r} and "
-                    f"{float(values[b, k])!r}",
-                    path=path,
-                    trajectory=tid,
-                    row=int(rows[b]),
-                    field=value_cols[k],
+                raise where.error(
+                    f"conflicting duplicate: rows {int(rows[a_j])} and {int(rows[b_j])} have the "
+                    f"same {spec.time} ({when!s}) but {value_cols[k]} {float(values[a_j, k])!r} "
+                    f"and {float(values[b_j, k])!r}",
+                    b_j,
+                    value_cols[k],
                 )
-            keep[j] = False
-            n_dup += 1
-        idx = idx[keep]
+            keep = np.ones(len(idx), dtype=bool)
+            keep[same] = False
+            n_dup += int(same.size)
+            idx = idx[keep]
         if len(idx) < MIN_LENGTH:
             if cleaning is None:
-                raise DataFormatError(
+                raise where.error(
                     f"a trajectory needs at least {MIN_LENGTH} points, this one has {len(idx)} "
                     "(remove it from the file)",
-                    path=path,
-                    trajectory=tid,
-                    row=int(rows[idx[0]]),
-                    field=spec.time,
+                    idx[0],
+                    spec.time,
                 )
             short.append(str(tid))
             continue
@@ -501,62 +507,61 @@ def _assemble(
     motionless: list[str] = []
     if cleaning is not None and tracks:
         tracks, jumped, motionless, n_jump_splits = _clean_tracks(
-            tracks, t, z, rows, spec, path, where, cleaning, stacklevel + 1
+            tracks, t, z, rows, spec, path, prefix, cleaning, stacklevel + 1
         )
         n_splits += n_jump_splits
+    pieces: list[tuple[TrajectoryId, np.ndarray]] = []
+    taken = set(groups)
     for tid, idx in tracks:
-        pieces = [idx] if not isinstance(idx, list) else idx
+        split = [idx] if not isinstance(idx, list) else idx
         if max_gap is not None:
             gapped = []
-            for piece in pieces:
+            for piece in split:
                 cuts = np.flatnonzero(np.diff(t[piece]) > max_gap) + 1
                 gapped.extend(np.split(piece, cuts) if cuts.size else [piece])
-            n_splits += len(gapped) - len(pieces)
-            pieces = gapped
-        for k, piece in enumerate(pieces, start=1):
-            label: TrajectoryId = tid if len(pieces) == 1 else f"{tid}#{k}"
-            if len(pieces) > 1:
+            n_splits += len(gapped) - len(split)
+            split = gapped
+        for k, piece in enumerate(split, start=1):
+            label: TrajectoryId = tid if len(split) == 1 else f"{tid}#{k}"
+            if len(split) > 1:
                 if label in taken:
-                    raise DataFormatError(
+                    raise where.error(
                         f"splitting at gaps longer than max_gap = {max_gap:g} s would label a "
                         f"piece {label!r}, which is already an id of the input",
-                        path=path,
-                        trajectory=tid,
-                        row=int(rows[piece[0]]),
-                        field=spec.id,
+                        piece[0],
+                        spec.id,
                     )
                 taken.add(label)
-            pt, pz = t[piece], z[piece]
-            ptrue = None if true_z is None else true_z[piece]
-            prow: np.ndarray | None = rows[piece]
-            if resample is not None:
-                n = math.floor((pt[-1] - pt[0]) / resample * (1 + 1e-12) + 1e-9) + 1
-                n_made += n
-                if n_made > MAX_ROWS:
-                    raise DataFormatError(
-                        f"resample={resample:g} s would make more than {MAX_ROWS} samples "
-                        f"(this trajectory alone spans {pt[-1] - pt[0]:g} s); give a longer step "
-                        "or a max_gap",
-                        path=path,
-                        trajectory=label,
-                        row=int(rows[piece[0]]),
-                        field=spec.time,
-                    )
-                grid = pt[0] + resample * np.arange(n, dtype=np.float64)
-                pz = _interpolate(pt, pz, grid)
-                ptrue = None if ptrue is None else _interpolate(pt, ptrue, grid)
-                pt, prow = grid, None
-            if len(pt) < MIN_LENGTH:
-                dropped.append(str(label))
-                continue
-            out_ids.append(label)
-            out_t.append(pt)
-            out_z.append(pz)
-            out_rows.append(prow)
-            if ptrue is not None:
-                out_true.append(ptrue)
+            pieces.append((label, piece))
+    sizes = None
+    if resample is not None:
+        sizes = _resample_sizes(pieces, t, resample, n_rows, where, spec.time)
+    dropped: list[str] = []
+    out_z: list[np.ndarray] = []
+    out_t: list[np.ndarray] = []
+    out_true: list[np.ndarray] = []
+    out_ids: list[TrajectoryId] = []
+    out_rows: list[np.ndarray | None] = []
+    for p, (label, piece) in enumerate(pieces):
+        pt, pz = t[piece], z[piece]
+        ptrue = None if true_z is None else true_z[piece]
+        prow: np.ndarray | None = rows[piece]
+        if sizes is not None and resample is not None:
+            grid = pt[0] + resample * np.arange(sizes[p], dtype=np.float64)
+            pz = _interpolate(pt, pz, grid)
+            ptrue = None if ptrue is None else _interpolate(pt, ptrue, grid)
+            pt, prow = grid, None
+        if len(pt) < MIN_LENGTH:
+            dropped.append(str(label))
+            continue
+        out_ids.append(label)
+        out_t.append(pt)
+        out_z.append(pz)
+        out_rows.append(prow)
+        if ptrue is not None:
+            out_true.append(ptrue)
     report = LoadReport(
-        n_rows=len(tids),
+        n_rows=n_rows,
         n_trajectories=len(groups),
         n_duplicates=n_dup,
         n_reordered=n_reordered,
@@ -572,28 +577,28 @@ def _assemble(
     )
     if short:
         warnings.warn(
-            f"{where}dropped {len(short)} track(s) with fewer than {MIN_LENGTH} distinct rows: "
+            f"{prefix}dropped {len(short)} track(s) with fewer than {MIN_LENGTH} distinct rows: "
             + _shown(short),
             DemonstrationsWarning,
             stacklevel=stacklevel,
         )
     if spec.unused:
         warnings.warn(
-            f"{where}column(s) {list(spec.unused)} not used (give them in position_columns to "
+            f"{prefix}column(s) {list(spec.unused)} not used (give them in position_columns to "
             "use them as coordinates, or in ignore_columns to silence this warning)",
             DemonstrationsWarning,
             stacklevel=stacklevel,
         )
     if n_dup:
         warnings.warn(
-            f"{where}dropped {n_dup} exact duplicate row(s) (same id, time and values)",
+            f"{prefix}dropped {n_dup} exact duplicate row(s) (same id, time and values)",
             DemonstrationsWarning,
             stacklevel=stacklevel,
         )
     if dropped:
         shown = ", ".join(repr(d) for d in dropped[:5]) + (" ..." if len(dropped) > 5 else "")
         warnings.warn(
-            f"{where}dropped {len(dropped)} piece(s) with fewer than {MIN_LENGTH} samples after "
+            f"{prefix}dropped {len(dropped)} piece(s) with fewer than {MIN_LENGTH} samples after "
             f"max_gap/resample: {shown}",
             DemonstrationsWarning,
             stacklevel=stacklevel,
@@ -615,15 +620,13 @@ def _assemble(
         time_origin=origin,
         report=report,
     )
-    return make(
+    return LoadedTracks(
         positions=tuple(out_z),
         times=tuple(out_t),
         ids=tuple(out_ids),
         true_positions=tuple(out_true) if true_z is not None else None,
         source=source,
     )
-
-
 
 
 def _shown(labels: list[str], k: int = 5) -> str:

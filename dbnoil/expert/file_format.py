@@ -1,11 +1,13 @@
 """The expert's file format (an :class:`~dbnoil.expert.dbn.ExpertDBN`'s parameters, training
 record, online state and metadata), in the container of :mod:`dbnoil._core.persistence`.
 
-Expert file, ``format = "dbnoil-expert"``, ``format_version = 2``
+Expert file, ``format = "dbnoil-expert"``, ``format_version = 3``
 ------------------------------------------------------------------
 Version 2 is version 1 with an optional online state (``online`` below). A version 1 file
 reads as a version 2 file without one (the container's migration adds ``"online":
-null``).
+null``). Version 3 is version 2 with the container's ``header_sha256`` (the digest of
+``header.json``: an edited ``dt``, metadata or online state is refused); version 2 files
+are read as they are.
 
 Header keys besides the container's:
 
@@ -119,9 +121,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from dbnoil._core.persistence import RESERVED_KEYS, format_error, register_format
+from dbnoil._core.persistence import RESERVED_KEYS, format_error, register_format, same_layout
 from dbnoil._core.validation import is_finite_number
-from dbnoil.errors import ModelError
+from dbnoil.config import WorldConfig
+from dbnoil.errors import ConfigError, ModelError
 from dbnoil.expert.cpds import (
     ClusterGaussianCPD,
     ConditionalLinearGaussianCPD,
@@ -151,7 +154,7 @@ __all__ = [
 PathLike = str | os.PathLike[str]
 
 EXPERT_FORMAT = "dbnoil-expert"
-EXPERT_FORMAT_VERSION = 2
+EXPERT_FORMAT_VERSION = 3
 
 _CPDS: tuple[tuple[str, type, tuple[tuple[str, int], ...]], ...] = (
     ("initial", InitialCPD, (("S", 0),)),
@@ -277,7 +280,8 @@ def _shape_problems(arrays: Mapping[str, np.ndarray], training: bool) -> list[st
         problems.append(f"'training/edges' is {edges.shape}, expected (E, 2)")
     if problems or _dtype_problems({f"training/{f}": t[f] for f in _TRAINING_INT_FIELDS}):
         return problems
-    if lengths.size < 1 or (lengths < 1).any() or int(lengths.sum(dtype=np.int64)) != N:
+    # an exact sum: an int64 sum wraps (four lengths of 2^62 + N/4 "sum" to N)
+    if lengths.size < 1 or (lengths < 1).any() or sum(lengths.tolist()) != N:
         problems.append(
             f"'training/lengths' must hold at least one trajectory, each of length >= 1, "
             f"summing to N = {N}"
@@ -496,6 +500,14 @@ def expert_parts(
         raise format_error(path, f"header.json: dt must be a positive number, got {dt!r}")
     if not isinstance(header["metadata"], dict):
         raise format_error(path, "header.json: metadata must be a JSON object")
+    world = header["metadata"].get("world")
+    if world is not None:  # checked here, so that train never meets a bad one unnamed
+        try:
+            if not isinstance(world, dict):
+                raise ConfigError(f"must be a JSON object, got {type(world).__name__}")
+            WorldConfig(**world)
+        except (ConfigError, TypeError) as exc:
+            raise format_error(path, f"header.json: metadata['world'] is not a world ({exc})") from exc
     if header["cpds"] != expert_layout():
         raise format_error(path, "header.json: the node/CPD layout differs from format version 1's")
     if header["cluster_prior"] != "cluster_prior":
@@ -579,4 +591,6 @@ def _v1_to_v2(
     return {**header, "online": None}, arrays
 
 
-register_format("expert", EXPERT_FORMAT_VERSION, {1: _v1_to_v2})
+register_format(
+    "expert", EXPERT_FORMAT_VERSION, {1: _v1_to_v2, 2: same_layout}, header_digest_since=3
+)
