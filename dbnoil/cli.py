@@ -336,7 +336,8 @@ def cmd_fit_expert(args: argparse.Namespace) -> int:
     world = expert.world
     if world is not None and args.demos:
         _print(
-            f"its world: dt {world.dt:g} s, arena half side {world.arena_half_size:.4g} around "
+            f"its world: dt {world.dt:g} s, arena half sides "
+            f"{[float(f'{h:.4g}') for h in world.half_sizes]} around "
             f"{[round(c, 4) for c in world.arena_center]}, {len(world.goals)} goal region(s), "
             f"time limit {world.max_steps} steps (dbnoil train --model {args.out} uses it)"
         )

@@ -38,8 +38,8 @@ memory, overflow a float or divide by zero:
   ``learner.cost_scale`` is at least :data:`MIN_COST_SCALE` (1e-6), since both
   divide;
 * seeds are at most ``2**63 - 1``;
-* across sections, the IRL grid (``(2 arena_half_size / irl_cell)^2`` cells) has at
-  most :data:`MAX_IRL_CELLS` cells.
+* across sections, the IRL grid (``ceil(2 L_x / irl_cell) ceil(2 L_y / irl_cell)``
+  cells, ``L`` the arena's half sides) has at most :data:`MAX_IRL_CELLS` cells.
 
 Numbers that do not fit a float (an integer of 400 digits in a float field) and
 integers too long to print are refused with the same :class:`ConfigError`, never
@@ -58,6 +58,8 @@ import numbers
 import os
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+import numpy as np
 
 from dbnoil.errors import ConfigError
 
@@ -85,6 +87,7 @@ __all__ = [
     "TeacherConfig",
     "VocabularyConfig",
     "WorldConfig",
+    "irl_grid_sides",
     "load_config",
     "parse_config",
 ]
@@ -118,7 +121,7 @@ MIN_COST_SCALE = 1e-6
 MAX_SEED = 2**63 - 1
 #: ``teacher.swirl`` (degrees): at 90 the teacher would circle the goal forever.
 MAX_SWIRL = 89.0
-#: The IRL grid's cells, ``ceil(2 arena_half_size / irl_cell)^2``.
+#: The IRL grid's cells, ``ceil(2 L_x / irl_cell) ceil(2 L_y / irl_cell)`` (:func:`irl_grid_sides`).
 MAX_IRL_CELLS = 10**6
 
 
@@ -291,6 +294,26 @@ def _set(obj: Any, name: str, value: Any) -> None:
     object.__setattr__(obj, name, value)
 
 
+def _half_sizes(name: str, value: Any, dim: int) -> float | tuple[float, ...]:
+    """An arena's half side: one number (the cube, a float) or ``dim`` numbers (the box,
+    a tuple; ``dim`` equal numbers become the one number), each a length ``> 0``."""
+    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
+        value = value.tolist()  # a numpy scalar or array
+    if not isinstance(value, (list, tuple)):
+        return _positive(name, value, maximum=MAX_LENGTH)
+    if len(value) != dim:
+        raise ConfigError(
+            f"{name} must be one number (a cube) or {dim} numbers (a box, one per axis: "
+            f"world.dim = {dim}), got {len(value)}: {_show(value)}"
+        )
+    halves = tuple(_positive(f"{name}[{i}]", v, maximum=MAX_LENGTH) for i, v in enumerate(value))
+    return halves[0] if all(h == halves[0] for h in halves) else halves
+
+
+def _show_half(half: float | tuple[float, ...]) -> str:
+    return _g(half) if isinstance(half, float) else "(" + ", ".join(_g(h) for h in half) + ")"
+
+
 @dataclass(frozen=True)
 class WorldConfig:
     """The goal-tracking arena (Section III-A and III-C of the paper).
@@ -298,8 +321,12 @@ class WorldConfig:
     Attributes
     ----------
     arena_half_size:
-        The arena is the square ``[-L, L]^2`` (units). Leaving it ends an episode as
-        ``"outside"``.
+        The arena's half side ``L`` (units): one number for the square ``[-L, L]^2``
+        (the cube ``[-L, L]^d``) around ``arena_center``, or ``dim`` numbers
+        ``(L_1, ..., L_d)`` for the box ``[-L_1, L_1] x ... x [-L_d, L_d]`` (a world from
+        recorded flights is hundreds of km wide and a few km high). ``dim`` equal numbers
+        are stored as the one number: one arena, one spelling. Every consumer reads
+        :attr:`half_sizes`. Leaving the arena ends an episode as ``"outside"``.
     goal:
         The fixed goal G (units).
     goal_radius:
@@ -317,7 +344,8 @@ class WorldConfig:
         ``start_points`` are given.
     dim:
         Dimension ``d`` of positions: 1, 2 (the paper's plane) or 3. The arena is the
-        cube ``[-L, L]^d`` around ``arena_center``; the learner has ``3^d - 1`` actions.
+        box of :attr:`half_sizes` around ``arena_center`` (the cube ``[-L, L]^d`` for one
+        ``arena_half_size``); the learner has ``3^d - 1`` actions.
     arena_center:
         Centre of the arena (the origin by default). A zero point of another length
         means the origin in ``dim`` dimensions.
@@ -331,9 +359,15 @@ class WorldConfig:
 
     ``goal`` defaults to the origin in ``dim`` dimensions (a zero ``goal`` of another
     length is read the same way).
+
+    Examples
+    --------
+    >>> box = WorldConfig(dim=3, arena_half_size=(500.0, 500.0, 8.0), start_radius=(0.0, 5.0))
+    >>> box.half_sizes.tolist(), box.is_cube, WorldConfig(arena_half_size=(30, 30)).arena_half_size
+    ([500.0, 500.0, 8.0], False, 30.0)
     """
 
-    arena_half_size: float = 25.0
+    arena_half_size: float | tuple[float, ...] = 25.0
     goal: tuple[float, ...] | None = None
     goal_radius: float = 1.5
     dt: float = 0.5
@@ -347,11 +381,16 @@ class WorldConfig:
     start_spread: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("arena_half_size", "goal_radius", "max_speed"):
+        for name in ("goal_radius", "max_speed"):
             _set(self, name, _positive(f"world.{name}", getattr(self, name), maximum=MAX_LENGTH))
         _set(self, "dt", _positive("world.dt", self.dt, minimum=MIN_DT, maximum=MAX_DT))
         d = _integer("world.dim", self.dim, minimum=1, maximum=3)
         _set(self, "dim", d)
+        half = _half_sizes("world.arena_half_size", self.arena_half_size, d)
+        _set(self, "arena_half_size", half)
+        halves = np.full(d, half) if isinstance(half, float) else np.array(half)
+        halves.setflags(write=False)
+        _set(self, "_half_sizes", halves)
         _set(self, "arena_center", _point("world.arena_center", self.arena_center, d, origin=True))
         _set(self, "goal", _point("world.goal", self.goal, d, origin=True))
         _set(self, "start_radius", _pair("world.start_radius", self.start_radius))
@@ -361,17 +400,18 @@ class WorldConfig:
         _set(self, "start_points", _points("world.start_points", self.start_points, d))
         v = _positive("world.start_spread", self.start_spread, maximum=MAX_LENGTH, allow_zero=True)
         _set(self, "start_spread", v)
-        L = self.arena_half_size
+        Ls = tuple(float(v) for v in halves)
         c = self.arena_center
         for name, pts in (("goal", (self.goal,)), ("extra_goals", self.extra_goals)):
             for g in pts:
-                if any(abs(gi - ci) >= L for gi, ci in zip(g, c, strict=True)):
+                if any(abs(gi - ci) >= L for gi, ci, L in zip(g, c, Ls, strict=True)):
                     raise ConfigError(
                         f"world.{name} must lie inside the arena (each coordinate within "
-                        f"arena_half_size = {L:g} of arena_center {list(c)!r}), got {list(g)!r}"
+                        f"arena_half_size = {_show_half(half)} of arena_center {list(c)!r}), "
+                        f"got {list(g)!r}"
                     )
         for g in self.start_points:
-            if any(abs(gi - ci) > L for gi, ci in zip(g, c, strict=True)):
+            if any(abs(gi - ci) > L for gi, ci, L in zip(g, c, Ls, strict=True)):
                 raise ConfigError(
                     f"world.start_points must lie inside the arena, got {list(g)!r}"
                 )
@@ -382,7 +422,7 @@ class WorldConfig:
                 f"outer > goal_radius, got {self.start_radius!r}"
             )
         farthest_corner = math.sqrt(
-            sum((L + abs(gi - ci)) ** 2 for gi, ci in zip(self.goal, c, strict=True))
+            sum((L + abs(gi - ci)) ** 2 for gi, ci, L in zip(self.goal, c, Ls, strict=True))
         )
         if not self.start_points and lo >= farthest_corner:
             raise ConfigError(
@@ -394,6 +434,19 @@ class WorldConfig:
     def goals(self) -> tuple[tuple[float, ...], ...]:
         """Every goal point: ``goal`` then ``extra_goals``."""
         return (self.goal, *self.extra_goals)  # type: ignore[return-value]
+
+    @property
+    def half_sizes(self) -> np.ndarray:
+        """The arena's half side along each axis, a read-only float64 ``(dim,)`` array:
+        ``arena_half_size`` on every axis for a cube, its ``dim`` numbers for a box. The
+        arena is every point whose coordinate ``i`` lies within ``half_sizes[i]`` of
+        ``arena_center[i]``."""
+        return self._half_sizes  # type: ignore[attr-defined, no-any-return]
+
+    @property
+    def is_cube(self) -> bool:
+        """Whether the arena has one half side on every axis (``arena_half_size`` is one number)."""
+        return isinstance(self.arena_half_size, float)
 
 
 @dataclass(frozen=True)
@@ -795,6 +848,15 @@ class ExperimentConfig:
         _set(self, "new_start_gap", v)
 
 
+def irl_grid_sides(world: WorldConfig, cell: float) -> tuple[int, int]:
+    """The cells ``(ceil(2 L_x / cell), ceil(2 L_y / cell))`` that :data:`MAX_IRL_CELLS`
+    bounds: the IRL grid lies in the plane of the first two axes (a 1-D world counts its
+    one axis twice, as a square)."""
+    h = world.half_sizes
+    hx, hy = float(h[0]), float(h[1] if h.size > 1 else h[0])
+    return math.ceil(2 * hx / cell), math.ceil(2 * hy / cell)
+
+
 _SECTIONS: dict[str, type] = {
     "world": WorldConfig,
     "teacher": TeacherConfig,
@@ -832,12 +894,13 @@ class Config:
                 raise ConfigError(
                     f"Config.{name} must be a {section_cls.__name__}, got {type(value).__name__}"
                 )
-        side = math.ceil(2 * self.world.arena_half_size / self.experiment.irl_cell)
-        if side * side > MAX_IRL_CELLS:
+        gx, gy = irl_grid_sides(self.world, self.experiment.irl_cell)
+        if gx * gy > MAX_IRL_CELLS:
+            spans = " x ".join(_g(2 * h) for h in self.world.half_sizes[:2])
             raise ConfigError(
                 f"experiment.irl_cell = {self.experiment.irl_cell:g} cuts the arena "
-                f"(2 x world.arena_half_size = {2 * self.world.arena_half_size:g}) into "
-                f"{side}^2 = {side * side:,} IRL cells; at most {MAX_IRL_CELLS:,} are allowed"
+                f"({spans}: 2 x world.arena_half_size) into {gx} x {gy} = {gx * gy:,} IRL "
+                f"cells; at most {MAX_IRL_CELLS:,} are allowed"
             )
 
     def to_dict(self) -> dict[str, dict[str, Any]]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import tracemalloc
 from pathlib import Path
 
@@ -253,3 +254,96 @@ def test_estimate_bounds_the_real_peak_in_three_dimensions(tmp_path):
     est = estimate_learner_memory(cfg, 10, expert=expert)
     assert peak - base <= est.total, (peak - base, str(est))
     assert est.total > estimate_learner_memory(Config(), 10, expert=expert).total
+
+
+# ----------------------------------------------------------------- a box per axis
+BOX = {"dim": 3, "arena_half_size": [600.0, 570.0, 6.5], "start_radius": [0.0, 5.0]}
+
+
+def test_the_arena_is_one_number_a_cube_or_one_per_axis_a_box(tmp_path):
+    box = C.WorldConfig(**BOX)
+    assert box.arena_half_size == (600.0, 570.0, 6.5) and not box.is_cube
+    assert box.half_sizes.tolist() == [600.0, 570.0, 6.5]
+    assert box.half_sizes.dtype == np.float64 and not box.half_sizes.flags.writeable
+    cube = C.WorldConfig()
+    assert cube.is_cube and cube.arena_half_size == 25.0 and cube.half_sizes.tolist() == [25.0, 25.0]
+    # one arena, one spelling: equal numbers are the cube, numpy arrays are read as lists
+    assert C.WorldConfig(arena_half_size=[25, 25]) == cube
+    assert type(C.WorldConfig(arena_half_size=np.array([25.0, 25.0])).arena_half_size) is float
+    assert C.WorldConfig(**{**BOX, "arena_half_size": np.array(BOX["arena_half_size"])}) == box
+    # saved and read back: to_dict, JSON text, a config file
+    cfg = Config(world=box)
+    assert cfg.to_dict()["world"]["arena_half_size"] == [600.0, 570.0, 6.5]
+    assert Config.from_dict(cfg.to_dict()) == cfg
+    path = tmp_path / "box.json"
+    path.write_text('{"world": {"dim": 3, "arena_half_size": [600, 570, 6.5], "start_radius": [0, 5]}}')
+    assert load_config(path) == cfg
+    assert parse_config('{"world": {"arena_half_size": 30}}').world.half_sizes.tolist() == [30.0, 30.0]
+
+
+@pytest.mark.parametrize(
+    ("value", "words"),
+    [
+        ([600.0, 570.0], "or 3 numbers (a box, one per axis: world.dim = 3), got 2"),
+        ([1.0, 2.0, 3.0, 4.0], "or 3 numbers"),
+        ([600.0, -1.0, 6.5], "world.arena_half_size[1]"),
+        ([600.0, 570.0, 0.0], "world.arena_half_size[2]"),
+        ([600.0, 1e7, 6.5], "world.arena_half_size[1]"),
+        ([600.0, float("nan"), 6.5], "world.arena_half_size[1]"),
+        ([True, 570.0, 6.5], "world.arena_half_size[0]"),
+        (["600", 570.0, 6.5], "world.arena_half_size[0]"),
+        ([], "or 3 numbers"),
+        (1e7, "world.arena_half_size"),
+    ],
+)
+def test_a_bad_box_is_a_config_error_naming_the_axis(value, words):
+    with pytest.raises(ConfigError, match=re.escape(words)):
+        C.WorldConfig(**{**BOX, "arena_half_size": value})
+    with pytest.raises(ConfigError, match=r"world\.arena_half_size"):
+        Config().with_updates(world={**BOX, "arena_half_size": value})
+
+
+def test_a_box_holds_its_goals_and_starts_along_each_axis():
+    flat = {"arena_half_size": [25.0, 5.0], "start_radius": [2.0, 4.0]}
+    assert C.WorldConfig(**flat, goal=(20.0, 0.0)).goal == (20.0, 0.0)  # inside along x
+    with pytest.raises(ConfigError, match=r"world\.goal must lie inside"):
+        C.WorldConfig(**flat, goal=(0.0, 6.0))  # inside the cube of 25, not the box
+    with pytest.raises(ConfigError, match=r"world\.extra_goals must lie inside"):
+        C.WorldConfig(**flat, extra_goals=[(0.0, -5.0)])
+    with pytest.raises(ConfigError, match="start_points must lie inside"):
+        C.WorldConfig(**flat, start_points=[(0.0, 5.5)])
+    # the farthest corner of the box (25, 5) is 25.5 from the goal: a shell beyond is empty
+    with pytest.raises(ConfigError, match=r"farthest corner is 25\.5"):
+        C.WorldConfig(arena_half_size=[25.0, 5.0], start_radius=(25.6, 30.0))
+
+
+def test_the_irl_grid_bound_applies_to_the_product_of_the_cells_along_x_and_y():
+    assert C.irl_grid_sides(C.WorldConfig(arena_half_size=[1000.0, 10.0]), 1.5) == (1334, 14)
+    box = Config().with_updates(
+        world={"arena_half_size": [1000.0, 10.0], "start_radius": [0.0, 5.0]},
+        experiment={"irl_cell": 1.5},
+    )
+    assert box.experiment.irl_cell == 1.5  # 1334 x 14 cells, where the cube of 1000 has 1334^2
+    with pytest.raises(ConfigError, match=r"into 1334 x 1334 = 1,779,556 IRL cells"):
+        Config().with_updates(
+            world={"arena_half_size": 1000.0, "start_radius": [0.0, 5.0]},
+            experiment={"irl_cell": 1.5},
+        )
+
+
+def test_the_memory_estimate_counts_the_q_tables_box_of_cells():
+    from dbnoil.learner.qtable import QTable
+
+    rho = 0.01  # the cube's grid is capped (2049^2 cells), the box's is not (5001 x 501)
+    box = Config().with_updates(
+        world={"arena_half_size": [25.0, 2.5], "start_radius": [0.0, 2.0]}, learner={"rho": rho}
+    )
+    cube = Config().with_updates(learner={"rho": rho})
+    grids = {
+        "box": QTable(rho=rho, half_size=(25.0, 2.5)).head.nbytes,
+        "cube": QTable(rho=rho, half_size=25.0).head.nbytes,
+    }
+    assert grids == {"box": 8 * 5001 * 501, "cube": 8 * 2049**2}
+    table = {n: estimate_learner_memory(c, 10).parts["Q-table"] for n, c in (("box", box), ("cube", cube))}
+    saved = table["cube"] - table["box"]
+    assert saved == grids["cube"] - grids["box"]  # the same columns, the grid index differs

@@ -59,12 +59,12 @@ def knn_action(policy, x: np.ndarray, best_d: np.ndarray, best_i: np.ndarray, vo
 
 @numba.njit(**_INLINE)
 def mlp_action(policy, x: np.ndarray, h1: np.ndarray, h2: np.ndarray, logits) -> int:
-    """argmax of the ReLU network's logits at ``x / scale`` (ties: the lowest action);
+    """argmax of the ReLU network's logits at ``x / scale`` (per axis; ties: the lowest action);
     every sum accumulates from the bias in input order."""
     for j in range(h1.shape[0]):
         acc = policy.b1[j]
         for i in range(x.shape[0]):
-            acc += (x[i] / policy.scale) * policy.w1[i, j]
+            acc += (x[i] / policy.scale[i]) * policy.w1[i, j]
         h1[j] = acc if acc > 0.0 else 0.0
     for j in range(h2.shape[0]):
         acc = policy.b2[j]

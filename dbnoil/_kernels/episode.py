@@ -249,10 +249,10 @@ def goal_distance(world, x: np.ndarray) -> float:
 @numba.njit(**_INLINE)
 def classify(x: np.ndarray, step: int, world) -> int:
     """The stop rule of :func:`dbnoil.world.arena.classify` (which calls this): outside (a
-    coordinate beyond ``half_size`` of the centre, or not finite), then success (within
+    coordinate ``i`` beyond ``half_sizes[i]`` of the centre, or not finite), then success (within
     ``goal_radius`` of a goal), then lost (``max_steps`` reached)."""
     for i in range(x.shape[0]):
-        if not (abs(x[i] - world.center[i]) <= world.half_size):
+        if not (abs(x[i] - world.center[i]) <= world.half_sizes[i]):
             return OUTSIDE
     if goal_distance(world, x) <= world.goal_radius:
         return SUCCESS

@@ -55,8 +55,8 @@ def kernel_input(a: object, dtype: type = np.float64) -> np.ndarray:
 class WorldParams(NamedTuple):
     """The world of an episode (:class:`~dbnoil.config.WorldConfig`), in ``d`` dimensions.
 
-    goals: ``(G, d)`` the goal points; center ``(d,)`` and half_size: the arena is the
-    cube of that half side around the centre; goal_radius; max_steps; dt (s);
+    goals: ``(G, d)`` the goal points; center ``(d,)`` and half_sizes ``(d,)``: the arena
+    is the box of those half sides around the centre; goal_radius; max_steps; dt (s);
     directions: ``(A, d)`` where the actions move the learner (its actuators: the unit
     directions of :func:`dbnoil.world.actions.unit_directions`, rotated where
     ``learner.action_rotation`` says); current: ``(d,)`` a constant flow added to every
@@ -65,7 +65,7 @@ class WorldParams(NamedTuple):
 
     goals: np.ndarray
     center: np.ndarray
-    half_size: float
+    half_sizes: np.ndarray
     goal_radius: float
     max_steps: int
     dt: float
@@ -256,10 +256,10 @@ class PolicyParams(NamedTuple):
     """A cloned policy as its compiled episode loop takes it (:mod:`dbnoil.baselines.cloning`).
 
     kind: 0 k-nearest neighbours, 1 a ReLU network. kNN: points ``(N, d)`` the
-    demonstrated positions, labels ``(N,)`` their actions, k. Network: scale (positions
-    are divided by it), w1 ``(d, h)``, b1 ``(h,)``, w2 ``(h, h)``, b2 ``(h,)``, w3
-    ``(h, A)``, b3 ``(A,)``. n_actions ``A``. The fields of the other kind hold
-    ``(1, 1)``-shaped placeholders.
+    demonstrated positions, labels ``(N,)`` their actions, k. Network: scale ``(d,)``
+    (coordinate ``i`` of a position is divided by ``scale[i]``), w1 ``(d, h)``, b1
+    ``(h,)``, w2 ``(h, h)``, b2 ``(h,)``, w3 ``(h, A)``, b3 ``(A,)``. n_actions ``A``.
+    The fields of the other kind hold ``(1, 1)``-shaped placeholders.
     """
 
     kind: int
@@ -267,7 +267,7 @@ class PolicyParams(NamedTuple):
     labels: np.ndarray
     k: int
     n_actions: int
-    scale: float
+    scale: np.ndarray
     w1: np.ndarray
     b1: np.ndarray
     w2: np.ndarray

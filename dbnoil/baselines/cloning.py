@@ -14,7 +14,7 @@ is then the policy:
     between actions goes to the action of the nearest neighbour among them.
 ``"mlp"``
     A small ReLU network ``positions / L -> width -> width -> A`` (``L`` the arena's
-    half side), trained by full-batch Adam on the mean cross-entropy for ``epochs``
+    half sides, coordinate by coordinate), trained by full-batch Adam on the mean cross-entropy for ``epochs``
     epochs from a He-uniform start drawn with the given seed; it acts by the argmax
     of its logits (ties: the lower action). It is numpy, not torch, so that every
     reproduction has it and the same seed gives the same bits on every machine; the
@@ -246,7 +246,8 @@ class ClonedPolicy:
     n_actions:
         ``A``, the learner's actions.
     scale:
-        ``"mlp"``: positions are divided by it (the arena's half side).
+        ``"mlp"``: coordinate ``i`` of a position is divided by ``scale[i]`` (the arena's
+        half side along that axis, ``world.half_sizes``); one number divides every axis.
     weights:
         ``"mlp"``: ``(w1, b1, w2, b2, w3, b3)`` (empty for ``"knn"``).
     train_loss:
@@ -258,7 +259,7 @@ class ClonedPolicy:
     labels: np.ndarray
     k: int = 0
     n_actions: int = 8
-    scale: float = 1.0
+    scale: float | np.ndarray = 1.0
     weights: tuple[np.ndarray, ...] = field(default=(), repr=False)
     train_loss: float = math.nan
 
@@ -272,7 +273,9 @@ class ClonedPolicy:
             labels=np.ascontiguousarray(self.labels, dtype=np.int64),
             k=int(self.k),
             n_actions=int(self.n_actions),
-            scale=float(self.scale),
+            scale=np.ascontiguousarray(
+                np.broadcast_to(np.asarray(self.scale, dtype=np.float64), (self.points.shape[1],))
+            ),
             w1=np.ascontiguousarray(w[0], dtype=np.float64),
             b1=np.ascontiguousarray(w[1], dtype=np.float64),
             w2=np.ascontiguousarray(w[2], dtype=np.float64),
@@ -479,7 +482,7 @@ def fit_cloned_policy(
             raise ConfigError(f"{name} must be an integer in [1, {hi}], got {v!r}")
     if not (isinstance(learning_rate, (int, float)) and 0 < learning_rate <= 1):
         raise ConfigError(f"learning_rate must lie in (0, 1], got {learning_rate!r}")
-    scale = float(cfg.world.arena_half_size)
+    scale = readonly(np.array(cfg.world.half_sizes, dtype=np.float64))
     weights, loss = _train_mlp(
         points / scale,
         labels,

@@ -143,31 +143,40 @@ class GridMDP:
     def from_world(
         cls, world: WorldConfig | None = None, cell: float = 2.0, *, stay: bool = False
     ) -> GridMDP:
-        """The grid over the arena ``[-L, L]^2`` of ``world`` (default world if ``None``).
+        """The grid over the arena of ``world`` in the plane (default world if ``None``).
 
-        ``gx = gy = ceil(2L / cell)`` cells from the origin ``(-L, -L)`` (the last
-        row and column reach beyond ``L`` when ``cell`` does not divide ``2L``).
+        The arena is the box of half sides ``(L_x, L_y) = world.half_sizes`` around
+        ``world.arena_center`` ``(c_x, c_y)`` (``[-L, L]^2`` for the paper's square):
+        ``gx = ceil(2 L_x / cell)`` and ``gy = ceil(2 L_y / cell)`` square cells from the
+        origin ``(c_x - L_x, c_y - L_y)`` (the last row and column reach beyond the
+        arena when ``cell`` does not divide its side).
         The goal cells are those whose centre lies within ``world.goal_radius`` of
         ``world.goal``, plus the cell that contains the goal.
 
         Raises
         ------
         ConfigError
-            If ``cell`` is not a finite number ``> 0``.
+            If ``cell`` is not a finite number ``> 0``, or ``world`` is not a plane.
         """
         if world is None:
             world = WorldConfig()
         cell = finite_number("cell", cell, positive=True)
-        L = float(world.arena_half_size)
-        g = max(1, math.ceil(2.0 * L / cell - 1e-9))
-        origin = (-L, -L)
-        base = cls(shape=(g, g), cell=cell, origin=origin, goal_cells=(0,), stay=stay)
+        if world.dim != 2:
+            raise ConfigError(f"the IRL grid is defined for the plane (world.dim = {world.dim})")
+        Lx, Ly = (float(h) for h in world.half_sizes)
+        cx, cy = (float(c) for c in world.arena_center)
+        shape = (
+            max(1, math.ceil(2.0 * Lx / cell - 1e-9)),
+            max(1, math.ceil(2.0 * Ly / cell - 1e-9)),
+        )
+        origin = (cx - Lx, cy - Ly)
+        base = cls(shape=shape, cell=cell, origin=origin, goal_cells=(0,), stay=stay)
         centres = base.cell_centers()
         goal = np.asarray(world.goal, dtype=float)
         d = np.hypot(centres[:, 0] - goal[0], centres[:, 1] - goal[1])
         goals = set(np.flatnonzero(d <= world.goal_radius).tolist())
         goals.add(int(base.cell_of(goal[None, :])[0]))
-        return cls(shape=(g, g), cell=cell, origin=origin, goal_cells=tuple(goals), stay=stay)
+        return cls(shape=shape, cell=cell, origin=origin, goal_cells=tuple(goals), stay=stay)
 
     # ------------------------------------------------------------ queries
     @property

@@ -354,7 +354,7 @@ def compare_with_baselines(
             )
         starts = np.array([z[0] for z in tracks])
         center = np.asarray(world.arena_center, dtype=float)
-        bad = np.flatnonzero(np.any(np.abs(starts - center) > world.arena_half_size, axis=1))
+        bad = np.flatnonzero(np.any(np.abs(starts - center) > world.half_sizes, axis=1))
         if bad.size:
             raise DataFormatError(
                 f"held-out track {int(bad[0])} starts at {starts[bad[0]].tolist()}, outside "

@@ -95,7 +95,7 @@ def _walk(env: Any, start: np.ndarray, mode: str, gamma: float) -> tuple[float, 
             for a, u in enumerate(actuators):
                 v = np.ascontiguousarray(tables.speeds[m] * u + flow)
                 x1 = np.ascontiguousarray(x + dt * v)
-                inside = np.all(np.abs(x1 - base.world.arena_center) <= base.world.arena_half_size)
+                inside = np.all(np.abs(x1 - base.world.arena_center) <= base.world.half_sizes)
                 if not inside or np.linalg.norm(x1 - goal) <= base.world.goal_radius:
                     continue
                 pc = np.zeros(3)

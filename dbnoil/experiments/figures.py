@@ -204,8 +204,12 @@ def _qstar_panel(ax: Any, learner: Any, title: str) -> None:
     )
     g = learner.config.world.goal
     ax.plot(*g, marker="*", ms=16, color="gold", mec="k", label="fixed goal")
-    L = learner.config.world.arena_half_size
-    ax.set(xlim=(-L, L), ylim=(-L, L), aspect="equal", title=title, xlabel="x", ylabel="y")
+    world = learner.config.world
+    (cx, cy), (Lx, Ly) = world.arena_center[:2], world.half_sizes[:2]
+    ax.set(
+        xlim=(cx - Lx, cx + Lx), ylim=(cy - Ly, cy + Ly), aspect="equal", title=title,
+        xlabel="x", ylabel="y",
+    )
     ax.legend(fontsize=7, loc="upper right")
 
 

@@ -37,6 +37,7 @@ from dbnoil.expert.gng import GNGState
 from dbnoil.expert.online import OnlineState, fitted_config, statistics
 from dbnoil.expert.params import TrainingRecord
 from dbnoil.expert.vocabulary import fit_vocabulary, resolve_scale
+from dbnoil.world.arena import arena_words
 from dbnoil.world.from_data import world_fits, world_from_demonstrations
 
 __all__ = [
@@ -246,8 +247,8 @@ def _implied_world(demos: Any, cfg: Config, world: Any) -> WorldConfig:
                   np.concatenate(demos.positions).max(axis=0))  # fmt: skip
         raise ConfigError(
             f"the demonstrations (dt = {demos.dt:g} s, positions from {lo.tolist()} to "
-            f"{hi.tolist()}) do not fit in config.world (dt = {cfg.world.dt:g} s, the cube of "
-            f"half side {cfg.world.arena_half_size:g} around {list(cfg.world.arena_center)})"
+            f"{hi.tolist()}) do not fit in config.world (dt = {cfg.world.dt:g} s, the "
+            f"{arena_words(cfg.world)} around {list(cfg.world.arena_center)})"
         )
     return world_from_demonstrations(demos)
 

@@ -43,7 +43,7 @@ name                         dtype         shape     content
 ===========================  ============  ========  ==============================================
 ``expert/*``                 as an expert  as one    the embedded expert's arrays
 ``q/states``                 float (f8)    (S, d)    the recorded states ``s+``, in the arena
-                                                     ``[-L, L]^2`` (``world.arena_half_size``)
+                                                     (``world.half_sizes`` around the centre)
 ``q/values``                 float (f8)    (S, A)    finite; with the probabilistic update >= 0
                                                      and every row sums to 1 (within 1e-9)
 ``q/visits``                 int (i8)      (S,)      >= 0
@@ -336,9 +336,10 @@ def _parse_learner_file(header: dict[str, Any], arrays: dict[str, np.ndarray]) -
 
     # ---- the Q-table
     S = a["q/states"].shape[0]
-    half = config.world.arena_half_size
+    half = config.world.half_sizes
     center = np.asarray(config.world.arena_center, dtype=float)
-    arena = f"the arena (within {half:g} of {center.tolist()} on every axis)"
+    within = f"{half[0]:g}" if config.world.is_cube else str([float(h) for h in half])
+    arena = f"the arena (within {within} of {center.tolist()} on every axis)"
     if not np.all(np.isfinite(a["q/states"])):
         raise bad("invalid Q-table: q/states holds non-finite numbers")
     if not np.all(np.abs(a["q/states"] - center) <= half):
@@ -489,7 +490,7 @@ def load_learner(path: str | os.PathLike[str]) -> LearnerState:
     try:
         table = QTable.from_arrays(
             config.learner.rho,
-            config.world.arena_half_size,
+            config.world.half_sizes,
             initial_q_value(reward, 3**config.world.dim - 1),
             parts["q/states"],
             parts["q/values"],

@@ -24,12 +24,13 @@ pairs in the worst case)
     ``8 d + 8 A + 16`` bytes per column (position, action values, visits, the
     grid chain: 96 in the plane), times 3 for the doubling growth (old and new
     arrays coexist while it grows) for the columns and the ``T + 2`` the loop
-    reserves before each episode, plus the grid index ``8 (g + 1)^d`` with ``g``
-    the cells a side (:func:`dbnoil.learner.qtable.max_grid_cells`). The columns are at
-    most ``P + 2`` and at most the number of points at pairwise distance
+    reserves before each episode, plus the grid index ``8 prod_i g_i`` with ``g_i``
+    its cells along axis ``i`` (:func:`dbnoil.learner.qtable.grid_shape`). The columns
+    are at most ``P + 2`` and at most the number of points at pairwise distance
     ``> rho`` in the arena widened by one step: balls of radius ``rho / 2``
-    around them are disjoint, so at most ``(2 L' + rho)^d / (V_d (rho / 2)^d)``
-    with ``V_d`` the unit ball's volume.
+    around them are disjoint, so at most ``prod_i (2 L'_i + rho) / (V_d (rho / 2)^d)``
+    with ``L'_i`` the half side along axis ``i`` plus a step and ``V_d`` the unit
+    ball's volume.
 ``state-action pairs``
     Position, action, episode and activated cluster of every step, ``8 d + 17``
     bytes a pair (41 in the plane), twice (the lists and their concatenation).
@@ -121,9 +122,10 @@ def _qtable_columns(config: Config, pairs: int) -> int:
     w = config.world
     d = _dim(config)
     rho = config.learner.rho
-    half = w.arena_half_size + w.max_speed * w.dt  # the last step may leave the arena
+    # the last step may leave the arena
+    halves = [float(h) + w.max_speed * w.dt for h in w.half_sizes]
     ball = math.pi ** (d / 2) / math.gamma(d / 2 + 1) * (rho / 2) ** d
-    packing = (2 * half + rho) ** d / ball
+    packing = math.prod(2 * h + rho for h in halves) / ball
     return int(min(pairs + 2, math.ceil(packing)))
 
 
@@ -197,11 +199,9 @@ def estimate_learner_memory(
     pair_bytes = 8 * d + 17
     pairs = episodes * T
     columns = _qtable_columns(config, pairs)
-    side = getattr(qtable, "max_grid_cells", lambda _d: qtable.MAX_GRID_CELLS)(d)
-    cell = max(lc.rho, 2 * w.arena_half_size / side)
-    cells = min(math.ceil(2 * w.arena_half_size / cell), side) + 1
+    _, shape = qtable.grid_shape(w.half_sizes, lc.rho)
     # the loop reserves T + 2 free columns before every episode
-    table = 3 * column_bytes * max(columns + T + 2, 16) + 8 * cells**d
+    table = 3 * column_bytes * max(columns + T + 2, 16) + 8 * math.prod(shape.tolist())
     recent = episodes if lc.qstar_episodes is None else min(lc.qstar_episodes, episodes)
     qpairs = recent * T
     n = lc.qstar_max_nodes

@@ -267,7 +267,7 @@ class OILLearner:
         init = initial_q_value(self.reward, n_actions)
         self.table = QTable(
             rho=lc.rho,
-            half_size=self.config.world.arena_half_size,
+            half_size=self.config.world.half_sizes,
             init_value=init,
             dim=expert.dim,
             n_actions=n_actions,
@@ -710,7 +710,7 @@ class OILLearner:
             qs = self.qstar
             return QTable.from_arrays(
                 self.config.learner.rho,
-                self.config.world.arena_half_size,
+                self.config.world.half_sizes,
                 self.table.init_value,
                 qs.centers,
                 qs.values,
@@ -842,8 +842,8 @@ def default_config(expert: ExpertDBN) -> Config:
     cfg = Config()
     world = expert.world
     if world is not None and world != cfg.world:
-        # the IRL grid keeps the default arena's 25 cells a side
-        cell = 2 * world.arena_half_size / 25
+        # the IRL grid keeps the default arena's 25 cells along the arena's longest side
+        cell = 2 * float(world.half_sizes.max()) / 25
         cfg = Config(world=world, experiment=dataclasses.replace(cfg.experiment, irl_cell=cell))
     meta = expert.metadata.get("data_scale") if isinstance(expert.metadata, dict) else None
     if isinstance(meta, dict):

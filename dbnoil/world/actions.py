@@ -113,7 +113,7 @@ def goal_distance(world: WorldParams, x: np.ndarray) -> float:
 
 def classify_code(x: np.ndarray, step: int, world: WorldParams) -> int:
     """The stop rule (:func:`dbnoil.world.arena.classify`) as an outcome code, in numpy."""
-    if not np.all(np.abs(x - world.center) <= world.half_size):
+    if not np.all(np.abs(x - world.center) <= world.half_sizes):
         return OUTSIDE
     if goal_distance(world, x) <= world.goal_radius:
         return SUCCESS

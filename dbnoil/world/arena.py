@@ -3,8 +3,9 @@
 The paper's experiments (Section III-A and III-C) move an agent in a bounded plane
 towards a fixed goal G. An episode ends under the paper's *Stop condition*:
 
-* ``"outside"``: the agent left the arena, the cube ``[-L, L]^d`` around
-  ``arena_center`` (checked first);
+* ``"outside"``: the agent left the arena, the box of half sides
+  ``world.half_sizes`` around ``arena_center`` (the cube ``[-L, L]^d`` for one
+  ``arena_half_size``; checked first);
 * ``"success"``: the agent is within ``goal_radius`` of G (or of another goal point);
 * ``"lost"``: the step count reached ``max_steps``.
 
@@ -36,6 +37,7 @@ __all__ = [
     "OUTCOMES",
     "Outcome",
     "StartSampler",
+    "arena_words",
     "check_expert_world",
     "classify",
     "sample_starts",
@@ -49,7 +51,8 @@ Outcome = Literal["success", "outside", "lost"]
 #: (``"outside"`` before ``"success"`` before ``"lost"``).
 OUTCOMES: tuple[str, ...] = ("outside", "success", "lost")
 
-#: Starts are kept this fraction of ``arena_half_size`` away from the arena's edge.
+#: Starts are kept this fraction of the arena's half side away from its edge (on each
+#: axis, of that axis's half side).
 START_MARGIN_FRACTION = 0.01
 
 #: :func:`sample_starts` gives up after this many candidates per requested start
@@ -99,7 +102,7 @@ def world_params(
     return WorldParams(
         goals=np.array(world.goals, dtype=np.float64).reshape(-1, world.dim),
         center=np.array(world.arena_center, dtype=np.float64),
-        half_size=float(world.arena_half_size),
+        half_sizes=np.array(world.half_sizes, dtype=np.float64),
         goal_radius=float(world.goal_radius),
         max_steps=int(world.max_steps),
         dt=float(world.dt),
@@ -134,7 +137,7 @@ def validate_start(start: Any, world: WorldConfig, name: str = "start") -> np.nd
     start:
         ``world.dim`` coordinates.
     world:
-        The arena: every coordinate within ``arena_half_size`` of ``arena_center``.
+        The arena: every coordinate ``i`` within ``half_sizes[i]`` of ``arena_center[i]``.
     name:
         How error messages call the value.
 
@@ -145,9 +148,8 @@ def validate_start(start: Any, world: WorldConfig, name: str = "start") -> np.nd
     """
     point = _as_point(start, name, world.dim)
     if classify(point, 0, world) == "outside":
-        half = world.arena_half_size
         raise ConfigError(
-            f"{name} = {point.tolist()} lies outside the arena (the cube of half side {half:g} "
+            f"{name} = {point.tolist()} lies outside the arena (the {arena_words(world)} "
             f"around {list(world.arena_center)})"
         )
     return point
@@ -204,13 +206,12 @@ def check_expert_world(
         )
     pos = np.asarray(positions, dtype=float)
     center = np.asarray(world.arena_center, dtype=float)
-    half = world.arena_half_size
-    if pos.size and np.any(np.abs(pos - center) > half * (1 + 1e-9)):
+    if pos.size and np.any(np.abs(pos - center) > world.half_sizes * (1 + 1e-9)):
         lo, hi = pos.min(axis=0), pos.max(axis=0)
         raise ConfigError(
             f"{what}'s clusters lie from {np.round(lo, 6).tolist()} to "
-            f"{np.round(hi, 6).tolist()}, outside the world's arena (the box of half side "
-            f"world.arena_half_size = {half:g} around world.arena_center = {center.tolist()}); "
+            f"{np.round(hi, 6).tolist()}, outside the world's arena (the {arena_words(world)}, "
+            f"world.arena_half_size, around world.arena_center = {center.tolist()}); "
             "use the expert's own world (OILLearner(expert) or dbnoil.learner.oil.default_config)"
         )
 
@@ -230,7 +231,7 @@ def classify(position: Any, step: int, world: WorldConfig) -> str | None:
     Returns
     -------
     str or None
-        ``"outside"`` if any coordinate is farther than ``arena_half_size`` from the
+        ``"outside"`` if any coordinate ``i`` is farther than ``half_sizes[i]`` from the
         arena's centre (a non-finite position counts as outside), else ``"success"``
         if the distance to a goal is at most ``world.goal_radius``, else ``"lost"`` if
         ``step >= world.max_steps``, else ``None`` (the episode goes on). The arena's
@@ -274,7 +275,7 @@ def sample_starts(
     uniform direction. With ``world.start_points`` a candidate is one of them, chosen
     uniformly, moved uniformly within ``world.start_spread``. Candidates inside a goal disk,
     outside the arena shrunk by
-    ``START_MARGIN_FRACTION * arena_half_size`` on every side, or closer than
+    ``START_MARGIN_FRACTION * half_sizes[i]`` on the sides of each axis ``i``, or closer than
     ``min_separation`` to a start already accepted, are rejected.
 
     Parameters
@@ -341,7 +342,8 @@ class StartSampler:
         self._center = np.asarray(world.arena_center, dtype=np.float64)
         self._center_t = tuple(float(c) for c in world.arena_center)
         self._goals_t = tuple(tuple(float(c) for c in g) for g in world.goals)
-        self._bound = world.arena_half_size * (1.0 - START_MARGIN_FRACTION)
+        #: the start region's half sides, per axis
+        self._bound = world.half_sizes * (1.0 - START_MARGIN_FRACTION)
         # the shell around the one goal lies outside its disk when its inner radius does
         self._may_reach_goal = bool(
             world.start_points or world.extra_goals or world.start_radius[0] <= world.goal_radius
@@ -390,7 +392,7 @@ class StartSampler:
             )
             raise ConfigError(
                 f"could not place {n} start positions at least {min_separation} units apart "
-                f"{where} inside the arena (half side {self._bound:g} around "
+                f"{where} inside the arena (half sides {_fmt(self._bound)} around "
                 f"{list(world.arena_center)}): only {accepted} placed after {tried} "
                 "candidates. Lower n or min_separation, or widen the start region."
             )
@@ -408,13 +410,13 @@ class StartSampler:
         cos, sin = np.cos(angle), np.sin(angle)
         g0, g1 = float(self._goal[0]), float(self._goal[1])
         c0, c1 = self._center_t
-        bound = self._bound
+        b0, b1 = float(self._bound[0]), float(self._bound[1])
         r2 = self.world.goal_radius**2
         for i in range(size):
             r = radius[i]
             x = float(g0 + r * cos[i])
             y = float(g1 + r * sin[i])
-            if abs(x - c0) > bound or abs(y - c1) > bound:
+            if abs(x - c0) > b0 or abs(y - c1) > b1:
                 continue
             # squares as products: numpy's ** 2 is x * x, Python's float ** 2 is pow()
             if self._may_reach_goal and not all(
@@ -423,6 +425,18 @@ class StartSampler:
                 continue
             return x, y
         return None
+
+
+def _fmt(values: np.ndarray) -> str:
+    return "(" + ", ".join(f"{float(v):g}" for v in values) + ")"
+
+
+def arena_words(world: WorldConfig) -> str:
+    """How messages name the arena: ``"cube of half side 25"`` or ``"box of half sides
+    (500, 500, 8)"``."""
+    if world.is_cube:
+        return f"cube of half side {float(world.half_sizes[0]):g}"
+    return f"box of half sides {_fmt(world.half_sizes)}"
 
 
 def _farther_than_goals(points: np.ndarray, world: WorldConfig) -> np.ndarray:

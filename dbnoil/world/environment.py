@@ -133,13 +133,11 @@ class GoalTrackingEnv(gymnasium.Env):
         #: the agent whatever it commands.
         flow = config.learner.current if isinstance(config, Config) else ()
         self._flow = np.asarray(flow, dtype=np.float64) if flow else np.zeros(self.world.dim)
-        speed = float(self.world.max_speed)
-        reach = self.world.arena_half_size + speed * self.world.dt
-        self._view = float(reach)  # half-width of the rendered square
         center = np.asarray(self.world.arena_center, dtype=np.float64)
         vmax = self._velocity_bound()
-        reach = self.world.arena_half_size + vmax * self.world.dt
-        self._view = float(reach)
+        # per axis: the arena's half side and one step at the largest speed beyond it
+        reach = self.world.half_sizes + vmax * self.world.dt
+        self._view = float(reach.max())  # half-width of the rendered square
         low = np.concatenate([center - reach, np.full(d, -vmax)])
         high = np.concatenate([center + reach, np.full(d, vmax)])
         self.observation_space = spaces.Box(low, high, shape=(2 * d,), dtype=np.float64)
@@ -306,13 +304,13 @@ class GoalTrackingEnv(gymnasium.Env):
         xx, yy = np.meshgrid(centres, centres[::-1])
         image = np.empty((size, size, 3), dtype=np.uint8)
         image[:] = _OUTSIDE_RGB
-        half = self.world.arena_half_size
+        hx, hy = (float(h) for h in self.world.half_sizes)
         cx, cy = self.world.arena_center
         xx, yy = xx + cx, yy + cy
-        arena = (np.abs(xx - cx) <= half) & (np.abs(yy - cy) <= half)
+        arena = (np.abs(xx - cx) <= hx) & (np.abs(yy - cy) <= hy)
         image[arena] = _ARENA_RGB
         pixel = 2.0 * view / (size - 1)
-        edge = arena & ((np.abs(xx - cx) > half - pixel) | (np.abs(yy - cy) > half - pixel))
+        edge = arena & ((np.abs(xx - cx) > hx - pixel) | (np.abs(yy - cy) > hy - pixel))
         image[edge] = _BORDER_RGB
         goal_disk = np.zeros_like(arena)
         for gx, gy in self.world.goals:

@@ -12,7 +12,14 @@ from dbnoil.config import WorldConfig
 from dbnoil.data.trajectory import DemonstrationsWarning
 from dbnoil.errors import ConfigError, DataFormatError
 
-__all__ = ["MAX_GOAL_REGIONS", "STOP_FRACTION", "STOP_STEPS", "world_fits", "world_from_demonstrations"]
+__all__ = [
+    "FLAT_AXIS_FRACTION",
+    "MAX_GOAL_REGIONS",
+    "STOP_FRACTION",
+    "STOP_STEPS",
+    "world_fits",
+    "world_from_demonstrations",
+]
 
 #: :func:`world_from_demonstrations`: at most this many goal regions.
 MAX_GOAL_REGIONS = 20
@@ -31,6 +38,26 @@ def _ends_by_stopping(z: np.ndarray) -> bool:
     return median > 0 and bool(np.all(steps[-STOP_STEPS:] < STOP_FRACTION * median))
 
 
+#: :func:`world_from_demonstrations`: an axis along which the data do not move gets this
+#: fraction of the largest half side.
+FLAT_AXIS_FRACTION = 1e-6
+
+
+def _half_sides(
+    positions: list[np.ndarray], lo: np.ndarray, hi: np.ndarray, margin: float
+) -> np.ndarray:
+    """The arena's half side along each axis: the data's half extent times ``1 + margin``
+    plus the axis's typical step, at least ten typical steps, and for an axis along which
+    nothing moves :data:`FLAT_AXIS_FRACTION` of the largest (all at least ``1e-9``)."""
+    d = lo.shape[0]
+    moves = np.concatenate([np.abs(np.diff(z, axis=0)) for z in positions]).reshape(-1, d)
+    moves = moves[np.any(moves > 0, axis=1)]
+    pad = np.median(moves, axis=0) if moves.shape[0] else np.zeros(d)
+    halves = np.maximum(0.5 * (hi - lo) * (1.0 + margin) + pad, 10.0 * pad)
+    largest = max(float(halves.max()), 1e-9)
+    return np.maximum(halves, max(FLAT_AXIS_FRACTION * largest, 1e-9))
+
+
 def world_from_demonstrations(
     demos: Any,
     *,
@@ -43,14 +70,21 @@ def world_from_demonstrations(
     """The world that recorded demonstrations imply (issue 9's "a world from the data").
 
     * ``dt``: the demonstrations' sampling time (``demos.dt``);
-    * ``dim`` and the arena: the cube around the middle of the data's bounding box whose
-      half side is the box's largest half side times ``1 + margin``, plus one typical
-      step;
+    * ``dim`` and the arena: a box per axis (``arena_half_size`` one number per axis)
+      around the middle of the data's bounding box: along each axis ``i`` the data's
+      half extent times ``1 + margin`` plus the typical step along that axis (the median
+      ``|z_t+1,i - z_t,i|`` over the steps that move), and at least ten such steps. A
+      flight world's vertical extent follows the altitudes, not the horizontal spread: 25
+      flights spreading over about 1,000 km while they climb to 11 km get a box about
+      1,200 km wide and 13 km high, not a cube of +-600 km. An axis along which nothing moves (a
+      constant altitude column) gets a half side of ``1e-6`` of the largest one (any
+      motion along it leaves the arena, as the data never did);
     * starts: the demonstrations' first positions (``start_points``), spread by the
-      median distance between consecutive samples;
+      median distance between consecutive samples (the typical step), at most the
+      arena's smallest half side;
     * goal regions: the last positions, joined greedily into at most
-      :data:`MAX_GOAL_REGIONS` regions (an end within ``goal_join`` of the arena's half
-      side of a region's first end joins it); the goals are the regions' means and
+      :data:`MAX_GOAL_REGIONS` regions (an end within ``goal_join`` of the arena's largest
+      half side of a region's first end joins it); the goals are the regions' means and
       ``goal_radius`` the median distance of an end to its region's goal (at least one
       typical step), so that half the demonstrations end inside a goal disk. These
       goals are where the tracks happened to end (a recording's last hour, a vessel
@@ -85,8 +119,8 @@ def world_from_demonstrations(
     typical = float(np.median(moving)) if moving.size else 0.0
     fastest = float(moving.max()) / step_dt if moving.size else 1.0
     center = 0.5 * (lo + hi)
-    half = float(np.max(0.5 * (hi - lo))) * (1.0 + margin) + typical
-    half = max(half, 10 * typical, 1e-9)
+    halves = _half_sides(positions, lo, hi, margin)
+    half = float(halves.max())  # the largest half side: goal joins, the start shell
     if goals not in ("ends", "stops"):
         raise ConfigError(f"goals must be 'ends' or 'stops', got {goals!r}")
     ends = np.array([z[-1] for z in positions])
@@ -121,7 +155,7 @@ def world_from_demonstrations(
     durations = np.array([len(z) - 1 for z in positions], dtype=float)
     max_steps = max(math.ceil(time_factor * float(durations.max())), 1)
     return WorldConfig(
-        arena_half_size=half,
+        arena_half_size=tuple(float(h) for h in halves),
         goal=tuple(float(v) for v in centres[0]),
         goal_radius=radius,
         dt=step_dt,
@@ -132,7 +166,7 @@ def world_from_demonstrations(
         arena_center=tuple(float(v) for v in center),
         extra_goals=tuple(tuple(float(v) for v in g) for g in centres[1:]),
         start_points=tuple(tuple(float(v) for v in s) for s in starts),
-        start_spread=typical,
+        start_spread=min(typical, float(halves.min())),
     )
 
 
@@ -149,4 +183,4 @@ def world_fits(world: WorldConfig, demos: Any) -> bool:
     if allz.shape[1] != world.dim:
         return False
     center = np.asarray(world.arena_center)
-    return bool(np.all(np.abs(allz - center) <= world.arena_half_size))
+    return bool(np.all(np.abs(allz - center) <= world.half_sizes))

@@ -110,7 +110,7 @@ def to_minari(
                 truncations=trunc,
             )
         )
-    reach = w.arena_half_size + w.max_speed * w.dt
+    reach = w.half_sizes + w.max_speed * w.dt
     center = np.asarray(w.arena_center, dtype=np.float64)
     obs_space = spaces.Box(
         np.concatenate([center - reach, np.full(d, -np.inf)]),

@@ -69,8 +69,8 @@ DRIFT_CURRENT = (2.0 / 3.0, 0.0)
 #: The embodiment scenario's rotation of the learner's actuators (degrees).
 EMBODIMENT_DEGREES = 45.0
 
-#: Starts are kept this fraction of ``arena_half_size`` away from the arena's edge
-#: (as :func:`dbnoil.world.arena.sample_starts` does).
+#: Starts are kept this fraction of the arena's half side away from its edge, on each
+#: axis (as :func:`dbnoil.world.arena.sample_starts` does).
 _MARGIN_FRACTION = 0.01
 
 
@@ -188,9 +188,9 @@ def sample_region_starts(n: int, rng: SeedLike, world: WorldConfig, gap: float) 
 
     ``r_out`` is the training annulus's outer radius (``world.start_radius[1]``):
     no training episode (and no demonstration) starts there, so every start is at
-    least ``gap`` from each of theirs. Candidates are drawn uniformly in the arena
-    shrunk by 1% of ``arena_half_size`` on every side (as training starts are) and
-    kept when they lie in the region.
+    least ``gap`` from each of theirs. Candidates are drawn uniformly in the arena (a
+    box: each axis within its half side) shrunk by 1% of each axis's half side on its
+    sides (as training starts are) and kept when they lie in the region.
 
     Raises
     ------
@@ -205,11 +205,12 @@ def sample_region_starts(n: int, rng: SeedLike, world: WorldConfig, gap: float) 
     gen = as_generator(rng)
     goal = np.asarray(world.goal, dtype=float)
     center = np.asarray(getattr(world, "arena_center", (0.0, 0.0)), dtype=float)
-    bound = world.arena_half_size * (1.0 - _MARGIN_FRACTION)
+    bound = world.half_sizes * (1.0 - _MARGIN_FRACTION)  # per axis
     inner = region_inner_radius(world, gap)
     # the region's share of the arena, estimated on a fixed grid: refuse an empty region
     xx, yy = np.meshgrid(
-        np.linspace(-bound, bound, 201) + center[0], np.linspace(-bound, bound, 201) + center[1]
+        np.linspace(-bound[0], bound[0], 201) + center[0],
+        np.linspace(-bound[1], bound[1], 201) + center[1],
     )
     share = float(np.mean(np.hypot(xx - goal[0], yy - goal[1]) > inner))
     if share < 1e-3:

@@ -293,7 +293,7 @@ def teacher_paths(starts: Any, config: Config | None = None) -> list[np.ndarray]
         for i, p in zip(active, xa, strict=True):
             paths[i].append(p.copy())
         # the stop rule of dbnoil.world.arena.classify: outside, then success, then lost
-        outside = ~np.all(np.abs(xa - center) <= world.arena_half_size, axis=1)
+        outside = ~np.all(np.abs(xa - center) <= world.half_sizes, axis=1)
         diff = xa[:, None, :] - goals[None, :, :]
         sq = np.zeros(diff.shape[:2])
         for j in range(diff.shape[2]):  # squares added in coordinate order

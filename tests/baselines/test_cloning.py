@@ -78,6 +78,23 @@ def test_compiled_episode_is_the_reference_bit_for_bit(expert, kind) -> None:
         np.testing.assert_array_equal(policy.act(path[:-1]), acts)
 
 
+def test_the_network_scales_each_axis_by_the_box_and_the_kernel_follows(expert) -> None:
+    box = Config().with_updates(world={"arena_half_size": [40.0, 17.0]})
+    demos = simulate_demonstrations(15, seed=3)
+    policy = fit_cloned_policy(demos, box, kind="mlp", width=8, epochs=40, seed=1)
+    assert policy.scale.tolist() == [40.0, 17.0]
+    same = fit_cloned_policy(demos, Config(), kind="mlp", width=8, epochs=40, seed=1)
+    assert not np.array_equal(same.weights[0], policy.weights[0])  # other inputs, other net
+    starts = sample_starts(12, np.random.default_rng(5), box.world)
+    fast = policy.evaluate(expert, box, starts)
+    ref = policy.evaluate(expert, box, starts, method="reference")
+    assert list(fast.outcomes) == list(ref.outcomes)
+    for a, b in zip(fast.trajectories, ref.trajectories, strict=True):
+        np.testing.assert_array_equal(a, b)
+    for path, acts in zip(fast.trajectories, fast.actions, strict=True):
+        np.testing.assert_array_equal(policy.act(path[:-1]), acts)
+
+
 def test_knn_on_the_teachers_demonstrations_reaches_the_goal(expert) -> None:
     cfg = Config()
     policy = fit_cloned_policy(simulate_demonstrations(60, seed=0), cfg, kind="knn", k=5)

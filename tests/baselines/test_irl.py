@@ -256,6 +256,29 @@ def test_grid_index_agrees_with_the_episode_kernel(cell: float) -> None:
     np.testing.assert_allclose(centres[g] - centres[0], [cell, 0.0])
 
 
+def test_the_grid_of_a_box_world_follows_each_axis_around_its_centre() -> None:
+    world = WorldConfig(arena_half_size=(25.0, 10.0), arena_center=(3.0, -2.0), goal=(5.0, -1.0))
+    mdp = GridMDP.from_world(world, cell=2.0)
+    assert mdp.shape == (25, 10) and mdp.origin == (-22.0, -12.0)  # the cube would be (25, 25)
+    centres = mdp.cell_centers()
+    assert np.all(np.abs(centres - np.array(world.arena_center)) < world.half_sizes)
+    assert mdp.goal_cells == (int(mdp.cell_of([5.0, -1.0])),)
+    from dbnoil._kernels.episode import cell_of as kernel_cell_of
+
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-1.2, 1.2, (400, 2)) * world.half_sizes + np.array(world.arena_center)
+    origin = np.asarray(mdp.origin, dtype=float)
+    want = [kernel_cell_of(x, y, origin, 2.0, 25, 10) for x, y in pts]
+    np.testing.assert_array_equal(mdp.cell_of(pts), want)
+    demos = dbnoil.simulate_demonstrations(6, seed=0, config=Config(world=world))
+    paths = demonstrations_to_cells(demos, mdp)
+    assert all(mdp.goal_mask[p[-1]] for p in paths)
+    spec = irl_reward_spec(maxent_irl(mdp, paths, iterations=3))
+    assert tuple(spec.grid_shape) == (25, 10) and tuple(spec.grid_origin) == (-22.0, -12.0)
+    with pytest.raises(ConfigError, match="plane"):
+        GridMDP.from_world(WorldConfig(dim=3), cell=2.0)
+
+
 def test_goal_cells_of_the_world() -> None:
     world = WorldConfig()
     mdp2 = GridMDP.from_world(world, cell=2.0)

@@ -41,6 +41,34 @@ def test_compiled_loop_equals_the_numpy_reference(expert, reward, reading) -> No
         np.testing.assert_array_equal(a, b)
 
 
+#: Wide along x, narrow along y (the expert's clusters lie within 16.2 of the goal).
+BOX_WORLD = {"arena_half_size": [40.0, 17.0]}
+
+
+@pytest.mark.parametrize("reward", ["imitation", "sparse"])
+def test_compiled_loop_equals_the_numpy_reference_on_a_box_world(expert, reward) -> None:
+    cfg = Config().with_updates(world=BOX_WORLD, learner={"policy": "global"})
+    fast = OILLearner(expert, cfg, seed=4, reward=REWARDS[reward]).learn(25)
+    ref = OILLearner(expert, cfg, seed=4, reward=REWARDS[reward], method="reference").learn(25)
+    assert fast.table.shape.tolist() == [28, 13]  # rho = 3: 80 / 3 and 34 / 3 cells, a border
+    np.testing.assert_array_equal(fast.q_table, ref.q_table)
+    np.testing.assert_array_equal(fast.state_positions, ref.state_positions)
+    for col in ("outcome", "n_actions", "p_dot", "p_ddot", "r_hat", "return"):
+        np.testing.assert_array_equal(fast.log[col], ref.log[col])
+    for a, b in zip(fast._all_pairs(), ref._all_pairs(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    ev_f = fast.evaluate(30, seed=2, epsilon=1.0)  # random walks reach every border
+    ref.method = "reference"
+    ev_r = ref.evaluate(30, seed=2, epsilon=1.0)
+    np.testing.assert_array_equal(ev_f.outcomes, ev_r.outcomes)
+    for a, b in zip(ev_f.trajectories, ev_r.trajectories, strict=True):
+        np.testing.assert_array_equal(a, b)
+    ends = np.array([t[-1] for t, o in zip(ev_f.trajectories, ev_f.outcomes, strict=True)
+                     if o == "outside"])  # fmt: skip
+    assert ends.size and np.all(np.any(np.abs(ends) > [40.0, 17.0], axis=1))
+    assert np.any(np.abs(ends[:, 1]) < 40.0) and np.any(np.abs(ends[:, 1]) > 17.0)  # the box's side
+
+
 def test_diagnostics_bound_the_chosen_cost(expert) -> None:
     lrn = OILLearner(expert, seed=1).learn(60)
     ev = lrn.evaluate(8, seed=3, diagnostics=True)

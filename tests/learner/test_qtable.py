@@ -10,7 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dbnoil.errors import ConfigError, ModelFormatError
-from dbnoil.learner.qtable import MAX_GRID_CELLS, QTable
+from dbnoil.learner.qtable import (
+    MAX_GRID_CELLS,
+    MAX_GRID_TOTAL,
+    QTable,
+    grid_shape,
+    max_grid_cells,
+)
 
 GRID_LIMIT = (MAX_GRID_CELLS + 1) ** 2
 
@@ -127,3 +133,87 @@ def test_bad_rho_and_half_size_are_config_errors(field, value) -> None:
     kwargs = {"rho": 1.0, "half_size": 25.0, field: value}
     with pytest.raises(ConfigError, match=field):
         QTable(**kwargs)
+
+
+# --------------------------------------------------------------------------- a box of cells
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.integers(1, 3),
+    st.floats(1e-3, 1e6),
+    st.floats(1e-9, 1e3),
+)
+def test_a_cube_keeps_the_previous_grid_bit_for_bit(d, half, rho) -> None:
+    """For a cube, the grid of the per-axis rule is the previous closed form's."""
+    side = max_grid_cells(d)
+    cell_then = max(rho, 2 * half / side)
+    cells_then = min(math.ceil(2 * half / cell_then), side) + 1
+    cell, shape = grid_shape([half] * d, rho)
+    assert cell == cell_then and shape.tolist() == [cells_then] * d
+    table = QTable(rho=rho, half_size=half, dim=d)
+    assert table.cell == cell_then and table.shape.tolist() == [cells_then] * d
+    np.testing.assert_array_equal(table.origin, np.zeros(d) - half)
+
+
+def _product(spans: np.ndarray, cell: float) -> int:
+    return math.prod(math.ceil(s / cell) + 1 for s in spans.tolist())
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(st.floats(1e-3, 1e6), min_size=1, max_size=3),
+    st.floats(1e-9, 1e3),
+)
+def test_a_box_has_cubic_cells_and_the_cap_applies_to_their_product(halves, rho) -> None:
+    h = np.array(halves)
+    cell, shape = grid_shape(h, rho)
+    assert cell >= rho and int(np.prod(shape)) <= MAX_GRID_TOTAL
+    # the cells before the border cell span the box along each axis (up to rounding)
+    assert np.all((shape - 1) * cell >= 2 * h * (1 - 1e-9))
+    if cell > rho:
+        # capped: the smallest cell that fits, no cell a little finer does
+        assert _product(2 * h, cell * (1 - 1e-9)) > MAX_GRID_TOTAL
+    else:
+        assert shape.tolist() == [math.ceil(2 * x / rho) + 1 for x in h]  # rho itself fits
+
+
+def test_a_box_table_has_its_own_cells_along_each_axis_and_stays_exact() -> None:
+    table = QTable(rho=1.0, half_size=(25.0, 10.0), center=(3.0, -2.0))
+    assert table.shape.tolist() == [51, 21] and table.head.size == 51 * 21
+    np.testing.assert_array_equal(table.origin, [-22.0, -12.0])
+    flat = QTable(rho=1e-3, half_size=(600.0, 600.0, 6.0), dim=3, n_actions=26)
+    assert flat.shape.tolist() == [701, 701, 8] and flat.head.size <= MAX_GRID_TOTAL
+    # the cube of 600 would get max_grid_cells(3) = 160 cells a side: 7.5 units each
+    assert flat.cell < 2 * 600.0 / max_grid_cells(3)
+    rng = np.random.default_rng(7)
+    for t, spread in ((table, np.array([27.0, 12.0])), (flat, np.array([610.0, 610.0, 7.0]))):
+        pts = rng.uniform(-1, 1, (300, t.dim)) * spread + (0 if t is flat else np.array([3.0, -2.0]))
+        pts = np.concatenate([pts, pts[:40] + rng.normal(0, 0.4 * t.rho, (40, t.dim))])
+        ref: list[np.ndarray] = []
+        for p in pts:
+            k = t.lookup_or_add(p)
+            d = [float(np.linalg.norm(p - q)) for q in ref]
+            if not d or min(d) > t.rho:
+                assert k == len(ref)
+                ref.append(p)
+            else:
+                assert math.isclose(d[k], min(d), rel_tol=0, abs_tol=1e-12)
+        np.testing.assert_array_equal(t.state_positions, np.array(ref))
+        back = QTable.from_arrays(t.rho, t.half_sizes, t.init_value, **t.arrays(), center=t.center)
+        assert back.shape.tolist() == t.shape.tolist()
+        for p in rng.uniform(-1.2, 1.2, (50, t.dim)) * spread:
+            dist = np.linalg.norm(t.state_positions - p, axis=1)
+            assert back.nearest(p)[0] == t.nearest(p)[0] and math.isclose(
+                t.nearest(p)[1], dist.min(), rel_tol=1e-12
+            )
+
+
+@pytest.mark.parametrize(
+    "value", [(25.0,), (25.0, 10.0, 5.0), (25.0, 0.0), (25.0, math.inf), (25.0, True), ("1", 2.0)]
+)
+def test_bad_half_sizes_are_config_errors(value) -> None:
+    with pytest.raises(ConfigError, match="half_size"):
+        QTable(rho=1.0, half_size=value)
+    with pytest.raises(ConfigError, match="half_sizes"):
+        grid_shape(np.array([1.0, 2.0, 3.0, 4.0]), 1.0)

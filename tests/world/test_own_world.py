@@ -114,3 +114,63 @@ def test_goals_only_where_tracks_end_by_stopping() -> None:
     assert none.goals == world_from_demonstrations(demos[4:]).goals
     with pytest.raises(ConfigError, match="goals"):
         world_from_demonstrations(demos, goals="last")
+
+
+# ----------------------------------------------------------------- a box per axis
+def _flights(tmp_path) -> Demonstrations:
+    from tests.data.synthetic_tracks import flights_csv
+
+    path = flights_csv(tmp_path / "flights.csv", n=25)
+    return Demonstrations.load(
+        path, id_column="flight", position_columns="lon,lat,alt_m", coordinates="lonlat"
+    )
+
+
+def test_a_flight_world_is_a_box_whose_height_follows_the_altitudes(tmp_path) -> None:
+    """25 flights over about 1,000 km climbing to 11 km: not a cube of +-600 km."""
+    from dbnoil.learner.environment import LearnerActionsEnv
+    from dbnoil.world.arena import START_MARGIN_FRACTION, sample_starts
+
+    demos = _flights(tmp_path)
+    w = world_from_demonstrations(demos)
+    allz = np.concatenate(demos.positions)
+    lo, hi = allz.min(axis=0), allz.max(axis=0)
+    assert w.dim == 3 and not w.is_cube
+    np.testing.assert_allclose(w.arena_center, 0.5 * (lo + hi))
+    assert np.all(np.abs(allz - np.array(w.arena_center)) <= w.half_sizes)
+    # each axis: half its extent times 1 + margin, plus the typical step along it
+    moves = np.concatenate([np.abs(np.diff(z, axis=0)) for z in demos.positions])
+    pad = np.median(moves[np.any(moves > 0, axis=1)], axis=0)
+    np.testing.assert_allclose(w.half_sizes, 0.5 * (hi - lo) * 1.1 + pad, rtol=1e-12)
+    assert w.arena_center[2] == 5500.0 and pad[2] == 540.0  # a climb of 9 m/s, a fix a minute
+    assert w.half_sizes[2] == pytest.approx(6590.0)  # -1.09 to 12.09 km of altitude
+    assert min(w.half_sizes[:2]) > 500_000.0  # the horizontal spread stays horizontal
+    starts = sample_starts(200, 0, w)
+    assert np.all(np.abs(starts - np.array(w.arena_center)) <= w.half_sizes * (1 - START_MARGIN_FRACTION))
+    assert w.start_spread <= w.half_sizes.min()
+    # the expert carries the box; its learner and environment use it
+    expert = dbnoil.fit_expert(demos, seed=0)
+    assert expert.world == w
+    expert.save(tmp_path / "flights.npz")
+    assert dbnoil.ExpertDBN.load(tmp_path / "flights.npz").world == w
+    env = LearnerActionsEnv(expert)
+    reach = w.half_sizes + env._velocity_bound() * w.dt
+    np.testing.assert_allclose(env.observation_space.high[:3], np.array(w.arena_center) + reach)
+    lrn = OILLearner(expert, seed=0).learn(3)
+    assert lrn.table.shape[2] < lrn.table.shape[0] // 10  # few cells high, many wide
+    lrn.save(tmp_path / "learner.npz")
+    assert OILLearner.load(tmp_path / "learner.npz").config.world == w
+
+
+def test_an_axis_the_data_never_move_along_is_a_thin_slab() -> None:
+    from dbnoil.world.arena import sample_starts
+    from dbnoil.world.from_data import FLAT_AXIS_FRACTION
+
+    x = np.arange(30.0)[:, None] * np.array([2.0, 0.0]) + np.array([0.0, 7.0])
+    demos = Demonstrations.from_arrays([x, x + np.array([5.0, 0.0])], dt=1.0)
+    w = world_from_demonstrations(demos)
+    assert w.arena_center[1] == 7.0
+    assert w.half_sizes[1] == FLAT_AXIS_FRACTION * w.half_sizes[0]
+    assert world_fits(w, demos)
+    starts = sample_starts(20, 0, w)  # spread at most the slab's half side: starts still drawn
+    assert np.all(np.abs(starts[:, 1] - 7.0) <= w.half_sizes[1])

@@ -8,16 +8,21 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import dbnoil  # noqa: F401  (registers dbnoil/GoalTracking-v0)
+from dbnoil._kernels import episode as K
 from dbnoil.config import Config, WorldConfig
 from dbnoil.errors import ConfigError
+from dbnoil.world.actions import classify_code
 from dbnoil.world.arena import (
     START_MARGIN_FRACTION,
     StartSampler,
     classify,
     sample_starts,
     validate_start,
+    world_params,
 )
 from dbnoil.world.environment import GoalTrackingEnv
 
@@ -450,3 +455,79 @@ def test_reset_draws_sample_starts_start_from_np_random() -> None:
     env.world = WorldConfig(goal=(5.0, 5.0))
     obs, _ = env.reset()
     assert obs[:2].tobytes() == sample_starts(1, rng, env.world)[0].tobytes()
+
+
+# --------------------------------------------------------------------------- a box per axis
+#: Wide along x, narrow along y, off the origin: inside the cube of the largest half side
+#: is not inside the box.
+BOX = WorldConfig(arena_half_size=(25.0, 10.0), arena_center=(3.0, -2.0), goal=(3.0, -2.0))
+
+
+def test_the_outside_test_follows_each_axis() -> None:
+    assert BOX.half_sizes.tolist() == [25.0, 10.0]
+    assert classify((27.0, -2.0), 3, BOX) is None  # 24 from the centre along x
+    assert classify((3.0, 8.0), 3, BOX) is None  # the border along y is inside
+    assert classify((3.0, np.nextafter(8.0, np.inf)), 3, BOX) == "outside"
+    assert classify((3.0, 9.0), 3, BOX) == "outside"  # 11 > 10 along y (inside the cube of 25)
+    assert classify((29.0, -2.0), 3, BOX) == "outside"
+    with pytest.raises(ConfigError, match=r"box of half sides \(25, 10\)"):
+        validate_start((3.0, 9.0), BOX)
+
+
+@settings(max_examples=200, deadline=None)  # the first call compiles the kernel
+@given(
+    st.lists(st.floats(0.5, 50.0), min_size=3, max_size=3),
+    st.lists(st.floats(-80.0, 80.0), min_size=3, max_size=3),
+    st.integers(1, 3),
+)
+def test_compiled_outside_test_equals_its_numpy_twin_on_box_worlds(halves, point, d) -> None:
+    world = WorldConfig(
+        dim=d, arena_half_size=tuple(halves[:d]), start_radius=(0.0, 0.4), goal_radius=0.1
+    )
+    params = world_params(world)
+    x = np.array(point[:d])
+    code = classify_code(x, 0, params)
+    assert K.classify(x, 0, params) == code
+    inside = all(abs(x[i]) <= halves[i] for i in range(d))
+    assert (code != 3) == inside  # 3: outside
+
+
+def test_starts_are_sampled_inside_the_box_along_each_axis() -> None:
+    world = WorldConfig(arena_half_size=(25.0, 10.0), start_radius=(12.0, 22.0))
+    starts = sample_starts(400, 0, world)
+    bound = world.half_sizes * (1 - START_MARGIN_FRACTION)
+    assert np.all(np.abs(starts) <= bound)
+    assert np.abs(starts[:, 1]).max() > 9.0 and np.abs(starts[:, 0]).max() > 20.0  # all of the box
+    # one start at a time (the plane's fast path) keeps the same bound and the same bits
+    sampler, gen, ref = StartSampler(world), np.random.default_rng(5), np.random.default_rng(5)
+    for _ in range(50):
+        one = sampler(1, gen)
+        np.testing.assert_array_equal(one, sample_starts(1, ref, world))
+        assert np.all(np.abs(one) <= bound)
+    box3 = WorldConfig(dim=3, arena_half_size=(20.0, 20.0, 2.0), start_radius=(0.0, 15.0))
+    starts3 = sample_starts(300, 1, box3)
+    assert np.abs(starts3[:, 2]).max() <= 2.0 * (1 - START_MARGIN_FRACTION)
+    assert np.abs(starts3[:, :2]).max() > 10.0
+
+
+def test_the_spaces_and_the_picture_of_a_box_world_follow_each_axis() -> None:
+    env = GoalTrackingEnv(BOX, render_mode="rgb_array")
+    reach = np.array([25.0, 10.0]) + BOX.max_speed * BOX.dt
+    np.testing.assert_array_equal(env.observation_space.low[:2], np.array(BOX.arena_center) - reach)
+    np.testing.assert_array_equal(env.observation_space.high[:2], np.array(BOX.arena_center) + reach)
+    obs, _ = env.reset(options={"start": (27.0, 7.5)})  # inside: 24 and 9.5 from the centre
+    obs, *_, info = env.step(np.array([0.0, 1.0]))  # 2 units north: 11.5 > 10
+    assert info["outcome"] == "outside" and obs in env.observation_space
+    picture = env.render()
+    scale = (env.render_size - 1) / (2 * float(reach.max()))  # the square view of the widest axis
+
+    def pixel(x: float, y: float) -> np.ndarray:
+        col = round((x - 3.0 + reach.max()) * scale)
+        row = round((reach.max() - (y + 2.0)) * scale)
+        return picture[row, col]
+
+    white, grey = (255, 255, 255), tuple(pixel(3.0 + 26.5, -2.0 + 11.5))
+    assert tuple(pixel(3.0 + 20.0, -2.0 + 5.0)) == white  # inside the box
+    assert tuple(pixel(3.0 + 5.0, -2.0 + 12.0)) == grey != white  # inside the cube, not the box
+    env3 = GoalTrackingEnv(WorldConfig(dim=3, arena_half_size=(20.0, 20.0, 2.0), start_radius=(0.0, 15.0)))
+    np.testing.assert_array_equal(env3.observation_space.high[:3], [22.0, 22.0, 4.0])
