@@ -120,12 +120,12 @@ def test_the_harbour_export_fits_with_lonlat_and_fig2_lies_in_its_world(tmp_path
     expert = dbnoil.ExpertDBN.load(model)
     assert expert.metadata["projection"]["kind"] == "azimuthal_equidistant"
     world = expert.world
-    center, half = np.asarray(world.arena_center), world.arena_half_size
+    center, half = np.asarray(world.arena_center), world.half_sizes
     fig = plot_fig2(expert)
     for ax in fig.axes[:3]:  # the three spatial panels
         (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
-        assert center[0] - half <= x0 < x1 <= center[0] + half, (x0, x1)
-        assert center[1] - half <= y0 < y1 <= center[1] + half, (y0, y1)
+        assert center[0] - half[0] <= x0 < x1 <= center[0] + half[0], (x0, x1)
+        assert center[1] - half[1] <= y0 < y1 <= center[1] + half[1], (y0, y1)
         assert ax.get_xlabel() == "x (m)"
 
 

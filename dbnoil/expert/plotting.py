@@ -593,10 +593,17 @@ def plot_fig2(
     ys = np.array([a.get_ylim() for a in spatial])
     cx, cy = 0.5 * (xs.min() + xs.max()), 0.5 * (ys.min() + ys.max())
     half = 0.5 * max(xs.max() - xs.min(), ys.max() - ys.min())
+    view = [[cx - half, cx + half], [cy - half, cy + half]]
+    world = _world(expert)
+    if world is not None:  # the square, clipped to the world's arena (a box per axis)
+        for i, (c, h) in enumerate(zip(world.arena_center[:2], world.half_sizes[:2], strict=False)):
+            lo, hi = max(view[i][0], c - h), min(view[i][1], c + h)
+            if lo < hi:
+                view[i] = [lo, hi]
     for a in spatial:
         a.set_aspect("equal", adjustable="box")
-        a.set_xlim(cx - half, cx + half)
-        a.set_ylim(cy - half, cy + half)
+        a.set_xlim(*view[0])
+        a.set_ylim(*view[1])
     training = getattr(expert, "training", None)
     source = (
         f"fitted on {training.lengths.size} demonstrations"
