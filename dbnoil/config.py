@@ -42,8 +42,8 @@ memory, overflow a float or divide by zero:
   and ``experiment.irl_cell`` at least :data:`MIN_LENGTH` (1e-12 units), since they
   divide;
 * seeds are at most ``2**63 - 1``;
-* across sections, the IRL grid (``(2 arena_half_size / irl_cell)^2`` cells) has at
-  most :data:`MAX_IRL_CELLS` cells.
+* across sections, the IRL grid (``ceil(2 L_x / irl_cell) ceil(2 L_y / irl_cell)``
+  cells, ``L`` the arena's half sides) has at most :data:`MAX_IRL_CELLS` cells.
 
 Numbers that do not fit a float (an integer of 400 digits in a float field) and
 integers too long to print are refused with the same :class:`ConfigError`, never
@@ -62,12 +62,15 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
+import numpy as np
+
 from dbnoil._core.bounds import (
     MAX_COUNT,
     MAX_LENGTH,
     MAX_MAGNITUDE,
     Bound,
     Choice,
+    HalfSizes,
     Integer,
     Number,
     Numbers,
@@ -110,6 +113,7 @@ __all__ = [
     "VocabularyConfig",
     "WorldConfig",
     "check_fields",
+    "irl_grid_sides",
     "load_config",
     "parse_config",
 ]
@@ -140,8 +144,15 @@ MIN_COST_SCALE = 1e-6
 MAX_SEED = 2**63 - 1
 #: ``teacher.swirl`` (degrees): at 90 the teacher would circle the goal forever.
 MAX_SWIRL = 89.0
-#: The IRL grid's cells, ``ceil(2 arena_half_size / irl_cell)^2``.
+#: The IRL grid's cells, ``ceil(2 L_x / irl_cell) ceil(2 L_y / irl_cell)`` (:func:`irl_grid_sides`).
 MAX_IRL_CELLS = 10**6
+
+
+def _show_half(half: float | tuple[float, ...]) -> str:
+    """An arena's half side as the config holds it: ``25`` or ``(500, 500, 8)``."""
+    if isinstance(half, float):
+        return f"{half:g}"
+    return "(" + ", ".join(f"{h:g}" for h in half) + ")"
 
 
 @dataclass(frozen=True)
@@ -151,8 +162,12 @@ class WorldConfig(Section):
     Attributes
     ----------
     arena_half_size:
-        The arena is the square ``[-L, L]^2`` (units). Leaving it ends an episode as
-        ``"outside"``.
+        The arena's half side ``L`` (units): one number for the square ``[-L, L]^2``
+        (the cube ``[-L, L]^d``) around ``arena_center``, or ``dim`` numbers
+        ``(L_1, ..., L_d)`` for the box ``[-L_1, L_1] x ... x [-L_d, L_d]`` (a world from
+        recorded flights is hundreds of km wide and a few km high). ``dim`` equal numbers
+        are stored as the one number: one arena, one spelling. Every consumer reads
+        :attr:`half_sizes`. Leaving the arena ends an episode as ``"outside"``.
     goal:
         The fixed goal G (units).
     goal_radius:
@@ -170,7 +185,8 @@ class WorldConfig(Section):
         ``start_points`` are given.
     dim:
         Dimension ``d`` of positions: 1, 2 (the paper's plane) or 3. The arena is the
-        cube ``[-L, L]^d`` around ``arena_center``; the learner has ``3^d - 1`` actions.
+        box of :attr:`half_sizes` around ``arena_center`` (the cube ``[-L, L]^d`` for one
+        ``arena_half_size``); the learner has ``3^d - 1`` actions.
     arena_center:
         Centre of the arena (the origin by default). A zero point of another length
         means the origin in ``dim`` dimensions.
@@ -194,11 +210,14 @@ class WorldConfig(Section):
     Traceback (most recent call last):
     ...
     dbnoil.errors.ConfigError: world.dt must be a finite number in [1e-06, 1e+06], got 0.0
+    >>> box = WorldConfig(dim=3, arena_half_size=(500.0, 500.0, 8.0), start_radius=(0.0, 5.0))
+    >>> box.half_sizes.tolist(), box.is_cube, WorldConfig(arena_half_size=(30, 30)).arena_half_size
+    ([500.0, 500.0, 8.0], False, 30.0)
     """
 
     SECTION: ClassVar[str] = "world"
 
-    arena_half_size: float = bounded(25.0, Positive(MAX_LENGTH))
+    arena_half_size: float | tuple[float, ...] = bounded(25.0, HalfSizes())
     goal: tuple[float, ...] | None = bounded(None, Point(origin=True))
     goal_radius: float = bounded(1.5, Positive(MAX_LENGTH))
     dt: float = bounded(0.5, Positive(MAX_DT, minimum=MIN_DT))
@@ -212,18 +231,25 @@ class WorldConfig(Section):
     start_spread: float = bounded(0.0, Positive(MAX_LENGTH, allow_zero=True))
 
     def _relations(self) -> None:
-        L = self.arena_half_size
+        half = self.arena_half_size
+        halves = np.full(self.dim, half) if isinstance(half, float) else np.array(half)
+        halves.setflags(write=False)
+        object.__setattr__(self, "_half_sizes", halves)
+        Ls = tuple(float(v) for v in halves)
         c = self.arena_center
         for name, pts in (("goal", (self.goal,)), ("extra_goals", self.extra_goals)):
             for g in pts:
-                if any(abs(gi - ci) >= L for gi, ci in zip(g, c, strict=True)):
+                if any(abs(gi - ci) >= L for gi, ci, L in zip(g, c, Ls, strict=True)):
                     raise ConfigError(
                         f"world.{name} must lie inside the arena (each coordinate within "
-                        f"arena_half_size = {L:g} of arena_center {list(c)!r}), got {list(g)!r}"
+                        f"arena_half_size = {_show_half(half)} of arena_center {list(c)!r}), "
+                        f"got {list(g)!r}"
                     )
         for g in self.start_points:
-            if any(abs(gi - ci) > L for gi, ci in zip(g, c, strict=True)):
-                raise ConfigError(f"world.start_points must lie inside the arena, got {list(g)!r}")
+            if any(abs(gi - ci) > L for gi, ci, L in zip(g, c, Ls, strict=True)):
+                raise ConfigError(
+                    f"world.start_points must lie inside the arena, got {list(g)!r}"
+                )
         lo, hi = self.start_radius
         if not (0 <= lo <= hi) or hi <= self.goal_radius:
             raise ConfigError(
@@ -231,7 +257,7 @@ class WorldConfig(Section):
                 f"outer > goal_radius, got {self.start_radius!r}"
             )
         farthest_corner = math.sqrt(
-            sum((L + abs(gi - ci)) ** 2 for gi, ci in zip(self.goal, c, strict=True))
+            sum((L + abs(gi - ci)) ** 2 for gi, ci, L in zip(self.goal, c, Ls, strict=True))
         )
         if not self.start_points and lo >= farthest_corner:
             raise ConfigError(
@@ -243,6 +269,19 @@ class WorldConfig(Section):
     def goals(self) -> tuple[tuple[float, ...], ...]:
         """Every goal point: ``goal`` then ``extra_goals``."""
         return (self.goal, *self.extra_goals)  # type: ignore[return-value]
+
+    @property
+    def half_sizes(self) -> np.ndarray:
+        """The arena's half side along each axis, a read-only float64 ``(dim,)`` array:
+        ``arena_half_size`` on every axis for a cube, its ``dim`` numbers for a box. The
+        arena is every point whose coordinate ``i`` lies within ``half_sizes[i]`` of
+        ``arena_center[i]``."""
+        return self._half_sizes  # type: ignore[attr-defined, no-any-return]
+
+    @property
+    def is_cube(self) -> bool:
+        """Whether the arena has one half side on every axis (``arena_half_size`` is one number)."""
+        return isinstance(self.arena_half_size, float)
 
 
 @dataclass(frozen=True)
@@ -515,7 +554,9 @@ class LearnerConfig(Section):
     state_cost: Literal["clg_prediction", "predicted_cluster"] = bounded("clg_prediction", Choice())
     qstar_max_nodes: int = bounded(40, Integer(2, MAX_NODES))
     qstar_episodes: int | None = bounded(1000, Integer(1, MAX_COUNT, none_means="all episodes"))
-    current: tuple[float, ...] = bounded((), Numbers(2, MAX_LENGTH, lengths=(0, 2), meaning="the plane"))
+    current: tuple[float, ...] = bounded(
+        (), Numbers(2, MAX_LENGTH, lengths=(0, 2), meaning="the plane")
+    )
     action_rotation: float = bounded(0.0, Number(180.0))
 
     def _relations(self) -> None:
@@ -595,6 +636,15 @@ class ExperimentConfig(Section):
     new_start_gap: float = bounded(1.0, Positive(MAX_LENGTH, allow_zero=True))
 
 
+def irl_grid_sides(world: WorldConfig, cell: float) -> tuple[int, int]:
+    """The cells ``(ceil(2 L_x / cell), ceil(2 L_y / cell))`` that :data:`MAX_IRL_CELLS`
+    bounds: the IRL grid lies in the plane of the first two axes (a 1-D world counts its
+    one axis twice, as a square)."""
+    h = world.half_sizes
+    hx, hy = float(h[0]), float(h[1] if h.size > 1 else h[0])
+    return math.ceil(2 * hx / cell), math.ceil(2 * hy / cell)
+
+
 _SECTIONS: dict[str, type] = {
     "world": WorldConfig,
     "teacher": TeacherConfig,
@@ -632,13 +682,13 @@ class Config:
                 raise ConfigError(
                     f"Config.{name} must be a {section_cls.__name__}, got {type(value).__name__}"
                 )
-        ratio = 2 * self.world.arena_half_size / self.experiment.irl_cell
-        side = math.ceil(ratio) if ratio <= MAX_IRL_CELLS else MAX_IRL_CELLS + 1
-        if side * side > MAX_IRL_CELLS:
+        gx, gy = irl_grid_sides(self.world, self.experiment.irl_cell)
+        if gx * gy > MAX_IRL_CELLS:
+            spans = " x ".join(f"{2 * h:g}" for h in self.world.half_sizes[:2])
             raise ConfigError(
                 f"experiment.irl_cell = {self.experiment.irl_cell:g} cuts the arena "
-                f"(2 x world.arena_half_size = {2 * self.world.arena_half_size:g}) into "
-                f"{side}^2 = {side * side:,} IRL cells; at most {MAX_IRL_CELLS:,} are allowed"
+                f"({spans}: 2 x world.arena_half_size) into {gx} x {gy} = {gx * gy:,} IRL "
+                f"cells; at most {MAX_IRL_CELLS:,} are allowed"
             )
 
     def to_dict(self) -> dict[str, dict[str, Any]]:

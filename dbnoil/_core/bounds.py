@@ -350,6 +350,28 @@ class Points(Bound):
         return _points(name, value, section.dim)
 
 
+@dataclass(frozen=True)
+class HalfSizes(Bound):
+    """An arena's half side: one length ``> 0`` (a cube, a float) or ``section.dim`` lengths
+    (a box, one per axis, a tuple; ``dim`` equal numbers become the one number)."""
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
+            value = value.tolist()  # a numpy scalar or array
+        if not isinstance(value, (list, tuple)):
+            return _positive(name, value, maximum=MAX_LENGTH)
+        dim = section.dim
+        if len(value) != dim:
+            raise ConfigError(
+                f"{name} must be one number (a cube) or {dim} numbers (a box, one per axis: "
+                f"world.dim = {dim}), got {len(value)}: {_show(value)}"
+            )
+        halves = tuple(
+            _positive(f"{name}[{i}]", v, maximum=MAX_LENGTH) for i, v in enumerate(value)
+        )
+        return halves[0] if all(h == halves[0] for h in halves) else halves
+
+
 def bounded(default: Any, bound: Bound) -> Any:
     """A dataclass field with its default and its declared :class:`Bound`.
 
@@ -383,7 +405,7 @@ def check_fields(section: Any) -> None:
     """
     prefix = section.SECTION
     fields = sorted(
-        dataclasses.fields(section), key=lambda f: isinstance(f.metadata["bound"], (Point, Points))
+        dataclasses.fields(section), key=lambda f: isinstance(f.metadata["bound"], (Point, Points, HalfSizes))
     )
     for f in fields:
         bound: Bound = f.metadata["bound"]
