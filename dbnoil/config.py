@@ -660,6 +660,35 @@ _SECTIONS: dict[str, type] = {
 class Config:
     """All of dbnoil's open choices, by section.
 
+    Every section checks its fields when it is built (each field's bound is declared
+    once, beside its default) and :class:`Config` checks what spans sections (the IRL
+    grid's size). Configurations are immutable: :meth:`with_updates` returns a new one.
+
+    Attributes
+    ----------
+    world:
+        The arena, its goal(s), ``dt`` and the starts (:class:`WorldConfig`).
+    teacher:
+        The teacher's force field and odometry (:class:`TeacherConfig`).
+    filter:
+        The Null Force Filter (:class:`FilterConfig`).
+    gng:
+        GNG-U (:class:`GNGUConfig`).
+    vocabulary:
+        How GNG-U's nodes become the clusters and the transition matrix
+        (:class:`VocabularyConfig`).
+    learner:
+        The OIL learner (:class:`LearnerConfig`).
+    experiment:
+        The baselines and the experiments' seeds (:class:`ExperimentConfig`).
+
+    Raises
+    ------
+    ConfigError
+        A section that is not of its type, or an IRL grid over :data:`MAX_IRL_CELLS` cells.
+
+    Examples
+    --------
     >>> cfg = Config().with_updates(teacher={"beta": 3.0}, world={"dt": 0.25})
     >>> cfg.teacher.beta, cfg.world.dt
     (3.0, 0.25)

@@ -120,10 +120,36 @@ def fit_expert(
     (the default) takes ``config.world`` when the demonstrations fit in it and derives
     it otherwise; a :class:`~dbnoil.config.WorldConfig` is taken as it is.
 
+    Parameters
+    ----------
+    demos:
+        The teacher's demonstrations (positions and times; at least one trajectory that
+        moves).
+    config:
+        The filter, GNG-U and vocabulary settings (and the world for ``world="config"``);
+        ``None`` is :class:`~dbnoil.config.Config` ``()``.
+    seed:
+        GNG-U's randomness (an int or an ``np.random.Generator``); the same seed gives the
+        same model bit for bit.
+    refine:
+        ``True`` or a dict of :func:`refine` options: refine the fitted model by regularised
+        EM (:func:`fit_and_refine`); ``None``/``False``: no EM.
+    world:
+        Which world the expert carries: ``"auto"``, ``"config"``, ``"data"`` or a
+        :class:`~dbnoil.config.WorldConfig` (see above).
+
+    Returns
+    -------
+    ExpertDBN
+        The fitted three-level model.
+
     Raises
     ------
     DataFormatError
         No demonstrations, or demonstrations in which nothing moves.
+    ConfigError
+        ``config`` is no :class:`~dbnoil.config.Config`, or ``world="config"`` and the
+        demonstrations do not fit in ``config.world``.
 
     Examples
     --------
