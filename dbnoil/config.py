@@ -70,6 +70,7 @@ from dbnoil._core.bounds import (
     MAX_MAGNITUDE,
     Bound,
     Choice,
+    Disks,
     HalfSizes,
     Integer,
     Number,
@@ -148,6 +149,11 @@ MAX_SWIRL = 89.0
 MAX_IRL_CELLS = 10**6
 
 
+def _lists(value: Any) -> Any:
+    """``value`` with every tuple, nested ones included, as a list (JSON's arrays)."""
+    return [_lists(v) for v in value] if isinstance(value, tuple) else value
+
+
 def _show_half(half: float | tuple[float, ...]) -> str:
     """An arena's half side as the config holds it: ``25`` or ``(500, 500, 8)``."""
     if isinstance(half, float):
@@ -197,6 +203,13 @@ class WorldConfig(Section):
         When given, a start is one of these points, chosen uniformly, moved uniformly
         within ``start_spread`` of it (a world fitted from recorded tracks starts
         where its demonstrations started).
+    obstacles:
+        Disks ``(x, y, radius)`` (units; the plane only) that no one may enter:
+        a position within ``radius`` of a centre (the circle included) ends an
+        episode as ``"collision"``, a failure like ``"outside"``. Each disk lies
+        inside the arena and clear of every goal disk (farther than ``radius +
+        goal_radius`` from each goal). None by default; the teacher's field goes
+        around them (:func:`dbnoil.world.teacher.force_field`).
 
     ``goal`` defaults to the origin in ``dim`` dimensions (a zero ``goal`` of another
     length is read the same way).
@@ -229,6 +242,7 @@ class WorldConfig(Section):
     extra_goals: tuple[tuple[float, ...], ...] = bounded((), Points())
     start_points: tuple[tuple[float, ...], ...] = bounded((), Points())
     start_spread: float = bounded(0.0, Positive(MAX_LENGTH, allow_zero=True))
+    obstacles: tuple[tuple[float, ...], ...] = bounded((), Disks())
 
     def _relations(self) -> None:
         half = self.arena_half_size
@@ -250,6 +264,7 @@ class WorldConfig(Section):
                 raise ConfigError(
                     f"world.start_points must lie inside the arena, got {list(g)!r}"
                 )
+        self._check_obstacles(Ls)
         lo, hi = self.start_radius
         if not (0 <= lo <= hi) or hi <= self.goal_radius:
             raise ConfigError(
@@ -264,6 +279,30 @@ class WorldConfig(Section):
                 f"world.start_radius inner radius {lo} puts every start outside the arena "
                 f"(its farthest corner is {farthest_corner:.3g} from the goal)"
             )
+
+    def _check_obstacles(self, Ls: tuple[float, ...]) -> None:
+        if not self.obstacles:
+            return
+        if self.dim != 2:
+            raise ConfigError(
+                f"world.obstacles are disks in the plane: world.dim must be 2, got {self.dim}"
+            )
+        c = self.arena_center
+        for i, (*centre, r) in enumerate(self.obstacles):
+            if any(abs(pi - ci) + r > L for pi, ci, L in zip(centre, c, Ls, strict=True)):
+                raise ConfigError(
+                    f"world.obstacles[{i}] (centre {centre!r}, radius {r:g}) must lie inside "
+                    f"the arena (arena_half_size = {_show_half(self.arena_half_size)} around "
+                    f"arena_center {list(c)!r})"
+                )
+            for g in self.goals:
+                gap = math.dist(centre, g)  # type: ignore[arg-type]
+                if gap <= r + self.goal_radius:
+                    raise ConfigError(
+                        f"world.obstacles[{i}] (centre {centre!r}, radius {r:g}) covers the goal "
+                        f"{list(g)!r}: its centre must be farther than radius + goal_radius = "
+                        f"{r + self.goal_radius:g} from every goal, got {gap:.6g}"
+                    )
 
     @property
     def goals(self) -> tuple[tuple[float, ...], ...]:
@@ -315,6 +354,11 @@ class TeacherConfig(Section):
         Rotation of the field's direction (degrees, counter-clockwise, at most 89 in
         absolute value): 0 is the paper's radial field; otherwise the teacher
         spirals into the goal (a non-radial teacher, :mod:`dbnoil.world.scenarios`).
+    obstacle_margin:
+        Safety margin (units) the teacher keeps around each of ``world.obstacles``: its
+        field is modulated to go around disks of radius ``radius + obstacle_margin``
+        (:func:`dbnoil.world.obstacles.avoid_obstacles`), so its motion noise does not
+        carry it into a disk. Unused in a world without obstacles.
 
     Examples
     --------
@@ -335,6 +379,7 @@ class TeacherConfig(Section):
     odometry_noise: float = bounded(0.1, Positive(MAX_LENGTH, allow_zero=True))
     min_start_separation: float = bounded(0.5, Positive(MAX_LENGTH, allow_zero=True))
     swirl: float = bounded(0.0, Number(MAX_SWIRL))
+    obstacle_margin: float = bounded(1.0, Positive(MAX_LENGTH, allow_zero=True))
 
     def _relations(self) -> None:
         if self.lam > self.beta:
@@ -721,11 +766,11 @@ class Config:
             )
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        """A JSON-ready nested dict (tuples become lists)."""
+        """A JSON-ready nested dict (tuples, nested ones too, become lists)."""
         out: dict[str, dict[str, Any]] = {}
         for name in _SECTIONS:
             section = dataclasses.asdict(getattr(self, name))
-            out[name] = {k: list(v) if isinstance(v, tuple) else v for k, v in section.items()}
+            out[name] = {k: _lists(v) for k, v in section.items()}
         return out
 
     @classmethod

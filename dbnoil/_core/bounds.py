@@ -31,6 +31,7 @@ __all__ = [
     "MAX_POINTS",
     "Bound",
     "Choice",
+    "Disks",
     "Integer",
     "Number",
     "Numbers",
@@ -52,6 +53,8 @@ MAX_LENGTH = 1e6
 MAX_MAGNITUDE = 1e12
 #: ``world.extra_goals``, ``world.start_points``: at most this many points.
 MAX_POINTS = 100_000
+#: ``world.obstacles``: at most this many disks (every step of every episode tests each).
+MAX_DISKS = 1_000
 
 
 def _is_number(value: Any) -> bool:
@@ -348,6 +351,34 @@ class Points(Bound):
 
     def check(self, name: str, value: Any, section: Any) -> Any:
         return _points(name, value, section.dim)
+
+
+@dataclass(frozen=True)
+class Disks(Points):
+    """At most :data:`MAX_DISKS` disks (balls), each ``section.dim`` centre coordinates
+    then a radius ``> 0`` (lengths)."""
+
+    def check(self, name: str, value: Any, section: Any) -> Any:
+        if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
+            value = value.tolist()
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{name} must be a list of disks, got {_describe(value)}")
+        if len(value) > MAX_DISKS:
+            raise ConfigError(f"{name} holds {len(value)} disks; at most {MAX_DISKS}")
+        dim = section.dim
+        out = []
+        for i, disk in enumerate(value):
+            if type(disk).__module__ == "numpy" and hasattr(disk, "tolist"):
+                disk = disk.tolist()
+            if not isinstance(disk, (list, tuple)) or len(disk) != dim + 1:
+                raise ConfigError(
+                    f"{name}[{i}] must be {dim + 1} numbers (the centre's {dim} coordinates, "
+                    f"then the radius), got {_describe(disk)}"
+                )
+            centre = _point(f"{name}[{i}]", disk[:dim], dim)
+            radius = _positive(f"{name}[{i}] radius", disk[dim], maximum=MAX_LENGTH)
+            out.append((*centre, radius))
+        return tuple(out)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,9 @@ cost column (the policy): 0 ``P_dot`` (action), 1 ``P_ddot`` (state), 2 ``R_hat`
 update: 0 probabilistic (eq. (11), then the column renormalised), 1 Q-learning.
 abnormality: 0 chi-square CDF with the block's dimension, 1 ``1 - exp(-d^2/2)``
 (both the same for 2-D blocks).
-outcome: :data:`dbnoil.world.actions.RUNNING` ... :data:`~dbnoil.world.actions.OUTSIDE`.
+outcome: :data:`dbnoil.world.actions.RUNNING` ... :data:`~dbnoil.world.actions.COLLISION`
+(entering an obstacle: a failure that ends the episode as leaving the arena does; the
+outcome rewards treat it as ``outside``).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import math
 import numba
 import numpy as np
 
-from dbnoil._kernels.params import LOST, OUTSIDE, RUNNING, SUCCESS
+from dbnoil._kernels.params import COLLISION, LOST, OUTSIDE, RUNNING, SUCCESS
 
 _JIT = {"cache": True, "nogil": True}
 #: The small helpers are inlined into the episode loop: passing the typed bundles to a
@@ -247,13 +249,31 @@ def goal_distance(world, x: np.ndarray) -> float:
 
 
 @numba.njit(**_INLINE)
+def in_obstacle(world, x: np.ndarray) -> bool:
+    """Whether ``x`` lies in an obstacle: ``sum_i (x_i - c_i)^2 <= r^2`` for a disk
+    (squares added in coordinate order, the circle included)."""
+    for k in range(world.obstacle_radii.shape[0]):
+        s = 0.0
+        for i in range(x.shape[0]):
+            t = x[i] - world.obstacle_centers[k, i]
+            s += t * t
+        r = world.obstacle_radii[k]
+        if s <= r * r:
+            return True
+    return False
+
+
+@numba.njit(**_INLINE)
 def classify(x: np.ndarray, step: int, world) -> int:
-    """The stop rule of :func:`dbnoil.world.arena.classify` (which calls this): outside (a
-    coordinate ``i`` beyond ``half_sizes[i]`` of the centre, or not finite), then success (within
-    ``goal_radius`` of a goal), then lost (``max_steps`` reached)."""
+    """The stop rule of :func:`dbnoil.world.arena.classify`: outside (a coordinate ``i``
+    beyond ``half_sizes[i]`` of the centre, or not finite), then collision (in an
+    obstacle), then success (within ``goal_radius`` of a goal), then lost (``max_steps``
+    reached). Its numpy twin is :func:`dbnoil.world.actions.classify_code`."""
     for i in range(x.shape[0]):
         if not (abs(x[i] - world.center[i]) <= world.half_sizes[i]):
             return OUTSIDE
+    if in_obstacle(world, x):
+        return COLLISION
     if goal_distance(world, x) <= world.goal_radius:
         return SUCCESS
     if step >= world.max_steps:
@@ -296,20 +316,22 @@ def step_reward(
     reward, p_costs: np.ndarray, cost_column: int, outcome: int, x0: np.ndarray,
     x1: np.ndarray, step_length: float, world,
 ) -> float:  # fmt: skip
-    """The reward of one step (:func:`dbnoil.learner.rewards.step_reward`)."""
+    """The reward of one step (:func:`dbnoil.learner.rewards.step_reward`); a collision
+    earns the outcome reward of ``outside``."""
+    o = OUTSIDE if outcome == COLLISION else outcome
     if reward.kind == 0:
         r = 1.0 - p_costs[cost_column]
     elif reward.kind == 1:
-        r = reward.outcome_rewards[outcome]
+        r = reward.outcome_rewards[o]
     elif reward.kind == 2:
         d0 = goal_distance(world, x0)
         d1 = goal_distance(world, x1)
         r = (d0 - d1) / step_length if step_length > 0 else 0.0
-        r += reward.outcome_rewards[outcome]
+        r += reward.outcome_rewards[o]
     else:
         c = cell_of(x1[0], x1[1], reward.grid_origin, reward.grid_cell, reward.grid_gx,
                     reward.grid_gy)  # fmt: skip
-        r = reward.grid[c] + reward.outcome_rewards[outcome]
+        r = reward.grid[c] + reward.outcome_rewards[o]
     return reward.scale * r + reward.shift
 
 
@@ -410,7 +432,7 @@ def run_episode(world, costs, table, learning, reward, draws, out) -> tuple[int,
             out.best_costs[t] = best
             out.chose_best[t] = pc[learning.cost_column] <= best
         r = step_reward(reward, pc, learning.cost_column, outcome, x, x1, world.dt * psi, world)
-        terminal = outcome == SUCCESS or outcome == OUTSIDE
+        terminal = outcome == SUCCESS or outcome == OUTSIDE or outcome == COLLISION
         if outcome == RUNNING or outcome == LOST:
             if learning.learn:
                 k2 = lookup_or_add(table, x1)

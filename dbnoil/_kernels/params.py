@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = [
+    "COLLISION",
     "LOST",
     "OUTSIDE",
     "RUNNING",
@@ -36,7 +37,8 @@ __all__ = [
 
 #: Outcome codes of an episode, as the compiled loops return them
 #: (:data:`dbnoil.world.actions.OUTCOME_NAMES` gives their names, index = code).
-RUNNING, SUCCESS, LOST, OUTSIDE = 0, 1, 2, 3
+#: ``COLLISION``: the position entered an obstacle (``world.obstacles``).
+RUNNING, SUCCESS, LOST, OUTSIDE, COLLISION = 0, 1, 2, 3, 4
 
 
 def kernel_input(a: object, dtype: type = np.float64) -> np.ndarray:
@@ -60,7 +62,9 @@ class WorldParams(NamedTuple):
     directions: ``(A, d)`` where the actions move the learner (its actuators: the unit
     directions of :func:`dbnoil.world.actions.unit_directions`, rotated where
     ``learner.action_rotation`` says); current: ``(d,)`` a constant flow added to every
-    step of the learner (``learner.current``; zero for the teacher's world).
+    step of the learner (``learner.current``; zero for the teacher's world);
+    obstacle_centers ``(K, d)`` and obstacle_radii ``(K,)``: the disks no one may enter
+    (``world.obstacles``; ``K = 0`` in an open world).
     """
 
     goals: np.ndarray
@@ -71,6 +75,8 @@ class WorldParams(NamedTuple):
     dt: float
     directions: np.ndarray
     current: np.ndarray
+    obstacle_centers: np.ndarray
+    obstacle_radii: np.ndarray
 
 
 class CostTables(NamedTuple):

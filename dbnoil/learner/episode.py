@@ -44,7 +44,7 @@ from dbnoil.errors import ConfigError
 from dbnoil.learner.imitation_cost import chi2_cdf
 from dbnoil.learner.qtable import probabilistic_update, q_learning_update
 from dbnoil.learner.rewards import step_reward
-from dbnoil.world.actions import LOST, OUTSIDE, RUNNING, SUCCESS, classify_code
+from dbnoil.world.actions import COLLISION, LOST, OUTSIDE, RUNNING, SUCCESS, classify_code
 
 __all__ = [
     "CostTables",
@@ -215,7 +215,7 @@ def reference_episode(
     4. the reward (:func:`dbnoil.learner.rewards.step_reward`) and, when learning,
        the update of ``Q(s_t, a_t)`` by eq. (11) (:func:`dbnoil.learner.qtable.probabilistic_update`)
        or Q-learning, bootstrapping on ``max_a Q(s_{t+1}, a)`` unless the step ended
-       the episode in success or outside.
+       the episode in success, outside or collision.
     """
     d = out.positions.shape[1]
     D = costs.dynamics.shape[0]
@@ -260,7 +260,7 @@ def reference_episode(
         else:
             k2 = k
         if learning.learn:
-            terminal = outcome in (SUCCESS, OUTSIDE)
+            terminal = outcome in (SUCCESS, OUTSIDE, COLLISION)
             boot = 0.0 if terminal else float(table.values[k2].max())
             if learning.update == 0:
                 table.values[k] = probabilistic_update(

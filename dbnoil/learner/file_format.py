@@ -54,7 +54,7 @@ name                         dtype         shape     content
 ``pairs/clusters``           int (i8)      (N,)      the expert's cluster activated for the
                                                      pair, in ``[0, M)``
 ``log/episode``              int (i8)      (n,)      ``0, 1, ..., n - 1``
-``log/outcome``              int (i1)      (n,)      in ``1..3`` (:data:`OUTCOME_NAMES`)
+``log/outcome``              int (i1)      (n,)      in ``1..4`` (:data:`OUTCOME_NAMES`)
 ``log/n_actions``            int (i8)      (n,)      in ``[0, world.max_steps]``
 ``log/p_dot``, ``p_ddot``,   float (f8)    (n,)      in ``[0, 1]``; NaN only where
 ``log/r_hat``                                        ``n_actions == 0``

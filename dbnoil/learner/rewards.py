@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from dbnoil._core.validation import finite_number, finite_numbers
-from dbnoil._kernels.params import RewardParams
+from dbnoil._kernels.params import COLLISION, OUTSIDE, RewardParams
 from dbnoil.errors import ConfigError, ModelFormatError
 from dbnoil.world.actions import goal_distance
 
@@ -54,7 +54,8 @@ class RewardSpec:
         ``"probabilistic"`` (eq. (11), the column renormalised: rewards must lie in
         ``[0, 1]``) or ``"q_learning"`` (``Q += eta (r + gamma max Q' - Q)``).
     outcome_rewards:
-        Added on the step that ends an episode as ``(running, success, lost, outside)``.
+        Added on the step that ends an episode as ``(running, success, lost, outside)``;
+        a collision (an obstacle entered, ``world.obstacles``) earns ``outside``'s.
     scale, shift:
         The reward used is ``scale * r + shift``.
     grid, grid_origin, grid_cell:
@@ -247,9 +248,12 @@ def step_reward(
     costs[cost_column]``; ``"sparse"``: the outcome's reward; ``"distance"``: the
     decrease of the distance to the nearest goal divided by the step's length ``dt * Psi``, plus the
     outcome's reward; ``"grid"``: the reward of the reached position's cell plus the
-    outcome's reward. Then ``scale * r + shift``.
+    outcome's reward. Then ``scale * r + shift``. A collision (an obstacle entered)
+    earns the outcome reward of ``outside``.
     """
     o = reward.outcome_rewards
+    if outcome == COLLISION:
+        outcome = OUTSIDE
     if reward.kind == 0:
         r = 1.0 - float(costs[cost_column])
     elif reward.kind == 1:

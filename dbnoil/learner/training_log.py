@@ -1,7 +1,7 @@
 """The training log: per-episode statistics of a learner's training, as columns.
 
 Columns (:attr:`TrainingLog.columns`): ``episode``, ``outcome`` (``"success"``,
-``"lost"``, ``"outside"``), ``n_actions``, the episode means of ``p_dot``, ``p_ddot`` and
+``"lost"``, ``"outside"``, ``"collision"``), ``n_actions``, the episode means of ``p_dot``, ``p_ddot`` and
 ``r_hat`` (eqs. (4), (6), (7)), ``return`` (sum of the rewards the loop gave), ``epsilon``,
 ``n_states`` (Q-table size at the episode's end), ``final_distance`` to the goal and
 ``wall_time`` (s). The wall time is the only column that is not a function of the seed;
@@ -40,7 +40,7 @@ _LOG_COLUMNS = (
 class TrainingLog:
     """Per-episode statistics of training, as columns.
 
-    Columns: ``episode``, ``outcome`` (``"success"``, ``"lost"``, ``"outside"``),
+    Columns: ``episode``, ``outcome`` (``"success"``, ``"lost"``, ``"outside"``, ``"collision"``),
     ``n_actions``, the episode means of ``p_dot``, ``p_ddot`` and ``r_hat``,
     ``return`` (sum of rewards), ``epsilon``, ``n_states`` (Q-table size at the
     end of the episode), ``final_distance`` to the goal and ``wall_time`` (s).
@@ -159,8 +159,8 @@ def checked_log_arrays(arrays: Any, prefix: str = "") -> dict[str, np.ndarray]:
     if not np.array_equal(cols["episode"], np.arange(n)):
         raise bad("episode", f"must be 0, 1, ..., {n - 1} in order")
     out = cols["outcome"]
-    if out.size and (out.min() < 1 or out.max() > 3):
-        raise bad("outcome", "holds an unknown outcome code (codes are 1, 2, 3)")
+    if out.size and (out.min() < 1 or out.max() > len(OUTCOME_NAMES) - 1):
+        raise bad("outcome", "holds an unknown outcome code (codes are 1, 2, 3, 4)")
     acts = cols["n_actions"]
     if acts.size and acts.min() < 0:
         raise bad("n_actions", "must be >= 0")

@@ -17,11 +17,12 @@ import math
 
 import numpy as np
 
-from dbnoil._kernels.params import LOST, OUTSIDE, RUNNING, SUCCESS, WorldParams
+from dbnoil._kernels.params import COLLISION, LOST, OUTSIDE, RUNNING, SUCCESS, WorldParams
 from dbnoil.errors import ConfigError
 
 __all__ = [
     "ACTION_NAMES",
+    "COLLISION",
     "DIRECTIONS",
     "LOST",
     "N_ACTIONS",
@@ -32,6 +33,7 @@ __all__ = [
     "actuator_directions",
     "classify_code",
     "goal_distance",
+    "in_obstacle",
     "unit_directions",
 ]
 
@@ -50,9 +52,10 @@ DIRECTIONS.setflags(write=False)
 #: Compass names of :data:`DIRECTIONS`.
 ACTION_NAMES = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
 
-#: Names of the outcome codes of an episode (:data:`RUNNING` ... :data:`OUTSIDE`, the
+#: Names of the outcome codes of an episode (:data:`RUNNING` ... :data:`COLLISION`, the
 #: compiled loop's, defined in :mod:`dbnoil._kernels.params`), index = code.
-OUTCOME_NAMES = ("running", "success", "lost", "outside")
+#: ``"collision"``: the position entered an obstacle (``world.obstacles``).
+OUTCOME_NAMES = ("running", "success", "lost", "outside", "collision")
 
 
 def unit_directions(dim: int) -> np.ndarray:
@@ -111,10 +114,26 @@ def goal_distance(world: WorldParams, x: np.ndarray) -> float:
     return best
 
 
+def in_obstacle(world: WorldParams, x: np.ndarray) -> bool:
+    """Whether ``x`` lies in one of the world's obstacles: ``sum_i (x_i - c_i)^2 <= r^2``
+    for a disk (squares added in coordinate order; the circle belongs to the disk)."""
+    for c, r in zip(world.obstacle_centers, world.obstacle_radii, strict=True):
+        s = 0.0
+        for i in range(x.shape[0]):
+            t = float(x[i] - c[i])
+            s += t * t
+        if s <= float(r) * float(r):
+            return True
+    return False
+
+
 def classify_code(x: np.ndarray, step: int, world: WorldParams) -> int:
-    """The stop rule (:func:`dbnoil.world.arena.classify`) as an outcome code, in numpy."""
+    """The stop rule (:func:`dbnoil.world.arena.classify`) as an outcome code, in numpy:
+    outside, then collision, then success, then lost."""
     if not np.all(np.abs(x - world.center) <= world.half_sizes):
         return OUTSIDE
+    if in_obstacle(world, x):
+        return COLLISION
     if goal_distance(world, x) <= world.goal_radius:
         return SUCCESS
     if step >= world.max_steps:

@@ -133,7 +133,10 @@ def anomalous_trajectory(
     dt = world.dt
 
     def field(p: np.ndarray) -> np.ndarray:
-        return force_field(p, goal, teacher.beta, teacher.lam, teacher.psi, teacher.swirl)
+        return force_field(
+            p, goal, teacher.beta, teacher.lam, teacher.psi, teacher.swirl,
+            obstacles=world.obstacles, margin=teacher.obstacle_margin,
+        )  # fmt: skip
 
     points = [x]
     outcome: str | None = None

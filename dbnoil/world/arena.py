@@ -45,11 +45,12 @@ __all__ = [
     "world_params",
 ]
 
-Outcome = Literal["success", "outside", "lost"]
+Outcome = Literal["success", "outside", "lost", "collision"]
 
-#: The three ways an episode ends, in the order :func:`classify` tests them
-#: (``"outside"`` before ``"success"`` before ``"lost"``).
-OUTCOMES: tuple[str, ...] = ("outside", "success", "lost")
+#: The ways an episode ends, in the order :func:`classify` tests them (``"outside"``
+#: before ``"collision"``, entering one of ``world.obstacles``, before ``"success"``
+#: before ``"lost"``).
+OUTCOMES: tuple[str, ...] = ("outside", "collision", "success", "lost")
 
 #: Starts are kept this fraction of the arena's half side away from its edge (on each
 #: axis, of that axis's half side).
@@ -108,7 +109,15 @@ def world_params(
         dt=float(world.dt),
         directions=np.ascontiguousarray(directions, dtype=np.float64),
         current=np.ascontiguousarray(flow, dtype=np.float64),
+        obstacle_centers=obstacle_centers(world),
+        obstacle_radii=np.array([o[-1] for o in world.obstacles], dtype=np.float64),
     )
+
+
+def obstacle_centers(world: WorldConfig) -> np.ndarray:
+    """The centres of ``world.obstacles``, a float64 ``(K, dim)`` array (``(0, dim)`` when
+    there are none)."""
+    return np.array([o[:-1] for o in world.obstacles], dtype=np.float64).reshape(-1, world.dim)
 
 
 @lru_cache(maxsize=64)
@@ -232,7 +241,8 @@ def classify(position: Any, step: int, world: WorldConfig) -> str | None:
     -------
     str or None
         ``"outside"`` if any coordinate ``i`` is farther than ``half_sizes[i]`` from the
-        arena's centre (a non-finite position counts as outside), else ``"success"``
+        arena's centre (a non-finite position counts as outside), else ``"collision"``
+        if it lies in one of ``world.obstacles`` (its circle included), else ``"success"``
         if the distance to a goal is at most ``world.goal_radius``, else ``"lost"`` if
         ``step >= world.max_steps``, else ``None`` (the episode goes on). The arena's
         border itself and the goal disk's circle belong to the inside. The same rule
@@ -253,6 +263,8 @@ def classify(position: Any, step: int, world: WorldConfig) -> str | None:
     ('success', 'outside')
     >>> classify([10.0, 0.0], 200, world), classify([10.0, 0.0], 3, world) is None
     ('lost', True)
+    >>> classify([7.0, 1.0], 3, WorldConfig(obstacles=[(7.0, 0.0, 3.0)]))
+    'collision'
     """
     x = np.asarray(position, dtype=np.float64).ravel()
     if x.shape != (world.dim,):
@@ -275,7 +287,8 @@ def sample_starts(
     uniform direction. With ``world.start_points`` a candidate is one of them, chosen
     uniformly, moved uniformly within ``world.start_spread``. Candidates inside a goal disk,
     outside the arena shrunk by
-    ``START_MARGIN_FRACTION * half_sizes[i]`` on the sides of each axis ``i``, or closer than
+    ``START_MARGIN_FRACTION * half_sizes[i]`` on the sides of each axis ``i``, inside an
+    obstacle (``world.obstacles``), or closer than
     ``min_separation`` to a start already accepted, are rejected.
 
     Parameters
@@ -348,7 +361,7 @@ class StartSampler:
         self._may_reach_goal = bool(
             world.start_points or world.extra_goals or world.start_radius[0] <= world.goal_radius
         )
-        self._plane_shell = world.dim == 2 and not world.start_points
+        self._plane_shell = world.dim == 2 and not world.start_points and not world.obstacles
 
     def __call__(
         self, n: int, gen: np.random.Generator, min_separation: float = 0.0
@@ -375,6 +388,8 @@ class StartSampler:
             inside = np.all(np.abs(cand - self._center) <= self._bound, axis=1)
             if self._may_reach_goal:
                 inside &= _farther_than_goals(cand, world)
+            if world.obstacles:
+                inside &= _clear_of_obstacles(cand, world)
             for point in cand[inside]:
                 if sep2 > 0.0 and accepted > 0:
                     d2 = np.sum((out[:accepted] - point) ** 2, axis=1)
@@ -444,6 +459,13 @@ def _farther_than_goals(points: np.ndarray, world: WorldConfig) -> np.ndarray:
     goals = np.asarray(world.goals, dtype=np.float64)
     d2 = ((points[:, None, :] - goals[None, :, :]) ** 2).sum(axis=2)
     return np.all(d2 > world.goal_radius**2, axis=1)
+
+
+def _clear_of_obstacles(points: np.ndarray, world: WorldConfig) -> np.ndarray:
+    """Whether each point lies outside every obstacle (a start must not have collided)."""
+    disks = np.asarray(world.obstacles, dtype=np.float64)
+    d2 = ((points[:, None, :] - disks[None, :, :-1]) ** 2).sum(axis=2)
+    return np.all(d2 > disks[None, :, -1] ** 2, axis=1)
 
 
 def _candidates(

@@ -40,11 +40,12 @@ class GoalTrackingEnv(gymnasium.Env):
     symmetric box that Gymnasium's and Stable-Baselines3's checkers ask for); each
     step moves the position by ``dt * max_speed * clip(action, -1, 1)`` through the
     step rule the learners' compiled loop uses (``dbnoil._kernels.episode.advance``).
-    Episodes end under :func:`classify`'s Stop condition: ``"outside"`` and
-    ``"success"`` terminate, ``"lost"`` (``max_steps`` reached) truncates.
+    Episodes end under :func:`classify`'s Stop condition: ``"outside"``,
+    ``"collision"`` (an obstacle entered) and ``"success"`` terminate, ``"lost"``
+    (``max_steps`` reached) truncates.
 
     The reward is the environment's own sparse task reward: ``+1`` on success,
-    ``-1`` on going outside, ``0`` otherwise. dbnoil's learners ignore it and define
+    ``-1`` on going outside or into an obstacle, ``0`` otherwise. dbnoil's learners ignore it and define
     their own rewards; :class:`dbnoil.learner.wrappers.ImitationReward` replaces it by the
     expert's imitation reward.
 
@@ -281,9 +282,9 @@ class GoalTrackingEnv(gymnasium.Env):
         self.step_count += 1
         self._path.append(new.copy())
         self.outcome = None if code == 0 else OUTCOME_NAMES[code]
-        terminated = self.outcome in ("success", "outside")
+        terminated = self.outcome in ("success", "outside", "collision")
         truncated = self.outcome == "lost"
-        reward = {"success": 1.0, "outside": -1.0}.get(self.outcome or "", 0.0)
+        reward = {"success": 1.0, "outside": -1.0, "collision": -1.0}.get(self.outcome or "", 0.0)
         return self._observation(), reward, bool(terminated), bool(truncated), self._info()
 
     # ---------------------------------------------------------------- render

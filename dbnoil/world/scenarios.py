@@ -34,6 +34,13 @@ one expert serves every seed. A reproduction therefore also runs:
     The paper's teacher and demonstrations, but the learner's actuators are rotated
     by ``EMBODIMENT_DEGREES`` (45 degrees: its action "east" moves it north-east,
     ``learner.action_rotation``).
+``obstacle``
+    A world that discriminates on success: the two disks of ``OBSTACLES`` (radius 4.5,
+    centred 7 units east and west of the goal, 1 unit clear of the goal disk) block
+    the straight line to the goal from about half of the start annulus. Entering one
+    ends an episode as ``"collision"``. The teacher's field goes around them
+    (:func:`dbnoil.world.obstacles.avoid_obstacles`); expert and IRL reward are fitted
+    from its own demonstrations, learners train and are tested in the same world.
 """
 
 from __future__ import annotations
@@ -51,6 +58,7 @@ from dbnoil.errors import ConfigError
 __all__ = [
     "DRIFT_CURRENT",
     "EMBODIMENT_DEGREES",
+    "OBSTACLES",
     "SCENARIOS",
     "SWIRL_DEGREES",
     "Scenario",
@@ -68,6 +76,10 @@ SWIRL_DEGREES = 60.0
 DRIFT_CURRENT = (2.0 / 3.0, 0.0)
 #: The embodiment scenario's rotation of the learner's actuators (degrees).
 EMBODIMENT_DEGREES = 45.0
+#: The obstacle scenario's disks ``(x, y, radius)`` (units), in the paper's arena around
+#: its goal at the origin: from about half of the start annulus the straight line to the
+#: goal runs through one of them.
+OBSTACLES = ((7.0, 0.0, 4.5), (-7.0, 0.0, 4.5))
 
 #: Starts are kept this fraction of the arena's half side away from its edge, on each
 #: axis (as :func:`dbnoil.world.arena.sample_starts` does).
@@ -98,6 +110,9 @@ class Scenario:
         ``learner.current`` in this world (a flow the teacher's world did not have).
     action_rotation:
         ``learner.action_rotation`` in this world (degrees).
+    obstacles:
+        ``world.obstacles`` in this world (the teacher's and the learner's): disks
+        ``(x, y, radius)``.
     """
 
     name: str
@@ -108,6 +123,7 @@ class Scenario:
     trains_like: str = ""
     current: tuple[float, ...] = ()
     action_rotation: float = 0.0
+    obstacles: tuple[tuple[float, float, float], ...] = ()
 
     @property
     def trains(self) -> bool:
@@ -144,6 +160,12 @@ SCENARIOS: dict[str, Scenario] = {
         f"the learner's actuators are rotated by {EMBODIMENT_DEGREES:g} degrees",
         action_rotation=EMBODIMENT_DEGREES,
     ),
+    "obstacle": Scenario(
+        "obstacle",
+        "two disks block the straight line to the goal from about half of the starts; "
+        "the teacher goes around them",
+        obstacles=OBSTACLES,
+    ),
 }
 
 
@@ -155,12 +177,14 @@ def get_scenario(name: str) -> Scenario:
 
 
 def scenario_config(scenario: Scenario | str, config: Config) -> Config:
-    """The configuration of ``scenario``: ``config`` with the scenario's teacher and the
-    learner's dynamics (its world's current, its actuators)."""
+    """The configuration of ``scenario``: ``config`` with the scenario's teacher, its
+    world's obstacles and the learner's dynamics (its world's current, its actuators)."""
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
     updates: dict[str, dict[str, object]] = {}
     if sc.swirl != config.teacher.swirl:
         updates["teacher"] = {"swirl": sc.swirl}
+    if sc.obstacles != config.world.obstacles:
+        updates["world"] = {"obstacles": sc.obstacles}
     lc = config.learner
     if sc.current != lc.current or sc.action_rotation != lc.action_rotation:
         updates["learner"] = {"current": sc.current, "action_rotation": sc.action_rotation}

@@ -8,7 +8,9 @@ the paper's ref. [11])::
 with ``r`` the distance to G and ``r_hat`` the unit vector pointing at G: cruise
 speed ``beta`` far away, slowing to ``beta - lam`` at the goal (``lam <= beta``).
 ``teacher.swirl`` rotates that velocity by a fixed angle (0, the paper's radial
-field, by default), so that the teacher spirals into the goal instead.
+field, by default), so that the teacher spirals into the goal instead. In a world with
+obstacles (``world.obstacles``) the field is then modulated to go around them
+(:func:`dbnoil.world.obstacles.avoid_obstacles`).
 Its motion is integrated with Euler steps of ``dt`` plus a small Gaussian
 disturbance, and observed through a noisy odometry (the observations ``Z`` of
 eq. (1)). :func:`simulate_demonstrations` turns ``n`` such runs from distinct
@@ -27,7 +29,8 @@ from dbnoil._core.validation import finite_number
 from dbnoil.config import Config
 from dbnoil.data.demonstrations import MIN_LENGTH, Demonstrations
 from dbnoil.errors import ConfigError
-from dbnoil.world.arena import classify, sample_starts, validate_start
+from dbnoil.world.arena import classify, obstacle_centers, sample_starts, validate_start
+from dbnoil.world.obstacles import avoid_obstacles
 
 __all__ = [
     "TeacherTrajectory",
@@ -45,6 +48,9 @@ def force_field(
     lam: float,
     psi: float,
     swirl: float = 0.0,
+    *,
+    obstacles: Any = (),
+    margin: float = 0.0,
 ) -> np.ndarray:
     """The teacher's velocity field, ``G(r) = (beta - lam exp(-r^2 / psi)) r_hat``.
 
@@ -70,6 +76,11 @@ def force_field(
         angle keeps the speed and a radial component ``cos(swirl)`` of it, so the
         teacher spirals into the goal (a non-radial teacher for the experiments'
         ``swirl`` scenario).
+    obstacles, margin:
+        Disks ``(x, y, radius)`` to go around (``world.obstacles``; 2-D only) and the
+        safety margin added to their radii (``teacher.obstacle_margin``): the velocity is
+        then modulated by :func:`dbnoil.world.obstacles.avoid_obstacles`. None by
+        default (the paper's field).
 
     Returns
     -------
@@ -132,6 +143,8 @@ def force_field(
             raise ConfigError("a swirl rotates plane velocities: positions must be 2-D")
         c, s = np.cos(np.radians(swirl)), np.sin(np.radians(swirl))
         v = np.stack((c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]), axis=-1)
+    if len(obstacles):
+        v = avoid_obstacles(p, v, obstacles, margin)
     return v
 
 
@@ -231,7 +244,10 @@ def teacher_trajectory(
     outcome: str | None = None
     k = 0
     while outcome is None:
-        v = force_field(x, goal, teacher.beta, teacher.lam, teacher.psi, teacher.swirl)
+        v = force_field(
+            x, goal, teacher.beta, teacher.lam, teacher.psi, teacher.swirl,
+            obstacles=world.obstacles, margin=teacher.obstacle_margin,
+        )  # fmt: skip
         x = x + dt * v
         if gen is not None and motion_sigma > 0:
             x = x + gen.normal(0.0, motion_sigma, size=x.shape[0])
@@ -279,6 +295,8 @@ def teacher_paths(starts: Any, config: Config | None = None) -> list[np.ndarray]
     goals = np.asarray(world.goals, dtype=np.float64)
     center = np.asarray(world.arena_center, dtype=np.float64)
     goal = np.asarray(world.goal, dtype=np.float64)
+    disks = obstacle_centers(world)
+    radii = np.array([o[-1] for o in world.obstacles], dtype=np.float64)
     n = x.shape[0]
     paths: list[list[np.ndarray]] = [[p.copy()] for p in x]
     active = np.arange(n)
@@ -286,14 +304,21 @@ def teacher_paths(starts: Any, config: Config | None = None) -> list[np.ndarray]
     while active.size:
         xa = x[active]
         xa = xa + world.dt * force_field(
-            xa, goal, teacher.beta, teacher.lam, teacher.psi, teacher.swirl
-        )
+            xa, goal, teacher.beta, teacher.lam, teacher.psi, teacher.swirl,
+            obstacles=world.obstacles, margin=teacher.obstacle_margin,
+        )  # fmt: skip
         x[active] = xa
         k += 1
         for i, p in zip(active, xa, strict=True):
             paths[i].append(p.copy())
-        # the stop rule of dbnoil.world.arena.classify: outside, then success, then lost
+        # the stop rule of dbnoil.world.arena.classify: outside, collision, success, lost
         outside = ~np.all(np.abs(xa - center) <= world.half_sizes, axis=1)
+        if world.obstacles:
+            rel = xa[:, None, :] - disks[None, :, :]
+            sq = np.zeros(rel.shape[:2])
+            for j in range(rel.shape[2]):  # squares added in coordinate order
+                sq = sq + rel[:, :, j] * rel[:, :, j]
+            outside |= np.any(sq <= radii * radii, axis=1)
         diff = xa[:, None, :] - goals[None, :, :]
         sq = np.zeros(diff.shape[:2])
         for j in range(diff.shape[2]):  # squares added in coordinate order

@@ -360,7 +360,7 @@ CASES: list[tuple[str, str, Callable[[dict, dict], None], tuple[str, ...]]] = [
     ("n_states beyond", "oil", _n_states_beyond_table, ("log/n_states", "Q-table has")),
     ("episode order", "oil", _item("log/episode", [0, 1], [1, 0]), ("log/episode", "in order")),
     ("outcome zero", "oil", _item("log/outcome", 2, 0), ("outcome code",)),
-    ("outcome four", "oil", _item("log/outcome", 2, 4), ("outcome code",)),
+    ("outcome five", "oil", _item("log/outcome", 2, 5), ("outcome code",)),
     ("n_actions negative", "oil", _item("log/n_actions", 1, -1), ("log/n_actions", ">= 0")),
     ("n_actions too many", "oil", _item("log/n_actions", 1, 10**6), ("max_steps",)),
     ("epsilon nan", "oil", _item("log/epsilon", 4, np.nan), ("log/epsilon", "[0, 1]")),
