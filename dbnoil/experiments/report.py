@@ -20,6 +20,7 @@ from pathlib import Path
 from dbnoil._core.atomic import atomic_write
 from dbnoil._version import __version__
 from dbnoil.experiments.claims import EQUIVALENCE_MARGINS, FAMILIES, ZERO_METHOD
+from dbnoil.experiments.deep import deep_report_lines
 from dbnoil.experiments.figures import FIGURES
 from dbnoil.experiments.results import RunResult
 from dbnoil.experiments.runs import PAPER, Profile, markdown_table, read_csv, write_table
@@ -471,30 +472,7 @@ def _deep_line(out: Path) -> str:
             "Not run: PPO runs only with `dbnoil reproduce --deep` and the optional `deep` extra "
             "(Stable-Baselines3 and the CPU build of torch); it is not part of this profile's time."
         )
-    summary = json.loads(p.read_text())
-    if "skipped" in summary:
-        return f"Asked for with `--deep` but skipped: {summary['skipped']}."
-    b = summary["budget"]
-    lines = [
-        "PPO (Stable-Baselines3, `dbnoil/experiments/deep.py`) is **not one of the paper's methods and not "
-        "in any claim**: it acts with the same 8 discrete actions at the expert's cluster speed "
-        "(`LearnerActionsEnv`), but through a neural policy on the continuous observation "
-        "[x, v] rather than a probabilistic Q-table over recorded states, and it learns from "
-        f"environment steps with its own budget: {b['timesteps']:,} steps per run, "
-        f"{b['seeds']} seed(s), tested greedily from the reproduction's test starts of the "
-        "same seeds. Its time is not counted in the profile's.",
-        "",
-        "| PPO reward | test success (%) | outside (%) | test actions | STED | training time (s) |",
-        "|---|---|---|---|---|---|",
-    ]
-    for reward, label in (("task", "task (+1 goal, -1 outside)"), ("imitation", "1 - R_hat")):
-        r = summary.get(reward, {})
-        lines.append(
-            f"| {label} | {100 * r.get('success', math.nan):.1f} | "
-            f"{100 * r.get('outside', math.nan):.1f} | {r.get('mean_actions', math.nan):.1f} | "
-            f"{r.get('sted', math.nan):.3f} | {r.get('train_time_s', math.nan):.1f} |"
-        )
-    return "\n".join(lines)
+    return "\n".join(deep_report_lines(json.loads(p.read_text())))
 
 
 def _gap_lines(t: Path) -> list[str]:

@@ -328,7 +328,7 @@ def reproduce(
         )
         if deep:
             t = time.perf_counter()
-            reproduce_deep(outp, prof.name if prof.name in DEEP_BUDGETS else "tiny")
+            reproduce_deep(outp, prof.name if prof.name in DEEP_BUDGETS else "tiny", n_jobs=n_jobs)
             say(f"deep: PPO done in {time.perf_counter() - t:.1f} s")
         t = time.perf_counter()
         report = aggregate(outp, [r for r in got if isinstance(r, RunResult)])
