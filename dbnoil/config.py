@@ -654,6 +654,10 @@ class ExperimentConfig(Section):
         ``tuning_seed + i`` and validates from starts drawn with ``validation_seed + i``;
         a reproduction refuses seeds that would overlap the reported seeds ``0 .. n-1``
         or their test starts.
+    check_seed, check_start_seed:
+        The check of the tuning's choice trains the chosen setting anew with the fresh
+        seeds ``check_seed + i`` from starts drawn with ``check_start_seed + i``: neither
+        tunes nor is reported (a reproduction refuses an overlap).
     new_start_gap:
         The "new starts" scenario tests from starts farther than
         ``world.start_radius[1] + new_start_gap`` from the goal (units), where no
@@ -679,6 +683,8 @@ class ExperimentConfig(Section):
     tuning_seed: int = bounded(1_000_000, Integer(0, MAX_SEED))
     validation_seed: int = bounded(2_000_000, Integer(0, MAX_SEED))
     new_start_gap: float = bounded(1.0, Positive(MAX_LENGTH, allow_zero=True))
+    check_seed: int = bounded(3_000_000, Integer(0, MAX_SEED))
+    check_start_seed: int = bounded(4_000_000, Integer(0, MAX_SEED))
 
 
 def irl_grid_sides(world: WorldConfig, cell: float) -> tuple[int, int]:

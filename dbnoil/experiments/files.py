@@ -109,6 +109,8 @@ _PROFILE_FIELDS = (
 )
 #: Profile fields added later: a profile.json without them is read with their defaults.
 _PROFILE_OPTIONAL = ("grid_neighbours", "grid_width", "grid_epochs")
+#: The tuning's edge growth and check, added later still (both there or neither).
+_PROFILE_TUNING = ("edge_steps", "check_seeds")
 _TIMING_FIELDS = ("runs_total", "runs_executed", "wall_time_s", "n_jobs", "cores")
 _META_FIELDS = ("grid_origin", "grid_cell", "grid_shape")
 
@@ -152,7 +154,12 @@ def read_profile(path: PathLike) -> dict[str, Any]:
     data = _json(path, dict)
     # the behaviour-cloning grids, added later, are all there or none (an old profile.json)
     present = _PROFILE_OPTIONAL if any(k in data for k in _PROFILE_OPTIONAL) else ()
-    _exact_keys(path, data, _PROFILE_FIELDS + present, "profile.json")
+    tuning = _PROFILE_TUNING if any(k in data for k in _PROFILE_TUNING) else ()
+    _exact_keys(path, data, _PROFILE_FIELDS + present + tuning, "profile.json")
+    for key in tuning:
+        v = data[key]
+        if not _is_int(v) or not 0 <= v <= 1000:
+            raise _err(path, f"profile {key} must be an integer in [0, 1000], got {v!r:.40}")
     for key in present:
         g = data[key]
         if not (isinstance(g, list) and 1 <= len(g) <= 100):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -150,6 +151,21 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
             ("validation actions", "validation_actions", 1, False),
             ("training success (%)", "train_success", 1, True),
             ("chosen", "chosen", None, False),
+            ("round (0: the grid)", "round", None, False),
+        ],
+    ),
+    "tuning_check_display.csv": (
+        "tuning_check.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("method", "method", None, False),
+            ("chosen setting", "setting", None, False),
+            ("grid's best: validation success (%)", "tuning_success", 1, True),
+            ("its validation STED", "tuning_sted", 3, False),
+            ("fresh seeds", "n_fresh_seeds", None, False),
+            ("fresh seeds: success (%)", "fresh_success", 1, True),
+            ("fresh seeds: STED", "fresh_sted", 3, False),
+            ("drop (points)", "success_drop", 1, True),
         ],
     ),
     "claims_display.csv": (
@@ -264,40 +280,52 @@ def _tuning_lines(t: Path) -> list[str]:
     if not rows:
         return ["No tuning runs."]
     chosen = [r for r in rows if r["chosen"] == "yes"]
+    seeds = sorted({r["n_seeds"] for r in rows})
+    grown = [r for r in rows if r.get("round") not in ("", "0", None)]
     lines = [
         "Every method gets its discount gamma and learning rate eta from the same grid "
         "(OIL also its cost scale; OIL-Q is tuned afterwards at OIL's chosen scale; behaviour "
-        "cloning its classifier's k, or its network's width and epochs), each "
-        "configuration trained with the "
-        "reported runs' budget on tuning seeds and tested greedily on its own policy (the "
+        "cloning its classifier's k, or its network's width and epochs), **in each scenario "
+        "that trains, in that scenario's world**: each configuration trained with the "
+        "reported runs' budget on "
+        f"{' or '.join(seeds)} tuning seed(s) and tested greedily on its own policy (the "
         "Q-table) from validation starts, neither "
         "of which overlaps the reported seeds or their test starts "
-        "(`dbnoil/experiments/tuning.py`). The highest validation success wins; ties go to the lower "
-        "STED to the teacher. Chosen:",
+        "(`dbnoil/experiments/tuning.py`). The highest mean validation success wins; ties go "
+        "to the lower STED to the teacher. Where the choice lies on an edge of the grid, one "
+        "more value past that edge is tried (the other knobs at the choice's), again while it "
+        "keeps winning, within the profile's bound and the knob's range "
+        f"(`dbnoil/experiments/grid_search.py`; {len(grown)} setting(s) added this way, "
+        "`round` > 0 below). A scenario that tests another's runs (new_starts) uses its "
+        "choice. Chosen:",
         "",
-        "| method | gamma | eta | cost scale | BC: k / width / epochs | validation success (%) "
-        "| validation STED |",
-        "|---|---|---|---|---|---|---|",
+        "| scenario | method | gamma | eta | cost scale | BC: k / width / epochs "
+        "| validation success (%) | validation STED |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in chosen:
         bc = " / ".join(r[k] for k in ("neighbours", "width", "epochs") if r.get(k))
         lines.append(
-            f"| {r['method']} | {r['gamma'] or '-'} | {r['eta'] or '-'} | "
+            f"| {r['scenario']} | {r['method']} | {r['gamma'] or '-'} | {r['eta'] or '-'} | "
             f"{r['cost_scale'] or '-'} | {bc or '-'} | "
             f"{100 * _num(r, 'validation_success'):.1f} | {_num(r, 'validation_sted'):.3f} |"
         )
-    sl = [r for r in rows if r["method"] == "SL"]
-    if sl:
-        best_by_gamma: dict[str, float] = {}
-        for r in sl:
-            best_by_gamma[r["gamma"]] = max(
-                best_by_gamma.get(r["gamma"], -1.0), _num(r, "validation_success")
-            )
+    check = read_csv(t / "tuning_check.csv") if (t / "tuning_check.csv").exists() else []
+    if check:
+        drops = [100 * _num(r, "success_drop") for r in check]
         lines += [
             "",
-            "SL's best validation success per discount: "
-            + ", ".join(f"gamma {g}: {100 * v:.1f}%" for g, v in best_by_gamma.items())
-            + ".",
+            "**The check**: each chosen setting trained again on fresh seeds (never used by the "
+            "tuning nor by the reported numbers; `experiment.check_seed + i`, starts "
+            "`experiment.check_start_seed + i`), beside the grid's best (the same setting's "
+            "score on the tuning seeds, which chose it and so flatters it). Success drops by "
+            f"{statistics.median(drops):.1f} points in the median (from {min(drops):.1f} to "
+            f"{max(drops):.1f}; `tables/tuning_check.csv`):",
+            "",
+            markdown_table(
+                t / "tuning_check_display.csv",
+                [(h, c) for h, c, _, _ in DISPLAY_TABLES["tuning_check_display.csv"][1]],
+            ),
         ]
     lines += ["", "The whole grid (`tables/tuning.csv`):", ""]
     cols = DISPLAY_TABLES["tuning_display.csv"][1]

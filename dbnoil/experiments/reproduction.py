@@ -49,12 +49,16 @@ from dbnoil.experiments.runs import (
     write_table,
 )
 from dbnoil.experiments.tuning import (
+    CHECK_HEADER,
     TUNED_METHODS,
     TUNING_HEADER,
     check_disjoint,
+    check_rows,
+    check_seeds,
     execute_tuning_run,
-    plan_tuning,
     select,
+    tune,
+    tuning_seeds,
 )
 
 __all__ = ["Backend", "aggregate", "reproduce", "run_all"]
@@ -184,33 +188,39 @@ def _tuning_stage(
     n_jobs: int,
     backend: Backend | None,
     progress: bool,
-) -> tuple[dict[str, TuningChoice], int]:
-    """Run (or reuse) the tuning runs; write ``tuning/chosen.json`` and ``tables/tuning.csv``."""
-    check_disjoint(seeds, prof.tuning_seeds, cfg)
-    # the methods first; then OIL-Q at OIL's chosen cost scale (the same reward, so the two
-    # updates are compared on one cost)
-    budget = (prof.tuning_seeds, prof.episodes, prof.validation_starts, cfg)
-    first = [m for m in TUNED_METHODS if m != "OIL-Q"]
-    specs = plan_tuning(prof.grid(), *budget, methods=first)
-    got, n_run = run_all(
-        specs, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="tuning"
-    )
-    results = _tuning_results(got)
-    if "OIL-Q" in TUNED_METHODS:
-        scale = select(results)[0]["OIL"].hyper.cost_scale
-        assert scale is not None  # OIL's cost scale is tuned
-        grid = {**prof.grid(), "cost_scale": (scale,)}
-        more = plan_tuning(grid, *budget, methods=("OIL-Q",), cost_scaled=("OIL-Q",))
-        r2, n2 = run_all(
-            more, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="tuning"
+) -> tuple[dict[str, dict[str, TuningChoice]], int]:
+    """Run (or reuse) the tuning and its check; write ``tuning/chosen.json``,
+    ``tables/tuning.csv`` and ``tables/tuning_check.csv``."""
+    check_disjoint(seeds, prof.tuning_seeds, cfg, prof.check_seeds)
+    n_run = 0
+
+    def run(specs: Sequence[TuningSpec]) -> list[TuningResult]:
+        nonlocal n_run
+        got, n = run_all(
+            specs, outp, n_jobs=n_jobs, backend=backend, progress=progress, desc="tuning"
         )
-        results, n_run = results + _tuning_results(r2), n_run + n2
-    chosen, rows = select(results)
+        n_run += n
+        return _tuning_results(got)
+
+    outcome = tune(prof, cfg, run, methods=TUNED_METHODS)
+    chosen, rows = select(outcome.results, outcome.searches)
     (outp / "tables").mkdir(exist_ok=True)
     write_table(outp / "tables" / "tuning.csv", TUNING_HEADER, rows)
+    write_table(
+        outp / "tables" / "tuning_check.csv", CHECK_HEADER, check_rows(chosen, outcome.check)
+    )
+    stopped = [
+        {"scenario": sc, "method": m, "edge": line}
+        for (sc, m), search in outcome.searches.items()
+        for line in search.stopped
+    ]
     with atomic_write(outp / "tuning" / "chosen.json", "w") as fh:
-        text = json.dumps({m: c.to_dict() for m, c in chosen.items()}, indent=1)
+        text = json.dumps(
+            {sc: {m: c.to_dict() for m, c in by.items()} for sc, by in chosen.items()}, indent=1
+        )
         fh.write(text + "\n")
+    with atomic_write(outp / "tuning" / "edges.json", "w") as fh:
+        fh.write(json.dumps(stopped, indent=1) + "\n")
     return chosen, n_run
 
 
@@ -299,7 +309,9 @@ def reproduce(
     with out_lock(outp):
         t0 = time.perf_counter()
         check_reproduction_files(outp)
-        fits = plan_fits(prof, int(n_seeds))
+        # a scenario that refits its expert per seed does so for the tuning and check seeds too
+        extra = tuning_seeds(prof.tuning_seeds, cfg) + check_seeds(prof.check_seeds, cfg)
+        fits = plan_fits(prof, int(n_seeds), extra)
         check_world_files(outp, fits)
         _prepare(outp, prof, cfg)
         say = status if status is not None else (lambda _text: None)

@@ -33,6 +33,7 @@ from dbnoil.errors import ConfigError, DataFormatError
 __all__ = [
     "POLICIES",
     "STATE_COSTS",
+    "TUNING_ROLES",
     "CurvePoint",
     "Policy",
     "RunResult",
@@ -44,6 +45,7 @@ __all__ = [
     "TrainingQuarter",
     "TuningChoice",
     "TuningResult",
+    "TuningRole",
     "TuningSpec",
     "json_safe",
 ]
@@ -54,6 +56,10 @@ Policy = Literal["global", "action", "state"]
 StateCost = Literal["clg_prediction", "predicted_cluster"]
 POLICIES: tuple[Policy, ...] = ("global", "action", "state")
 STATE_COSTS: tuple[StateCost, ...] = ("clg_prediction", "predicted_cluster")
+#: What a tuning run is for: choosing a setting (``"tune"``, on the tuning seeds) or checking
+#: the chosen one on fresh seeds (``"check"``, :mod:`dbnoil.experiments.tuning`).
+TuningRole = Literal["tune", "check"]
+TUNING_ROLES: tuple[TuningRole, ...] = ("tune", "check")
 
 
 def json_safe(value: Any) -> Any:
@@ -250,8 +256,10 @@ class TuningSpec:
     ``hyper.cost_scale`` is ``None`` for the methods whose cost scale is not tuned
     (they keep the configuration's). ``table`` is the policy its validation tests:
     ``"q"``, the method's own greedy policy (files written before it existed tested
-    ``"qstar"``; they read back as such, and a reproduction runs them again). Its JSON
-    layout is flat, as :class:`RunSpec`'s.
+    ``"qstar"``; they read back as such, and a reproduction runs them again). ``scenario``
+    is the world it trains in; ``role`` says whether it helps choose the setting
+    (``"tune"``: a tuning seed) or checks the chosen one (``"check"``: a fresh seed, never
+    used to choose nor reported). Its JSON layout is flat, as :class:`RunSpec`'s.
     """
 
     method: str
@@ -260,10 +268,20 @@ class TuningSpec:
     episodes: int
     validation_starts: int
     table: Literal["q", "qstar"] = "q"
+    scenario: str = "paper"
+    role: TuningRole = "tune"
 
     @property
     def key(self) -> str:
-        """The run's file name (without ``.json``)."""
+        """The run's file name (without ``.json``): ``[check-][<scenario>-]<method>_<knobs>_seed<n>``
+        (the paper's world and the tuning role unprefixed, as before)."""
+        return self._prefix() + self._setting_key()
+
+    def _prefix(self) -> str:
+        scenario = "" if self.scenario == "paper" else f"{self.scenario}-"
+        return ("check-" if self.role == "check" else "") + scenario
+
+    def _setting_key(self) -> str:
         h = self.hyper
         cloning = h.cloning()
         if cloning:
@@ -282,19 +300,27 @@ class TuningSpec:
             "episodes": self.episodes,
             "validation_starts": self.validation_starts,
             "table": self.table,
+            "scenario": self.scenario,
+            "role": self.role,
         }
 
     @classmethod
     def from_dict(cls, data: Any, path: str | None = None) -> TuningSpec:
-        """The inverse of :meth:`to_dict`, every key and type checked."""
+        """The inverse of :meth:`to_dict`, every key and type checked (a file written before
+        ``table``, ``scenario`` or ``role`` existed reads as ``"qstar"``, ``"paper"``, ``"tune"``)."""
         hyper_names = _hyper_keys(data)
         keys = ("method", *hyper_names, "seed", "episodes", "validation_starts")
-        if isinstance(data, Mapping) and "table" in data:
-            keys = (*keys, "table")
+        for later in ("table", "scenario", "role"):
+            if isinstance(data, Mapping) and later in data:
+                keys = (*keys, later)
         obj = _obj(data, "a tuning result's spec", keys, path)
         table = obj.get("table", "qstar")
         if table not in ("q", "qstar"):
             raise _bad(path, "spec.table must be 'q' or 'qstar'")
+        scenario = _str(obj.get("scenario", "paper"), "spec.scenario", path)
+        role = obj.get("role", "tune")
+        if role not in TUNING_ROLES:
+            raise _bad(path, f"spec.role must be one of {list(TUNING_ROLES)}")
         hyper = _hyper(_hyper_values(obj, hyper_names, path), path)
         return cls(
             method=_str(obj["method"], "spec.method", path),
@@ -303,6 +329,8 @@ class TuningSpec:
             episodes=_int(obj["episodes"], "spec.episodes", path),
             validation_starts=_int(obj["validation_starts"], "spec.validation_starts", path),
             table=table,
+            scenario=scenario,
+            role=role,
         )
 
 

@@ -180,6 +180,12 @@ class Profile:
         The tuning grid (the cost scale for OIL and OIL-Q only).
     grid_neighbours, grid_width, grid_epochs:
         Behaviour cloning's grid: ``k`` of BC-kNN; the width and epochs of BC-MLP.
+    edge_steps:
+        The most values the tuning adds past one edge of a tuned axis where the choice
+        lies on it (:mod:`dbnoil.experiments.grid_search`; 0: the grid as given).
+    check_seeds:
+        Fresh seeds on which each chosen setting is trained again, to check the choice
+        (0: no check).
     """
 
     name: str
@@ -199,6 +205,8 @@ class Profile:
     grid_neighbours: tuple[int, ...] = (5,)
     grid_width: tuple[int, ...] = (32,)
     grid_epochs: tuple[int, ...] = (200,)
+    edge_steps: int = 0
+    check_seeds: int = 0
 
     def grid(self) -> dict[str, tuple[float, ...]]:
         """The tuning grid by hyperparameter."""
@@ -239,6 +247,8 @@ PROFILES: dict[str, Profile] = {
         grid_neighbours=(1, 5),
         grid_width=(16,),
         grid_epochs=(60,),
+        edge_steps=1,
+        check_seeds=1,
     ),
     "quick": Profile(
         "quick",
@@ -248,7 +258,7 @@ PROFILES: dict[str, Profile] = {
         rhos=(1.0, 2.0, 3.0, 4.0, 5.0),
         rho_seeds=3,
         scenarios=_ALL_SCENARIOS,
-        tuning_seeds=1,
+        tuning_seeds=3,
         validation_starts=60,
         grid_gamma=_GRID_GAMMA,
         grid_eta=_GRID_ETA,
@@ -256,6 +266,8 @@ PROFILES: dict[str, Profile] = {
         grid_neighbours=_GRID_NEIGHBOURS,
         grid_width=_GRID_WIDTH,
         grid_epochs=_GRID_EPOCHS,
+        edge_steps=2,
+        check_seeds=3,
     ),
     "paper": Profile(
         "paper",
@@ -266,7 +278,7 @@ PROFILES: dict[str, Profile] = {
         rho_seeds=3,
         variant_seeds=5,
         scenarios=_ALL_SCENARIOS,
-        tuning_seeds=1,
+        tuning_seeds=3,
         validation_starts=100,
         grid_gamma=_GRID_GAMMA,
         grid_eta=_GRID_ETA,
@@ -274,6 +286,8 @@ PROFILES: dict[str, Profile] = {
         grid_neighbours=_GRID_NEIGHBOURS,
         grid_width=_GRID_WIDTH,
         grid_epochs=_GRID_EPOCHS,
+        edge_steps=3,
+        check_seeds=5,
     ),
 }
 
@@ -312,15 +326,17 @@ class FitSpec:
         return d if self.seed is None else d / f"seed{self.seed}"
 
 
-def plan_fits(profile: Profile, seeds: int) -> list[FitSpec]:
-    """The worlds a reproduction fits: one per scenario that trains, one per seed where refitted."""
+def plan_fits(profile: Profile, seeds: int, extra_seeds: Sequence[int] = ()) -> list[FitSpec]:
+    """The worlds a reproduction fits: one per scenario that trains, one per seed where
+    refitted (the reported seeds ``0 .. seeds-1``, then ``extra_seeds``: the tuning's)."""
     fits = []
     for name in profile.scenarios:
         sc = get_scenario(name)
         if not sc.trains:
             continue
         if sc.own_demonstrations:
-            fits += [FitSpec(name, s) for s in range(seeds)]
+            every = dict.fromkeys([*range(seeds), *(int(s) for s in extra_seeds)])
+            fits += [FitSpec(name, s) for s in every]
         else:
             fits.append(FitSpec(name, None))
     return fits
@@ -334,15 +350,17 @@ def _fit_for(scenario: str, seed: int) -> FitSpec:
 def plan_runs(
     profile: Profile,
     seeds: int | None = None,
-    chosen: Mapping[str, TuningChoice | Hyperparameters] | None = None,
+    chosen: Mapping[str, Any] | None = None,
 ) -> list[RunSpec]:
     """Every run of a reproduction, each over the seeds.
 
     Per scenario that trains: the methods (Fig. 3, 6). In the paper's world also the
     imitation policies (Fig. 5, 8, Table II) under both readings of eq. (6), the
     OIL-Q variant and the rho sweep (Table I, on ``rho_seeds`` seeds). ``chosen``
-    holds the tuned hyperparameters per method (:func:`dbnoil.experiments.tuning.select`);
-    without it, every method keeps its untuned defaults.
+    holds the tuned hyperparameters (a :class:`TuningChoice` or :class:`Hyperparameters`)
+    per scenario and method, ``chosen[scenario][method]``
+    (:func:`dbnoil.experiments.tuning.select`), or per method for every scenario;
+    a method or scenario it lacks keeps its untuned defaults.
     """
     n = profile.seeds if seeds is None else seeds
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -351,11 +369,14 @@ def plan_runs(
     base = Config()
     runs: dict[str, RunSpec] = {}
 
-    def hyper(method: str) -> Hyperparameters:
+    per_scenario = chosen is not None and all(isinstance(v, Mapping) for v in chosen.values())
+
+    def hyper(scenario: str, method: str) -> Hyperparameters:
         default = default_hyperparameters(method, base)  # type: ignore[arg-type]
-        if chosen is None or method not in chosen:
+        mine = chosen.get(scenario, {}) if chosen is not None and per_scenario else chosen
+        if mine is None or method not in mine:
             return default
-        c = chosen[method]
+        c = mine[method]
         h = c.hyper if isinstance(c, TuningChoice) else c
         # the tuned values; a value not tuned (the baselines' cost scale) keeps its default
         return default.replace(**h.updates(), **h.cloning())
@@ -370,7 +391,7 @@ def plan_runs(
             profile.test_starts,
             scenario,
             sc,  # type: ignore[arg-type]
-            hyper(method),
+            hyper(scenario, method),
         )
         runs.setdefault(spec.key, spec)
 

@@ -257,8 +257,9 @@ def test_tiny_profile_is_the_same_twice_and_resumes(tiny: Path, tmp_path) -> Non
         assert after == before[p.name]
     reproduce("tiny", out=again, n_jobs=1)
     assert json.loads((again / "timing.json").read_text())[-1]["runs_executed"] == 0
-    # the tuning runs are reused, not rerun
+    # the tuning runs are reused, not rerun (the choice and its edges are written again)
     tuning_files.pop(again / "tuning" / "chosen.json")
+    tuning_files.pop(again / "tuning" / "edges.json")
     assert {p: p.stat().st_mtime_ns for p in tuning_files} == tuning_files
 
 

@@ -17,8 +17,13 @@ from dbnoil.experiments.runs import PROFILES, plan_runs, read_csv, starts_for
 from dbnoil.experiments.tuning import (
     TUNED_METHODS,
     check_disjoint,
+    check_rows,
+    check_seeds,
+    check_start_seeds,
+    plan_check,
     plan_tuning,
     select,
+    tune,
     tuning_seeds,
     validation_start_seeds,
     validation_starts_for,
@@ -28,8 +33,10 @@ from dbnoil.experiments.tuning import (
 def _plan(profile="paper", cfg=None):
     prof = PROFILES[profile]
     cfg = Config() if cfg is None else cfg
-    return prof, cfg, plan_tuning(
-        prof.grid(), prof.tuning_seeds, prof.episodes, prof.validation_starts, cfg
+    return (
+        prof,
+        cfg,
+        plan_tuning(prof.grid(), prof.tuning_seeds, prof.episodes, prof.validation_starts, cfg),
     )
 
 
@@ -82,8 +89,10 @@ def test_tuning_seeds_and_starts_never_overlap_the_reported_ones() -> None:
         check_disjoint(2_000_000, 1, cfg)  # a million reported seeds reach the tuning seeds
 
 
-def _result(method, gamma, eta, scale, seed, success, sted):
-    spec = TuningSpec(method, Hyperparameters(gamma, eta, scale), seed, 100, 10)
+def _result(method, gamma, eta, scale, seed, success, sted, scenario="paper", role="tune"):
+    spec = TuningSpec(
+        method, Hyperparameters(gamma, eta, scale), seed, 100, 10, scenario=scenario, role=role
+    )
     nan = float("nan")
     validation = TestSummary(success, 0.0, 1 - success, 30.0, 0.5, nan, nan, sted, 1.0)
     return TuningResult(spec.key, spec, 0.9, validation)
@@ -99,39 +108,174 @@ def test_select_takes_the_best_success_then_the_lower_sted() -> None:
         _result("OIL", 0.3, 0.3, 4.0, 0, 1.0, 1.2),  # tie on success: lower STED wins
     ]
     chosen, rows = select(rs)
-    assert (chosen["SL"].hyper.gamma, chosen["SL"].success) == (0.95, 1.0)
-    assert chosen["OIL"].hyper.cost_scale == 4.0
-    assert [r[-1] for r in rows] == ["", "yes", "", "yes"]
-    assert all(r[0] == "paper" for r in rows)
+    assert (chosen["paper"]["SL"].hyper.gamma, chosen["paper"]["SL"].success) == (0.95, 1.0)
+    assert chosen["paper"]["OIL"].hyper.cost_scale == 4.0
+    assert [r[-2] for r in rows] == ["", "yes", "", "yes"]
+    assert all(r[0] == "paper" for r in rows) and [r[-1] for r in rows] == [0, 0, 0, 0]
+
+
+def test_selection_is_per_scenario_on_that_scenario_s_validation() -> None:
+    rs = [
+        _result("SL", 0.3, 0.3, None, 0, 1.0, 2.0),
+        _result("SL", 0.95, 0.3, None, 0, 0.8, 2.0),
+        _result("SL", 0.3, 0.3, None, 0, 0.5, 2.0, scenario="drift"),
+        _result("SL", 0.95, 0.3, None, 0, 0.9, 2.0, scenario="drift"),
+        # a check run (a fresh seed) never enters the selection
+        _result("SL", 0.3, 0.3, None, 3_000_000, 1.0, 0.1, scenario="drift", role="check"),
+    ]
+    chosen, rows = select(rs)
+    assert chosen["paper"]["SL"].hyper.gamma == 0.3
+    assert chosen["drift"]["SL"].hyper.gamma == 0.95
+    assert chosen["drift"]["SL"].success == 0.9
+    assert [(r[0], r[2], r[-2]) for r in rows] == [
+        ("paper", 0.3, "yes"),
+        ("paper", 0.95, ""),
+        ("drift", 0.3, ""),
+        ("drift", 0.95, "yes"),
+    ]
+    runs = plan_runs(PROFILES["tiny"], 1, chosen)
+    sl = {r.scenario: r.hyper.gamma for r in runs if r.method == "SL"}
+    assert sl["paper"] == 0.3 and sl["drift"] == 0.95
+    assert sl["swirl"] == Config().experiment.baseline_gamma  # not tuned: the default
+
+
+def test_fresh_check_seeds_are_disjoint_from_tuning_validation_and_test_seeds() -> None:
+    cfg = Config()
+    prof = PROFILES["paper"]
+    n = prof.seeds
+    fresh = set(check_seeds(prof.check_seeds, cfg))
+    fresh_starts = set(check_start_seeds(prof.check_seeds, cfg))
+    tuning = set(tuning_seeds(prof.tuning_seeds, cfg))
+    validation = set(validation_start_seeds(prof.tuning_seeds, cfg))
+    tests = {cfg.experiment.test_seed + s for s in range(n)}
+    assert len(fresh) == prof.check_seeds >= 3 and prof.tuning_seeds >= 3
+    learners, starts = fresh | tuning | set(range(n)), fresh_starts | validation | tests
+    assert len(learners) == len(fresh) + len(tuning) + n  # pairwise disjoint
+    assert len(starts) == len(fresh_starts) + len(validation) + len(tests)
+    assert not learners & starts
+    check_disjoint(n, prof.tuning_seeds, cfg, prof.check_seeds)
+    with pytest.raises(ConfigError, match="check seeds"):
+        check_disjoint(5, 3, cfg.with_updates(experiment={"check_seed": 1_000_002}), 3)
+    with pytest.raises(ConfigError, match="check starts"):
+        check_disjoint(5, 3, cfg.with_updates(experiment={"check_start_seed": 10_003}), 3)
+    chosen = {"paper": {"SL": TuningChoice(Hyperparameters(0.95, 0.3), 1.0, 1.0)}}
+    specs = plan_check(chosen, prof, cfg)
+    assert {s.seed for s in specs} == fresh and {s.role for s in specs} == {"check"}
+    # their starts are neither validation nor test starts
+    tune_spec = TuningSpec("SL", Hyperparameters(0.95, 0.3), min(tuning), 1, 30)
+    val = validation_starts_for(tune_spec, cfg)
+    test = starts_for(0, cfg, "annulus", 30)
+    for spec in specs:
+        got = validation_starts_for(
+            spec.__class__(**{**spec.__dict__, "validation_starts": 30}), cfg
+        )
+        assert not np.isin(got, val).any() and not np.isin(got, test).any()
+    assert len({s.key for s in specs}) == len(specs) and all(
+        s.key.startswith("check-") for s in specs
+    )
+
+
+def test_tune_grows_each_scenario_s_grid_and_checks_the_choice_on_fresh_seeds() -> None:
+    import dataclasses
+
+    prof = dataclasses.replace(
+        PROFILES["tiny"],
+        scenarios=("paper", "drift"),
+        tuning_seeds=3,
+        grid_gamma=(0.3, 0.6, 0.9),
+        grid_eta=(0.3,),
+        grid_cost_scale=(1.0, 2.0),
+        edge_steps=2,
+        check_seeds=2,
+    )
+    cfg = Config()
+    best_gamma = {"paper": 0.6, "drift": 0.99}  # inside the grid; past its top
+    batches: list[list[TuningSpec]] = []
+
+    def run(specs):
+        batches.append(list(specs))
+        out = []
+        for s in specs:
+            h = s.hyper
+            if s.method.startswith("BC"):
+                success = 1.0 - 0.01 * abs((h.neighbours or h.width or 1) - 5)
+            else:
+                success = 1.0 - abs(h.gamma - best_gamma[s.scenario])
+                success -= 0.001 * (h.cost_scale or 0.0)
+            nan = float("nan")
+            v = TestSummary(success, 0.0, 1 - success, 30.0, 0.5, nan, nan, 1.0, 1.0)
+            out.append(TuningResult(s.key, s, 0.9, v))
+        return out
+
+    got = tune(prof, cfg, run, methods=("OIL", "SL", "OIL-Q"))
+    assert got.chosen["paper"]["SL"].hyper.gamma == 0.6
+    assert got.chosen["drift"]["SL"].hyper.gamma == 0.99  # the grid grew to the range's bound
+    paper_sl = [h.gamma for h in got.searches[("paper", "SL")].tried]
+    assert paper_sl == [0.3, 0.6, 0.9]  # inside: no growth
+    drift_sl = [h.gamma for h in got.searches[("drift", "SL")].tried]
+    assert drift_sl == [0.3, 0.6, 0.9, 0.982, 0.99]  # twice past the top, the bound
+    # the cost scale's best (the lowest) is on its edge: one lower value tried, it wins, then 0.25
+    assert {h.cost_scale for h in got.searches[("paper", "OIL")].tried} >= {0.5, 0.25}
+    # OIL-Q at OIL's chosen scale in each scenario
+    for sc in ("paper", "drift"):
+        assert got.chosen[sc]["OIL-Q"].hyper.cost_scale == got.chosen[sc]["OIL"].hyper.cost_scale
+    # every setting on the three tuning seeds; the check on the two fresh seeds only
+    tuned = [s for b in batches for s in b if s.role == "tune"]
+    assert {s.seed for s in tuned} == set(tuning_seeds(3, cfg))
+    assert {r.spec.seed for r in got.check} == set(check_seeds(2, cfg))
+    assert {(r.spec.scenario, r.spec.method) for r in got.check} == {
+        (sc, m) for sc in ("paper", "drift") for m in ("OIL", "SL", "OIL-Q")
+    }
+    rows = check_rows(got.chosen, got.check)
+    assert len(rows) == 6 and all(r[5] == 2 for r in rows)
+    assert all(r[-1] == pytest.approx(0.0) for r in rows)  # the toy score has no seed noise
 
 
 def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -> None:
     out = tiny_reproduction
     chosen = json.loads((out / "tuning" / "chosen.json").read_text())
-    assert set(chosen) == set(TUNED_METHODS)
-    rows = read_csv(out / "tables" / "tuning.csv")
     prof = PROFILES["tiny"]
-    knobs = ("method", "gamma", "eta", "cost_scale", "neighbours", "width", "epochs")
+    trained = [s for s in prof.scenarios if s not in ("new_starts",)]
+    assert set(chosen) == set(trained)  # one choice per scenario that trains
+    assert all(set(by) == set(TUNED_METHODS) for by in chosen.values())
+    rows = read_csv(out / "tables" / "tuning.csv")
+    knobs = ("scenario", "method", "gamma", "eta", "cost_scale", "neighbours", "width", "epochs")
     assert len(rows) == len({tuple(r[k] for k in knobs) for r in rows})
-    assert {r["method"] for r in rows if r["chosen"] == "yes"} == set(TUNED_METHODS)
-    choices = {m: TuningChoice.from_dict(c) for m, c in chosen.items()}
+    assert {(r["scenario"], r["method"]) for r in rows if r["chosen"] == "yes"} == {
+        (sc, m) for sc in trained for m in TUNED_METHODS
+    }
+    choices = {
+        sc: {m: TuningChoice.from_dict(c) for m, c in by.items()} for sc, by in chosen.items()
+    }
     for spec in plan_runs(prof, prof.seeds, choices):
         run = read_run_result(out / "runs" / f"{spec.key}.json", spec)
         assert run.spec == spec
+        mine = chosen[spec.scenario][spec.method]
         if spec.method.startswith("BC"):  # the classifier's tuned knobs
             got = run.spec.hyper.cloning()
-            assert got and all(chosen[spec.method][k] == v for k, v in got.items())
+            assert got and all(mine[k] == v for k, v in got.items())
             continue
-        assert run.spec.hyper.gamma == chosen[spec.method]["gamma"]
-        assert run.spec.hyper.eta == chosen[spec.method]["eta"]
-    # OIL-Q, the same reward with the standard update, is tuned at OIL's chosen cost scale
-    oil_q = [r for r in rows if r["method"] == "OIL-Q"]
-    assert oil_q and {float(r["cost_scale"]) for r in oil_q} == {chosen["OIL"]["cost_scale"]}
-    assert chosen["OIL-Q"]["cost_scale"] == chosen["OIL"]["cost_scale"]
+        assert run.spec.hyper.gamma == mine["gamma"]
+        assert run.spec.hyper.eta == mine["eta"]
+    for sc in trained:
+        # OIL-Q, the same reward with the standard update, is tuned at OIL's chosen cost scale
+        oil_q = [r for r in rows if r["method"] == "OIL-Q" and r["scenario"] == sc]
+        assert oil_q and {float(r["cost_scale"]) for r in oil_q} == {
+            chosen[sc]["OIL"]["cost_scale"]
+        }
+        assert chosen[sc]["OIL-Q"]["cost_scale"] == chosen[sc]["OIL"]["cost_scale"]
+        # tiny's gamma grid has two values, so the choice is on an edge and the grid grew
+        assert any(r["round"] == "1" for r in rows if r["scenario"] == sc and r["method"] == "SL")
+    check = read_csv(out / "tables" / "tuning_check.csv")
+    assert {(r["scenario"], r["method"]) for r in check} == {
+        (sc, m) for sc in trained for m in TUNED_METHODS
+    }
     report = (out / "report.md").read_text()
-    for m, c in chosen.items():
-        if m.startswith("BC"):
-            knobs = " / ".join(str(c[k]) for k in ("neighbours", "width", "epochs") if c.get(k))
-            assert f"| {m} | - | - | - | {knobs} |" in report
-        else:
-            assert f"| {m} | {c['gamma']:g} | {c['eta']:g} |" in report
+    assert "**The check**" in report
+    for sc, by in chosen.items():
+        for m, c in by.items():
+            if m.startswith("BC"):
+                knobs = " / ".join(str(c[k]) for k in ("neighbours", "width", "epochs") if c.get(k))
+                assert f"| {sc} | {m} | - | - | - | {knobs} |" in report
+            else:
+                assert f"| {sc} | {m} | {c['gamma']:g} | {c['eta']:g} |" in report
