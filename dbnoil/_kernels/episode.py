@@ -15,7 +15,8 @@ reference beside the public function (``method="fast" | "reference"``).
 Codes
 -----
 reward kind: 0 imitation cost (``1 - cost`` of the policy), 1 sparse task reward,
-2 decrease of the distance to the goal per unit step, 3 a reward grid (IRL).
+2 decrease of the distance to the goal per unit step, 3 a reward grid (IRL), 4 the
+potential-based shaping ``discount * phi(x1) - phi(x0)`` of ``phi = -(d - goal_radius) / unit``.
 cost column (the policy): 0 ``P_dot`` (action), 1 ``P_ddot`` (state), 2 ``R_hat`` (global).
 update: 0 probabilistic (eq. (11), then the column renormalised), 1 Q-learning.
 abnormality: 0 chi-square CDF with the block's dimension, 1 ``1 - exp(-d^2/2)``
@@ -328,6 +329,11 @@ def step_reward(
         d1 = goal_distance(world, x1)
         r = (d0 - d1) / step_length if step_length > 0 else 0.0
         r += reward.outcome_rewards[o]
+    elif reward.kind == 4:
+        rim = world.goal_radius
+        d0 = goal_distance(world, x0) - rim
+        d1 = goal_distance(world, x1) - rim
+        r = (d0 - reward.discount * d1) / reward.unit + reward.outcome_rewards[o]
     else:
         c = cell_of(x1[0], x1[1], reward.grid_origin, reward.grid_cell, reward.grid_gx,
                     reward.grid_gy)  # fmt: skip

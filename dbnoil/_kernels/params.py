@@ -149,6 +149,8 @@ class RewardParams(NamedTuple):
     grid_gy: int
     scale: float
     shift: float
+    discount: float  # the potential reward's gamma (kind 4)
+    unit: float  # the potential reward's unit length (kind 4)
 
 
 class Draws(NamedTuple):

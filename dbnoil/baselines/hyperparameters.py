@@ -16,11 +16,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from dbnoil.baselines.irl_rewards import check_irl_reward
 from dbnoil.errors import ConfigError
 
 __all__ = [
     "CLONING_HYPERPARAMETERS",
     "HYPERPARAMETERS",
+    "IRL_HYPERPARAMETERS",
     "LEARNER_HYPERPARAMETERS",
     "Hyperparameters",
 ]
@@ -49,10 +51,15 @@ class Hyperparameters:
         Behaviour cloning by k-nearest neighbours: ``k`` (:mod:`dbnoil.baselines.cloning`).
     width, epochs:
         Behaviour cloning by a network: its hidden width and training epochs.
+    irl_reward:
+        The IRL baseline's reward variant, one of
+        :data:`dbnoil.baselines.irl_rewards.IRL_REWARDS` (``None``: ``"cells"``, the
+        reward of the world's ``irl_reward.npz``).
 
     The first three are :class:`~dbnoil.config.LearnerConfig` fields
-    (:data:`LEARNER_HYPERPARAMETERS`, :meth:`updates`); the last three are the
-    cloning policy's (:data:`CLONING_HYPERPARAMETERS`).
+    (:data:`LEARNER_HYPERPARAMETERS`, :meth:`updates`); the next three are the
+    cloning policy's (:data:`CLONING_HYPERPARAMETERS`); the last is IRL's
+    (:data:`IRL_HYPERPARAMETERS`).
 
     Raises
     ------
@@ -69,6 +76,8 @@ class Hyperparameters:
     {'gamma': 0.95, 'cost_scale': 2.0}
     >>> Hyperparameters(neighbours=5).cloning()
     {'neighbours': 5}
+    >>> Hyperparameters(gamma=0.95, irl_reward="goal").irl_reward
+    'goal'
     """
 
     gamma: float | None = None
@@ -77,11 +86,15 @@ class Hyperparameters:
     neighbours: int | None = None
     width: int | None = None
     epochs: int | None = None
+    irl_reward: str | None = None
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if v is None:
+                continue
+            if f.name == "irl_reward":
+                check_irl_reward(v)
                 continue
             if f.name in _INTEGERS:
                 if isinstance(v, float) and v.is_integer():
@@ -116,7 +129,7 @@ class Hyperparameters:
         """The :class:`~dbnoil.config.LearnerConfig` updates these values make (``None`` and
         the cloning hyperparameters left out)."""
         return {
-            k: v
+            k: v  # type: ignore[misc]
             for k, v in self.to_dict().items()
             if v is not None and k in LEARNER_HYPERPARAMETERS
         }
@@ -124,16 +137,16 @@ class Hyperparameters:
     def cloning(self) -> dict[str, int]:
         """The cloning policy's hyperparameters that are set."""
         return {
-            k: int(v)
+            k: int(v)  # type: ignore[arg-type]
             for k, v in self.to_dict().items()
             if v is not None and k in CLONING_HYPERPARAMETERS
         }
 
-    def to_dict(self) -> dict[str, float | None]:
+    def to_dict(self) -> dict[str, float | str | None]:
         """Every field by name, ``None`` included."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
-    def replace(self, **changes: float | None) -> Hyperparameters:
+    def replace(self, **changes: float | str | None) -> Hyperparameters:
         """A copy with ``changes`` applied."""
         return dataclasses.replace(self, **changes)
 
@@ -143,4 +156,6 @@ HYPERPARAMETERS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Hype
 #: Those that are ``config.learner`` fields.
 LEARNER_HYPERPARAMETERS: tuple[str, ...] = HYPERPARAMETERS[:3]
 #: Those of the cloning policies (:mod:`dbnoil.baselines.cloning`).
-CLONING_HYPERPARAMETERS: tuple[str, ...] = HYPERPARAMETERS[3:]
+CLONING_HYPERPARAMETERS: tuple[str, ...] = HYPERPARAMETERS[3:6]
+#: IRL's reward variant (:mod:`dbnoil.baselines.irl_rewards`).
+IRL_HYPERPARAMETERS: tuple[str, ...] = HYPERPARAMETERS[6:]

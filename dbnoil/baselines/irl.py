@@ -162,6 +162,7 @@ __all__ = [
     "feasible_cells",
     "forward_pass",
     "irl_reward_spec",
+    "log_likelihood_gradient",
     "maxent_irl",
     "normalized_reward",
 ]
@@ -348,6 +349,47 @@ class IRLResult:
 
 
 # ================================================================ learning
+def log_likelihood_gradient(
+    mdp: GridMDP,
+    cell_paths: Sequence[Any],
+    theta: Any,
+    *,
+    features: Any = None,
+    horizon: int,
+) -> tuple[float, np.ndarray]:
+    """The mean log-likelihood of the demonstrations under ``theta`` and its gradient.
+
+    ``log P(zeta | s_0) = sum_i r(s_i) - log Z(s_0)`` with ``r = features @ theta``
+    (one-hot features when ``None``), averaged over the paths; the gradient is the
+    feature-matching gap ``f_expert - E_theta[f]`` (Ziebart et al. 2008), from one
+    backward and one forward pass. :func:`maxent_irl` ascends this gradient (less its
+    L2 penalty) and records the same log-likelihood in its history.
+
+    Raises
+    ------
+    DataFormatError
+        A path that :func:`~dbnoil.baselines.grid_mdp.check_cell_paths` refuses.
+    ConfigError
+        ``theta`` or ``features`` of the wrong shape.
+    """
+    paths = check_cell_paths(mdp, cell_paths)
+    n = mdp.n_cells
+    feats = None if features is None else np.asarray(features, dtype=np.float64)
+    k = n if feats is None else feats.shape[1]
+    th = np.asarray(theta, dtype=np.float64)
+    if th.shape != (k,) or (feats is not None and feats.shape[0] != n):
+        raise ConfigError(f"theta must have shape ({k},) for features of {k} columns")
+    r = th if feats is None else feats @ th
+    visits = np.bincount(np.concatenate(paths), minlength=n) / len(paths)
+    starts = np.array([int(p[0]) for p in paths])
+    start = np.bincount(starts, minlength=n) / len(paths)
+    values, policy = backward_pass(mdp, r, int(horizon))
+    expected = forward_pass(mdp, policy, start).sum(axis=0)
+    ll = float(visits @ r - values[0, starts].mean())
+    diff = visits - expected
+    return ll, (diff if feats is None else feats.T @ diff)
+
+
 def maxent_irl(
     mdp: GridMDP,
     cell_paths: Sequence[Any],

@@ -15,6 +15,28 @@ IRL            the reward MaxEnt IRL learns from the teacher (grid cells)   Q-le
 SL             the decrease of the distance to the goal per unit step       Q-learning
 =============  ===========================================================  =========
 
+Two controls, neither using demonstrations, tell what IRL's reward adds to a reward
+any task designer could write (:data:`CONTROLS`):
+
+=============  ===========================================================  =========
+control        reward                                                       update
+=============  ===========================================================  =========
+Step-cost      -1 per step, 0 on the step that reaches the goal; leaving    Q-learning
+               the arena costs ``-1 / (1 - gamma)`` (IRL's reward with every
+               cell alike)
+Shaping        the task reward of Q-learning plus the potential-based       Q-learning
+               shaping ``gamma * phi(s') - phi(s)`` with ``phi(s) =
+               -(d(s) - goal_radius) / (dt * beta)`` (Ng, Harada and Russell
+               1999), ``d`` the distance to the nearest goal, ``beta`` the
+               teacher's cruise speed
+=============  ===========================================================  =========
+
+The shaping's potential is zero on the goal's rim, so that a path's shaped return is
+its task return plus ``gamma^T phi(s_T) - phi(s_0)`` with ``phi(s_T)`` about zero at
+the goal: the shaping leaves the task's optimal policies (nearly) as they are. On the
+step that leaves the arena ``phi`` is taken at the reached position too (not the
+absorbing state's zero, which would pay ``-phi(s)`` for leaving).
+
 Behaviour cloning (``BC-kNN``, ``BC-MLP``) is no learner: it copies the demonstrated
 actions with a classifier from positions to the learner's 8 directions
 (:mod:`dbnoil.baselines.cloning`), with no environment interaction and no reward, and
@@ -63,6 +85,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "CLONING_METHODS",
+    "CONTROLS",
     "HYPERPARAMETERS",
     "IMITATION_METHODS",
     "METHODS",
@@ -77,15 +100,22 @@ __all__ = [
     "oil_reward",
     "q_learning_reward",
     "self_learning_reward",
+    "shaping_reward",
+    "step_cost_reward",
 ]
 
 #: A method of the comparison or a documented variant.
-Method = Literal["OIL", "Q-learning", "IRL", "SL", "BC-kNN", "BC-MLP", "OIL-Q"]
+Method = Literal[
+    "OIL", "Q-learning", "IRL", "SL", "BC-kNN", "BC-MLP", "OIL-Q", "Step-cost", "Shaping"
+]
 #: The methods of the comparison, in report order: the paper's four, then behaviour
 #: cloning (:mod:`dbnoil.baselines.cloning`), which learns from the demonstrations alone.
 METHODS: tuple[Method, ...] = ("OIL", "Q-learning", "IRL", "SL", "BC-kNN", "BC-MLP")
 #: Documented variants beside them (not the paper's methods).
 VARIANTS: tuple[Method, ...] = ("OIL-Q",)
+#: The controls of IRL: rewards with no demonstration behind them, trained and tuned like
+#: the methods, reported in the tables (not in the claims against OIL).
+CONTROLS: tuple[Method, ...] = ("Step-cost", "Shaping")
 #: The methods rewarded by the imitation cost (the only ones whose cost scale is tuned).
 IMITATION_METHODS: tuple[Method, ...] = ("OIL", "OIL-Q")
 #: Behaviour cloning, by its classifier (no environment interaction, no Q-table).
@@ -113,6 +143,62 @@ def q_learning_reward(config: Config | None = None) -> RewardSpec:
 def self_learning_reward() -> RewardSpec:
     """Self-learning: reward the decrease of the distance to the goal, per unit step, in [-1, 1]."""
     return RewardSpec(kind="distance", update="q_learning", name="SL")
+
+
+def _exit_cost(config: Config) -> float:
+    """``-1 / (1 - gamma)``: the return of paying the largest step cost forever."""
+    gamma = config.learner.gamma
+    return -1.0 / (1.0 - gamma) if gamma < 1 else -float(config.world.max_steps)
+
+
+def step_cost_reward(config: Config | None = None) -> RewardSpec:
+    """The constant step cost control: -1 per step (the time limit's step too), 0 on the
+    step that reaches the goal, ``-1 / (1 - gamma)`` for leaving the arena (``gamma`` of
+    ``config.learner``).
+
+    Examples
+    --------
+    >>> from dbnoil.baselines.methods import step_cost_reward
+    >>> from dbnoil.config import Config
+    >>> step_cost_reward(Config().with_updates(learner={"gamma": 0.75})).outcome_rewards
+    (-1.0, 0.0, -1.0, -4.0)
+    """
+    cfg = Config() if config is None else config
+    return RewardSpec(
+        kind="sparse",
+        update="q_learning",
+        outcome_rewards=(-1.0, 0.0, -1.0, _exit_cost(cfg)),
+        name="Step-cost",
+    )
+
+
+def shaping_reward(config: Config | None = None) -> RewardSpec:
+    """The distance shaping control: Q-learning's task reward plus ``gamma * phi(s') - phi(s)``.
+
+    ``phi(s) = -(d(s) - goal_radius) / (dt * beta)`` (Ng, Harada and Russell 1999): ``d``
+    the distance to the nearest goal, ``beta`` the teacher's cruise speed (so a step
+    straight at the goal at that speed earns about ``gamma``), ``gamma`` the learner's
+    discount (``config.learner``); the goal bonus and the exit cost are Q-learning's
+    (``experiment.sparse_success`` and ``sparse_outside``).
+
+    Examples
+    --------
+    >>> from dbnoil.baselines.methods import shaping_reward
+    >>> from dbnoil.config import Config
+    >>> r = shaping_reward(Config().with_updates(learner={"gamma": 0.9}))
+    >>> r.kind, r.discount, r.outcome_rewards
+    ('potential', 0.9, (0.0, 1.0, 0.0, -1.0))
+    """
+    cfg = Config() if config is None else config
+    ex = cfg.experiment
+    return RewardSpec(
+        kind="potential",
+        update="q_learning",
+        outcome_rewards=(0.0, ex.sparse_success, 0.0, ex.sparse_outside),
+        discount=cfg.learner.gamma,
+        unit=cfg.world.dt * cfg.teacher.beta,
+        name="Shaping",
+    )
 
 
 def oil_q_reward() -> RewardSpec:
@@ -149,8 +235,9 @@ def default_hyperparameters(method: Method, config: Config) -> Hyperparameters:
 
 
 def _check_method(method: str) -> None:
-    if not isinstance(method, str) or (method not in METHODS and method not in VARIANTS):
-        raise ConfigError(f"unknown method {method!r}; known: {', '.join(METHODS + VARIANTS)}")
+    known = METHODS + CONTROLS + VARIANTS
+    if not isinstance(method, str) or method not in known:
+        raise ConfigError(f"unknown method {method!r}; known: {', '.join(known)}")
 
 
 def method_config(
@@ -191,7 +278,8 @@ def make_learner(
     Parameters
     ----------
     method:
-        ``"OIL"``, ``"Q-learning"``, ``"IRL"``, ``"SL"`` or the variant ``"OIL-Q"``.
+        ``"OIL"``, ``"Q-learning"``, ``"IRL"``, ``"SL"``, a control (``"Step-cost"``,
+        ``"Shaping"``) or the variant ``"OIL-Q"``.
     expert:
         The expert DBN (every method computes the imitation costs and moves at its
         clusters' speed ``Psi``).
@@ -241,6 +329,10 @@ def make_learner(
         reward = q_learning_reward(cfg)
     elif method == "SL":
         reward = self_learning_reward()
+    elif method == "Step-cost":
+        reward = step_cost_reward(cfg)
+    elif method == "Shaping":
+        reward = shaping_reward(cfg)
     else:
         if irl is None:
             raise ConfigError(
@@ -252,7 +344,5 @@ def make_learner(
             reward = irl_reward_spec(irl, name="IRL")
         else:
             raise ConfigError(f"irl must be an IRLResult or a RewardSpec, got {type(irl).__name__}")
-        gamma = cfg.learner.gamma
-        exit_cost = -1.0 / (1.0 - gamma) if gamma < 1 else -float(cfg.world.max_steps)
-        reward = dataclasses.replace(reward, outcome_rewards=(0.0, 0.0, 0.0, exit_cost))
+        reward = dataclasses.replace(reward, outcome_rewards=(0.0, 0.0, 0.0, _exit_cost(cfg)))
     return OILLearner(expert, cfg, seed, reward=reward)

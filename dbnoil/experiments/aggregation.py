@@ -19,11 +19,18 @@ from typing import Any
 import numpy as np
 
 from dbnoil._core.tables import read_csv
-from dbnoil.baselines.methods import CLONING_METHODS, IMITATION_METHODS, METHODS, VARIANTS
+from dbnoil.baselines.methods import (
+    CLONING_METHODS,
+    CONTROLS,
+    IMITATION_METHODS,
+    METHODS,
+    VARIANTS,
+)
 from dbnoil.evaluation.stats import collapsed_seeds
 from dbnoil.experiments import figures as report_figures
 from dbnoil.experiments.claims import CLAIMS_HEADER, claims
 from dbnoil.experiments.files import read_run_result
+from dbnoil.experiments.irl_agreement import AGREEMENT_HEADER, irl_agreement_rows
 from dbnoil.experiments.report import write_report
 from dbnoil.experiments.results import POLICIES, STATE_COSTS, RunResult
 from dbnoil.experiments.runs import (
@@ -105,7 +112,7 @@ def _method_rows(
     rows, fig3 = [], []
     for scenario in profile.scenarios:
         trains = get_scenario(scenario).trains
-        for method in (*METHODS, *VARIANTS):
+        for method in (*METHODS, *CONTROLS, *VARIANTS):
             rs, sfx = scenario_runs(results, scenario, profile.main_rho, method=method)
             if not rs:
                 continue
@@ -453,6 +460,14 @@ def aggregate(out: str | os.PathLike[str], results: Sequence[RunResult] | None =
         tables / "sample_efficiency.csv",
         SAMPLE_HEADER,
         _sample_efficiency_rows(outp, profile, results, logs),
+    )
+
+    # -- how reproducible IRL's reward is across demonstration sets
+    irl = [r.spec.hyper.irl_reward for r in results if r.spec.method == "IRL"]
+    write_table(
+        tables / "irl_reproducibility.csv",
+        AGREEMENT_HEADER,
+        irl_agreement_rows(outp, len(seeds), irl[0] if irl else None),
     )
 
     # -- the paired tests of the paper's claims

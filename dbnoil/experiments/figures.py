@@ -37,6 +37,8 @@ _COLORS = {
     "SL": "#ff7f0e",
     "BC-kNN": "#9467bd",
     "BC-MLP": "#8c564b",
+    "Step-cost": "#7f7f7f",
+    "Shaping": "#bcbd22",
 }
 _OUTCOME_COLORS = {"success": "#2ca02c", "lost": "#7f7f7f", "outside": "#d62728"}
 

@@ -134,6 +134,23 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
             ("seeds reaching it", "seeds_reaching_90", None, False),
         ],
     ),
+    "irl_reproducibility_display.csv": (
+        "irl_reproducibility.csv",
+        [
+            ("scenario", "scenario", None, False),
+            ("IRL reward", "irl_reward", None, False),
+            ("chosen by tuning", "chosen", None, False),
+            ("demonstration sets", "n_sets", None, False),
+            ("pairs", "n_pairs", None, False),
+            ("cells compared", "cells", 0, False),
+            ("Pearson (median)", "pearson", 3, False),
+            ("Pearson min", "pearson_min", 3, False),
+            ("Pearson max", "pearson_max", 3, False),
+            ("Spearman (median)", "spearman", 3, False),
+            ("Spearman min", "spearman_min", 3, False),
+            ("Spearman max", "spearman_max", 3, False),
+        ],
+    ),
     "tuning_display.csv": (
         "tuning.csv",
         [
@@ -145,6 +162,7 @@ DISPLAY_TABLES: dict[str, tuple[str, list[tuple[str, str, int | str | None, bool
             ("k", "neighbours", None, False),
             ("width", "width", None, False),
             ("epochs", "epochs", None, False),
+            ("IRL reward", "irl_reward", None, False),
             ("tuning seeds", "n_seeds", None, False),
             ("validation success (%)", "validation_success", 1, True),
             ("validation STED", "validation_sted", 3, False),
@@ -285,7 +303,8 @@ def _tuning_lines(t: Path) -> list[str]:
     lines = [
         "Every method gets its discount gamma and learning rate eta from the same grid "
         "(OIL also its cost scale; OIL-Q is tuned afterwards at OIL's chosen scale; behaviour "
-        "cloning its classifier's k, or its network's width and epochs), **in each scenario "
+        "cloning its classifier's k, or its network's width and epochs; IRL its reward's "
+        "variant, `dbnoil/baselines/irl_rewards.py`), **in each scenario "
         "that trains, in that scenario's world**: each configuration trained with the "
         "reported runs' budget on "
         f"{' or '.join(seeds)} tuning seed(s) and tested greedily on its own policy (the "
@@ -299,12 +318,13 @@ def _tuning_lines(t: Path) -> list[str]:
         "`round` > 0 below). A scenario that tests another's runs (new_starts) uses its "
         "choice. Chosen:",
         "",
-        "| scenario | method | gamma | eta | cost scale | BC: k / width / epochs "
+        "| scenario | method | gamma | eta | cost scale | BC: k / width / epochs; IRL: reward "
         "| validation success (%) | validation STED |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in chosen:
         bc = " / ".join(r[k] for k in ("neighbours", "width", "epochs") if r.get(k))
+        bc = bc or r.get("irl_reward", "")
         lines.append(
             f"| {r['scenario']} | {r['method']} | {r['gamma'] or '-'} | {r['eta'] or '-'} | "
             f"{r['cost_scale'] or '-'} | {bc or '-'} | "
@@ -433,6 +453,10 @@ def write_report(
             lines += [image("fig3", "Fig. 3"), image("fig6", "Fig. 6")]
         lines.append("")
     lines += [
+        "## IRL's reward: its controls and its reproducibility",
+        "",
+        *_irl_lines(t),
+        "",
         "## Sample efficiency",
         "",
         "Each method's own greedy policy tested from the same starts after 100, 300 and 1,000 "
@@ -491,6 +515,60 @@ def write_report(
     with atomic_write(path, "w") as fh:
         fh.write("\n".join(lines))
     return path
+
+
+def _irl_lines(t: Path) -> list[str]:
+    """IRL beside its two controls (no demonstrations) and its reward's reproducibility."""
+    lines = [
+        "IRL learns a reward from the demonstrations by MaxEnt IRL on a grid of cells; its "
+        "reward's variant (a free reward per cell, the same smoothed by a Gaussian kernel of "
+        "1 or 2 cells, or three features of the distance to the goal: "
+        "`dbnoil/baselines/irl_rewards.py`) is tuned with its discount and rate. Two controls "
+        "use no demonstration at all: *Step-cost* (-1 per step, leaving the arena "
+        "-1/(1 - gamma)) and *Shaping* (Q-learning's task reward plus the potential-based "
+        "shaping gamma phi(s') - phi(s), phi the negative distance to the goal's rim; Ng et "
+        "al. 1999). Where IRL does no better than its controls, its reward adds nothing the "
+        "demonstrations taught.",
+        "",
+    ]
+    methods = read_csv(t / "methods.csv") if (t / "methods.csv").exists() else []
+    for sc in dict.fromkeys(r["scenario"] for r in methods):
+        got = {
+            r["method"]: r for r in methods if r["scenario"] == sc and r["method"] in _IRL_ROWS
+        }
+        if len(got) == len(_IRL_ROWS):
+            lines.append(
+                f"- `{sc}`: test success (own policy) "
+                + ", ".join(
+                    f"{m} {100 * _num(got[m], 'test_q_success'):.1f}%" for m in _IRL_ROWS
+                )
+                + "."
+            )
+    rows = read_csv(t / "irl_reproducibility.csv") if (t / "irl_reproducibility.csv").exists() else []
+    if rows:
+        r0 = rows[0]
+        lines += [
+            "",
+            f"Reproducibility: the reward learned from each of {r0['n_sets']} demonstration "
+            f"sets of the same teacher (those of `own_demos`), correlated over its "
+            f"{r0['n_pairs']} pairs on the cells where both are evidence (feasible, goal cells "
+            "aside; `tables/irl_reproducibility.csv`): median Pearson "
+            + ", ".join(
+                f"{r['irl_reward']}{' (chosen)' if r['chosen'] == 'yes' else ''} "
+                f"{_num(r, 'pearson'):.3f} (Spearman {_num(r, 'spearman'):.3f})"
+                for r in rows
+            )
+            + ".",
+            "",
+        ]
+        cols = DISPLAY_TABLES["irl_reproducibility_display.csv"][1]
+        lines.append(
+            markdown_table(t / "irl_reproducibility_display.csv", [(h, c) for h, c, _, _ in cols])
+        )
+    return lines
+
+
+_IRL_ROWS = ("IRL", "Step-cost", "Shaping")
 
 
 def _deep_line(out: Path) -> str:

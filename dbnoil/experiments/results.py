@@ -25,6 +25,7 @@ from typing import Any, Literal
 
 from dbnoil.baselines.hyperparameters import (
     CLONING_HYPERPARAMETERS,
+    IRL_HYPERPARAMETERS,
     LEARNER_HYPERPARAMETERS,
     Hyperparameters,
 )
@@ -136,25 +137,35 @@ def _hyper(values: dict[str, float | None], path: str | None) -> Hyperparameters
 
 def _hyper_layout(h: Hyperparameters) -> dict[str, Any]:
     """The hyperparameters' keys of a spec's JSON: the learner's always, the cloning
-    policy's only where one is set (a reinforcement learner's layout is the one the
-    reproduction has always written)."""
+    policy's and IRL's only where one is set (a reinforcement learner's layout is the
+    one the reproduction has always written)."""
     d = h.to_dict()
     keep = LEARNER_HYPERPARAMETERS
-    if any(d[k] is not None for k in CLONING_HYPERPARAMETERS):
-        keep = keep + CLONING_HYPERPARAMETERS
+    for group in (CLONING_HYPERPARAMETERS, IRL_HYPERPARAMETERS):
+        if any(d[k] is not None for k in group):
+            keep = keep + group
     return {k: d[k] for k in keep}
 
 
 def _hyper_keys(data: Any) -> tuple[str, ...]:
-    """The hyperparameters' keys a spec's JSON has (the cloning ones all or none)."""
-    if isinstance(data, Mapping) and any(k in data for k in CLONING_HYPERPARAMETERS):
-        return LEARNER_HYPERPARAMETERS + CLONING_HYPERPARAMETERS
-    return LEARNER_HYPERPARAMETERS
+    """The hyperparameters' keys a spec's JSON has (the cloning ones all or none, IRL's too)."""
+    keys = LEARNER_HYPERPARAMETERS
+    for group in (CLONING_HYPERPARAMETERS, IRL_HYPERPARAMETERS):
+        if isinstance(data, Mapping) and any(k in data for k in group):
+            keys = keys + group
+    return keys
 
 
 def _hyper_values(obj: Mapping[str, Any], keys: tuple[str, ...], path: str | None) -> dict:
     """The hyperparameters' values of a spec's JSON (``null``: not set)."""
-    return {k: None if obj[k] is None else _float(obj[k], f"spec.{k}", path) for k in keys}
+    return {
+        k: None
+        if obj[k] is None
+        else _str(obj[k], f"spec.{k}", path)
+        if k in IRL_HYPERPARAMETERS
+        else _float(obj[k], f"spec.{k}", path)
+        for k in keys
+    }
 
 
 # ===================================================================== specs
@@ -288,7 +299,8 @@ class TuningSpec:
             knobs = "_".join(f"{k[0]}{v}" for k, v in cloning.items())
             return f"{self.method}_{knobs}_seed{self.seed}"
         s = "" if h.cost_scale is None else f"_s{h.cost_scale:g}"
-        return f"{self.method}_g{h.gamma:g}_e{h.eta:g}{s}_seed{self.seed}".replace(".", "p")
+        v = "" if h.irl_reward is None else f"_{h.irl_reward}"
+        return f"{self.method}_g{h.gamma:g}_e{h.eta:g}{s}{v}_seed{self.seed}".replace(".", "p")
 
     def to_dict(self) -> dict[str, Any]:
         """The flat JSON layout: method, the hyperparameters, seed, episodes, validation_starts,
@@ -621,9 +633,8 @@ class TuningChoice:
         """The inverse of :meth:`to_dict`, every key and type checked."""
         names = _hyper_keys(data)
         obj = _obj(data, "a tuning choice", (*names, "success", "sted"), path)
-        values = {k: None if obj[k] is None else _float(obj[k], k, path) for k in names}
         return cls(
-            hyper=_hyper(values, path),
+            hyper=_hyper(_hyper_values(obj, names, path), path),
             success=_float(obj["success"], "success", path),
             sted=_float(obj["sted"], "sted", path),
         )

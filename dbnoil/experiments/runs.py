@@ -46,8 +46,10 @@ from dbnoil._core.tables import read_csv, write_csv
 from dbnoil.baselines.cloning import fit_cloned_policy
 from dbnoil.baselines.hyperparameters import Hyperparameters
 from dbnoil.baselines.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
+from dbnoil.baselines.irl_rewards import IRLReward, fit_irl_reward
 from dbnoil.baselines.methods import (
     CLONING_METHODS,
+    CONTROLS,
     IMITATION_METHODS,
     METHODS,
     VARIANTS,
@@ -379,7 +381,8 @@ def plan_runs(
         c = mine[method]
         h = c.hyper if isinstance(c, TuningChoice) else c
         # the tuned values; a value not tuned (the baselines' cost scale) keeps its default
-        return default.replace(**h.updates(), **h.cloning())
+        irl = {} if h.irl_reward is None else {"irl_reward": h.irl_reward}
+        return default.replace(**h.updates(), **h.cloning(), **irl)
 
     def add(scenario: str, method: str, policy: str, rho: float, seed: int, sc: str) -> None:
         spec = RunSpec(
@@ -400,7 +403,7 @@ def plan_runs(
         for scenario in profile.scenarios:
             if not get_scenario(scenario).trains:
                 continue
-            for method in METHODS:
+            for method in (*METHODS, *CONTROLS):
                 add(scenario, method, "global", rho0, seed, "clg_prediction")
             if scenario != "paper":
                 continue
@@ -545,6 +548,35 @@ def load_run_demonstrations(
             cfg.experiment.n_demonstrations, seed=demo_seed, config=cfg
         )
     return _DEMOS[key]
+
+
+_IRL: dict[tuple[Any, ...], RewardSpec] = {}
+
+
+def load_irl_reward(
+    out: str | os.PathLike[str], scenario: str, seed: int, variant: IRLReward | None
+) -> RewardSpec:
+    """IRL's reward of a scenario's (and seed's) world in ``out`` for the reward ``variant``.
+
+    ``None`` and ``"cells"`` read the world's ``irl_reward.npz`` (what :func:`fit_world`
+    learned); another variant (:mod:`dbnoil.baselines.irl_rewards`) is learned from the
+    world's demonstrations (:func:`load_run_demonstrations`, the same bits) with the
+    world's IRL cell and iterations, cached per process.
+    """
+    ctx = load_run_context(out, scenario, seed)
+    if variant is None or variant == "cells":
+        return ctx.irl
+    key = (*_context_key(os.fspath(out), _fit_for(scenario, seed)), variant)
+    if key not in _IRL:
+        demos = load_run_demonstrations(out, scenario, seed)
+        ex = ctx.config.experiment
+        result = fit_irl_reward(
+            demos, ctx.config.world, variant, cell=ex.irl_cell, iterations=ex.irl_iterations
+        )
+        while len(_IRL) >= _CACHE_SIZE:
+            _IRL.pop(next(iter(_IRL)))
+        _IRL[key] = irl_reward_spec(result)
+    return _IRL[key]
 
 
 def _outcome_fractions(outcomes: np.ndarray) -> dict[str, float]:
@@ -750,6 +782,8 @@ def train_and_test(
     if state_cost is not None:
         learner_updates["state_cost"] = state_cost
     cfg = cfg.with_updates(learner=learner_updates)
+    if method == "IRL":
+        irl = load_irl_reward(out, scenario, wseed, hyper.irl_reward)  # type: ignore[arg-type]
     with _single_thread():
         learner = make_learner(method, expert, cfg, seed=seed, irl=irl, hyper=hyper)  # type: ignore[arg-type]
         first = next(iter(test_sets.values()), None)
@@ -813,7 +847,8 @@ def execute_run(spec: RunSpec, out: str | os.PathLike[str]) -> RunResult:
         for s in SCENARIOS.values()
         if s.trains_like == spec.scenario and s.name in profile.scenarios
     ]
-    if reused_by and spec.method in METHODS and spec.policy == "global" and _is_main(spec, profile):
+    reported = spec.method in METHODS or spec.method in CONTROLS
+    if reused_by and reported and spec.policy == "global" and _is_main(spec, profile):
         sets["new"] = starts_for(spec, cfg, SCENARIOS[reused_by[0]].test_region)  # type: ignore[arg-type]
     r = train_and_test(
         out,

@@ -55,6 +55,7 @@ import numpy as np
 
 from dbnoil._core.atomic import atomic_write
 from dbnoil.baselines.hyperparameters import Hyperparameters
+from dbnoil.baselines.irl_rewards import IRL_REWARDS
 from dbnoil.baselines.methods import CLONING_METHODS
 from dbnoil.config import Config, load_config
 from dbnoil.errors import ConfigError
@@ -92,7 +93,9 @@ __all__ = [
 ]
 
 #: The methods tuned, in report order (the comparison's methods and the OIL-Q variant).
-TUNED_METHODS = ("OIL", "Q-learning", "IRL", "SL", "BC-kNN", "BC-MLP", "OIL-Q")
+TUNED_METHODS = (
+    "OIL", "Q-learning", "IRL", "SL", "BC-kNN", "BC-MLP", "Step-cost", "Shaping", "OIL-Q"
+)
 
 
 def tuning_seeds(n: int, config: Config) -> list[int]:
@@ -153,13 +156,15 @@ def check_disjoint(
 
 
 def grid_settings(
-    method: str, grid: Mapping[str, Sequence[float]], cost_scaled: Sequence[str] = ("OIL",)
+    method: str, grid: Mapping[str, Sequence[Any]], cost_scaled: Sequence[str] = ("OIL",)
 ) -> list[Hyperparameters]:
     """A method's settings of the grid, in the grid's order.
 
     The methods in ``cost_scaled`` also span ``grid["cost_scale"]``; the others keep
     the default scale. Behaviour cloning spans its classifier's grid instead
-    (``neighbours`` for BC-kNN, ``width`` x ``epochs`` for BC-MLP).
+    (``neighbours`` for BC-kNN, ``width`` x ``epochs`` for BC-MLP). IRL also spans its
+    reward's variants (``grid["irl_reward"]``, by default every one of
+    :data:`~dbnoil.baselines.irl_rewards.IRL_REWARDS`; a choice, so no grid grows past it).
     """
     if method in CLONING_METHODS:
         if CLONING_METHODS[method] == "knn":
@@ -169,14 +174,19 @@ def grid_settings(
             for w, e in itertools.product(grid["width"], grid["epochs"])
         ]
     scales: Sequence[float | None] = tuple(grid["cost_scale"]) if method in cost_scaled else (None,)
+    variants: Sequence[str | None] = (
+        tuple(grid.get("irl_reward", IRL_REWARDS)) if method == "IRL" else (None,)
+    )
     return [
-        Hyperparameters(gamma=gamma, eta=eta, cost_scale=scale)
-        for gamma, eta, scale in itertools.product(grid["gamma"], grid["eta"], scales)
+        Hyperparameters(gamma=gamma, eta=eta, cost_scale=scale, irl_reward=variant)
+        for gamma, eta, scale, variant in itertools.product(
+            grid["gamma"], grid["eta"], scales, variants
+        )
     ]
 
 
 def plan_tuning(
-    grid: dict[str, Sequence[float]],
+    grid: Mapping[str, Sequence[Any]],
     n_tuning_seeds: int,
     episodes: int,
     validation_starts: int,
@@ -369,7 +379,7 @@ def select(
     (``cost_scale`` None where not tuned) and their mean validation ``success`` and
     ``sted`` over the tuning seeds: the highest success, then the lowest STED, then the
     order tried. Each row is ``[scenario, method, gamma, eta, cost_scale, neighbours,
-    width, epochs, n_seeds, validation success, validation STED, validation actions,
+    width, epochs, irl_reward, n_seeds, validation success, validation STED, validation actions,
     training success, chosen, round]`` (a hyperparameter a method does not have is
     empty; ``round`` is 0 for the grid, ``k`` for the ``k``-th extension past its edge,
     from ``searches``). Check runs (``role="check"``) are left out.
@@ -419,6 +429,7 @@ TUNING_HEADER = [
     "neighbours",
     "width",
     "epochs",
+    "irl_reward",
     "n_seeds",
     "validation_success",
     "validation_sted",
@@ -490,6 +501,12 @@ def setting_label(h: Hyperparameters) -> str:
     'gamma 0.95, eta 0.3'
     >>> setting_label(Hyperparameters(width=32, epochs=300))
     'width 32, epochs 300'
+    >>> setting_label(Hyperparameters(gamma=0.6, eta=0.1, irl_reward="goal"))
+    'gamma 0.6, eta 0.1, IRL reward goal'
     """
-    names = {"cost_scale": "cost scale", "neighbours": "k"}
-    return ", ".join(f"{names.get(k, k)} {v:g}" for k, v in h.to_dict().items() if v is not None)
+    names = {"cost_scale": "cost scale", "neighbours": "k", "irl_reward": "IRL reward"}
+    return ", ".join(
+        f"{names.get(k, k)} {v if isinstance(v, str) else format(v, 'g')}"
+        for k, v in h.to_dict().items()
+        if v is not None
+    )

@@ -30,7 +30,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["POLICY_COST_COLUMN", "REWARD_CODE", "UPDATE_CODE", "RewardSpec", "step_reward"]
 
 #: Reward kinds and table updates as the episode loop codes them.
-REWARD_CODE = {"imitation": 0, "sparse": 1, "distance": 2, "grid": 3}
+REWARD_CODE = {"imitation": 0, "sparse": 1, "distance": 2, "grid": 3, "potential": 4}
 UPDATE_CODE = {"probabilistic": 0, "q_learning": 1}
 
 #: The imitation policy (``config.learner.policy``) -> the cost it minimises, as a column
@@ -49,7 +49,10 @@ class RewardSpec:
         ``"sparse"``: only the outcome rewards below; ``"distance"``: the decrease
         of the distance to the goal per unit of step length (in ``[-1, 1]``) plus
         the outcome rewards; ``"grid"``: a reward per grid cell of the reached
-        position (e.g. learned by IRL) plus the outcome rewards.
+        position (e.g. learned by IRL) plus the outcome rewards; ``"potential"``: the
+        potential-based shaping ``discount * phi(s') - phi(s)`` of ``phi(s) = -(d(s) -
+        goal_radius) / unit`` (Ng, Harada and Russell 1999; ``d`` the distance to the
+        nearest goal, so ``phi`` is zero on the goal's rim) plus the outcome rewards.
     update:
         ``"probabilistic"`` (eq. (11), the column renormalised: rewards must lie in
         ``[0, 1]``) or ``"q_learning"`` (``Q += eta (r + gamma max Q' - Q)``).
@@ -64,6 +67,10 @@ class RewardSpec:
         :class:`~dbnoil.learner.qtable.QTable`'s index).
     name:
         A label for reports.
+    discount, unit:
+        The ``"potential"`` reward's discount (the learner's ``gamma``, for the shaping
+        to leave the optimal policies of the outcome rewards as they are) and its unit
+        length (``> 0``). Other kinds keep the defaults (1, 1).
 
     Raises
     ------
@@ -82,7 +89,7 @@ class RewardSpec:
     ('sparse', (-1.0, 1.0))
     """
 
-    kind: Literal["imitation", "sparse", "distance", "grid"] = "imitation"
+    kind: Literal["imitation", "sparse", "distance", "grid", "potential"] = "imitation"
     update: Literal["probabilistic", "q_learning"] = "probabilistic"
     outcome_rewards: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     scale: float = 1.0
@@ -92,6 +99,8 @@ class RewardSpec:
     grid_cell: float = 1.0
     grid_shape: tuple[int, int] = (1, 1)
     name: str = "OIL"
+    discount: float = 1.0
+    unit: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.kind, str) or self.kind not in REWARD_CODE:
@@ -116,6 +125,13 @@ class RewardSpec:
         ):
             raise ConfigError(f"grid_shape must be 2 integers >= 1, got {shape!r}")
         object.__setattr__(self, "grid_shape", tuple(int(v) for v in shape))
+        discount = finite_number("discount", self.discount)
+        if discount > 1.0:
+            raise ConfigError(f"discount must lie in [0, 1], got {discount:g}")
+        object.__setattr__(self, "discount", discount)
+        object.__setattr__(self, "unit", finite_number("unit", self.unit, positive=True))
+        if self.kind != "potential" and (self.discount, self.unit) != (1.0, 1.0):
+            raise ConfigError("discount and unit belong to the 'potential' reward")
         if not isinstance(self.name, str):
             raise ConfigError(f"name must be a string, got {self.name!r}")
         if self.kind == "grid":
@@ -128,7 +144,7 @@ class RewardSpec:
                     "the reward grid must be finite with grid_shape[0] * grid_shape[1] cells"
                 )
             object.__setattr__(self, "grid", g)
-        if self.update == "probabilistic" and self.kind == "sparse":
+        if self.update == "probabilistic" and self.kind in ("sparse", "potential"):
             raise ConfigError("the probabilistic update needs rewards in [0, 1]; use q_learning")
         if self.update == "probabilistic":
             lo, hi = self.reward_bounds()
@@ -147,6 +163,9 @@ class RewardSpec:
             lo, hi = min(o), max(o)
         elif self.kind == "distance":
             lo, hi = -1.0 + min(o), 1.0 + max(o)
+        elif self.kind == "potential":
+            # (d0 - discount d1) / unit: unbounded in the arena's size
+            lo, hi = -math.inf, math.inf
         else:
             g = np.asarray(self.grid, dtype=float)
             lo, hi = float(g.min()) + min(o), float(g.max()) + max(o)
@@ -165,10 +184,14 @@ class RewardSpec:
             grid_gy=int(self.grid_shape[1]),
             scale=float(self.scale),
             shift=float(self.shift),
+            discount=float(self.discount),
+            unit=float(self.unit),
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        """The JSON layout (``discount`` and ``unit`` only for the ``"potential"`` kind: the
+        other kinds keep the layout they had before it)."""
+        out: dict[str, Any] = {
             "kind": self.kind,
             "update": self.update,
             "outcome_rewards": list(self.outcome_rewards),
@@ -179,6 +202,9 @@ class RewardSpec:
             "grid_shape": list(self.grid_shape),
             "name": self.name,
         }
+        if self.kind == "potential":
+            out.update(discount=self.discount, unit=self.unit)
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], grid: np.ndarray | None = None) -> RewardSpec:
@@ -191,8 +217,9 @@ class RewardSpec:
             raise ModelFormatError(
                 f"invalid reward specification: must be an object, got {type(data).__name__}"
             )
-        missing = [k for k in _REWARD_KEYS if k not in data]
-        unknown = sorted(set(data) - set(_REWARD_KEYS))
+        keys = _REWARD_KEYS + (_POTENTIAL_KEYS if data.get("kind") == "potential" else ())
+        missing = [k for k in keys if k not in data]
+        unknown = sorted(set(data) - set(keys))
         if missing or unknown:
             raise ModelFormatError(
                 f"invalid reward specification: missing key(s) {missing}, unknown key(s) {unknown}"
@@ -214,6 +241,7 @@ class RewardSpec:
                 grid_cell=data["grid_cell"],
                 grid_shape=tuple(data["grid_shape"]),  # type: ignore[arg-type]
                 name=data["name"],
+                **{k: data[k] for k in _POTENTIAL_KEYS if k in data},
             )
         except (ConfigError, TypeError, ValueError) as exc:
             raise ModelFormatError(f"invalid reward specification: {exc}") from None
@@ -230,6 +258,7 @@ _REWARD_KEYS = (
     "grid_shape",
     "name",
 )
+_POTENTIAL_KEYS = ("discount", "unit")
 
 
 def step_reward(
@@ -248,8 +277,10 @@ def step_reward(
     costs[cost_column]``; ``"sparse"``: the outcome's reward; ``"distance"``: the
     decrease of the distance to the nearest goal divided by the step's length ``dt * Psi``, plus the
     outcome's reward; ``"grid"``: the reward of the reached position's cell plus the
-    outcome's reward. Then ``scale * r + shift``. A collision (an obstacle entered)
-    earns the outcome reward of ``outside``.
+    outcome's reward; ``"potential"``: ``(d0' - discount * d1') / unit`` with ``d'`` the
+    distance to the nearest goal less the goal radius, plus the outcome's reward. Then
+    ``scale * r + shift``. A collision (an obstacle entered) earns the outcome reward of
+    ``outside``.
     """
     o = reward.outcome_rewards
     if outcome == COLLISION:
@@ -263,6 +294,10 @@ def step_reward(
         d1 = goal_distance(world, reached)
         r = (d0 - d1) / step_length if step_length > 0 else 0.0
         r += float(o[outcome])
+    elif reward.kind == 4:
+        d0 = goal_distance(world, position) - world.goal_radius
+        d1 = goal_distance(world, reached) - world.goal_radius
+        r = (d0 - reward.discount * d1) / reward.unit + float(o[outcome])
     else:
         cx = min(max(math.floor((reached[0] - reward.grid_origin[0]) / reward.grid_cell), 0),
                  reward.grid_gx - 1)  # fmt: skip

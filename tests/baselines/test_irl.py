@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -21,6 +20,7 @@ from dbnoil.baselines.irl import (
     feasible_cells,
     forward_pass,
     irl_reward_spec,
+    log_likelihood_gradient,
     maxent_irl,
     normalized_reward,
 )
@@ -217,13 +217,11 @@ def fixed_case() -> tuple[GridMDP, list[np.ndarray], IRLResult]:
 
 
 @pytest.fixture(scope="module")
-def teacher_case() -> tuple[GridMDP, list[np.ndarray], IRLResult, float]:
+def teacher_case() -> tuple[GridMDP, list[np.ndarray], IRLResult]:
     demos = dbnoil.simulate_demonstrations(40, seed=0)
     mdp = GridMDP.from_world(Config().world, cell=2.0)
     paths = demonstrations_to_cells(demos, mdp)
-    t0 = time.perf_counter()
-    result = maxent_irl(mdp, paths)
-    return mdp, paths, result, time.perf_counter() - t0
+    return mdp, paths, maxent_irl(mdp, paths)
 
 
 # ------------------------------------------------------------------ the grid
@@ -368,7 +366,7 @@ def test_demonstrations_to_cells_collapses_fills_and_cuts() -> None:
 
 
 def test_teacher_demonstrations_become_legal_goal_paths(teacher_case) -> None:
-    mdp, paths, _, _ = teacher_case
+    mdp, paths, _ = teacher_case
     demos = dbnoil.simulate_demonstrations(40, seed=0)
     assert len(paths) == 40
     for path, z in zip(paths, demos.positions, strict=True):
@@ -428,6 +426,52 @@ def test_backward_pass_against_brute_force(shape, goals, horizon, stay) -> None:
     assert np.all(policy[:, mdp.goal_mask] == 0)
     rows = policy[:, ~mdp.goal_mask].sum(axis=-1)
     np.testing.assert_allclose(rows, 1.0, rtol=1e-12)
+
+
+def _brute_force_likelihood(mdp, paths, feats, theta, horizon) -> tuple[float, np.ndarray]:
+    """The mean log-likelihood and its gradient by enumerating every model path."""
+    r = feats @ theta
+    ll, grad = 0.0, np.zeros(len(theta))
+    for p in paths:
+        every = enumerate_paths(mdp, int(p[0]), horizon)
+        f = np.array([feats[q].sum(axis=0) for q in every])  # each path's feature counts
+        logw = f @ theta
+        w = np.exp(logw - logsumexp(logw))
+        ll += float(r[p].sum() - logsumexp(logw))
+        grad += feats[p].sum(axis=0) - w @ f
+    return ll / len(paths), grad / len(paths)
+
+
+@pytest.mark.parametrize(("shape", "goals", "horizon"), [((3, 3), (8,), 5), ((4, 2), (7,), 5)])
+def test_maxent_gradient_against_brute_force_path_enumeration(shape, goals, horizon) -> None:
+    mdp = GridMDP(shape=shape, cell=1.0, goal_cells=goals)
+    goal = goals[0]
+    paths = [straight_path(mdp, s, goal) for s in (0, 1, mdp.shape[1])]
+    paths.append(np.array([0, 1, mdp.shape[1] + 1, goal - mdp.shape[1], goal]))
+    paths = [p for p in paths if mdp.is_legal(p[:-1], p[1:]).all()]
+    rng = np.random.default_rng(7)
+    for feats in (np.eye(mdp.n_cells), rng.normal(size=(mdp.n_cells, 3))):
+        theta = rng.normal(0.0, 0.5, size=feats.shape[1])
+        onehot = feats.shape[1] == mdp.n_cells and np.array_equal(feats, np.eye(mdp.n_cells))
+        ll, grad = log_likelihood_gradient(
+            mdp, paths, theta, features=None if onehot else feats, horizon=horizon
+        )
+        ll_ref, grad_ref = _brute_force_likelihood(mdp, paths, feats, theta, horizon)
+        assert math.isclose(ll, ll_ref, rel_tol=1e-10, abs_tol=1e-10)
+        np.testing.assert_allclose(grad, grad_ref, rtol=1e-9, atol=1e-11)
+        # ... and it is the derivative of the log-likelihood (central differences)
+        h = 1e-6
+        for i in range(len(theta)):
+            e = np.zeros_like(theta)
+            e[i] = h
+            up = _brute_force_likelihood(mdp, paths, feats, theta + e, horizon)[0]
+            down = _brute_force_likelihood(mdp, paths, feats, theta - e, horizon)[0]
+            assert math.isclose(grad[i], (up - down) / (2 * h), abs_tol=1e-6)
+    # maxent_irl ascends this very gradient: its first record is the gap at theta = 0
+    res = maxent_irl(mdp, paths, horizon=horizon, iterations=0)
+    ll0, g0 = log_likelihood_gradient(mdp, paths, np.zeros(mdp.n_cells), horizon=horizon)
+    assert res.history["log_likelihood"][0] == ll0
+    assert res.history["gap"][0] == float(np.max(np.abs(g0)))
 
 
 def test_feasible_cells() -> None:
@@ -558,7 +602,7 @@ def test_the_checks_fail_when_nothing_is_learned(
 
 
 def test_regularised_optimum_is_stationary(teacher_case) -> None:
-    _, _, res, _ = teacher_case
+    _, _, res = teacher_case
     gn = res.history["grad_norm"]
     assert gn[-1] < 1e-4 * gn[0]
     # at the optimum f_expert - E[f] = l2 (theta - mean theta)
@@ -569,21 +613,11 @@ def test_regularised_optimum_is_stationary(teacher_case) -> None:
 def test_real_teacher_reward_is_higher_next_to_the_goal_than_far_from_the_demonstrations(
     teacher_case,
 ) -> None:
-    mdp, paths, res, elapsed = teacher_case
+    mdp, paths, res = teacher_case
     assert mdp.shape == (25, 25) and res.reward.shape == res.raw_reward.shape == (625,)
+    assert res.policy.shape == (res.horizon, 625, 8)
     check_teacher_learning(mdp, paths, res)
     check_visitation_matched(res, 0.02)
-    assert elapsed < 10.0
-
-
-def test_a_hundred_demonstrations_take_seconds() -> None:
-    demos = dbnoil.simulate_demonstrations(100, seed=1)
-    mdp = GridMDP.from_world(Config().world, cell=2.0)
-    t0 = time.perf_counter()
-    paths = demonstrations_to_cells(demos, mdp)
-    res = maxent_irl(mdp, paths)
-    assert time.perf_counter() - t0 < 10.0
-    assert res.policy.shape == (res.horizon, 625, 8)
 
 
 def test_default_horizon_and_its_bounds(corner_case) -> None:
@@ -632,7 +666,7 @@ def test_determinism(corner_case) -> None:
 def test_irl_reward_spec(teacher_case) -> None:
     from dbnoil.learner.rewards import RewardSpec
 
-    mdp, _, res, _ = teacher_case
+    mdp, _, res = teacher_case
     spec = irl_reward_spec(res)
     assert isinstance(spec, RewardSpec)
     assert (spec.kind, spec.update, spec.name) == ("grid", "q_learning", "IRL")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dbnoil.baselines.hyperparameters import Hyperparameters
-from dbnoil.baselines.methods import METHODS, make_learner, method_config
+from dbnoil.baselines.methods import CONTROLS, METHODS, make_learner, method_config
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
 from dbnoil.experiments.report import DISPLAY_TABLES
@@ -100,19 +100,19 @@ def test_plan_covers_every_experiment() -> None:
     specs = plan_runs(prof, 6)
     keys = {s.key for s in specs}
     assert len(keys) == len(specs)
-    assert {s.method for s in specs} == {*METHODS, "OIL-Q"}
+    assert {s.method for s in specs} == {*METHODS, *CONTROLS, "OIL-Q"}
     assert {s.policy for s in specs if s.method == "OIL"} == {"global", "action", "state"}
     assert {s.state_cost for s in specs} == {"clg_prediction", "predicted_cluster"}
     assert {s.rho for s in specs} == set(prof.rhos)
     assert {s.seed for s in specs} == set(range(6))
     assert {s.scenario for s in specs} == {"paper", "swirl", "own_demos", "drift", "embodiment"}
     assert all(s.episodes == 4000 and s.test_starts == 300 for s in specs)
-    # per seed: paper 6 methods (the paper's 4 and 2 behaviour clonings) + 2 policies; swirl,
-    # own_demos, drift and embodiment 6 methods each (new_starts reuses the paper's runs);
-    # OIL-Q and 2 runs under the other reading of eq. (6) on variant_seeds seeds, the 8 other
-    # rho values on rho_seeds seeds
-    assert len(METHODS) == 6
-    n = 6 * (6 + 2 + 4 * 6) + prof.variant_seeds * 3 + prof.rho_seeds * 8
+    # per seed: paper 6 methods (the paper's 4 and 2 behaviour clonings) and IRL's 2 controls
+    # + 2 policies; swirl, own_demos, drift and embodiment 8 methods each (new_starts reuses
+    # the paper's runs); OIL-Q and 2 runs under the other reading of eq. (6) on variant_seeds
+    # seeds, the 8 other rho values on rho_seeds seeds
+    assert len(METHODS) == 6 and len(CONTROLS) == 2
+    n = 6 * (8 + 2 + 4 * 8) + prof.variant_seeds * 3 + prof.rho_seeds * 8
     assert len(specs) == n
     # tuned values reach every run of their method
     chosen = {m: Hyperparameters(0.6, 0.1) for m in ("Q-learning", "SL")}

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from dbnoil.baselines.hyperparameters import Hyperparameters
+from dbnoil.baselines.irl_rewards import IRL_REWARDS
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
 from dbnoil.experiments.files import read_run_result
@@ -239,11 +240,20 @@ def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -
     assert set(chosen) == set(trained)  # one choice per scenario that trains
     assert all(set(by) == set(TUNED_METHODS) for by in chosen.values())
     rows = read_csv(out / "tables" / "tuning.csv")
-    knobs = ("scenario", "method", "gamma", "eta", "cost_scale", "neighbours", "width", "epochs")
+    knobs = (
+        "scenario", "method", "gamma", "eta", "cost_scale", "neighbours", "width", "epochs",
+        "irl_reward",
+    )  # fmt: skip
     assert len(rows) == len({tuple(r[k] for k in knobs) for r in rows})
     assert {(r["scenario"], r["method"]) for r in rows if r["chosen"] == "yes"} == {
         (sc, m) for sc in trained for m in TUNED_METHODS
     }
+    # IRL's grid spans its reward's variants too (the first round: the grid itself)
+    for sc in trained:
+        irl = [r for r in rows if r["method"] == "IRL" and r["scenario"] == sc]
+        assert {r["irl_reward"] for r in irl} == set(IRL_REWARDS)
+        grid = [r for r in irl if r["round"] == "0"]
+        assert len(grid) == len(prof.grid_gamma) * len(prof.grid_eta) * len(IRL_REWARDS)
     choices = {
         sc: {m: TuningChoice.from_dict(c) for m, c in by.items()} for sc, by in chosen.items()
     }
@@ -255,6 +265,7 @@ def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -
             got = run.spec.hyper.cloning()
             assert got and all(mine[k] == v for k, v in got.items())
             continue
+        assert run.spec.hyper.irl_reward == mine.get("irl_reward")
         assert run.spec.hyper.gamma == mine["gamma"]
         assert run.spec.hyper.eta == mine["eta"]
     for sc in trained:

@@ -17,6 +17,9 @@ REWARDS = {
     "imitation-q": RewardSpec(kind="imitation", update="q_learning", name="OIL-Q"),
     "sparse": RewardSpec(kind="sparse", update="q_learning", outcome_rewards=(0, 1, 0, -1)),
     "distance": RewardSpec(kind="distance", update="q_learning", outcome_rewards=(0, 1, 0, -1)),
+    "potential": RewardSpec(
+        kind="potential", update="q_learning", outcome_rewards=(0, 1, 0, -1), discount=0.9
+    ),
 }
 
 

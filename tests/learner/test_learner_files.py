@@ -635,6 +635,11 @@ def _independent_return(
             length = math.dist(pos[t], pos[t + 1])
             base = (d0 - d1) / length if length > 0 else 0.0
             base += r.outcome_rewards[step_outcome]
+        elif r.kind == "potential":
+            # gamma * phi(s') - phi(s), phi = -(distance - goal radius) / unit
+            phi0 = -(math.dist(pos[t], w.goal) - w.goal_radius) / r.unit
+            phi1 = -(math.dist(pos[t + 1], w.goal) - w.goal_radius) / r.unit
+            base = r.discount * phi1 - phi0 + r.outcome_rewards[step_outcome]
         else:
             gx, gy = r.grid_shape
             x, y = pos[t + 1]
@@ -658,6 +663,14 @@ REWARDS = {
         shift=-0.1,
     ),
     "grid": grid_reward(),
+    "potential": RewardSpec(
+        kind="potential",
+        update="q_learning",
+        outcome_rewards=(0.0, 1.0, 0.0, -1.0),
+        discount=0.8,
+        unit=0.7,
+        shift=0.05,
+    ),
 }
 
 
