@@ -113,13 +113,16 @@ class DeepBudget:
     curve: tuple[int, ...] = ()
 
 
-#: PPO's budget per reproduction profile. 20,480 steps (10 rollouts of 2,048): the learning
-#: curve of ``benchmarks/bench_ppo_curve.py`` (README) flattens there for the task and the
-#: cost form; one run took about 60 s of one core here.
+#: PPO's budget per reproduction profile: 16,384 steps (8 rollouts of 2,048), tested after
+#: 4,096, 8,192 and 12,288 too. Chosen from the learning curve of
+#: ``benchmarks/bench_ppo_curve.py`` (README): every reward and discount has reached its
+#: success plateau by 16,384 steps, and the paper form at gamma 0.99 has turned from heading
+#: for the goal to wandering (100% success at 12,288 steps, 2% at 16,384); STED still falls
+#: slowly at gamma 0.99. One run trained in about 190 s of a shared core here.
 DEEP_BUDGETS = {
     "tiny": DeepBudget(timesteps=256, seeds=1, n_steps=128, batch_size=32, curve=(128,)),
-    "quick": DeepBudget(timesteps=20_480, seeds=5, curve=(4_096, 10_240)),
-    "paper": DeepBudget(timesteps=20_480, seeds=5, curve=(4_096, 10_240)),
+    "quick": DeepBudget(timesteps=16_384, seeds=5, curve=(4_096, 8_192, 12_288)),
+    "paper": DeepBudget(timesteps=16_384, seeds=5, curve=(4_096, 8_192, 12_288)),
 }
 
 

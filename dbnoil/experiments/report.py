@@ -24,6 +24,7 @@ from dbnoil.experiments.claims import EQUIVALENCE_MARGINS, FAMILIES, ZERO_METHOD
 from dbnoil.experiments.deep import deep_report_lines
 from dbnoil.experiments.figures import FIGURES
 from dbnoil.experiments.results import RunResult
+from dbnoil.experiments.rhat_gap import gap_report_lines
 from dbnoil.experiments.runs import PAPER, Profile, markdown_table, read_csv, write_table
 from dbnoil.world.scenarios import SCENARIOS
 
@@ -584,14 +585,15 @@ def _deep_line(out: Path) -> str:
 def _gap_lines(t: Path) -> list[str]:
     rows = read_csv(t / "gap.csv")
     lines = [
-        "The learner's test R_hat beside two references along the same test starts: the best "
-        "of the 8 actions at every step of the learner's own path (what the action set allows: "
-        "the mapping's share of the gap), and the teacher's own R_hat along its noise-free and "
-        "its noisy paths (what the expert's model charges the teacher itself). The rest is "
-        "the learner's share; the greedy-picks-cheapest rate says how often the learned policy "
-        "took the action of least cost (the policy's own cost: R_hat, P_dot or P_ddot). OIL-Q is "
-        "OIL's reward with the standard Q-learning update, the documented variant that has no "
-        "renormalisation fixed point.",
+        "The learner's test R_hat beside references from the same test starts, each at the "
+        "learner's own (tuned) cost scale: the best of the 8 actions at every step of the "
+        "learner's own path (the one-step floor: no one-step choice from those states costs "
+        "less), and the teacher's own R_hat along its noise-free and its noisy paths (what the "
+        "expert's model charges the behaviour it was fitted on); the greedy-picks-cheapest rate "
+        "says how often the learned policy took the action of least cost (the policy's own "
+        "cost: R_hat, P_dot or P_ddot). These are measurements, not a decomposition into "
+        "causes. OIL-Q is OIL's reward with the standard Q-learning update, the documented "
+        "variant that has no renormalisation fixed point.",
         "",
         markdown_table(
             t / "gap_display.csv",
@@ -613,11 +615,13 @@ def _gap_lines(t: Path) -> list[str]:
         lines += [
             "",
             f"With R_hat and the default reading: the learner's R_hat is "
-            f"{_num(r, 'r_hat'):.3f} against the paper's {PAPER['r_hat_after_3k']}; the best of "
-            f"the 8 actions along its path costs {_num(r, 'best_cost'):.3f}, the teacher itself "
+            f"{_num(r, 'r_hat'):.3f}; the best of the 8 actions along its path costs "
+            f"{_num(r, 'best_cost'):.3f}, the teacher itself "
             f"{_num(r, 'teacher_r_hat'):.3f} noise-free and {_num(r, 'teacher_r_hat_noisy'):.3f} "
             f"with its noise; greedy picked the cheapest action at "
-            f"{100 * _num(r, 'picked_best'):.1f}% of the steps.",
+            f"{100 * _num(r, 'picked_best'):.1f}% of the steps. The paper's "
+            f"{PAPER['r_hat_after_3k']} is at a cost scale the paper does not give, so it is "
+            "not comparable with these values: R_hat has no fixed unit.",
         ]
         if q is not None:
             lines[-1] += (
@@ -628,6 +632,14 @@ def _gap_lines(t: Path) -> list[str]:
                 f"{_num(q, 'r_hat'):.3f} and {100 * _num(q, 'test_success'):.1f}% test success "
                 f"(OIL: {100 * _num(r, 'test_success'):.1f}%)."
             )
+    lines += ["", "R_hat against rho (Table I's learners), at one cost scale:", ""]
+    if (t / "rhat_gap.csv").exists():
+        lines += gap_report_lines(t / "rhat_gap.csv")
+    else:
+        lines.append(
+            "Not measured in this directory: `python benchmarks/bench_rhat_gap.py --out OUT` "
+            "retrains Table I's learners and writes `tables/rhat_gap.csv`."
+        )
     return lines
 
 
@@ -662,10 +674,12 @@ def _deviations(t: Path, profile: Profile) -> list[str]:
         r_end = sum(_num(r, "r_hat") for r in last) / len(last)
         items.append(
             f"- *R_hat drops below 0.1 after 3k episodes, to about {PAPER['r_hat_after_3k']}* "
-            f"(Fig. 5): ours ends at {r_end:.3f}. The paper does not say how a Mahalanobis "
-            "distance becomes an abnormality in [0, 1]; the decomposition above shows how much "
-            "of our plateau the mapping itself makes (the teacher's own cost and the best of "
-            "the 8 actions) and how much the learner."
+            f"(Fig. 5): ours ends at {r_end:.3f}, at the tuned cost scale. R_hat has no fixed "
+            "unit (the cost scale divides every Mahalanobis distance before it becomes an "
+            "abnormality in [0, 1]; the paper gives neither its scale nor that mapping), so the "
+            "two values are not a comparison; the R_hat gap above gives, at one scale, the "
+            "floor a one-step choice can reach from the learner's own states and the teacher's "
+            "own cost."
         )
     items.append(
         "- *STED and SSPD values* are in our arena's units (25 units from the centre to a "

@@ -34,7 +34,14 @@ from dbnoil.config import Config
 from dbnoil.errors import ConfigError
 from dbnoil.experiments.deep import chosen_oil
 from dbnoil.experiments.files import read_profile
-from dbnoil.experiments.runs import Profile, load_run_context, mean_ci, starts_for, train_and_test
+from dbnoil.experiments.runs import (
+    Profile,
+    load_run_context,
+    mean_ci,
+    read_csv,
+    starts_for,
+    train_and_test,
+)
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.inference import nearest_cluster
 from dbnoil.learner.imitation_cost import imitation_costs
@@ -45,6 +52,7 @@ from dbnoil.world.teacher import teacher_paths
 __all__ = [
     "GAP_HEADER",
     "PathCosts",
+    "gap_report_lines",
     "greedy_policy_costs",
     "one_step_floor",
     "path_costs",
@@ -310,3 +318,49 @@ def rhat_gap_rows(
             row += list(mean_ci(acc[k], bounds=(0.0, 1.0) if rate else (0.0, None)))
         rows.append(row)
     return rows
+
+
+_DISPLAY = (
+    ("test success (%)", "test_success", 100.0, 1),
+    ("learner's R_hat", "r_hat", 1.0, 3),
+    ("one-step floor, same states", "floor", 1.0, 3),
+    ("took the cheapest action (%)", "picked_cheapest", 100.0, 1),
+    ("one-step greedy policy: R_hat", "greedy_r_hat", 1.0, 3),
+    ("its success (%)", "greedy_success", 100.0, 1),
+    ("teacher's R_hat, noise-free", "teacher_r_hat", 1.0, 3),
+)
+
+
+def _interval(row: dict[str, str], name: str, scale: float, digits: int) -> str:
+    try:
+        m, lo, hi = (scale * float(row[k]) for k in (name, f"{name}_lo", f"{name}_hi"))
+    except (KeyError, ValueError):
+        return "n/a"
+    if not math.isfinite(m):
+        return "n/a"
+    return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def gap_report_lines(path: str | Path) -> list[str]:
+    """The R_hat gap table of ``tables/rhat_gap.csv`` (:data:`GAP_HEADER`) as markdown lines
+    (mean [95% interval] over seeds), with the one cost scale every value is at."""
+    rows = read_csv(path)
+    if not rows:
+        return []
+    scale = float(rows[0]["cost_scale"])
+    head = ["rho", "testing table", "seeds", *(h for h, _, _, _ in _DISPLAY)]
+    lines = [
+        f"Every value at cost scale {scale:g} (`learner.cost_scale`), recomputed from the test "
+        "paths (each episode's mean per step, averaged over the episodes; mean [95% interval] "
+        "over seeds). The floor is the least R_hat any of the learner's 8 actions would have "
+        "cost from each state of its own path; the one-step greedy policy always takes that "
+        "action, from the same starts.",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for r in rows:
+        cells = [f"{float(r['rho']):g}", "Q-table" if r["table"] == "q" else "Q*", r["n_seeds"]]
+        cells += [_interval(r, c, s, d) for _, c, s, d in _DISPLAY]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines

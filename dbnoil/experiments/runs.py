@@ -873,10 +873,12 @@ def execute_run(spec: RunSpec, out: str | os.PathLike[str]) -> RunResult:
         tests.update({f"{t}_new": v for t, v in r.tests["new"].items()})
     teacher = None
     if spec.scenario == "paper" and spec.method == "OIL" and _is_main(spec, profile):
-        # the R_hat gap: the teacher's own cost along its paths from the same starts
+        # the R_hat gap: the teacher's own cost along its paths from the same starts, at the
+        # learner's own cost scale (its tuned one), so that both columns share one unit
         with _single_thread():
+            at = r.config.with_updates(learner={"cost_scale": learner.config.learner.cost_scale})
             teacher = _teacher_costs(
-                r.expert, sets["main"], r.config, cfg.experiment.test_seed + spec.seed
+                r.expert, sets["main"], at, cfg.experiment.test_seed + spec.seed
             )
     result = RunResult(
         key=spec.key,

@@ -113,3 +113,55 @@ def test_the_gap_table_of_a_reproduction(tiny_reproduction) -> None:
     assert o[col["test_success"]] == rows[1][col["test_success"]]  # the same learner
     assert o[col["r_hat"]] < rows[1][col["r_hat"]]  # a larger scale charges less
     assert o[col["teacher_r_hat"]] < rows[1][col["teacher_r_hat"]]
+
+
+def test_the_report_shows_the_gap_table_once_measured(tiny_reproduction, tmp_path) -> None:
+    import shutil
+
+    from dbnoil.experiments.reproduction import aggregate
+    from dbnoil.experiments.runs import write_table
+
+    out = tmp_path / "copy"
+    shutil.copytree(tiny_reproduction, out)
+    assert "benchmarks/bench_rhat_gap.py --out OUT" in (out / "report.md").read_text()
+    rows = rhat_gap.rhat_gap_rows(out, rhos=(3.0,), tables=("q", "qstar"))
+    write_table(out / "tables" / "rhat_gap.csv", rhat_gap.GAP_HEADER, rows)
+    lines = rhat_gap.gap_report_lines(out / "tables" / "rhat_gap.csv")
+    table = [x for x in lines if x.startswith("| 3 |")]
+    assert [x.split(" | ")[1] for x in table] == ["Q-table", "Q*"]
+    r_hat = rows[0][rhat_gap.GAP_HEADER.index("r_hat")]
+    assert f"| {r_hat:.3f} [" in table[0]
+    report = aggregate(out).read_text()
+    assert "\n".join(lines) in report
+
+
+def test_a_runs_teacher_cost_is_at_the_learners_own_scale(tiny_reproduction, tmp_path) -> None:
+    """The gap table's teacher column and learner column share one unit: an OIL run trained at
+    cost scale 1 (the tiny profile tunes at 2, the default) charges the teacher at 1 too."""
+    import dataclasses
+    import shutil
+
+    from dbnoil.experiments.files import read_run_result
+    from dbnoil.experiments.runs import execute_run, load_run_context, starts_for
+    from dbnoil.learner.imitation_cost import trajectory_costs
+    from dbnoil.world.teacher import teacher_paths
+
+    out = tmp_path / "copy"
+    shutil.copytree(tiny_reproduction, out)
+    main = read_run_result(out / "runs" / "OIL-global_rho3_seed0.json")
+    spec = dataclasses.replace(main.spec, hyper=main.spec.hyper.replace(cost_scale=1.0))
+    got = execute_run(spec, out)
+    cfg = load_run_context(out, "paper", 0).config
+    starts = starts_for(spec, cfg)
+
+    def teacher_at(scale: float) -> float:
+        at = cfg.with_updates(learner={"cost_scale": scale})
+        paths = [p for p in teacher_paths(starts, at) if len(p) >= 2]
+        return float(np.mean(np.concatenate(
+            [trajectory_costs(got_expert, p, cfg.world.dt, config=at).r_hat for p in paths]
+        )))  # fmt: skip
+
+    got_expert = load_run_context(out, "paper", 0).expert
+    assert got.teacher is not None
+    assert got.teacher.r_hat == pytest.approx(teacher_at(1.0), rel=1e-12)
+    assert got.teacher.r_hat != pytest.approx(teacher_at(2.0), rel=1e-3)
