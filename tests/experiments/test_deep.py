@@ -117,7 +117,8 @@ def test_a_killed_reproduction_resumes_from_its_finished_runs(
     assert json.loads(deep.reproduce_deep(out, "tiny").read_text())["trained_now"] == 0
     chosen = out / "tuning" / "chosen.json"
     data = json.loads(chosen.read_text())
-    data["OIL"]["cost_scale"] = 2 * data["OIL"]["cost_scale"]
+    oil = data["OIL"] if "OIL" in data else data["paper"]["OIL"]  # by method, or by scenario
+    oil["cost_scale"] = 2 * oil["cost_scale"]
     chosen.write_text(json.dumps(data))
     calls.clear()
     monkeypatch.setattr(deep, "run_ppo", killed_after_two)
@@ -125,7 +126,7 @@ def test_a_killed_reproduction_resumes_from_its_finished_runs(
         deep.reproduce_deep(out, "tiny")
     assert calls == [(w, TINY.gammas[0]) for w in deep.REWARDS[:2]]  # from the first run on
     rerun = json.loads((runs / done[0]).read_text())
-    assert rerun["cost_scale"] == data["OIL"]["cost_scale"] == rerun["spec"]["cost_scale"]
+    assert rerun["cost_scale"] == oil["cost_scale"] == rerun["spec"]["cost_scale"]
 
 
 def test_the_tuned_cost_scale_is_read_from_either_layout(tmp_path) -> None:

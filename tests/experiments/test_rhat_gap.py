@@ -109,6 +109,12 @@ def test_the_gap_table_of_a_reproduction(tiny_reproduction) -> None:
         assert r[col["r_hat"]] == pytest.approx(r[col["r_hat_training_scale"]], abs=1e-9)
         assert r[col["floor"]] <= r[col["r_hat"]]
         assert 0 <= r[col["picked_cheapest"]] <= 1 and 0 <= r[col["test_success"]] <= 1
+    from dbnoil.experiments.files import read_run_result
+
+    for r, key in zip(rows, ("OIL-global_rho2_seed0", "OIL-global_rho3_seed0"), strict=True):
+        run = read_run_result(tiny_reproduction / "runs" / f"{key}.json")  # the same learners
+        assert r[col["test_success"]] == run.test("q").success
+        assert r[col["r_hat_training_scale"]] == run.test("q").r_hat
     o = other[0]
     assert o[col["test_success"]] == rows[1][col["test_success"]]  # the same learner
     assert o[col["r_hat"]] < rows[1][col["r_hat"]]  # a larger scale charges less
