@@ -27,7 +27,7 @@ tests check that both give the same bits.
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -44,11 +44,20 @@ from dbnoil.errors import ConfigError
 from dbnoil.learner.imitation_cost import chi2_cdf
 from dbnoil.learner.qtable import probabilistic_update, q_learning_update
 from dbnoil.learner.rewards import step_reward
-from dbnoil.world.actions import COLLISION, LOST, OUTSIDE, RUNNING, SUCCESS, classify_code
+from dbnoil.world.actions import (
+    COLLISION,
+    LOST,
+    OUTSIDE,
+    RUNNING,
+    SUCCESS,
+    classify_code,
+    goal_distance,
+)
 
 __all__ = [
     "CostTables",
     "Draws",
+    "EpisodeBatch",
     "EpisodeBuffers",
     "LearningParams",
     "RewardParams",
@@ -56,10 +65,12 @@ __all__ = [
     "WorldParams",
     "draw",
     "feature_order_sums",
+    "new_batch",
     "new_buffers",
     "reference_episode",
     "reference_step_costs",
     "run_episode",
+    "run_episodes",
 ]
 
 Method = Literal["fast", "reference"]
@@ -113,6 +124,95 @@ def run_episode(
     if method == "reference":
         return reference_episode(world, costs, table, learning, reward, draws, out)
     raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
+
+
+class EpisodeBatch(NamedTuple):
+    """Several episodes' inputs and outputs, stacked (:func:`run_episodes`).
+
+    ``epsilons (B,)``; ``draws``: a :class:`Draws` of ``(B, T)`` arrays; ``out``: an
+    :class:`EpisodeBuffers` of ``(B, T + 1, d)`` positions (row ``[i, 0]``: episode ``i``'s
+    start) and ``(B, T[, 3])`` per-step arrays; ``outcomes``, ``counts`` (actions),
+    ``n_states`` (the table's columns after each episode) and ``final`` (the distance of
+    each episode's last position to the nearest goal), ``(B,)`` each.
+    """
+
+    epsilons: np.ndarray
+    draws: Draws
+    out: EpisodeBuffers
+    outcomes: np.ndarray
+    counts: np.ndarray
+    n_states: np.ndarray
+    final: np.ndarray
+
+
+def new_batch(n: int, max_steps: int, dim: int) -> EpisodeBatch:
+    """An empty batch of ``n`` episodes (the caller fills the starts, epsilons and draws)."""
+    T = max_steps
+    return EpisodeBatch(
+        epsilons=np.empty(n),
+        draws=Draws(np.empty((n, T)), np.empty((n, T), dtype=np.int64), np.empty((n, T))),
+        out=EpisodeBuffers(
+            positions=np.empty((n, T + 1, dim)),
+            actions=np.empty((n, T), dtype=np.int64),
+            costs=np.empty((n, T, 3)),
+            rewards=np.empty((n, T)),
+            states=np.empty((n, T), dtype=np.int64),
+            clusters=np.empty((n, T), dtype=np.int64),
+            best_costs=np.full((n, T), np.nan),
+            chose_best=np.zeros((n, T), dtype=np.bool_),
+        ),
+        outcomes=np.empty(n, dtype=np.int64),
+        counts=np.empty(n, dtype=np.int64),
+        n_states=np.empty(n, dtype=np.int64),
+        final=np.empty(n),
+    )
+
+
+def run_episodes(
+    world: WorldParams,
+    costs: CostTables,
+    table: TableArrays,
+    learning: LearningParams,
+    reward: RewardParams,
+    batch: EpisodeBatch,
+    *,
+    method: Method = "fast",
+) -> None:
+    """Run a batch's episodes one after the other on one table, each as :func:`run_episode`
+    runs it (``learning`` with episode ``i``'s ``batch.epsilons[i]``); fills ``batch``.
+
+    The table must have room for every state the batch may add (``B * (T + 1)``). The
+    same bits as one :func:`run_episode` call per episode: ``"fast"`` is one compiled
+    call for the whole batch, ``"reference"`` the loop over the readable episode.
+    """
+    if method == "fast":
+        from dbnoil._kernels import batch as KB
+
+        KB.run_episodes(
+            world,
+            costs,
+            table,
+            learning,
+            reward,
+            batch.epsilons,
+            batch.draws,
+            batch.out,
+            batch.outcomes,
+            batch.counts,
+            batch.n_states,
+            batch.final,
+        )
+        return
+    if method != "reference":
+        raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
+    for i in range(batch.epsilons.shape[0]):
+        lp = learning._replace(epsilon=float(batch.epsilons[i]))
+        d = Draws(*(a[i] for a in batch.draws))
+        buf = EpisodeBuffers(*(a[i] for a in batch.out))
+        o, n = reference_episode(world, costs, table, lp, reward, d, buf)
+        batch.outcomes[i], batch.counts[i] = o, n
+        batch.n_states[i] = int(table.n[0])
+        batch.final[i] = goal_distance(world, batch.out.positions[i, n])
 
 
 # ----------------------------------------------------------------- the reference
@@ -249,9 +349,7 @@ def reference_episode(
             out.best_costs[t] = best
             out.chose_best[t] = pc[learning.cost_column] <= best
         outcome = classify_code(new, t + 1, world)
-        r = step_reward(
-            reward, pc, learning.cost_column, outcome, x, new, world.dt * psi, world
-        )
+        r = step_reward(reward, pc, learning.cost_column, outcome, x, new, world.dt * psi, world)
         if outcome in (RUNNING, LOST):
             if learning.learn:
                 k2 = _lookup_or_add(table, new)

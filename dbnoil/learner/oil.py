@@ -43,7 +43,7 @@ from dbnoil.errors import ConfigError, DataFormatError
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.vocabulary import DataScale, scaled_config
 from dbnoil.learner.callbacks import Callback, StopOnSuccessRate, as_callbacks
-from dbnoil.learner.episode import draw, new_buffers, run_episode
+from dbnoil.learner.episode import draw, new_batch, new_buffers, run_episode, run_episodes
 from dbnoil.learner.file_format import load_learner, save_learner
 from dbnoil.learner.imitation_cost import CostModel
 from dbnoil.learner.memory import check_learner_memory
@@ -77,6 +77,7 @@ __all__ = [
     "default_config",
     "train_learner",
 ]
+
 
 @dataclass(frozen=True, repr=False)
 class EvaluationResult:
@@ -434,6 +435,10 @@ class OILLearner:
         saved_at = self.episode
         finished = False
         try:
+            if not callbacks and checkpoint_every is None and bar is None:
+                # nothing looks at an episode before the next starts: a batch per kernel call
+                self._learn_batched(int(episodes), sample_start, world)
+                episodes = 0
             for _ in range(int(episodes)):
                 t0 = time.perf_counter()
                 start = sample_start(1, self.rng)[0]
@@ -484,6 +489,70 @@ class OILLearner:
             for cb in callbacks:
                 cb.on_training_end(self)
         return self
+
+    #: Episodes per compiled call of the batched training path.
+    TRAINING_BATCH = 64
+
+    def _learn_batched(self, episodes: int, sample_start: StartSampler, world: WorldParams) -> None:
+        """:meth:`learn`'s loop, :data:`TRAINING_BATCH` episodes per compiled call: the same
+        draws in the same order (each episode's start, then its draws), the same table, log
+        and pairs, bit for bit; each episode's ``wall_time`` is its batch's share."""
+        T, d = self.config.world.max_steps, self.config.world.dim
+        lc = self.config.learner
+        if self._bundles is None or self._bundles[0] is not self.reward:
+            self._bundles = (self.reward, self.reward.params(), self.costs.tables())
+        learning = self._learning_params(0.0, True)
+        done = 0
+        while done < episodes:
+            t0 = time.perf_counter()
+            b = min(self.TRAINING_BATCH, episodes - done)
+            batch = new_batch(b, T, d)
+            u_eps, rand_act, u_tie = batch.draws
+            for i in range(b):
+                batch.out.positions[i, 0] = sample_start(1, self.rng)[0]
+                batch.epsilons[i] = lc.epsilon(self.episode + i)
+                u_eps[i], rand_act[i], u_tie[i] = draw(self.rng, T, self.n_actions)
+            self.table.ensure_capacity(b * (T + 2))
+            run_episodes(
+                world,
+                self._bundles[2],
+                self.table.arrays_view(),
+                learning,
+                self._bundles[1],
+                batch,
+                method=self.method,
+            )
+            share = (time.perf_counter() - t0) / b
+            out = batch.out
+            for i in range(b):
+                n = int(batch.counts[i])
+                self._pairs.append(
+                    (
+                        out.positions[i, :n].copy(),
+                        out.actions[i, :n].astype(np.int8),
+                        np.full(n, self.episode, dtype=np.int64),
+                        out.clusters[i, :n].copy(),
+                    )
+                )
+                means = out.costs[i, :n].mean(axis=0) if n else np.full(3, np.nan)
+                self.log.append(
+                    {
+                        "episode": self.episode,
+                        "outcome": OUTCOME_NAMES[int(batch.outcomes[i])],
+                        "n_actions": n,
+                        "p_dot": float(means[0]),
+                        "p_ddot": float(means[1]),
+                        "r_hat": float(means[2]),
+                        "return": float(np.sum(out.rewards[i, :n])),
+                        "epsilon": float(batch.epsilons[i]),
+                        "n_states": int(batch.n_states[i]),
+                        "final_distance": float(batch.final[i]),
+                        "wall_time": share,
+                    }
+                )
+                self.episode += 1
+            self.qstar = None
+            done += b
 
     # ------------------------------------------------------------ Q*
     def build_qstar(

@@ -209,3 +209,29 @@ def test_the_cost_tables_have_one_kernel_type_whatever_the_arrays_flags(expert) 
                 assert not value.flags.writeable and value.flags.c_contiguous, name
     assert numba.typeof(loaded.tables()) == numba.typeof(in_memory.tables())
     assert all(a.flags.writeable for a in copies.values())
+
+
+@pytest.mark.parametrize("reward", ["imitation", "sparse"])
+def test_the_batched_training_path_gives_the_per_episode_bits(expert, reward) -> None:
+    """learn() without callbacks runs TRAINING_BATCH episodes per compiled call; with a
+    callback it runs one per call. Both give the same table, log, pairs and random state,
+    across calls that end inside a batch."""
+    cfg = Config()
+    batched = OILLearner(expert, cfg, seed=11, reward=REWARDS[reward])
+    batched.learn(OILLearner.TRAINING_BATCH + 7).learn(30)
+    single = OILLearner(expert, cfg, seed=11, reward=REWARDS[reward])
+    seen: list[int] = []
+    single.learn(
+        OILLearner.TRAINING_BATCH + 37, callback=lambda lrn, row: seen.append(row["episode"])
+    )
+    assert seen == list(range(OILLearner.TRAINING_BATCH + 37))
+    assert batched.equals(single)
+    a, b = batched.log.to_arrays(timing=False), single.log.to_arrays(timing=False)
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    for x, y in zip(batched._all_pairs(), single._all_pairs(), strict=True):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(batched.q_table, single.q_table)
+    assert batched.rng.bit_generator.state == single.rng.bit_generator.state
+    assert np.all(batched.log["wall_time"] >= 0)
