@@ -27,6 +27,7 @@ tests check that both give the same bits.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -65,6 +66,7 @@ __all__ = [
     "WorldParams",
     "draw",
     "feature_order_sums",
+    "fill_batch",
     "new_batch",
     "new_buffers",
     "reference_episode",
@@ -166,6 +168,23 @@ def new_batch(n: int, max_steps: int, dim: int) -> EpisodeBatch:
         n_states=np.empty(n, dtype=np.int64),
         final=np.empty(n),
     )
+
+
+def fill_batch(
+    batch: EpisodeBatch,
+    rng: np.random.Generator,
+    n_actions: int,
+    start: Callable[[int], np.ndarray],
+    epsilon: Callable[[int], float],
+) -> None:
+    """Row ``i`` of ``batch``: the start ``start(i)``, then ``epsilon(i)`` and the episode's
+    draws (:func:`draw`), row after row: the order in which one episode at a time draws."""
+    T = batch.draws.u_eps.shape[1]
+    u_eps, rand_act, u_tie = batch.draws
+    for i in range(batch.epsilons.shape[0]):
+        batch.out.positions[i, 0] = start(i)
+        batch.epsilons[i] = epsilon(i)
+        u_eps[i], rand_act[i], u_tie[i] = draw(rng, T, n_actions)
 
 
 def run_episodes(

@@ -43,7 +43,14 @@ from dbnoil.errors import ConfigError, DataFormatError
 from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.vocabulary import DataScale, scaled_config
 from dbnoil.learner.callbacks import Callback, StopOnSuccessRate, as_callbacks
-from dbnoil.learner.episode import draw, new_batch, new_buffers, run_episode, run_episodes
+from dbnoil.learner.episode import (
+    draw,
+    fill_batch,
+    new_batch,
+    new_buffers,
+    run_episode,
+    run_episodes,
+)
 from dbnoil.learner.file_format import load_learner, save_learner
 from dbnoil.learner.imitation_cost import CostModel
 from dbnoil.learner.memory import check_learner_memory
@@ -490,7 +497,14 @@ class OILLearner:
                 cb.on_training_end(self)
         return self
 
-    #: Episodes per compiled call of the batched training path.
+    def _run_batch(self, batch: Any, table: QTable, learning: LearningParams, world: Any) -> None:
+        """One compiled call for a filled batch of episodes (:func:`run_episodes`)."""
+        if self._bundles is None or self._bundles[0] is not self.reward:
+            self._bundles = (self.reward, self.reward.params(), self.costs.tables())
+        b = self._bundles
+        run_episodes(world, b[2], table.arrays_view(), learning, b[1], batch, method=self.method)
+
+    #: Episodes per compiled call of the batched training and test paths.
     TRAINING_BATCH = 64
 
     def _learn_batched(self, episodes: int, sample_start: StartSampler, world: WorldParams) -> None:
@@ -498,42 +512,28 @@ class OILLearner:
         draws in the same order (each episode's start, then its draws), the same table, log
         and pairs, bit for bit; each episode's ``wall_time`` is its batch's share."""
         T, d = self.config.world.max_steps, self.config.world.dim
-        lc = self.config.learner
-        if self._bundles is None or self._bundles[0] is not self.reward:
-            self._bundles = (self.reward, self.reward.params(), self.costs.tables())
         learning = self._learning_params(0.0, True)
         done = 0
         while done < episodes:
             t0 = time.perf_counter()
             b = min(self.TRAINING_BATCH, episodes - done)
             batch = new_batch(b, T, d)
-            u_eps, rand_act, u_tie = batch.draws
-            for i in range(b):
-                batch.out.positions[i, 0] = sample_start(1, self.rng)[0]
-                batch.epsilons[i] = lc.epsilon(self.episode + i)
-                u_eps[i], rand_act[i], u_tie[i] = draw(self.rng, T, self.n_actions)
-            self.table.ensure_capacity(b * (T + 2))
-            run_episodes(
-                world,
-                self._bundles[2],
-                self.table.arrays_view(),
-                learning,
-                self._bundles[1],
+            fill_batch(
                 batch,
-                method=self.method,
+                self.rng,
+                self.n_actions,
+                lambda _i: sample_start(1, self.rng)[0],
+                lambda i: self.config.learner.epsilon(self.episode + i),
             )
+            self.table.ensure_capacity(b * (T + 2))
+            self._run_batch(batch, self.table, learning, world)
             share = (time.perf_counter() - t0) / b
             out = batch.out
             for i in range(b):
                 n = int(batch.counts[i])
-                self._pairs.append(
-                    (
-                        out.positions[i, :n].copy(),
-                        out.actions[i, :n].astype(np.int8),
-                        np.full(n, self.episode, dtype=np.int64),
-                        out.clusters[i, :n].copy(),
-                    )
-                )
+                ep = np.full(n, self.episode, dtype=np.int64)
+                pos, acts = out.positions[i, :n].copy(), out.actions[i, :n].astype(np.int8)
+                self._pairs.append((pos, acts, ep, out.clusters[i, :n].copy()))
                 means = out.costs[i, :n].mean(axis=0) if n else np.full(3, np.nan)
                 self.log.append(
                     {
@@ -632,16 +632,24 @@ class OILLearner:
         trajs, acts, outs, nacts, costs = [], [], [], [], []
         best: list[np.ndarray] = []
         picked: list[float] = []
-        for s in starts:
-            outcome, n, out = self._run(s, tab, float(epsilon), False, rng, diagnostics)
-            if diagnostics:
-                best.append(out.best_costs[:n].copy())
-                picked.append(float(np.mean(out.chose_best[:n])) if n else float("nan"))
-            trajs.append(out.positions[: n + 1].copy())
-            acts.append(out.actions[:n].copy())
-            outs.append(OUTCOME_NAMES[outcome])
-            nacts.append(n)
-            costs.append(out.costs[:n].mean(axis=0) if n else np.full(3, np.nan))
+        learning = self._learning_params(float(epsilon), False, diagnostics)
+        # the starts in batches, one compiled call each (the same bits as one call per start)
+        for lo in range(0, len(starts), self.TRAINING_BATCH):
+            chunk = starts[lo : lo + self.TRAINING_BATCH]
+            batch = new_batch(len(chunk), self.config.world.max_steps, chunk.shape[1])
+            fill_batch(batch, rng, self.n_actions, chunk.__getitem__, lambda _i: float(epsilon))
+            self._run_batch(batch, tab, learning, self._world_params())
+            out = batch.out
+            for i in range(len(chunk)):
+                n = int(batch.counts[i])
+                if diagnostics:
+                    best.append(out.best_costs[i, :n].copy())
+                    picked.append(float(np.mean(out.chose_best[i, :n])) if n else float("nan"))
+                trajs.append(out.positions[i, : n + 1].copy())
+                acts.append(out.actions[i, :n].copy())
+                outs.append(OUTCOME_NAMES[int(batch.outcomes[i])])
+                nacts.append(n)
+                costs.append(out.costs[i, :n].mean(axis=0) if n else np.full(3, np.nan))
         return EvaluationResult(
             starts=starts,
             trajectories=trajs,

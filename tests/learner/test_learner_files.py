@@ -583,7 +583,9 @@ def test_qstar_velocities_use_the_kernels_activated_clusters(
     cfg = Config().with_updates(learner={"activation": activation})
     lrn = OILLearner(expert, cfg, seed=3)
     records = _spy(lrn)
-    lrn.learn(30)
+    # a callback keeps learn() on its one-episode-per-call path, through the spied _run
+    # (the batched path gives the same bits: tests/learner/test_episode.py)
+    lrn.learn(30, callback=lambda _learner, _row: None)
     kernel_m = np.concatenate([out.clusters[:n] for _, n, out in records])
     kernel_act = np.concatenate([out.actions[:n] for _, n, out in records])
     seen: list[np.ndarray] = []
