@@ -348,6 +348,16 @@ def _tuning_lines(t: Path) -> list[str]:
                 [(h, c) for h, c, _, _ in DISPLAY_TABLES["tuning_check_display.csv"][1]],
             ),
         ]
+    edges_path = t.parent / "tuning" / "edges.json"
+    edges = json.loads(edges_path.read_text()) if edges_path.exists() else []
+    if edges:
+        lines += [
+            "",
+            f"The growth stopped with the choice still on an edge {len(edges)} time(s) (the "
+            "best may lie beyond; `tuning/edges.json`): "
+            + "; ".join(f"{e['scenario']} {e['method']}, {e['edge']}" for e in edges)
+            + ".",
+        ]
     lines += ["", "The whole grid (`tables/tuning.csv`):", ""]
     cols = DISPLAY_TABLES["tuning_display.csv"][1]
     lines.append(markdown_table(t / "tuning_display.csv", [(h, c) for h, c, _, _ in cols]))

@@ -283,6 +283,9 @@ def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -
     }
     report = (out / "report.md").read_text()
     assert "**The check**" in report
+    edges = json.loads((out / "tuning" / "edges.json").read_text())
+    assert all(set(e) == {"scenario", "method", "edge"} for e in edges)
+    assert ("The growth stopped" in report) == bool(edges)
     for sc, by in chosen.items():
         for m, c in by.items():
             if m.startswith("BC"):
