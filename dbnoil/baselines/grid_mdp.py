@@ -53,6 +53,12 @@ class GridMDP:
         cell's reward is identifiable (see the module's notes).
     stay:
         Whether a ninth action, staying in place, exists (off by default).
+    blocked_cells:
+        Indices of cells in an obstacle: failing terminals. A move may enter one, but
+        none leaves it and it is no goal, so no path through it reaches a goal
+        (its soft value is ``-inf``: the MaxEnt policy never enters it). None by
+        default; :meth:`from_world` takes the cells lying wholly inside one of
+        ``world.obstacles``.
 
     Cell ``cx * gy + cy`` covers ``[ox + cx * cell, ox + (cx + 1) * cell) x
     [oy + cy * cell, ...)``. Moves that would leave the grid are disallowed
@@ -62,7 +68,8 @@ class GridMDP:
     Attributes (derived)
     --------------------
     n_cells, n_actions, moves (``(A, 2)``), next_state (``(n_cells, A)``),
-    valid (``(n_cells, A)`` bool), goal_mask (``(n_cells,)`` bool).
+    valid (``(n_cells, A)`` bool), goal_mask (``(n_cells,)`` bool), blocked_mask
+    (``(n_cells,)`` bool).
 
     Raises
     ------
@@ -89,10 +96,12 @@ class GridMDP:
     origin: tuple[float, float] = (0.0, 0.0)
     goal_cells: tuple[int, ...] = (0,)
     stay: bool = False
+    blocked_cells: tuple[int, ...] = ()
     moves: np.ndarray = field(init=False, repr=False, compare=False)
     next_state: np.ndarray = field(init=False, repr=False, compare=False)
     valid: np.ndarray = field(init=False, repr=False, compare=False)
     goal_mask: np.ndarray = field(init=False, repr=False, compare=False)
+    blocked_mask: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         try:
@@ -117,11 +126,24 @@ class GridMDP:
             raise ConfigError(f"goal_cells must be cell indices, got {self.goal_cells!r}") from None
         if goals and (goals[0] < 0 or goals[-1] >= n):
             raise ConfigError(f"goal cells must lie in [0, {n - 1}], got {goals}")
+        try:
+            blocked = sorted({int(b) for b in self.blocked_cells})
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"blocked_cells must be cell indices, got {self.blocked_cells!r}"
+            ) from None
+        if blocked and (blocked[0] < 0 or blocked[-1] >= n):
+            raise ConfigError(f"blocked cells must lie in [0, {n - 1}], got {blocked}")
+        if set(blocked) & set(goals):
+            raise ConfigError(
+                f"a cell cannot be both a goal and blocked: {sorted(set(blocked) & set(goals))}"
+            )
         object.__setattr__(self, "shape", (gx, gy))
         object.__setattr__(self, "cell", cell)
         object.__setattr__(self, "origin", (ox, oy))
         object.__setattr__(self, "goal_cells", tuple(goals))
         object.__setattr__(self, "stay", bool(self.stay))
+        object.__setattr__(self, "blocked_cells", tuple(blocked))
 
         moves = np.vstack([MOVES, [[0, 0]]]) if self.stay else MOVES.copy()
         idx = np.arange(n)
@@ -132,11 +154,15 @@ class GridMDP:
         goal_mask = np.zeros(n, dtype=bool)
         goal_mask[goals] = True
         valid[goal_mask] = False
+        blocked_mask = np.zeros(n, dtype=bool)
+        blocked_mask[blocked] = True
+        valid[blocked_mask] = False
         nxt = np.where(valid, nx * gy + ny, idx[:, None])
         object.__setattr__(self, "moves", readonly(moves))
         object.__setattr__(self, "next_state", readonly(nxt.astype(np.int64)))
         object.__setattr__(self, "valid", readonly(valid))
         object.__setattr__(self, "goal_mask", readonly(goal_mask))
+        object.__setattr__(self, "blocked_mask", readonly(blocked_mask))
 
     # ------------------------------------------------------------ building
     @classmethod
@@ -151,7 +177,10 @@ class GridMDP:
         origin ``(c_x - L_x, c_y - L_y)`` (the last row and column reach beyond the
         arena when ``cell`` does not divide its side).
         The goal cells are those whose centre lies within ``world.goal_radius`` of
-        ``world.goal``, plus the cell that contains the goal.
+        ``world.goal``, plus the cell that contains the goal. The blocked cells (failing
+        terminals) are those whose four corners all lie within an obstacle of
+        ``world.obstacles``: every position in them is a collision. A cell the disk
+        only partly covers stays free (the grid cannot tell its parts apart).
 
         Raises
         ------
@@ -176,7 +205,19 @@ class GridMDP:
         d = np.hypot(centres[:, 0] - goal[0], centres[:, 1] - goal[1])
         goals = set(np.flatnonzero(d <= world.goal_radius).tolist())
         goals.add(int(base.cell_of(goal[None, :])[0]))
-        return cls(shape=shape, cell=cell, origin=origin, goal_cells=tuple(goals), stay=stay)
+        blocked: set[int] = set()
+        for ox, oy, r in world.obstacles:
+            far = np.zeros(len(centres))  # the distance of each cell's farthest corner
+            for sx in (-0.5, 0.5):
+                for sy in (-0.5, 0.5):
+                    far = np.maximum(
+                        far, np.hypot(centres[:, 0] + sx * cell - ox, centres[:, 1] + sy * cell - oy)
+                    )
+            blocked |= set(np.flatnonzero(far <= r).tolist())
+        return cls(
+            shape=shape, cell=cell, origin=origin, goal_cells=tuple(goals), stay=stay,
+            blocked_cells=tuple(sorted(blocked - goals)),
+        )  # fmt: skip
 
     # ------------------------------------------------------------ queries
     @property
@@ -227,8 +268,8 @@ class GridMDP:
     def is_legal(self, src: Any, dst: Any) -> np.ndarray:
         """Whether each move ``src -> dst`` is one of the MDP's moves (elementwise).
 
-        A move is legal when both cells are on the grid, ``src`` is not a goal cell
-        and the cells are 8-neighbours (or equal, with ``stay``).
+        A move is legal when both cells are on the grid, ``src`` is neither a goal nor
+        a blocked cell and the cells are 8-neighbours (or equal, with ``stay``).
         """
         s = np.asarray(src, dtype=np.int64)
         d = np.asarray(dst, dtype=np.int64)
@@ -238,7 +279,8 @@ class GridMDP:
         dx, dy = self.cell_coords(np.where(on, d, 0))
         cheb = np.maximum(np.abs(sx - dx), np.abs(sy - dy))
         step_ok = (cheb == 1) | ((cheb == 0) & self.stay)
-        return on & step_ok & ~self.goal_mask[np.where(on, s, 0)]
+        src_ok = ~(self.goal_mask | self.blocked_mask)[np.where(on, s, 0)]
+        return on & step_ok & src_ok
 
 
 # ====================================================================== paths
@@ -432,6 +474,8 @@ def check_cell_paths(mdp: GridMDP, cell_paths: Any, *, validate: bool = True) ->
                 why = (
                     "the path goes on after reaching goal cell"
                     if mdp.goal_mask[src]
+                    else "the path goes on after entering blocked cell (an obstacle)"
+                    if mdp.blocked_mask[src]
                     else "not a move to a neighbouring cell"
                     + ("" if mdp.stay else " (consecutive duplicates must be collapsed)")
                 )

@@ -29,6 +29,12 @@ from dbnoil.baselines.methods import (
 from dbnoil.evaluation.stats import collapsed_seeds
 from dbnoil.experiments import figures as report_figures
 from dbnoil.experiments.claims import CLAIMS_HEADER, claims
+from dbnoil.experiments.discrimination import (
+    OBSTACLE_HEADER,
+    TIES_HEADER,
+    obstacle_rows,
+    tie_rows,
+)
 from dbnoil.experiments.files import read_run_result
 from dbnoil.experiments.irl_agreement import AGREEMENT_HEADER, irl_agreement_rows
 from dbnoil.experiments.report import write_report
@@ -388,6 +394,11 @@ def aggregate(out: str | os.PathLike[str], results: Sequence[RunResult] | None =
         ],
         fig3_rows,
     )
+
+    # -- where success discriminates: the obstacle world, the ties at 100%
+    if "obstacle" in profile.scenarios:
+        write_table(tables / "obstacle.csv", OBSTACLE_HEADER, obstacle_rows(outp, profile, results))
+    write_table(tables / "ties.csv", TIES_HEADER, tie_rows(profile, results))
 
     # -- Table I: the rho sweep (paper's world)
     write_table(tables / "table1.csv", TABLE1_HEADER, _table1_rows(results, profile))

@@ -15,6 +15,7 @@ import numpy as np
 
 from dbnoil._core.atomic import atomic_path
 from dbnoil.experiments.runs import OUTCOMES, PAPER, Profile, read_csv, write_table
+from dbnoil.expert.plotting import draw_obstacles
 from dbnoil.learner.oil import OILLearner
 from dbnoil.world.actions import ACTION_NAMES
 
@@ -215,6 +216,7 @@ def _qstar_panel(ax: Any, learner: Any, title: str) -> None:
     g = learner.config.world.goal
     ax.plot(*g, marker="*", ms=16, color="gold", mec="k", label="fixed goal")
     world = learner.config.world
+    draw_obstacles(ax, world)
     (cx, cy), (Lx, Ly) = world.arena_center[:2], world.half_sizes[:2]
     ax.set(
         xlim=(cx - Lx, cx + Lx), ylim=(cy - Ly, cy + Ly), aspect="equal", title=title,

@@ -463,6 +463,7 @@ def write_report(
         if sc == "paper":
             lines += [image("fig3", "Fig. 3"), image("fig6", "Fig. 6")]
         lines.append("")
+    lines += [*_discrimination_lines(t), ""]
     lines += [
         "## IRL's reward: its controls and its reproducibility",
         "",
@@ -580,6 +581,46 @@ def _irl_lines(t: Path) -> list[str]:
 
 
 _IRL_ROWS = ("IRL", "Step-cost", "Shaping")
+
+
+def _discrimination_lines(t: Path) -> list[str]:
+    """The section on where test success tells the methods apart (``tables/obstacle.csv``,
+    ``tables/ties.csv``)."""
+    lines = ["## Where test success discriminates", ""]
+    if (t / "obstacle.csv").exists():
+        rows = read_csv(t / "obstacle.csv")
+        lines += [
+            "In the `obstacle` world two disks block the straight line to the goal from about "
+            "half of the starts; entering one ends a run as a *collision*. Test success and "
+            "collisions on each method's own policy, beside the teacher (who goes around the "
+            "disks) and the straight nearest-goal walk, from the same test starts:",
+            "",
+            "| policy | seeds | test success (%) | collision (%) | seeds at 100% |",
+            "|---|---|---|---|---|",
+        ]
+        for r in rows:
+            s3 = [_num(r, k) for k in ("success", "success_lo", "success_hi")]
+            c3 = [_num(r, k) for k in ("collision", "collision_lo", "collision_hi")]
+            lines.append(
+                f"| {r['policy']} | {r['n_seeds']} | {format_interval(*s3, 1, pct=True)} | "
+                f"{format_interval(*c3, 1, pct=True)} | {r['seeds_at_100']} |"
+            )
+        lines.append("")
+    if (t / "ties.csv").exists():
+        rows = read_csv(t / "ties.csv")
+        lines += [
+            "Seeds at which the two methods with the highest mean test success both reach "
+            "100% (no paired test can separate them there):",
+            "",
+            "| scenario | best | second | tied at 100% | fewer than half tied |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {r['scenario']} | {r['best']} | {r['second']} | {r['tied_at_100']} of "
+            f"{r['n_seeds']} | {'yes' if r['fewer_than_half_tied'] == 'True' else 'no'} |"
+            for r in rows
+        ]
+    return lines
 
 
 def _deep_line(out: Path) -> str:

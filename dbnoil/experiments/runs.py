@@ -222,7 +222,9 @@ class Profile:
         }
 
 
-_ALL_SCENARIOS = ("paper", "swirl", "new_starts", "own_demos", "drift", "embodiment")
+_ALL_SCENARIOS = (
+    "paper", "swirl", "new_starts", "own_demos", "drift", "embodiment", "obstacle",
+)  # fmt: skip
 #: The tuning grid of the quick and paper profiles.
 _GRID_GAMMA = (0.3, 0.6, 0.95)
 _GRID_ETA = (0.1, 0.3)

@@ -38,6 +38,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "FIG2_PANEL_FILES",
+    "draw_obstacles",
     "plot_cluster_graph",
     "plot_clusters",
     "plot_fig2",
@@ -148,6 +149,23 @@ def _unit(expert: ExpertLike) -> str:
     meta = _metadata(expert)
     proj = meta.get("projection")
     return str(proj.get("units", "m")) if isinstance(proj, dict) else "units"
+
+
+def draw_obstacles(ax: Axes, world: WorldConfig | None) -> None:
+    """Draw the disks of ``world.obstacles`` (none for ``None``) as grey circles,
+    ``gid="obstacle"``, and take them into the axes' data limits."""
+    if world is None or not world.obstacles:
+        return
+    from matplotlib.patches import Circle
+
+    for k, (x, y, r) in enumerate(world.obstacles):
+        ax.add_patch(
+            Circle(
+                (x, y), r, facecolor="0.55", edgecolor="0.2", alpha=0.6, zorder=1.5,
+                label="obstacle" if k == 0 else None, gid="obstacle",
+            )
+        )  # fmt: skip
+        ax.update_datalim([(x - r, y - r), (x + r, y + r)])
 
 
 def _spatial_axes(ax: Axes, unit: str = "units") -> None:
@@ -271,6 +289,7 @@ def plot_clusters(expert: ExpertLike, ax: Axes | None = None) -> Axes:
                 zorder=4,
             )
     ax.set_title(title, fontsize=10.5)
+    draw_obstacles(ax, _world(expert))
     _spatial_axes(ax, _unit(expert))
     ax.legend(loc="upper right", fontsize=8, markerscale=1.2, framealpha=0.85)
     return ax
@@ -362,6 +381,7 @@ def plot_mean_velocities(expert: ExpertLike, ax: Axes | None = None) -> Axes:
         ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
     ax.autoscale_view()
     ax.set_title(_TITLES["b"], fontsize=10.5)
+    draw_obstacles(ax, _world(expert))
     _spatial_axes(ax, _unit(expert))
     return ax
 
@@ -489,6 +509,7 @@ def plot_cluster_graph(expert: ExpertLike, ax: Axes | None = None, threshold: fl
         framealpha=0.85,
     )
     ax.set_title(_TITLES["c"] + f": {len(edges)} transitions", fontsize=10.5)
+    draw_obstacles(ax, _world(expert))
     _spatial_axes(ax, _unit(expert))
     return ax
 

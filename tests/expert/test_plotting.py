@@ -351,3 +351,22 @@ def test_no_pyplot_needed(hand: ExpertDBN) -> None:
     env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
     env.pop("DISPLAY", None)
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60, env=env)
+
+
+def test_the_world_plots_draw_the_obstacles() -> None:
+    import matplotlib.pyplot as plt
+
+    from dbnoil.config import Config
+    from dbnoil.expert.fitting import fit_expert
+    from dbnoil.expert.plotting import plot_clusters, plot_mean_velocities
+    from dbnoil.world.scenarios import OBSTACLES, scenario_config
+    from dbnoil.world.teacher import simulate_demonstrations
+
+    cfg = scenario_config("obstacle", Config()).with_updates(gng={"max_nodes": 12})
+    expert = fit_expert(simulate_demonstrations(8, seed=2, config=cfg), cfg, seed=2)
+    assert expert.world.obstacles == OBSTACLES
+    for plot in (plot_clusters, plot_mean_velocities):
+        ax = plot(expert)
+        disks = [p for p in ax.patches if p.get_gid() == "obstacle"]
+        assert [(*d.center, d.radius) for d in disks] == list(OBSTACLES)
+        plt.close(ax.figure)
