@@ -94,8 +94,9 @@ def reference_outcomes(config: Config, starts: Any) -> dict[str, np.ndarray]:
 
 
 def _collision(s: Any) -> float:
-    """The collision rate of a test summary: what success, lost and outside leave."""
-    return float(1.0 - s.success - s.lost - s.outside)
+    """The collision rate of a test summary: what success, lost and outside leave (rounded
+    to 12 decimals, so that no rounding residue of ``1 - ...`` shows as a rate)."""
+    return max(0.0, round(float(1.0 - s.success - s.lost - s.outside), 12))
 
 
 def obstacle_rows(

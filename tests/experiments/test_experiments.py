@@ -105,7 +105,9 @@ def test_plan_covers_every_experiment() -> None:
     assert {s.state_cost for s in specs} == {"clg_prediction", "predicted_cluster"}
     assert {s.rho for s in specs} == set(prof.rhos)
     assert {s.seed for s in specs} == set(range(6))
-    assert {s.scenario for s in specs} == {"paper", "swirl", "own_demos", "drift", "embodiment"}
+    assert {s.scenario for s in specs} == {
+        "paper", "swirl", "own_demos", "drift", "embodiment", "obstacle"
+    }
     assert all(s.episodes == 4000 and s.test_starts == 300 for s in specs)
     # per seed: paper 6 methods (the paper's 4 and 2 behaviour clonings) and IRL's 2 controls
     # + 2 policies; swirl, own_demos, drift and embodiment 8 methods each (new_starts reuses
@@ -158,7 +160,9 @@ def test_tiny_profile_end_to_end(tiny: Path) -> None:
     for csv_path in sorted((tiny / "tables").glob("*.csv")):
         assert read_csv(csv_path) and "scenario" in read_csv(csv_path)[0], csv_path.name
     scenarios = {r["scenario"] for r in read_csv(tiny / "tables" / "methods.csv")}
-    assert scenarios == {"paper", "swirl", "new_starts", "own_demos", "drift", "embodiment"}
+    assert scenarios == {
+        "paper", "swirl", "new_starts", "own_demos", "drift", "embodiment", "obstacle"
+    }
     claims = read_csv(tiny / "tables" / "claims.csv")
     assert {c["scenario"] for c in claims} == scenarios
     for c in claims:  # p-values and their Holm correction are printed in the report

@@ -37,7 +37,9 @@ def test_the_tiny_reproduction_has_its_sample_efficiency(tiny_reproduction: Path
     assert [int(float(r["episodes"])) for r in oil] == [100, prof.episodes]
     bc = [r for r in rows if r["method"] == "BC-kNN" and r["scenario"] == "paper"]
     assert len(bc) == 1 and bc[0]["episodes"] == "0"
-    assert {r["scenario"] for r in rows} == {"paper", "swirl", "own_demos", "drift", "embodiment"}
+    assert {r["scenario"] for r in rows} == {
+        "paper", "swirl", "own_demos", "drift", "embodiment", "obstacle"
+    }
     for r in rows:
         assert 0.0 <= float(r["test_success"]) <= 1.0
     # the last point is the run's main test on its own policy
