@@ -270,3 +270,17 @@ def test_the_obstacle_scenario_blocks_the_straight_line_from_many_starts() -> No
     assert 0.35 < np.mean(outcomes == COLLISION) < 0.65
     assert np.mean(outcomes == SUCCESS) < 0.6
     assert not np.any(outcomes == LOST)
+
+
+def test_a_cloned_policy_collides_the_same_way_compiled_and_in_numpy(expert) -> None:
+    from dbnoil.baselines.cloning import fit_cloned_policy
+
+    cfg = _cfg(OBSTACLES)
+    demos = simulate_demonstrations(15, seed=3)  # the open world's teacher: straight lines
+    policy = fit_cloned_policy(demos, cfg, kind="knn", k=3)
+    starts = sample_starts(40, np.random.default_rng(5), cfg.world)
+    fast = policy.evaluate(expert, cfg, starts)
+    ref = policy.evaluate(expert, cfg, starts, method="reference")
+    assert list(fast.outcomes) == list(ref.outcomes) and "collision" in list(fast.outcomes)
+    for a, b in zip(fast.trajectories, ref.trajectories, strict=True):
+        np.testing.assert_array_equal(a, b)
