@@ -110,11 +110,11 @@ def test_plan_covers_every_experiment() -> None:
     }
     assert all(s.episodes == 4000 and s.test_starts == 300 for s in specs)
     # per seed: paper 6 methods (the paper's 4 and 2 behaviour clonings) and IRL's 2 controls
-    # + 2 policies; swirl, own_demos, drift and embodiment 8 methods each (new_starts reuses
-    # the paper's runs); OIL-Q and 2 runs under the other reading of eq. (6) on variant_seeds
-    # seeds, the 8 other rho values on rho_seeds seeds
+    # + 2 policies; swirl, own_demos, drift, embodiment and obstacle 8 methods each (new_starts
+    # reuses the paper's runs); OIL-Q and 2 runs under the other reading of eq. (6) on
+    # variant_seeds seeds, the 8 other rho values on rho_seeds seeds
     assert len(METHODS) == 6 and len(CONTROLS) == 2
-    n = 6 * (8 + 2 + 4 * 8) + prof.variant_seeds * 3 + prof.rho_seeds * 8
+    n = 6 * (8 + 2 + 5 * 8) + prof.variant_seeds * 3 + prof.rho_seeds * 8
     assert len(specs) == n
     # tuned values reach every run of their method
     chosen = {m: Hyperparameters(0.6, 0.1) for m in ("Q-learning", "SL")}
@@ -192,7 +192,8 @@ def test_tiny_profile_end_to_end(tiny: Path) -> None:
         cloned = r["spec"]["method"].startswith("BC")
         for stage in ("q",) if cloned else ("q", "qstar"):
             t = r["test"][stage]
-            assert abs(t["success"] + t["lost"] + t["outside"] - 1) < 1e-9
+            rest = 1 - t["success"] - t["lost"] - t["outside"]  # collisions, with obstacles only
+            assert rest > -1e-9 and (r["spec"]["scenario"] == "obstacle" or abs(rest) < 1e-9)
             assert t["sted"] >= 0 and t["sspd"] >= 0  # SSPD on each method's own policy
         assert cloned == ("qstar" not in r["test"])  # behaviour cloning has no Q*
     methods = {r["method"] for r in read_csv(tiny / "tables" / "methods.csv")}
