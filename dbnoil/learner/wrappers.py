@@ -44,7 +44,8 @@ class ImitationReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
       learns from. It is positive at every step, so an agent that maximises its sum
       may prefer wandering until the time limit to arriving.
     * ``form="cost"``: ``-cost`` (in ``[-1, 0]``), and on the step that leaves the arena
-      (``info["outcome"] == "outside"``) also ``-(max_steps - step)``: the largest
+      or enters an obstacle (``info["outcome"]`` ``"outside"`` or ``"collision"``) also
+      ``-(max_steps - step)``: the largest
       cost for every step left, so that leaving is never cheaper than staying. Reaching
       the goal ends the costs; the sum is then the negative cost of the path.
 
@@ -166,7 +167,7 @@ class ImitationReward(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         if self.form == "paper":
             reward = 1.0 - cost
         else:
-            if info.get("outcome") == "outside":
+            if info.get("outcome") in ("outside", "collision"):  # a collision ends it too
                 step = int(info.get("step", self._max_steps))
                 penalty = float(max(self._max_steps - step, 0))
             reward = -cost - penalty

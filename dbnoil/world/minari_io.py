@@ -95,8 +95,8 @@ def to_minari(
         actions = np.clip(v / w.max_speed, -1.0, 1.0).astype(np.float32)
         n = len(v)
         rewards = np.zeros(n)
-        rewards[-1] = {"success": 1.0, "outside": -1.0}.get(outcome or "", 0.0)
-        ends = outcome in ("success", "outside")
+        rewards[-1] = {"success": 1.0, "outside": -1.0, "collision": -1.0}.get(outcome or "", 0.0)
+        ends = outcome in ("success", "outside", "collision")
         term = np.zeros(n, dtype=bool)
         trunc = np.zeros(n, dtype=bool)
         (term if ends else trunc)[-1] = True

@@ -284,3 +284,18 @@ def test_a_cloned_policy_collides_the_same_way_compiled_and_in_numpy(expert) -> 
     assert list(fast.outcomes) == list(ref.outcomes) and "collision" in list(fast.outcomes)
     for a, b in zip(fast.trajectories, ref.trajectories, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_the_cost_form_charges_a_collision_like_leaving_the_arena(expert) -> None:
+    from dbnoil.learner.wrappers import ImitationReward
+
+    cfg = _cfg()
+    env = ImitationReward(GoalTrackingEnv(cfg.world), expert, config=cfg, form="cost")
+    env.reset(seed=0, options={"start": [12.0, 0.0]})
+    done = False
+    while not done:
+        _, r, terminated, truncated, info = env.step(np.array([-1.0, 0.0], np.float32))
+        done = terminated or truncated
+    assert info["outcome"] == "collision"
+    assert info["exit_penalty"] == cfg.world.max_steps - info["step"] > 0
+    assert r <= -info["exit_penalty"]
