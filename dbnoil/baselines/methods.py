@@ -11,7 +11,9 @@ method         reward                                                       upda
 OIL            ``1 - cost`` of the imitation policy (eqs. (4)-(7))              eq. (11)
 Q-learning     cumulative task reward: +1 at the goal, -1 outside, else 0   Q-learning
 IRL            the reward MaxEnt IRL learns from the teacher (grid cells)   Q-learning
-               in [-1, 0]; leaving the arena costs ``-1 / (1 - gamma)``
+               in [-1, 0], of the tuned variant (``irl_reward``: per cell,
+               smoothed, or distance features; :mod:`~dbnoil.baselines.
+               irl_rewards`); leaving the arena costs ``-1 / (1 - gamma)``
 SL             the decrease of the distance to the goal per unit step       Q-learning
 =============  ===========================================================  =========
 
