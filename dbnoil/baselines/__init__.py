@@ -1,9 +1,10 @@
 """The methods the paper compares OIL with (Section III-C), on equal terms.
 
-Q-learning, self-learning and the OIL-Q variant as reward choices of one learner
-(:mod:`~dbnoil.baselines.methods`), Maximum Entropy IRL (:mod:`~dbnoil.baselines.irl`),
-and the hyperparameters every method is tuned on
-(:mod:`~dbnoil.baselines.hyperparameters`).
+Q-learning, self-learning, IRL's two controls (a constant step cost and potential-based
+distance shaping) and the OIL-Q variant as reward choices of one learner
+(:mod:`~dbnoil.baselines.methods`), Maximum Entropy IRL (:mod:`~dbnoil.baselines.irl`)
+and its reward variants (:mod:`~dbnoil.baselines.irl_rewards`), and the hyperparameters
+every method is tuned on (:mod:`~dbnoil.baselines.hyperparameters`).
 """
 
 from __future__ import annotations
@@ -13,22 +14,34 @@ from typing import TYPE_CHECKING
 from dbnoil._core.lazy import lazy_exports
 
 __all__ = [
+    "CONTROLS",
     "HYPERPARAMETERS",
+    "IRL_REWARDS",
     "METHODS",
     "VARIANTS",
     "GridMDP",
     "Hyperparameters",
     "IRLResult",
+    "fit_irl_reward",
     "make_learner",
     "maxent_irl",
     "method_config",
     "oil_q_reward",
     "oil_reward",
     "q_learning_reward",
+    "reward_agreement",
     "self_learning_reward",
+    "shaping_reward",
+    "step_cost_reward",
 ]
 
 _EXPORTS = {
+    "CONTROLS": "dbnoil.baselines.methods",
+    "IRL_REWARDS": "dbnoil.baselines.irl_rewards",
+    "fit_irl_reward": "dbnoil.baselines.irl_rewards",
+    "reward_agreement": "dbnoil.baselines.irl_rewards",
+    "shaping_reward": "dbnoil.baselines.methods",
+    "step_cost_reward": "dbnoil.baselines.methods",
     "GridMDP": "dbnoil.baselines.irl",
     "HYPERPARAMETERS": "dbnoil.baselines.hyperparameters",
     "Hyperparameters": "dbnoil.baselines.hyperparameters",
@@ -49,7 +62,9 @@ __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 if TYPE_CHECKING:  # pragma: no cover
     from dbnoil.baselines.hyperparameters import HYPERPARAMETERS, Hyperparameters
     from dbnoil.baselines.irl import GridMDP, IRLResult, maxent_irl
+    from dbnoil.baselines.irl_rewards import IRL_REWARDS, fit_irl_reward, reward_agreement
     from dbnoil.baselines.methods import (
+        CONTROLS,
         METHODS,
         VARIANTS,
         make_learner,
@@ -58,4 +73,6 @@ if TYPE_CHECKING:  # pragma: no cover
         oil_reward,
         q_learning_reward,
         self_learning_reward,
+        shaping_reward,
+        step_cost_reward,
     )
