@@ -57,6 +57,8 @@ Policy = Literal["global", "action", "state"]
 StateCost = Literal["clg_prediction", "predicted_cluster"]
 POLICIES: tuple[Policy, ...] = ("global", "action", "state")
 STATE_COSTS: tuple[StateCost, ...] = ("clg_prediction", "predicted_cluster")
+#: A tuning spec's keys added after its first layout, in the order they came.
+_LATER_TUNING_KEYS = ("table", "scenario", "role")
 #: What a tuning run is for: choosing a setting (``"tune"``, on the tuning seeds) or checking
 #: the chosen one on fresh seeds (``"check"``, :mod:`dbnoil.experiments.tuning`).
 TuningRole = Literal["tune", "check"]
@@ -322,10 +324,11 @@ class TuningSpec:
         ``table``, ``scenario`` or ``role`` existed reads as ``"qstar"``, ``"paper"``, ``"tune"``)."""
         hyper_names = _hyper_keys(data)
         keys = ("method", *hyper_names, "seed", "episodes", "validation_starts")
-        for later in ("table", "scenario", "role"):
-            if isinstance(data, Mapping) and later in data:
-                keys = (*keys, later)
-        obj = _obj(data, "a tuning result's spec", keys, path)
+        later = [k for k in _LATER_TUNING_KEYS if isinstance(data, Mapping) and k in data]
+        # the layouts every version wrote: none of them, 'table' alone, or all three
+        if later not in ([], list(_LATER_TUNING_KEYS[:1]), list(_LATER_TUNING_KEYS)):
+            raise _bad(path, "spec must have 'table' alone or 'table', 'scenario' and 'role'")
+        obj = _obj(data, "a tuning result's spec", (*keys, *later), path)
         table = obj.get("table", "qstar")
         if table not in ("q", "qstar"):
             raise _bad(path, "spec.table must be 'q' or 'qstar'")
