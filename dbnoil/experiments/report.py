@@ -238,7 +238,7 @@ def _display(
         line = []
         for _, c, digits, pct in columns:
             if digits is None:
-                line.append(r[c])
+                line.append(r.get(c, ""))  # a column an earlier version did not write
             elif digits == "p":
                 line.append(_p(_num(r, c)))
             elif f"{c}_lo" in r:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 import shutil
@@ -306,3 +307,26 @@ def test_a_directory_made_anew_is_not_served_from_a_stale_cache(tmp_path) -> Non
     assert used.world.goal_radius == 3.0
     on_disk = Config.from_dict(json.loads((out / "config.json").read_text()))
     assert on_disk.world.goal_radius == 3.0
+
+
+def test_aggregate_reads_a_tuning_table_of_an_earlier_version(tiny: Path, tmp_path) -> None:
+    """A reproduction written before a column existed (``irl_reward``, ``round`` of
+    ``tables/tuning.csv``) is aggregated again: the display shows the column empty (it was
+    a KeyError)."""
+    old = tmp_path / "old"
+    shutil.copytree(tiny, old)
+    path = old / "tables" / "tuning.csv"
+    rows = list(csv.DictReader(path.open()))
+    dropped = [c for c in ("irl_reward", "round") if c in rows[0]]
+    assert dropped, "the tuning table has the columns this test drops"
+    keep = [c for c in rows[0] if c not in dropped]
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keep, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    assert aggregate(old) == old / "report.md"
+    shown = list(csv.DictReader((old / "tables" / "tuning_display.csv").open()))
+    assert len(shown) == len(rows)
+    for c in dropped:
+        if c in shown[0]:
+            assert {r[c] for r in shown} == {""}
