@@ -793,7 +793,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["tiny", "quick", "paper"],
         default="quick",
         help="budgets: quick (5 seeds, a first look) or paper (20 seeds, 4,000 episodes, 300 "
-        "starts); each tunes every method, then runs 4 scenarios",
+        "starts); each tunes every method in each scenario (dbnoil.world.scenarios), then runs them",
     )
     r.add_argument(
         "--seeds",
