@@ -14,6 +14,7 @@ integers too long to print are refused with the same :class:`ConfigError`, never
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import functools
 import math
@@ -224,7 +225,7 @@ def _set(obj: Any, name: str, value: Any) -> None:
 
 # ---------------------------------------------------------------- the declared bounds
 @dataclass(frozen=True)
-class Bound:
+class Bound(abc.ABC):
     """What one config field may hold; :meth:`check` returns the value it stands for.
 
     Each field of a section declares its bound once, next to its default
@@ -235,9 +236,9 @@ class Bound:
 
     none_means: str | None = field(default=None, kw_only=True)
 
+    @abc.abstractmethod
     def check(self, name: str, value: Any, section: Any) -> Any:
         """``value`` as the field ``name`` of ``section`` holds it, or a :class:`ConfigError`."""
-        raise NotImplementedError
 
 
 @dataclass(frozen=True)

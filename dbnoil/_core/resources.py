@@ -8,10 +8,11 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, field
 
 from dbnoil.errors import ConfigError
 
-__all__ = ["available_cores", "format_bytes", "machine_memory_limit"]
+__all__ = ["MemoryEstimate", "available_cores", "format_bytes", "machine_memory_limit"]
 
 
 def _read_limit(path: str) -> int | None:
@@ -96,3 +97,31 @@ def format_bytes(n: float) -> str:
         if n >= scale:
             return f"{n / scale:.1f} {unit}"
     return f"{int(n)} bytes"
+
+
+@dataclass(frozen=True)
+class MemoryEstimate:
+    """An upper estimate of a job's memory (a training run, a fit).
+
+    Attributes
+    ----------
+    total:
+        Bytes, the sum of ``parts``.
+    parts:
+        Bytes by item (see the estimating function's module docstring).
+
+    Examples
+    --------
+    >>> str(MemoryEstimate(total=3 * 2**20, parts={"a": 2**21, "b": 2**20}))
+    '3.0 MiB (a 2.0 MiB, b 1.0 MiB)'
+    """
+
+    total: int
+    parts: dict[str, int] = field(default_factory=dict)
+
+    def __str__(self) -> str:
+        items = ", ".join(
+            f"{name} {format_bytes(n)}"
+            for name, n in sorted(self.parts.items(), key=lambda kv: -kv[1])
+        )
+        return f"{format_bytes(self.total)} ({items})"

@@ -26,9 +26,7 @@ interpreter's share of a fit, and compiling the kernels the first time: measured
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
-from dbnoil._core.resources import format_bytes, machine_memory_limit
+from dbnoil._core.resources import MemoryEstimate, format_bytes, machine_memory_limit
 from dbnoil.config import Config
 from dbnoil.errors import ConfigError
 
@@ -38,27 +36,8 @@ __all__ = ["FIXED_BYTES", "FitMemoryEstimate", "check_fit_memory", "estimate_fit
 FIXED_BYTES = 64 * 2**20
 
 
-@dataclass(frozen=True)
-class FitMemoryEstimate:
-    """An upper estimate of a fit's memory.
-
-    Attributes
-    ----------
-    total:
-        Bytes, the sum of ``parts``.
-    parts:
-        Bytes by item (see the module docstring).
-    """
-
-    total: int
-    parts: dict[str, int] = field(default_factory=dict)
-
-    def __str__(self) -> str:
-        items = ", ".join(
-            f"{name} {format_bytes(n)}"
-            for name, n in sorted(self.parts.items(), key=lambda kv: -kv[1])
-        )
-        return f"{format_bytes(self.total)} ({items})"
+#: A fit's memory estimate: the one type of :mod:`dbnoil._core.resources` (a training run's too).
+FitMemoryEstimate = MemoryEstimate
 
 
 def estimate_fit_memory(n_samples: int, dim: int, config: Config) -> FitMemoryEstimate:

@@ -59,10 +59,9 @@ the environment variable ``DBNOIL_MEMORY_LIMIT`` (bytes).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from dbnoil._core.resources import machine_memory_limit
+from dbnoil._core.resources import MemoryEstimate, format_bytes, machine_memory_limit
 from dbnoil.errors import ConfigError
 from dbnoil.learner import qtable
 
@@ -83,35 +82,6 @@ QTABLE_COLUMN_BYTES = 16 + 64 + 8 + 8
 PAIR_BYTES = 16 + 1 + 8 + 8
 #: Bytes a training-log row takes (11 Python values, then its arrays).
 LOG_ROW_BYTES = 400
-
-
-def _size(n: float) -> str:
-    for unit, scale in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
-        if n >= scale:
-            return f"{n / scale:.1f} {unit}"
-    return f"{int(n)} bytes"
-
-
-@dataclass(frozen=True)
-class MemoryEstimate:
-    """An upper estimate of a training run's memory.
-
-    Attributes
-    ----------
-    total:
-        Bytes, the sum of ``parts``.
-    parts:
-        Bytes by item (see the module docstring).
-    """
-
-    total: int
-    parts: dict[str, int] = field(default_factory=dict)
-
-    def __str__(self) -> str:
-        items = ", ".join(
-            f"{name} {_size(n)}" for name, n in sorted(self.parts.items(), key=lambda kv: -kv[1])
-        )
-        return f"{_size(self.total)} ({items})"
 
 
 def _dim(config: Config) -> int:
@@ -253,7 +223,7 @@ def check_learner_memory(
         raise ConfigError(
             f"training for {episodes:,} episodes of up to world.max_steps = "
             f"{config.world.max_steps:,} steps needs an estimated {est}, more than the "
-            f"{_size(limit)} available ({source}); lower world.max_steps, the episodes "
+            f"{format_bytes(limit)} available ({source}); lower world.max_steps, the episodes "
             "or learner.qstar_episodes"
         )
     return est
