@@ -64,9 +64,11 @@ __all__ = [
     "RewardParams",
     "TableArrays",
     "WorldParams",
+    "batch_summaries",
     "draw",
     "feature_order_sums",
     "fill_batch",
+    "fill_batch_on_shell",
     "new_batch",
     "new_buffers",
     "reference_episode",
@@ -185,6 +187,66 @@ def fill_batch(
         batch.out.positions[i, 0] = start(i)
         batch.epsilons[i] = epsilon(i)
         u_eps[i], rand_act[i], u_tie[i] = draw(rng, T, n_actions)
+
+
+def fill_batch_on_shell(
+    batch: EpisodeBatch,
+    rng: np.random.Generator,
+    n_actions: int,
+    shell: tuple[np.ndarray, np.ndarray, float, np.ndarray],
+    epsilon: Callable[[int], float],
+) -> int:
+    """:func:`fill_batch` with ``start(i)`` one start of
+    :class:`~dbnoil.world.arena.StartSampler` on the plane's start shell, in one compiled
+    call: the same draws in the same order, the same bits (``shell`` is
+    :meth:`StartSampler.plane_shell() <dbnoil.world.arena.StartSampler.plane_shell>`).
+
+    Returns -1, or the first row whose start could not be placed (the caller raises
+    :meth:`~dbnoil.world.arena.StartSampler.placement_error`).
+    """
+    from dbnoil._kernels import batch as KB
+
+    for i in range(batch.epsilons.shape[0]):
+        batch.epsilons[i] = epsilon(i)
+    u_eps, rand_act, u_tie = batch.draws
+    params, goals, goal_r2, obstacles = shell
+    return int(
+        KB.draw_shell_batch(
+            rng,
+            batch.out.positions[:, 0],
+            u_eps,
+            rand_act,
+            u_tie,
+            int(n_actions),
+            params,
+            goals,
+            float(goal_r2),
+            obstacles,
+        )
+    )
+
+
+def batch_summaries(
+    batch: EpisodeBatch, *, method: Method = "fast"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each episode's mean costs ``(B, 3)`` (NaN for an episode without actions) and return
+    ``(B,)`` (the sum of its rewards), as the training log records them: ``"fast"`` in one
+    compiled call, ``"reference"`` with ``costs[i, :n].mean(axis=0)`` and ``np.sum`` per
+    episode (the same bits)."""
+    b = batch.counts.shape[0]
+    means, returns = np.empty((b, 3)), np.empty(b)
+    out = batch.out
+    if method == "fast":
+        from dbnoil._kernels import batch as KB
+
+        KB.episode_summaries(out.costs, out.rewards, batch.counts, means, returns)
+        return means, returns
+    if method != "reference":
+        raise ConfigError(f"method must be 'fast' or 'reference', got {method!r}")
+    for i, n in enumerate(batch.counts.tolist()):
+        means[i] = out.costs[i, :n].mean(axis=0) if n else np.nan
+        returns[i] = np.sum(out.rewards[i, :n])
+    return means, returns
 
 
 def run_episodes(

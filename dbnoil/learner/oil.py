@@ -44,8 +44,10 @@ from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.vocabulary import DataScale, scaled_config
 from dbnoil.learner.callbacks import Callback, StopOnSuccessRate, as_callbacks
 from dbnoil.learner.episode import (
+    batch_summaries,
     draw,
     fill_batch,
+    fill_batch_on_shell,
     new_batch,
     new_buffers,
     run_episode,
@@ -513,44 +515,53 @@ class OILLearner:
         and pairs, bit for bit; each episode's ``wall_time`` is its batch's share."""
         T, d = self.config.world.max_steps, self.config.world.dim
         learning = self._learning_params(0.0, True)
+        shell = sample_start.plane_shell()
         done = 0
         while done < episodes:
             t0 = time.perf_counter()
             b = min(self.TRAINING_BATCH, episodes - done)
             batch = new_batch(b, T, d)
-            fill_batch(
-                batch,
-                self.rng,
-                self.n_actions,
-                lambda _i: sample_start(1, self.rng)[0],
-                lambda i: self.config.learner.epsilon(self.episode + i),
-            )
+            epsilon = lambda i: self.config.learner.epsilon(self.episode + i)  # noqa: E731
+            if shell is None or self.method != "fast":
+                fill_batch(
+                    batch, self.rng, self.n_actions, lambda _i: sample_start(1, self.rng)[0],
+                    epsilon,
+                )  # fmt: skip
+            else:
+                failed = fill_batch_on_shell(batch, self.rng, self.n_actions, shell, epsilon)
+                if failed >= 0:
+                    raise sample_start.placement_error(1, 0.0, 0, int(shell[0][10]))
             self.table.ensure_capacity(b * (T + 2))
             self._run_batch(batch, self.table, learning, world)
             share = (time.perf_counter() - t0) / b
-            out = batch.out
-            for i in range(b):
-                n = int(batch.counts[i])
-                ep = np.full(n, self.episode, dtype=np.int64)
-                pos, acts = out.positions[i, :n].copy(), out.actions[i, :n].astype(np.int8)
-                self._pairs.append((pos, acts, ep, out.clusters[i, :n].copy()))
-                means = out.costs[i, :n].mean(axis=0) if n else np.full(3, np.nan)
-                self.log.append(
-                    {
-                        "episode": self.episode,
-                        "outcome": OUTCOME_NAMES[int(batch.outcomes[i])],
-                        "n_actions": n,
-                        "p_dot": float(means[0]),
-                        "p_ddot": float(means[1]),
-                        "r_hat": float(means[2]),
-                        "return": float(np.sum(out.rewards[i, :n])),
-                        "epsilon": float(batch.epsilons[i]),
-                        "n_states": int(batch.n_states[i]),
-                        "final_distance": float(batch.final[i]),
-                        "wall_time": share,
-                    }
+            out, counts = batch.out, batch.counts
+            taken = np.arange(T) < counts[:, None]  # each episode's steps, in order
+            episodes_of = self.episode + np.arange(b, dtype=np.int64)
+            self._pairs.append(
+                (
+                    out.positions[:, :T][taken],
+                    out.actions[taken].astype(np.int8),
+                    np.repeat(episodes_of, counts),
+                    out.clusters[taken],
                 )
-                self.episode += 1
+            )
+            means, returns = batch_summaries(batch, method=self.method)
+            self.log.extend(
+                {
+                    "episode": episodes_of.tolist(),
+                    "outcome": [OUTCOME_NAMES[o] for o in batch.outcomes.tolist()],
+                    "n_actions": counts.tolist(),
+                    "p_dot": means[:, 0].tolist(),
+                    "p_ddot": means[:, 1].tolist(),
+                    "r_hat": means[:, 2].tolist(),
+                    "return": returns.tolist(),
+                    "epsilon": batch.epsilons.tolist(),
+                    "n_states": batch.n_states.tolist(),
+                    "final_distance": batch.final.tolist(),
+                    "wall_time": [share] * b,
+                }
+            )
+            self.episode += b
             self.qstar = None
             done += b
 

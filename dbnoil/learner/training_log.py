@@ -54,6 +54,10 @@ class TrainingLog:
     def append(self, row: dict[str, Any]) -> None:
         self._rows.append(tuple(row[c] for c in _LOG_COLUMNS))
 
+    def extend(self, columns: dict[str, list[Any]]) -> None:
+        """Append several rows given as columns (each a list, one value per row)."""
+        self._rows.extend(zip(*(columns[c] for c in _LOG_COLUMNS), strict=True))
+
     def __len__(self) -> int:
         return len(self._rows)
 

@@ -400,18 +400,55 @@ class StartSampler:
                 if accepted == n:
                     break
         if accepted < n:
-            where = (
-                f"around the {len(world.start_points)} start points (spread {world.start_spread:g})"
-                if world.start_points
-                else f"on the shell start_radius={world.start_radius} around goal={world.goal}"
-            )
-            raise ConfigError(
-                f"could not place {n} start positions at least {min_separation} units apart "
-                f"{where} inside the arena (half sides {_fmt(self._bound)} around "
-                f"{list(world.arena_center)}): only {accepted} placed after {tried} "
-                "candidates. Lower n or min_separation, or widen the start region."
-            )
+            raise self.placement_error(n, min_separation, accepted, tried)
         return out
+
+    def plane_shell(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray] | None:
+        """What a compiled loop needs to draw single starts as :meth:`__call__` does
+        (``dbnoil._kernels.batch.draw_shell_batch``), or None where the world's starts
+        are not drawn on the plane's shell (3-D, 1-D, ``start_points``).
+
+        Returns ``(shell, goals, goal_radius^2, obstacles)``: ``shell`` the floats
+        ``(r_in^2, r_out^2, goal, centre, half sides of the start region, may reach a
+        goal, candidates per draw, most candidates)``, ``goals (G, 2)``, ``obstacles (K, 3)``.
+        """
+        world = self.world
+        if world.dim != 2 or world.start_points:
+            return None
+        r_in, r_out = world.start_radius
+        shell = np.array(
+            [
+                r_in**2,
+                r_out**2,
+                *self._goal,
+                *self._center,
+                *self._bound,
+                float(self._may_reach_goal),
+                256.0,  # the candidates of one draw for one start: max(256, 4 n)
+                float(_TRIES_BASE + _TRIES_PER_START),
+            ]
+        )
+        goals = np.asarray(world.goals, dtype=np.float64).reshape(-1, 2)
+        obstacles = np.asarray(world.obstacles, dtype=np.float64).reshape(-1, 3)
+        return shell, goals, float(world.goal_radius**2), obstacles
+
+    def placement_error(
+        self, n: int, min_separation: float, accepted: int, tried: int
+    ) -> ConfigError:
+        """The error of ``n`` starts that could not be placed (``accepted`` of them were,
+        after ``tried`` candidates)."""
+        world = self.world
+        where = (
+            f"around the {len(world.start_points)} start points (spread {world.start_spread:g})"
+            if world.start_points
+            else f"on the shell start_radius={world.start_radius} around goal={world.goal}"
+        )
+        return ConfigError(
+            f"could not place {n} start positions at least {min_separation} units apart "
+            f"{where} inside the arena (half sides {_fmt(self._bound)} around "
+            f"{list(world.arena_center)}): only {accepted} placed after {tried} "
+            "candidates. Lower n or min_separation, or widen the start region."
+        )
 
     def _first_in_plane_shell(
         self, gen: np.random.Generator, size: int

@@ -235,3 +235,92 @@ def test_the_batched_training_path_gives_the_per_episode_bits(expert, reward) ->
     np.testing.assert_array_equal(batched.q_table, single.q_table)
     assert batched.rng.bit_generator.state == single.rng.bit_generator.state
     assert np.all(batched.log["wall_time"] >= 0)
+
+
+_SHELL_WORLDS = {
+    "paper": {},
+    # the shell crosses the arena's edge: candidates are rejected, more are drawn
+    "clipped": {"arena_half_size": 14.0, "start_radius": (12.0, 22.0)},
+    # starts may fall in a goal disk (the inner radius inside it), with a second goal
+    "goals": {"start_radius": (0.0, 9.0), "goal_radius": 2.0, "extra_goals": ((5.0, 5.0),)},
+    "obstacle": {"obstacles": ((8.0, 8.0, 6.0), (-10.0, 2.0, 4.0))},
+    "offset": {"goal": (3.0, -2.0), "arena_center": (1.0, 1.0), "start_radius": (4.0, 30.0)},
+}
+
+
+@pytest.mark.parametrize("name", sorted(_SHELL_WORLDS))
+def test_the_compiled_shell_draws_give_the_start_samplers_bits(name) -> None:
+    """fill_batch_on_shell draws each episode's start and draws in one compiled call with
+    the same bits as fill_batch with one StartSampler start per row, and leaves the
+    generator where it leaves it, in every kind of plane shell (clipped by the arena,
+    reaching a goal, around obstacles)."""
+    from dbnoil.config import WorldConfig
+    from dbnoil.learner.episode import fill_batch, fill_batch_on_shell, new_batch
+    from dbnoil.world.arena import StartSampler
+
+    world = WorldConfig(**_SHELL_WORLDS[name])
+    sampler = StartSampler(world)
+    shell = sampler.plane_shell()
+    assert shell is not None
+    eps = lambda i: 0.5 / (i + 1)  # noqa: E731
+    a, b = new_batch(40, 25, 2), new_batch(40, 25, 2)
+    ga, gb = np.random.default_rng(7), np.random.default_rng(7)
+    fill_batch(a, ga, 8, lambda _i: sampler(1, ga)[0], eps)
+    assert fill_batch_on_shell(b, gb, 8, shell, eps) == -1
+    np.testing.assert_array_equal(a.out.positions[:, 0], b.out.positions[:, 0])
+    for x, y in zip(a.draws, b.draws, strict=True):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a.epsilons, b.epsilons)
+    assert ga.bit_generator.state == gb.bit_generator.state
+
+
+def test_the_shell_is_not_offered_where_starts_are_drawn_otherwise() -> None:
+    from dbnoil.config import WorldConfig
+    from dbnoil.world.arena import StartSampler
+
+    assert StartSampler(WorldConfig(dim=3)).plane_shell() is None
+    assert StartSampler(WorldConfig(start_points=((5.0, 5.0),))).plane_shell() is None
+
+
+def test_a_start_the_compiled_shell_cannot_place_is_reported() -> None:
+    """A shell whose every candidate is rejected gives the failing row; the learner raises
+    the sampler's ConfigError."""
+    from dbnoil.config import WorldConfig
+    from dbnoil.learner.episode import fill_batch_on_shell, new_batch
+    from dbnoil.world.arena import StartSampler
+
+    sampler = StartSampler(WorldConfig())
+    params, goals, _, obstacles = sampler.plane_shell()
+    params = params.copy()
+    params[6] = params[7] = 0.0  # a start region of no width: nothing lies inside it
+    batch = new_batch(3, 10, 2)
+    failed = fill_batch_on_shell(
+        batch, np.random.default_rng(0), 8, (params, goals, 1.0, obstacles), lambda i: 0.1
+    )
+    assert failed == 0
+    err = sampler.placement_error(1, 0.0, 0, 11_000)
+    assert isinstance(err, ConfigError) and "only 0 placed after 11000" in str(err)
+
+
+def test_the_compiled_episode_summaries_give_numpys_bits() -> None:
+    """batch_summaries' compiled means and returns equal costs[i, :n].mean(axis=0) and
+    np.sum(rewards[i, :n]) bit for bit (the returns summed pairwise as NumPy does, across
+    its 8-element and 128-element blocks and the halving above), NaN means for n = 0."""
+    from dbnoil.learner.episode import batch_summaries, new_batch
+
+    g = np.random.default_rng(3)
+    for T in (5, 9, 130, 300, 1100):
+        batch = new_batch(40, T, 2)
+        batch.out.costs[:] = g.random((40, T, 3)) * 10.0 ** g.uniform(-3, 3, (40, T, 3))
+        batch.out.rewards[:] = g.standard_normal((40, T)) * 10.0 ** g.uniform(-3, 3, (40, T))
+        batch.counts[:] = g.integers(0, T + 1, 40)
+        batch.counts[0], batch.counts[1] = 0, T
+        fast = batch_summaries(batch)
+        ref = batch_summaries(batch, method="reference")
+        for x, y in zip(fast, ref, strict=True):
+            np.testing.assert_array_equal(x, y)
+        for i, n in enumerate(batch.counts):
+            assert fast[1][i] == np.sum(batch.out.rewards[i, :n])
+        assert np.isnan(fast[0][0]).all()
+    with pytest.raises(ConfigError, match="method"):
+        batch_summaries(batch, method="slow")  # type: ignore[arg-type]
