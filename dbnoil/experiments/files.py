@@ -111,6 +111,8 @@ _PROFILE_FIELDS = (
 _PROFILE_OPTIONAL = ("grid_neighbours", "grid_width", "grid_epochs")
 #: The tuning's edge growth and check, added later still (both there or neither).
 _PROFILE_TUNING = ("edge_steps", "check_seeds")
+#: The successive halving over the tuning seeds, added last (without it: 1, none).
+_PROFILE_HALVING = ("halving",)
 _TIMING_FIELDS = ("runs_total", "runs_executed", "wall_time_s", "n_jobs", "cores")
 _META_FIELDS = ("grid_origin", "grid_cell", "grid_shape")
 
@@ -155,7 +157,10 @@ def read_profile(path: PathLike) -> dict[str, Any]:
     # the behaviour-cloning grids, added later, are all there or none (an old profile.json)
     present = _PROFILE_OPTIONAL if any(k in data for k in _PROFILE_OPTIONAL) else ()
     tuning = _PROFILE_TUNING if any(k in data for k in _PROFILE_TUNING) else ()
-    _exact_keys(path, data, _PROFILE_FIELDS + present + tuning, "profile.json")
+    halving = _PROFILE_HALVING if "halving" in data else ()
+    _exact_keys(path, data, _PROFILE_FIELDS + present + tuning + halving, "profile.json")
+    if halving and (not _is_int(data["halving"]) or not 1 <= data["halving"] <= 1000):
+        raise _err(path, f"profile halving must be an integer in [1, 1000], got {data['halving']!r:.40}")
     for key in tuning:
         v = data[key]
         if not _is_int(v) or not 0 <= v <= 1000:

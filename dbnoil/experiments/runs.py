@@ -185,6 +185,11 @@ class Profile:
     edge_steps:
         The most values the tuning adds past one edge of a tuned axis where the choice
         lies on it (:mod:`dbnoil.experiments.grid_search`; 0: the grid as given).
+    halving:
+        Successive halving over the tuning seeds: every setting of the grid is trained on
+        the first tuning seed, and the best ``1 / halving`` of each method's settings (at
+        least one) on the others too; only those can be chosen (1: every setting on every
+        seed).
     check_seeds:
         Fresh seeds on which each chosen setting is trained again, to check the choice
         (0: no check).
@@ -209,6 +214,7 @@ class Profile:
     grid_epochs: tuple[int, ...] = (200,)
     edge_steps: int = 0
     check_seeds: int = 0
+    halving: int = 1
 
     def grid(self) -> dict[str, tuple[float, ...]]:
         """The tuning grid by hyperparameter."""
@@ -272,6 +278,7 @@ PROFILES: dict[str, Profile] = {
         grid_epochs=_GRID_EPOCHS,
         edge_steps=2,
         check_seeds=3,
+        halving=3,
     ),
     "paper": Profile(
         "paper",
@@ -292,6 +299,7 @@ PROFILES: dict[str, Profile] = {
         grid_epochs=_GRID_EPOCHS,
         edge_steps=3,
         check_seeds=5,
+        halving=3,
     ),
 }
 

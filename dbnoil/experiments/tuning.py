@@ -259,6 +259,11 @@ def execute_tuning_run(spec: TuningSpec, out: str | os.PathLike[str]) -> TuningR
     return result
 
 
+#: A setting's score in the search: ``(0, -success, STED)`` for a setting trained on every
+#: tuning seed, ``(1, -success, STED)`` for one the halving stopped after the first.
+Score = tuple[float, float, float]
+
+
 #: A group of the search: ``(scenario, method)``.
 Group = tuple[str, str]
 #: Runs tuning specs (in parallel where it can) and gives their results, in order.
@@ -317,36 +322,75 @@ def tune(
     seeds = tuning_seeds(profile.tuning_seeds, config)
     results: list[TuningResult] = []
 
-    def evaluate(batch: list[tuple[Group, Hyperparameters]]) -> list[tuple[float, float]]:
+    def train(pairs: Sequence[tuple[Group, Hyperparameters]], on: Sequence[int]) -> list[Any]:
+        """Each pair's results on the seeds ``on``, in order."""
         specs = [
             TuningSpec(m, h, seed, profile.episodes, profile.validation_starts, scenario=sc)
-            for (sc, m), h in batch
-            for seed in seeds
+            for (sc, m), h in pairs
+            for seed in on
         ]
         got = list(run(specs))
         results.extend(got)
-        n = len(seeds)
-        scores = []
-        for i in range(len(batch)):
-            success, sted, _, _ = _mean_scores(got[i * n : (i + 1) * n])
-            scores.append((-success, sted))
-        return scores
+        n = len(on)
+        return [got[i * n : (i + 1) * n] for i in range(len(pairs))]
+
+    def evaluator() -> Callable[[list[tuple[Group, Hyperparameters]]], list[Score]]:
+        grid_round = [True]
+
+        def evaluate(batch: list[tuple[Group, Hyperparameters]]) -> list[Score]:
+            if not grid_round[0] or profile.halving <= 1 or len(seeds) == 1:
+                # the settings grown past an edge: on every tuning seed
+                return [(0.0, *_score(rs)) for rs in train(batch, seeds)]
+            grid_round[0] = False
+            return _halving(batch, seeds, profile.halving, train)
+
+        return evaluate
 
     first = [m for m in methods if m != "OIL-Q"]
     groups = {(sc, m): grid_settings(m, grid) for sc in scen for m in first}
-    searches = grid_search(groups, evaluate, max_steps=profile.edge_steps)
+    searches = grid_search(groups, evaluator(), max_steps=profile.edge_steps)
     if "OIL-Q" in methods:
         later: dict[Group, list[Hyperparameters]] = {}
         for sc in scen:
             scale = searches[(sc, "OIL")].best.cost_scale if (sc, "OIL") in searches else None
             g = {**grid, "cost_scale": (scale,)} if scale is not None else grid
             later[(sc, "OIL-Q")] = grid_settings("OIL-Q", g, cost_scaled=("OIL-Q",))
-        searches.update(grid_search(later, evaluate, max_steps=profile.edge_steps))
+        searches.update(grid_search(later, evaluator(), max_steps=profile.edge_steps))
     chosen, _ = select(results, searches)
     outcome = Tuning(chosen, searches, results)
     if profile.check_seeds > 0:
         outcome.check = list(run(plan_check(chosen, profile, config)))
     return outcome
+
+
+def _score(rs: Sequence[TuningResult]) -> tuple[float, float]:
+    success, sted, _, _ = _mean_scores(rs)
+    return -success, sted
+
+
+def _halving(
+    batch: list[tuple[Group, Hyperparameters]],
+    seeds: Sequence[int],
+    keep: int,
+    train: Callable[[Sequence[tuple[Group, Hyperparameters]], Sequence[int]], list[Any]],
+) -> list[Score]:
+    """Successive halving over the tuning seeds (one rung): every setting of the grid on the
+    first tuning seed; in each group the best ``ceil(n / keep)`` of its ``n`` settings (by
+    success, then STED, then the grid's order) on the other seeds too. A setting trained on
+    every seed outranks one that was not (its score's first element is 0, not 1)."""
+    first = train(batch, seeds[:1])
+    by_group: dict[Group, list[int]] = {}
+    for i, (group, _) in enumerate(batch):
+        by_group.setdefault(group, []).append(i)
+    scores: list[Score] = [(1.0, *_score(rs)) for rs in first]
+    carried: list[int] = []
+    for members in by_group.values():
+        ranked = sorted(members, key=lambda i: (scores[i][1:], members.index(i)))
+        carried += sorted(ranked[: -(-len(members) // keep)])
+    rest = train([batch[i] for i in carried], seeds[1:])
+    for i, rs in zip(carried, rest, strict=True):
+        scores[i] = (0.0, *_score([*first[i], *rs]))
+    return scores
 
 
 def plan_check(
@@ -377,7 +421,8 @@ def select(
 
     Returns ``(chosen, rows)``: ``chosen[scenario][method]`` holds the hyperparameters
     (``cost_scale`` None where not tuned) and their mean validation ``success`` and
-    ``sted`` over the tuning seeds: the highest success, then the lowest STED, then the
+    ``sted`` over the tuning seeds: among the settings trained on the most seeds (those
+    the halving carried), the highest success, then the lowest STED, then the
     order tried. Each row is ``[scenario, method, gamma, eta, cost_scale, neighbours,
     width, epochs, irl_reward, n_seeds, validation success, validation STED, validation actions,
     training success, chosen, round]`` (a hyperparameter a method does not have is
@@ -394,6 +439,9 @@ def select(
     chosen: dict[str, dict[str, TuningChoice]] = {}
     for sc, method in dict.fromkeys(k[:2] for k in order):
         cands = [k for k in order if k[:2] == (sc, method)]
+        # a setting the halving stopped after fewer seeds is not a candidate
+        most = max(len(groups[k]) for k in cands)
+        cands = [k for k in cands if len(groups[k]) == most]
         # highest success, then lowest STED, then the order tried
         best = min(cands, key=lambda k: (-scores[k][0], scores[k][1], cands.index(k)))
         chosen.setdefault(sc, {})[method] = TuningChoice(best[2], scores[best][0], scores[best][1])

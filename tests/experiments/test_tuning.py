@@ -232,6 +232,64 @@ def test_tune_grows_each_scenario_s_grid_and_checks_the_choice_on_fresh_seeds() 
     assert all(r[-1] == pytest.approx(0.0) for r in rows)  # the toy score has no seed noise
 
 
+def test_successive_halving_carries_the_best_third_and_chooses_among_them() -> None:
+    """With halving 3, every grid setting trains on the first tuning seed and the best third
+    of each method's settings on the other two; the choice is the best mean over three seeds
+    among those, even where a setting left after one seed scored higher on it; a setting
+    grown past an edge trains on all three seeds."""
+    import dataclasses
+
+    prof = dataclasses.replace(
+        PROFILES["tiny"],
+        scenarios=("paper",),
+        tuning_seeds=3,
+        grid_gamma=(0.3, 0.6, 0.9),
+        grid_eta=(0.1, 0.3),
+        edge_steps=1,
+        check_seeds=0,
+        halving=3,
+    )
+    cfg = Config()
+    first, *others = tuning_seeds(3, cfg)
+    # seed-0 success by (gamma, eta); on the other seeds A = (0.3, 0.1) collapses
+    seed0 = {(0.3, 0.1): 1.0, (0.9, 0.3): 0.99, (0.6, 0.3): 0.98,
+             (0.6, 0.1): 0.5, (0.9, 0.1): 0.4, (0.3, 0.3): 0.3}  # fmt: skip
+    later = {(0.3, 0.1): 0.5, (0.9, 0.3): 0.9}
+    batches: list[list[TuningSpec]] = []
+
+    def run(specs):
+        batches.append(list(specs))
+        out = []
+        for s in specs:
+            key = (s.hyper.gamma, s.hyper.eta)
+            if key in seed0:
+                success = seed0[key] if s.seed == first else later[key]
+            else:
+                success = 0.2  # grown past the edge: worse
+            nan = float("nan")
+            v = TestSummary(success, 0.0, 1 - success, 30.0, 0.5, nan, nan, 1.0, 1.0)
+            out.append(TuningResult(s.key, s, 0.9, v))
+        return out
+
+    got = tune(prof, cfg, run, methods=("SL",))
+    grid_batch, carried_batch, *grown = batches
+    assert [s.seed for s in grid_batch] == [first] * 6
+    assert {(s.hyper.gamma, s.hyper.eta) for s in carried_batch} == {(0.3, 0.1), (0.9, 0.3)}
+    assert sorted(s.seed for s in carried_batch) == sorted(others * 2)
+    # B: (0.99 + 0.9 + 0.9) / 3 beats A's (1 + 0.5 + 0.5) / 3 and C's 0.98 on one seed
+    choice = got.chosen["paper"]["SL"]
+    assert (choice.hyper.gamma, choice.hyper.eta) == (0.9, 0.3)
+    assert choice.success == pytest.approx((0.99 + 0.9 + 0.9) / 3)
+    # gamma 0.9 and eta 0.3 are the grid's top edges: one value past each, on every seed
+    assert len(grown) == 1
+    settings = {(s.hyper.gamma, s.hyper.eta) for s in grown[0]}
+    assert len(settings) == 2 and all(g > 0.9 or e > 0.3 for g, e in settings)
+    assert sorted(s.seed for s in grown[0]) == sorted([first, *others] * 2)
+    _, rows = select(got.results, got.searches)
+    n_seeds = {(r[2], r[3]): r[9] for r in rows}
+    assert n_seeds[(0.6, 0.3)] == 1 and n_seeds[(0.3, 0.1)] == 3 and n_seeds[(0.9, 0.3)] == 3
+
+
 def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -> None:
     out = tiny_reproduction
     chosen = json.loads((out / "tuning" / "chosen.json").read_text())
