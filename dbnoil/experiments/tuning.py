@@ -335,14 +335,13 @@ def tune(
         return [got[i * n : (i + 1) * n] for i in range(len(pairs))]
 
     def evaluator() -> Callable[[list[tuple[Group, Hyperparameters]]], list[Score]]:
-        grid_round = [True]
+        # each group's cut: the first-seed score of the last setting the halving carried
+        cuts: dict[Group, tuple[float, float]] = {}
 
         def evaluate(batch: list[tuple[Group, Hyperparameters]]) -> list[Score]:
-            if not grid_round[0] or profile.halving <= 1 or len(seeds) == 1:
-                # the settings grown past an edge: on every tuning seed
+            if profile.halving <= 1 or len(seeds) == 1:
                 return [(0.0, *_score(rs)) for rs in train(batch, seeds)]
-            grid_round[0] = False
-            return _halving(batch, seeds, profile.halving, train)
+            return _halving(batch, seeds, profile.halving, train, cuts)
 
         return evaluate
 
@@ -373,21 +372,34 @@ def _halving(
     seeds: Sequence[int],
     keep: int,
     train: Callable[[Sequence[tuple[Group, Hyperparameters]], Sequence[int]], list[Any]],
+    cuts: dict[Group, tuple[float, float]],
 ) -> list[Score]:
-    """Successive halving over the tuning seeds (one rung): every setting of the grid on the
-    first tuning seed; in each group the best ``ceil(n / keep)`` of its ``n`` settings (by
-    success, then STED, then the grid's order) on the other seeds too. A setting trained on
-    every seed outranks one that was not (its score's first element is 0, not 1)."""
+    """Successive halving over the tuning seeds, one round of the search.
+
+    Every setting of ``batch`` trains on the first tuning seed. In the grid's round (a
+    group not yet in ``cuts``) each group's best ``ceil(n / keep)`` of its ``n`` settings
+    (by success, then STED, then the grid's order) train on the other seeds too, and the
+    last of them sets the group's cut; a setting grown past an edge later trains on the
+    other seeds when its first-seed score makes that cut (it would have been carried). A
+    setting trained on every seed outranks one that was not (its score's first element
+    is 0, not 1), so only those can be chosen.
+    """
     first = train(batch, seeds[:1])
+    one = [_score(rs) for rs in first]
     by_group: dict[Group, list[int]] = {}
     for i, (group, _) in enumerate(batch):
         by_group.setdefault(group, []).append(i)
-    scores: list[Score] = [(1.0, *_score(rs)) for rs in first]
     carried: list[int] = []
-    for members in by_group.values():
-        ranked = sorted(members, key=lambda i: (scores[i][1:], members.index(i)))
-        carried += sorted(ranked[: -(-len(members) // keep)])
-    rest = train([batch[i] for i in carried], seeds[1:])
+    for group, members in by_group.items():
+        if group in cuts:  # grown past an edge: carried where it makes the cut
+            carried += [i for i in members if one[i] <= cuts[group]]
+            continue
+        ranked = sorted(members, key=lambda i: (one[i], members.index(i)))
+        best = ranked[: -(-len(members) // keep)]
+        cuts[group] = one[best[-1]]
+        carried += sorted(best)
+    scores: list[Score] = [(1.0, *sc) for sc in one]
+    rest = train([batch[i] for i in carried], seeds[1:]) if carried else []
     for i, rs in zip(carried, rest, strict=True):
         scores[i] = (0.0, *_score([*first[i], *rs]))
     return scores

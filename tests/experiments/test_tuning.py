@@ -236,7 +236,8 @@ def test_successive_halving_carries_the_best_third_and_chooses_among_them() -> N
     """With halving 3, every grid setting trains on the first tuning seed and the best third
     of each method's settings on the other two; the choice is the best mean over three seeds
     among those, even where a setting left after one seed scored higher on it; a setting
-    grown past an edge trains on all three seeds."""
+    grown past an edge trains on the other seeds only where its first-seed score makes the
+    grid's cut."""
     import dataclasses
 
     prof = dataclasses.replace(
@@ -264,8 +265,10 @@ def test_successive_halving_carries_the_best_third_and_chooses_among_them() -> N
             key = (s.hyper.gamma, s.hyper.eta)
             if key in seed0:
                 success = seed0[key] if s.seed == first else later[key]
-            else:
-                success = 0.2  # grown past the edge: worse
+            elif key[0] > 0.9:  # grown past gamma's edge: makes the cut, then collapses
+                success = 0.995 if s.seed == first else 0.5
+            else:  # grown past eta's edge: below the cut
+                success = 0.2
             nan = float("nan")
             v = TestSummary(success, 0.0, 1 - success, 30.0, 0.5, nan, nan, 1.0, 1.0)
             out.append(TuningResult(s.key, s, 0.9, v))
@@ -280,11 +283,13 @@ def test_successive_halving_carries_the_best_third_and_chooses_among_them() -> N
     choice = got.chosen["paper"]["SL"]
     assert (choice.hyper.gamma, choice.hyper.eta) == (0.9, 0.3)
     assert choice.success == pytest.approx((0.99 + 0.9 + 0.9) / 3)
-    # gamma 0.9 and eta 0.3 are the grid's top edges: one value past each, on every seed
-    assert len(grown) == 1
-    settings = {(s.hyper.gamma, s.hyper.eta) for s in grown[0]}
-    assert len(settings) == 2 and all(g > 0.9 or e > 0.3 for g, e in settings)
-    assert sorted(s.seed for s in grown[0]) == sorted([first, *others] * 2)
+    # gamma 0.9 and eta 0.3 are the grid's top edges: one value past each, on the first
+    # seed; the one that makes the cut (0.995 >= 0.99, the last carried) on the others too
+    assert len(grown) == 2
+    assert len({(s.hyper.gamma, s.hyper.eta) for s in grown[0]}) == 2
+    assert [s.seed for s in grown[0]] == [first, first]
+    assert [s.hyper.gamma > 0.9 for s in grown[1]] == [True, True]
+    assert sorted(s.seed for s in grown[1]) == sorted(others)
     _, rows = select(got.results, got.searches)
     n_seeds = {(r[2], r[3]): r[9] for r in rows}
     assert n_seeds[(0.6, 0.3)] == 1 and n_seeds[(0.3, 0.1)] == 3 and n_seeds[(0.9, 0.3)] == 3
