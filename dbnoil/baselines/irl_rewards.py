@@ -58,7 +58,9 @@ __all__ = [
     "IRL_REWARDS",
     "AgreementRow",
     "IRLReward",
+    "agreement_of",
     "agreement_table",
+    "comparable",
     "fit_irl_reward",
     "gaussian_features",
     "goal_features",
@@ -286,12 +288,29 @@ def agreement_table(variant: str, results: Sequence[IRLResult]) -> AgreementRow:
     >>> row.n_pairs, row.pearson[0], row.spearman[0]
     (1, 1.0, 1.0)
     """
-    if len(results) < 2:
-        raise ConfigError(f"the agreement needs at least 2 rewards, got {len(results)}")
-    got = [reward_agreement(a, b) for a, b in itertools.combinations(results, 2)]
+    if len({r.mdp.shape for r in results}) > 1:
+        raise ConfigError("the rewards are on different grids")
+    return agreement_of(variant, [comparable(r) for r in results])
+
+
+def comparable(result: IRLResult) -> tuple[np.ndarray, np.ndarray]:
+    """What :func:`reward_agreement` compares of a learned reward: its raw reward and the
+    cells it is compared on (feasible, not a goal cell)."""
+    return np.asarray(result.raw_reward), np.asarray(result.feasible & ~result.mdp.goal_mask)
+
+
+def agreement_of(variant: str, sets: Sequence[tuple[np.ndarray, np.ndarray]]) -> AgreementRow:
+    """:func:`agreement_table` from each set's :func:`comparable` arrays (the same pairs,
+    cells and correlations; what a worker process sends back instead of the whole fit)."""
+    if len(sets) < 2:
+        raise ConfigError(f"the agreement needs at least 2 rewards, got {len(sets)}")
+    got = [
+        reward_agreement(ra, rb, cells=ma & mb)
+        for (ra, ma), (rb, mb) in itertools.combinations(sets, 2)
+    ]
     return AgreementRow(
         variant=variant,
-        n_sets=len(results),
+        n_sets=len(sets),
         n_pairs=len(got),
         pearson=_summary([g[0] for g in got]),
         spearman=_summary([g[1] for g in got]),

@@ -359,10 +359,13 @@ def _sample_efficiency_rows(
     return rows
 
 
-def aggregate(out: str | os.PathLike[str], results: Sequence[RunResult] | None = None) -> Path:
+def aggregate(
+    out: str | os.PathLike[str], results: Sequence[RunResult] | None = None, *, n_jobs: int = 1
+) -> Path:
     """Tables (CSV), figures (PNG) and ``report.md`` from the finished runs in ``out``.
 
-    ``results``: the runs (all of ``out/runs`` by default). Returns the report's path.
+    ``results``: the runs (all of ``out/runs`` by default); ``n_jobs``: processes for the
+    IRL reproducibility's fits. Returns the report's path.
     """
     outp = Path(out)
     profile = read_run_profile(outp)
@@ -478,7 +481,7 @@ def aggregate(out: str | os.PathLike[str], results: Sequence[RunResult] | None =
     write_table(
         tables / "irl_reproducibility.csv",
         AGREEMENT_HEADER,
-        irl_agreement_rows(outp, len(seeds), irl[0] if irl else None),
+        irl_agreement_rows(outp, len(seeds), irl[0] if irl else None, n_jobs=n_jobs),
     )
 
     # -- the paired tests of the paper's claims

@@ -20,7 +20,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-from dbnoil.baselines.irl_rewards import IRL_REWARDS, agreement_table, fit_irl_reward
+import numpy as np
+
+from dbnoil.baselines.irl_rewards import IRL_REWARDS, agreement_of, comparable, fit_irl_reward
 from dbnoil.config import load_config
 from dbnoil.world.scenarios import demonstration_seed, scenario_config
 from dbnoil.world.teacher import simulate_demonstrations
@@ -44,33 +46,32 @@ AGREEMENT_HEADER = [
 
 
 def irl_agreement_rows(
-    out: str | os.PathLike[str], seeds: int, chosen: str | None = None
+    out: str | os.PathLike[str], seeds: int, chosen: str | None = None, *, n_jobs: int = 1
 ) -> list[list[Any]]:
     """The rows of ``tables/irl_reproducibility.csv`` for the first ``seeds`` demonstration
     sets of ``own_demos`` (none with fewer than 2); ``chosen`` marks the tuned variant.
 
     The demonstrations are simulated anew from their seeds (the same bits as the
-    ``own_demos`` worlds'), so the table needs no scenario's files.
+    ``own_demos`` worlds'), so the table needs no scenario's files. The fits (one per
+    variant and set) run in ``n_jobs`` processes; each gives back only its raw reward and
+    the cells it compares (feasible, not a goal), which is all the agreement reads.
     """
     n = int(seeds)
     if n < 2:
         return []
-    cfg = scenario_config("own_demos", load_config(Path(out) / "config.json"))
-    ex = cfg.experiment
-    sets = [
-        simulate_demonstrations(
-            ex.n_demonstrations, seed=demonstration_seed("own_demos", cfg, s), config=cfg
-        )
-        for s in range(n)
-    ]
+    from joblib import Parallel, delayed
+
+    jobs = [(variant, s) for variant in IRL_REWARDS for s in range(n)]
+    fitted = Parallel(n_jobs=int(n_jobs))(
+        delayed(_fit_one)(os.fspath(out), variant, s) for variant, s in jobs
+    )
+    by_variant: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for (variant, _), got in zip(jobs, fitted, strict=True):
+        by_variant.setdefault(variant, []).append(got)
     chosen = chosen or "cells"
     rows: list[list[Any]] = []
     for variant in IRL_REWARDS:
-        results = [
-            fit_irl_reward(d, cfg.world, variant, cell=ex.irl_cell, iterations=ex.irl_iterations)  # type: ignore[arg-type]
-            for d in sets
-        ]
-        row = agreement_table(variant, results)
+        row = agreement_of(variant, by_variant[variant])
         rows.append(
             [
                 "own_demos",
@@ -84,3 +85,16 @@ def irl_agreement_rows(
             ]
         )
     return rows
+
+
+def _fit_one(out: str, variant: str, s: int) -> tuple[np.ndarray, np.ndarray]:
+    """Set ``s``'s reward of ``variant``: its raw reward and the cells it compares."""
+    cfg = scenario_config("own_demos", load_config(Path(out) / "config.json"))
+    ex = cfg.experiment
+    demos = simulate_demonstrations(
+        ex.n_demonstrations, seed=demonstration_seed("own_demos", cfg, s), config=cfg
+    )
+    return comparable(
+        fit_irl_reward(demos, cfg.world, variant, cell=ex.irl_cell, iterations=ex.irl_iterations)  # type: ignore[arg-type]
+    )
+

@@ -343,7 +343,7 @@ def reproduce(
             reproduce_deep(outp, prof.name if prof.name in DEEP_BUDGETS else "tiny", n_jobs=n_jobs)
             say(f"deep: PPO done in {time.perf_counter() - t:.1f} s")
         t = time.perf_counter()
-        report = aggregate(outp, [r for r in got if isinstance(r, RunResult)])
+        report = aggregate(outp, [r for r in got if isinstance(r, RunResult)], n_jobs=n_jobs)
         say(f"report: tables, figures and {report.name} written in {time.perf_counter() - t:.1f} s")
         return report
 
