@@ -46,7 +46,7 @@ from dbnoil._core.tables import read_csv, write_csv
 from dbnoil.baselines.cloning import fit_cloned_policy
 from dbnoil.baselines.hyperparameters import Hyperparameters
 from dbnoil.baselines.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
-from dbnoil.baselines.irl_rewards import IRLReward, fit_irl_reward
+from dbnoil.baselines.irl_rewards import IRLReward, check_irl_reward, fit_irl_reward
 from dbnoil.baselines.methods import (
     CLONING_METHODS,
     CONTROLS,
@@ -262,7 +262,7 @@ PROFILES: dict[str, Profile] = {
     ),
     "quick": Profile(
         "quick",
-        episodes=1500,
+        episodes=1000,
         test_starts=100,
         seeds=5,
         rhos=(1.0, 2.0, 3.0, 4.0, 5.0),
@@ -444,21 +444,51 @@ def fit_world(spec: FitSpec, out: str) -> dict[str, Any]:
     mdp = GridMDP.from_world(config.world, ex.irl_cell)
     paths = demonstrations_to_cells(demos, mdp)
     result = maxent_irl(mdp, paths, iterations=ex.irl_iterations)
+    write_irl_reward(d / "irl_reward.npz", result)
+    expert.save(d / "expert.npz")  # written last: its presence marks the world as done
+    return {"key": spec.key, "demo_seed": demo_seed}
+
+
+def write_irl_reward(path: Path, result: Any) -> None:
+    """A learned IRL reward as ``irl_reward.npz`` (atomically): the grid the learner is
+    rewarded with (:func:`~dbnoil.baselines.irl.irl_reward_spec`), the raw reward and the
+    grid's geometry (``meta``)."""
     spec_r = irl_reward_spec(result)
     meta = {
         "grid_origin": list(spec_r.grid_origin),
         "grid_cell": spec_r.grid_cell,
         "grid_shape": list(spec_r.grid_shape),
     }
-    with atomic_write(d / "irl_reward.npz", "wb") as fh:
+    with atomic_write(path, "wb") as fh:
         np.savez(
             fh,
             grid=np.asarray(spec_r.grid),
             raw_reward=np.asarray(result.raw_reward),
             meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
         )
-    expert.save(d / "expert.npz")  # written last: its presence marks the world as done
-    return {"key": spec.key, "demo_seed": demo_seed}
+
+
+def irl_reward_file(directory: Path, variant: str | None) -> Path:
+    """Where a world's IRL reward of ``variant`` is kept: ``irl_reward.npz`` for the
+    per-cell reward the world was fitted with (``None``, ``"cells"``), else
+    ``irl_reward_<variant>.npz``, written the first time a run asks for it."""
+    if variant is None or variant == "cells":
+        return directory / "irl_reward.npz"
+    return directory / f"irl_reward_{check_irl_reward(variant)}.npz"
+
+
+def _grid_reward(path: Path) -> RewardSpec:
+    """The IRL learner's reward from an ``irl_reward*.npz`` file (checked)."""
+    grid, _, meta = read_irl_reward(path)
+    return RewardSpec(
+        kind="grid",
+        update="q_learning",
+        grid=grid,
+        grid_origin=tuple(meta["grid_origin"]),
+        grid_cell=float(meta["grid_cell"]),
+        grid_shape=tuple(meta["grid_shape"]),
+        name="IRL",
+    )
 
 
 def fit_is_done(spec: FitSpec, out: Path) -> bool:
@@ -518,16 +548,7 @@ def load_run_context(
         d = fit.directory(outp)
         cfg = scenario_config(scenario, load_config(outp / "config.json"))
         expert = ExpertDBN.load(d / "expert.npz")
-        grid, _, meta = read_irl_reward(d / "irl_reward.npz")
-        irl = RewardSpec(
-            kind="grid",
-            update="q_learning",
-            grid=grid,
-            grid_origin=tuple(meta["grid_origin"]),
-            grid_cell=float(meta["grid_cell"]),
-            grid_shape=tuple(meta["grid_shape"]),
-            name="IRL",
-        )
+        irl = _grid_reward(d / "irl_reward.npz")
         if os.getpid() not in _WARM:
             # compile (or load from numba's cache) the episode loop before any run is timed
             OILLearner(expert, cfg, seed=0).learn(1)
@@ -561,6 +582,8 @@ def load_run_demonstrations(
 
 
 _IRL: dict[tuple[Any, ...], RewardSpec] = {}
+#: Rewards are small (a grid of floats): a worker keeps every world's variants.
+_IRL_CACHE_SIZE = 256
 
 
 def load_irl_reward(
@@ -571,21 +594,26 @@ def load_irl_reward(
     ``None`` and ``"cells"`` read the world's ``irl_reward.npz`` (what :func:`fit_world`
     learned); another variant (:mod:`dbnoil.baselines.irl_rewards`) is learned from the
     world's demonstrations (:func:`load_run_demonstrations`, the same bits) with the
-    world's IRL cell and iterations, cached per process.
+    world's IRL cell and iterations the first time any run asks for it, and kept beside
+    it (:func:`irl_reward_file`; two workers that fit it at once write the same bits),
+    then cached per process.
     """
     ctx = load_run_context(out, scenario, seed)
     if variant is None or variant == "cells":
         return ctx.irl
     key = (*_context_key(os.fspath(out), _fit_for(scenario, seed)), variant)
     if key not in _IRL:
-        demos = load_run_demonstrations(out, scenario, seed)
-        ex = ctx.config.experiment
-        result = fit_irl_reward(
-            demos, ctx.config.world, variant, cell=ex.irl_cell, iterations=ex.irl_iterations
-        )
-        while len(_IRL) >= _CACHE_SIZE:
+        path = irl_reward_file(_fit_for(scenario, seed).directory(Path(out)), variant)
+        if not path.exists():
+            demos = load_run_demonstrations(out, scenario, seed)
+            ex = ctx.config.experiment
+            result = fit_irl_reward(
+                demos, ctx.config.world, variant, cell=ex.irl_cell, iterations=ex.irl_iterations
+            )
+            write_irl_reward(path, result)
+        while len(_IRL) >= _IRL_CACHE_SIZE:
             _IRL.pop(next(iter(_IRL)))
-        _IRL[key] = irl_reward_spec(result)
+        _IRL[key] = _grid_reward(path)
     return _IRL[key]
 
 

@@ -42,3 +42,38 @@ def test_the_table_in_two_processes_is_agreement_table_of_the_whole_fits(tmp_pat
         assert got[:3] == expect[:3]
         np.testing.assert_array_equal(np.array(got[3:]), np.array(expect[3:]))
     assert irl_agreement_rows(tmp_path, 1) == []
+
+
+def test_a_worlds_irl_variant_is_fitted_once_and_kept_beside_it(
+    tmp_path: Path, tiny_reproduction: Path
+) -> None:
+    """load_irl_reward fits a variant the first time, writes irl_reward_<variant>.npz
+    beside the world's irl_reward.npz, and later (in a process whose memory cache is
+    empty) reads it back: the same reward as irl_reward_spec of the fit itself."""
+    import shutil
+
+    import dbnoil.experiments.runs as R
+    from dbnoil.baselines.irl import irl_reward_spec
+
+    out = tmp_path / "tiny"
+    shutil.copytree(tiny_reproduction, out)
+    for f in out.glob("irl_reward_*.npz"):
+        f.unlink()
+    spec = R.load_irl_reward(out, "paper", 0, "smoothed1")
+    assert (out / "irl_reward_smoothed1.npz").exists()
+    ctx = R.load_run_context(out, "paper", 0)
+    ex = ctx.config.experiment
+    fit = fit_irl_reward(
+        R.load_run_demonstrations(out, "paper", 0), ctx.config.world, "smoothed1",
+        cell=ex.irl_cell, iterations=ex.irl_iterations,
+    )  # fmt: skip
+    want = irl_reward_spec(fit)
+    R._IRL.clear()
+    again = R.load_irl_reward(out, "paper", 0, "smoothed1")
+    for got in (spec, again):
+        np.testing.assert_array_equal(got.grid, want.grid)
+        assert (got.grid_origin, got.grid_cell, got.grid_shape) == (
+            tuple(want.grid_origin), want.grid_cell, tuple(want.grid_shape)
+        )
+        assert (got.kind, got.update, got.name) == (want.kind, want.update, want.name)
+    assert R.load_irl_reward(out, "paper", 0, "cells") is ctx.irl
