@@ -510,7 +510,9 @@ def check_world_files(out: Path, fits: Sequence[FitSpec]) -> None:
 
 # ===================================================================== one run
 _CACHE: dict[tuple[Any, ...], RunContext] = {}
-_CACHE_SIZE = 8
+#: Experts of every world a reproduction has (own_demos has one per reported, tuning and
+#: check seed): a worker keeps them all instead of reloading them in turn.
+_CACHE_SIZE = 32
 _WARM: set[int] = set()
 
 
@@ -684,12 +686,17 @@ class _single_thread:
 _TEACHER_CACHE: dict[tuple[str, str, bytes], list[np.ndarray]] = {}
 
 
+#: Every world's tuning, check and test starts (a few hundred paths each, small): a worker
+#: that serves the whole tuning keeps them all.
+_TEACHER_CACHE_SIZE = 128
+
+
 def _teacher_paths(starts: np.ndarray, cfg: Config) -> list[np.ndarray]:
     """The teacher's noise-free paths from ``starts`` (cached per process: every method of a
     seed is tested from the same starts)."""
     key = (repr(cfg.world), repr(cfg.teacher), np.ascontiguousarray(starts).tobytes())
     if key not in _TEACHER_CACHE:
-        while len(_TEACHER_CACHE) >= 32:
+        while len(_TEACHER_CACHE) >= _TEACHER_CACHE_SIZE:
             _TEACHER_CACHE.pop(next(iter(_TEACHER_CACHE)))
         _TEACHER_CACHE[key] = teacher_paths(starts, cfg)
     return _TEACHER_CACHE[key]
