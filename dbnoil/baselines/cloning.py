@@ -32,9 +32,10 @@ teacher took, not the motion it reached.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -189,10 +190,60 @@ def _train_mlp(
     v = [np.zeros_like(w) for w in weights]
     b1, b2, eps = _ADAM
     loss = math.nan
+    done = 0
+    key = _run_key(x, y, n_actions, lr, weights)
+    earlier = _RUNS[key].resume(epochs) if key in _RUNS else None
+    if earlier is not None:  # the same network from the same start, trained before: go on
+        done, weights, m, v, loss = earlier
     with _one_blas_thread():
-        for t in range(1, epochs + 1):
+        for t in range(done + 1, epochs + 1):
             loss = _adam_step(weights, m, v, t, x, y, lr, b1, b2, eps)
+    _RUNS.setdefault(key, _Run()).keep(epochs, weights, m, v, loss)
+    while len(_RUNS) > _RUNS_KEPT:
+        _RUNS.pop(next(iter(_RUNS)))
     return tuple(weights), loss
+
+
+class _Run:
+    """One network's training from one start (one data set, rate and initial weights):
+    its Adam state after each epoch count it reached. Full-batch Adam is deterministic, so
+    ``epochs`` steps from epoch ``t``'s state give the bits of ``epochs`` steps from the
+    start; a tuning that tries epochs 100, 300, 900 for one width and seed trains 900."""
+
+    def __init__(self) -> None:
+        self.states: dict[int, tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], float]] = {}
+
+    def resume(
+        self, epochs: int
+    ) -> tuple[int, list[np.ndarray], list[np.ndarray], list[np.ndarray], float] | None:
+        """The latest state at or before ``epochs`` (None when there is none: start over)."""
+        done = max((t for t in self.states if t <= epochs), default=0)
+        if done == 0:
+            return None
+        w, m, v, loss = self.states[done]
+        return done, list(w), list(m), list(v), loss
+
+    def keep(
+        self, epochs: int, w: list[np.ndarray], m: list[np.ndarray], v: list[np.ndarray], loss: float
+    ) -> None:
+        # the steps make new arrays (none is written in place): the lists' arrays can be kept
+        self.states[epochs] = (list(w), list(m), list(v), loss)
+
+
+#: Trainings kept per process (:class:`_Run`), the oldest dropped first.
+_RUNS_KEPT = 8
+_RUNS: dict[tuple[Any, ...], _Run] = {}
+
+
+def _run_key(
+    x: np.ndarray, y: np.ndarray, n_actions: int, lr: float, weights: list[np.ndarray]
+) -> tuple[Any, ...]:
+    """What a training's path depends on: the data, the rate, the start."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in (x, y, *weights):
+        h.update(np.ascontiguousarray(a).tobytes())
+        h.update(str(a.shape).encode())
+    return (h.hexdigest(), int(n_actions), float(lr))
 
 
 def _adam_step(

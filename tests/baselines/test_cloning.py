@@ -133,3 +133,32 @@ def test_network_is_the_same_for_the_same_seed() -> None:
         fit_cloned_policy(demos, kind="svm")
     with pytest.raises(ConfigError):
         fit_cloned_policy(demos, kind="knn", k=0)
+
+
+def test_a_longer_training_goes_on_from_a_shorter_one_with_the_same_bits() -> None:
+    """Epochs 20, then 60 from the same start continue the kept Adam state: the weights and
+    loss of 60 epochs trained from scratch; a shorter request after a longer one (no state
+    at or before it) trains from the start; another seed is another start."""
+    import dbnoil.baselines.cloning as C
+
+    demos = simulate_demonstrations(15, seed=2)
+
+    def fit(epochs: int, seed: int = 0):
+        return fit_cloned_policy(demos, kind="mlp", width=8, epochs=epochs, seed=seed)
+
+    C._RUNS.clear()
+    fresh60 = fit(60)
+    C._RUNS.clear()
+    fresh10 = fit(10)
+    C._RUNS.clear()
+    fit(20)
+    assert len(C._RUNS) == 1
+    resumed = fit(60)
+    shorter = fit(10)  # only 20 and 60 kept: from the start
+    other = fit(60, seed=1)
+    assert len(C._RUNS) == 2
+    for got, want in ((resumed, fresh60), (shorter, fresh10)):
+        assert got.train_loss == want.train_loss
+        for a, b in zip(got.weights, want.weights, strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(other.weights[0], fresh60.weights[0])
