@@ -136,7 +136,7 @@ def run_all(
     from joblib import Parallel, delayed, parallel_config
 
     outp = Path(out)
-    todo = [s for s in specs if not _run_is_done(s, outp)]
+    todo = _longest_first([s for s in specs if not _run_is_done(s, outp)])
     # local worker processes (loky) watch this process and end with it
     parent = os.getpid() if backend in (None, "loky") else None
     if len(todo) == 1 and backend in (None, "loky"):
@@ -174,6 +174,22 @@ def run_all(
         else:
             results.append(read_run_result(outp / "runs" / f"{s.key}.json", s))
     return results, len(todo)
+
+
+def _longest_first(todo: list[Job]) -> list[Job]:
+    """The jobs in the order they are handed out: the behaviour-cloning networks first, the
+    largest (``width^2 * epochs``) first, then the others as planned. A network of 2,700
+    epochs takes as long as dozens of tabular runs; started last it would keep one core busy
+    while the others wait for the next round. (Results are read back by key, in the planned
+    order, whatever order the jobs ran in.)"""
+
+    def cost(job: Job) -> float:
+        hyper = getattr(job, "hyper", None)
+        if getattr(job, "method", None) == "BC-MLP" and hyper is not None and hyper.width:
+            return float(hyper.width) ** 2 * float(hyper.epochs or 1)
+        return 0.0
+
+    return sorted(todo, key=lambda job: -cost(job))  # stable: the others keep their order
 
 
 def _tuning_results(results: Sequence[JobResult]) -> list[TuningResult]:

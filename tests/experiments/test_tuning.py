@@ -356,3 +356,24 @@ def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -
                 assert f"| {sc} | {m} | - | - | - | {knobs} |" in report
             else:
                 assert f"| {sc} | {m} | {c['gamma']:g} | {c['eta']:g} |" in report
+
+
+def test_the_largest_networks_are_handed_out_first_the_rest_as_planned() -> None:
+    from dbnoil.experiments.reproduction import _longest_first
+
+    def spec(method, **h):
+        return TuningSpec(method, Hyperparameters(**h), 1_000_000, 100, 10)
+
+    plan = [
+        spec("OIL", gamma=0.3, eta=0.1),
+        spec("BC-MLP", width=16, epochs=100),
+        spec("SL", gamma=0.3, eta=0.1),
+        spec("BC-MLP", width=32, epochs=900),
+        spec("BC-kNN", neighbours=5),
+        spec("BC-MLP", width=64, epochs=100),
+    ]
+    got = _longest_first(plan)
+    assert [(s.method, s.hyper.width, s.hyper.epochs) for s in got[:3]] == [
+        ("BC-MLP", 32, 900), ("BC-MLP", 64, 100), ("BC-MLP", 16, 100)
+    ]  # fmt: skip  (width^2 x epochs: 921,600 > 409,600 > 25,600)
+    assert [s.method for s in got[3:]] == ["OIL", "SL", "BC-kNN"]
