@@ -294,13 +294,25 @@ def _scenario_title(name: str) -> str:
     return SCENARIOS[name].title if name in SCENARIOS else name
 
 
-def _tuning_lines(t: Path) -> list[str]:
+def _tuning_lines(t: Path, halving: int = 1) -> list[str]:
     rows = read_csv(t / "tuning.csv")
     if not rows:
         return ["No tuning runs."]
     chosen = [r for r in rows if r["chosen"] == "yes"]
     seeds = sorted({r["n_seeds"] for r in rows})
     grown = [r for r in rows if r.get("round") not in ("", "0", None)]
+    most = max(int(float(r["n_seeds"])) for r in rows)
+    stopped = sum(1 for r in rows if int(float(r["n_seeds"])) < most)
+    halved = (
+        f"Successive halving over the tuning seeds (`profile.halving` = {halving}): every "
+        f"setting of the grid trains on the first tuning seed and each method's best "
+        f"1/{halving} of its settings on all {most}; a setting grown past an edge trains on "
+        "the others when its first-seed score makes the grid's cut; only settings trained "
+        f"on every seed can be chosen ({stopped} of {len(rows)} settings stopped after the "
+        "first seed, `n_seeds` in `tables/tuning.csv`). "
+        if halving > 1 and most > 1
+        else ""
+    )
     lines = [
         "Every method gets its discount gamma and learning rate eta from the same grid "
         "(OIL also its cost scale; OIL-Q is tuned afterwards at OIL's chosen scale; behaviour "
@@ -311,7 +323,7 @@ def _tuning_lines(t: Path) -> list[str]:
         f"{' or '.join(seeds)} tuning seed(s) and tested greedily on its own policy (the "
         "Q-table) from validation starts, neither "
         "of which overlaps the reported seeds or their test starts "
-        "(`dbnoil/experiments/tuning.py`). The highest mean validation success wins; ties go "
+        f"(`dbnoil/experiments/tuning.py`). {halved}The highest mean validation success wins; ties go "
         "to the lower STED to the teacher. Where the choice lies on an edge of the grid, one "
         "more value past that edge is tried (the other knobs at the choice's), again while it "
         "keeps winning, within the profile's bound and the knob's range "
@@ -437,7 +449,7 @@ def write_report(
         "",
         "## Tuning",
         "",
-        *_tuning_lines(t),
+        *_tuning_lines(t, profile.halving),
         "",
         "## Scenarios",
         "",

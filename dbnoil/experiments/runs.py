@@ -262,7 +262,7 @@ PROFILES: dict[str, Profile] = {
     ),
     "quick": Profile(
         "quick",
-        episodes=1000,
+        episodes=1500,
         test_starts=100,
         seeds=5,
         rhos=(1.0, 2.0, 3.0, 4.0, 5.0),
