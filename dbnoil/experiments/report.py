@@ -306,8 +306,9 @@ def _tuning_lines(t: Path, halving: int = 1) -> list[str]:
     halved = (
         f"Successive halving over the tuning seeds (`profile.halving` = {halving}): every "
         f"setting of the grid trains on the first tuning seed and each method's best "
-        f"1/{halving} of its settings on all {most}; a setting grown past an edge trains on "
-        "the others when its first-seed score makes the grid's cut; only settings trained "
+        f"1/{halving} of its settings, with every setting tied with them on success, on all "
+        f"{most}; a setting grown past an edge trains on the others when its first-seed "
+        "success reaches that cut; only settings trained "
         f"on every seed can be chosen ({stopped} of {len(rows)} settings stopped after the "
         "first seed, `n_seeds` in `tables/tuning.csv`). "
         if halving > 1 and most > 1

@@ -188,8 +188,8 @@ class Profile:
     halving:
         Successive halving over the tuning seeds: every setting of the grid is trained on
         the first tuning seed, and the best ``1 / halving`` of each method's settings (at
-        least one) on the others too; only those can be chosen (1: every setting on every
-        seed).
+        least one), with every setting tied with them on success, on the others too; only
+        those can be chosen (1: every setting on every seed).
     check_seeds:
         Fresh seeds on which each chosen setting is trained again, to check the choice
         (0: no check).

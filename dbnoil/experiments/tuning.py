@@ -335,8 +335,8 @@ def tune(
         return [got[i * n : (i + 1) * n] for i in range(len(pairs))]
 
     def evaluator() -> Callable[[list[tuple[Group, Hyperparameters]]], list[Score]]:
-        # each group's cut: the first-seed score of the last setting the halving carried
-        cuts: dict[Group, tuple[float, float]] = {}
+        # each group's cut: minus the first-seed success a setting must reach to go on
+        cuts: dict[Group, float] = {}
 
         def evaluate(batch: list[tuple[Group, Hyperparameters]]) -> list[Score]:
             if profile.halving <= 1 or len(seeds) == 1:
@@ -372,17 +372,19 @@ def _halving(
     seeds: Sequence[int],
     keep: int,
     train: Callable[[Sequence[tuple[Group, Hyperparameters]], Sequence[int]], list[Any]],
-    cuts: dict[Group, tuple[float, float]],
+    cuts: dict[Group, float],
 ) -> list[Score]:
     """Successive halving over the tuning seeds, one round of the search.
 
     Every setting of ``batch`` trains on the first tuning seed. In the grid's round (a
-    group not yet in ``cuts``) each group's best ``ceil(n / keep)`` of its ``n`` settings
-    (by success, then STED, then the grid's order) train on the other seeds too, and the
-    last of them sets the group's cut; a setting grown past an edge later trains on the
-    other seeds when its first-seed score makes that cut (it would have been carried). A
-    setting trained on every seed outranks one that was not (its score's first element
-    is 0, not 1), so only those can be chosen.
+    group not yet in ``cuts``) the group's cut is the first-seed success of its
+    ``ceil(n / keep)``-th best of its ``n`` settings, and every setting that reaches the cut
+    trains on the other seeds too: the best ``1 / keep`` and every setting tied with them on
+    success (one seed's STED, which only breaks ties in the final choice, eliminates
+    nothing; where many settings reach 100% on the first seed, all of them go on). A
+    setting grown past an edge later trains on the other seeds when its first-seed success
+    reaches its group's cut. A setting trained on every seed outranks one that was not (its
+    score's first element is 0, not 1), so only those can be chosen.
     """
     first = train(batch, seeds[:1])
     one = [_score(rs) for rs in first]
@@ -391,13 +393,10 @@ def _halving(
         by_group.setdefault(group, []).append(i)
     carried: list[int] = []
     for group, members in by_group.items():
-        if group in cuts:  # grown past an edge: carried where it makes the cut
-            carried += [i for i in members if one[i] <= cuts[group]]
-            continue
-        ranked = sorted(members, key=lambda i: (one[i], members.index(i)))
-        best = ranked[: -(-len(members) // keep)]
-        cuts[group] = one[best[-1]]
-        carried += sorted(best)
+        if group not in cuts:
+            ranked = sorted(members, key=lambda i: (one[i], members.index(i)))
+            cuts[group] = one[ranked[-(-len(members) // keep) - 1]][0]  # minus its success
+        carried += [i for i in members if one[i][0] <= cuts[group]]
     scores: list[Score] = [(1.0, *sc) for sc in one]
     rest = train([batch[i] for i in carried], seeds[1:]) if carried else []
     for i, rs in zip(carried, rest, strict=True):

@@ -234,10 +234,10 @@ def test_tune_grows_each_scenario_s_grid_and_checks_the_choice_on_fresh_seeds() 
 
 def test_successive_halving_carries_the_best_third_and_chooses_among_them() -> None:
     """With halving 3, every grid setting trains on the first tuning seed and the best third
-    of each method's settings on the other two; the choice is the best mean over three seeds
-    among those, even where a setting left after one seed scored higher on it; a setting
-    grown past an edge trains on the other seeds only where its first-seed score makes the
-    grid's cut."""
+    of each method's settings, with those tied with them on success, on the other two; the
+    choice is the best mean over three seeds among those, even where a setting left after
+    one seed scored higher on it; a setting grown past an edge trains on the other seeds
+    only where its first-seed success reaches the grid's cut."""
     import dataclasses
 
     prof = dataclasses.replace(
@@ -252,10 +252,12 @@ def test_successive_halving_carries_the_best_third_and_chooses_among_them() -> N
     )
     cfg = Config()
     first, *others = tuning_seeds(3, cfg)
-    # seed-0 success by (gamma, eta); on the other seeds A = (0.3, 0.1) collapses
+    # seed-0 success by (gamma, eta); on the other seeds A = (0.3, 0.1) collapses; D =
+    # (0.6, 0.1) ties with B on the first seed's success (with a worse STED): it goes on too
     seed0 = {(0.3, 0.1): 1.0, (0.9, 0.3): 0.99, (0.6, 0.3): 0.98,
-             (0.6, 0.1): 0.5, (0.9, 0.1): 0.4, (0.3, 0.3): 0.3}  # fmt: skip
-    later = {(0.3, 0.1): 0.5, (0.9, 0.3): 0.9}
+             (0.6, 0.1): 0.99, (0.9, 0.1): 0.4, (0.3, 0.3): 0.3}  # fmt: skip
+    later = {(0.3, 0.1): 0.5, (0.9, 0.3): 0.9, (0.6, 0.1): 0.8}
+    sted0 = {(0.6, 0.1): 2.0}
     batches: list[list[TuningSpec]] = []
 
     def run(specs):
@@ -270,21 +272,24 @@ def test_successive_halving_carries_the_best_third_and_chooses_among_them() -> N
             else:  # grown past eta's edge: below the cut
                 success = 0.2
             nan = float("nan")
-            v = TestSummary(success, 0.0, 1 - success, 30.0, 0.5, nan, nan, 1.0, 1.0)
+            sted = sted0.get(key, 1.0) if s.seed == first else 1.0
+            v = TestSummary(success, 0.0, 1 - success, 30.0, 0.5, nan, nan, sted, 1.0)
             out.append(TuningResult(s.key, s, 0.9, v))
         return out
 
     got = tune(prof, cfg, run, methods=("SL",))
     grid_batch, carried_batch, *grown = batches
     assert [s.seed for s in grid_batch] == [first] * 6
-    assert {(s.hyper.gamma, s.hyper.eta) for s in carried_batch} == {(0.3, 0.1), (0.9, 0.3)}
-    assert sorted(s.seed for s in carried_batch) == sorted(others * 2)
+    assert {(s.hyper.gamma, s.hyper.eta) for s in carried_batch} == {
+        (0.3, 0.1), (0.9, 0.3), (0.6, 0.1)
+    }  # fmt: skip
+    assert sorted(s.seed for s in carried_batch) == sorted(others * 3)
     # B: (0.99 + 0.9 + 0.9) / 3 beats A's (1 + 0.5 + 0.5) / 3 and C's 0.98 on one seed
     choice = got.chosen["paper"]["SL"]
     assert (choice.hyper.gamma, choice.hyper.eta) == (0.9, 0.3)
     assert choice.success == pytest.approx((0.99 + 0.9 + 0.9) / 3)
     # gamma 0.9 and eta 0.3 are the grid's top edges: one value past each, on the first
-    # seed; the one that makes the cut (0.995 >= 0.99, the last carried) on the others too
+    # seed; the one that reaches the cut (0.995 >= 0.99, the second best) on the others too
     assert len(grown) == 2
     assert len({(s.hyper.gamma, s.hyper.eta) for s in grown[0]}) == 2
     assert [s.seed for s in grown[0]] == [first, first]
@@ -293,6 +298,7 @@ def test_successive_halving_carries_the_best_third_and_chooses_among_them() -> N
     _, rows = select(got.results, got.searches)
     n_seeds = {(r[2], r[3]): r[9] for r in rows}
     assert n_seeds[(0.6, 0.3)] == 1 and n_seeds[(0.3, 0.1)] == 3 and n_seeds[(0.9, 0.3)] == 3
+    assert n_seeds[(0.6, 0.1)] == 3
 
 
 def test_tiny_reproduction_runs_with_the_tuned_values(tiny_reproduction: Path) -> None:
