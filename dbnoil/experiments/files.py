@@ -63,16 +63,21 @@ import numpy as np
 from dbnoil._core.atomic import atomic_write, remove_in_flight_temp_files
 from dbnoil._core.locking import LOCK_NAME, OutputBusyError, output_lock
 from dbnoil._core.safe_reading import load_npz, parse_json, read_json_file
+from dbnoil.baselines.irl import irl_reward_spec
+from dbnoil.baselines.irl_rewards import check_irl_reward
 from dbnoil.config import load_config
 from dbnoil.errors import DataFormatError
 from dbnoil.experiments.results import RunResult, RunSpec, TuningResult, TuningSpec
 from dbnoil.expert.dbn import ExpertDBN
+from dbnoil.learner.rewards import RewardSpec
 
 __all__ = [
     "LOCK_NAME",
     "ReproductionBusyError",
     "append_timing",
     "check_reproduction_files",
+    "grid_reward",
+    "irl_reward_file",
     "out_lock",
     "read_irl_reward",
     "read_profile",
@@ -80,6 +85,7 @@ __all__ = [
     "read_timing",
     "read_tuning_result",
     "watch_parent",
+    "write_irl_reward",
 ]
 
 PathLike = str | os.PathLike[str]
@@ -279,6 +285,48 @@ def read_irl_reward(path: PathLike) -> tuple[Any, Any, dict[str, Any]]:
         if not np.all(np.isfinite(arr)):
             raise _err(path, f"array {name!r} holds non-finite values")
     return arrays["grid"], arrays["raw_reward"], meta
+
+
+def write_irl_reward(path: PathLike, result: Any) -> None:
+    """A learned IRL reward as ``irl_reward.npz`` (atomically): the grid the learner is
+    rewarded with (:func:`~dbnoil.baselines.irl.irl_reward_spec`), the raw reward and the
+    grid's geometry (``meta``)."""
+    spec_r = irl_reward_spec(result)
+    meta = {
+        "grid_origin": list(spec_r.grid_origin),
+        "grid_cell": spec_r.grid_cell,
+        "grid_shape": list(spec_r.grid_shape),
+    }
+    with atomic_write(path, "wb") as fh:
+        np.savez(
+            fh,
+            grid=np.asarray(spec_r.grid),
+            raw_reward=np.asarray(result.raw_reward),
+            meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
+        )
+
+
+def irl_reward_file(directory: PathLike, variant: str | None) -> Path:
+    """Where a world's IRL reward of ``variant`` is kept: ``irl_reward.npz`` for the
+    per-cell reward the world was fitted with (``None``, ``"cells"``), else
+    ``irl_reward_<variant>.npz``, written the first time a run asks for it."""
+    if variant is None or variant == "cells":
+        return Path(directory) / "irl_reward.npz"
+    return Path(directory) / f"irl_reward_{check_irl_reward(variant)}.npz"
+
+
+def grid_reward(path: PathLike) -> RewardSpec:
+    """The IRL learner's reward from an ``irl_reward*.npz`` file (checked)."""
+    grid, _, meta = read_irl_reward(path)
+    return RewardSpec(
+        kind="grid",
+        update="q_learning",
+        grid=grid,
+        grid_origin=tuple(meta["grid_origin"]),
+        grid_cell=float(meta["grid_cell"]),
+        grid_shape=tuple(meta["grid_shape"]),
+        name="IRL",
+    )
 
 
 def read_run_result(path: PathLike, spec: RunSpec | Mapping[str, Any] | None = None) -> RunResult:

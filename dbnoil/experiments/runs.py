@@ -45,8 +45,8 @@ from dbnoil._core.atomic import atomic_write
 from dbnoil._core.tables import read_csv, write_csv
 from dbnoil.baselines.cloning import fit_cloned_policy
 from dbnoil.baselines.hyperparameters import Hyperparameters
-from dbnoil.baselines.irl import GridMDP, demonstrations_to_cells, irl_reward_spec, maxent_irl
-from dbnoil.baselines.irl_rewards import IRLReward, check_irl_reward, fit_irl_reward
+from dbnoil.baselines.irl import GridMDP, demonstrations_to_cells, maxent_irl
+from dbnoil.baselines.irl_rewards import IRLReward, fit_irl_reward
 from dbnoil.baselines.methods import (
     CLONING_METHODS,
     CONTROLS,
@@ -61,7 +61,13 @@ from dbnoil.config import Config, load_config
 from dbnoil.data.demonstrations import Demonstrations
 from dbnoil.errors import ConfigError
 from dbnoil.evaluation.metrics import paired
-from dbnoil.experiments.files import read_irl_reward, read_profile
+from dbnoil.experiments.files import (
+    grid_reward,
+    irl_reward_file,
+    read_irl_reward,
+    read_profile,
+    write_irl_reward,
+)
 from dbnoil.experiments.results import (
     POLICIES,
     STATE_COSTS,
@@ -449,48 +455,6 @@ def fit_world(spec: FitSpec, out: str) -> dict[str, Any]:
     return {"key": spec.key, "demo_seed": demo_seed}
 
 
-def write_irl_reward(path: Path, result: Any) -> None:
-    """A learned IRL reward as ``irl_reward.npz`` (atomically): the grid the learner is
-    rewarded with (:func:`~dbnoil.baselines.irl.irl_reward_spec`), the raw reward and the
-    grid's geometry (``meta``)."""
-    spec_r = irl_reward_spec(result)
-    meta = {
-        "grid_origin": list(spec_r.grid_origin),
-        "grid_cell": spec_r.grid_cell,
-        "grid_shape": list(spec_r.grid_shape),
-    }
-    with atomic_write(path, "wb") as fh:
-        np.savez(
-            fh,
-            grid=np.asarray(spec_r.grid),
-            raw_reward=np.asarray(result.raw_reward),
-            meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
-        )
-
-
-def irl_reward_file(directory: Path, variant: str | None) -> Path:
-    """Where a world's IRL reward of ``variant`` is kept: ``irl_reward.npz`` for the
-    per-cell reward the world was fitted with (``None``, ``"cells"``), else
-    ``irl_reward_<variant>.npz``, written the first time a run asks for it."""
-    if variant is None or variant == "cells":
-        return directory / "irl_reward.npz"
-    return directory / f"irl_reward_{check_irl_reward(variant)}.npz"
-
-
-def _grid_reward(path: Path) -> RewardSpec:
-    """The IRL learner's reward from an ``irl_reward*.npz`` file (checked)."""
-    grid, _, meta = read_irl_reward(path)
-    return RewardSpec(
-        kind="grid",
-        update="q_learning",
-        grid=grid,
-        grid_origin=tuple(meta["grid_origin"]),
-        grid_cell=float(meta["grid_cell"]),
-        grid_shape=tuple(meta["grid_shape"]),
-        name="IRL",
-    )
-
-
 def fit_is_done(spec: FitSpec, out: Path) -> bool:
     d = spec.directory(out)
     return (d / "expert.npz").exists() and (d / "irl_reward.npz").exists()
@@ -550,7 +514,7 @@ def load_run_context(
         d = fit.directory(outp)
         cfg = scenario_config(scenario, load_config(outp / "config.json"))
         expert = ExpertDBN.load(d / "expert.npz")
-        irl = _grid_reward(d / "irl_reward.npz")
+        irl = grid_reward(d / "irl_reward.npz")
         if os.getpid() not in _WARM:
             # compile (or load from numba's cache) the episode loop before any run is timed
             OILLearner(expert, cfg, seed=0).learn(1)
@@ -615,7 +579,7 @@ def load_irl_reward(
             write_irl_reward(path, result)
         while len(_IRL) >= _IRL_CACHE_SIZE:
             _IRL.pop(next(iter(_IRL)))
-        _IRL[key] = _grid_reward(path)
+        _IRL[key] = grid_reward(path)
     return _IRL[key]
 
 

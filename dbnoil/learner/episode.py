@@ -48,6 +48,7 @@ from dbnoil.learner.rewards import step_reward
 from dbnoil.world.actions import (
     COLLISION,
     LOST,
+    OUTCOME_NAMES,
     OUTSIDE,
     RUNNING,
     SUCCESS,
@@ -64,6 +65,7 @@ __all__ = [
     "RewardParams",
     "TableArrays",
     "WorldParams",
+    "batch_records",
     "batch_summaries",
     "draw",
     "feature_order_sums",
@@ -247,6 +249,40 @@ def batch_summaries(
         means[i] = out.costs[i, :n].mean(axis=0) if n else np.nan
         returns[i] = np.sum(out.rewards[i, :n])
     return means, returns
+
+
+def batch_records(
+    batch: EpisodeBatch, first_episode: int, wall_time: float, *, method: Method = "fast"
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], dict[str, list]]:
+    """What a learner records of a finished batch (episodes ``first_episode, ...``): its
+    state-action pairs ``(positions, actions as int8, episodes, clusters)``, every step of
+    every episode in order, and its training log's rows as columns
+    (:class:`~dbnoil.learner.training_log.TrainingLog`; ``wall_time`` per episode)."""
+    out, counts = batch.out, batch.counts
+    b, T = counts.shape[0], out.actions.shape[1]
+    taken = np.arange(T) < counts[:, None]  # each episode's steps, in order
+    episodes = first_episode + np.arange(b, dtype=np.int64)
+    pairs = (
+        out.positions[:, :T][taken],
+        out.actions[taken].astype(np.int8),
+        np.repeat(episodes, counts),
+        out.clusters[taken],
+    )
+    means, returns = batch_summaries(batch, method=method)
+    columns = {
+        "episode": episodes.tolist(),
+        "outcome": [OUTCOME_NAMES[o] for o in batch.outcomes.tolist()],
+        "n_actions": counts.tolist(),
+        "p_dot": means[:, 0].tolist(),
+        "p_ddot": means[:, 1].tolist(),
+        "r_hat": means[:, 2].tolist(),
+        "return": returns.tolist(),
+        "epsilon": batch.epsilons.tolist(),
+        "n_states": batch.n_states.tolist(),
+        "final_distance": batch.final.tolist(),
+        "wall_time": [wall_time] * b,
+    }
+    return pairs, columns
 
 
 def run_episodes(

@@ -44,7 +44,7 @@ from dbnoil.expert.dbn import ExpertDBN
 from dbnoil.expert.vocabulary import DataScale, scaled_config
 from dbnoil.learner.callbacks import Callback, StopOnSuccessRate, as_callbacks
 from dbnoil.learner.episode import (
-    batch_summaries,
+    batch_records,
     draw,
     fill_batch,
     fill_batch_on_shell,
@@ -534,33 +534,9 @@ class OILLearner:
             self.table.ensure_capacity(b * (T + 2))
             self._run_batch(batch, self.table, learning, world)
             share = (time.perf_counter() - t0) / b
-            out, counts = batch.out, batch.counts
-            taken = np.arange(T) < counts[:, None]  # each episode's steps, in order
-            episodes_of = self.episode + np.arange(b, dtype=np.int64)
-            self._pairs.append(
-                (
-                    out.positions[:, :T][taken],
-                    out.actions[taken].astype(np.int8),
-                    np.repeat(episodes_of, counts),
-                    out.clusters[taken],
-                )
-            )
-            means, returns = batch_summaries(batch, method=self.method)
-            self.log.extend(
-                {
-                    "episode": episodes_of.tolist(),
-                    "outcome": [OUTCOME_NAMES[o] for o in batch.outcomes.tolist()],
-                    "n_actions": counts.tolist(),
-                    "p_dot": means[:, 0].tolist(),
-                    "p_ddot": means[:, 1].tolist(),
-                    "r_hat": means[:, 2].tolist(),
-                    "return": returns.tolist(),
-                    "epsilon": batch.epsilons.tolist(),
-                    "n_states": batch.n_states.tolist(),
-                    "final_distance": batch.final.tolist(),
-                    "wall_time": [share] * b,
-                }
-            )
+            pairs, columns = batch_records(batch, self.episode, share, method=self.method)
+            self._pairs.append(pairs)
+            self.log.extend(columns)
             self.episode += b
             self.qstar = None
             done += b
