@@ -18,6 +18,13 @@ reuses another's runs (``new_starts`` tests the paper world's runs from other st
 reuses its choice: its runs are those runs, and tuning on its own starts would tune on
 the shift that the scenario exists to measure.
 
+*Successive halving over the tuning seeds* (``profile.halving``, :func:`_halving`;
+Jamieson and Talwalkar 2016): every setting of the grid trains on the first tuning seed;
+each method's best ``1 / halving`` of its settings, and every setting tied with them on
+success, train on the other tuning seeds as well; a setting grown past an edge goes on
+where its first-seed success reaches that cut. Only settings trained on every seed are
+candidates.
+
 *Selection* (:func:`select`): per scenario and method, the configuration with the
 highest mean validation success; ties (frequent: many reach 100%) go to the lower mean
 STED to the teacher's trajectories from the same starts, then to the order tried.
