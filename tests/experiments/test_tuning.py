@@ -383,3 +383,29 @@ def test_the_largest_networks_are_handed_out_first_the_rest_as_planned() -> None
         ("BC-MLP", 32, 900), ("BC-MLP", 64, 100), ("BC-MLP", 16, 100)
     ]  # fmt: skip  (width^2 x epochs: 921,600 > 409,600 > 25,600)
     assert [s.method for s in got[3:]] == ["OIL", "SL", "BC-kNN"]
+
+
+def test_the_report_states_the_halving_and_how_many_settings_stopped(tmp_path: Path) -> None:
+    """The report's tuning section names the halving and counts the settings that stopped
+    after the first seed (from tables/tuning.csv's n_seeds); without halving it says nothing
+    of it."""
+    from dbnoil.experiments.report import _tuning_lines
+    from dbnoil.experiments.runs import write_table
+    from dbnoil.experiments.tuning import TUNING_HEADER
+
+    def row(gamma, n, chosen=""):
+        return ["paper", "SL", gamma, 0.3, "", "", "", "", "", n, 1.0, 0.9, 20.0, 0.9, chosen, 0]
+
+    write_table(
+        tmp_path / "tuning.csv",
+        TUNING_HEADER,
+        [row(0.3, 1), row(0.6, 3, "yes"), row(0.95, 1), row(0.99, 1)],
+    )
+    from dbnoil.experiments.report import DISPLAY_TABLES
+
+    cols = [c for _, c, _, _ in DISPLAY_TABLES["tuning_display.csv"][1]]
+    write_table(tmp_path / "tuning_display.csv", cols, [["x"] * len(cols)])
+    text = " ".join(_tuning_lines(tmp_path, 3))
+    assert "`profile.halving` = 3" in text and "best 1/3" in text and "on all 3" in text
+    assert "3 of 4 settings stopped after the first seed" in text
+    assert "halving" not in " ".join(_tuning_lines(tmp_path, 1))
