@@ -530,7 +530,7 @@ class OILLearner:
             else:
                 failed = fill_batch_on_shell(batch, self.rng, self.n_actions, shell, epsilon)
                 if failed >= 0:
-                    raise sample_start.placement_error(1, 0.0, 0, int(shell[0][10]))
+                    raise sample_start.placement_error(1, 0.0, 0, sample_start.max_tries(1))
             self.table.ensure_capacity(b * (T + 2))
             self._run_batch(batch, self.table, learning, world)
             share = (time.perf_counter() - t0) / b

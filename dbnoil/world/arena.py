@@ -371,7 +371,7 @@ class StartSampler:
         if n == 0:
             return out
         sep2 = float(min_separation) ** 2
-        max_tries = _TRIES_BASE + _TRIES_PER_START * n
+        max_tries = self.max_tries(n)
         batch = max(256, 4 * n)
         accepted = 0
         tried = 0
@@ -403,6 +403,11 @@ class StartSampler:
             raise self.placement_error(n, min_separation, accepted, tried)
         return out
 
+    @staticmethod
+    def max_tries(n: int) -> int:
+        """The most candidates drawn for ``n`` starts before giving up."""
+        return _TRIES_BASE + _TRIES_PER_START * int(n)
+
     def plane_shell(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray] | None:
         """What a compiled loop needs to draw single starts as :meth:`__call__` does
         (``dbnoil._kernels.batch.draw_shell_batch``), or None where the world's starts
@@ -425,7 +430,7 @@ class StartSampler:
                 *self._bound,
                 float(self._may_reach_goal),
                 256.0,  # the candidates of one draw for one start: max(256, 4 n)
-                float(_TRIES_BASE + _TRIES_PER_START),
+                float(self.max_tries(1)),
             ]
         )
         goals = np.asarray(world.goals, dtype=np.float64).reshape(-1, 2)

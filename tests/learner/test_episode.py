@@ -298,7 +298,8 @@ def test_a_start_the_compiled_shell_cannot_place_is_reported() -> None:
         batch, np.random.default_rng(0), 8, (params, goals, 1.0, obstacles), lambda i: 0.1
     )
     assert failed == 0
-    err = sampler.placement_error(1, 0.0, 0, 11_000)
+    assert sampler.max_tries(1) == 11_000 == int(sampler.plane_shell()[0][10])
+    err = sampler.placement_error(1, 0.0, 0, sampler.max_tries(1))
     assert isinstance(err, ConfigError) and "only 0 placed after 11000" in str(err)
 
 
