@@ -826,7 +826,36 @@ def _as_collection(As: Any, field: str) -> list[np.ndarray]:
         raise _error(
             f"{field} must be a sequence of trajectories, got {type(As).__name__}", field=field
         ) from None
+    if _all_checked_already(items):
+        return items
     return [_as_trajectory(x, field, i) for i, x in enumerate(items)]
+
+
+def _all_checked_already(items: list[Any]) -> bool:
+    """True when every item is already what :func:`_as_trajectory` would return, itself:
+    a C-contiguous float64 ``(n, d)`` array with ``n >= 2``, one ``d >= 1`` for all, every
+    value finite and within :data:`_MAX_ABS`. One check over all of them at once (a test of
+    300 paths otherwise checks 300 arrays one by one); on any doubt the caller checks each,
+    which names the first bad trajectory and row exactly as before."""
+    if not items:
+        return False
+    d = -1
+    for x in items:
+        if not (
+            type(x) is np.ndarray
+            and x.dtype == np.float64
+            and x.ndim == 2
+            and x.flags.c_contiguous
+            and x.shape[0] >= 2
+            and x.shape[1] >= 1
+        ):
+            return False
+        if d < 0:
+            d = x.shape[1]
+        elif x.shape[1] != d:
+            return False
+    allv = np.concatenate(items)
+    return bool(np.all(np.abs(allv) <= _MAX_ABS))  # NaN and inf fail the comparison
 
 
 def _check_dims(A: list[np.ndarray], fa: str, B: list[np.ndarray], fb: str) -> None:

@@ -571,6 +571,47 @@ def test_bad_collections():
         cdist([GOOD], [np.array(GOOD, dtype=object)])
 
 
+
+@given(
+    k=st.integers(1, 12),
+    bad=st.sampled_from([np.nan, np.inf, -np.inf, 1e151, None]),
+    where=st.integers(0, 10_000),
+    seed=st.integers(0, 2**16),
+)
+@HYP
+def test_a_bad_value_among_many_checked_arrays_is_named_as_one_by_one(k, bad, where, seed):
+    """The collection's one-pass check of float64 arrays (the fast path) names the same
+    trajectory and row as the check of each array: the first bad one, wherever it lies; and
+    a good collection comes back as the very arrays passed."""
+    from dbnoil.evaluation.metrics import _as_collection, _as_trajectory
+
+    rng = np.random.default_rng(seed)
+    As = walks(rng, k)
+    assert all(a is b for a, b in zip(_as_collection(As, "As"), As, strict=True))
+    if bad is None:  # a short or differently shaped array among the good ones
+        As[where % k] = np.zeros((1, 2)) if where % 2 else np.zeros((3, 3))
+    else:
+        i = where % k
+        As[i] = As[i].copy()
+        As[i][(where // k) % len(As[i]), where % 2] = bad
+    want = None
+    for i, a in enumerate(As):
+        try:
+            _as_trajectory(a, "As", i)
+        except DataFormatError as exc:
+            want = exc
+            break
+    if want is None:  # only a d mismatch: every array is good alone
+        assert len(_as_collection(As, "As")) == k
+        return
+    with pytest.raises(DataFormatError) as got:
+        _as_collection(As, "As")
+    assert (str(got.value), got.value.trajectory, got.value.row) == (
+        str(want),
+        want.trajectory,
+        want.row,
+    )
+
 @pytest.mark.parametrize(
     ("times", "match"),
     [
