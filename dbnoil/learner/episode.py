@@ -55,6 +55,7 @@ from dbnoil.world.actions import (
     classify_code,
     goal_distance,
 )
+from dbnoil.world.arena import PlaneShell
 
 __all__ = [
     "CostTables",
@@ -195,7 +196,7 @@ def fill_batch_on_shell(
     batch: EpisodeBatch,
     rng: np.random.Generator,
     n_actions: int,
-    shell: tuple[np.ndarray, np.ndarray, float, np.ndarray],
+    shell: PlaneShell,
     epsilon: Callable[[int], float],
 ) -> int:
     """:func:`fill_batch` with ``start(i)`` one start of
@@ -211,7 +212,6 @@ def fill_batch_on_shell(
     for i in range(batch.epsilons.shape[0]):
         batch.epsilons[i] = epsilon(i)
     u_eps, rand_act, u_tie = batch.draws
-    params, goals, goal_r2, obstacles = shell
     return int(
         KB.draw_shell_batch(
             rng,
@@ -220,10 +220,10 @@ def fill_batch_on_shell(
             rand_act,
             u_tie,
             int(n_actions),
-            params,
-            goals,
-            float(goal_r2),
-            obstacles,
+            shell.params,
+            shell.goals,
+            float(shell.goal_r2),
+            shell.obstacles,
         )
     )
 

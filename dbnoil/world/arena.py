@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -338,6 +338,30 @@ def sample_starts(
     return StartSampler(world)(n, as_generator(rng), min_separation)
 
 
+class PlaneShell(NamedTuple):
+    """What a compiled loop needs to draw single starts on the plane's start shell as
+    :class:`StartSampler` does (:meth:`StartSampler.plane_shell`).
+
+    Attributes
+    ----------
+    params:
+        The kernel's floats, in this order: ``r_in^2, r_out^2``, the goal ``(x, y)``, the
+        arena's centre ``(x, y)``, the start region's half sides ``(x, y)``, whether a start
+        may reach a goal (1.0 or 0.0), the candidates of one draw, the most candidates.
+    goals:
+        ``(G, 2)`` the goals.
+    goal_r2:
+        The goal radius squared.
+    obstacles:
+        ``(K, 3)`` the obstacle disks ``(x, y, radius)``.
+    """
+
+    params: np.ndarray
+    goals: np.ndarray
+    goal_r2: float
+    obstacles: np.ndarray
+
+
 class StartSampler:
     """:func:`sample_starts` for one world, its constants computed once.
 
@@ -408,15 +432,10 @@ class StartSampler:
         """The most candidates drawn for ``n`` starts before giving up."""
         return _TRIES_BASE + _TRIES_PER_START * int(n)
 
-    def plane_shell(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray] | None:
+    def plane_shell(self) -> PlaneShell | None:
         """What a compiled loop needs to draw single starts as :meth:`__call__` does
         (``dbnoil._kernels.batch.draw_shell_batch``), or None where the world's starts
-        are not drawn on the plane's shell (3-D, 1-D, ``start_points``).
-
-        Returns ``(shell, goals, goal_radius^2, obstacles)``: ``shell`` the floats
-        ``(r_in^2, r_out^2, goal, centre, half sides of the start region, may reach a
-        goal, candidates per draw, most candidates)``, ``goals (G, 2)``, ``obstacles (K, 3)``.
-        """
+        are not drawn on the plane's shell (3-D, 1-D, ``start_points``)."""
         world = self.world
         if world.dim != 2 or world.start_points:
             return None
@@ -435,7 +454,7 @@ class StartSampler:
         )
         goals = np.asarray(world.goals, dtype=np.float64).reshape(-1, 2)
         obstacles = np.asarray(world.obstacles, dtype=np.float64).reshape(-1, 3)
-        return shell, goals, float(world.goal_radius**2), obstacles
+        return PlaneShell(shell, goals, float(world.goal_radius**2), obstacles)
 
     def placement_error(
         self, n: int, min_separation: float, accepted: int, tried: int

@@ -290,15 +290,15 @@ def test_a_start_the_compiled_shell_cannot_place_is_reported() -> None:
     from dbnoil.world.arena import StartSampler
 
     sampler = StartSampler(WorldConfig())
-    params, goals, _, obstacles = sampler.plane_shell()
-    params = params.copy()
+    shell = sampler.plane_shell()
+    params = shell.params.copy()
     params[6] = params[7] = 0.0  # a start region of no width: nothing lies inside it
     batch = new_batch(3, 10, 2)
     failed = fill_batch_on_shell(
-        batch, np.random.default_rng(0), 8, (params, goals, 1.0, obstacles), lambda i: 0.1
+        batch, np.random.default_rng(0), 8, shell._replace(params=params), lambda i: 0.1
     )
     assert failed == 0
-    assert sampler.max_tries(1) == 11_000 == int(sampler.plane_shell()[0][10])
+    assert sampler.max_tries(1) == 11_000 == int(sampler.plane_shell().params[10])
     err = sampler.placement_error(1, 0.0, 0, sampler.max_tries(1))
     assert isinstance(err, ConfigError) and "only 0 placed after 11000" in str(err)
 
