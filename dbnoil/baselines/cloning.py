@@ -174,18 +174,26 @@ def mlp_loss_and_gradients(
     return loss, (gw1, gb1, gw2, gb2, gw3, gb3)
 
 
+#: The network trains in single precision, as deep-learning libraries do by default (torch's
+#: ``float32``): about twice as fast as double on these small matrices (1.9 against 3.3 ms per
+#: full-batch step at width 32 here, 7.9 against 16.1 at width 128). The trained weights are
+#: kept as float64 arrays (of float32 values), so the policy is evaluated in double.
+TRAIN_DTYPE = np.float32
+
+
 def _train_mlp(
     x: np.ndarray, y: np.ndarray, n_actions: int, width: int, epochs: int, lr: float, rng
 ) -> tuple[tuple[np.ndarray, ...], float]:
     d = x.shape[1]
+    x = np.ascontiguousarray(x, dtype=TRAIN_DTYPE)
     shapes = [(d, width), (width,), (width, width), (width,), (width, n_actions), (n_actions,)]
     weights = []
     for s in shapes:
         if len(s) == 2:
-            bound = math.sqrt(6.0 / s[0])  # He-uniform
-            weights.append(rng.uniform(-bound, bound, size=s))
+            bound = math.sqrt(6.0 / s[0])  # He-uniform, drawn in double, then rounded
+            weights.append(rng.uniform(-bound, bound, size=s).astype(TRAIN_DTYPE))
         else:
-            weights.append(np.zeros(s))
+            weights.append(np.zeros(s, dtype=TRAIN_DTYPE))
     m = [np.zeros_like(w) for w in weights]
     v = [np.zeros_like(w) for w in weights]
     b1, b2, eps = _ADAM
@@ -201,7 +209,7 @@ def _train_mlp(
     _RUNS.setdefault(key, _Run()).keep(epochs, weights, m, v, loss)
     while len(_RUNS) > _RUNS_KEPT:
         _RUNS.pop(next(iter(_RUNS)))
-    return tuple(weights), loss
+    return tuple(w.astype(np.float64) for w in weights), loss
 
 
 class _Run:

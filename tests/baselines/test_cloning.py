@@ -162,3 +162,24 @@ def test_a_longer_training_goes_on_from_a_shorter_one_with_the_same_bits() -> No
         for a, b in zip(got.weights, want.weights, strict=True):
             np.testing.assert_array_equal(a, b)
     assert not np.array_equal(other.weights[0], fresh60.weights[0])
+
+
+def test_the_network_trains_in_single_precision_close_to_double(monkeypatch) -> None:
+    """The weights are trained in float32 (TRAIN_DTYPE) and handed back as float64 arrays of
+    float32 values; a double-precision training from the same start ends at nearly the same
+    loss and the same actions on the demonstrations' own positions."""
+    import dbnoil.baselines.cloning as C
+
+    demos = simulate_demonstrations(15, seed=3)
+    C._RUNS.clear()
+    single = fit_cloned_policy(demos, kind="mlp", width=16, epochs=150, seed=0)
+    for w in single.weights:
+        assert w.dtype == np.float64
+        np.testing.assert_array_equal(w, w.astype(np.float32))
+    monkeypatch.setattr(C, "TRAIN_DTYPE", np.float64)
+    C._RUNS.clear()
+    double = fit_cloned_policy(demos, kind="mlp", width=16, epochs=150, seed=0)
+    assert not all(np.array_equal(a, b) for a, b in zip(single.weights, double.weights))
+    assert abs(single.train_loss - double.train_loss) < 1e-3 * double.train_loss
+    agree = np.mean(single.act(single.points) == double.act(double.points))
+    assert agree > 0.98
