@@ -365,7 +365,7 @@ def aggregate(
     """Tables (CSV), figures (PNG) and ``report.md`` from the finished runs in ``out``.
 
     ``results``: the runs (all of ``out/runs`` by default); ``n_jobs``: processes for the
-    IRL reproducibility's fits. Returns the report's path.
+    IRL reproducibility's fits and the figures. Returns the report's path.
     """
     outp = Path(out)
     profile = read_run_profile(outp)
@@ -487,5 +487,5 @@ def aggregate(
     # -- the paired tests of the paper's claims
     write_table(tables / "claims.csv", CLAIMS_HEADER, claims(profile, results))
 
-    report_figures.draw_all(outp, profile)
+    report_figures.draw_all(outp, profile, n_jobs=n_jobs)
     return write_report(outp, profile, results, seeds)

@@ -365,15 +365,27 @@ def sample_efficiency(out: Path) -> None:
     _save(fig, out / "figures" / FIGURES["sample"])
 
 
-def draw_all(out: Path, profile: Profile) -> list[Path]:
-    """Draw every figure into ``out/figures``; returns the paths written."""
+def draw_all(out: Path, profile: Profile, *, n_jobs: int = 1) -> list[Path]:
+    """Draw every figure into ``out/figures``; returns the paths written.
+
+    ``n_jobs > 1`` draws them in that many worker processes (each figure reads only the
+    tables and saved learners, and writes only its own file), the slowest first."""
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    fig3(out)
-    fig4(out)
-    fig5(out)
-    fig6(out)
-    fig7(out, profile)
-    fig8(out, profile)
-    table1_figure(out)
-    sample_efficiency(out)
+    jobs: list[tuple[Any, tuple[Any, ...]]] = [
+        (sample_efficiency, (out,)),
+        (fig6, (out,)),
+        (fig3, (out,)),
+        (fig7, (out, profile)),
+        (fig8, (out, profile)),
+        (fig5, (out,)),
+        (fig4, (out,)),
+        (table1_figure, (out,)),
+    ]
+    if n_jobs > 1:
+        from joblib import Parallel, delayed
+
+        Parallel(n_jobs=min(n_jobs, len(jobs)))(delayed(f)(*a) for f, a in jobs)
+    else:
+        for f, a in jobs:
+            f(*a)
     return sorted((out / "figures").glob("*.png"))

@@ -330,3 +330,24 @@ def test_aggregate_reads_a_tuning_table_of_an_earlier_version(tiny: Path, tmp_pa
     for c in dropped:
         if c in shown[0]:
             assert {r[c] for r in shown} == {""}
+
+
+def test_figures_drawn_by_two_workers_are_the_figures_drawn_in_one(tiny: Path, tmp_path) -> None:
+    """draw_all(n_jobs=2) writes the same PNG bytes and the same Q* tables as in one process
+    (each figure reads only the tables and learners, and writes only its own files)."""
+    import shutil
+
+    from dbnoil.experiments.figures import draw_all
+    from dbnoil.experiments.runs import read_run_profile
+
+    one, two = tmp_path / "one", tmp_path / "two"
+    for d in (one, two):
+        shutil.copytree(tiny, d, ignore=shutil.ignore_patterns("figures"))
+    profile = read_run_profile(one)
+    a = draw_all(one, profile, n_jobs=1)
+    b = draw_all(two, profile, n_jobs=2)
+    assert [p.name for p in a] == [p.name for p in b] and len(a) >= 8
+    for p, q in zip(a, b, strict=True):
+        assert p.read_bytes() == q.read_bytes(), p.name
+    for t in sorted((one / "tables").glob("*.csv")):
+        assert t.read_bytes() == (two / "tables" / t.name).read_bytes(), t.name
