@@ -179,7 +179,7 @@ def test_the_network_trains_in_single_precision_close_to_double(monkeypatch) -> 
     monkeypatch.setattr(C, "TRAIN_DTYPE", np.float64)
     C._RUNS.clear()
     double = fit_cloned_policy(demos, kind="mlp", width=16, epochs=150, seed=0)
-    assert not all(np.array_equal(a, b) for a, b in zip(single.weights, double.weights))
+    assert not all(np.array_equal(a, b) for a, b in zip(single.weights, double.weights, strict=True))
     assert abs(single.train_loss - double.train_loss) < 1e-3 * double.train_loss
     agree = np.mean(single.act(single.points) == double.act(double.points))
     assert agree > 0.98

@@ -583,7 +583,7 @@ def test_a_bad_value_among_many_checked_arrays_is_named_as_one_by_one(k, bad, wh
     """The collection's one-pass check of float64 arrays (the fast path) names the same
     trajectory and row as the check of each array: the first bad one, wherever it lies; and
     a good collection comes back as the very arrays passed."""
-    from dbnoil.evaluation.metrics import _as_collection, _as_trajectory
+    from dbnoil.evaluation.trajectory_input import _as_collection, _as_trajectory
 
     rng = np.random.default_rng(seed)
     As = walks(rng, k)
