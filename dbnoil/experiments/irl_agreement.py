@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from dbnoil.baselines.irl_rewards import IRL_REWARDS, agreement_of, comparable, fit_irl_reward
-from dbnoil.config import load_config
+from dbnoil.config import Config, load_config
 from dbnoil.world.scenarios import demonstration_seed, scenario_config
 from dbnoil.world.teacher import simulate_demonstrations
 
@@ -52,22 +52,22 @@ def irl_agreement_rows(
     sets of ``own_demos`` (none with fewer than 2); ``chosen`` marks the tuned variant.
 
     The demonstrations are simulated anew from their seeds (the same bits as the
-    ``own_demos`` worlds'), so the table needs no scenario's files. The fits (one per
-    variant and set) run in ``n_jobs`` processes; each gives back only its raw reward and
-    the cells it compares (feasible, not a goal), which is all the agreement reads.
+    ``own_demos`` worlds'), so the table needs no scenario's files. The sets run in
+    ``n_jobs`` processes, one job per set (its demonstrations simulated once, every variant
+    fitted on them); each fit gives back only its raw reward and the cells it compares
+    (feasible, not a goal), which is all the agreement reads.
     """
     n = int(seeds)
     if n < 2:
         return []
     from joblib import Parallel, delayed
 
-    jobs = [(variant, s) for variant in IRL_REWARDS for s in range(n)]
-    fitted = Parallel(n_jobs=int(n_jobs))(
-        delayed(_fit_one)(os.fspath(out), variant, s) for variant, s in jobs
-    )
+    cfg = scenario_config("own_demos", load_config(Path(out) / "config.json"))
+    fitted = Parallel(n_jobs=int(n_jobs))(delayed(_fit_set)(cfg, s) for s in range(n))
     by_variant: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    for (variant, _), got in zip(jobs, fitted, strict=True):
-        by_variant.setdefault(variant, []).append(got)
+    for per_set in fitted:
+        for variant, got in zip(IRL_REWARDS, per_set, strict=True):
+            by_variant.setdefault(variant, []).append(got)
     chosen = chosen or "cells"
     rows: list[list[Any]] = []
     for variant in IRL_REWARDS:
@@ -87,14 +87,16 @@ def irl_agreement_rows(
     return rows
 
 
-def _fit_one(out: str, variant: str, s: int) -> tuple[np.ndarray, np.ndarray]:
-    """Set ``s``'s reward of ``variant``: its raw reward and the cells it compares."""
-    cfg = scenario_config("own_demos", load_config(Path(out) / "config.json"))
+def _fit_set(cfg: Config, s: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Set ``s``'s reward of every variant (in :data:`IRL_REWARDS`' order): each one's raw
+    reward and the cells it compares."""
     ex = cfg.experiment
     demos = simulate_demonstrations(
         ex.n_demonstrations, seed=demonstration_seed("own_demos", cfg, s), config=cfg
     )
-    return comparable(
-        fit_irl_reward(demos, cfg.world, variant, cell=ex.irl_cell, iterations=ex.irl_iterations)  # type: ignore[arg-type]
-    )
-
+    return [
+        comparable(
+            fit_irl_reward(demos, cfg.world, variant, cell=ex.irl_cell, iterations=ex.irl_iterations)  # type: ignore[arg-type]
+        )
+        for variant in IRL_REWARDS
+    ]
